@@ -1,0 +1,50 @@
+# terrafe — the two commands: `make demo` and `make test`. Both install missing
+# Debian packages (scripts/install-deps), configure and build first.
+#
+#   make demo           build, then run the main job end to end on the built-in simulator
+#   make test           build, then run the whole test suite (ctest)
+#   make build          configure + build (Release) into build/
+#   make bench          build, then run the benchmarks (results in out/bench/)
+#   make test-sanitize  ASan + UBSan build in build-sanitize/, then the whole suite
+#   make clean          remove build directories
+
+BUILD_DIR    ?= build
+SANITIZE_DIR ?= build-sanitize
+BUILD_TYPE   ?= Release
+JOBS         ?= $(shell nproc)
+DEMO_OUT     ?= out/demo
+DEMO_MINUTES ?= 2
+TERRAFE      := $(BUILD_DIR)/apps/terrafe/terrafe
+CMAKE_ARGS   ?=
+
+.PHONY: all deps configure build test demo bench test-sanitize clean
+
+all: build
+
+deps:
+	@scripts/install-deps
+
+configure: deps
+	@cmake -S . -B $(BUILD_DIR) -G Ninja -DCMAKE_BUILD_TYPE=$(BUILD_TYPE) $(CMAKE_ARGS) >/dev/null
+
+build: configure
+	@cmake --build $(BUILD_DIR) -j$(JOBS)
+
+test: build
+	@ctest --test-dir $(BUILD_DIR) --output-on-failure -j$(JOBS)
+
+demo: build
+	@scripts/demo "$(TERRAFE)" "$(DEMO_OUT)" "$(DEMO_MINUTES)"
+
+bench: build
+	@scripts/run-benchmarks "$(BUILD_DIR)" out/bench
+
+test-sanitize: deps
+	@cmake -S . -B $(SANITIZE_DIR) -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DTERRAFE_SANITIZE=ON \
+	  -DBUILD_BENCHMARKS=OFF $(CMAKE_ARGS) >/dev/null
+	@cmake --build $(SANITIZE_DIR) -j$(JOBS)
+	@ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
+	  ctest --test-dir $(SANITIZE_DIR) --output-on-failure -j$(JOBS)
+
+clean:
+	rm -rf $(BUILD_DIR) $(SANITIZE_DIR)

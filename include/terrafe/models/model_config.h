@@ -1,0 +1,50 @@
+#pragma once
+// Architecture of a learned dynamics model. Defaults are the paper's function
+// encoder: k = 8 neural-ODE bases, MLP [8, 128, 128, 6], ReLU, one RK4 step, λ = 1e-3.
+
+#include <string>
+#include <vector>
+
+#include <nlohmann/json_fwd.hpp>
+
+namespace terrafe::models {
+
+enum class ModelKind { kNeuralOde, kFunctionEncoder };
+enum class Activation { kRelu, kTanh, kSilu };
+enum class Integrator { kRk4, kEuler };
+
+struct ModelConfig {
+  ModelKind kind = ModelKind::kFunctionEncoder;
+  int num_bases = 8;                // k; a neural ODE has exactly 1
+  std::vector<int> hidden = {128, 128};
+  Activation activation = Activation::kRelu;
+  Integrator integrator = Integrator::kRk4;
+  double ridge_lambda = 1e-3;       // λ of (G + λI) α = F, raw units
+
+  static constexpr int kInputDim = 8;   // [s (6), u (2)]
+  static constexpr int kOutputDim = 6;  // ds/dt
+
+  // The paper's function encoder and its neural-ODE baseline ([8, 362, 362, 6]).
+  static ModelConfig PaperFunctionEncoder();
+  static ModelConfig PaperNeuralOde();
+
+  bool IsValid(std::string* error) const;
+  // Parameters per basis network and in total.
+  long ParametersPerBasis() const;
+  long NumParameters() const { return ParametersPerBasis() * num_bases; }
+  bool operator==(const ModelConfig&) const = default;
+};
+
+std::string ToString(ModelKind kind);
+std::string ToString(Activation activation);
+std::string ToString(Integrator integrator);
+// Throw std::invalid_argument listing the accepted names.
+ModelKind ParseModelKind(const std::string& name);
+Activation ParseActivation(const std::string& name);
+Integrator ParseIntegrator(const std::string& name);
+
+void to_json(nlohmann::json& j, const ModelConfig& config);
+// Missing fields keep their defaults; unknown or ill-typed fields throw.
+void from_json(const nlohmann::json& j, ModelConfig& config);
+
+}  // namespace terrafe::models

@@ -1,0 +1,120 @@
+#include "terrafe/models/checkpoint.h"
+
+#include <cstdio>
+#include <fstream>
+
+#include "terrafe/core/file_io.h"
+#include "terrafe/models/function_encoder.h"
+
+namespace terrafe::models {
+namespace fs = std::filesystem;
+
+std::string HashBytes(const void* data, std::size_t size, std::uint64_t seed) {
+  std::uint64_t hash = seed;
+  const auto* bytes = static_cast<const unsigned char*>(data);
+  for (std::size_t i = 0; i < size; ++i) {
+    hash ^= bytes[i];
+    hash *= 0x100000001b3ULL;
+  }
+  char hex[17];
+  std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(hash));
+  return hex;
+}
+
+std::string HashFile(const fs::path& path) {
+  const std::string content = ReadFile(path);
+  return HashBytes(content.data(), content.size());
+}
+
+nlohmann::json ToJson(const CheckpointManifest& manifest) {
+  return nlohmann::json{{"format", kCheckpointFormatName},
+                        {"format_version", manifest.format_version},
+                        {"model", manifest.model},
+                        {"step", manifest.step},
+                        {"training", manifest.training},
+                        {"data_fingerprint", manifest.data_fingerprint},
+                        {"metrics", manifest.metrics},
+                        {"weights_file", manifest.weights_file},
+                        {"weights_hash", manifest.weights_hash}};
+}
+
+CheckpointManifest ManifestFromJson(const nlohmann::json& json, const std::string& source) {
+  auto fail = [&](const std::string& what) { return CheckpointError(source + ": " + what); };
+  if (!json.is_object()) throw fail("not a JSON object");
+  if (json.value("format", std::string()) != kCheckpointFormatName) {
+    throw fail("not a terrafe checkpoint (field 'format' is not '" + std::string(kCheckpointFormatName) + "')");
+  }
+  CheckpointManifest manifest;
+  try {
+    manifest.format_version = json.at("format_version").get<int>();
+    if (manifest.format_version != kCheckpointFormatVersion) {
+      throw fail("format version " + std::to_string(manifest.format_version) + " is not supported (this build reads " +
+                 std::to_string(kCheckpointFormatVersion) + ")");
+    }
+    manifest.model = json.at("model").get<ModelConfig>();
+    manifest.step = json.at("step").get<long>();
+    manifest.training = json.value("training", nlohmann::json::object());
+    manifest.data_fingerprint = json.value("data_fingerprint", std::string());
+    manifest.metrics = json.value("metrics", nlohmann::json::object());
+    manifest.weights_file = json.at("weights_file").get<std::string>();
+    manifest.weights_hash = json.at("weights_hash").get<std::string>();
+  } catch (const CheckpointError&) {
+    throw;
+  } catch (const std::exception& e) {
+    throw fail(std::string("bad manifest: ") + e.what());
+  }
+  std::string error;
+  if (!manifest.model.IsValid(&error)) throw fail("invalid model config: " + error);
+  if (manifest.weights_file.empty() || manifest.weights_file.find('/') != std::string::npos) {
+    throw fail("field 'weights_file' must be a plain file name");
+  }
+  return manifest;
+}
+
+CheckpointManifest ReadManifest(const fs::path& dir) {
+  const fs::path path = dir / "manifest.json";
+  if (!fs::exists(path)) throw CheckpointError(dir.string() + ": not a checkpoint (no manifest.json)");
+  nlohmann::json json;
+  try {
+    json = nlohmann::json::parse(ReadFile(path));
+  } catch (const nlohmann::json::exception& e) {
+    throw CheckpointError(path.string() + ": malformed JSON: " + e.what());
+  }
+  CheckpointManifest manifest = ManifestFromJson(json, path.string());
+  const fs::path weights = dir / manifest.weights_file;
+  if (!fs::exists(weights)) throw CheckpointError(weights.string() + ": weights file named by the manifest is missing");
+  const std::string hash = HashFile(weights);
+  if (hash != manifest.weights_hash) {
+    throw CheckpointError(weights.string() + ": corrupted (hash " + hash + ", manifest says " + manifest.weights_hash +
+                          ")");
+  }
+  return manifest;
+}
+
+void CheckCompatible(const CheckpointManifest& manifest, const ModelConfig& expected) {
+  const ModelConfig& got = manifest.model;
+  std::string differences;
+  auto note = [&](const std::string& field, const std::string& a, const std::string& b) {
+    if (a == b) return;
+    if (!differences.empty()) differences += "; ";
+    differences += field + ": checkpoint " + a + ", expected " + b;
+  };
+  auto widths = [](const std::vector<int>& h) {
+    std::string s = "[";
+    for (std::size_t i = 0; i < h.size(); ++i) s += (i ? "," : "") + std::to_string(h[i]);
+    return s + "]";
+  };
+  note("kind", ToString(got.kind), ToString(expected.kind));
+  note("k", std::to_string(got.num_bases), std::to_string(expected.num_bases));
+  note("hidden", widths(got.hidden), widths(expected.hidden));
+  note("activation", ToString(got.activation), ToString(expected.activation));
+  note("integrator", ToString(got.integrator), ToString(expected.integrator));
+  if (!differences.empty()) throw CheckpointError("checkpoint does not match the configuration: " + differences);
+}
+
+std::unique_ptr<DynamicsModel> MakeDynamicsModel(const LoadedModel& loaded) {
+  if (loaded.manifest.model.kind == ModelKind::kNeuralOde) return std::make_unique<NeuralOde>(loaded.bases);
+  return std::make_unique<FunctionEncoder>(loaded.bases);
+}
+
+}  // namespace terrafe::models

@@ -1,0 +1,184 @@
+// All LibTorch code of the models module lives in this one translation unit.
+#include "torch_networks.h"
+
+#include <cmath>
+#include <regex>
+
+#include "terrafe/core/file_io.h"
+#include "terrafe/core/options.h"
+
+namespace terrafe::models::torch_impl {
+namespace fs = std::filesystem;
+
+namespace {
+
+torch::Tensor Activate(const torch::Tensor& x, Activation activation) {
+  switch (activation) {
+    case Activation::kRelu: return torch::relu(x);
+    case Activation::kTanh: return torch::tanh(x);
+    case Activation::kSilu: return x * torch::sigmoid(x);
+  }
+  return x;
+}
+
+std::vector<int> LayerWidths(const ModelConfig& config) {
+  std::vector<int> widths{ModelConfig::kInputDim};
+  widths.insert(widths.end(), config.hidden.begin(), config.hidden.end());
+  widths.push_back(ModelConfig::kOutputDim);
+  return widths;
+}
+
+}  // namespace
+
+BasisNetworkImpl::BasisNetworkImpl(const ModelConfig& config) : config_(config) {
+  Validate(config_);
+  const auto widths = LayerWidths(config_);
+  const int k = config_.num_bases;
+  for (std::size_t l = 0; l + 1 < widths.size(); ++l) {
+    // nn.Linear's default initialisation, U(-1/sqrt(in), 1/sqrt(in)), for each basis.
+    const double bound = 1.0 / std::sqrt(static_cast<double>(widths[l]));
+    auto w = torch::empty({k, widths[l], widths[l + 1]}).uniform_(-bound, bound);
+    auto b = torch::empty({k, 1, widths[l + 1]}).uniform_(-bound, bound);
+    weights.push_back(register_parameter("weight_" + std::to_string(l), w));
+    biases.push_back(register_parameter("bias_" + std::to_string(l), b));
+  }
+}
+
+torch::Tensor BasisNetworkImpl::VectorField(const torch::Tensor& input) const {
+  torch::Tensor h = input;
+  for (std::size_t l = 0; l < weights.size(); ++l) {
+    h = torch::baddbmm(biases[l], h, weights[l]);
+    if (l + 1 < weights.size()) h = Activate(h, config_.activation);
+  }
+  return h;
+}
+
+torch::Tensor BasisNetworkImpl::Increments(const torch::Tensor& s, const torch::Tensor& u,
+                                           const torch::Tensor& dt) const {
+  const auto n = s.size(0);
+  const auto k = static_cast<long>(config_.num_bases);
+  // Pose invariance: the networks see [0, 0, 0, vx, vy, wz].
+  const auto s0 = torch::cat({torch::zeros({n, 3}, s.options()), s.slice(1, 3, 6)}, 1);
+  const auto x0 = s0.unsqueeze(0).expand({k, n, kStateDim});
+  const auto uk = u.unsqueeze(0).expand({k, n, kCommandDim});
+  const auto step = dt.reshape({1, n, 1});
+  auto field = [&](const torch::Tensor& x) { return VectorField(torch::cat({x, uk}, 2)); };
+  if (config_.integrator == Integrator::kEuler) return step * field(x0);
+  const auto k1 = field(x0);
+  const auto k2 = field(x0 + 0.5 * step * k1);
+  const auto k3 = field(x0 + 0.5 * step * k2);
+  const auto k4 = field(x0 + step * k3);
+  return step / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+}
+
+torch::Tensor FitCoefficients(const torch::Tensor& g, const torch::Tensor& dx, double lambda) {
+  const auto k = g.size(0), b = g.size(1), n = g.size(2);
+  // Each basis' outputs over the n points and 6 components form one column.
+  const auto a = g.permute({1, 2, 3, 0}).reshape({b, n * kStateDim, k});
+  const auto y = dx.reshape({b, n * kStateDim, 1});
+  const auto at = a.transpose(1, 2);
+  const auto gram = torch::bmm(at, a) / static_cast<double>(n);
+  const auto rhs = torch::bmm(at, y) / static_cast<double>(n);
+  const auto eye = torch::eye(k, g.options()).unsqueeze(0);
+  return torch::linalg::solve(gram + lambda * eye, rhs, /*left=*/true).squeeze(2);
+}
+
+torch::Tensor CombineBases(const torch::Tensor& alpha, const torch::Tensor& g) {
+  // [B, k] x [k, B, m, 6] -> [B, m, 6]
+  return torch::einsum("bk,kbmd->bmd", {alpha, g});
+}
+
+BasisSet Export(const BasisNetwork& network) {
+  torch::NoGradGuard no_grad;
+  const auto& config = network->config();
+  std::vector<MlpWeights> bases(static_cast<std::size_t>(config.num_bases));
+  for (int j = 0; j < config.num_bases; ++j) {
+    bases[static_cast<std::size_t>(j)].activation = config.activation;
+    for (std::size_t l = 0; l < network->weights.size(); ++l) {
+      // torch stores [in, out] for x @ W; the exported layer is [out, in].
+      const auto w = network->weights[l][j].t().contiguous().to(torch::kFloat32);
+      const auto b = network->biases[l][j][0].contiguous().to(torch::kFloat32);
+      DenseLayer layer;
+      layer.weight = Eigen::Map<const RowMatrixXf>(w.data_ptr<float>(), w.size(0), w.size(1));
+      layer.bias = Eigen::Map<const Eigen::VectorXf>(b.data_ptr<float>(), b.size(0));
+      bases[static_cast<std::size_t>(j)].layers.push_back(std::move(layer));
+    }
+  }
+  return BasisSet(config, std::move(bases));
+}
+
+void Import(const BasisSet& bases, BasisNetwork& network) {
+  torch::NoGradGuard no_grad;
+  if (!(bases.config() == network->config())) throw std::invalid_argument("Import: configurations differ");
+  for (int j = 0; j < bases.num_bases(); ++j) {
+    const auto& mlp = bases.bases()[static_cast<std::size_t>(j)];
+    for (std::size_t l = 0; l < network->weights.size(); ++l) {
+      const auto& layer = mlp.layers[l];
+      auto w = torch::from_blob(const_cast<float*>(layer.weight.data()), {layer.weight.rows(), layer.weight.cols()});
+      auto b = torch::from_blob(const_cast<float*>(layer.bias.data()), {layer.bias.size()});
+      network->weights[l][j].copy_(w.t());
+      network->biases[l][j][0].copy_(b);
+    }
+  }
+}
+
+void SaveCheckpoint(const fs::path& dir, const BasisNetwork& network, CheckpointManifest manifest) {
+  fs::create_directories(dir);
+  const std::string weights_name = "weights-" + std::to_string(manifest.step) + ".pt";
+  const fs::path temp = dir / (weights_name + ".partial");
+  {
+    torch::serialize::OutputArchive archive;
+    const auto params = network->named_parameters();
+    for (const auto& item : params) archive.write(item.key(), item.value().detach());
+    archive.save_to(temp.string());
+  }
+  fs::rename(temp, dir / weights_name);
+  manifest.weights_file = weights_name;
+  manifest.weights_hash = HashFile(dir / weights_name);
+  manifest.model = network->config();
+  WriteFileAtomically(dir / "manifest.json", ToJson(manifest).dump(2) + "\n");
+  // The new manifest is in place: older weights are no longer referenced.
+  static const std::regex kWeightsPattern(R"(weights-\d+\.pt(\.partial)?)");
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    const auto name = entry.path().filename().string();
+    if (name != weights_name && std::regex_match(name, kWeightsPattern)) fs::remove(entry.path());
+  }
+}
+
+BasisNetwork LoadNetwork(const fs::path& dir, const CheckpointManifest& manifest) {
+  BasisNetwork network(manifest.model);
+  const fs::path path = dir / manifest.weights_file;
+  torch::serialize::InputArchive archive;
+  try {
+    archive.load_from(path.string());
+  } catch (const std::exception& e) {
+    throw CheckpointError(path.string() + ": cannot read LibTorch weights: " + std::string(e.what()).substr(0, 200));
+  }
+  torch::NoGradGuard no_grad;
+  for (auto& item : network->named_parameters()) {
+    torch::Tensor value;
+    try {
+      archive.read(item.key(), value);
+    } catch (const std::exception&) {
+      throw CheckpointError(path.string() + ": parameter '" + item.key() + "' is missing");
+    }
+    if (value.sizes() != item.value().sizes()) {
+      throw CheckpointError(path.string() + ": parameter '" + item.key() + "' has shape " +
+                            c10::str(value.sizes()) + ", the manifest implies " + c10::str(item.value().sizes()));
+    }
+    item.value().copy_(value);
+  }
+  return network;
+}
+
+}  // namespace terrafe::models::torch_impl
+
+namespace terrafe::models {
+
+LoadedModel LoadCheckpoint(const std::filesystem::path& dir) {
+  CheckpointManifest manifest = ReadManifest(dir);
+  const auto network = torch_impl::LoadNetwork(dir, manifest);
+  return LoadedModel{std::move(manifest), torch_impl::Export(network)};
+}
+
+}  // namespace terrafe::models
