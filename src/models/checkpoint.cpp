@@ -35,7 +35,8 @@ nlohmann::json ToJson(const CheckpointManifest& manifest) {
                         {"data_fingerprint", manifest.data_fingerprint},
                         {"metrics", manifest.metrics},
                         {"weights_file", manifest.weights_file},
-                        {"weights_hash", manifest.weights_hash}};
+                        {"weights_hash", manifest.weights_hash},
+                        {"resume", manifest.resume}};
 }
 
 CheckpointManifest ManifestFromJson(const nlohmann::json& json, const std::string& source) {
@@ -58,6 +59,7 @@ CheckpointManifest ManifestFromJson(const nlohmann::json& json, const std::strin
     manifest.metrics = json.value("metrics", nlohmann::json::object());
     manifest.weights_file = json.at("weights_file").get<std::string>();
     manifest.weights_hash = json.at("weights_hash").get<std::string>();
+    manifest.resume = json.value("resume", nlohmann::json::object());
   } catch (const CheckpointError&) {
     throw;
   } catch (const std::exception& e) {

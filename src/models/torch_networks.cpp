@@ -47,7 +47,12 @@ BasisNetworkImpl::BasisNetworkImpl(const ModelConfig& config) : config_(config) 
 torch::Tensor BasisNetworkImpl::VectorField(const torch::Tensor& input) const {
   torch::Tensor h = input;
   for (std::size_t l = 0; l < weights.size(); ++l) {
-    h = torch::baddbmm(biases[l], h, weights[l]);
+    if (bf16_matmuls_) {
+      h = torch::baddbmm(biases[l].to(torch::kBFloat16), h.to(torch::kBFloat16), weights[l].to(torch::kBFloat16))
+              .to(torch::kFloat32);
+    } else {
+      h = torch::baddbmm(biases[l], h, weights[l]);
+    }
     if (l + 1 < weights.size()) h = Activate(h, config_.activation);
   }
   return h;

@@ -30,11 +30,15 @@ class BasisNetworkImpl : public torch::nn::Module {
   // u [N, 2], dt [N] -> increments G [k, N, 6].
   torch::Tensor Increments(const torch::Tensor& s, const torch::Tensor& u, const torch::Tensor& dt) const;
 
+  // bf16 matmuls (AMX on this CPU) with fp32 weights, activations stored fp32.
+  void set_bf16_matmuls(bool enabled) { bf16_matmuls_ = enabled; }
+
   std::vector<torch::Tensor> weights;
   std::vector<torch::Tensor> biases;
 
  private:
   ModelConfig config_;
+  bool bf16_matmuls_ = false;
 };
 TORCH_MODULE(BasisNetwork);
 

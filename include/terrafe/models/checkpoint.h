@@ -36,6 +36,7 @@ struct CheckpointManifest {
   nlohmann::json metrics;        // latest evaluation
   std::string weights_file;      // relative to the checkpoint directory
   std::string weights_hash;      // FNV-1a 64 of the weights file, hex
+  nlohmann::json resume;         // trainer state needed to resume (e.g. optimizer file)
 };
 
 nlohmann::json ToJson(const CheckpointManifest& manifest);

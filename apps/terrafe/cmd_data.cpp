@@ -1,0 +1,38 @@
+#include <iostream>
+#include <memory>
+
+#include "commands.h"
+#include "terrafe/data/log_io.h"
+#include "terrafe/data/stats.h"
+#include "terrafe/experiments/datasets.h"
+
+namespace terrafe::cli {
+
+void RegisterData(CLI::App& app) {
+  auto* data = app.add_subcommand("data", "Inspect driving logs");
+  data->require_subcommand(1);
+  auto* stats = data->add_subcommand("stats", "Per-run statistics: duration, rates, transitions kept, speed and "
+                                              "yaw-rate ranges, lateral-velocity RMS, and what was dropped");
+  auto dirs = std::make_shared<std::vector<std::string>>();
+  auto verbose = std::make_shared<bool>(false);
+  stats->add_option("DIR", *dirs, "Run folders (odom.csv, cmd_vel.csv[, triggers.csv]) or folders of runs")
+      ->required();
+  stats->add_flag("-v,--verbose", *verbose, "Also print the full preprocessing report of each run");
+  stats->callback([dirs, verbose] {
+    std::vector<std::filesystem::path> paths(dirs->begin(), dirs->end());
+    std::vector<data::RunStats> all;
+    for (const auto& run : experiments::ExpandRunDirs(paths)) {
+      data::PreprocessOptions options;
+      all.push_back(data::ComputeRunStats(run, options));
+      if (*verbose) {
+        const auto log = data::ReadDrivingLog(run);
+        data::PreprocessReport report;
+        data::BuildTransitionSets(log, options, &report);
+        std::cout << run.string() << ":\n" << report.Summary() << "\n";
+      }
+    }
+    std::cout << data::FormatRunStatsTable(all);
+  });
+}
+
+}  // namespace terrafe::cli

@@ -1,0 +1,50 @@
+#include <iostream>
+#include <memory>
+
+#include "commands.h"
+#include "terrafe/experiments/datasets.h"
+#include "terrafe/experiments/one_step_eval.h"
+
+namespace terrafe::cli {
+
+void RegisterEval(CLI::App& app) {
+  struct Args {
+    std::vector<std::string> models;
+    std::vector<std::string> labels;
+    std::vector<std::string> data;
+    std::string out;
+    int examples = 100;
+    std::uint64_t seed = 0;
+  };
+  auto args = std::make_shared<Args>();
+  auto* cmd = app.add_subcommand("eval", "One-step MSE per scene; an FE identifies its coefficients from "
+                                         "--examples transitions of each scene first (the paper's protocol)");
+  cmd->add_option("--model", args->models, "Trained model folders (train --out) or checkpoint folders")->required();
+  cmd->add_option("--label", args->labels, "A column label per --model (default: folder names)");
+  cmd->add_option("--data", args->data, "Run folders or folders of runs")->required();
+  cmd->add_option("--examples", args->examples, "Example transitions for the FE coefficients")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  cmd->add_option("--seed", args->seed, "Seed of the example/query draw")->capture_default_str();
+  cmd->add_option("--out", args->out, "CSV output (default: <first model>/eval_one_step.csv)");
+  cmd->callback([args] {
+    std::vector<std::filesystem::path> paths(args->data.begin(), args->data.end());
+    const auto runs = experiments::LoadRuns(experiments::ExpandRunDirs(paths), data::PreprocessOptions{});
+    train::OneStepOptions options;
+    options.num_examples = args->examples;
+    options.seed = args->seed;
+    std::vector<std::filesystem::path> models(args->models.begin(), args->models.end());
+    std::vector<std::string> labels = args->labels;
+    if (labels.empty()) {
+      for (const auto& m : models) labels.push_back(m.filename().string());
+    }
+    const auto table = experiments::EvaluateCheckpoints(models, labels, runs.sets, options);
+    std::cout << "one-step MSE (raw units, mean over the 6 increment components)\n"
+              << experiments::FormatOneStepTable(table);
+    const std::filesystem::path out = args->out.empty() ? models.front() / "eval_one_step.csv" : std::filesystem::path(args->out);
+    experiments::WriteOneStepCsv(out, table);
+    std::cout << "wrote " << out.string() << "\n";
+  });
+}
+
+}  // namespace terrafe::cli

@@ -1,0 +1,14 @@
+#pragma once
+// Subcommands of the terrafe CLI. Each Register* adds one subcommand (with its
+// options and --help) whose callback parses arguments and calls the library.
+
+#include <CLI/CLI.hpp>
+
+namespace terrafe::cli {
+
+void RegisterCollect(CLI::App& app);
+void RegisterData(CLI::App& app);
+void RegisterTrain(CLI::App& app);
+void RegisterEval(CLI::App& app);
+
+}  // namespace terrafe::cli

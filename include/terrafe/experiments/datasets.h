@@ -1,0 +1,48 @@
+#pragma once
+// From run folders on disk to the per-scene training and evaluation data of the
+// learning experiments (the paper's protocol: train on chosen scenes with an 80/20
+// split within each; every other scene is held out).
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "terrafe/data/preprocess.h"
+#include "terrafe/data/split.h"
+#include "terrafe/data/transition.h"
+#include "terrafe/train/trainer.h"
+
+namespace terrafe::experiments {
+
+// The paper's scenes and their roles.
+const std::vector<std::string>& PaperTrainScenes();  // scene0, 2, 3, 4, 6, 7
+std::string PaperSceneRole(const std::string& scene);  // "in_distribution", "interpolation" (scene5),
+                                                       // "extrapolation" (scene1), "heldout"
+
+// Run folders named by `paths`: a folder holding odom.csv is a run; otherwise each of
+// its immediate subfolders holding odom.csv is (sorted by name). Throws InputError
+// for a path that is neither.
+std::vector<std::filesystem::path> ExpandRunDirs(const std::vector<std::filesystem::path>& paths);
+
+struct LoadedRuns {
+  std::vector<data::TransitionSet> sets;
+  std::vector<data::PreprocessReport> reports;
+};
+
+// Reads and preprocesses every run. A run without triggers is labelled with
+// options.scene if set, else with its folder name.
+LoadedRuns LoadRuns(const std::vector<std::filesystem::path>& run_dirs, const data::PreprocessOptions& options);
+
+struct LearningData {
+  std::vector<train::SceneData> train_scenes;
+  // In-distribution test split of every training scene ("<scene>"), then every other
+  // scene in full ("<scene>"), with the role of PaperSceneRole (or "heldout").
+  std::vector<train::EvalSet> eval_sets;
+};
+
+// Groups sets by scene, splits each training scene (seeded), collects held-out scenes.
+// Throws std::invalid_argument naming a requested training scene that is absent.
+LearningData BuildLearningData(const std::vector<data::TransitionSet>& sets,
+                               const std::vector<std::string>& train_scenes, const data::SplitOptions& split);
+
+}  // namespace terrafe::experiments

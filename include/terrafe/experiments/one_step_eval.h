@@ -1,0 +1,33 @@
+#pragma once
+// `terrafe eval`: one-step MSE per scene for one or more trained models, with the
+// FE's coefficients identified from example transitions of that scene, as the paper.
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "terrafe/data/transition.h"
+#include "terrafe/train/evaluate.h"
+
+namespace terrafe::experiments {
+
+struct OneStepTable {
+  std::vector<std::string> models;  // model labels (checkpoint folder names or given)
+  std::vector<std::string> scenes;
+  std::vector<std::string> roles;
+  std::vector<long> num_queries;
+  std::vector<std::vector<double>> mse;  // [scene][model]
+};
+
+// Evaluates every checkpoint on every scene of `sets` (grouped by scene label).
+OneStepTable EvaluateCheckpoints(const std::vector<std::filesystem::path>& checkpoint_dirs,
+                                 const std::vector<std::string>& labels, const std::vector<data::TransitionSet>& sets,
+                                 const train::OneStepOptions& options);
+
+std::string FormatOneStepTable(const OneStepTable& table);
+void WriteOneStepCsv(const std::filesystem::path& path, const OneStepTable& table);
+
+// A checkpoint folder: DIR itself if it has manifest.json, else DIR/checkpoint.
+std::filesystem::path ResolveCheckpointDir(const std::filesystem::path& dir);
+
+}  // namespace terrafe::experiments

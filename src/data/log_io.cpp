@@ -1,0 +1,316 @@
+#include "terrafe/data/log_io.h"
+
+#include <array>
+#include <charconv>
+#include <cmath>
+#include <string_view>
+#include <system_error>
+
+#include "terrafe/core/error.h"
+#include "terrafe/core/file_io.h"
+
+namespace terrafe::data {
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr std::array<std::string_view, 8> kOdomColumns = {"Time", "time", "xPos", "yPos",
+                                                          "yaw",  "xVel", "yVel", "zAngVel"};
+constexpr std::array<std::string_view, 7> kCommandColumns = {"Time",      "linear.x",  "linear.y", "linear.z",
+                                                             "angular.x", "angular.y", "angular.z"};
+constexpr std::array<std::string_view, 2> kTriggerColumns = {"Time", "Scene"};
+
+std::string_view Trim(std::string_view s) {
+  while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
+  while (!s.empty() && (s.back() == ' ' || s.back() == '\t' || s.back() == '\r')) s.remove_suffix(1);
+  return s;
+}
+
+std::string Quote(std::string_view s) {
+  constexpr std::size_t kMax = 40;
+  std::string out = "'";
+  out.append(s.substr(0, kMax));
+  if (s.size() > kMax) out.append("...");
+  out.append("'");
+  return out;
+}
+
+double ParseDouble(std::string_view raw, const std::string& file, std::size_t line, std::string_view field) {
+  std::string_view s = Trim(raw);
+  if (s.empty()) throw InputError(file, line, std::string(field), "empty value");
+  std::string_view digits = s;
+  if (digits.front() == '+') digits.remove_prefix(1);
+  double value = 0.0;
+  const auto [ptr, ec] = std::from_chars(digits.data(), digits.data() + digits.size(), value);
+  if (ec == std::errc::invalid_argument) {
+    throw InputError(file, line, std::string(field), "not a number: " + Quote(s));
+  }
+  if (ec == std::errc::result_out_of_range) {
+    throw InputError(file, line, std::string(field), "number out of range: " + Quote(s));
+  }
+  if (ptr != digits.data() + digits.size()) {
+    throw InputError(file, line, std::string(field), "not a number (trailing characters): " + Quote(s));
+  }
+  if (!std::isfinite(value)) throw InputError(file, line, std::string(field), "not a finite number: " + Quote(s));
+  return value;
+}
+
+// Splits `line` at commas into `fields` (cleared first).
+void SplitFields(std::string_view line, std::vector<std::string_view>& fields) {
+  fields.clear();
+  std::size_t start = 0;
+  while (true) {
+    const std::size_t comma = line.find(',', start);
+    if (comma == std::string_view::npos) {
+      fields.push_back(line.substr(start));
+      return;
+    }
+    fields.push_back(line.substr(start, comma - start));
+    start = comma + 1;
+  }
+}
+
+bool IsBlank(std::string_view line) { return Trim(line).empty(); }
+
+// A CSV file with a header naming its columns; calls on_row(line_number, values) for every
+// data row, where values[k] is the field of columns[k].
+template <std::size_t N, typename OnRow>
+void ParseCsv(std::string_view text, const std::string& file, const std::array<std::string_view, N>& columns,
+              bool rows_required, OnRow&& on_row) {
+  if (text.starts_with("\xEF\xBB\xBF")) text.remove_prefix(3);
+  std::string expected_header;
+  for (std::size_t k = 0; k < N; ++k) expected_header.append(k ? "," : "").append(columns[k]);
+
+  std::size_t pos = 0;
+  std::size_t line_number = 0;
+  auto next_line = [&](std::string_view& line) {
+    if (pos >= text.size()) return false;
+    std::size_t end = text.find('\n', pos);
+    if (end == std::string_view::npos) end = text.size();
+    line = text.substr(pos, end - pos);
+    if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
+    pos = end + 1;
+    ++line_number;
+    return true;
+  };
+
+  std::string_view line;
+  if (!next_line(line) || IsBlank(line)) {
+    throw InputError(file, 1, "header", "file is empty; expected the header '" + expected_header + "'");
+  }
+  std::vector<std::string_view> fields;
+  SplitFields(line, fields);
+  const std::size_t width = fields.size();
+  std::vector<std::string> header_names;
+  for (std::string_view f : fields) header_names.emplace_back(Trim(f));
+  std::array<std::size_t, N> index{};
+  for (std::size_t k = 0; k < N; ++k) {
+    std::size_t found = width;
+    for (std::size_t j = 0; j < width; ++j) {
+      if (Trim(fields[j]) != columns[k]) continue;
+      if (found != width) {
+        throw InputError(file, 1, std::string(columns[k]), "column appears twice in the header");
+      }
+      found = j;
+    }
+    if (found == width) {
+      throw InputError(file, 1, std::string(columns[k]),
+                       "missing column (header is " + Quote(line) + ", expected '" + expected_header + "')");
+    }
+    index[k] = found;
+  }
+
+  std::array<std::string_view, N> values;
+  std::size_t rows = 0;
+  std::size_t blank_line = 0;  // first blank line seen, allowed only at the end
+  while (next_line(line)) {
+    if (IsBlank(line)) {
+      if (blank_line == 0) blank_line = line_number;
+      continue;
+    }
+    if (blank_line != 0) {
+      throw InputError(file, blank_line, "", "blank line inside the data (more rows follow at line " +
+                                                 std::to_string(line_number) + ")");
+    }
+    SplitFields(line, fields);
+    if (fields.size() != width) {
+      // Name the first column that is missing, or the first extra field.
+      const std::string field = fields.size() < width ? header_names[fields.size()]
+                                                      : "column " + std::to_string(width + 1) + " (extra)";
+      throw InputError(file, line_number, field,
+                       "wrong number of fields: " + std::to_string(fields.size()) + " instead of " +
+                           std::to_string(width));
+    }
+    for (std::size_t k = 0; k < N; ++k) values[k] = fields[index[k]];
+    on_row(line_number, values);
+    ++rows;
+  }
+  if (rows == 0 && rows_required) throw InputError(file, 2, "", "no data rows after the header");
+}
+
+void AppendDouble(std::string& out, double value) {
+  char buffer[32];
+  const auto [ptr, ec] = std::to_chars(buffer, buffer + sizeof(buffer), value);
+  if (ec != std::errc()) throw Error("cannot format a number");
+  out.append(buffer, ptr);
+}
+
+void RequireFinite(double value, std::string_view what, std::size_t row, std::string_view field) {
+  if (std::isfinite(value)) return;
+  throw Error(std::string(what) + " row " + std::to_string(row) + " field '" + std::string(field) +
+              "' is not finite; it cannot be written");
+}
+
+std::string ReadRequired(const fs::path& path) {
+  std::error_code ec;
+  if (!fs::exists(path, ec)) {
+    throw InputError(path.string(), 0, "", "required file is missing (a run folder holds odom.csv and cmd_vel.csv)");
+  }
+  return ReadFile(path);
+}
+
+}  // namespace
+
+std::vector<OdomSample> ParseOdomCsv(std::string_view text, const std::string& file) {
+  std::vector<OdomSample> rows;
+  rows.reserve(text.size() / 120 + 1);
+  ParseCsv(text, file, kOdomColumns, true, [&](std::size_t line, const auto& v) {
+    OdomSample s;
+    s.record_time = ParseDouble(v[0], file, line, kOdomColumns[0]);
+    s.stamp = ParseDouble(v[1], file, line, kOdomColumns[1]);
+    s.x = ParseDouble(v[2], file, line, kOdomColumns[2]);
+    s.y = ParseDouble(v[3], file, line, kOdomColumns[3]);
+    s.yaw = ParseDouble(v[4], file, line, kOdomColumns[4]);
+    s.vx = ParseDouble(v[5], file, line, kOdomColumns[5]);
+    s.vy = ParseDouble(v[6], file, line, kOdomColumns[6]);
+    s.wz = ParseDouble(v[7], file, line, kOdomColumns[7]);
+    rows.push_back(s);
+  });
+  return rows;
+}
+
+std::vector<CommandSample> ParseCommandCsv(std::string_view text, const std::string& file) {
+  std::vector<CommandSample> rows;
+  rows.reserve(text.size() / 60 + 1);
+  ParseCsv(text, file, kCommandColumns, true, [&](std::size_t line, const auto& v) {
+    CommandSample c;
+    c.time = ParseDouble(v[0], file, line, kCommandColumns[0]);
+    c.linear_x = ParseDouble(v[1], file, line, kCommandColumns[1]);
+    c.linear_y = ParseDouble(v[2], file, line, kCommandColumns[2]);
+    c.linear_z = ParseDouble(v[3], file, line, kCommandColumns[3]);
+    c.angular_x = ParseDouble(v[4], file, line, kCommandColumns[4]);
+    c.angular_y = ParseDouble(v[5], file, line, kCommandColumns[5]);
+    c.angular_z = ParseDouble(v[6], file, line, kCommandColumns[6]);
+    rows.push_back(c);
+  });
+  return rows;
+}
+
+std::vector<TerrainTrigger> ParseTriggerCsv(std::string_view text, const std::string& file) {
+  std::vector<TerrainTrigger> rows;
+  ParseCsv(text, file, kTriggerColumns, false, [&](std::size_t line, const auto& v) {
+    TerrainTrigger t;
+    t.time = ParseDouble(v[0], file, line, kTriggerColumns[0]);
+    t.scene = std::string(Trim(v[1]));
+    if (t.scene.empty()) throw InputError(file, line, "Scene", "empty scene label");
+    rows.push_back(std::move(t));
+  });
+  return rows;
+}
+
+std::string FormatOdomCsv(const std::vector<OdomSample>& odom) {
+  std::string out = "Time,time,xPos,yPos,yaw,xVel,yVel,zAngVel\n";
+  out.reserve(out.size() + odom.size() * 160);
+  for (std::size_t i = 0; i < odom.size(); ++i) {
+    const OdomSample& s = odom[i];
+    const std::array<double, 8> values = {s.record_time, s.stamp, s.x, s.y, s.yaw, s.vx, s.vy, s.wz};
+    for (std::size_t k = 0; k < values.size(); ++k) {
+      RequireFinite(values[k], "odometry", i, kOdomColumns[k]);
+      if (k) out.push_back(',');
+      AppendDouble(out, values[k]);
+    }
+    out.push_back('\n');
+  }
+  return out;
+}
+
+std::string FormatCommandCsv(const std::vector<CommandSample>& commands) {
+  std::string out = "Time,linear.x,linear.y,linear.z,angular.x,angular.y,angular.z\n";
+  out.reserve(out.size() + commands.size() * 100);
+  for (std::size_t i = 0; i < commands.size(); ++i) {
+    const CommandSample& c = commands[i];
+    const std::array<double, 7> values = {c.time,      c.linear_x,  c.linear_y, c.linear_z,
+                                          c.angular_x, c.angular_y, c.angular_z};
+    for (std::size_t k = 0; k < values.size(); ++k) {
+      RequireFinite(values[k], "command", i, kCommandColumns[k]);
+      if (k) out.push_back(',');
+      AppendDouble(out, values[k]);
+    }
+    out.push_back('\n');
+  }
+  return out;
+}
+
+std::string FormatTriggerCsv(const std::vector<TerrainTrigger>& triggers) {
+  std::string out = "Time,Scene\n";
+  for (std::size_t i = 0; i < triggers.size(); ++i) {
+    const TerrainTrigger& t = triggers[i];
+    RequireFinite(t.time, "trigger", i, "Time");
+    if (t.scene.empty() || t.scene.find_first_of(",\r\n") != std::string::npos || Trim(t.scene) != t.scene) {
+      throw Error("trigger row " + std::to_string(i) + " scene " + Quote(t.scene) +
+                  " cannot be written (empty, surrounding spaces, ',' or a line break)");
+    }
+    AppendDouble(out, t.time);
+    out.push_back(',');
+    out.append(t.scene);
+    out.push_back('\n');
+  }
+  return out;
+}
+
+DrivingLog ReadDrivingLog(const fs::path& run_dir, LoadReport* report) {
+  std::error_code ec;
+  if (!fs::is_directory(run_dir, ec)) {
+    throw InputError(run_dir.string(), 0, "", fs::exists(run_dir, ec) ? "not a directory" : "run folder not found");
+  }
+  DrivingLog log;
+  fs::path normalized = fs::weakly_canonical(run_dir, ec);
+  if (ec) normalized = run_dir.lexically_normal();
+  log.name = (normalized.has_filename() ? normalized : normalized.parent_path()).filename().string();
+
+  const fs::path odom_path = run_dir / kOdomFileName;
+  const fs::path command_path = run_dir / kCommandFileName;
+  const fs::path trigger_path = run_dir / kTriggerFileName;
+  log.odom = ParseOdomCsv(ReadRequired(odom_path), odom_path.string());
+  log.commands = ParseCommandCsv(ReadRequired(command_path), command_path.string());
+  const bool has_triggers = fs::exists(trigger_path, ec);
+  if (has_triggers) log.triggers = ParseTriggerCsv(ReadFile(trigger_path), trigger_path.string());
+
+  if (report != nullptr) {
+    report->run_dir = run_dir;
+    report->odom_rows = log.odom.size();
+    report->command_rows = log.commands.size();
+    report->trigger_rows = log.triggers.size();
+    report->has_triggers = has_triggers;
+  }
+  return log;
+}
+
+void WriteDrivingLog(const fs::path& run_dir, const DrivingLog& log) {
+  // Format everything first so that bad content fails before any file is touched.
+  const std::string odom = FormatOdomCsv(log.odom);
+  const std::string commands = FormatCommandCsv(log.commands);
+  const std::string triggers = log.triggers.empty() ? std::string() : FormatTriggerCsv(log.triggers);
+  WriteFileAtomically(run_dir / kOdomFileName, odom);
+  WriteFileAtomically(run_dir / kCommandFileName, commands);
+  const fs::path trigger_path = run_dir / kTriggerFileName;
+  if (!log.triggers.empty()) {
+    WriteFileAtomically(trigger_path, triggers);
+  } else {
+    std::error_code ec;
+    fs::remove(trigger_path, ec);
+    if (ec) throw IoError("cannot remove stale " + trigger_path.string() + ": " + ec.message());
+  }
+}
+
+}  // namespace terrafe::data

@@ -1,0 +1,86 @@
+#include "terrafe/data/split.h"
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <numeric>
+
+#include "terrafe/core/options.h"
+#include "terrafe/core/rng.h"
+
+namespace terrafe::data {
+namespace {
+
+// FNV-1a, 64 bit: stable across platforms and runs (std::hash is not).
+std::uint64_t Fnv1a(std::string_view bytes, std::uint64_t h = 0xcbf29ce484222325ULL) {
+  for (unsigned char c : bytes) {
+    h ^= c;
+    h *= 0x100000001b3ULL;
+  }
+  return h;
+}
+
+TransitionSet Subset(const TransitionSet& set, const std::vector<std::size_t>& indices) {
+  TransitionSet out;
+  out.source = set.source;
+  out.scene = set.scene;
+  out.start_time = set.start_time;
+  out.end_time = set.end_time;
+  out.transitions.reserve(indices.size());
+  for (std::size_t i : indices) out.transitions.push_back(set.transitions[i]);
+  return out;
+}
+
+}  // namespace
+
+bool SplitOptions::IsValid(std::string* error) const {
+  OptionsChecker check("SplitOptions");
+  check.Require(train_fraction >= 0.0 && train_fraction <= 1.0, "train_fraction", train_fraction,
+                "must be in [0, 1]");
+  return check.Finish(error);
+}
+
+std::uint64_t SplitStreamId(const TransitionSet& set) {
+  std::uint64_t h = Fnv1a(set.source);
+  h = Fnv1a(std::string_view("\0", 1), h);
+  h = Fnv1a(set.scene, h);
+  const std::uint64_t start_bits = std::bit_cast<std::uint64_t>(set.start_time);
+  h ^= start_bits + 0x9e3779b97f4a7c15ULL + (h << 6) + (h >> 2);
+  return h;
+}
+
+IndexSplit SplitIndices(std::size_t n, double train_fraction, std::uint64_t seed, bool contiguous) {
+  const auto n_train = static_cast<std::size_t>(std::llround(train_fraction * static_cast<double>(n)));
+  std::vector<std::size_t> order(n);
+  std::iota(order.begin(), order.end(), std::size_t{0});
+  if (!contiguous) {
+    // Fisher-Yates with our own index draws: std::shuffle's output differs between
+    // standard libraries.
+    Rng rng(seed);
+    for (std::size_t i = n; i > 1; --i) {
+      const auto j = static_cast<std::size_t>(rng.engine()() % i);
+      std::swap(order[i - 1], order[j]);
+    }
+  }
+  IndexSplit split;
+  split.train.assign(order.begin(), order.begin() + static_cast<std::ptrdiff_t>(n_train));
+  split.test.assign(order.begin() + static_cast<std::ptrdiff_t>(n_train), order.end());
+  std::sort(split.train.begin(), split.train.end());
+  std::sort(split.test.begin(), split.test.end());
+  return split;
+}
+
+TrainTestSplit SplitTrainTest(const std::vector<TransitionSet>& sets, const SplitOptions& options) {
+  Validate(options);
+  TrainTestSplit out;
+  const Rng root(options.seed);
+  for (const TransitionSet& set : sets) {
+    const std::uint64_t stream_seed = root.Fork(SplitStreamId(set)).engine()();
+    const IndexSplit split = SplitIndices(set.size(), options.train_fraction, stream_seed, options.contiguous);
+    out.train.push_back(Subset(set, split.train));
+    out.test.push_back(Subset(set, split.test));
+  }
+  return out;
+}
+
+}  // namespace terrafe::data

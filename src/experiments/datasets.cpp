@@ -1,0 +1,94 @@
+#include "terrafe/experiments/datasets.h"
+
+#include <algorithm>
+#include <set>
+#include <stdexcept>
+
+#include "terrafe/core/error.h"
+#include "terrafe/data/dataset.h"
+#include "terrafe/data/log_io.h"
+
+namespace terrafe::experiments {
+namespace fs = std::filesystem;
+
+const std::vector<std::string>& PaperTrainScenes() {
+  static const std::vector<std::string> scenes{"scene0", "scene2", "scene3", "scene4", "scene6", "scene7"};
+  return scenes;
+}
+
+std::string PaperSceneRole(const std::string& scene) {
+  const auto& train = PaperTrainScenes();
+  if (std::find(train.begin(), train.end(), scene) != train.end()) return "in_distribution";
+  if (scene == "scene5") return "interpolation";
+  if (scene == "scene1") return "extrapolation";
+  return "heldout";
+}
+
+std::vector<fs::path> ExpandRunDirs(const std::vector<fs::path>& paths) {
+  std::vector<fs::path> runs;
+  for (const auto& path : paths) {
+    if (fs::is_regular_file(path / data::kOdomFileName)) {
+      runs.push_back(path);
+      continue;
+    }
+    if (!fs::is_directory(path)) throw InputError(path.string(), 0, "", "no such directory");
+    std::vector<fs::path> children;
+    for (const auto& entry : fs::directory_iterator(path)) {
+      if (entry.is_directory() && fs::is_regular_file(entry.path() / data::kOdomFileName)) {
+        children.push_back(entry.path());
+      }
+    }
+    if (children.empty()) {
+      throw InputError(path.string(), 0, "", "neither a run folder (no odom.csv) nor a folder of runs");
+    }
+    std::sort(children.begin(), children.end());
+    runs.insert(runs.end(), children.begin(), children.end());
+  }
+  return runs;
+}
+
+LoadedRuns LoadRuns(const std::vector<fs::path>& run_dirs, const data::PreprocessOptions& options) {
+  LoadedRuns loaded;
+  for (const auto& dir : run_dirs) {
+    const DrivingLog log = data::ReadDrivingLog(dir);
+    data::PreprocessOptions run_options = options;
+    if (run_options.scene.empty() && log.triggers.empty()) run_options.scene = dir.filename().string();
+    data::PreprocessReport report;
+    auto sets = data::BuildTransitionSets(log, run_options, &report);
+    loaded.sets.insert(loaded.sets.end(), std::make_move_iterator(sets.begin()), std::make_move_iterator(sets.end()));
+    loaded.reports.push_back(std::move(report));
+  }
+  return loaded;
+}
+
+LearningData BuildLearningData(const std::vector<data::TransitionSet>& sets, const std::vector<std::string>& train_scenes,
+                               const data::SplitOptions& split) {
+  const auto groups = data::GroupByScene(sets);
+  LearningData out;
+  std::set<std::string> train_set(train_scenes.begin(), train_scenes.end());
+  for (const auto& scene : train_scenes) {
+    const auto it = groups.find(scene);
+    if (it == groups.end()) {
+      std::string known;
+      for (const auto& [name, unused] : groups) known += (known.empty() ? "" : ", ") + name;
+      throw std::invalid_argument("training scene '" + scene + "' is not in the data (scenes found: " + known + ")");
+    }
+    const auto parts = data::SplitTrainTest(it->second, split);
+    train::SceneData scene_data;
+    scene_data.scene = scene;
+    for (const auto& s : parts.train) scene_data.train.insert(scene_data.train.end(), s.transitions.begin(), s.transitions.end());
+    for (const auto& s : parts.test) scene_data.test.insert(scene_data.test.end(), s.transitions.begin(), s.transitions.end());
+    out.eval_sets.push_back({scene, "in_distribution", scene_data.test});
+    out.train_scenes.push_back(std::move(scene_data));
+  }
+  for (const auto& [scene, scene_sets] : groups) {
+    if (train_set.count(scene) != 0) continue;
+    train::EvalSet eval{scene, PaperSceneRole(scene), {}};
+    if (eval.role == "in_distribution") eval.role = "heldout";
+    for (const auto& s : scene_sets) eval.transitions.insert(eval.transitions.end(), s.transitions.begin(), s.transitions.end());
+    out.eval_sets.push_back(std::move(eval));
+  }
+  return out;
+}
+
+}  // namespace terrafe::experiments

@@ -1,0 +1,76 @@
+#include "terrafe/train/evaluate.h"
+
+#include <algorithm>
+#include <numeric>
+#include <stdexcept>
+
+#include "terrafe/core/body_frame.h"
+#include "terrafe/core/rng.h"
+#include "terrafe/models/function_encoder.h"
+
+namespace terrafe::train {
+
+models::ModelBatch ToModelBatch(const std::vector<data::Transition>& transitions) {
+  const auto n = static_cast<Eigen::Index>(transitions.size());
+  models::ModelBatch batch;
+  batch.states.resize(n, kStateDim);
+  batch.commands.resize(n, kCommandDim);
+  batch.dt.resize(n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const auto& t = transitions[static_cast<std::size_t>(i)];
+    const StateArray s = ModelFrameState(t.state);
+    for (int c = 0; c < kStateDim; ++c) batch.states(i, c) = s[c];
+    batch.commands(i, kVCmd) = t.command[kVCmd];
+    batch.commands(i, kWCmd) = t.command[kWCmd];
+    batch.dt[i] = t.dt;
+  }
+  return batch;
+}
+
+models::StateBatch TargetBatch(const std::vector<data::Transition>& transitions) {
+  models::StateBatch targets(static_cast<Eigen::Index>(transitions.size()), kStateDim);
+  for (std::size_t i = 0; i < transitions.size(); ++i) {
+    for (int c = 0; c < kStateDim; ++c) targets(static_cast<Eigen::Index>(i), c) = transitions[i].delta[c];
+  }
+  return targets;
+}
+
+OneStepResult EvaluateOneStep(const models::BasisSet& model, const std::vector<data::Transition>& transitions,
+                              const OneStepOptions& options) {
+  const bool is_fe = model.config().kind == models::ModelKind::kFunctionEncoder;
+  const std::size_t n = transitions.size();
+  const std::size_t num_examples = static_cast<std::size_t>(std::max(options.num_examples, 0));
+  if (n < num_examples + 1) {
+    throw std::invalid_argument("evaluation needs more than " + std::to_string(num_examples) +
+                                " transitions, the set has " + std::to_string(n));
+  }
+  // The same seeded permutation for every model: examples first, queries after.
+  std::vector<std::size_t> order(n);
+  std::iota(order.begin(), order.end(), 0);
+  Rng rng(options.seed);
+  std::shuffle(order.begin(), order.end(), rng.engine());
+  std::vector<data::Transition> examples, queries;
+  for (std::size_t i = 0; i < num_examples; ++i) examples.push_back(transitions[order[i]]);
+  std::size_t end = n;
+  if (options.max_queries > 0) end = std::min(n, num_examples + static_cast<std::size_t>(options.max_queries));
+  for (std::size_t i = num_examples; i < end; ++i) queries.push_back(transitions[order[i]]);
+
+  OneStepResult result;
+  const models::ModelBatch query_batch = ToModelBatch(queries);
+  const models::StateBatch query_targets = TargetBatch(queries);
+  models::StateBatch predictions;
+  if (is_fe) {
+    models::FunctionEncoder fe(model);
+    result.coefficients = fe.FitCoefficients(ToModelBatch(examples), TargetBatch(examples));
+    predictions = fe.Predict(query_batch);
+  } else {
+    predictions = model.Increments(query_batch)[0];
+  }
+  const models::StateBatch error = predictions - query_targets;
+  result.num_queries = static_cast<long>(queries.size());
+  result.mse_per_component = error.array().square().colwise().mean().transpose();
+  result.mse = error.array().square().mean();
+  return result;
+}
+
+}  // namespace terrafe::train

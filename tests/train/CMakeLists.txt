@@ -1,0 +1,3 @@
+terrafe_add_test(test_train
+  SOURCES trainer_test.cpp
+  DEPS terrafe::train)
