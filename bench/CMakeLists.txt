@@ -1,6 +1,13 @@
-# One benchmark program per module (bench_<module>.cpp).
-foreach(module sim data models train)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench_${module}.cpp)
-    terrafe_add_benchmark(bench_${module} SOURCES bench_${module}.cpp DEPS terrafe::${module})
-  endif()
+# Every bench_<name>.cpp becomes a Google Benchmark program linked to all of terrafe.
+file(GLOB bench_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench_*.cpp)
+foreach(source ${bench_sources})
+  get_filename_component(name ${source} NAME_WE)
+  set(deps terrafe::experiments)
+  foreach(module adapt control)
+    if(TARGET terrafe::${module})
+      list(APPEND deps terrafe::${module})
+    endif()
+  endforeach()
+  terrafe_add_benchmark(${name} SOURCES ${source} DEPS ${deps})
+  target_compile_definitions(${name} PRIVATE TERRAFE_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
 endforeach()

@@ -10,5 +10,8 @@ void RegisterCollect(CLI::App& app);
 void RegisterData(CLI::App& app);
 void RegisterTrain(CLI::App& app);
 void RegisterEval(CLI::App& app);
+void RegisterAdapt(CLI::App& app);
+void RegisterNavigate(CLI::App& app);
+void RegisterBench(CLI::App& app);
 
 }  // namespace terrafe::cli

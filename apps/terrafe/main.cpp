@@ -17,6 +17,9 @@ int main(int argc, char** argv) {
   terrafe::cli::RegisterData(app);
   terrafe::cli::RegisterTrain(app);
   terrafe::cli::RegisterEval(app);
+  terrafe::cli::RegisterAdapt(app);
+  terrafe::cli::RegisterNavigate(app);
+  terrafe::cli::RegisterBench(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
