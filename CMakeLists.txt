@@ -59,4 +59,5 @@ configure_package_config_file(cmake/terrafeConfig.cmake.in
 write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/terrafeConfigVersion.cmake
   COMPATIBILITY SameMinorVersion)
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/terrafeConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/terrafeConfigVersion.cmake
+  cmake/FindTerrafeDnnl.cmake
   DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/terrafe)
