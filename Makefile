@@ -14,6 +14,7 @@ BUILD_TYPE   ?= Release
 JOBS         ?= $(shell nproc)
 DEMO_OUT     ?= out/demo
 DEMO_MINUTES ?= 2
+DEMO_STEPS   ?= 400
 TERRAFE      := $(BUILD_DIR)/apps/terrafe/terrafe
 CMAKE_ARGS   ?=
 
@@ -34,7 +35,7 @@ test: build
 	@ctest --test-dir $(BUILD_DIR) --output-on-failure -j$(JOBS)
 
 demo: build
-	@scripts/demo "$(TERRAFE)" "$(DEMO_OUT)" "$(DEMO_MINUTES)"
+	@scripts/demo "$(TERRAFE)" "$(DEMO_OUT)" "$(DEMO_MINUTES)" "$(DEMO_STEPS)"
 
 bench: build
 	@scripts/run-benchmarks "$(BUILD_DIR)" out/bench
