@@ -15,17 +15,22 @@ void RegisterEval(CLI::App& app) {
     std::string out;
     int examples = 100;
     std::uint64_t seed = 0;
+    bool consecutive = false;
   };
   auto args = std::make_shared<Args>();
   auto* cmd = app.add_subcommand("eval", "One-step MSE per scene; an FE identifies its coefficients from "
                                          "--examples transitions of each scene first (the paper's protocol)");
   cmd->add_option("--model", args->models, "Trained model folders (train --out) or checkpoint folders")->required();
-  cmd->add_option("--label", args->labels, "A column label per --model (default: folder names)");
+  cmd->add_option("--label", args->labels,
+                  "A column label per --model (default: folder names); models sharing a label (e.g. seeds) are "
+                  "summarised as median [min, max]");
   cmd->add_option("--data", args->data, "Run folders or folders of runs")->required();
   cmd->add_option("--examples", args->examples, "Example transitions for the FE coefficients")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   cmd->add_option("--seed", args->seed, "Seed of the example/query draw")->capture_default_str();
+  cmd->add_flag("--consecutive", args->consecutive,
+                "Examples are consecutive transitions (a stretch of driving) instead of a random subset");
   cmd->add_option("--out", args->out, "CSV output (default: <first model>/eval_one_step.csv)");
   cmd->callback([args] {
     std::vector<std::filesystem::path> paths(args->data.begin(), args->data.end());
@@ -33,6 +38,7 @@ void RegisterEval(CLI::App& app) {
     train::OneStepOptions options;
     options.num_examples = args->examples;
     options.seed = args->seed;
+    options.consecutive_examples = args->consecutive;
     std::vector<std::filesystem::path> models(args->models.begin(), args->models.end());
     std::vector<std::string> labels = args->labels;
     if (labels.empty()) {
@@ -43,6 +49,13 @@ void RegisterEval(CLI::App& app) {
               << experiments::FormatOneStepTable(table);
     const std::filesystem::path out = args->out.empty() ? models.front() / "eval_one_step.csv" : std::filesystem::path(args->out);
     experiments::WriteOneStepCsv(out, table);
+    const auto summary = experiments::SummarizeByLabel(table);
+    if (summary.labels.size() < table.models.size()) {
+      auto summary_path = out;
+      summary_path.replace_extension(".summary.csv");
+      experiments::WriteOneStepSummaryCsv(summary_path, summary);
+      std::cout << "wrote " << summary_path.string() << "\n";
+    }
     std::cout << "wrote " << out.string() << "\n";
   });
 }

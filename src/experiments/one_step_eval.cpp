@@ -1,5 +1,7 @@
 #include "terrafe/experiments/one_step_eval.h"
 
+#include <algorithm>
+
 #include <fmt/format.h>
 
 #include "terrafe/core/file_io.h"
@@ -41,7 +43,71 @@ OneStepTable EvaluateCheckpoints(const std::vector<fs::path>& checkpoint_dirs, c
   return table;
 }
 
+OneStepSummary SummarizeByLabel(const OneStepTable& table) {
+  OneStepSummary summary;
+  std::vector<std::vector<std::size_t>> members;
+  for (std::size_t m = 0; m < table.models.size(); ++m) {
+    const auto it = std::find(summary.labels.begin(), summary.labels.end(), table.models[m]);
+    if (it == summary.labels.end()) {
+      summary.labels.push_back(table.models[m]);
+      members.push_back({m});
+    } else {
+      members[static_cast<std::size_t>(it - summary.labels.begin())].push_back(m);
+    }
+  }
+  for (const auto& group : members) summary.runs.push_back(static_cast<int>(group.size()));
+  summary.scenes = table.scenes;
+  summary.roles = table.roles;
+  for (const auto& row : table.mse) {
+    std::vector<double> med, lo, hi;
+    for (const auto& group : members) {
+      std::vector<double> values;
+      for (auto m : group) values.push_back(row[m]);
+      std::sort(values.begin(), values.end());
+      const std::size_t n = values.size();
+      med.push_back(n % 2 ? values[n / 2] : 0.5 * (values[n / 2 - 1] + values[n / 2]));
+      lo.push_back(values.front());
+      hi.push_back(values.back());
+    }
+    summary.median.push_back(med);
+    summary.min.push_back(lo);
+    summary.max.push_back(hi);
+  }
+  return summary;
+}
+
+void WriteOneStepSummaryCsv(const fs::path& path, const OneStepSummary& summary) {
+  std::string out = "scene,role";
+  for (const auto& label : summary.labels) out += ",median_" + label + ",min_" + label + ",max_" + label;
+  out += "\n";
+  for (std::size_t s = 0; s < summary.scenes.size(); ++s) {
+    out += summary.scenes[s] + "," + summary.roles[s];
+    for (std::size_t l = 0; l < summary.labels.size(); ++l) {
+      out += fmt::format(",{:.9g},{:.9g},{:.9g}", summary.median[s][l], summary.min[s][l], summary.max[s][l]);
+    }
+    out += "\n";
+  }
+  WriteFileAtomically(path, out);
+}
+
 std::string FormatOneStepTable(const OneStepTable& table) {
+  const OneStepSummary summary = SummarizeByLabel(table);
+  if (summary.labels.size() < table.models.size()) {
+    std::string out = fmt::format("{:<16} {:<16}", "scene", "role");
+    for (std::size_t l = 0; l < summary.labels.size(); ++l) {
+      out += fmt::format(" {:>34}", summary.labels[l] + " median [min, max] (" + std::to_string(summary.runs[l]) + ")");
+    }
+    out += "\n";
+    for (std::size_t s = 0; s < summary.scenes.size(); ++s) {
+      out += fmt::format("{:<16} {:<16}", summary.scenes[s], summary.roles[s]);
+      for (std::size_t l = 0; l < summary.labels.size(); ++l) {
+        out += fmt::format(" {:>34}", fmt::format("{:.4g} [{:.4g}, {:.4g}]", summary.median[s][l], summary.min[s][l],
+                                                  summary.max[s][l]));
+      }
+      out += "\n";
+    }
+    return out;
+  }
   std::string out = fmt::format("{:<16} {:<16} {:>8}", "scene", "role", "queries");
   for (const auto& model : table.models) out += fmt::format(" {:>14}", model);
   out += "\n";

@@ -35,25 +35,39 @@ models::StateBatch TargetBatch(const std::vector<data::Transition>& transitions)
   return targets;
 }
 
-OneStepResult EvaluateOneStep(const models::BasisSet& model, const std::vector<data::Transition>& transitions,
-                              const OneStepOptions& options) {
-  const bool is_fe = model.config().kind == models::ModelKind::kFunctionEncoder;
-  const std::size_t n = transitions.size();
+ExampleQueryIndices DrawExamplesAndQueries(std::size_t n, const OneStepOptions& options) {
   const std::size_t num_examples = static_cast<std::size_t>(std::max(options.num_examples, 0));
   if (n < num_examples + 1) {
     throw std::invalid_argument("evaluation needs more than " + std::to_string(num_examples) +
                                 " transitions, the set has " + std::to_string(n));
   }
-  // The same seeded permutation for every model: examples first, queries after.
+  // The same seeded draw for every model: examples first, queries after.
   std::vector<std::size_t> order(n);
   std::iota(order.begin(), order.end(), 0);
   Rng rng(options.seed);
-  std::shuffle(order.begin(), order.end(), rng.engine());
-  std::vector<data::Transition> examples, queries;
-  for (std::size_t i = 0; i < num_examples; ++i) examples.push_back(transitions[order[i]]);
+  if (options.consecutive_examples) {
+    const auto start = static_cast<std::size_t>(rng.UniformInt(0, static_cast<std::int64_t>(n - num_examples)));
+    std::rotate(order.begin(), order.begin() + static_cast<std::ptrdiff_t>(start), order.end());
+    std::shuffle(order.begin() + static_cast<std::ptrdiff_t>(num_examples), order.end(), rng.engine());
+  } else {
+    std::shuffle(order.begin(), order.end(), rng.engine());
+  }
   std::size_t end = n;
   if (options.max_queries > 0) end = std::min(n, num_examples + static_cast<std::size_t>(options.max_queries));
-  for (std::size_t i = num_examples; i < end; ++i) queries.push_back(transitions[order[i]]);
+  ExampleQueryIndices out;
+  out.examples.assign(order.begin(), order.begin() + static_cast<std::ptrdiff_t>(num_examples));
+  out.queries.assign(order.begin() + static_cast<std::ptrdiff_t>(num_examples),
+                     order.begin() + static_cast<std::ptrdiff_t>(end));
+  return out;
+}
+
+OneStepResult EvaluateOneStep(const models::BasisSet& model, const std::vector<data::Transition>& transitions,
+                              const OneStepOptions& options) {
+  const bool is_fe = model.config().kind == models::ModelKind::kFunctionEncoder;
+  const auto draw = DrawExamplesAndQueries(transitions.size(), options);
+  std::vector<data::Transition> examples, queries;
+  for (auto i : draw.examples) examples.push_back(transitions[i]);
+  for (auto i : draw.queries) queries.push_back(transitions[i]);
 
   OneStepResult result;
   const models::ModelBatch query_batch = ToModelBatch(queries);

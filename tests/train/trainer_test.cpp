@@ -1,5 +1,6 @@
 #include "terrafe/train/trainer.h"
 
+#include <algorithm>
 #include <filesystem>
 
 #include <gtest/gtest.h>
@@ -172,6 +173,39 @@ TEST_F(TrainerTest, InvalidOptionsAndTinyDataAreRejected) {
   std::vector<SceneData> tiny{{"x", {scenes_[0].train[0]}, {}}};
   EXPECT_THROW(Train(options, tiny, eval_, out_ / "tiny", false), std::invalid_argument);
   EXPECT_THROW(Train(options, {}, eval_, out_ / "none", false), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace terrafe::train
+
+namespace terrafe::train {
+namespace {
+
+TEST(EvaluateOneStep, ConsecutiveExamplesAreOneStretchAndQueriesTheRest) {
+  OneStepOptions options;
+  options.num_examples = 10;
+  options.consecutive_examples = true;
+  for (std::uint64_t seed = 0; seed < 20; ++seed) {
+    options.seed = seed;
+    const auto draw = DrawExamplesAndQueries(50, options);
+    ASSERT_EQ(draw.examples.size(), 10u);
+    ASSERT_EQ(draw.queries.size(), 40u);
+    for (std::size_t i = 1; i < draw.examples.size(); ++i) EXPECT_EQ(draw.examples[i], draw.examples[i - 1] + 1);
+    std::vector<bool> seen(50, false);
+    for (auto i : draw.examples) seen[i] = true;
+    for (auto i : draw.queries) {
+      EXPECT_FALSE(seen[i]) << "index " << i << " is both example and query";
+      seen[i] = true;
+    }
+    EXPECT_EQ(std::count(seen.begin(), seen.end(), true), 50);
+  }
+  options.consecutive_examples = false;
+  options.max_queries = 5;
+  const auto draw = DrawExamplesAndQueries(50, options);
+  EXPECT_EQ(draw.queries.size(), 5u);
+  EXPECT_EQ(draw, DrawExamplesAndQueries(50, options));  // seeded
+  options.num_examples = 50;
+  EXPECT_THROW(DrawExamplesAndQueries(50, options), std::invalid_argument);
 }
 
 }  // namespace

@@ -24,7 +24,21 @@ OneStepTable EvaluateCheckpoints(const std::vector<std::filesystem::path>& check
                                  const std::vector<std::string>& labels, const std::vector<data::TransitionSet>& sets,
                                  const train::OneStepOptions& options);
 
+// Models that share a label (e.g. one per training seed) summarised together.
+struct OneStepSummary {
+  std::vector<std::string> labels;
+  std::vector<int> runs;                    // models per label
+  std::vector<std::string> scenes;
+  std::vector<std::string> roles;
+  std::vector<std::vector<double>> median;  // [scene][label]
+  std::vector<std::vector<double>> min;
+  std::vector<std::vector<double>> max;
+};
+OneStepSummary SummarizeByLabel(const OneStepTable& table);
+
+// One column per model, or per label with "median [min, max]" when labels repeat.
 std::string FormatOneStepTable(const OneStepTable& table);
+void WriteOneStepSummaryCsv(const std::filesystem::path& path, const OneStepSummary& summary);
 void WriteOneStepCsv(const std::filesystem::path& path, const OneStepTable& table);
 
 // A checkpoint folder: DIR itself if it has manifest.json, else DIR/checkpoint.

@@ -27,7 +27,18 @@ struct OneStepOptions {
   int num_examples = 100;
   int max_queries = 0;  // 0: all remaining transitions
   std::uint64_t seed = 0;
+  // true: the examples are num_examples consecutive transitions at a seeded random
+  // start (a few seconds of driving, as online); false: a seeded random subset.
+  bool consecutive_examples = false;
 };
+
+// Which of n transitions are examples and which are queries (indices), as EvaluateOneStep draws them.
+struct ExampleQueryIndices {
+  std::vector<std::size_t> examples;
+  std::vector<std::size_t> queries;
+  bool operator==(const ExampleQueryIndices&) const = default;
+};
+ExampleQueryIndices DrawExamplesAndQueries(std::size_t n, const OneStepOptions& options);
 
 OneStepResult EvaluateOneStep(const models::BasisSet& model, const std::vector<data::Transition>& transitions,
                               const OneStepOptions& options);
