@@ -1,8 +1,115 @@
+// `terrafe navigate`: closed-loop MPPI trials in a seeded forest (experiments/navigation.h).
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
 #include "commands.h"
+#include "terrafe/core/file_io.h"
+#include "terrafe/experiments/navigation.h"
 
 namespace terrafe::cli {
+namespace {
 
-// Owned by the control work (issue 5): `terrafe navigate`.
-void RegisterNavigate(CLI::App& /*app*/) {}
+struct NavigateArgs {
+  experiments::NavigationOptions options;
+  std::vector<std::string> models = {"unicycle"};
+  std::vector<std::string> labels;
+  std::string out = "out/navigate";
+  std::string precision = "fp32";
+  std::string critics_file;
+  std::string mppi_file;
+  std::string adapt_method = "rls";
+  std::string prior_logs = "out/logs15";
+  bool change_detection = false;
+};
+
+void Run(const NavigateArgs& args) {
+  experiments::NavigationOptions base = args.options;
+  if (!args.mppi_file.empty()) {
+    // File values first, then the explicit flags below override them again.
+    const auto json = nlohmann::json::parse(ReadFile(args.mppi_file));
+    control::MppiOptions from_file = json.get<control::MppiOptions>();
+    from_file.num_samples = args.options.mppi.num_samples;
+    from_file.horizon = args.options.mppi.horizon;
+    base.mppi = from_file;
+  }
+  if (!args.critics_file.empty()) base.critics = nlohmann::json::parse(ReadFile(args.critics_file));
+  base.precision = control::ParsePrecision(args.precision);
+  base.adaptation.method = adapt::ParseEstimatorMethod(args.adapt_method);
+  base.adaptation.change_detection.enabled = args.change_detection;
+  if (!args.prior_logs.empty() && std::filesystem::exists(args.prior_logs)) base.prior_logs = args.prior_logs;
+  const std::filesystem::path root = std::filesystem::path(args.out) / (base.world + "-" + base.terrain);
+  std::vector<experiments::NavigationRun> runs;
+  for (std::size_t i = 0; i < args.models.size(); ++i) {
+    experiments::NavigationOptions options = base;
+    options.model = args.models[i];
+    if (i < args.labels.size()) options.label = args.labels[i];
+    // The output folder is the run's label: the one RunNavigation would derive.
+    if (options.label.empty()) {
+      const bool learned = options.model != "unicycle" && options.model != "oracle";
+      const std::filesystem::path p(options.model);
+      options.label = learned ? p.filename().string() : options.model;
+      if (options.label.empty() || options.label == "checkpoint") options.label = p.parent_path().filename().string();
+      if (learned && !options.reference_rollout) options.label += "-" + control::ToString(options.precision);
+    }
+    const std::filesystem::path dir = root / options.label;
+    std::fprintf(stderr, "navigate: %s, %d trial(s) -> %s\n", options.label.c_str(), options.trials, dir.c_str());
+    runs.push_back(experiments::RunNavigation(options, dir));
+    std::printf("%s", experiments::FormatNavigationSummary({runs.back()}).c_str());
+  }
+  experiments::WriteNavigationComparison(root / "comparison.md", runs);
+  std::printf("\n%s\nresults: %s\n", experiments::FormatNavigationSummary(runs).c_str(), root.c_str());
+}
+
+}  // namespace
+
+void RegisterNavigate(CLI::App& app) {
+  auto args = std::make_shared<NavigateArgs>();
+  auto* cmd = app.add_subcommand("navigate",
+                                 "Closed-loop MPPI navigation through a seeded random forest to three waypoints: "
+                                 "per-trial waypoints, collisions, time, path length, slip; a PNG per trial; CSV + "
+                                 "Markdown tables and the effective config under --out/<world>-<terrain>/<model>/.");
+  auto& o = args->options;
+  cmd->add_option("--world", o.world, "forest (uniform terrain) | mixed (pavement with ice bands)")
+      ->check(CLI::IsMember({"forest", "mixed"}))
+      ->capture_default_str();
+  cmd->add_option("--terrain", o.terrain, "terrain of the forest (mixed: of its bands), e.g. scene1 = ice")
+      ->capture_default_str();
+  cmd->add_option("--model", args->models,
+                  "unicycle | oracle | checkpoint DIR (FE: adapted online; NODE); repeat to compare on the same seeds")
+      ->capture_default_str();
+  cmd->add_option("--label", args->labels, "table name per --model (default: derived)");
+  cmd->add_option("--trials", o.trials, "seeded trials (forest layouts) per model")->capture_default_str();
+  cmd->add_option("--seed", o.seed, "seed of trial 0 (trial i uses seed + i)")->capture_default_str();
+  cmd->add_option("--out", args->out, "output root")->capture_default_str();
+  cmd->add_option("--samples", o.mppi.num_samples, "MPPI samples K")->capture_default_str();
+  cmd->add_option("--horizon", o.mppi.horizon, "MPPI horizon T (steps of 0.1 s)")->capture_default_str();
+  cmd->add_option("--oracle-samples", o.oracle_samples, "K for the oracle (0: --samples)")->capture_default_str();
+  cmd->add_option("--precision", args->precision, "rollout engine precision for learned models")
+      ->check(CLI::IsMember({"fp32", "bf16"}))
+      ->capture_default_str();
+  cmd->add_flag("--reference-rollout", o.reference_rollout,
+                "learned models through the Eigen reference rollout instead of the oneDNN engine (slow)");
+  cmd->add_option("--threads", o.num_threads, "rollout threads (engine, oracle)")->capture_default_str();
+  cmd->add_option("--max-time", o.max_time_s, "time limit per trial, s")->capture_default_str();
+  cmd->add_option("--trees", o.forest.num_trees, "trees per forest")->capture_default_str();
+  cmd->add_option("--critics", args->critics_file, "critic config JSON {\"critics\": [...]}");
+  cmd->add_option("--mppi", args->mppi_file, "MppiOptions JSON (K and T still come from --samples/--horizon)");
+  cmd->add_option("--adapt-method", args->adapt_method, "FE online estimator: rls | window")
+      ->check(CLI::IsMember({"rls", "window"}))
+      ->capture_default_str();
+  cmd->add_flag("--change-detection", args->change_detection, "FE: re-adapt on detected terrain changes");
+  cmd->add_option("--prior-logs", args->prior_logs,
+                  "training-scene logs (<dir>/scene*/odom.csv) for the FE prior (mean of per-scene fits)")
+      ->capture_default_str();
+  cmd->add_option("--plot-rollouts", o.plot_rollouts, "sampled rollouts drawn per snapshot")->capture_default_str();
+  cmd->add_option("--plot-every", o.plot_every_steps, "control steps between rollout snapshots")
+      ->capture_default_str();
+  cmd->callback([args] { Run(*args); });
+}
 
 }  // namespace terrafe::cli

@@ -13,5 +13,6 @@ void RegisterEval(CLI::App& app);
 void RegisterAdapt(CLI::App& app);
 void RegisterNavigate(CLI::App& app);
 void RegisterBench(CLI::App& app);
+void RegisterPlot(CLI::App& app);
 
 }  // namespace terrafe::cli

@@ -20,6 +20,7 @@ int main(int argc, char** argv) {
   terrafe::cli::RegisterAdapt(app);
   terrafe::cli::RegisterNavigate(app);
   terrafe::cli::RegisterBench(app);
+  terrafe::cli::RegisterPlot(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -18,26 +18,61 @@ namespace terrafe::control {
 
 enum class Precision { kFp32, kBf16 };
 
+// How the cores share a rollout.
+//   kPartitionSamples: each of num_threads workers rolls out its own contiguous block of
+//     samples through its own single-threaded oneDNN primitives; the threads meet once
+//     per Rollout() call. Robust when the cores are shared (no per-matmul barrier).
+//   kOneDnnOpenMp: one worker, every matmul split over num_threads by oneDNN's OpenMP.
+enum class Threading { kPartitionSamples, kOneDnnOpenMp };
+
 struct RolloutEngineOptions {
   Precision precision = Precision::kFp32;
-  int num_threads = 0;      // 0: all cores
-  int max_samples = 1000;   // workspaces are sized for this many samples
+  int num_threads = 0;     // 0: all cores available to this process
+  int max_samples = 1000;  // workspaces are sized for this many samples
+  Threading threading = Threading::kPartitionSamples;
+  // The K = 8 input layer as a hand-vectorised AVX-512 kernel fused with the RK4 stage
+  // combination and the bf16 conversion (ReLU models on AVX-512 CPUs; otherwise, or
+  // when false, a oneDNN matmul). The other layers are always oneDNN matmuls.
+  bool fused_input_layer = true;
   bool IsValid(std::string* error) const;
 };
 
+std::string ToString(Precision precision);  // "fp32" | "bf16"
+// Throws std::invalid_argument listing the accepted names.
+Precision ParsePrecision(const std::string& name);
+
+// Throws std::invalid_argument on invalid options and std::runtime_error when oneDNN
+// offers only a reference (ref:*) implementation for a matmul. One Rollout() at a time
+// per engine (it drives its own worker threads); use one engine per planning thread.
 class NeuralRolloutEngine final : public RolloutModel {
  public:
   NeuralRolloutEngine(const models::BasisSet& bases, const RolloutEngineOptions& options);
   ~NeuralRolloutEngine() override;
 
   std::string name() const override;
-  // FE coefficients α (k values); a neural ODE ignores them (its one basis has weight 1).
+  // FE coefficients α (k values; all zero until set, like models::FunctionEncoder);
+  // a neural ODE ignores them (its one basis has weight 1). Throws std::invalid_argument
+  // on a wrong count or a non-finite value. Not to be called during Rollout().
   void SetCoefficients(std::span<const double> coefficients);
   void Rollout(const StateArray& x0, std::span<const float> controls, int num_samples, int horizon, float dt,
                std::span<float> states) override;
   // oneDNN implementation of every primitive (e.g. "brg:avx512_core_amx"), for checks
   // that no primitive fell back to a reference implementation.
   std::string implementation_info() const;
+
+  // One model step for n independent model-frame inputs (no rollout): states [n][6]
+  // (pose columns are ignored, as the model is pose-invariant), commands [n][2], one dt
+  // (s) for all -> dx [n][6] = Σ_j α_j G_j (FE) or G_1 (NODE), in the model frame.
+  // Same kernels as Rollout(); n <= max_samples. For parity tests and batch evaluation.
+  void PredictIncrements(std::span<const float> states, std::span<const float> commands, int n, float dt,
+                         std::span<float> dx);
+
+  int num_bases() const;
+  const RolloutEngineOptions& options() const;
+  int num_threads() const;  // the resolved thread count
+  // Floating-point operations of the matmuls of one Rollout(): 2·in·out per layer, per
+  // sample, integrator stage, basis and step (≈ 116 GFLOP at the paper's size).
+  double MatmulFlops(int num_samples, int horizon) const;
 
  private:
   struct Impl;

@@ -1,0 +1,126 @@
+#pragma once
+// MPPI cost terms as Nav2-style critics. Each critic is built by name, configured from a
+// JSON object, and adds its weighted cost for every sample into one shared float array
+// costs[K]; samples are scored vectorised over K, looping over time.
+//
+// Config (CriticSet::FromJson):
+//   {"critics": [{"name": "goal", "weight": 2.0},
+//                {"name": "tree_clearance", "weight": 20, "collision_cost": 10000},
+//                {"name": "speed", "enabled": false}, ...]}
+// Every critic accepts "name", "weight" (>= 0) and "enabled" (bool) plus its own keys
+// (below); an unknown critic name or key throws OptionsError naming it.
+//
+// Critics (per-step terms are averaged over the T steps, so weights do not scale with T):
+//   goal              weight · remaining path length at the end of the rollout (m)
+//   waypoint_progress weight · mean over t of the remaining path length (m): prefers
+//                     getting ahead early. "Remaining path length" = distance to the
+//                     rollout's current target waypoint + the lengths of the legs after it;
+//                     a rollout that passes within a waypoint's radius targets the next.
+//   tree_clearance    collision_cost · (fraction of the T steps at which the footprint
+//                     rectangle touches a tree) + weight · mean_t max(0, margin_m − clearance)²
+//                     over the steps without contact, with clearance = centre-to-tree-surface
+//                     distance − half the footprint width (so that the 2.5 m gaps of a
+//                     forest stay passable). Proportional rather than once, so that a robot
+//                     already touching a tree still sees which way is out.
+//                     Keys: collision_cost (1e4), margin_m (0.8), resolution_m (0.1).
+//   speed             weight · mean_t (vx − target_speed_mps)². Keys: target_speed_mps (2.0).
+//   limits            weight · mean_t [max(0,|vy|−max_lateral_mps)² + max(0,−vx)² +
+//                     max(0,|wz|−max_yaw_rate_radps)²]. Keys: max_lateral_mps (0.3),
+//                     max_yaw_rate_radps (1.0).
+//   smoothness        weight · mean_t Σ_c ((u_t,c − u_{t−1},c)/dt)², u_{−1} = the last
+//                     command applied.
+
+#include <memory>
+#include <span>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "terrafe/core/types.h"
+#include "terrafe/sim/world.h"
+
+namespace terrafe::control {
+
+// The static part of the planning problem: set once per world (may allocate).
+struct PlanningScene {
+  std::vector<sim::Waypoint> waypoints;  // visited in order
+  std::vector<sim::Tree> trees;
+  double footprint_length_m = 1.52;  // collision rectangle centred on the robot, along its heading
+  double footprint_width_m = 1.38;
+};
+
+// What a critic scores (flat row-major float arrays, see rollout_model.h). Not owning.
+struct CriticData {
+  std::span<const float> states;    // [K][T+1][6]
+  std::span<const float> controls;  // [K][T][2]
+  std::span<float> costs;           // [K], critics add into it
+  int num_samples = 0;              // K
+  int horizon = 0;                  // T
+  float dt = 0.1f;                  // s
+  CommandArray previous_command{};  // applied before controls[k][0]
+  int next_waypoint = 0;            // index of the waypoint the robot is heading for
+};
+
+class Critic {
+ public:
+  virtual ~Critic() = default;
+
+  virtual std::string name() const = 0;
+  // Reads "weight", "enabled" and the critic's own keys; throws OptionsError naming any
+  // unknown key or invalid value.
+  void Initialize(const nlohmann::json& config);
+  virtual void SetScene(const PlanningScene& /*scene*/) {}
+  // Adds weight · term into data.costs; does nothing when disabled. Must not allocate.
+  void Score(const CriticData& data) const {
+    if (enabled_ && weight_ != 0.0f) DoScore(data);
+  }
+
+  float weight() const { return weight_; }
+  bool enabled() const { return enabled_; }
+  // The effective config (for writing next to results).
+  nlohmann::json ToJson() const;
+
+ protected:
+  // Consumes the critic's own keys from *config (erasing them); leftovers are rejected.
+  virtual void DoInitialize(nlohmann::json* /*config*/) {}
+  virtual void DoToJson(nlohmann::json* /*out*/) const {}
+  virtual void DoScore(const CriticData& data) const = 0;
+
+  float weight_ = 1.0f;
+  bool enabled_ = true;
+};
+
+// Names MakeCritic accepts.
+const std::vector<std::string>& CriticNames();
+// A default-configured critic; throws OptionsError "unknown critic 'x'; known: ...".
+std::unique_ptr<Critic> MakeCritic(std::string_view name);
+
+// An ordered list of critics scored into one cost array.
+class CriticSet {
+ public:
+  CriticSet() = default;
+  // {"critics": [...]} as above; throws OptionsError.
+  static CriticSet FromJson(const nlohmann::json& config);
+  // The configuration terrafe navigate uses unless told otherwise.
+  static nlohmann::json DefaultConfig();
+
+  void Add(std::unique_ptr<Critic> critic);
+  void SetScene(const PlanningScene& scene);
+  // Scores every enabled critic. With record_contributions, also stores each critic's
+  // mean added cost over the samples (contributions()); no allocation either way once
+  // the set has seen K samples (SetScene or a first Score sizes nothing per call).
+  void Score(const CriticData& data, bool record_contributions = false);
+
+  std::size_t size() const { return critics_.size(); }
+  const Critic& critic(std::size_t i) const { return *critics_[i]; }
+  std::span<const double> contributions() const { return contributions_; }
+  nlohmann::json ToJson() const;
+
+ private:
+  std::vector<std::unique_ptr<Critic>> critics_;
+  std::vector<double> contributions_;
+};
+
+}  // namespace terrafe::control

@@ -1,0 +1,95 @@
+#pragma once
+// Closed-loop navigation trials (`terrafe navigate`): MPPI at 10 Hz drives the simulated
+// Warthog through a seeded random forest to three waypoints, planning through one of
+//   "unicycle"  the kinematic unicycle,
+//   "oracle"    the simulator's own vehicle model (fewer samples: it is ~50 physics steps
+//               per planned step),
+//   a checkpoint directory: a neural ODE, or a function encoder whose coefficients are
+//               adapted online (adapt::OnlineAdapter) from the robot's own odometry,
+//               starting from the mean of the per-scene fits on the training logs.
+// Worlds: "forest" — the whole plane is `terrain`; "mixed" — pavement with bands of
+// `terrain` across the course (x in [12, 24] and [34, 46] m).
+// Every trial keeps its seed (forest layout, waypoints, MPPI noise), so any run replays.
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "terrafe/adapt/coefficient_estimator.h"
+#include "terrafe/control/critics.h"
+#include "terrafe/control/mppi.h"
+#include "terrafe/control/rollout_engine.h"
+#include "terrafe/sim/world.h"
+
+namespace terrafe::experiments {
+
+struct NavigationOptions {
+  std::string world = "forest";  // "forest" | "mixed"
+  std::string terrain = "scene1";
+  std::string model = "unicycle";  // "unicycle" | "oracle" | checkpoint directory
+  std::string label;               // name in tables; default: model or checkpoint folder name
+  int trials = 20;
+  std::uint64_t seed = 0;          // trial i uses seed + i
+  control::MppiOptions mppi;       // K, T, noise, bounds ... (dt_s is the control period)
+  int oracle_samples = 0;          // > 0: K for the oracle instead of mppi.num_samples
+  double oracle_physics_dt_s = 0.005;  // the oracle's rollout step (the simulator runs at 2 ms)
+  nlohmann::json critics = control::CriticSet::DefaultConfig();
+  control::Precision precision = control::Precision::kFp32;
+  bool reference_rollout = false;  // learned models through ReferenceNeuralRollout (slow)
+  int num_threads = 2;
+  adapt::AdaptationOptions adaptation;   // FE only
+  std::filesystem::path prior_logs;      // training-scene logs for the FE prior (empty: uniform 1/k)
+  double max_time_s = 80.0;
+  // Course: start at (0, 0) facing +x, three waypoints at x = 15, 30, 45 m with y drawn
+  // in [-waypoint_spread_m, waypoint_spread_m] (the last at y = 0), trees in between.
+  double waypoint_spread_m = 7.0;
+  double waypoint_radius_m = 1.5;
+  sim::ForestOptions forest;  // x/y range, count, radii, gap; seed and goal are set per trial
+  int plot_every_steps = 20;  // rollouts drawn every this many control steps
+  int plot_rollouts = 12;
+
+  bool IsValid(std::string* error) const;
+};
+
+nlohmann::json ToJson(const NavigationOptions& options);
+
+struct TrialResult {
+  int trial = 0;
+  std::uint64_t seed = 0;
+  int waypoints_reached = 0;
+  int num_waypoints = 0;
+  int collisions = 0;
+  bool completed = false;        // every waypoint reached
+  double time_s = 0.0;           // to the last waypoint, or the time limit
+  double path_length_m = 0.0;
+  double peak_lateral_mps = 0.0; // max |vy| (body-frame sideways slip speed)
+  double peak_slip_angle_rad = 0.0;  // max |atan2(vy, |vx|)| while |v| > 0.5 m/s
+  int safe_stops = 0;
+  double mean_step_ms = 0.0;     // MPPI wall time per control step
+  double max_step_ms = 0.0;
+  double mean_ess = 0.0;
+  std::string end_reason;        // "completed" | "time limit"
+  std::filesystem::path plot;    // PNG (empty if gnuplot failed)
+};
+
+struct NavigationRun {
+  NavigationOptions options;
+  std::string label;
+  std::vector<TrialResult> trials;
+};
+
+// Builds the world of one trial (trees clear of the start and of every waypoint).
+sim::World MakeNavigationWorld(const NavigationOptions& options, std::uint64_t trial_seed);
+
+// Runs options.trials trials and writes, under out_dir: trial_<i>.png (+ .dat/.gp in
+// plots/), trials.csv, summary.md and config.json (effective options, seeds).
+NavigationRun RunNavigation(const NavigationOptions& options, const std::filesystem::path& out_dir);
+
+// One line per run (model): trials, completed, collision-free, waypoints, collisions, time.
+std::string FormatNavigationSummary(const std::vector<NavigationRun>& runs);
+void WriteNavigationComparison(const std::filesystem::path& path, const std::vector<NavigationRun>& runs);
+
+}  // namespace terrafe::experiments

@@ -1,0 +1,189 @@
+#include "terrafe/control/rollout_models.h"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+#include <thread>
+
+#include "terrafe/core/body_frame.h"
+#include "terrafe/core/se2.h"
+#include "terrafe/models/batch.h"
+
+namespace terrafe::control {
+
+void CheckRolloutArgs(std::span<const float> controls, int num_samples, int horizon, float dt,
+                      std::span<float> states) {
+  if (num_samples < 1 || horizon < 1) {
+    throw std::invalid_argument("Rollout: num_samples = " + std::to_string(num_samples) +
+                                ", horizon = " + std::to_string(horizon) + ": both must be >= 1");
+  }
+  if (!(dt > 0.0f) || !std::isfinite(dt)) throw std::invalid_argument("Rollout: dt must be finite and > 0");
+  const std::size_t k = static_cast<std::size_t>(num_samples), t = static_cast<std::size_t>(horizon);
+  if (controls.size() != k * t * kCommandDim) {
+    throw std::invalid_argument("Rollout: controls.size() = " + std::to_string(controls.size()) + ", expected K*T*2 = " +
+                                std::to_string(k * t * kCommandDim));
+  }
+  if (states.size() != k * (t + 1) * kStateDim) {
+    throw std::invalid_argument("Rollout: states.size() = " + std::to_string(states.size()) +
+                                ", expected K*(T+1)*6 = " + std::to_string(k * (t + 1) * kStateDim));
+  }
+}
+
+// ---------------------------------------------------------------------------------------
+void UnicycleRollout::Rollout(const StateArray& x0, std::span<const float> controls, int num_samples, int horizon,
+                              float dt, std::span<float> states) {
+  CheckRolloutArgs(controls, num_samples, horizon, dt, states);
+  const std::size_t traj = static_cast<std::size_t>(horizon + 1) * kStateDim;
+  for (int k = 0; k < num_samples; ++k) {
+    float* s = states.data() + k * traj;
+    const float* u = controls.data() + static_cast<std::size_t>(k) * horizon * kCommandDim;
+    for (int i = 0; i < kStateDim; ++i) s[i] = static_cast<float>(x0[i]);
+    float px = s[kPx], py = s[kPy], psi = s[kPsi];
+    for (int t = 0; t < horizon; ++t) {
+      const float v = u[2 * t], w = u[2 * t + 1];
+      // The arc of models::UnicycleModel, in the body frame at t, then to the world.
+      const float dpsi = w * dt;
+      float sin_term, cos_term;
+      if (std::abs(dpsi) < 1e-4f) {
+        sin_term = dt * (1.0f - dpsi * dpsi / 6.0f);
+        cos_term = dt * (dpsi / 2.0f);
+      } else {
+        sin_term = std::sin(dpsi) / w;
+        cos_term = (1.0f - std::cos(dpsi)) / w;
+      }
+      const float dxb = v * sin_term, dyb = v * cos_term;
+      const float c = std::cos(psi), sn = std::sin(psi);
+      px += c * dxb - sn * dyb;
+      py += sn * dxb + c * dyb;
+      psi += dpsi;
+      float* next = s + (t + 1) * kStateDim;
+      next[kPx] = px;
+      next[kPy] = py;
+      next[kPsi] = psi;
+      next[kVx] = v;
+      next[kVy] = 0.0f;
+      next[kWz] = w;
+    }
+  }
+}
+
+// ---------------------------------------------------------------------------------------
+OracleRollout::OracleRollout(const sim::Simulator& simulator, int num_threads, double physics_dt_s)
+    : model_(simulator.model().params()),
+      world_(simulator.shared_world()),
+      physics_dt_(physics_dt_s > 0.0 ? physics_dt_s : simulator.physics_dt()),
+      num_threads_(std::max(1, num_threads)),
+      vehicle_state_(simulator.vehicle_state()) {}
+
+OracleRollout::~OracleRollout() = default;
+
+void OracleRollout::RolloutRange(int begin, int end, const sim::VehicleState& start, std::span<const float> controls,
+                                 int horizon, float dt, std::span<float> states) const {
+  const std::size_t traj = static_cast<std::size_t>(horizon + 1) * kStateDim;
+  const int substeps = std::max(1, static_cast<int>(std::lround(dt / physics_dt_)));
+  const auto& map = world_->terrain();
+  for (int k = begin; k < end; ++k) {
+    sim::VehicleState vs = start;
+    float* s = states.data() + k * traj;
+    const float* u = controls.data() + static_cast<std::size_t>(k) * horizon * kCommandDim;
+    const StateArray x0 = vs.body.ToArray();
+    for (int i = 0; i < kStateDim; ++i) s[i] = static_cast<float>(x0[i]);
+    for (int t = 0; t < horizon; ++t) {
+      const Command command{u[2 * t], u[2 * t + 1]};
+      for (int n = 0; n < substeps; ++n) {
+        std::array<const sim::TerrainParams*, sim::kNumWheels> terrain{};
+        const Pose2 pose{vs.body.px, vs.body.py, vs.body.psi};
+        for (int w = 0; w < sim::kNumWheels; ++w) {
+          const Vec2 p = Rotate(model_.WheelPosition(w), pose.psi);
+          terrain[w] = &map.ParamsAt(pose.x + p.x, pose.y + p.y);
+        }
+        model_.Step(&vs, command, terrain, physics_dt_);
+      }
+      const StateArray x = vs.body.ToArray();
+      for (int i = 0; i < kStateDim; ++i) s[(t + 1) * kStateDim + i] = static_cast<float>(x[i]);
+    }
+  }
+}
+
+void OracleRollout::Rollout(const StateArray& x0, std::span<const float> controls, int num_samples, int horizon,
+                            float dt, std::span<float> states) {
+  CheckRolloutArgs(controls, num_samples, horizon, dt, states);
+  sim::VehicleState start = vehicle_state_;
+  if (!have_state_) start = model_.MakeState(State::FromArray(x0));
+  start.body = State::FromArray(x0);
+  const int threads = std::min(num_threads_, num_samples);
+  if (threads <= 1) {
+    RolloutRange(0, num_samples, start, controls, horizon, dt, states);
+    return;
+  }
+  std::vector<std::thread> workers;
+  const int chunk = (num_samples + threads - 1) / threads;
+  for (int i = 1; i < threads; ++i) {
+    const int begin = i * chunk, end = std::min(num_samples, begin + chunk);
+    if (begin < end) workers.emplace_back([&, begin, end] { RolloutRange(begin, end, start, controls, horizon, dt, states); });
+  }
+  RolloutRange(0, std::min(num_samples, chunk), start, controls, horizon, dt, states);
+  for (auto& w : workers) w.join();
+}
+
+// ---------------------------------------------------------------------------------------
+ReferenceNeuralRollout::ReferenceNeuralRollout(models::BasisSet bases)
+    : bases_(std::move(bases)),
+      coefficients_(static_cast<std::size_t>(bases_.num_bases()), 1.0 / bases_.num_bases()) {}
+
+std::string ReferenceNeuralRollout::name() const {
+  return bases_.config().kind == models::ModelKind::kNeuralOde ? "node-reference" : "fe-reference";
+}
+
+void ReferenceNeuralRollout::SetCoefficients(std::span<const double> coefficients) {
+  if (static_cast<int>(coefficients.size()) != bases_.num_bases()) {
+    throw std::invalid_argument("ReferenceNeuralRollout::SetCoefficients: " + std::to_string(coefficients.size()) +
+                                " values for k = " + std::to_string(bases_.num_bases()));
+  }
+  coefficients_.assign(coefficients.begin(), coefficients.end());
+}
+
+void ReferenceNeuralRollout::Rollout(const StateArray& x0, std::span<const float> controls, int num_samples,
+                                     int horizon, float dt, std::span<float> states) {
+  CheckRolloutArgs(controls, num_samples, horizon, dt, states);
+  const std::size_t traj = static_cast<std::size_t>(horizon + 1) * kStateDim;
+  std::vector<StateArray> current(static_cast<std::size_t>(num_samples), x0);
+  for (int k = 0; k < num_samples; ++k) {
+    for (int i = 0; i < kStateDim; ++i) states[k * traj + i] = static_cast<float>(x0[i]);
+  }
+  models::ModelBatch batch;
+  batch.states.resize(num_samples, kStateDim);
+  batch.commands.resize(num_samples, kCommandDim);
+  batch.dt = Eigen::VectorXd::Constant(num_samples, dt);
+  for (int t = 0; t < horizon; ++t) {
+    bool all_finite = true;
+    for (int k = 0; k < num_samples; ++k) {
+      const StateArray s = ModelFrameState(current[k]);
+      for (int i = 0; i < kStateDim; ++i) {
+        // A diverged sample stays NaN but must not make the batch invalid for the others.
+        batch.states(k, i) = std::isfinite(s[i]) ? s[i] : 0.0;
+        all_finite = all_finite && std::isfinite(s[i]);
+      }
+      const float* u = controls.data() + (static_cast<std::size_t>(k) * horizon + t) * kCommandDim;
+      batch.commands(k, kVCmd) = std::isfinite(u[0]) ? u[0] : 0.0;
+      batch.commands(k, kWCmd) = std::isfinite(u[1]) ? u[1] : 0.0;
+    }
+    (void)all_finite;
+    const std::vector<models::StateBatch> g = bases_.Increments(batch);
+    for (int k = 0; k < num_samples; ++k) {
+      StateArray delta{};
+      for (std::size_t j = 0; j < g.size(); ++j) {
+        for (int i = 0; i < kStateDim; ++i) delta[i] += coefficients_[j] * g[j](k, i);
+      }
+      bool finite = true;
+      for (double v : current[k]) finite = finite && std::isfinite(v);
+      current[k] = finite ? ApplyBodyFrameDelta(current[k], delta) : current[k];
+      for (int i = 0; i < kStateDim; ++i) {
+        states[k * traj + (t + 1) * kStateDim + i] = static_cast<float>(current[k][i]);
+      }
+    }
+  }
+}
+
+}  // namespace terrafe::control

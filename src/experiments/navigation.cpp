@@ -1,0 +1,473 @@
+#include "terrafe/experiments/navigation.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <memory>
+#include <sstream>
+
+#include <fmt/format.h>
+
+#include "terrafe/control/rollout_models.h"
+#include "terrafe/core/body_frame.h"
+#include "terrafe/core/file_io.h"
+#include "terrafe/core/options.h"
+#include "terrafe/core/progress.h"
+#include "terrafe/core/rng.h"
+#include "terrafe/experiments/datasets.h"
+#include "terrafe/experiments/one_step_eval.h"
+#include "terrafe/models/checkpoint.h"
+#include "terrafe/sim/simulator.h"
+#include "terrafe/sim/terrain.h"
+
+namespace terrafe::experiments {
+namespace {
+
+bool IsLearned(const std::string& model) { return model != "unicycle" && model != "oracle"; }
+
+// Ice bands of the mixed world (x ranges, full height).
+constexpr double kMixedBands[][2] = {{12.0, 24.0}, {34.0, 46.0}};
+
+sim::TerrainMap MakeTerrain(const NavigationOptions& o) {
+  const auto& library = sim::TerrainLibrary::BuiltIn();
+  if (o.world == "forest") return sim::TerrainMap::Uniform(o.terrain, library);
+  sim::TerrainMap map = sim::TerrainMap::Uniform("pavement", library);
+  const int band = map.AddTerrain(sim::CanonicalSceneName(o.terrain), library.Get(o.terrain));
+  for (const auto& b : kMixedBands) map.AddRectangle(b[0], -1e3, b[1], 1e3, band);
+  return map;
+}
+
+// The learned model: its bases, the rollout model and (FE) the adapter.
+struct LearnedModel {
+  std::shared_ptr<const models::BasisSet> bases;
+  bool is_fe = false;
+  Eigen::VectorXd prior;
+};
+
+LearnedModel LoadLearned(const NavigationOptions& o) {
+  const auto dir = ResolveCheckpointDir(o.model);
+  auto loaded = models::LoadCheckpoint(dir);
+  LearnedModel m;
+  m.is_fe = loaded.manifest.model.kind == models::ModelKind::kFunctionEncoder;
+  m.bases = std::make_shared<const models::BasisSet>(std::move(loaded.bases));
+  if (m.is_fe) {
+    const int k = m.bases->num_bases();
+    m.prior = Eigen::VectorXd::Constant(k, 1.0 / k);
+    if (!o.prior_logs.empty()) {
+      std::vector<std::filesystem::path> runs;
+      for (const auto& scene : PaperTrainScenes()) {
+        if (std::filesystem::exists(o.prior_logs / scene / "odom.csv")) runs.push_back(o.prior_logs / scene);
+      }
+      if (runs.empty()) {
+        std::fprintf(stderr, "navigate: no training-scene logs under %s: FE prior = 1/k\n", o.prior_logs.c_str());
+      } else {
+        const auto sets = LoadRuns(runs, data::PreprocessOptions{}).sets;
+        m.prior = adapt::MeanTerrainCoefficients(*m.bases, sets, m.bases->config().ridge_lambda, 20, 1000);
+      }
+    }
+  }
+  return m;
+}
+
+struct Snapshot {
+  int step = 0;
+  std::vector<std::vector<std::array<float, 2>>> rollouts;  // sampled
+  std::vector<std::array<float, 2>> best;                   // lowest cost
+};
+
+std::string TrialName(int trial) { return fmt::format("trial_{:02d}", trial); }
+
+void WritePlot(const std::filesystem::path& out_dir, const NavigationOptions& o, const std::string& label,
+               const sim::World& world, const TrialResult& r, const std::vector<std::array<double, 2>>& path,
+               const std::vector<Snapshot>& snapshots, const std::vector<sim::CollisionEvent>& collisions,
+               TrialResult* result) {
+  const auto plots = out_dir / "plots";
+  std::filesystem::create_directories(plots);
+  const std::string name = TrialName(r.trial);
+  std::ostringstream dat;
+  dat << "# trees: x y r\n";
+  for (const auto& t : world.trees()) dat << t.x << ' ' << t.y << ' ' << t.radius << '\n';
+  dat << "\n\n# waypoints: x y r index\n";
+  for (std::size_t i = 0; i < world.waypoints().size(); ++i) {
+    const auto& w = world.waypoints()[i];
+    dat << w.x << ' ' << w.y << ' ' << w.radius << ' ' << i + 1 << '\n';
+  }
+  dat << "\n\n# sampled rollouts: x y\n";
+  bool any = false;
+  for (const auto& s : snapshots) {
+    for (const auto& roll : s.rollouts) {
+      for (const auto& p : roll) dat << p[0] << ' ' << p[1] << '\n';
+      dat << '\n';
+      any = true;
+    }
+  }
+  if (!any) dat << "nan nan\n";
+  dat << "\n\n# best rollouts: x y\n";
+  any = false;
+  for (const auto& s : snapshots) {
+    for (const auto& p : s.best) dat << p[0] << ' ' << p[1] << '\n';
+    dat << '\n';
+    any = any || !s.best.empty();
+  }
+  if (!any) dat << "nan nan\n";
+  dat << "\n\n# path: x y\n";
+  for (const auto& p : path) dat << p[0] << ' ' << p[1] << '\n';
+  dat << "\n\n# collisions: x y\n";
+  for (const auto& c : collisions) dat << c.x << ' ' << c.y << '\n';
+  if (collisions.empty()) dat << "nan nan\n";
+  WriteFileAtomically(plots / (name + ".dat"), dat.str());
+
+  const auto png = out_dir / (name + ".png");
+  std::ostringstream gp;
+  gp << "set terminal pngcairo size 1400,900 font 'Sans,12'\n";
+  gp << "set output '" << png.string() << "'\n";
+  gp << fmt::format("set title \"{} — {} {} — trial {} (seed {}): {}/{} waypoints, {} collision(s), {:.1f} s, "
+                    "peak |vy| {:.2f} m/s\" noenhanced\n",
+                    label, o.world, o.terrain, r.trial, r.seed, r.waypoints_reached, r.num_waypoints, r.collisions,
+                    r.time_s, r.peak_lateral_mps);
+  gp << "set size ratio -1\nset xrange [-4:52]\nset yrange [-17:17]\nset xlabel 'x (m)'\nset ylabel 'y (m)'\n";
+  gp << "set key outside right top\nset grid lc rgb '#dddddd'\n";
+  if (o.world == "mixed") {
+    for (const auto& b : kMixedBands) {
+      gp << fmt::format("set object rect from {},-17 to {},17 fc rgb '#d6ecff' fs solid 1.0 noborder behind\n", b[0],
+                        b[1]);
+    }
+    gp << "set label 'ice' at 18,15.5 center tc rgb '#4a7fb0'\nset label 'ice' at 40,15.5 center tc rgb '#4a7fb0'\n";
+  }
+  const std::string d = (plots / (name + ".dat")).string();
+  gp << "plot '" << d << "' index 2 using 1:2 with lines lw 0.6 lc rgb '#b0b8c8' title 'sampled rollouts', \\\n"
+     << "     '" << d << "' index 3 using 1:2 with lines lw 1.5 lc rgb '#ff9900' title 'lowest-cost rollout', \\\n"
+     << "     '" << d << "' index 0 using 1:2:3 with circles fs solid 1.0 lc rgb '#2e7d32' title 'trees', \\\n"
+     << "     '" << d << "' index 1 using 1:2:3 with circles lw 2 lc rgb '#7b1fa2' title 'waypoints', \\\n"
+     << "     '" << d << "' index 1 using 1:2:4 with labels offset 0,1.8 tc rgb '#7b1fa2' notitle, \\\n"
+     << "     '" << d << "' index 4 using 1:2 with lines lw 2.5 lc rgb '#1565c0' title 'path', \\\n"
+     << "     '" << d << "' index 5 using 1:2 with points pt 2 ps 2.5 lw 3 lc rgb '#d50000' title 'collisions'\n";
+  const auto gp_path = plots / (name + ".gp");
+  WriteFileAtomically(gp_path, gp.str());
+  const std::string command = "gnuplot '" + gp_path.string() + "' 2>/dev/null";
+  if (std::system(command.c_str()) == 0 && std::filesystem::exists(png)) result->plot = png;
+}
+
+void WriteTrialsCsv(const std::filesystem::path& path, const NavigationRun& run) {
+  std::ostringstream out;
+  out << "model,world,terrain,trial,seed,waypoints_reached,num_waypoints,collisions,collision_free,completed,time_s,"
+         "path_length_m,peak_lateral_mps,peak_slip_angle_rad,safe_stops,mean_step_ms,max_step_ms,mean_ess,end_reason\n";
+  for (const auto& r : run.trials) {
+    out << fmt::format("{},{},{},{},{},{},{},{},{},{},{:.2f},{:.2f},{:.3f},{:.3f},{},{:.2f},{:.2f},{:.1f},{}\n",
+                       run.label, run.options.world, run.options.terrain, r.trial, r.seed, r.waypoints_reached,
+                       r.num_waypoints, r.collisions, r.collisions == 0 ? 1 : 0, r.completed ? 1 : 0, r.time_s,
+                       r.path_length_m, r.peak_lateral_mps, r.peak_slip_angle_rad, r.safe_stops, r.mean_step_ms,
+                       r.max_step_ms, r.mean_ess, r.end_reason);
+  }
+  WriteFileAtomically(path, out.str());
+}
+
+struct Aggregate {
+  int n = 0, completed = 0, collision_free = 0, collisions = 0, waypoints = 0, waypoint_total = 0;
+  double time_completed = 0.0, path = 0.0, lateral = 0.0, step_ms = 0.0;
+};
+
+Aggregate Summarise(const NavigationRun& run) {
+  Aggregate a;
+  for (const auto& r : run.trials) {
+    ++a.n;
+    a.completed += r.completed;
+    a.collision_free += r.collisions == 0;
+    a.collisions += r.collisions;
+    a.waypoints += r.waypoints_reached;
+    a.waypoint_total += r.num_waypoints;
+    if (r.completed) a.time_completed += r.time_s;
+    a.path += r.path_length_m;
+    a.lateral = std::max(a.lateral, r.peak_lateral_mps);
+    a.step_ms += r.mean_step_ms;
+  }
+  return a;
+}
+
+std::string ComparisonTable(const std::vector<NavigationRun>& runs) {
+  std::string out =
+      "| model | world | terrain | K×T | trials | completed | collision-free | waypoints | collisions (total) | "
+      "mean time to finish (s) | mean path (m) | peak \\|vy\\| (m/s) | MPPI step (ms) |\n"
+      "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+  for (const auto& run : runs) {
+    const Aggregate a = Summarise(run);
+    if (a.n == 0) continue;
+    const int k = run.options.model == "oracle" && run.options.oracle_samples > 0 ? run.options.oracle_samples
+                                                                                  : run.options.mppi.num_samples;
+    out += fmt::format("| {} | {} | {} | {}×{} | {} | {} ({:.0f} %) | {} ({:.0f} %) | {}/{} | {} | {} | {:.1f} | {:.2f} | {:.1f} |\n",
+                       run.label, run.options.world, run.options.terrain, k, run.options.mppi.horizon, a.n,
+                       a.completed, 100.0 * a.completed / a.n, a.collision_free, 100.0 * a.collision_free / a.n,
+                       a.waypoints, a.waypoint_total, a.collisions,
+                       a.completed > 0 ? fmt::format("{:.1f}", a.time_completed / a.completed) : "–", a.path / a.n,
+                       a.lateral, a.step_ms / a.n);
+  }
+  return out;
+}
+
+}  // namespace
+
+bool NavigationOptions::IsValid(std::string* error) const {
+  OptionsChecker check("NavigationOptions");
+  check.Require(world == "forest" || world == "mixed", "world", world, "must be forest or mixed");
+  check.Require(sim::TerrainLibrary::BuiltIn().Contains(terrain), "terrain", terrain, "must be a known terrain");
+  check.Require(trials >= 1, "trials", trials, "must be >= 1");
+  check.Require(oracle_samples >= 0, "oracle_samples", oracle_samples, "must be >= 0");
+  check.Require(oracle_physics_dt_s >= 0 && oracle_physics_dt_s <= 0.005, "oracle_physics_dt_s", oracle_physics_dt_s,
+                "must be in [0, 0.005]");
+  check.Require(num_threads >= 1, "num_threads", num_threads, "must be >= 1");
+  check.Require(max_time_s > 0, "max_time_s", max_time_s, "must be > 0");
+  check.Require(waypoint_spread_m >= 0, "waypoint_spread_m", waypoint_spread_m, "must be >= 0");
+  check.Require(waypoint_radius_m > 0, "waypoint_radius_m", waypoint_radius_m, "must be > 0");
+  check.Require(plot_every_steps >= 1, "plot_every_steps", plot_every_steps, "must be >= 1");
+  check.Require(plot_rollouts >= 0, "plot_rollouts", plot_rollouts, "must be >= 0");
+  std::string sub;
+  check.Require(mppi.IsValid(&sub), "mppi", sub, "must be valid");
+  check.Require(forest.IsValid(&sub), "forest", sub, "must be valid");
+  return check.Finish(error);
+}
+
+nlohmann::json ToJson(const NavigationOptions& o) {
+  return {{"world", o.world},
+          {"terrain", o.terrain},
+          {"model", o.model},
+          {"label", o.label},
+          {"trials", o.trials},
+          {"seed", o.seed},
+          {"trial_seeds", fmt::format("seed + trial index ({}..{})", o.seed, o.seed + o.trials - 1)},
+          {"mppi", o.mppi},
+          {"oracle_samples", o.oracle_samples},
+          {"oracle_physics_dt_s", o.oracle_physics_dt_s},
+          {"critics", o.critics},
+          {"precision", control::ToString(o.precision)},
+          {"reference_rollout", o.reference_rollout},
+          {"num_threads", o.num_threads},
+          {"adaptation",
+           {{"method", adapt::ToString(o.adaptation.method)},
+            {"ridge_lambda", o.adaptation.ridge_lambda},
+            {"window_size", o.adaptation.window_size},
+            {"forgetting", o.adaptation.forgetting},
+            {"low_excitation", adapt::ToString(o.adaptation.low_excitation)},
+            {"change_detection", o.adaptation.change_detection.enabled}}},
+          {"prior_logs", o.prior_logs.string()},
+          {"max_time_s", o.max_time_s},
+          {"waypoint_spread_m", o.waypoint_spread_m},
+          {"waypoint_radius_m", o.waypoint_radius_m},
+          {"forest",
+           {{"x_min", o.forest.x_min},
+            {"x_max", o.forest.x_max},
+            {"y_min", o.forest.y_min},
+            {"y_max", o.forest.y_max},
+            {"num_trees", o.forest.num_trees},
+            {"min_radius_m", o.forest.min_radius_m},
+            {"max_radius_m", o.forest.max_radius_m},
+            {"min_gap_m", o.forest.min_gap_m},
+            {"clearance_m", o.forest.clearance_m}}}};
+}
+
+sim::World MakeNavigationWorld(const NavigationOptions& o, std::uint64_t trial_seed) {
+  Rng rng(trial_seed);
+  std::vector<sim::Waypoint> waypoints;
+  for (double x : {15.0, 30.0}) {
+    waypoints.push_back({x, rng.Uniform(-o.waypoint_spread_m, o.waypoint_spread_m), o.waypoint_radius_m});
+  }
+  waypoints.push_back({45.0, 0.0, o.waypoint_radius_m});
+  sim::ForestOptions forest = o.forest;
+  forest.seed = rng.Fork(1).seed();
+  forest.start = {0.0, 0.0};
+  forest.goal = {waypoints.back().x, waypoints.back().y};
+  forest.goal_radius_m = o.waypoint_radius_m;
+  const sim::World base = sim::MakeForestWorld(forest, MakeTerrain(o));
+  std::vector<sim::Tree> trees;
+  for (const auto& t : base.trees()) {
+    bool clear = true;
+    for (const auto& w : waypoints) clear = clear && std::hypot(t.x - w.x, t.y - w.y) >= t.radius + forest.clearance_m;
+    if (clear) trees.push_back(t);
+  }
+  return sim::World(MakeTerrain(o), std::move(trees), std::move(waypoints));
+}
+
+NavigationRun RunNavigation(const NavigationOptions& options, const std::filesystem::path& out_dir) {
+  Validate(options);
+  NavigationRun run;
+  run.options = options;
+  run.label = options.label;
+  if (run.label.empty()) {
+    run.label = IsLearned(options.model) ? std::filesystem::path(options.model).filename().string() : options.model;
+    if (run.label.empty() || run.label == "checkpoint") {
+      run.label = std::filesystem::path(options.model).parent_path().filename().string();
+    }
+    if (IsLearned(options.model) && !options.reference_rollout) run.label += "-" + control::ToString(options.precision);
+  }
+  std::filesystem::create_directories(out_dir);
+  LearnedModel learned;
+  std::unique_ptr<control::NeuralRolloutEngine> engine;
+  std::unique_ptr<control::ReferenceNeuralRollout> reference;
+  if (IsLearned(options.model)) {
+    learned = LoadLearned(options);
+    if (options.reference_rollout) {
+      reference = std::make_unique<control::ReferenceNeuralRollout>(*learned.bases);
+    } else {
+      control::RolloutEngineOptions eo;
+      eo.precision = options.precision;
+      eo.num_threads = options.num_threads;
+      eo.max_samples = options.mppi.num_samples;
+      engine = std::make_unique<control::NeuralRolloutEngine>(*learned.bases, eo);
+    }
+  }
+  const auto set_coefficients = [&](const Eigen::VectorXd& alpha) {
+    const std::span<const double> a(alpha.data(), static_cast<std::size_t>(alpha.size()));
+    if (engine) engine->SetCoefficients(a);
+    if (reference) reference->SetCoefficients(a);
+  };
+  nlohmann::json config = ToJson(options);
+  config["label"] = run.label;
+  if (learned.is_fe) config["fe_prior"] = std::vector<double>(learned.prior.data(), learned.prior.data() + learned.prior.size());
+  WriteFileAtomically(out_dir / "config.json", config.dump(2) + "\n");
+
+  ProgressBar progress("navigate " + run.label, options.trials);
+  for (int trial = 0; trial < options.trials; ++trial) {
+    TrialResult r;
+    r.trial = trial;
+    r.seed = options.seed + static_cast<std::uint64_t>(trial);
+    auto world = std::make_shared<const sim::World>(MakeNavigationWorld(options, r.seed));
+    r.num_waypoints = static_cast<int>(world->waypoints().size());
+    sim::Simulator simulator(sim::SimulatorOptions{}, world);
+    const auto& w0 = world->waypoints().front();
+    simulator.Reset(State{0.0, 0.0, std::atan2(w0.y, w0.x), 0.0, 0.0, 0.0});
+
+    control::UnicycleRollout unicycle;
+    std::unique_ptr<control::OracleRollout> oracle;
+    control::RolloutModel* model = &unicycle;
+    control::MppiOptions mppi_options = options.mppi;
+    mppi_options.seed = options.mppi.seed ^ (r.seed * 0x9e3779b97f4a7c15ULL);
+    if (options.model == "oracle") {
+      oracle = std::make_unique<control::OracleRollout>(simulator, options.num_threads, options.oracle_physics_dt_s);
+      model = oracle.get();
+      if (options.oracle_samples > 0) mppi_options.num_samples = options.oracle_samples;
+    } else if (engine) {
+      model = engine.get();
+    } else if (reference) {
+      model = reference.get();
+    }
+    std::unique_ptr<adapt::OnlineAdapter> adapter;
+    if (learned.is_fe) {
+      adapter = std::make_unique<adapt::OnlineAdapter>(learned.bases, options.adaptation, learned.prior);
+      set_coefficients(learned.prior);
+    }
+    control::Mppi mppi(mppi_options, model, control::CriticSet::FromJson(options.critics));
+    control::PlanningScene scene;
+    scene.waypoints = world->waypoints();
+    scene.trees = world->trees();
+    scene.footprint_length_m = simulator.model().params().footprint_length_m;
+    scene.footprint_width_m = simulator.model().params().footprint_width_m;
+    mppi.SetScene(scene);
+
+    std::vector<std::array<double, 2>> path;
+    std::vector<Snapshot> snapshots;
+    const double dt = options.mppi.dt_s;
+    const int max_steps = static_cast<int>(std::ceil(options.max_time_s / dt));
+    StateArray previous = simulator.state().ToArray();
+    CommandArray previous_command{0.0, 0.0};
+    double ess_sum = 0.0;
+    double step_ms_sum = 0.0;
+    int steps = 0;
+    Rng pick(r.seed ^ 0xabcdefULL);
+    for (int step = 0; step < max_steps; ++step) {
+      const StateArray x = simulator.state().ToArray();
+      path.push_back({x[kPx], x[kPy]});
+      if (step > 0) {
+        r.path_length_m += std::hypot(x[kPx] - previous[kPx], x[kPy] - previous[kPy]);
+        // Transitions while touching a tree (the bumper stop) are not terrain dynamics.
+        if (adapter && !simulator.in_contact()) {
+          data::Transition t;
+          t.time = simulator.time() - dt;
+          t.state = previous;
+          t.command = previous_command;
+          t.dt = dt;
+          t.delta = BodyFrameDelta(previous, x);
+          adapter->Update(t);
+          set_coefficients(adapter->coefficients());
+        }
+      }
+      r.peak_lateral_mps = std::max(r.peak_lateral_mps, std::abs(x[kVy]));
+      if (std::hypot(x[kVx], x[kVy]) > 0.5) {
+        r.peak_slip_angle_rad = std::max(r.peak_slip_angle_rad, std::abs(std::atan2(x[kVy], std::abs(x[kVx]))));
+      }
+      if (simulator.next_waypoint() >= r.num_waypoints) break;
+      if (oracle) oracle->SetVehicleState(simulator.vehicle_state());
+      mppi.SetNextWaypoint(simulator.next_waypoint());
+      const control::MppiStepInfo info = mppi.Step(x);
+      ++steps;
+      step_ms_sum += info.timings.total_ms;
+      r.max_step_ms = std::max(r.max_step_ms, info.timings.total_ms);
+      ess_sum += info.effective_sample_size;
+      if (info.status != control::MppiStatus::kOk) ++r.safe_stops;
+      if (std::getenv("TERRAFE_NAV_DEBUG") != nullptr && step % 10 == 0) {
+        std::fprintf(stderr, "t %.1f x %.2f %.2f psi %.2f v %.2f %.2f %.2f u %.2f %.2f wp %d | %s", simulator.time(),
+                     x[0], x[1], x[2], x[3], x[4], x[5], info.command[0], info.command[1], simulator.next_waypoint(),
+                     info.BriefReport(mppi_options.num_samples).c_str());
+        if (adapter) std::fprintf(stderr, " | %s", adapter->summary().BriefReport().c_str());
+        std::fprintf(stderr, "\n");
+      }
+      if (step % options.plot_every_steps == 0 && options.plot_rollouts > 0) {
+        Snapshot s;
+        s.step = step;
+        const int k_total = mppi_options.num_samples, t_total = mppi_options.horizon;
+        const auto states = mppi.sampled_states();
+        const auto costs = mppi.costs();
+        const auto xy = [&](int k) {
+          std::vector<std::array<float, 2>> out;
+          for (int t = 0; t <= t_total; ++t) {
+            const float* p = states.data() + (static_cast<std::size_t>(k) * (t_total + 1) + t) * kStateDim;
+            if (std::isfinite(p[0]) && std::isfinite(p[1])) out.push_back({p[0], p[1]});
+          }
+          return out;
+        };
+        for (int i = 0; i < options.plot_rollouts; ++i) {
+          s.rollouts.push_back(xy(static_cast<int>(pick.UniformInt(0, k_total - 1))));
+        }
+        int best = 0;
+        for (int k = 1; k < k_total; ++k) best = costs[k] < costs[best] ? k : best;
+        if (std::isfinite(costs[best])) s.best = xy(best);
+        snapshots.push_back(std::move(s));
+      }
+      previous = x;
+      previous_command = info.command;
+      simulator.Step(Command::FromArray(info.command), dt);
+    }
+    r.waypoints_reached = simulator.next_waypoint();
+    r.completed = r.waypoints_reached >= r.num_waypoints;
+    r.collisions = static_cast<int>(simulator.collisions().size());
+    r.time_s = r.completed ? simulator.waypoints_reached().back().time : simulator.time();
+    r.end_reason = r.completed ? "completed" : "time limit";
+    r.mean_step_ms = steps > 0 ? step_ms_sum / steps : 0.0;
+    r.mean_ess = steps > 0 ? ess_sum / steps : 0.0;
+    WritePlot(out_dir, options, run.label, *world, r, path, snapshots, simulator.collisions(), &r);
+    run.trials.push_back(r);
+    WriteTrialsCsv(out_dir / "trials.csv", run);
+    progress.Advance();
+  }
+  progress.Finish();
+  std::string md = fmt::format("# terrafe navigate: {} on {} ({})\n\n", run.label, options.world, options.terrain);
+  md += ComparisonTable({run}) + "\n";
+  md += "| trial | seed | waypoints | collisions | time (s) | path (m) | peak \\|vy\\| (m/s) | peak slip angle (rad) | "
+        "safe stops | MPPI step (ms) | ESS | plot |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+  for (const auto& r : run.trials) {
+    md += fmt::format("| {} | {} | {}/{} | {} | {:.1f}{} | {:.1f} | {:.2f} | {:.2f} | {} | {:.1f} | {:.1f} | {} |\n", r.trial,
+                      r.seed, r.waypoints_reached, r.num_waypoints, r.collisions, r.time_s,
+                      r.completed ? "" : " (limit)", r.path_length_m, r.peak_lateral_mps, r.peak_slip_angle_rad,
+                      r.safe_stops, r.mean_step_ms, r.mean_ess, r.plot.empty() ? "–" : r.plot.filename().string());
+  }
+  WriteFileAtomically(out_dir / "summary.md", md);
+  return run;
+}
+
+std::string FormatNavigationSummary(const std::vector<NavigationRun>& runs) { return ComparisonTable(runs); }
+
+void WriteNavigationComparison(const std::filesystem::path& path, const std::vector<NavigationRun>& runs) {
+  WriteFileAtomically(path, "# terrafe navigate: comparison\n\n" + ComparisonTable(runs));
+}
+
+}  // namespace terrafe::experiments

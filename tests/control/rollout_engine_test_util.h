@@ -1,0 +1,103 @@
+#pragma once
+// Shared helpers of the rollout-engine tests: random models of a given architecture,
+// random inputs, and the reference rollout (exported BasisSet in float networks,
+// state integration in double).
+
+#include <cmath>
+#include <vector>
+
+#include "terrafe/core/body_frame.h"
+#include "terrafe/core/rng.h"
+#include "terrafe/models/basis_set.h"
+
+namespace terrafe::control::test {
+
+// Weights ~ N(0, scale²/in); the output layer scaled by out_scale so that rollouts of
+// 100 steps stay in a robot-like range.
+inline models::BasisSet RandomBasisSet(const models::ModelConfig& config, std::uint64_t seed, float scale = 1.0f,
+                                       float out_scale = 0.3f) {
+  Rng rng(seed);
+  std::vector<models::MlpWeights> nets;
+  for (int j = 0; j < config.num_bases; ++j) {
+    models::MlpWeights mlp;
+    mlp.activation = config.activation;
+    int in = models::ModelConfig::kInputDim;
+    std::vector<int> widths = config.hidden;
+    widths.push_back(models::ModelConfig::kOutputDim);
+    for (std::size_t l = 0; l < widths.size(); ++l) {
+      const float s = (l + 1 == widths.size() ? out_scale : 1.0f) * scale / std::sqrt(static_cast<float>(in));
+      models::DenseLayer layer;
+      layer.weight.resize(widths[l], in);
+      layer.bias.resize(widths[l]);
+      for (int r = 0; r < widths[l]; ++r) {
+        for (int c = 0; c < in; ++c) layer.weight(r, c) = static_cast<float>(rng.Normal(0.0, s));
+        layer.bias[r] = static_cast<float>(rng.Normal(0.0, 0.1));
+      }
+      mlp.layers.push_back(std::move(layer));
+      in = widths[l];
+    }
+    nets.push_back(std::move(mlp));
+  }
+  return models::BasisSet(config, std::move(nets));
+}
+
+inline std::vector<double> RandomCoefficients(int k, std::uint64_t seed) {
+  Rng rng(seed);
+  std::vector<double> alpha(static_cast<std::size_t>(k));
+  for (double& a : alpha) a = rng.Uniform(-0.5, 1.0);
+  return alpha;
+}
+
+// [K][T][2] commands, piecewise constant over 10 steps, in the robot's range.
+inline std::vector<float> RandomControls(int samples, int horizon, std::uint64_t seed) {
+  Rng rng(seed);
+  std::vector<float> u(static_cast<std::size_t>(samples) * horizon * 2);
+  for (int k = 0; k < samples; ++k) {
+    float v = 0, w = 0;
+    for (int t = 0; t < horizon; ++t) {
+      if (t % 10 == 0) {
+        v = static_cast<float>(rng.Uniform(0.0, 4.0));
+        w = static_cast<float>(rng.Uniform(-1.0, 1.0));
+      }
+      u[(static_cast<std::size_t>(k) * horizon + t) * 2] = v;
+      u[(static_cast<std::size_t>(k) * horizon + t) * 2 + 1] = w;
+    }
+  }
+  return u;
+}
+
+// The rollout of DESIGN.md from the exported model: dx = Σ α_j G_j (BasisSet::Increments),
+// x_{t+1} = ApplyBodyFrameDelta(x_t, dx), in double. Returns [K][T+1][6].
+inline std::vector<double> ReferenceRollout(const models::BasisSet& bases, const std::vector<double>& alpha,
+                                            const StateArray& x0, const std::vector<float>& controls, int samples,
+                                            int horizon, double dt) {
+  const auto K = static_cast<std::size_t>(samples), T = static_cast<std::size_t>(horizon);
+  std::vector<double> out(K * (T + 1) * 6);
+  std::vector<StateArray> x(K, x0);
+  for (std::size_t k = 0; k < K; ++k) {
+    for (int m = 0; m < 6; ++m) out[k * (T + 1) * 6 + m] = x0[static_cast<std::size_t>(m)];
+  }
+  models::ModelBatch batch;
+  batch.states.resize(samples, kStateDim);
+  batch.commands.resize(samples, kCommandDim);
+  batch.dt = models::TimeBatch::Constant(samples, dt);
+  for (std::size_t t = 0; t < T; ++t) {
+    for (std::size_t k = 0; k < K; ++k) {
+      for (int m = 0; m < 6; ++m) batch.states(static_cast<Eigen::Index>(k), m) = x[k][static_cast<std::size_t>(m)];
+      batch.commands(static_cast<Eigen::Index>(k), 0) = controls[(k * T + t) * 2];
+      batch.commands(static_cast<Eigen::Index>(k), 1) = controls[(k * T + t) * 2 + 1];
+    }
+    const auto g = bases.Increments(batch);
+    for (std::size_t k = 0; k < K; ++k) {
+      StateArray dx{};
+      for (std::size_t j = 0; j < g.size(); ++j) {
+        for (int m = 0; m < 6; ++m) dx[static_cast<std::size_t>(m)] += alpha[j] * g[j](static_cast<Eigen::Index>(k), m);
+      }
+      x[k] = ApplyBodyFrameDelta(x[k], dx);
+      for (int m = 0; m < 6; ++m) out[(k * (T + 1) + t + 1) * 6 + m] = x[k][static_cast<std::size_t>(m)];
+    }
+  }
+  return out;
+}
+
+}  // namespace terrafe::control::test

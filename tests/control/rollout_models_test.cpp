@@ -1,0 +1,156 @@
+#include "terrafe/control/rollout_models.h"
+
+#include <cmath>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "../models/test_networks.h"
+#include "terrafe/control/online_adaptation.h"
+#include "terrafe/core/body_frame.h"
+#include "terrafe/models/function_encoder.h"
+#include "terrafe/models/unicycle.h"
+#include "terrafe/sim/terrain.h"
+
+namespace terrafe::control {
+namespace {
+
+std::vector<float> RandomControls(Rng& rng, int k, int t) {
+  std::vector<float> u(static_cast<std::size_t>(k) * t * 2);
+  for (std::size_t i = 0; i < u.size(); i += 2) {
+    u[i] = static_cast<float>(rng.Uniform(-0.5, 3.0));
+    u[i + 1] = static_cast<float>(rng.Uniform(-1.0, 1.0));
+  }
+  return u;
+}
+
+// Steps a DynamicsModel one transition at a time in double: the reference composition.
+template <typename Model>
+StateArray StepModel(const Model& model, const StateArray& x, float v, float w, double dt) {
+  models::ModelBatch b;
+  b.states.resize(1, 6);
+  b.commands.resize(1, 2);
+  b.dt = Eigen::VectorXd::Constant(1, dt);
+  const StateArray s = ModelFrameState(x);
+  for (int i = 0; i < 6; ++i) b.states(0, i) = s[i];
+  b.commands(0, 0) = v;
+  b.commands(0, 1) = w;
+  const auto dx = model.Predict(b);
+  StateArray d;
+  for (int i = 0; i < 6; ++i) d[i] = dx(0, i);
+  return ApplyBodyFrameDelta(x, d);
+}
+
+TEST(RolloutModels, UnicycleMatchesTheModelsUnicycle) {
+  Rng rng(1);
+  const int k = 5, t = 30;
+  const auto u = RandomControls(rng, k, t);
+  std::vector<float> states(k * (t + 1) * 6);
+  UnicycleRollout rollout;
+  const StateArray x0{1.0, -2.0, 0.7, 0.5, 0.1, 0.2};
+  rollout.Rollout(x0, u, k, t, 0.1f, states);
+  models::UnicycleModel reference;
+  for (int s = 0; s < k; ++s) {
+    StateArray x = x0;
+    for (int i = 0; i < t; ++i) {
+      x = StepModel(reference, x, u[(s * t + i) * 2], u[(s * t + i) * 2 + 1], 0.1);
+      for (int c = 0; c < 6; ++c) {
+        EXPECT_NEAR(states[(s * (t + 1) + i + 1) * 6 + c], x[c], 2e-4) << "sample " << s << " step " << i << " " << c;
+      }
+    }
+  }
+}
+
+TEST(RolloutModels, RejectsMismatchedSpans) {
+  UnicycleRollout rollout;
+  std::vector<float> u(10), s(10);
+  EXPECT_THROW(rollout.Rollout({}, u, 1, 5, 0.1f, s), std::invalid_argument);
+  EXPECT_THROW(rollout.Rollout({}, u, 1, 5, 0.0f, std::span<float>()), std::invalid_argument);
+}
+
+models::BasisSet RandomBases(int k, std::uint64_t seed) {
+  models::ModelConfig config;
+  config.num_bases = k;
+  config.hidden = {16, 16};
+  if (k == 1) config.kind = models::ModelKind::kNeuralOde;
+  Rng rng(seed);
+  std::vector<models::MlpWeights> nets;
+  for (int j = 0; j < k; ++j) nets.push_back(models::testing::RandomMlp(config, rng, 0.3f));
+  return models::BasisSet(config, std::move(nets));
+}
+
+TEST(RolloutModels, ReferenceNeuralMatchesTheFunctionEncoderStepByStep) {
+  const auto bases = RandomBases(3, 4);
+  models::FunctionEncoder fe(bases);
+  Eigen::VectorXd alpha(3);
+  alpha << 0.5, -0.2, 0.9;
+  fe.SetCoefficients(alpha);
+  ReferenceNeuralRollout rollout(bases);
+  rollout.SetCoefficients(std::vector<double>{0.5, -0.2, 0.9});
+  Rng rng(2);
+  const int k = 4, t = 10;
+  const auto u = RandomControls(rng, k, t);
+  std::vector<float> states(k * (t + 1) * 6);
+  const StateArray x0{3.0, 1.0, -0.4, 1.0, 0.0, 0.1};
+  rollout.Rollout(x0, u, k, t, 0.1f, states);
+  for (int s = 0; s < k; ++s) {
+    StateArray x = x0;
+    for (int i = 0; i < t; ++i) {
+      x = StepModel(fe, x, u[(s * t + i) * 2], u[(s * t + i) * 2 + 1], 0.1);
+      for (int c = 0; c < 6; ++c) EXPECT_NEAR(states[(s * (t + 1) + i + 1) * 6 + c], x[c], 1e-4 * (1 + std::abs(x[c])));
+    }
+  }
+  EXPECT_THROW(rollout.SetCoefficients(std::vector<double>{1.0}), std::invalid_argument);
+}
+
+TEST(RolloutModels, OracleMatchesTheSimulator) {
+  sim::Simulator simulator(sim::SimulatorOptions{}, sim::SceneTerrain("scene1"), "ice");
+  simulator.Reset(State{0, 0, 0.3, 0, 0, 0});
+  simulator.Step(Command{1.5, 0.2}, 1.0);  // moving, with wheel states away from rolling
+  OracleRollout oracle(simulator, 2);
+  oracle.SetVehicleState(simulator.vehicle_state());
+  Rng rng(3);
+  const int k = 3, t = 10;
+  const auto u = RandomControls(rng, k, t);
+  std::vector<float> states(k * (t + 1) * 6);
+  oracle.Rollout(simulator.state().ToArray(), u, k, t, 0.1f, states);
+  for (int s = 0; s < k; ++s) {
+    sim::Simulator copy = simulator;
+    for (int i = 0; i < t; ++i) {
+      copy.Step(Command{u[(s * t + i) * 2], u[(s * t + i) * 2 + 1]}, 0.1);
+      const StateArray x = copy.state().ToArray();
+      for (int c = 0; c < 6; ++c) EXPECT_NEAR(states[(s * (t + 1) + i + 1) * 6 + c], x[c], 1e-4 * (1 + std::abs(x[c])));
+    }
+  }
+}
+
+TEST(OnlineAdaptation, WindowEstimatorRecoversTheCoefficientsAndStartsAtThePrior) {
+  const auto bases = RandomBases(3, 8);
+  models::FunctionEncoder truth(bases);
+  Eigen::VectorXd alpha(3);
+  alpha << 1.2, -0.4, 0.3;
+  truth.SetCoefficients(alpha);
+  const Eigen::VectorXd prior = Eigen::VectorXd::Constant(3, 1.0 / 3.0);
+  WindowEstimatorOptions options;
+  options.ridge_lambda = 1e-7;  // small random bases: increments of ~1e-2, so the paper's 1e-3 would shrink hard
+  WindowCoefficientEstimator estimator(bases, options, prior);
+  EXPECT_TRUE(estimator.coefficients().isApprox(prior));
+  // At rest (no excitation) the estimate stays at the prior.
+  estimator.Update({0, 0, 0, 0, 0, 0}, {0, 0}, 0.1, {0, 0, 0, 0, 0, 0});
+  EXPECT_EQ(estimator.size(), 0);
+  Rng rng(5);
+  StateArray x{0, 0, 0, 1.0, 0.0, 0.0};
+  for (int i = 0; i < 60; ++i) {
+    const float v = static_cast<float>(rng.Uniform(0.5, 3.0)), w = static_cast<float>(rng.Uniform(-1, 1));
+    const StateArray next = StepModel(truth, x, v, w, 0.1);
+    estimator.Update(x, {v, w}, 0.1, next);
+    x = next;
+    x[kVx] = rng.Uniform(0.2, 3.0);  // keep excitation up and the state bounded
+  }
+  EXPECT_EQ(estimator.size(), 40);
+  EXPECT_LT((estimator.coefficients() - alpha).norm(), 0.05) << estimator.coefficients().transpose();
+  EXPECT_GT(estimator.min_eigenvalue(), 0.0);
+}
+
+}  // namespace
+}  // namespace terrafe::control
