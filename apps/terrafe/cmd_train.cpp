@@ -88,6 +88,9 @@ void RegisterTrain(CLI::App& app) {
     std::cout << "; evaluating on";
     for (const auto& e : learning.eval_sets) std::cout << " " << e.name << "/" << e.role;
     std::cout << "\n";
+    experiments::TrainingProvenance provenance{scenes, split, {}};
+    for (const auto& p : paths) provenance.runs.push_back(p.string());
+    experiments::WriteTrainingProvenance(std::filesystem::path(args->out) / "data.json", provenance);
     const auto summary = train::Train(options, learning.train_scenes, learning.eval_sets, args->out, !args->quiet);
     std::cout << summary.BriefReport() << "\n";
   });

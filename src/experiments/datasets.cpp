@@ -4,7 +4,10 @@
 #include <set>
 #include <stdexcept>
 
+#include <nlohmann/json.hpp>
+
 #include "terrafe/core/error.h"
+#include "terrafe/core/file_io.h"
 #include "terrafe/data/dataset.h"
 #include "terrafe/data/log_io.h"
 
@@ -89,6 +92,31 @@ LearningData BuildLearningData(const std::vector<data::TransitionSet>& sets, con
     out.eval_sets.push_back(std::move(eval));
   }
   return out;
+}
+
+void WriteTrainingProvenance(const fs::path& path, const TrainingProvenance& p) {
+  const nlohmann::json json{{"train_scenes", p.train_scenes},
+                            {"split", {{"train_fraction", p.split.train_fraction}, {"seed", p.split.seed},
+                                       {"contiguous", p.split.contiguous}}},
+                            {"runs", p.runs}};
+  WriteFileAtomically(path, json.dump(2) + "\n");
+}
+
+bool ReadTrainingProvenance(const fs::path& model_dir, TrainingProvenance* provenance) {
+  fs::path path = model_dir / "data.json";
+  if (!fs::exists(path)) path = model_dir.parent_path() / "data.json";
+  if (!fs::exists(path)) return false;
+  try {
+    const auto json = nlohmann::json::parse(ReadFile(path));
+    provenance->train_scenes = json.at("train_scenes").get<std::vector<std::string>>();
+    provenance->split.train_fraction = json.at("split").at("train_fraction").get<double>();
+    provenance->split.seed = json.at("split").at("seed").get<std::uint64_t>();
+    provenance->split.contiguous = json.at("split").value("contiguous", false);
+    provenance->runs = json.value("runs", std::vector<std::string>{});
+  } catch (const nlohmann::json::exception& e) {
+    throw InputError(path.string(), 0, "", std::string("malformed training provenance: ") + e.what());
+  }
+  return true;
 }
 
 }  // namespace terrafe::experiments

@@ -1,11 +1,13 @@
 #include "terrafe/experiments/one_step_eval.h"
 
 #include <algorithm>
+#include <optional>
 
 #include <fmt/format.h>
 
 #include "terrafe/core/file_io.h"
 #include "terrafe/data/dataset.h"
+#include "terrafe/data/split.h"
 #include "terrafe/experiments/datasets.h"
 #include "terrafe/models/checkpoint.h"
 
@@ -22,18 +24,43 @@ OneStepTable EvaluateCheckpoints(const std::vector<fs::path>& checkpoint_dirs, c
                                  const std::vector<data::TransitionSet>& sets, const train::OneStepOptions& options) {
   OneStepTable table;
   std::vector<models::LoadedModel> loaded;
+  std::vector<std::optional<TrainingProvenance>> provenance;
   for (std::size_t i = 0; i < checkpoint_dirs.size(); ++i) {
-    loaded.push_back(models::LoadCheckpoint(ResolveCheckpointDir(checkpoint_dirs[i])));
+    const fs::path dir = ResolveCheckpointDir(checkpoint_dirs[i]);
+    loaded.push_back(models::LoadCheckpoint(dir));
+    TrainingProvenance p;
+    provenance.push_back(ReadTrainingProvenance(dir, &p) ? std::optional(p) : std::nullopt);
     table.models.push_back(i < labels.size() ? labels[i] : checkpoint_dirs[i].filename().string());
   }
+  const auto groups = data::GroupByScene(sets);
   for (const auto& merged : data::MergeByScene(sets)) {
-    if (merged.transitions.size() <= static_cast<std::size_t>(options.num_examples)) continue;
+    // A scene a model was trained on is scored on that model's held-out test split only.
+    std::vector<std::vector<data::Transition>> per_model(loaded.size());
+    bool trained_on = false;
+    for (std::size_t m = 0; m < loaded.size(); ++m) {
+      const auto& p = provenance[m];
+      if (p && std::find(p->train_scenes.begin(), p->train_scenes.end(), merged.scene) != p->train_scenes.end()) {
+        trained_on = true;
+        for (const auto& part : data::SplitTrainTest(groups.at(merged.scene), p->split).test) {
+          per_model[m].insert(per_model[m].end(), part.transitions.begin(), part.transitions.end());
+        }
+      } else {
+        per_model[m] = merged.transitions;
+      }
+    }
+    const auto too_small = [&](const std::vector<data::Transition>& t) {
+      return t.size() <= static_cast<std::size_t>(options.num_examples);
+    };
+    if (std::any_of(per_model.begin(), per_model.end(), too_small)) continue;
     table.scenes.push_back(merged.scene);
-    table.roles.push_back(PaperSceneRole(merged.scene));
+    std::string role = PaperSceneRole(merged.scene);
+    if (trained_on) role = "in_distribution";
+    else if (role == "in_distribution") role = "heldout";
+    table.roles.push_back(role);
     std::vector<double> row;
     long queries = 0;
-    for (const auto& model : loaded) {
-      const auto result = train::EvaluateOneStep(model.bases, merged.transitions, options);
+    for (std::size_t m = 0; m < loaded.size(); ++m) {
+      const auto result = train::EvaluateOneStep(loaded[m].bases, per_model[m], options);
       row.push_back(result.mse);
       queries = result.num_queries;
     }

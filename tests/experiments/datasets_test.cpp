@@ -1,6 +1,7 @@
 #include "terrafe/experiments/datasets.h"
 
 #include <filesystem>
+#include <fstream>
 
 #include <gtest/gtest.h>
 
@@ -68,6 +69,33 @@ TEST(Datasets, ExpandRunDirsFindsRunsAndRejectsOtherPaths) {
   const auto loaded = LoadRuns({runs[0]}, {});
   ASSERT_FALSE(loaded.sets.empty());
   EXPECT_EQ(loaded.sets[0].scene, "grass");
+}
+
+}  // namespace
+}  // namespace terrafe::experiments
+
+namespace terrafe::experiments {
+namespace {
+
+TEST(TrainingProvenance, RoundTripsAndIsFoundFromTheCheckpointFolder) {
+  const fs::path dir = fs::temp_directory_path() / "terrafe_provenance_test";
+  fs::remove_all(dir);
+  TrainingProvenance p;
+  p.train_scenes = {"scene0", "scene2"};
+  p.split.seed = 7;
+  p.split.train_fraction = 0.75;
+  p.runs = {"runs/sim"};
+  WriteTrainingProvenance(dir / "data.json", p);
+  fs::create_directories(dir / "checkpoint");
+  TrainingProvenance back;
+  ASSERT_TRUE(ReadTrainingProvenance(dir / "checkpoint", &back));
+  EXPECT_EQ(back.train_scenes, p.train_scenes);
+  EXPECT_EQ(back.split.seed, 7u);
+  EXPECT_DOUBLE_EQ(back.split.train_fraction, 0.75);
+  EXPECT_FALSE(ReadTrainingProvenance(dir / "checkpoint" / "none", &back));
+  std::ofstream(dir / "data.json") << "{ broken";
+  EXPECT_THROW(ReadTrainingProvenance(dir, &back), InputError);
+  fs::remove_all(dir);
 }
 
 }  // namespace

@@ -45,4 +45,16 @@ struct LearningData {
 LearningData BuildLearningData(const std::vector<data::TransitionSet>& sets,
                                const std::vector<std::string>& train_scenes, const data::SplitOptions& split);
 
+// What a model was trained on, written by `terrafe train` as <out>/data.json, so
+// evaluations score training scenes on their held-out test split only.
+struct TrainingProvenance {
+  std::vector<std::string> train_scenes;
+  data::SplitOptions split;
+  std::vector<std::string> runs;
+};
+void WriteTrainingProvenance(const std::filesystem::path& path, const TrainingProvenance& provenance);
+// Looks for data.json in `model_dir` and its parent (for a checkpoint folder);
+// returns false when there is none. Throws InputError for a malformed file.
+bool ReadTrainingProvenance(const std::filesystem::path& model_dir, TrainingProvenance* provenance);
+
 }  // namespace terrafe::experiments
