@@ -1,4 +1,5 @@
 #include "terrafe/adapt/coefficient_estimator.h"
+#include "terrafe/models/transition_batch.h"
 
 #include <algorithm>
 #include <cmath>
@@ -253,18 +254,7 @@ std::vector<RegressionSample> MakeSamples(const models::BasisSet& bases, const s
   std::vector<RegressionSample> samples;
   if (transitions.empty()) return samples;
   const auto n = static_cast<Eigen::Index>(transitions.size());
-  models::ModelBatch batch;
-  batch.states.resize(n, kStateDim);
-  batch.commands.resize(n, kCommandDim);
-  batch.dt.resize(n);
-  for (Eigen::Index i = 0; i < n; ++i) {
-    const auto& t = transitions[static_cast<std::size_t>(i)];
-    const StateArray s = ModelFrameState(t.state);
-    for (int c = 0; c < kStateDim; ++c) batch.states(i, c) = s[c];
-    batch.commands(i, kVCmd) = t.command[kVCmd];
-    batch.commands(i, kWCmd) = t.command[kWCmd];
-    batch.dt[i] = t.dt;
-  }
+  const models::ModelBatch batch = models::ToModelBatch(transitions);
   const auto increments = bases.Increments(batch);
   const int k = bases.num_bases();
   samples.resize(transitions.size());

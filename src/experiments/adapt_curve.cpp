@@ -1,4 +1,5 @@
 #include "terrafe/experiments/adapt_curve.h"
+#include "terrafe/experiments/plotting.h"
 
 #include <algorithm>
 #include <cmath>
@@ -183,16 +184,6 @@ std::string FormatAdaptCurveTable(const AdaptCurveResult& result) {
   return out.str();
 }
 
-bool RunGnuplot(const fs::path& script, std::string* error) {
-  const std::string command = "gnuplot '" + script.string() + "' 2>&1";
-  const int rc = std::system(command.c_str());
-  if (rc != 0) {
-    if (error) *error = "gnuplot failed (exit " + std::to_string(rc) + ") on " + script.string();
-    return false;
-  }
-  return true;
-}
-
 bool PlotAdaptCurve(const fs::path& csv_path, const AdaptCurveResult& result, std::string* error) {
   std::vector<std::string> scenes;
   for (const auto& r : result.rows) {
@@ -254,7 +245,13 @@ bool PlotAdaptCurve(const fs::path& csv_path, const AdaptCurveResult& result, st
   }
   gp << "unset multiplot\n";
   WriteFileAtomically(script, gp.str());
-  return RunGnuplot(script, error);
+  try {
+    RunGnuplot(script);
+  } catch (const Error& e) {
+    if (error) *error = e.what();
+    return false;
+  }
+  return true;
 }
 
 

@@ -1,4 +1,5 @@
 #include "terrafe/experiments/adapt_switch.h"
+#include "terrafe/experiments/plotting.h"
 
 #include <algorithm>
 #include <cmath>
@@ -304,8 +305,7 @@ void WriteSwitchResults(const fs::path& dir, const SwitchExperimentResult& resul
     gp << "unset multiplot\n";
     const fs::path script = dir / ("switch-" + label + ".gp");
     WriteFileAtomically(script, gp.str());
-    std::string error;
-    if (!RunGnuplot(script, &error)) throw IoError(error);
+    RunGnuplot(script);
   }
 }
 

@@ -1,4 +1,5 @@
 #include "terrafe/experiments/navigation.h"
+#include "terrafe/experiments/plotting.h"
 
 #include <algorithm>
 #include <cmath>
@@ -146,8 +147,12 @@ void WritePlot(const std::filesystem::path& out_dir, const NavigationOptions& o,
      << "     '" << d << "' index 5 using 1:2 with points pt 2 ps 2.5 lw 3 lc rgb '#d50000' title 'collisions'\n";
   const auto gp_path = plots / (name + ".gp");
   WriteFileAtomically(gp_path, gp.str());
-  const std::string command = "gnuplot '" + gp_path.string() + "' 2>/dev/null";
-  if (std::system(command.c_str()) == 0 && std::filesystem::exists(png)) result->plot = png;
+  try {
+    RunGnuplot(gp_path);
+    if (std::filesystem::exists(png)) result->plot = png;
+  } catch (const Error& e) {
+    std::fprintf(stderr, "warning: trial plot not rendered: %s\n", e.what());
+  }
 }
 
 void WriteTrialsCsv(const std::filesystem::path& path, const NavigationRun& run) {

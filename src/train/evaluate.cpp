@@ -4,36 +4,10 @@
 #include <numeric>
 #include <stdexcept>
 
-#include "terrafe/core/body_frame.h"
 #include "terrafe/core/rng.h"
 #include "terrafe/models/function_encoder.h"
 
 namespace terrafe::train {
-
-models::ModelBatch ToModelBatch(const std::vector<data::Transition>& transitions) {
-  const auto n = static_cast<Eigen::Index>(transitions.size());
-  models::ModelBatch batch;
-  batch.states.resize(n, kStateDim);
-  batch.commands.resize(n, kCommandDim);
-  batch.dt.resize(n);
-  for (Eigen::Index i = 0; i < n; ++i) {
-    const auto& t = transitions[static_cast<std::size_t>(i)];
-    const StateArray s = ModelFrameState(t.state);
-    for (int c = 0; c < kStateDim; ++c) batch.states(i, c) = s[c];
-    batch.commands(i, kVCmd) = t.command[kVCmd];
-    batch.commands(i, kWCmd) = t.command[kWCmd];
-    batch.dt[i] = t.dt;
-  }
-  return batch;
-}
-
-models::StateBatch TargetBatch(const std::vector<data::Transition>& transitions) {
-  models::StateBatch targets(static_cast<Eigen::Index>(transitions.size()), kStateDim);
-  for (std::size_t i = 0; i < transitions.size(); ++i) {
-    for (int c = 0; c < kStateDim; ++c) targets(static_cast<Eigen::Index>(i), c) = transitions[i].delta[c];
-  }
-  return targets;
-}
 
 ExampleQueryIndices DrawExamplesAndQueries(std::size_t n, const OneStepOptions& options) {
   const std::size_t num_examples = static_cast<std::size_t>(std::max(options.num_examples, 0));

@@ -64,6 +64,6 @@ AdaptCurveResult RunAdaptCurveCommand(const std::filesystem::path& fe_dir, const
                                       const AdaptCurveOptions& options);
 
 // Runs `gnuplot script`; false with the reason when it fails or is missing.
-bool RunGnuplot(const std::filesystem::path& script, std::string* error);
+
 
 }  // namespace terrafe::experiments

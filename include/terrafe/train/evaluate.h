@@ -13,6 +13,7 @@
 #include "terrafe/data/transition.h"
 #include "terrafe/models/basis_set.h"
 #include "terrafe/models/batch.h"
+#include "terrafe/models/transition_batch.h"
 
 namespace terrafe::train {
 
@@ -44,7 +45,7 @@ OneStepResult EvaluateOneStep(const models::BasisSet& model, const std::vector<d
                               const OneStepOptions& options);
 
 // Model inputs and targets (true increments) of a list of transitions.
-models::ModelBatch ToModelBatch(const std::vector<data::Transition>& transitions);
-models::StateBatch TargetBatch(const std::vector<data::Transition>& transitions);
+using models::TargetBatch;
+using models::ToModelBatch;
 
 }  // namespace terrafe::train
