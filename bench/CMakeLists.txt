@@ -11,3 +11,10 @@ foreach(source ${bench_sources})
   terrafe_add_benchmark(${name} SOURCES ${source} DEPS ${deps})
   target_compile_definitions(${name} PRIVATE TERRAFE_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
 endforeach()
+
+# The rollout-engine benchmark compares against a LibTorch-eager rollout of the same model.
+if(TARGET bench_rollout_engine)
+  find_package(Torch REQUIRED)
+  target_link_libraries(bench_rollout_engine PRIVATE torch)
+  target_include_directories(bench_rollout_engine PRIVATE ${TERRAFE_MODELS_INTERNAL_DIR})
+endif()

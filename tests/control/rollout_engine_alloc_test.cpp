@@ -185,17 +185,18 @@ namespace {
 using testing::AllocationCounts;
 
 TEST(AllocationCounter, SeesAllocationsOutsideOneDnn) {
+  // The pointers escape through asm so that the optimiser cannot elide the allocations.
   testing::StartCountingAllocations();
   auto* v = new std::vector<int>(1000);
+  asm volatile("" : : "r"(v), "r"(v->data()) : "memory");
   void* m = std::malloc(64);
+  asm volatile("" : : "r"(m) : "memory");
   const AllocationCounts c = testing::StopCountingAllocations();
   std::free(m);
   delete v;
-  testing::StartCountingAllocations();
-  testing::StopCountingAllocations();
-  EXPECT_GE(c.other, 3);  // the vector, its buffer, the malloc
-  EXPECT_EQ(c.outstanding, 3);
+  EXPECT_EQ(c.other, 3);  // the vector, its buffer, the malloc
   EXPECT_EQ(c.onednn, 0);
+  EXPECT_EQ(c.outstanding, 3);
 }
 
 struct AllocCase {
