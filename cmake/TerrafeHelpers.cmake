@@ -24,6 +24,7 @@ function(terrafe_add_test name)
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gtest_main)
   target_compile_options(${name} PRIVATE -Wall -Wextra)
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/tests)
   target_compile_definitions(${name} PRIVATE
     TERRAFE_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data"
     TERRAFE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -1,4 +1,5 @@
 #include "terrafe/core/file_io.h"
+#include "test_support.h"
 
 #include <gtest/gtest.h>
 
@@ -12,7 +13,7 @@ namespace fs = std::filesystem;
 class FileIoTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = fs::temp_directory_path() /
+    dir_ = terrafe::testing::TempRoot() /
            ("terrafe_file_io_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
     fs::remove_all(dir_);
   }

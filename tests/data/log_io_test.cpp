@@ -1,4 +1,5 @@
 #include "terrafe/data/log_io.h"
+#include "test_support.h"
 
 #include <gtest/gtest.h>
 
@@ -25,7 +26,7 @@ constexpr const char* kCmdRow = "0.05,1,0,0,0,0,0.2\n";
 class LogIoTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = fs::temp_directory_path() /
+    dir_ = terrafe::testing::TempRoot() /
            ("terrafe_log_io_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
     fs::remove_all(dir_);
     fs::create_directories(dir_);
@@ -148,6 +149,9 @@ struct MalformedCase {
   std::string line;   // ":<line>" the error must contain
   std::string field;  // field the error must name
 };
+
+// Printed as its name, so test listings (and ctest names) stay short.
+void PrintTo(const MalformedCase& c, std::ostream* os) { *os << c.name; }
 
 class MalformedInputTest : public LogIoTest, public ::testing::WithParamInterface<MalformedCase> {};
 

@@ -1,4 +1,5 @@
 #include "terrafe/experiments/collect.h"
+#include "test_support.h"
 
 #include <filesystem>
 
@@ -16,7 +17,7 @@ namespace fs = std::filesystem;
 class CollectTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    out_ = fs::temp_directory_path() /
+    out_ = terrafe::testing::TempRoot() /
            ("terrafe_collect_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
     fs::remove_all(out_);
   }

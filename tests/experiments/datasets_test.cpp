@@ -1,4 +1,5 @@
 #include "terrafe/experiments/datasets.h"
+#include "test_support.h"
 
 #include <filesystem>
 #include <fstream>
@@ -78,7 +79,7 @@ namespace terrafe::experiments {
 namespace {
 
 TEST(TrainingProvenance, RoundTripsAndIsFoundFromTheCheckpointFolder) {
-  const fs::path dir = fs::temp_directory_path() / "terrafe_provenance_test";
+  const fs::path dir = terrafe::testing::TempRoot() / "terrafe_provenance_test";
   fs::remove_all(dir);
   TrainingProvenance p;
   p.train_scenes = {"scene0", "scene2"};

@@ -1,4 +1,5 @@
 #include "terrafe/experiments/plotting.h"
+#include "test_support.h"
 
 #include <filesystem>
 
@@ -13,7 +14,7 @@ namespace {
 namespace fs = std::filesystem;
 
 TEST(Plotting, TrainingCurvesSummariseSeedsPerRole) {
-  const fs::path dir = fs::temp_directory_path() / "terrafe_plot_test";
+  const fs::path dir = terrafe::testing::TempRoot() / "terrafe_plot_test";
   fs::remove_all(dir);
   const std::string header = "step,wall_s,train_loss,mse_scene0,mse_scene2,mse_scene5,mse_scene1\n";
   WriteFileAtomically(dir / "a" / "metrics.csv", header + "100,1,0.1,1,3,5,7\n200,2,0.1,1,1,4,6\n");

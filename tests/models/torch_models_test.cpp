@@ -1,6 +1,7 @@
 // LibTorch side: parity with the exported models, gradients through the
 // least-squares solve, and the checkpoint format.
 #include <filesystem>
+#include "test_support.h"
 #include <fstream>
 
 #include <gtest/gtest.h>
@@ -100,7 +101,7 @@ TEST(TorchModels, GradientThroughLeastSquaresMatchesFiniteDifferences) {
 class CheckpointTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = fs::temp_directory_path() /
+    dir_ = terrafe::testing::TempRoot() /
            ("terrafe_ckpt_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
     fs::remove_all(dir_);
     torch::manual_seed(7);

@@ -1,4 +1,5 @@
 #include "terrafe/sim/collect.h"
+#include "test_support.h"
 
 #include <gtest/gtest.h>
 
@@ -164,7 +165,7 @@ TEST(Collect, UnknownSceneFailsListingKnownOnes) {
 }
 
 TEST(Collect, UserTerrainFromConfig) {
-  const auto path = std::filesystem::temp_directory_path() / "terrafe_sim_collect_terrains.json";
+  const auto path = terrafe::testing::TempRoot() / "terrafe_sim_collect_terrains.json";
   std::ofstream(path) << R"({"slush": {"iciness": 0.6}})";
   CollectOptions options = Short(20.0);
   options.scene = "slush";

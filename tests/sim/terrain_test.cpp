@@ -1,4 +1,5 @@
 #include "terrafe/sim/terrain.h"
+#include "test_support.h"
 
 #include <gtest/gtest.h>
 
@@ -91,7 +92,7 @@ TEST(Terrain, UnknownSceneListsKnownOnes) {
 class TerrainFile : public ::testing::Test {
  protected:
   std::filesystem::path Write(const std::string& content) {
-    const auto dir = std::filesystem::temp_directory_path() /
+    const auto dir = terrafe::testing::TempRoot() /
                      ("terrafe_sim_terrain_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()) +
                       "_" + ::testing::UnitTest::GetInstance()->current_test_info()->name());
     std::filesystem::create_directories(dir);

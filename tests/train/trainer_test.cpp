@@ -1,4 +1,5 @@
 #include "terrafe/train/trainer.h"
+#include "test_support.h"
 
 #include <algorithm>
 #include <filesystem>
@@ -81,7 +82,7 @@ TrainerOptions TinyOptions(models::ModelKind kind) {
 class TrainerTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    out_ = fs::temp_directory_path() /
+    out_ = terrafe::testing::TempRoot() /
            ("terrafe_train_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
     fs::remove_all(out_);
     int seed = 0;
