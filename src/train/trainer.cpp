@@ -2,6 +2,9 @@
 #include "terrafe/train/trainer.h"
 
 #include <atomic>
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
 #include <chrono>
 #include <csignal>
 #include <cstdio>
@@ -103,6 +106,17 @@ std::string FingerprintData(const std::vector<SceneData>& scenes) {
 namespace {
 
 std::atomic<bool> g_interrupted{false};
+
+// LibTorch allocates and frees the large activation buffers of every step; glibc
+// serves those with fresh mmap()s, so each step pays page faults on ~1 GB (measured:
+// 42 % of the paper-size FE step in the kernel). Keeping freed memory in the heap
+// instead makes the paper-size FE step ~30 % faster with identical results.
+void KeepFreedMemoryInTheHeap() {
+#if defined(__GLIBC__)
+  mallopt(M_MMAP_MAX, 0);
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);
+#endif
+}
 extern "C" void HandleInterrupt(int) { g_interrupted = true; }
 
 // Rows [s (6, pose zeroed), u (2), dt (1), dx (6)] of one scene's transitions.
@@ -199,6 +213,7 @@ TrainSummary Train(const TrainerOptions& options, const std::vector<SceneData>& 
   }
   const bool is_fe = options.model.kind == models::ModelKind::kFunctionEncoder;
   if (options.num_threads > 0) torch::set_num_threads(options.num_threads);
+  KeepFreedMemoryInTheHeap();
   const fs::path checkpoint_dir = out_dir / "checkpoint";
   fs::create_directories(out_dir);
   const std::string fingerprint = FingerprintData(scenes);
