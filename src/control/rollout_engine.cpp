@@ -173,6 +173,18 @@ dnnl::algorithm EltwiseOf(models::Activation activation, float* alpha) {
   throw std::invalid_argument("NeuralRolloutEngine: unknown activation");
 }
 
+// One model input row [0, 0, 0, vx, vy, wz, v, w] from a state s [6] and a command u [2];
+// returns false when any used value is non-finite.
+inline bool FillModelInput(const float* s, const float* u, float* x) {
+  x[0] = x[1] = x[2] = 0.0f;
+  x[3] = s[3];
+  x[4] = s[4];
+  x[5] = s[5];
+  x[6] = u[0];
+  x[7] = u[1];
+  return std::isfinite(s[3] + s[4] + s[5] + u[0] + u[1]);
+}
+
 }  // namespace
 
 // ---------------------------------------------------------------------------------------
@@ -606,14 +618,7 @@ void NeuralRolloutEngine::Impl::RunChunk(int w, const Job& task) {
       for (int r = 0; r < rows; ++r) {
         const float* s = task.pred_states + static_cast<std::ptrdiff_t>(begin + r) * kOut;
         const float* u = task.controls + static_cast<std::ptrdiff_t>(begin + r) * 2;
-        float* x = in0 + r * kIn;
-        x[0] = x[1] = x[2] = 0.0f;
-        x[3] = s[3];
-        x[4] = s[4];
-        x[5] = s[5];
-        x[6] = u[0];
-        x[7] = u[1];
-        worker.bad[static_cast<std::size_t>(r)] = !std::isfinite(s[3] + s[4] + s[5] + u[0] + u[1]);
+        worker.bad[static_cast<std::size_t>(r)] = !FillModelInput(s, u, in0 + r * kIn);
       }
       Step(worker, set, task.dt);
       PoisonNonFinite(worker, rows);
@@ -626,14 +631,7 @@ void NeuralRolloutEngine::Impl::RunChunk(int w, const Job& task) {
       for (int r = 0; r < rows; ++r) {
         const float* s = task.states + (static_cast<std::ptrdiff_t>(begin + r) * (T + 1) + t) * kOut;
         const float* u = task.controls + (static_cast<std::ptrdiff_t>(begin + r) * T + t) * 2;
-        float* x = in0 + r * kIn;
-        x[0] = x[1] = x[2] = 0.0f;
-        x[3] = s[3];
-        x[4] = s[4];
-        x[5] = s[5];
-        x[6] = u[0];
-        x[7] = u[1];
-        worker.bad[static_cast<std::size_t>(r)] = !std::isfinite(s[3] + s[4] + s[5] + u[0] + u[1]);
+        worker.bad[static_cast<std::size_t>(r)] = !FillModelInput(s, u, in0 + r * kIn);
       }
       Step(worker, set, task.dt);
       PoisonNonFinite(worker, rows);
