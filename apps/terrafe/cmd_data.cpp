@@ -22,14 +22,12 @@ void RegisterData(CLI::App& app) {
     std::vector<std::filesystem::path> paths(dirs->begin(), dirs->end());
     std::vector<data::RunStats> all;
     for (const auto& run : experiments::ExpandRunDirs(paths)) {
-      data::PreprocessOptions options;
-      all.push_back(data::ComputeRunStats(run, options));
-      if (*verbose) {
-        const auto log = data::ReadDrivingLog(run);
-        data::PreprocessReport report;
-        data::BuildTransitionSets(log, options, &report);
-        std::cout << run.string() << ":\n" << report.Summary() << "\n";
-      }
+      // Read and preprocess once; the table and the verbose report share the result.
+      const auto log = data::ReadDrivingLog(run);
+      data::PreprocessReport report;
+      const auto sets = data::BuildTransitionSets(log, data::PreprocessOptions{}, &report);
+      all.push_back(data::ComputeRunStats(log, report, sets));
+      if (*verbose) std::cout << run.string() << ":\n" << report.Summary() << "\n";
     }
     std::cout << data::FormatRunStatsTable(all);
   });
