@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <array>
 #include <cstdio>
-#include <fstream>
 #include <map>
 #include <sstream>
 
@@ -12,6 +11,7 @@
 #include "terrafe/core/error.h"
 #include "terrafe/core/file_io.h"
 #include "terrafe/experiments/datasets.h"
+#include "terrafe/train/metrics_csv.h"
 
 namespace terrafe::experiments {
 namespace fs = std::filesystem;
@@ -39,30 +39,19 @@ struct Metrics {
 
 Metrics ReadRunMetrics(const fs::path& run_dir) {
   const fs::path path = run_dir / "metrics.csv";
-  std::istringstream in(ReadFile(path));
-  std::string line;
-  if (!std::getline(in, line)) throw InputError(path.string(), 1, "", "empty metrics file");
-  std::vector<std::string> header;
-  {
-    std::stringstream fields(line);
-    std::string cell;
-    while (std::getline(fields, cell, ',')) header.push_back(cell);
-  }
+  const train::MetricsCsv csv = train::ReadMetricsCsv(path);
+  if (csv.columns.empty()) throw InputError(path.string(), 1, "", "empty metrics file");
   Metrics metrics;
-  std::size_t line_number = 1;
-  while (std::getline(in, line)) {
-    ++line_number;
-    std::stringstream fields(line);
-    std::string cell;
-    std::vector<double> values;
-    while (std::getline(fields, cell, ',')) values.push_back(std::stod(cell));
-    if (values.size() != header.size()) throw InputError(path.string(), line_number, "", "wrong number of fields");
+  for (std::size_t r = 0; r < csv.rows.size(); ++r) {
+    const auto& values = csv.rows[r];
+    if (values.size() != csv.columns.size()) {
+      throw InputError(path.string(), csv.line_numbers[r], "", "wrong number of fields");
+    }
     metrics.steps.push_back(static_cast<long>(values[0]));
     std::map<std::string, std::pair<double, int>> sums;
-    for (std::size_t c = 3; c < header.size(); ++c) {
-      const std::string scene = header[c].substr(4);  // "mse_<scene>"
-      std::string role = PaperSceneRole(scene);
-      auto& [sum, count] = sums[role];
+    for (std::size_t c = 3; c < csv.columns.size(); ++c) {
+      const std::string scene = csv.columns[c].substr(4);  // "mse_<scene>"
+      auto& [sum, count] = sums[PaperSceneRole(scene)];
       sum += values[c];
       ++count;
     }

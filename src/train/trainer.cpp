@@ -8,7 +8,6 @@
 #include <chrono>
 #include <csignal>
 #include <cstdio>
-#include <fstream>
 #include <regex>
 #include <sstream>
 
@@ -20,6 +19,7 @@
 #include "terrafe/core/rng.h"
 #include "terrafe/models/checkpoint.h"
 #include "terrafe/train/evaluate.h"
+#include "terrafe/train/metrics_csv.h"
 #include "torch_networks.h"
 
 namespace terrafe::train {
@@ -177,24 +177,15 @@ void WriteMetrics(const fs::path& path, const std::vector<EvalSet>& eval_sets, c
   writer.Commit();
 }
 
+// The rows of an earlier run's metrics.csv up to `up_to_step` (a resumed run rewrites the rest).
 std::vector<MetricsRow> ReadMetrics(const fs::path& path, long up_to_step, std::size_t num_sets) {
   std::vector<MetricsRow> rows;
-  std::ifstream in(path);
-  std::string line;
-  if (!std::getline(in, line)) return rows;
-  while (std::getline(in, line)) {
-    std::stringstream fields(line);
-    std::string cell;
-    MetricsRow row{};
-    std::vector<double> values;
-    while (std::getline(fields, cell, ',')) values.push_back(std::stod(cell));
+  if (!fs::exists(path)) return rows;
+  for (const auto& values : ReadMetricsCsv(path).rows) {
     if (values.size() != 3 + num_sets) continue;
-    row.step = static_cast<long>(values[0]);
-    if (row.step > up_to_step) continue;
-    row.wall_s = values[1];
-    row.train_loss = values[2];
-    row.mse.assign(values.begin() + 3, values.end());
-    rows.push_back(row);
+    const long step = static_cast<long>(values[0]);
+    if (step > up_to_step) continue;
+    rows.push_back({step, values[1], values[2], std::vector<double>(values.begin() + 3, values.end())});
   }
   return rows;
 }
