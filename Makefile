@@ -1,7 +1,7 @@
 # terrafe — the two commands: `make demo` and `make test`. Both install missing
 # Debian packages (scripts/install-deps), configure and build first.
 #
-#   make demo           build, then run the main job end to end on the built-in simulator
+#   make demo           build, then `terrafe reproduce --preset quick` (report in out/demo/report.md)
 #   make test           build, then run the whole test suite (ctest)
 #   make build          configure + build (Release) into build/
 #   make bench          build, then run the benchmarks (results in out/bench/)
@@ -13,8 +13,7 @@ SANITIZE_DIR ?= build-sanitize
 BUILD_TYPE   ?= Release
 JOBS         ?= $(shell nproc)
 DEMO_OUT     ?= out/demo
-DEMO_MINUTES ?= 2
-DEMO_STEPS   ?= 400
+DEMO_ARGS    ?=
 TERRAFE      := $(BUILD_DIR)/apps/terrafe/terrafe
 CMAKE_ARGS   ?=
 
@@ -35,7 +34,7 @@ test: build
 	@ctest --test-dir $(BUILD_DIR) --output-on-failure -j$(JOBS)
 
 demo: build
-	@scripts/demo "$(TERRAFE)" "$(DEMO_OUT)" "$(DEMO_MINUTES)" "$(DEMO_STEPS)"
+	@scripts/demo "$(TERRAFE)" "$(DEMO_OUT)" $(DEMO_ARGS)
 
 bench: build
 	@scripts/run-benchmarks "$(BUILD_DIR)" out/bench

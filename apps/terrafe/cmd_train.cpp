@@ -6,6 +6,7 @@
 #include "commands.h"
 #include "terrafe/core/file_io.h"
 #include "terrafe/experiments/datasets.h"
+#include "terrafe/experiments/training.h"
 #include "terrafe/train/trainer.h"
 
 namespace terrafe::cli {
@@ -27,16 +28,7 @@ struct TrainArgs {
 };
 
 train::TrainerOptions OptionsFor(const TrainArgs& args) {
-  train::TrainerOptions options;
-  options.model = args.model == "node" ? models::ModelConfig::PaperNeuralOde() : models::ModelConfig::PaperFunctionEncoder();
-  if (args.preset == "quick") {
-    // Small enough for a laptop-minute per model: same method, smaller batches.
-    options.steps = 1500;
-    options.functions_per_batch = 8;
-    options.query_points = 200;
-    options.eval_every = 100;
-    options.checkpoint_every = 250;
-  }
+  train::TrainerOptions options = experiments::PresetTrainerOptions(args.model, args.preset);
   if (!args.config.empty()) {
     const auto json = nlohmann::json::parse(ReadFile(args.config));
     from_json(json, options);
@@ -76,22 +68,15 @@ void RegisterTrain(CLI::App& app) {
   cmd->add_flag("-q,--quiet", args->quiet, "No progress bar");
   cmd->callback([args] {
     const auto options = OptionsFor(*args);
-    const auto scenes = args->train_scenes.empty() ? experiments::PaperTrainScenes() : args->train_scenes;
     std::vector<std::filesystem::path> paths(args->data.begin(), args->data.end());
     const auto runs = experiments::LoadRuns(experiments::ExpandRunDirs(paths), data::PreprocessOptions{});
-    data::SplitOptions split;
-    split.seed = args->seed;
-    const auto learning = experiments::BuildLearningData(runs.sets, scenes, split);
-    std::cout << "training " << models::ToString(options.model.kind) << " (k=" << options.model.num_bases << ", "
-              << options.model.NumParameters() << " parameters) on";
-    for (const auto& s : learning.train_scenes) std::cout << " " << s.scene << " (" << s.train.size() << ")";
-    std::cout << "; evaluating on";
-    for (const auto& e : learning.eval_sets) std::cout << " " << e.name << "/" << e.role;
-    std::cout << "\n";
-    experiments::TrainingProvenance provenance{scenes, split, {}};
-    for (const auto& p : paths) provenance.runs.push_back(p.string());
-    experiments::WriteTrainingProvenance(std::filesystem::path(args->out) / "data.json", provenance);
-    const auto summary = train::Train(options, learning.train_scenes, learning.eval_sets, args->out, !args->quiet);
+    experiments::TrainRunRequest request;
+    request.options = options;
+    request.train_scenes = args->train_scenes;
+    request.run_paths = args->data;
+    request.out = args->out;
+    request.show_progress = !args->quiet;
+    const auto summary = experiments::TrainOnRuns(request, runs.sets);
     std::cout << summary.BriefReport() << "\n";
   });
 }

@@ -14,5 +14,7 @@ void RegisterAdapt(CLI::App& app);
 void RegisterNavigate(CLI::App& app);
 void RegisterBench(CLI::App& app);
 void RegisterPlot(CLI::App& app);
+void RegisterKStep(CLI::App& app);
+void RegisterReproduce(CLI::App& app);
 
 }  // namespace terrafe::cli

@@ -21,6 +21,8 @@ int main(int argc, char** argv) {
   terrafe::cli::RegisterNavigate(app);
   terrafe::cli::RegisterBench(app);
   terrafe::cli::RegisterPlot(app);
+  terrafe::cli::RegisterKStep(app);
+  terrafe::cli::RegisterReproduce(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -5,20 +5,12 @@
 #include <cmath>
 #include <numeric>
 
+#include "terrafe/core/hash.h"
 #include "terrafe/core/options.h"
 #include "terrafe/core/rng.h"
 
 namespace terrafe::data {
 namespace {
-
-// FNV-1a, 64 bit: stable across platforms and runs (std::hash is not).
-std::uint64_t Fnv1a(std::string_view bytes, std::uint64_t h = 0xcbf29ce484222325ULL) {
-  for (unsigned char c : bytes) {
-    h ^= c;
-    h *= 0x100000001b3ULL;
-  }
-  return h;
-}
 
 TransitionSet Subset(const TransitionSet& set, const std::vector<std::size_t>& indices) {
   TransitionSet out;
@@ -41,9 +33,9 @@ bool SplitOptions::IsValid(std::string* error) const {
 }
 
 std::uint64_t SplitStreamId(const TransitionSet& set) {
-  std::uint64_t h = Fnv1a(set.source);
-  h = Fnv1a(std::string_view("\0", 1), h);
-  h = Fnv1a(set.scene, h);
+  std::uint64_t h = Fnv1a64(set.source);
+  h = Fnv1a64(std::string_view("\0", 1), h);
+  h = Fnv1a64(set.scene, h);
   const std::uint64_t start_bits = std::bit_cast<std::uint64_t>(set.start_time);
   h ^= start_bits + 0x9e3779b97f4a7c15ULL + (h << 6) + (h >> 2);
   return h;

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstdio>
 #include <map>
 #include <sstream>
@@ -131,6 +132,180 @@ void PlotTrainingCurves(const std::vector<fs::path>& run_dirs, const std::vector
     gp << "\n";
   }
   gp << "unset multiplot\n";
+  WriteFileAtomically(gp_path, gp.str());
+  RunGnuplot(gp_path);
+}
+
+namespace {
+
+// Iciness θ of the paper's scenes (DESIGN.md); -1 for any other scene.
+double SceneIciness(const std::string& scene) {
+  static const std::map<std::string, double> theta{{"scene0", 0.0},   {"scene6", 0.25},  {"scene7", 0.5},
+                                                   {"scene2", 0.75},  {"scene5", 0.812}, {"scene3", 0.875},
+                                                   {"scene4", 0.939}, {"scene1", 1.0}};
+  const auto it = theta.find(scene);
+  return it == theta.end() ? -1.0 : it->second;
+}
+
+std::string ShortRole(const std::string& role) {
+  if (role == "in_distribution") return "in-dist.";
+  if (role == "interpolation") return "interp.";
+  if (role == "extrapolation") return "extrap.";
+  if (role == "heldout") return "held out";
+  return role;
+}
+
+std::vector<std::string> SplitCsvLine(const std::string& line) {
+  std::vector<std::string> fields;
+  std::string field;
+  std::istringstream in(line);
+  while (std::getline(in, field, ',')) fields.push_back(field);
+  if (!line.empty() && line.back() == ',') fields.emplace_back();
+  return fields;
+}
+
+double ParseNumber(const std::string& text, const fs::path& path, std::size_t line, const std::string& field) {
+  try {
+    std::size_t used = 0;
+    const double value = std::stod(text, &used);
+    if (used != text.size()) throw std::invalid_argument(text);
+    return value;
+  } catch (const std::exception&) {
+    throw InputError(path.string(), line, field, "not a number: '" + text + "'");
+  }
+}
+
+}  // namespace
+
+OneStepSummary ReadOneStepSummaryCsv(const fs::path& path) {
+  std::istringstream in(ReadFile(path));
+  std::string line;
+  if (!std::getline(in, line)) throw InputError(path.string(), 1, "", "empty file");
+  if (!line.empty() && line.back() == '\r') line.pop_back();
+  const auto header = SplitCsvLine(line);
+  if (header.size() < 3 || header[0] != "scene" || header[1] != "role") {
+    throw InputError(path.string(), 1, "", "expected a header 'scene,role,...' (terrafe eval output)");
+  }
+  const bool is_table = header[2] == "queries";
+  const std::size_t first = is_table ? 3 : 2;
+  if (!is_table && (header.size() - 2) % 3 != 0) {
+    throw InputError(path.string(), 1, "", "a summary needs median_<L>,min_<L>,max_<L> triples after scene,role");
+  }
+  OneStepTable table;
+  OneStepSummary summary;
+  for (std::size_t c = first; c < header.size(); ++c) {
+    if (is_table) {
+      if (header[c].rfind("mse_", 0) != 0) throw InputError(path.string(), 1, header[c], "expected mse_<model>");
+      table.models.push_back(header[c].substr(4));
+    } else {
+      const std::size_t l = (c - 2) / 3;
+      const char* prefix = (c - 2) % 3 == 0 ? "median_" : (c - 2) % 3 == 1 ? "min_" : "max_";
+      if (header[c].rfind(prefix, 0) != 0) {
+        throw InputError(path.string(), 1, header[c], std::string("expected ") + prefix + "<label>");
+      }
+      const std::string label = header[c].substr(std::string(prefix).size());
+      if ((c - 2) % 3 == 0) {
+        summary.labels.push_back(label);
+      } else if (label != summary.labels[l]) {
+        throw InputError(path.string(), 1, header[c], "label differs from its median_ column '" + summary.labels[l] + "'");
+      }
+    }
+  }
+  std::size_t line_number = 1;
+  while (std::getline(in, line)) {
+    ++line_number;
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.empty()) continue;
+    const auto fields = SplitCsvLine(line);
+    if (fields.size() != header.size()) {
+      throw InputError(path.string(), line_number, "",
+                       fmt::format("{} fields, the header has {}", fields.size(), header.size()));
+    }
+    std::vector<double> values;
+    for (std::size_t c = first; c < fields.size(); ++c) values.push_back(ParseNumber(fields[c], path, line_number, header[c]));
+    if (is_table) {
+      table.scenes.push_back(fields[0]);
+      table.roles.push_back(fields[1]);
+      table.num_queries.push_back(static_cast<long>(ParseNumber(fields[2], path, line_number, "queries")));
+      table.mse.push_back(values);
+    } else {
+      summary.scenes.push_back(fields[0]);
+      summary.roles.push_back(fields[1]);
+      std::vector<double> med, lo, hi;
+      for (std::size_t l = 0; l < summary.labels.size(); ++l) {
+        med.push_back(values[3 * l]);
+        lo.push_back(values[3 * l + 1]);
+        hi.push_back(values[3 * l + 2]);
+      }
+      summary.median.push_back(med);
+      summary.min.push_back(lo);
+      summary.max.push_back(hi);
+    }
+  }
+  if (!is_table) return summary;  // runs per label are not recorded in a summary file
+  return SummarizeByLabel(table);
+}
+
+void PlotErrorPerScene(const OneStepSummary& summary, const fs::path& png) {
+  if (summary.scenes.empty() || summary.labels.empty()) throw Error("error-per-scene plot: no scenes or labels to plot");
+  // Scenes by iciness (pavement → ice), other scenes after them by name.
+  std::vector<std::size_t> order(summary.scenes.size());
+  for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+    const double ta = SceneIciness(summary.scenes[a]), tb = SceneIciness(summary.scenes[b]);
+    if ((ta < 0) != (tb < 0)) return tb < 0;
+    if (ta != tb) return ta < tb;
+    return summary.scenes[a] < summary.scenes[b];
+  });
+  const std::size_t num_labels = summary.labels.size();
+  const double spread = 0.5;
+  std::ostringstream dat;
+  for (std::size_t l = 0; l < num_labels; ++l) {
+    const double offset = num_labels > 1 ? spread * (static_cast<double>(l) / static_cast<double>(num_labels - 1) - 0.5) : 0.0;
+    dat << "# " << summary.labels[l] << ": x median min max scene\n";
+    for (std::size_t x = 0; x < order.size(); ++x) {
+      const std::size_t s = order[x];
+      dat << fmt::format("{:.4g} {:.9g} {:.9g} {:.9g} {}\n", static_cast<double>(x) + offset, summary.median[s][l],
+                         summary.min[s][l], summary.max[s][l], summary.scenes[s]);
+    }
+    dat << "\n\n";
+  }
+  fs::path dat_path = png, gp_path = png;
+  dat_path.replace_extension(".dat");
+  gp_path.replace_extension(".gp");
+  WriteFileAtomically(dat_path, dat.str());
+  std::ostringstream tics;
+  for (std::size_t x = 0; x < order.size(); ++x) {
+    const std::size_t s = order[x];
+    const double theta = SceneIciness(summary.scenes[s]);
+    std::string tic = summary.scenes[s];
+    if (theta >= 0) tic += fmt::format("\\nθ = {:.3g}", theta);
+    tic += "\\n(" + ShortRole(s < summary.roles.size() ? summary.roles[s] : "") + ")";
+    tics << (x ? ", " : "") << "\"" << tic << "\" " << x;
+  }
+  const std::vector<std::string> colors{"#1565c0", "#c62828", "#2e7d32", "#6a1b9a", "#ef6c00"};
+  const std::vector<int> point_types{7, 5, 9, 11, 13};
+  std::ostringstream gp;
+  gp << "# terrafe one-step error per scene: gnuplot " << gp_path.filename().string() << "\n"
+     << fmt::format("set terminal pngcairo size {},520 font 'DejaVu Sans,11'\n", std::max(700, 110 * static_cast<int>(order.size()) + 200))
+     << "set output '" << png.string() << "'\n"
+     << "set title 'One-step MSE per scene: median over models sharing a label, bars = min-max'\n"
+     << "set logscale y\nset format y '10^{%T}'\nset mytics 10\nset grid ytics mytics lw 0.5\n"
+     << "set key outside right top\nset bmargin 7\n"
+     << "set xtics (" << tics.str() << ") noenhanced\n"
+     << fmt::format("set xrange [-0.6:{:.1f}]\n", static_cast<double>(order.size()) - 0.4)
+     << "set xlabel 'scene, ordered by iciness θ (pavement → ice)' offset 0,-2.2\n"
+     << "set ylabel 'one-step MSE (raw units)'\nplot ";
+  for (std::size_t l = 0; l < num_labels; ++l) {
+    const std::string& color = colors[l % colors.size()];
+    std::string title = summary.labels[l];
+    if (l < summary.runs.size() && summary.runs[l] > 0) title += fmt::format(" ({} models)", summary.runs[l]);
+    gp << (l ? ", \\\n     " : "") << "'" << dat_path.string() << "' index " << l
+       << " using 1:2 with lines lw 1 dt 2 lc rgb '" << color << "' notitle, \\\n     '" << dat_path.string()
+       << "' index " << l << " using 1:2:3:4 with yerrorbars pt " << point_types[l % point_types.size()]
+       << " ps 1.3 lw 1.5 lc rgb '" << color << "' title '" << title << "' noenhanced";
+  }
+  gp << "\n";
   WriteFileAtomically(gp_path, gp.str());
   RunGnuplot(gp_path);
 }

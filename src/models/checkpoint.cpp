@@ -4,21 +4,14 @@
 #include <fstream>
 
 #include "terrafe/core/file_io.h"
+#include "terrafe/core/hash.h"
 #include "terrafe/models/function_encoder.h"
 
 namespace terrafe::models {
 namespace fs = std::filesystem;
 
 std::string HashBytes(const void* data, std::size_t size, std::uint64_t seed) {
-  std::uint64_t hash = seed;
-  const auto* bytes = static_cast<const unsigned char*>(data);
-  for (std::size_t i = 0; i < size; ++i) {
-    hash ^= bytes[i];
-    hash *= 0x100000001b3ULL;
-  }
-  char hex[17];
-  std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(hash));
-  return hex;
+  return HexDigest(Fnv1a64(std::string_view(static_cast<const char*>(data), size), seed));
 }
 
 std::string HashFile(const fs::path& path) {

@@ -37,3 +37,76 @@ TEST(Plotting, TrainingCurvesSummariseSeedsPerRole) {
 
 }  // namespace
 }  // namespace terrafe::experiments
+
+namespace terrafe::experiments {
+namespace {
+
+OneStepSummary TwoLabelSummary() {
+  OneStepSummary summary;
+  summary.labels = {"FE", "NODE"};
+  summary.runs = {3, 3};
+  summary.scenes = {"scene1", "scene0", "scene5"};
+  summary.roles = {"extrapolation", "in_distribution", "interpolation"};
+  summary.median = {{1e-4, 2e-3}, {3e-4, 4e-4}, {2e-4, 5e-4}};
+  summary.min = {{0.5e-4, 1e-3}, {2e-4, 3e-4}, {1e-4, 4e-4}};
+  summary.max = {{2e-4, 3e-3}, {4e-4, 6e-4}, {3e-4, 7e-4}};
+  return summary;
+}
+
+TEST(Plotting, ErrorPerSceneOrdersScenesByIcinessWithMedianAndRange) {
+  const fs::path dir = terrafe::testing::TempRoot() / "terrafe_error_per_scene_test";
+  fs::remove_all(dir);
+  const fs::path png = dir / "per_scene.png";
+  try {
+    PlotErrorPerScene(TwoLabelSummary(), png);
+  } catch (const Error& e) {
+    if (std::system("gnuplot --version > /dev/null 2>&1") != 0) GTEST_SKIP() << "no gnuplot";
+    FAIL() << e.what();
+  }
+  EXPECT_GT(fs::file_size(png), 1000u);
+  // x = position by iciness (scene0, scene5, scene1) ± 0.25 per label.
+  const std::string dat = ReadFile(dir / "per_scene.dat");
+  EXPECT_NE(dat.find("# FE: x median min max scene\n-0.25 0.0003 0.0002 0.0004 scene0\n0.75 0.0002 0.0001 0.0003 "
+                     "scene5\n1.75 0.0001 5e-05 0.0002 scene1\n"),
+            std::string::npos)
+      << dat;
+  EXPECT_NE(dat.find("# NODE: x median min max scene\n0.25 0.0004 0.0003 0.0006 scene0\n"), std::string::npos) << dat;
+  const std::string gp = ReadFile(dir / "per_scene.gp");
+  EXPECT_NE(gp.find("\"scene5\\nθ = 0.812\\n(interp.)\" 1"), std::string::npos) << gp;
+  EXPECT_NE(gp.find("FE (3 models)"), std::string::npos) << gp;
+  EXPECT_THROW(PlotErrorPerScene(OneStepSummary{}, png), Error);
+  fs::remove_all(dir);
+}
+
+TEST(Plotting, ReadsOneStepSummaryAndPerModelTables) {
+  const fs::path dir = terrafe::testing::TempRoot() / "terrafe_read_summary_test";
+  fs::remove_all(dir);
+  const auto summary = TwoLabelSummary();
+  WriteOneStepSummaryCsv(dir / "one_step.summary.csv", summary);
+  const auto read = ReadOneStepSummaryCsv(dir / "one_step.summary.csv");
+  EXPECT_EQ(read.labels, summary.labels);
+  EXPECT_EQ(read.scenes, summary.scenes);
+  EXPECT_EQ(read.roles, summary.roles);
+  EXPECT_EQ(read.median, summary.median);
+  EXPECT_EQ(read.max, summary.max);
+  // A per-model table: models sharing a name are summarised.
+  WriteFileAtomically(dir / "one_step.csv",
+                      "scene,role,queries,mse_FE,mse_FE,mse_NODE\nscene5,interpolation,100,1,3,7\n");
+  const auto table = ReadOneStepSummaryCsv(dir / "one_step.csv");
+  ASSERT_EQ(table.labels, (std::vector<std::string>{"FE", "NODE"}));
+  EXPECT_EQ(table.runs, (std::vector<int>{2, 1}));
+  EXPECT_DOUBLE_EQ(table.median[0][0], 2.0);
+  EXPECT_DOUBLE_EQ(table.max[0][0], 3.0);
+  WriteFileAtomically(dir / "bad.csv", "scene,role,median_FE,min_FE,max_FE\nscene5,interpolation,1,x,3\n");
+  try {
+    ReadOneStepSummaryCsv(dir / "bad.csv");
+    FAIL() << "expected an InputError";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.line(), 2u);
+    EXPECT_EQ(e.field(), "min_FE");
+  }
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace terrafe::experiments

@@ -6,6 +6,8 @@
 #include <string>
 #include <vector>
 
+#include "terrafe/experiments/one_step_eval.h"
+
 namespace terrafe::experiments {
 
 // Runs `gnuplot script`; throws terrafe::Error naming the script (and gnuplot's
@@ -18,5 +20,18 @@ void RunGnuplot(const std::filesystem::path& script);
 // sharing it and a min–max band. Writes <png>.dat and <png>.gp beside the PNG.
 void PlotTrainingCurves(const std::vector<std::filesystem::path>& run_dirs, const std::vector<std::string>& labels,
                         const std::filesystem::path& png);
+
+// One-step MSE per scene: scenes on x ordered by iciness θ (pavement → ice, unknown scenes
+// last; each tick names the scene and its role, e.g. "scene5\n(interp.)"), one point per
+// label at the median with a min–max error bar, log y. Writes <png>.dat (one block per
+// label: x median min max scene) and <png>.gp beside the PNG; throws terrafe::Error when
+// there is nothing to plot or gnuplot fails.
+void PlotErrorPerScene(const OneStepSummary& summary, const std::filesystem::path& png);
+
+// Reads what `terrafe eval` writes: a summary (WriteOneStepSummaryCsv: scene,role,
+// median_<L>,min_<L>,max_<L>,...) or a per-model table (WriteOneStepCsv: scene,role,
+// queries,mse_<model>,...; models sharing a name are summarised as SummarizeByLabel does).
+// Throws InputError naming the file, line and field at fault.
+OneStepSummary ReadOneStepSummaryCsv(const std::filesystem::path& path);
 
 }  // namespace terrafe::experiments

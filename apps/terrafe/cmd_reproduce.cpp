@@ -1,0 +1,91 @@
+// `terrafe reproduce`: the paper's evidence end to end (experiments/reproduce.h).
+#include <cstdio>
+#include <iostream>
+#include <memory>
+
+#include "commands.h"
+#include "terrafe/core/progress.h"
+#include "terrafe/experiments/reproduce.h"
+
+namespace terrafe::cli {
+
+void RegisterReproduce(CLI::App& app) {
+  struct Args {
+    std::string preset = "quick";
+    std::string out = "out/reproduce";
+    std::vector<std::string> data;
+    std::vector<std::string> train_scenes;
+    std::vector<std::string> kstep_scenes;
+    std::vector<std::uint64_t> seeds;
+    std::string timelapse_scene;
+    int steps = 0;
+    double minutes = 0.0;
+    int trials = -1;
+    int rollouts = 0;
+    int threads = 0;
+    bool quiet = false;
+    bool print_config = false;
+  };
+  auto args = std::make_shared<Args>();
+  auto* cmd = app.add_subcommand(
+      "reproduce",
+      "Regenerate the paper's evidence end to end: collect the 8 scenes -> train FE and NODE over seeds -> one-step "
+      "evaluation -> adaptation curve -> k-step rollouts -> rollout timelapse -> closed-loop trials on ice -> "
+      "report.md with every table and figure and the paper's claims against the measured figures. Resumable: a stage "
+      "that finished with the same configuration is skipped (stages/<stage>.json); rerun after an interruption.");
+  cmd->add_option("--preset", args->preset,
+                  "quick: minutes on 2 cores (3 min of driving per scene, 2 seeds, 300 steps, 4 closed-loop trials "
+                  "K=128 T=40); paper: the paper's sizes (15 min per scene, 10 seeds, 10k steps, 1000 rollouts, "
+                  "20 trials K=1000 T=100) - days on 2 cores, see README")
+      ->check(CLI::IsMember({"quick", "paper"}))
+      ->capture_default_str();
+  cmd->add_option("--out", args->out, "Output folder (report.md, reproduce_config.json, stages/, one folder per stage)")
+      ->capture_default_str();
+  cmd->add_option("--data", args->data,
+                  "Your own logs (run folders or folders of runs) instead of simulated ones; the closed loop is "
+                  "then skipped. Use with --train-scenes and --kstep-scenes");
+  cmd->add_option("--train-scenes", args->train_scenes, "Scenes to train on (default: the paper's six)")->delimiter(',');
+  cmd->add_option("--kstep-scenes", args->kstep_scenes, "Scenes of the k-step evaluation (default scene5,scene1)")
+      ->delimiter(',');
+  cmd->add_option("--timelapse-scene", args->timelapse_scene, "Scene of the rollout timelapse (default scene1)");
+  cmd->add_option("--seeds", args->seeds, "Override the training seeds, e.g. 0,1,2")->delimiter(',');
+  cmd->add_option("--steps", args->steps, "Override the training steps")->check(CLI::PositiveNumber);
+  cmd->add_option("--minutes", args->minutes, "Override the simulated minutes per scene")->check(CLI::PositiveNumber);
+  cmd->add_option("--trials", args->trials, "Override the closed-loop trials per model (0: skip)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--rollouts", args->rollouts, "Override the k-step rollouts per model")->check(CLI::PositiveNumber);
+  cmd->add_option("--threads", args->threads, "Threads (default: all cores)")->check(CLI::PositiveNumber);
+  cmd->add_flag("--print-config", args->print_config, "Print the effective configuration as JSON and exit");
+  cmd->add_flag("-q,--quiet", args->quiet, "No progress bars");
+  cmd->callback([args] {
+    experiments::ReproduceRequest request;
+    request.config = experiments::ReproducePreset(args->preset);
+    auto& c = request.config;
+    if (!args->train_scenes.empty()) c.train_scenes = args->train_scenes;
+    if (!args->kstep_scenes.empty()) c.kstep_scenes = args->kstep_scenes;
+    if (!args->timelapse_scene.empty()) c.timelapse_scene = args->timelapse_scene;
+    if (!args->seeds.empty()) c.seeds = args->seeds;
+    if (args->steps > 0) c.train_steps = args->steps;
+    if (args->minutes > 0) c.minutes_per_scene = args->minutes;
+    if (args->trials >= 0) c.nav_trials = args->trials;
+    if (args->rollouts > 0) c.kstep_rollouts = args->rollouts;
+    if (args->threads > 0) c.threads = args->threads;
+    request.out = args->out;
+    request.data.assign(args->data.begin(), args->data.end());
+    request.show_progress = !args->quiet;
+    if (args->print_config) {
+      std::cout << nlohmann::json(c).dump(2) << "\n";
+      return;
+    }
+    const auto outcomes = experiments::RunReproduce(request);
+    double total = 0.0;
+    std::cout << "\nstages:\n";
+    for (const auto& o : outcomes) {
+      std::cout << "  " << o.name << ": " << (o.skipped ? "reused" : "ran") << " (" << FormatDuration(o.wall_s) << ")\n";
+      if (!o.skipped) total += o.wall_s;
+    }
+    std::cout << "report: " << (request.out / "report.md").string() << "\n";
+  });
+}
+
+}  // namespace terrafe::cli

@@ -1,0 +1,161 @@
+#pragma once
+// `terrafe kstep`: the paper's multi-step (k-step) prediction error — open-loop rollouts
+// of each model over the logged commands, accumulated MSE against the logged states over
+// a 10 s horizon, median with a 10–90 % band over 100 rollouts per model, on the
+// held-out scenes (scene5 interpolation, scene1 extrapolation).
+//
+// Protocol (every choice here is recorded in config.json by RunKStepCommand):
+//  - A rollout window is `horizon_steps` consecutive transitions of one segment
+//    (TransitionSet: an unbroken chain, so a window never bridges a gap, a split or a
+//    scene change). Windows are drawn uniformly (seeded) among every eligible start of
+//    the scene, without replacement when there are enough (else with replacement).
+//  - From the logged state x_0 at the window start the model is integrated for H steps:
+//    step i feeds the LOGGED command u_i and the logged dt_i, predicts the model-frame
+//    increment dx = Σ_j α_j G_j(s, u_i, dt_i) (a neural ODE: its one network, α = 1) and
+//    composes it, x̂_{i+1} = ApplyBodyFrameDelta(x̂_i, dx) (terrafe/core/body_frame.h).
+//    All rollouts of one model are one batch per step.
+//  - FE coefficients: one ridge fit (G + λI) α = F per rollout (function_encoder.h), from
+//    `example_transitions` transitions of the same scene that are not in the window:
+//      kPreceding (default)  the n transitions immediately before the window in its
+//                            segment (t0−n … t0−1): what the robot would have seen online;
+//                            a window is eligible only if its segment has them;
+//      kElsewhere            n transitions drawn at random (seeded) from the scene's
+//                            transitions outside the window (any segment).
+//    Eligibility is the same for every model, so FE and NODE see the same windows.
+//  - Pairing: the r-th model of every label (e.g. seed r of FE and seed r of NODE) uses
+//    the same windows (draw r of the scene); different r draw different windows. Models
+//    sharing a label are pooled: each contributes rollouts_per_model rollouts.
+//  - Error at step k (k = 1..H), in raw units like the one-step MSE (mean over 6 components):
+//      e_k = (1/6) [ (p̂x−px)² + (p̂y−py)² + wrap(ψ̂−ψ)² + (v̂x−vx)² + (v̂y−vy)² + (ŵz−wz)² ]
+//    position in the world frame (m; the sum of the two is frame-invariant), heading
+//    wrapped to (−π, π] (rad), velocities in each state's own body frame (m/s, rad/s).
+//    The accumulated error A_k = Σ_{i=1..k} e_i is non-decreasing in k.
+//  - A rollout whose predicted state becomes non-finite or absurd (|v| or |wz| > 1e3)
+//    counts as diverged: its error is +inf from that step on (it sorts above every
+//    finite rollout in the percentiles; the curve records how many diverged).
+//  - Scenes a model was trained on are not excluded from the windows: this evaluation is
+//    meant for the held-out scenes.
+//  - Deterministic for a given seed, data and models.
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "terrafe/core/types.h"
+#include "terrafe/data/transition.h"
+#include "terrafe/models/basis_set.h"
+
+namespace terrafe::experiments {
+
+enum class KStepExamples { kPreceding, kElsewhere };
+std::string ToString(KStepExamples examples);            // "preceding", "elsewhere"
+KStepExamples ParseKStepExamples(const std::string& name);  // throws std::invalid_argument
+
+struct KStepOptions {
+  std::vector<std::string> scenes = {"scene5", "scene1"};
+  int horizon_steps = 100;       // H: 10 s at 10 Hz
+  int rollouts_per_model = 100;
+  int example_transitions = 100;  // n of the FE coefficient fit
+  KStepExamples examples = KStepExamples::kPreceding;
+  double ridge_lambda = 1e-3;     // λ, the paper's (and `terrafe eval`'s) value
+  std::uint64_t seed = 0;
+
+  bool IsValid(std::string* error) const;
+};
+
+// One open-loop window of a log: transitions [start, start + steps) of *set.
+struct LogWindow {
+  const data::TransitionSet* set = nullptr;
+  std::size_t start = 0;
+};
+
+// Logged states x_0 … x_steps of a window (x_0 = transitions[start].state).
+std::vector<StateArray> LoggedStates(const LogWindow& window, int steps);
+
+// α per window, batched over all windows: the ridge fit on that window's examples for a
+// function encoder; [1] for a neural ODE (examples ignored). Throws std::invalid_argument
+// for an FE window without examples.
+std::vector<Eigen::VectorXd> FitWindowCoefficients(const models::BasisSet& model,
+                                                   const std::vector<std::vector<data::Transition>>& examples,
+                                                   double lambda);
+
+// Open-loop rollouts of `model` over every window at once (see the protocol above):
+// result[w][i] is x̂_i of window w, i = 0..steps (x̂_0 the logged start state). A diverged
+// rollout is NaN from the step it diverged on. Throws std::invalid_argument when a window
+// runs past its set's end or coefficients and windows disagree in number or size.
+std::vector<std::vector<StateArray>> RolloutOverLog(const models::BasisSet& model,
+                                                    const std::vector<Eigen::VectorXd>& coefficients,
+                                                    const std::vector<LogWindow>& windows, int steps);
+
+// e_k of the protocol for one predicted/logged state pair; +inf if `predicted` is not finite.
+double StateSquaredError(const StateArray& predicted, const StateArray& logged);
+
+// The rollouts of draw `replica` on one scene: windows and their FE examples. `sets` may
+// hold every scene (the scene's sets are picked by label) and must outlive the result.
+// Throws terrafe::Error naming the scene when it is absent or has no eligible window.
+struct KStepDraw {
+  LogWindow window;
+  std::vector<data::Transition> examples;
+};
+std::vector<KStepDraw> DrawKStepRollouts(const std::vector<data::TransitionSet>& sets, const std::string& scene,
+                                         const KStepOptions& options, std::uint64_t replica);
+
+struct KStepRollout {
+  std::string label;
+  int model = 0;  // index into the models / checkpoint_dirs
+  std::string scene;
+  std::string source;  // the window's run
+  double start_time = 0.0;
+  std::vector<double> accumulated;  // A_1 … A_H
+  int diverged_at = 0;              // first step k with e_k = inf, 0 if none
+};
+
+struct KStepCurve {
+  std::string label;
+  std::string scene;
+  std::string role;  // PaperSceneRole
+  std::vector<double> median, p10, p90;  // A_k over the pooled rollouts, k = 1..H
+  long rollouts = 0;
+  int models = 0;
+  long diverged = 0;
+};
+
+struct KStepResult {
+  std::vector<KStepCurve> curves;      // label-major (labels in first-appearance order), then options.scenes
+  std::vector<KStepRollout> rollouts;  // every rollout, raw
+  double nominal_dt = 0.1;             // mean logged dt over every window, s (for the time axis)
+  KStepOptions options;
+
+  const KStepCurve* Find(const std::string& label, const std::string& scene) const;  // null if absent
+};
+
+// The evaluation on loaded models (labels[m] for models[m]; empty labels: "model<m>").
+KStepResult RunKStepEval(const std::vector<models::BasisSet>& models, const std::vector<std::string>& labels,
+                         const std::vector<data::TransitionSet>& sets, const KStepOptions& options);
+// The same from checkpoint folders (a folder or its checkpoint/; empty labels: folder names).
+KStepResult RunKStepEval(const std::vector<std::filesystem::path>& checkpoint_dirs,
+                         const std::vector<std::string>& labels, const std::vector<data::TransitionSet>& sets,
+                         const KStepOptions& options);
+
+// label,scene,role,step,time_s,median,p10,p90,rollouts,diverged (one row per curve and k).
+void WriteKStepCsv(const std::filesystem::path& path, const KStepResult& result);
+// label,model,scene,source,start_time,diverged_at,A_1,…,A_H (one row per rollout).
+void WriteKStepRolloutsCsv(const std::filesystem::path& path, const KStepResult& result);
+// Per scene, one row per label: accumulated MSE "median [p10, p90]" at 1 s, 5 s, 10 s
+// (k = round(t / nominal_dt), those within the horizon, and always at k = H).
+std::string FormatKStepTable(const KStepResult& result);
+// One panel per scene, log y, median line + 10–90 % band per label over the horizon in s.
+// Writes <png>.dat and <png>.gp beside the PNG; false (with the reason) when gnuplot fails.
+bool PlotKStep(const std::filesystem::path& png, const KStepResult& result, std::string* error);
+
+// The whole `terrafe kstep`: loads the checkpoints and runs (LoadRuns, default
+// preprocessing), writes out_dir/kstep.{csv,dat,gp,png}, kstep_rollouts.csv and
+// config.json (effective options, seed, models, data), prints the table.
+KStepResult RunKStepCommand(const std::vector<std::filesystem::path>& model_dirs, const std::vector<std::string>& labels,
+                            const std::vector<std::filesystem::path>& data, const std::filesystem::path& out_dir,
+                            const KStepOptions& options);
+
+}  // namespace terrafe::experiments

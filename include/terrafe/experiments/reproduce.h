@@ -1,0 +1,122 @@
+#pragma once
+// `terrafe reproduce`: the paper's evidence regenerated end to end, as resumable stages
+//   collect   simulated logs of the 8 paper scenes (skipped when the user gives --data)
+//   train     FE and NODE, one run per seed (each run resumes its own checkpoint)
+//   eval      one-step MSE per scene, training curves, error-per-scene figure
+//   adapt     one-step MSE against the number of online points
+//   kstep     accumulated k-step MSE over the horizon (default 10 s) on scene5 and scene1
+//   timelapse predicted rollouts during a fast turn on ice
+//   navigate  closed-loop MPPI in seeded forests on ice: FE vs NODE vs unicycle vs oracle
+//             (simulator only: skipped for the user's own logs)
+//   report    report.md: every table and figure, and the paper's claims against ours
+// Every stage records its configuration and a hash of it (with the hashes of the stages
+// it depends on) in <out>/stages/<stage>.json. A rerun skips a stage that finished with
+// the same hash; a stage whose configuration changed is rerun after its old outputs are
+// moved aside to <folder>.stale-<old hash> (nothing is deleted). An interrupted stage
+// (no "finished" record) is rerun; training resumes from its checkpoints.
+
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+namespace terrafe::experiments {
+
+struct ReproduceConfig {
+  std::string preset = "quick";
+  // collect
+  double minutes_per_scene = 3.0;
+  std::uint64_t collect_seed = 0;
+  // train: every model kind × every seed
+  std::vector<std::uint64_t> seeds = {0, 1};
+  std::string trainer_preset = "quick";  // PresetTrainerOptions
+  int train_steps = 300;                 // overrides the trainer preset's steps
+  int eval_every = 50;                   // steps between the training curves' points
+  std::vector<std::string> train_scenes; // empty: the paper's
+  // eval
+  int eval_examples = 100;
+  // adapt
+  std::vector<int> adapt_windows = {1, 2, 3, 5, 10, 20, 50, 100};
+  int adapt_max_queries = 1000;
+  // kstep
+  std::vector<std::string> kstep_scenes = {"scene5", "scene1"};
+  int kstep_horizon_steps = 100;
+  int kstep_rollouts = 100;  // per model (seed)
+  // timelapse
+  std::string timelapse_scene = "scene1";
+  // navigate
+  int nav_trials = 4;
+  std::uint64_t nav_seed = 100;
+  int nav_samples = 128;
+  int nav_horizon = 40;
+  int nav_oracle_samples = 64;
+  double nav_max_time_s = 80.0;  // per trial
+  std::vector<std::string> nav_models = {"fe", "node", "unicycle", "oracle"};
+  std::string nav_precision = "bf16";  // learned models' rollout engine (fp32 where AMX is missing)
+  int threads = 0;                     // 0: all cores
+
+  bool IsValid(std::string* error) const;
+};
+
+// "quick" (minutes on 2 cores) or "paper" (the paper's sizes: 15 min of driving per scene,
+// 10 seeds, 10k training steps, 1000 rollouts, K = 1000 and T = 100 in closed loop).
+ReproduceConfig ReproducePreset(const std::string& name);
+void to_json(nlohmann::json& j, const ReproduceConfig& config);
+
+struct ReproduceRequest {
+  ReproduceConfig config;
+  std::filesystem::path out = "out/reproduce";
+  // The user's own logs (run folders or folders of runs) instead of simulated ones. Their
+  // scenes are the folder names or trigger labels; train_scenes must name some of them.
+  std::vector<std::filesystem::path> data;
+  bool show_progress = true;
+};
+
+struct StageOutcome {
+  std::string name;
+  bool skipped = false;   // finished before with the same configuration
+  std::string note;       // why skipped / not applicable
+  double wall_s = 0.0;
+};
+
+// Runs the stages in order; returns what each did. Throws (after recording the stages
+// that finished) when a stage fails; rerunning resumes.
+std::vector<StageOutcome> RunReproduce(const ReproduceRequest& request);
+
+// ---- stage bookkeeping (public for tests) ----
+
+// FNV-1a of the configuration's canonical JSON text, 16 hex digits.
+std::string ConfigHash(const nlohmann::json& config);
+
+struct StageRecord {
+  std::string name;
+  std::string hash;
+  bool finished = false;
+  double wall_s = 0.0;
+  nlohmann::json config;
+  nlohmann::json results;  // what the report needs from the stage
+};
+
+// Runs body() unless <root>/stages/<name>.json finished with ConfigHash(config) and every
+// path in `outputs` exists; then returns the recorded results with *skipped = true. With
+// another hash recorded, `stage_dir` (if it exists) is first renamed to
+// <stage_dir>.stale-<old hash>. The record is written (atomically) before body() runs,
+// unfinished, and again when it returns.
+StageRecord RunStage(const std::filesystem::path& root, const std::string& name, const nlohmann::json& config,
+                     const std::filesystem::path& stage_dir, const std::vector<std::filesystem::path>& outputs,
+                     const std::function<nlohmann::json()>& body, bool* skipped);
+
+// The report's claims table, from the stages' results (any may be null: "not run").
+struct Claim {
+  std::string paper;     // the claim as the paper states it
+  std::string measured;  // terrafe's figure
+  std::string verdict;   // "holds" | "does not hold" | "not run"
+};
+std::vector<Claim> EvaluateClaims(const nlohmann::json& eval, const nlohmann::json& adapt, const nlohmann::json& kstep,
+                                  const nlohmann::json& navigate);
+std::string FormatClaimsTable(const std::vector<Claim>& claims);
+
+}  // namespace terrafe::experiments

@@ -1,0 +1,33 @@
+#pragma once
+// Training runs as `terrafe train` and `terrafe reproduce` make them: the trainer's
+// presets, and one run from loaded driving logs to a trained model folder
+// (checkpoint/, metrics.csv, train_config.json, data.json).
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "terrafe/experiments/datasets.h"
+#include "terrafe/train/trainer.h"
+
+namespace terrafe::experiments {
+
+// model: "fe" | "node"; preset: "paper" (the paper's sizes: 10k steps, 32 functions ×
+// (100 + 1000) points) | "quick" (1.5k steps, 8 functions × (100 + 200) points: the same
+// method at a laptop-minute per model). Throws OptionsError for other names.
+train::TrainerOptions PresetTrainerOptions(const std::string& model, const std::string& preset);
+
+struct TrainRunRequest {
+  train::TrainerOptions options;            // options.seed also seeds the 80/20 split
+  std::vector<std::string> train_scenes;    // empty: the paper's training scenes
+  std::vector<std::string> run_paths;       // recorded in data.json (provenance)
+  std::filesystem::path out;
+  bool show_progress = true;
+  bool verbose = true;                      // print what is trained on what
+};
+
+// Splits the training scenes (seeded), writes out/data.json, then trains (resuming a
+// checkpoint in `out`, if any).
+train::TrainSummary TrainOnRuns(const TrainRunRequest& request, const std::vector<data::TransitionSet>& sets);
+
+}  // namespace terrafe::experiments

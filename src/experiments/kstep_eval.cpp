@@ -1,0 +1,585 @@
+#include "terrafe/experiments/kstep_eval.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <iostream>
+#include <limits>
+#include <numeric>
+#include <sstream>
+#include <stdexcept>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "terrafe/core/body_frame.h"
+#include "terrafe/core/error.h"
+#include "terrafe/core/file_io.h"
+#include "terrafe/core/hash.h"
+#include "terrafe/core/options.h"
+#include "terrafe/core/rng.h"
+#include "terrafe/data/dataset.h"
+#include "terrafe/experiments/datasets.h"
+#include "terrafe/experiments/one_step_eval.h"
+#include "terrafe/experiments/plotting.h"
+#include "terrafe/models/checkpoint.h"
+#include "terrafe/models/function_encoder.h"
+#include "terrafe/models/transition_batch.h"
+
+namespace terrafe::experiments {
+namespace fs = std::filesystem;
+
+std::string ToString(KStepExamples examples) {
+  return examples == KStepExamples::kPreceding ? "preceding" : "elsewhere";
+}
+
+KStepExamples ParseKStepExamples(const std::string& name) {
+  if (name == "preceding") return KStepExamples::kPreceding;
+  if (name == "elsewhere") return KStepExamples::kElsewhere;
+  throw std::invalid_argument("unknown k-step example source '" + name + "' (expected 'preceding' or 'elsewhere')");
+}
+
+bool KStepOptions::IsValid(std::string* error) const {
+  OptionsChecker check("KStepOptions");
+  check.Require(!scenes.empty(), "scenes", "[]", "must name at least one scene");
+  for (const auto& scene : scenes) check.Require(!scene.empty(), "scenes", "''", "scene names must not be empty");
+  check.Require(horizon_steps >= 1, "horizon_steps", horizon_steps, "must be >= 1");
+  check.Require(rollouts_per_model >= 1, "rollouts_per_model", rollouts_per_model, "must be >= 1");
+  check.Require(example_transitions >= 1, "example_transitions", example_transitions, "must be >= 1");
+  check.Require(std::isfinite(ridge_lambda) && ridge_lambda > 0.0, "ridge_lambda", ridge_lambda, "must be finite and > 0");
+  return check.Finish(error);
+}
+
+const KStepCurve* KStepResult::Find(const std::string& label, const std::string& scene) const {
+  for (const auto& c : curves) {
+    if (c.label == label && c.scene == scene) return &c;
+  }
+  return nullptr;
+}
+
+std::vector<StateArray> LoggedStates(const LogWindow& window, int steps) {
+  const auto& t = window.set->transitions;
+  if (window.start + static_cast<std::size_t>(steps) > t.size()) {
+    throw std::invalid_argument(fmt::format("window [{}, {}) runs past the end of '{}' ({} transitions)", window.start,
+                                            window.start + static_cast<std::size_t>(steps), window.set->source, t.size()));
+  }
+  std::vector<StateArray> states;
+  states.reserve(static_cast<std::size_t>(steps) + 1);
+  states.push_back(t[window.start].state);
+  for (int i = 1; i <= steps; ++i) {
+    const std::size_t j = window.start + static_cast<std::size_t>(i);
+    // A set is an unbroken chain: the next transition's state is x_{t+1}; the last one's comes from its delta.
+    states.push_back(j < t.size() ? t[j].state : ApplyBodyFrameDelta(t[j - 1].state, t[j - 1].delta));
+  }
+  return states;
+}
+
+std::vector<Eigen::VectorXd> FitWindowCoefficients(const models::BasisSet& model,
+                                                   const std::vector<std::vector<data::Transition>>& examples,
+                                                   double lambda) {
+  if (model.config().kind != models::ModelKind::kFunctionEncoder) {
+    return std::vector<Eigen::VectorXd>(examples.size(), Eigen::VectorXd::Ones(model.num_bases()));
+  }
+  // One batch for every window's examples; then one small ridge solve per window.
+  std::vector<data::Transition> all;
+  for (std::size_t w = 0; w < examples.size(); ++w) {
+    if (examples[w].empty()) throw std::invalid_argument(fmt::format("FE coefficient fit: window {} has no examples", w));
+    all.insert(all.end(), examples[w].begin(), examples[w].end());
+  }
+  if (all.empty()) return {};
+  const auto increments = model.Increments(models::ToModelBatch(all));
+  const models::StateBatch targets = models::TargetBatch(all);
+  std::vector<Eigen::VectorXd> alphas;
+  alphas.reserve(examples.size());
+  Eigen::Index row = 0;
+  for (const auto& window_examples : examples) {
+    const auto n = static_cast<Eigen::Index>(window_examples.size());
+    std::vector<models::StateBatch> slice;
+    slice.reserve(increments.size());
+    for (const auto& g : increments) slice.emplace_back(g.middleRows(row, n));
+    alphas.push_back(models::SolveRidge(models::BuildCoefficientSystem(slice, targets.middleRows(row, n)), lambda));
+    row += n;
+  }
+  return alphas;
+}
+
+namespace {
+
+constexpr double kDivergedMagnitude = 1e3;  // |v| (m/s) or |wz| (rad/s) no ground robot reaches
+
+bool Diverged(const StateArray& x) {
+  for (double v : x) {
+    if (!std::isfinite(v)) return true;
+  }
+  return std::abs(x[kVx]) > kDivergedMagnitude || std::abs(x[kVy]) > kDivergedMagnitude ||
+         std::abs(x[kWz]) > kDivergedMagnitude;
+}
+
+}  // namespace
+
+std::vector<std::vector<StateArray>> RolloutOverLog(const models::BasisSet& model,
+                                                    const std::vector<Eigen::VectorXd>& coefficients,
+                                                    const std::vector<LogWindow>& windows, int steps) {
+  if (coefficients.size() != windows.size()) {
+    throw std::invalid_argument(fmt::format("RolloutOverLog: {} windows but {} coefficient vectors", windows.size(),
+                                            coefficients.size()));
+  }
+  if (steps < 0) throw std::invalid_argument("RolloutOverLog: steps must be >= 0");
+  const int k = model.num_bases();
+  const auto n = static_cast<Eigen::Index>(windows.size());
+  for (std::size_t w = 0; w < windows.size(); ++w) {
+    if (windows[w].set == nullptr) throw std::invalid_argument(fmt::format("RolloutOverLog: window {} has no set", w));
+    if (coefficients[w].size() != k) {
+      throw std::invalid_argument(fmt::format("RolloutOverLog: window {} has {} coefficients, the model {} bases", w,
+                                              coefficients[w].size(), k));
+    }
+    if (windows[w].start + static_cast<std::size_t>(steps) > windows[w].set->size()) {
+      throw std::invalid_argument(fmt::format("RolloutOverLog: window [{}, {}) runs past the end of '{}' ({} transitions)",
+                                              windows[w].start, windows[w].start + static_cast<std::size_t>(steps),
+                                              windows[w].set->source, windows[w].set->size()));
+    }
+  }
+  Eigen::MatrixXd alpha(n, k);  // [window, basis]
+  for (Eigen::Index w = 0; w < n; ++w) alpha.row(w) = coefficients[static_cast<std::size_t>(w)].transpose();
+
+  std::vector<std::vector<StateArray>> out(windows.size());
+  std::vector<StateArray> current(windows.size());
+  std::vector<char> diverged(windows.size(), 0);
+  for (std::size_t w = 0; w < windows.size(); ++w) {
+    current[w] = windows[w].set->transitions[windows[w].start].state;
+    out[w].reserve(static_cast<std::size_t>(steps) + 1);
+    out[w].push_back(current[w]);
+  }
+  constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+  models::ModelBatch batch;
+  batch.states = models::StateBatch::Zero(n, kStateDim);
+  batch.commands.resize(n, kCommandDim);
+  batch.dt.resize(n);
+  for (int i = 0; i < steps; ++i) {
+    for (Eigen::Index w = 0; w < n; ++w) {
+      const auto uw = static_cast<std::size_t>(w);
+      const auto& logged = windows[uw].set->transitions[windows[uw].start + static_cast<std::size_t>(i)];
+      // A diverged row keeps a harmless input so the batch stays valid; its output is discarded.
+      const StateArray s = diverged[uw] ? StateArray{} : ModelFrameState(current[uw]);
+      for (int c = 0; c < kStateDim; ++c) batch.states(w, c) = s[c];
+      batch.commands(w, kVCmd) = logged.command[kVCmd];
+      batch.commands(w, kWCmd) = logged.command[kWCmd];
+      batch.dt[w] = logged.dt;
+    }
+    const auto increments = model.Increments(batch);
+    models::StateBatch dx = models::StateBatch::Zero(n, kStateDim);
+    for (int j = 0; j < k; ++j) dx += alpha.col(j).asDiagonal() * increments[static_cast<std::size_t>(j)];
+    for (Eigen::Index w = 0; w < n; ++w) {
+      const auto uw = static_cast<std::size_t>(w);
+      if (!diverged[uw]) {
+        StateArray delta;
+        for (int c = 0; c < kStateDim; ++c) delta[c] = dx(w, c);
+        current[uw] = ApplyBodyFrameDelta(current[uw], delta);
+        if (Diverged(current[uw])) diverged[uw] = 1;
+      }
+      out[uw].push_back(diverged[uw] ? StateArray{kNaN, kNaN, kNaN, kNaN, kNaN, kNaN} : current[uw]);
+    }
+  }
+  return out;
+}
+
+double StateSquaredError(const StateArray& predicted, const StateArray& logged) {
+  for (double v : predicted) {
+    if (!std::isfinite(v)) return std::numeric_limits<double>::infinity();
+  }
+  const double heading = std::remainder(predicted[kPsi] - logged[kPsi], 2.0 * M_PI);
+  double sum = heading * heading;
+  for (int c : {kPx, kPy, kVx, kVy, kWz}) sum += (predicted[c] - logged[c]) * (predicted[c] - logged[c]);
+  return sum / static_cast<double>(kStateDim);
+}
+
+namespace {
+
+std::vector<const data::TransitionSet*> SceneSets(const std::vector<data::TransitionSet>& sets,
+                                                  const std::string& scene) {
+  std::vector<const data::TransitionSet*> out;
+  for (const auto& set : sets) {
+    if (set.scene == scene) out.push_back(&set);
+  }
+  return out;
+}
+
+}  // namespace
+
+std::vector<KStepDraw> DrawKStepRollouts(const std::vector<data::TransitionSet>& sets, const std::string& scene,
+                                         const KStepOptions& options, std::uint64_t replica) {
+  Validate(options);
+  const auto scene_sets = SceneSets(sets, scene);
+  if (scene_sets.empty()) {
+    std::string present;
+    for (const auto& s : data::SceneLabels(sets)) present += (present.empty() ? "" : ", ") + (s.empty() ? "''" : s);
+    throw Error("k-step: no transitions of scene '" + scene + "' in the data (scenes present: " + present + ")");
+  }
+  const auto h = static_cast<std::size_t>(options.horizon_steps);
+  const auto n = static_cast<std::size_t>(options.example_transitions);
+  const bool preceding = options.examples == KStepExamples::kPreceding;
+  std::size_t total = 0, longest = 0;
+  std::vector<LogWindow> eligible;
+  for (const auto* set : scene_sets) {
+    total += set->size();
+    longest = std::max(longest, set->size());
+    const std::size_t first = preceding ? n : 0;
+    for (std::size_t start = first; start + h <= set->size(); ++start) eligible.push_back({set, start});
+  }
+  if (!preceding && total < h + n) eligible.clear();
+  if (eligible.empty()) {
+    if (preceding) {
+      throw Error(fmt::format(
+          "k-step: scene '{}' has no segment with {} consecutive transitions ({} example_transitions before a "
+          "{}-step horizon); the longest of its {} segments has {} (draw the examples elsewhere in the scene: "
+          "--examples-from elsewhere; or use fewer examples or a shorter horizon)",
+          scene, n + h, n, h, scene_sets.size(), longest));
+    }
+    throw Error(fmt::format(
+        "k-step: scene '{}' cannot give a {}-step window plus {} example transitions outside it: the longest of its "
+        "{} segments has {} transitions, {} in all",
+        scene, h, n, scene_sets.size(), longest, total));
+  }
+  // The stream depends on the scene's name and the replica only, not on which other scenes run.
+  Rng rng = Rng(options.seed).Fork(Fnv1a64(scene) ^ (0x9e3779b97f4a7c15ULL * (replica + 1)));
+  const auto rollouts = static_cast<std::size_t>(options.rollouts_per_model);
+  std::vector<LogWindow> chosen;
+  if (eligible.size() >= rollouts) {
+    // Partial Fisher–Yates: distinct windows.
+    for (std::size_t i = 0; i < rollouts; ++i) {
+      const auto j = static_cast<std::size_t>(rng.UniformInt(static_cast<std::int64_t>(i),
+                                                             static_cast<std::int64_t>(eligible.size() - 1)));
+      std::swap(eligible[i], eligible[j]);
+      chosen.push_back(eligible[i]);
+    }
+  } else {
+    for (std::size_t i = 0; i < rollouts; ++i) {
+      chosen.push_back(eligible[static_cast<std::size_t>(rng.UniformInt(0, static_cast<std::int64_t>(eligible.size() - 1)))]);
+    }
+  }
+  std::vector<KStepDraw> draws;
+  draws.reserve(chosen.size());
+  for (const auto& window : chosen) {
+    KStepDraw draw{window, {}};
+    const auto& t = window.set->transitions;
+    if (preceding) {
+      draw.examples.assign(t.begin() + static_cast<std::ptrdiff_t>(window.start - n),
+                           t.begin() + static_cast<std::ptrdiff_t>(window.start));
+    } else {
+      std::vector<const data::Transition*> outside;
+      outside.reserve(total);
+      for (const auto* set : scene_sets) {
+        for (std::size_t i = 0; i < set->size(); ++i) {
+          if (set == window.set && i >= window.start && i < window.start + h) continue;
+          outside.push_back(&set->transitions[i]);
+        }
+      }
+      for (std::size_t i = 0; i < n; ++i) {
+        const auto j = static_cast<std::size_t>(
+            rng.UniformInt(static_cast<std::int64_t>(i), static_cast<std::int64_t>(outside.size() - 1)));
+        std::swap(outside[i], outside[j]);
+        draw.examples.push_back(*outside[i]);
+      }
+    }
+    draws.push_back(std::move(draw));
+  }
+  return draws;
+}
+
+namespace {
+
+// Linear interpolation between order statistics (type 7); inf-safe.
+double Quantile(const std::vector<double>& sorted, double q) {
+  const double pos = q * static_cast<double>(sorted.size() - 1);
+  const auto lo = static_cast<std::size_t>(std::floor(pos));
+  const std::size_t hi = std::min(lo + 1, sorted.size() - 1);
+  const double a = sorted[lo], b = sorted[hi], f = pos - static_cast<double>(lo);
+  if (f == 0.0 || a == b) return a;
+  return a + f * (b - a);
+}
+
+std::vector<KStepRollout> ScoreRollouts(const models::BasisSet& model, const std::vector<KStepDraw>& draws,
+                                        const KStepOptions& options, double* dt_sum, long* dt_count) {
+  std::vector<LogWindow> windows;
+  std::vector<std::vector<data::Transition>> examples;
+  for (const auto& d : draws) {
+    windows.push_back(d.window);
+    examples.push_back(d.examples);
+  }
+  const auto alphas = FitWindowCoefficients(model, examples, options.ridge_lambda);
+  const auto predicted = RolloutOverLog(model, alphas, windows, options.horizon_steps);
+  std::vector<KStepRollout> out;
+  for (std::size_t w = 0; w < windows.size(); ++w) {
+    const auto logged = LoggedStates(windows[w], options.horizon_steps);
+    KStepRollout r;
+    r.source = windows[w].set->source;
+    r.start_time = windows[w].set->transitions[windows[w].start].time;
+    double acc = 0.0;
+    for (int k = 1; k <= options.horizon_steps; ++k) {
+      const double e = StateSquaredError(predicted[w][static_cast<std::size_t>(k)], logged[static_cast<std::size_t>(k)]);
+      if (std::isinf(e) && r.diverged_at == 0) r.diverged_at = k;
+      acc += e;
+      r.accumulated.push_back(acc);
+      *dt_sum += windows[w].set->transitions[windows[w].start + static_cast<std::size_t>(k) - 1].dt;
+      ++*dt_count;
+    }
+    out.push_back(std::move(r));
+  }
+  return out;
+}
+
+}  // namespace
+
+KStepResult RunKStepEval(const std::vector<models::BasisSet>& models, const std::vector<std::string>& labels,
+                         const std::vector<data::TransitionSet>& sets, const KStepOptions& options) {
+  Validate(options);
+  if (models.empty()) throw std::invalid_argument("k-step: no models to evaluate");
+  if (!labels.empty() && labels.size() != models.size()) {
+    throw std::invalid_argument(fmt::format("k-step: {} labels for {} models (give one --label per --model, or none)",
+                                            labels.size(), models.size()));
+  }
+  KStepResult result;
+  result.options = options;
+  std::vector<std::string> model_labels, unique_labels;
+  std::vector<std::uint64_t> replica;  // position of each model within its label
+  for (std::size_t m = 0; m < models.size(); ++m) {
+    model_labels.push_back(labels.empty() ? "model" + std::to_string(m) : labels[m]);
+    replica.push_back(static_cast<std::uint64_t>(std::count(model_labels.begin(), model_labels.end() - 1, model_labels[m])));
+    if (replica.back() == 0) unique_labels.push_back(model_labels[m]);
+  }
+  double dt_sum = 0.0;
+  long dt_count = 0;
+  for (const auto& scene : options.scenes) {
+    std::vector<std::vector<KStepDraw>> draws_of_replica;
+    for (std::size_t m = 0; m < models.size(); ++m) {
+      while (draws_of_replica.size() <= replica[m]) {
+        draws_of_replica.push_back(DrawKStepRollouts(sets, scene, options, draws_of_replica.size()));
+      }
+      for (auto& r : ScoreRollouts(models[m], draws_of_replica[replica[m]], options, &dt_sum, &dt_count)) {
+        r.label = model_labels[m];
+        r.model = static_cast<int>(m);
+        r.scene = scene;
+        result.rollouts.push_back(std::move(r));
+      }
+    }
+  }
+  if (dt_count > 0) result.nominal_dt = dt_sum / static_cast<double>(dt_count);
+  for (const auto& label : unique_labels) {
+    for (const auto& scene : options.scenes) {
+      KStepCurve curve;
+      curve.label = label;
+      curve.scene = scene;
+      curve.role = PaperSceneRole(scene);
+      curve.models = static_cast<int>(std::count(model_labels.begin(), model_labels.end(), label));
+      std::vector<const KStepRollout*> pool;
+      for (const auto& r : result.rollouts) {
+        if (r.label == label && r.scene == scene) pool.push_back(&r);
+      }
+      curve.rollouts = static_cast<long>(pool.size());
+      for (const auto* r : pool) curve.diverged += r->diverged_at > 0;
+      std::vector<double> values(pool.size());
+      for (int k = 0; k < options.horizon_steps; ++k) {
+        for (std::size_t i = 0; i < pool.size(); ++i) values[i] = pool[i]->accumulated[static_cast<std::size_t>(k)];
+        std::sort(values.begin(), values.end());
+        curve.median.push_back(Quantile(values, 0.5));
+        curve.p10.push_back(Quantile(values, 0.1));
+        curve.p90.push_back(Quantile(values, 0.9));
+      }
+      result.curves.push_back(std::move(curve));
+    }
+  }
+  return result;
+}
+
+KStepResult RunKStepEval(const std::vector<fs::path>& checkpoint_dirs, const std::vector<std::string>& labels,
+                         const std::vector<data::TransitionSet>& sets, const KStepOptions& options) {
+  Validate(options);
+  if (!labels.empty() && labels.size() != checkpoint_dirs.size()) {
+    throw std::invalid_argument(fmt::format("k-step: {} labels for {} models (give one --label per --model, or none)",
+                                            labels.size(), checkpoint_dirs.size()));
+  }
+  std::vector<models::BasisSet> models;
+  std::vector<std::string> names = labels;
+  for (const auto& dir : checkpoint_dirs) {
+    models.push_back(models::LoadCheckpoint(ResolveCheckpointDir(dir)).bases);
+    if (labels.empty()) names.push_back((dir.has_filename() ? dir : dir.parent_path()).filename().string());
+  }
+  return RunKStepEval(models, names, sets, options);
+}
+
+void WriteKStepCsv(const fs::path& path, const KStepResult& result) {
+  std::ostringstream out;
+  out << "label,scene,role,step,time_s,median,p10,p90,rollouts,diverged\n";
+  for (const auto& c : result.curves) {
+    for (std::size_t k = 0; k < c.median.size(); ++k) {
+      out << fmt::format("{},{},{},{},{:.4f},{:.9g},{:.9g},{:.9g},{},{}\n", c.label, c.scene, c.role, k + 1,
+                         static_cast<double>(k + 1) * result.nominal_dt, c.median[k], c.p10[k], c.p90[k], c.rollouts,
+                         c.diverged);
+    }
+  }
+  WriteFileAtomically(path, out.str());
+}
+
+void WriteKStepRolloutsCsv(const fs::path& path, const KStepResult& result) {
+  std::ostringstream out;
+  out << "label,model,scene,source,start_time,diverged_at";
+  for (int k = 1; k <= result.options.horizon_steps; ++k) out << ",A_" << k;
+  out << "\n";
+  for (const auto& r : result.rollouts) {
+    out << fmt::format("{},{},{},{},{:.4f},{}", r.label, r.model, r.scene, r.source, r.start_time, r.diverged_at);
+    for (double a : r.accumulated) out << fmt::format(",{:.6g}", a);
+    out << "\n";
+  }
+  WriteFileAtomically(path, out.str());
+}
+
+namespace {
+
+// Steps at which the table reports A_k: 1 s, 5 s, 10 s within the horizon, and the horizon.
+std::vector<int> TableSteps(const KStepResult& result) {
+  const int h = result.options.horizon_steps;
+  std::vector<int> steps;
+  for (double t : {1.0, 5.0, 10.0}) {
+    const int k = static_cast<int>(std::lround(t / result.nominal_dt));
+    if (k >= 1 && k <= h && std::find(steps.begin(), steps.end(), k) == steps.end()) steps.push_back(k);
+  }
+  if (std::find(steps.begin(), steps.end(), h) == steps.end()) steps.push_back(h);
+  return steps;
+}
+
+}  // namespace
+
+std::string FormatKStepTable(const KStepResult& result) {
+  const auto steps = TableSteps(result);
+  std::ostringstream out;
+  for (const auto& scene : result.options.scenes) {
+    out << fmt::format("{} ({})\n  {:<12}", scene, PaperSceneRole(scene), "label");
+    for (int k : steps) out << fmt::format(" {:>30}", fmt::format("A at {:.1f} s (k={})", k * result.nominal_dt, k));
+    out << fmt::format(" {:>9} {:>9}\n", "rollouts", "diverged");
+    for (const auto& c : result.curves) {
+      if (c.scene != scene) continue;
+      out << fmt::format("  {:<12}", c.label);
+      for (int k : steps) {
+        const auto i = static_cast<std::size_t>(k - 1);
+        out << fmt::format(" {:>30}", fmt::format("{:.3e} [{:.2e}, {:.2e}]", c.median[i], c.p10[i], c.p90[i]));
+      }
+      out << fmt::format(" {:>9} {:>9}\n", c.rollouts, c.diverged);
+    }
+  }
+  return out.str();
+}
+
+bool PlotKStep(const fs::path& png, const KStepResult& result, std::string* error) {
+  if (result.curves.empty()) {
+    if (error) *error = "k-step plot: nothing to plot";
+    return false;
+  }
+  fs::path dat_path = png, gp_path = png;
+  dat_path.replace_extension(".dat");
+  gp_path.replace_extension(".gp");
+  // One index block per curve: time_s median p10 p90 (non-finite values written as NaN: gnuplot skips them).
+  std::ostringstream dat;
+  auto finite = [](double v) { return std::isfinite(v) ? fmt::format("{:.9g}", v) : std::string("NaN"); };
+  for (const auto& c : result.curves) {
+    dat << "# " << c.label << " " << c.scene << "\n";
+    for (std::size_t k = 0; k < c.median.size(); ++k) {
+      dat << fmt::format("{:.4f} {} {} {}\n", static_cast<double>(k + 1) * result.nominal_dt, finite(c.median[k]),
+                         finite(c.p10[k]), finite(c.p90[k]));
+    }
+    dat << "\n\n";
+  }
+  WriteFileAtomically(dat_path, dat.str());
+  std::vector<std::string> labels;
+  for (const auto& c : result.curves) {
+    if (std::find(labels.begin(), labels.end(), c.label) == labels.end()) labels.push_back(c.label);
+  }
+  const std::vector<std::string> colors{"#1565c0", "#c62828", "#2e7d32", "#6a1b9a", "#ef6c00"};
+  const auto& scenes = result.options.scenes;
+  const int cols = static_cast<int>(scenes.size());
+  std::ostringstream gp;
+  gp << "# terrafe k-step error: gnuplot " << gp_path.filename().string() << "\n"
+     << fmt::format("set terminal pngcairo size {},480 font 'DejaVu Sans,11'\n", std::max(560, 520 * cols))
+     << "set output '" << png.string() << "'\n"
+     << fmt::format("set multiplot layout 1,{} title 'Accumulated k-step MSE of open-loop rollouts over logged "
+                    "commands: median, band = 10-90 %'\n",
+                    cols)
+     << "set logscale y\nset format y '10^{%T}'\nset grid\nset key top left font ',10'\n"
+     << "set xlabel 'prediction horizon (s)'\nset ylabel 'accumulated MSE (raw units)'\n"
+     << fmt::format("set xrange [0:{:.4f}]\n", result.options.horizon_steps * result.nominal_dt);
+  for (const auto& scene : scenes) {
+    std::string role = PaperSceneRole(scene);
+    std::replace(role.begin(), role.end(), '_', ' ');
+    // Headroom above the data for the key: two decades over the highest band.
+    double lo = std::numeric_limits<double>::infinity(), hi = 0.0;
+    for (const auto& c : result.curves) {
+      if (c.scene != scene) continue;
+      for (double v : c.p10) {
+        if (std::isfinite(v) && v > 0.0) lo = std::min(lo, v);
+      }
+      for (double v : c.p90) {
+        if (std::isfinite(v)) hi = std::max(hi, v);
+      }
+    }
+    if (std::isfinite(lo) && hi > lo) gp << fmt::format("set yrange [{:.3g}:{:.3g}]\n", lo / 2.0, hi * 100.0);
+    else gp << "set yrange [*:*]\n";
+    gp << "set title '" << scene << " (" << role << ")' noenhanced\nplot ";
+    bool first = true;
+    for (std::size_t b = 0; b < result.curves.size(); ++b) {
+      const auto& c = result.curves[b];
+      if (c.scene != scene) continue;
+      const auto l = static_cast<std::size_t>(std::find(labels.begin(), labels.end(), c.label) - labels.begin());
+      const std::string& color = colors[l % colors.size()];
+      gp << (first ? "" : ", \\\n     ") << "'" << dat_path.string() << "' index " << b
+         << " using 1:3:4 with filledcurves fs transparent solid 0.2 noborder lc rgb '" << color << "' notitle, \\\n     '"
+         << dat_path.string() << "' index " << b << " using 1:2 with lines lw 2 lc rgb '" << color << "' title '"
+         << c.label << fmt::format(" ({} models, {} rollouts{})' noenhanced", c.models, c.rollouts,
+                                   c.diverged ? fmt::format(", {} diverged", c.diverged) : "");
+      first = false;
+    }
+    gp << "\n";
+  }
+  gp << "unset multiplot\n";
+  WriteFileAtomically(gp_path, gp.str());
+  try {
+    RunGnuplot(gp_path);
+  } catch (const Error& e) {
+    if (error) *error = e.what();
+    return false;
+  }
+  return true;
+}
+
+KStepResult RunKStepCommand(const std::vector<fs::path>& model_dirs, const std::vector<std::string>& labels,
+                            const std::vector<fs::path>& data, const fs::path& out_dir, const KStepOptions& options) {
+  Validate(options);
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto runs = LoadRuns(ExpandRunDirs(data), data::PreprocessOptions{});
+  const KStepResult result = RunKStepEval(model_dirs, labels, runs.sets, options);
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  fs::create_directories(out_dir);
+  nlohmann::json config = {{"scenes", options.scenes},
+                           {"horizon_steps", options.horizon_steps},
+                           {"rollouts_per_model", options.rollouts_per_model},
+                           {"example_transitions", options.example_transitions},
+                           {"examples", ToString(options.examples)},
+                           {"ridge_lambda", options.ridge_lambda},
+                           {"seed", options.seed},
+                           {"nominal_dt_s", result.nominal_dt},
+                           {"error", "e_k = mean over (px, py, wrapped psi, vx, vy, wz) of squared error; A_k = sum e_1..e_k"},
+                           {"labels", labels},
+                           {"wall_s", seconds}};
+  for (const auto& m : model_dirs) config["models"].push_back(m.string());
+  for (const auto& d : data) config["data"].push_back(d.string());
+  WriteFileAtomically(out_dir / "config.json", config.dump(2) + "\n");
+  WriteKStepCsv(out_dir / "kstep.csv", result);
+  WriteKStepRolloutsCsv(out_dir / "kstep_rollouts.csv", result);
+  std::cout << fmt::format("accumulated k-step MSE (raw units), median [p10, p90], {} rollouts per model, {} s\n",
+                           options.rollouts_per_model, fmt::format("{:.1f}", seconds))
+            << FormatKStepTable(result);
+  std::string error;
+  if (!PlotKStep(out_dir / "kstep.png", result, &error)) std::cerr << "warning: " << error << "\n";
+  std::cout << "wrote " << (out_dir / "kstep.csv").string() << ", kstep_rollouts.csv, kstep.png, config.json\n";
+  return result;
+}
+
+}  // namespace terrafe::experiments

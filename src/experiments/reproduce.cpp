@@ -1,0 +1,875 @@
+#include "terrafe/experiments/reproduce.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <fstream>
+#include <iostream>
+#include <limits>
+#include <map>
+#include <optional>
+#include <sstream>
+
+#include <fmt/format.h>
+
+#include "terrafe/core/error.h"
+#include "terrafe/core/file_io.h"
+#include "terrafe/core/hash.h"
+#include "terrafe/core/progress.h"
+#include "terrafe/experiments/adapt_curve.h"
+#include "terrafe/experiments/collect.h"
+#include "terrafe/experiments/datasets.h"
+#include "terrafe/experiments/kstep_eval.h"
+#include "terrafe/experiments/navigation.h"
+#include "terrafe/experiments/one_step_eval.h"
+#include "terrafe/experiments/plotting.h"
+#include "terrafe/experiments/timelapse.h"
+#include "terrafe/experiments/training.h"
+#include "terrafe/sim/terrain.h"
+
+namespace terrafe::experiments {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+// ---------------------------------------------------------------- configuration
+
+bool ReproduceConfig::IsValid(std::string* error) const {
+  auto fail = [&](const std::string& message) {
+    if (error) *error = message;
+    return false;
+  };
+  if (!(minutes_per_scene > 0.0) || !std::isfinite(minutes_per_scene)) return fail("minutes_per_scene must be > 0");
+  if (seeds.empty()) return fail("seeds: need at least one");
+  if (trainer_preset != "quick" && trainer_preset != "paper") return fail("trainer_preset: quick or paper");
+  if (train_steps < 1) return fail("train_steps must be >= 1");
+  if (eval_every < 1) return fail("eval_every must be >= 1");
+  if (eval_examples < 1) return fail("eval_examples must be >= 1");
+  if (adapt_windows.empty()) return fail("adapt_windows: need at least one n");
+  for (int n : adapt_windows) {
+    if (n < 1) return fail("adapt_windows: every n must be >= 1");
+  }
+  if (adapt_max_queries < 0) return fail("adapt_max_queries must be >= 0");
+  if (kstep_horizon_steps < 1) return fail("kstep_horizon_steps must be >= 1");
+  if (kstep_rollouts < 1) return fail("kstep_rollouts must be >= 1");
+  if (nav_trials < 0) return fail("nav_trials must be >= 0");
+  if (nav_samples < 1 || nav_horizon < 2 || nav_oracle_samples < 1) return fail("nav_samples/nav_horizon: too small");
+  if (!(nav_max_time_s > 0.0)) return fail("nav_max_time_s must be > 0");
+  for (const auto& m : nav_models) {
+    if (m != "fe" && m != "node" && m != "unicycle" && m != "oracle") {
+      return fail("nav_models: '" + m + "' is not fe, node, unicycle or oracle");
+    }
+  }
+  if (nav_precision != "fp32" && nav_precision != "bf16") return fail("nav_precision: fp32 or bf16");
+  if (threads < 0) return fail("threads must be >= 0");
+  return true;
+}
+
+ReproduceConfig ReproducePreset(const std::string& name) {
+  ReproduceConfig config;  // the defaults are the quick preset
+  if (name == "quick") return config;
+  if (name != "paper") throw OptionsError("preset: '" + name + "' is not quick or paper");
+  config.preset = "paper";
+  config.minutes_per_scene = 15.0;
+  config.seeds = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9};
+  config.trainer_preset = "paper";
+  config.train_steps = 10000;
+  config.eval_every = 250;
+  config.adapt_max_queries = 2000;
+  config.kstep_rollouts = 1000;
+  config.nav_trials = 20;
+  config.nav_samples = 1000;
+  config.nav_horizon = 100;
+  config.nav_oracle_samples = 200;
+  return config;
+}
+
+void to_json(json& j, const ReproduceConfig& c) {
+  j = json{{"preset", c.preset},
+           {"minutes_per_scene", c.minutes_per_scene},
+           {"collect_seed", c.collect_seed},
+           {"seeds", c.seeds},
+           {"trainer_preset", c.trainer_preset},
+           {"train_steps", c.train_steps},
+           {"eval_every", c.eval_every},
+           {"train_scenes", c.train_scenes},
+           {"eval_examples", c.eval_examples},
+           {"adapt_windows", c.adapt_windows},
+           {"adapt_max_queries", c.adapt_max_queries},
+           {"kstep_scenes", c.kstep_scenes},
+           {"kstep_horizon_steps", c.kstep_horizon_steps},
+           {"kstep_rollouts", c.kstep_rollouts},
+           {"timelapse_scene", c.timelapse_scene},
+           {"nav_trials", c.nav_trials},
+           {"nav_seed", c.nav_seed},
+           {"nav_samples", c.nav_samples},
+           {"nav_horizon", c.nav_horizon},
+           {"nav_oracle_samples", c.nav_oracle_samples},
+           {"nav_max_time_s", c.nav_max_time_s},
+           {"nav_models", c.nav_models},
+           {"nav_precision", c.nav_precision},
+           {"threads", c.threads}};
+}
+
+// ---------------------------------------------------------------- stages
+
+std::string ConfigHash(const json& config) { return HexDigest(Fnv1a64(config.dump())); }
+
+namespace {
+
+fs::path RecordPath(const fs::path& root, const std::string& name) { return root / "stages" / (name + ".json"); }
+
+void WriteRecord(const fs::path& root, const StageRecord& record) {
+  const json j = {{"stage", record.name},     {"config_hash", record.hash}, {"finished", record.finished},
+                  {"wall_s", record.wall_s}, {"config", record.config},    {"results", record.results}};
+  WriteFileAtomically(RecordPath(root, record.name), j.dump(2) + "\n");
+}
+
+std::optional<StageRecord> ReadRecord(const fs::path& root, const std::string& name) {
+  const fs::path path = RecordPath(root, name);
+  if (!fs::exists(path)) return std::nullopt;
+  json j;
+  try {
+    j = json::parse(ReadFile(path));
+  } catch (const json::exception& e) {
+    throw InputError(path.string(), 0, "", std::string("not a stage record (") + e.what() + "); delete it to rerun");
+  }
+  StageRecord record;
+  record.name = name;
+  record.hash = j.value("config_hash", std::string());
+  record.finished = j.value("finished", false);
+  record.wall_s = j.value("wall_s", 0.0);
+  record.config = j.value("config", json());
+  record.results = j.value("results", json());
+  return record;
+}
+
+}  // namespace
+
+StageRecord RunStage(const fs::path& root, const std::string& name, const json& config, const fs::path& stage_dir,
+                     const std::vector<fs::path>& outputs, const std::function<json()>& body, bool* skipped) {
+  const std::string hash = ConfigHash(config);
+  if (auto previous = ReadRecord(root, name)) {
+    const bool outputs_there = std::all_of(outputs.begin(), outputs.end(), [](const fs::path& p) { return fs::exists(p); });
+    if (previous->hash == hash && previous->finished && outputs_there) {
+      if (skipped) *skipped = true;
+      return *previous;
+    }
+    if (previous->hash != hash && !stage_dir.empty() && fs::exists(stage_dir)) {
+      fs::path aside = stage_dir;
+      aside += ".stale-" + previous->hash;
+      if (fs::exists(aside)) fs::remove_all(aside);  // an older copy of the very same stale outputs
+      fs::rename(stage_dir, aside);
+      std::cerr << "reproduce: stage '" << name << "' configuration changed; previous outputs moved to "
+                << aside.string() << "\n";
+    }
+  }
+  if (skipped) *skipped = false;
+  StageRecord record;
+  record.name = name;
+  record.hash = hash;
+  record.config = config;
+  WriteRecord(root, record);  // unfinished: an interruption from here on reruns the stage
+  const auto start = std::chrono::steady_clock::now();
+  record.results = body();
+  record.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  record.finished = true;
+  WriteRecord(root, record);
+  return record;
+}
+
+// ---------------------------------------------------------------- claims
+
+namespace {
+
+double JsonNumber(const json& j) {
+  if (j.is_number()) return j.get<double>();
+  return std::numeric_limits<double>::quiet_NaN();  // null (NaN is written as null)
+}
+
+std::string Sci(double v) { return std::isfinite(v) ? fmt::format("{:.2e}", v) : std::string("n/a"); }
+
+// results of the eval stage: {"scenes":[{scene, role, median:{label:v}, min:{}, max:{}}]}
+double SceneMedian(const json& eval, const std::string& scene, const std::string& label) {
+  for (const auto& s : eval.value("scenes", json::array())) {
+    if (s.value("scene", std::string()) == scene && s.contains("median") && s["median"].contains(label)) {
+      return JsonNumber(s["median"][label]);
+    }
+  }
+  return std::numeric_limits<double>::quiet_NaN();
+}
+
+}  // namespace
+
+std::vector<Claim> EvaluateClaims(const json& eval, const json& adapt, const json& kstep, const json& navigate) {
+  std::vector<Claim> claims;
+  const std::string fe = "FE", node = "NODE";
+  const bool have_eval = eval.is_object() && eval.contains("scenes");
+  // 1. In-distribution.
+  {
+    Claim c{"FE ≤ NODE on the in-distribution scenes (one-step MSE)", "", "not run"};
+    if (have_eval) {
+      int total = 0, wins = 0;
+      std::vector<std::string> losses;
+      for (const auto& s : eval["scenes"]) {
+        if (s.value("role", std::string()) != "in_distribution") continue;
+        const std::string scene = s.value("scene", std::string());
+        const double f = SceneMedian(eval, scene, fe), n = SceneMedian(eval, scene, node);
+        if (!std::isfinite(f) || !std::isfinite(n)) continue;
+        ++total;
+        if (f <= n) ++wins;
+        else losses.push_back(scene);
+      }
+      if (total > 0) {
+        c.measured = fmt::format("FE ≤ NODE on {}/{} scenes (medians over seeds)", wins, total);
+        if (!losses.empty()) c.measured += "; not on " + fmt::format("{}", fmt::join(losses, ", "));
+        c.verdict = wins == total ? "holds" : "does not hold";
+      }
+    }
+    claims.push_back(c);
+  }
+  // 2. Interpolation: NODE degrades, FE does not.
+  {
+    Claim c{"NODE degrades on the interpolation scene (scene5), FE does not", "", "not run"};
+    if (have_eval) {
+      const double f5 = SceneMedian(eval, "scene5", fe), n5 = SceneMedian(eval, "scene5", node);
+      double f_in = 0, n_in = 0;
+      int count = 0;
+      for (const auto& s : eval["scenes"]) {
+        if (s.value("role", std::string()) != "in_distribution") continue;
+        const std::string scene = s.value("scene", std::string());
+        const double f = SceneMedian(eval, scene, fe), n = SceneMedian(eval, scene, node);
+        if (std::isfinite(f) && std::isfinite(n)) {
+          f_in += f;
+          n_in += n;
+          ++count;
+        }
+      }
+      if (std::isfinite(f5) && std::isfinite(n5) && count > 0) {
+        f_in /= count;
+        n_in /= count;
+        const double fr = f5 / f_in, nr = n5 / n_in;
+        c.measured = fmt::format("scene5: FE {} vs NODE {} ({:.1f}×); scene5 / in-distribution mean: FE {:.2f}, NODE {:.2f}",
+                                 Sci(f5), Sci(n5), n5 / f5, fr, nr);
+        c.verdict = (f5 < n5 && fr < nr) ? "holds" : "does not hold";
+      }
+    }
+    claims.push_back(c);
+  }
+  // 3. Extrapolation (ice).
+  {
+    Claim c{"On ice, a terrain no model was trained on (scene1), FE predicts better than NODE", "", "not run"};
+    if (have_eval) {
+      const double f1 = SceneMedian(eval, "scene1", fe), n1 = SceneMedian(eval, "scene1", node);
+      if (std::isfinite(f1) && std::isfinite(n1)) {
+        c.measured = fmt::format("scene1: FE {} vs NODE {} ({:.1f}×)", Sci(f1), Sci(n1), n1 / f1);
+        c.verdict = f1 < n1 ? "holds" : "does not hold";
+      }
+    }
+    claims.push_back(c);
+  }
+  // 4. Online points.
+  {
+    Claim c{"~5 online points suffice for FE to beat NODE", "", "not run"};
+    if (adapt.is_object() && adapt.contains("first_n_beating_node")) {
+      std::vector<std::string> parts;
+      bool holds = true, any = false;
+      for (const auto& [scene, methods] : adapt["first_n_beating_node"].items()) {
+        const json& n = methods.value("fe-window", json());
+        const json& np = methods.value("fe-window-prior", json());
+        parts.push_back(fmt::format("{}: n = {} (window LS), n = {} (with the prior)", scene,
+                                    n.is_number() ? std::to_string(n.get<int>()) : std::string("never"),
+                                    np.is_number() ? std::to_string(np.get<int>()) : std::string("never")));
+        any = true;
+        if (!n.is_number() || n.get<int>() > 5) holds = false;
+      }
+      if (any) {
+        c.measured = "smallest n with FE MSE < NODE MSE — " + fmt::format("{}", fmt::join(parts, "; "));
+        c.verdict = holds ? "holds" : "does not hold";
+      }
+    }
+    claims.push_back(c);
+  }
+  // 5. k-step: "final" = FE coefficients from random example transitions of the scene (as
+  // the one-step evaluation); "final_preceding" = from the transitions just before the
+  // window (what the robot would have online). The verdict needs both.
+  {
+    Claim c{"FE accumulates less k-step error than NODE over the 10 s horizon", "", "not run"};
+    auto compare = [&](const json& finals, std::vector<std::string>* parts, std::vector<std::string>* losses) {
+      bool any = false;
+      for (const auto& [scene, labels] : finals.items()) {
+        const double f = JsonNumber(labels.value(fe, json())), n = JsonNumber(labels.value(node, json()));
+        if (!std::isfinite(f) || !std::isfinite(n)) continue;
+        any = true;
+        parts->push_back(fmt::format("{}: FE {} vs NODE {}", scene, Sci(f), Sci(n)));
+        if (!(f < n)) losses->push_back(scene);
+      }
+      return any;
+    };
+    if (kstep.is_object() && kstep.contains("final")) {
+      std::vector<std::string> parts, losses, parts_pre, losses_pre;
+      const bool any = compare(kstep["final"], &parts, &losses);
+      const bool any_pre = kstep.contains("final_preceding") && compare(kstep["final_preceding"], &parts_pre, &losses_pre);
+      if (any) {
+        c.measured = fmt::format("median accumulated MSE at {:.0f} s, α from {} random examples — {}",
+                                 kstep.value("horizon_s", 10.0), kstep.value("examples", 100),
+                                 fmt::format("{}", fmt::join(parts, "; ")));
+        if (any_pre) c.measured += fmt::format("; α from the preceding transitions — {}", fmt::join(parts_pre, "; "));
+        if (losses.empty() && losses_pre.empty()) {
+          c.verdict = "holds";
+        } else if (losses.empty()) {
+          c.verdict = fmt::format("holds with random examples; not on {} with the preceding transitions",
+                                  fmt::join(losses_pre, ", "));
+        } else {
+          c.verdict = fmt::format("does not hold on {}", fmt::join(losses, ", "));
+        }
+      }
+    }
+    claims.push_back(c);
+  }
+  // 6. Closed loop.
+  {
+    Claim c{"Closed loop on ice in a forest: FE 0 collisions over 4 trials, NODE 11", "", "not run"};
+    if (navigate.is_object() && navigate.contains("models") && navigate["models"].contains(fe) &&
+        navigate["models"].contains(node)) {
+      const auto& f = navigate["models"][fe];
+      const auto& n = navigate["models"][node];
+      const int fc = f.value("collisions", -1), nc = n.value("collisions", -1);
+      c.measured = fmt::format("{} trials: FE {} collisions ({} collision-free), NODE {} ({} collision-free)",
+                               f.value("trials", 0), fc, f.value("collision_free", 0), nc, n.value("collision_free", 0));
+      c.verdict = (fc == 0 && nc > 0) ? "holds" : (fc <= nc ? "holds in part (FE ≤ NODE, but FE is not collision-free)"
+                                                           : "does not hold");
+      if (fc == 0 && nc == 0) c.verdict = "holds in part (both collision-free)";
+    }
+    claims.push_back(c);
+  }
+  return claims;
+}
+
+std::string FormatClaimsTable(const std::vector<Claim>& claims) {
+  std::ostringstream out;
+  out << "| # | the paper's claim | terrafe measured | verdict |\n|---|---|---|---|\n";
+  for (std::size_t i = 0; i < claims.size(); ++i) {
+    out << "| " << i + 1 << " | " << claims[i].paper << " | " << (claims[i].measured.empty() ? "—" : claims[i].measured)
+        << " | " << claims[i].verdict << " |\n";
+  }
+  return out.str();
+}
+
+// ---------------------------------------------------------------- the pipeline
+
+namespace {
+
+bool CpuHasAmxBf16() {
+  std::ifstream cpuinfo("/proc/cpuinfo");
+  std::string line;
+  while (std::getline(cpuinfo, line)) {
+    if (line.rfind("flags", 0) == 0) return line.find(" amx_bf16") != std::string::npos;
+  }
+  return false;
+}
+
+std::string ModelDirName(const std::string& kind, std::uint64_t seed) { return kind + "-seed" + std::to_string(seed); }
+
+std::string Label(const std::string& kind) {
+  if (kind == "fe") return "FE";
+  if (kind == "node") return "NODE";
+  return kind;
+}
+
+// Relative path for links in report.md (which lives in `root`).
+std::string Rel(const fs::path& p, const fs::path& root) { return fs::relative(p, root).generic_string(); }
+
+json SummaryToJson(const OneStepSummary& summary) {
+  json scenes = json::array();
+  for (std::size_t s = 0; s < summary.scenes.size(); ++s) {
+    json entry = {{"scene", summary.scenes[s]}, {"role", summary.roles[s]}};
+    for (std::size_t l = 0; l < summary.labels.size(); ++l) {
+      entry["median"][summary.labels[l]] = summary.median[s][l];
+      entry["min"][summary.labels[l]] = summary.min[s][l];
+      entry["max"][summary.labels[l]] = summary.max[s][l];
+    }
+    scenes.push_back(entry);
+  }
+  return json{{"labels", summary.labels}, {"runs", summary.runs}, {"scenes", scenes}};
+}
+
+std::string FormatEvalMarkdown(const json& eval) {
+  std::ostringstream out;
+  const auto labels = eval.value("labels", std::vector<std::string>());
+  out << "| scene | role |";
+  for (const auto& l : labels) out << " " << l << " median [min, max] |";
+  out << "\n|---|---|";
+  for (std::size_t i = 0; i < labels.size(); ++i) out << "---|";
+  out << "\n";
+  for (const auto& s : eval.value("scenes", json::array())) {
+    out << "| " << s.value("scene", std::string()) << " | " << s.value("role", std::string()) << " |";
+    for (const auto& l : labels) {
+      out << " " << Sci(JsonNumber(s["median"][l])) << " [" << Sci(JsonNumber(s["min"][l])) << ", "
+          << Sci(JsonNumber(s["max"][l])) << "] |";
+    }
+    out << "\n";
+  }
+  return out.str();
+}
+
+void Section(std::ostream& out, const std::string& title) { out << "\n## " << title << "\n\n"; }
+
+void Figure(std::ostream& out, const fs::path& png, const fs::path& root, const std::string& caption) {
+  if (fs::exists(png)) {
+    out << "![" << caption << "](" << Rel(png, root) << ")\n\n*" << caption << "*\n\n";
+  } else {
+    out << "*(figure missing: " << Rel(png, root) << " — gnuplot failed; see the stage's .gp script)*\n\n";
+  }
+}
+
+// The closed-loop paths of two runs on the same seeded forests, one panel per trial. It
+// reads the per-trial data files RunNavigation writes (plots/trial_XX.dat: index 0 trees,
+// 1 waypoints, 4 path, 5 collisions).
+bool PlotPathComparison(const std::vector<std::pair<std::string, fs::path>>& runs, int trials, const fs::path& png,
+                        std::string* error) {
+  const int panels = std::min(trials, 4);
+  if (panels <= 0 || runs.empty()) {
+    if (error) *error = "nothing to plot";
+    return false;
+  }
+  static const char* kColours[] = {"#1565c0", "#d84315", "#6a1b9a", "#2e7d32"};
+  std::ostringstream gp;
+  gp << "set terminal pngcairo size 1600," << (panels > 2 ? 1000 : 560) << " font 'Sans,11'\n"
+     << "set output '" << png.string() << "'\n"
+     << "set multiplot layout " << (panels > 2 ? 2 : 1) << "," << std::min(panels, 2)
+     << " title 'Closed loop on ice (scene1) in seeded forests: the same forests for every model' font 'Sans,14'\n"
+     << "set size ratio -1\nset xrange [-4:52]\nset yrange [-14:14]\nset xlabel 'x [m]'\nset ylabel 'y [m]'\n"
+     << "set key top left opaque box font 'Sans,9'\nset grid lc rgb '#dddddd'\n";
+  for (int t = 0; t < panels; ++t) {
+    const std::string name = fmt::format("trial_{:02d}.dat", t);
+    const fs::path first = runs.front().second / "plots" / name;
+    gp << "set title 'trial " << t << "' noenhanced\n";
+    gp << "plot '" << first.string() << "' index 0 using 1:2:3 with circles fs solid 1.0 lc rgb '#81c784' notitle, \\\n"
+       << "     '" << first.string() << "' index 1 using 1:2:3 with circles lw 2 lc rgb '#7b1fa2' title 'waypoints'";
+    for (std::size_t r = 0; r < runs.size(); ++r) {
+      const fs::path dat = runs[r].second / "plots" / name;
+      if (!fs::exists(dat)) continue;
+      const char* colour = kColours[r % 4];
+      gp << ", \\\n     '" << dat.string() << "' index 4 using 1:2 with lines lw 2.5 lc rgb '" << colour << "' title '"
+         << runs[r].first << "' noenhanced"
+         << ", \\\n     '" << dat.string() << "' index 5 using 1:2 with points pt 2 ps 2.5 lw 3 lc rgb '" << colour
+         << "' title '" << runs[r].first << " collisions' noenhanced";
+    }
+    gp << "\n";
+  }
+  gp << "unset multiplot\n";
+  fs::path script = png;
+  script.replace_extension(".gp");
+  WriteFileAtomically(script, gp.str());
+  try {
+    RunGnuplot(script);
+  } catch (const std::exception& e) {
+    if (error) *error = e.what();
+    return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+std::vector<StageOutcome> RunReproduce(const ReproduceRequest& request) {
+  const ReproduceConfig& config = request.config;
+  std::string why;
+  if (!config.IsValid(&why)) throw OptionsError("reproduce: " + why);
+  const fs::path root = request.out;
+  fs::create_directories(root);
+  const bool own_logs = !request.data.empty();
+  const fs::path logs_dir = root / "logs";
+  const int threads = config.threads;
+  const auto train_scenes = config.train_scenes.empty() ? PaperTrainScenes() : config.train_scenes;
+
+  json effective = config;
+  effective["out"] = root.string();
+  for (const auto& d : request.data) effective["data"].push_back(d.string());
+  WriteFileAtomically(root / "reproduce_config.json", effective.dump(2) + "\n");
+
+  std::vector<StageOutcome> outcomes;
+  const int num_stages = 9;
+  auto announce = [&](const std::string& name) {
+    std::cout << "\n== reproduce " << outcomes.size() + 1 << "/" << num_stages << ": " << name << "\n" << std::flush;
+  };
+  auto record = [&](const std::string& name, bool skipped, double wall_s, std::string note = {}) {
+    if (skipped && note.empty()) note = "done before with the same configuration (stages/" + name + ".json)";
+    if (!note.empty()) std::cout << "   " << (skipped ? "skipped: " : "") << note << "\n";
+    outcomes.push_back({name, skipped, note, wall_s});
+  };
+
+  // 1. collect
+  announce("collect");
+  std::vector<fs::path> data_paths;
+  json data_config;
+  if (own_logs) {
+    data_paths = request.data;
+    for (const auto& d : request.data) data_config["data"].push_back(fs::absolute(d).string());
+    record("collect", true, 0.0, "your logs: " + fmt::format("{}", fmt::join(data_config["data"], " ")));
+  } else {
+    data_paths = {logs_dir};
+    data_config = {{"minutes_per_scene", config.minutes_per_scene}, {"seed", config.collect_seed}, {"scenes", "all"}};
+    bool skipped = false;
+    const auto rec = RunStage(root, "collect", data_config, {}, {logs_dir}, [&] {
+      CollectRequest collect;
+      collect.scenes = {"all"};
+      collect.minutes = config.minutes_per_scene;
+      collect.seed = config.collect_seed;
+      collect.out = logs_dir;
+      collect.show_progress = request.show_progress;
+      json written = json::array();
+      for (const auto& dir : CollectScenes(collect)) written.push_back(dir.string());
+      return json{{"runs", written}};
+    }, &skipped);
+    record("collect", skipped, rec.wall_s);
+  }
+  const std::string data_hash = ConfigHash(data_config);
+
+  std::optional<LoadedRuns> loaded;
+  auto runs = [&]() -> const LoadedRuns& {
+    if (!loaded) loaded = LoadRuns(ExpandRunDirs(data_paths), data::PreprocessOptions{});
+    return *loaded;
+  };
+
+  // 2. train
+  announce("train");
+  const fs::path models_dir = root / "models";
+  std::vector<fs::path> model_dirs;
+  std::vector<std::string> model_labels;
+  json train_config = {{"data", data_hash}, {"train_scenes", train_scenes}, {"runs", json::object()}};
+  std::vector<std::pair<std::string, train::TrainerOptions>> train_runs;
+  for (const std::string kind : {"fe", "node"}) {
+    for (const auto seed : config.seeds) {
+      auto options = PresetTrainerOptions(kind, config.trainer_preset);
+      options.steps = config.train_steps;
+      options.eval_every = std::min(config.eval_every, config.train_steps);
+      options.checkpoint_every = std::max(options.eval_every, std::min(options.checkpoint_every, config.train_steps));
+      options.eval_examples = config.eval_examples;
+      options.seed = seed;
+      options.num_threads = threads;
+      const std::string name = ModelDirName(kind, seed);
+      train_config["runs"][name] = options;
+      train_runs.emplace_back(name, options);
+      model_dirs.push_back(models_dir / name);
+      model_labels.push_back(Label(kind));
+    }
+  }
+  {
+    std::vector<fs::path> outputs;
+    for (const auto& d : model_dirs) outputs.push_back(d / "checkpoint" / "manifest.json");
+    bool skipped = false;
+    const auto rec = RunStage(root, "train", train_config, models_dir, outputs, [&] {
+      json results = json::object();
+      for (std::size_t i = 0; i < train_runs.size(); ++i) {
+        std::cout << "-- train " << train_runs[i].first << " (" << i + 1 << "/" << train_runs.size() << ")\n";
+        TrainRunRequest run;
+        run.options = train_runs[i].second;
+        run.train_scenes = train_scenes;
+        for (const auto& p : data_paths) run.run_paths.push_back(p.string());
+        run.out = models_dir / train_runs[i].first;
+        run.show_progress = request.show_progress;
+        const auto summary = TrainOnRuns(run, runs().sets);
+        std::cout << summary.BriefReport() << "\n";
+        results[train_runs[i].first] = {{"steps", summary.steps_done},
+                                        {"wall_s", summary.wall_seconds},
+                                        {"steps_per_s", summary.steps_per_second},
+                                        {"final_train_loss", summary.final_train_loss}};
+      }
+      return results;
+    }, &skipped);
+    record("train", skipped, rec.wall_s);
+  }
+  const std::string train_hash = ConfigHash(train_config);
+
+  // 3. eval
+  announce("eval: one-step MSE per scene, training curves");
+  const fs::path eval_dir = root / "eval";
+  json eval_results;
+  {
+    const json stage_config = {{"train", train_hash}, {"examples", config.eval_examples}, {"seed", 0}};
+    bool skipped = false;
+    const auto rec = RunStage(root, "eval", stage_config, eval_dir,
+                              {eval_dir / "one_step.csv"}, [&] {
+      train::OneStepOptions options;
+      options.num_examples = config.eval_examples;
+      options.seed = 0;
+      const auto table = EvaluateCheckpoints(model_dirs, model_labels, runs().sets, options);
+      std::cout << "one-step MSE (raw units, mean over the 6 increment components)\n" << FormatOneStepTable(table);
+      WriteOneStepCsv(eval_dir / "one_step.csv", table);
+      const auto summary = SummarizeByLabel(table);
+      WriteOneStepSummaryCsv(eval_dir / "one_step.summary.csv", summary);
+      try {
+        PlotErrorPerScene(summary, eval_dir / "error_per_scene.png");
+      } catch (const std::exception& e) {
+        std::cerr << "warning: " << e.what() << "\n";
+      }
+      try {
+        PlotTrainingCurves(model_dirs, model_labels, eval_dir / "training_curves.png");
+      } catch (const std::exception& e) {
+        std::cerr << "warning: " << e.what() << "\n";
+      }
+      return SummaryToJson(summary);
+    }, &skipped);
+    eval_results = rec.results;
+    record("eval", skipped, rec.wall_s);
+  }
+
+  // 4. adapt
+  announce("adapt: one-step MSE against the number of online points");
+  const fs::path adapt_dir = root / "adapt";
+  json adapt_results;
+  {
+    const fs::path fe_dir = models_dir / ModelDirName("fe", config.seeds.front());
+    const fs::path node_dir = models_dir / ModelDirName("node", config.seeds.front());
+    const json stage_config = {{"train", train_hash},
+                               {"fe", fe_dir.filename().string()},
+                               {"node", node_dir.filename().string()},
+                               {"windows", config.adapt_windows},
+                               {"max_queries", config.adapt_max_queries}};
+    bool skipped = false;
+    const auto rec = RunStage(root, "adapt", stage_config, adapt_dir, {adapt_dir / "adapt_curve.csv"}, [&] {
+      AdaptCurveOptions options;
+      options.window_sizes = config.adapt_windows;
+      options.max_queries_per_scene = config.adapt_max_queries;
+      if (!config.train_scenes.empty()) options.prior_scenes = config.train_scenes;
+      const auto result = RunAdaptCurveCommand(fe_dir, node_dir, data_paths, adapt_dir, options);
+      json first = json::object(), table = json::array();
+      std::vector<int> windows = config.adapt_windows;
+      std::sort(windows.begin(), windows.end());
+      std::map<std::string, bool> scenes;
+      for (const auto& row : result.rows) {
+        scenes[row.scene] = true;
+        table.push_back({{"scene", row.scene}, {"role", row.role}, {"method", row.method}, {"n", row.n}, {"mse", row.mse}});
+      }
+      for (const auto& [scene, unused] : scenes) {
+        if (std::find(config.kstep_scenes.begin(), config.kstep_scenes.end(), scene) == config.kstep_scenes.end()) continue;
+        for (const std::string method : {"fe-window", "fe-window-prior", "fe-rls"}) {
+          json value;  // null: never
+          for (int n : windows) {
+            const double m = result.Mse(scene, method, n), b = result.Mse(scene, "node", n);
+            if (std::isfinite(m) && std::isfinite(b) && m < b) {
+              value = n;
+              break;
+            }
+          }
+          first[scene][method] = value;
+        }
+      }
+      // The report shows the held-out scenes; the CSV and the figure have every scene.
+      AdaptCurveResult held_out = result;
+      held_out.rows.clear();
+      for (const auto& row : result.rows) {
+        if (row.role != "in_distribution") held_out.rows.push_back(row);
+      }
+      return json{{"first_n_beating_node", first}, {"rows", table}, {"text", FormatAdaptCurveTable(held_out)}};
+    }, &skipped);
+    adapt_results = rec.results;
+    record("adapt", skipped, rec.wall_s);
+  }
+
+  // 5. kstep
+  announce("kstep: accumulated multi-step error");
+  const fs::path kstep_dir = root / "kstep";
+  json kstep_results;
+  {
+    KStepOptions options;
+    options.scenes = config.kstep_scenes;
+    options.horizon_steps = config.kstep_horizon_steps;
+    options.rollouts_per_model = config.kstep_rollouts;
+    options.example_transitions = config.eval_examples;
+    options.seed = 0;
+    const json stage_config = {{"train", train_hash},
+                               {"scenes", options.scenes},
+                               {"horizon_steps", options.horizon_steps},
+                               {"rollouts_per_model", options.rollouts_per_model},
+                               {"example_transitions", options.example_transitions},
+                               {"protocols", {"elsewhere", "preceding"}},
+                               {"seed", options.seed}};
+    bool skipped = false;
+    const auto rec = RunStage(root, "kstep", stage_config, kstep_dir, {kstep_dir / "kstep.csv"}, [&] {
+      auto finals = [](const KStepResult& result) {
+        json values = json::object();
+        for (const auto& curve : result.curves) {
+          if (!curve.median.empty()) values[curve.scene][curve.label] = curve.median.back();
+        }
+        return values;
+      };
+      KStepOptions random_examples = options;
+      random_examples.examples = KStepExamples::kElsewhere;
+      const auto primary = RunKStepCommand(model_dirs, model_labels, data_paths, kstep_dir, random_examples);
+      KStepOptions preceding = options;
+      preceding.examples = KStepExamples::kPreceding;
+      const auto online = RunKStepCommand(model_dirs, model_labels, data_paths, kstep_dir / "preceding", preceding);
+      return json{{"final", finals(primary)},
+                  {"final_preceding", finals(online)},
+                  {"examples", options.example_transitions},
+                  {"horizon_s", primary.nominal_dt * options.horizon_steps},
+                  {"text", FormatKStepTable(primary)},
+                  {"text_preceding", FormatKStepTable(online)}};
+    }, &skipped);
+    kstep_results = rec.results;
+    record("kstep", skipped, rec.wall_s);
+  }
+
+  // 6. timelapse
+  announce("timelapse: predicted rollouts during a fast turn");
+  const fs::path timelapse_png = root / "timelapse" / "timelapse.png";
+  {
+    TimelapseOptions options;
+    options.scene = config.timelapse_scene;
+    const json stage_config = {{"train", train_hash}, {"scene", options.scene}};
+    bool skipped = false;
+    const auto rec = RunStage(root, "timelapse", stage_config, timelapse_png.parent_path(), {timelapse_png}, [&] {
+      std::vector<fs::path> dirs = {models_dir / ModelDirName("fe", config.seeds.front()),
+                                    models_dir / ModelDirName("node", config.seeds.front())};
+      std::string error;
+      if (!PlotRolloutTimelapse(dirs, {"FE", "NODE"}, runs().sets, options, timelapse_png, &error)) {
+        throw Error("timelapse: " + error);
+      }
+      return json::object();
+    }, &skipped);
+    record("timelapse", skipped, rec.wall_s);
+  }
+
+  // 7. navigate
+  announce("navigate: closed loop on ice in seeded forests");
+  const fs::path nav_dir = root / "navigate";
+  json nav_results;
+  if (own_logs) {
+    record("navigate", true, 0.0, "not applicable: the closed loop runs on the simulator, not on your logs");
+  } else if (config.nav_trials == 0) {
+    record("navigate", true, 0.0, "nav_trials = 0");
+  } else {
+    const std::string precision = config.nav_precision == "bf16" && !CpuHasAmxBf16() ? "fp32" : config.nav_precision;
+    const json stage_config = {{"train", train_hash},        {"data", data_hash},
+                               {"trials", config.nav_trials}, {"seed", config.nav_seed},
+                               {"samples", config.nav_samples}, {"horizon", config.nav_horizon},
+                               {"oracle_samples", config.nav_oracle_samples}, {"models", config.nav_models},
+                               {"max_time_s", config.nav_max_time_s},
+                               {"precision", precision}};
+    bool skipped = false;
+    const auto rec = RunStage(root, "navigate", stage_config, nav_dir, {nav_dir / "comparison.md"}, [&] {
+      std::vector<NavigationRun> nav_runs;
+      json models = json::object();
+      std::vector<std::pair<std::string, fs::path>> paths;
+      for (const auto& kind : config.nav_models) {
+        NavigationOptions options;
+        options.world = "forest";
+        options.terrain = "scene1";
+        options.trials = config.nav_trials;
+        options.seed = config.nav_seed;
+        options.mppi.num_samples = config.nav_samples;
+        options.mppi.horizon = config.nav_horizon;
+        options.oracle_samples = config.nav_oracle_samples;
+        options.max_time_s = config.nav_max_time_s;
+        options.precision = control::ParsePrecision(precision);
+        if (threads > 0) options.num_threads = threads;
+        options.prior_logs = logs_dir;
+        if (kind == "fe" || kind == "node") {
+          options.model = (models_dir / ModelDirName(kind, config.seeds.front())).string();
+        } else {
+          options.model = kind;
+        }
+        options.label = Label(kind);
+        const fs::path dir = nav_dir / options.label;
+        std::cout << "-- navigate " << options.label << ": " << options.trials << " trial(s)\n" << std::flush;
+        nav_runs.push_back(RunNavigation(options, dir));
+        const auto& run = nav_runs.back();
+        int collisions = 0, collision_free = 0, completed = 0, waypoints = 0, total_waypoints = 0;
+        double time_sum = 0.0;
+        for (const auto& t : run.trials) {
+          collisions += t.collisions;
+          collision_free += t.collisions == 0 ? 1 : 0;
+          completed += t.completed ? 1 : 0;
+          waypoints += t.waypoints_reached;
+          total_waypoints += t.num_waypoints;
+          time_sum += t.time_s;
+        }
+        models[run.label] = {{"trials", static_cast<int>(run.trials.size())}, {"collisions", collisions},
+                             {"collision_free", collision_free},              {"completed", completed},
+                             {"waypoints", waypoints},                        {"total_waypoints", total_waypoints},
+                             {"mean_time_s", run.trials.empty() ? 0.0 : time_sum / run.trials.size()}};
+        if (kind == "fe" || kind == "node") paths.emplace_back(run.label, dir);
+      }
+      WriteNavigationComparison(nav_dir / "comparison.md", nav_runs);
+      std::cout << FormatNavigationSummary(nav_runs);
+      std::string error;
+      if (!PlotPathComparison(paths, config.nav_trials, nav_dir / "paths_fe_vs_node.png", &error)) {
+        std::cerr << "warning: " << error << "\n";
+      }
+      return json{{"models", models}, {"table", FormatNavigationSummary(nav_runs)}, {"precision", precision}};
+    }, &skipped);
+    nav_results = rec.results;
+    record("navigate", skipped, rec.wall_s);
+  }
+
+  // 8. claims + 9. report (always rewritten: cheap, and it reflects every stage's record)
+  announce("claims");
+  const auto claims = EvaluateClaims(eval_results, adapt_results, kstep_results, nav_results);
+  std::cout << FormatClaimsTable(claims);
+  record("claims", false, 0.0);
+  announce("report");
+  {
+    std::ostringstream md;
+    md << "# terrafe reproduce — preset " << config.preset << "\n\n"
+       << "Generated by `terrafe reproduce --preset " << config.preset << " --out " << root.string() << "`"
+       << (own_logs ? " on your logs" : " on the built-in simulator") << ". Effective configuration and seeds: "
+       << "[reproduce_config.json](reproduce_config.json); each stage's configuration, hash and wall time: "
+       << "`stages/*.json`.\n\n"
+       << "Models: FE (function encoder, k = 8 neural-ODE bases, coefficients by least squares) and NODE (one neural "
+       << "ODE), trained on " << fmt::format("{}", fmt::join(train_scenes, ", ")) << " for " << config.train_steps
+       << " steps (trainer preset " << config.trainer_preset << "), seeds " << fmt::format("{}", fmt::join(config.seeds, ", "))
+       << ". The ice (scene1) and scene5 are never trained on.\n";
+    Section(md, "The paper's claims, measured");
+    md << FormatClaimsTable(claims);
+    Section(md, "One-step error per scene");
+    md << "FE coefficients from " << config.eval_examples << " example transitions of each scene; training scenes "
+       << "scored on their 20 % test split. One-step MSE in raw units (mean over the 6 increment components), median "
+       << "[min, max] over seeds.\n\n"
+       << FormatEvalMarkdown(eval_results) << "\n";
+    Figure(md, eval_dir / "error_per_scene.png", root, "One-step MSE per scene (median, min–max over seeds)");
+    Figure(md, eval_dir / "training_curves.png", root,
+           "Training curves: median and min–max band over seeds, in-distribution, interpolation, extrapolation");
+    Section(md, "Online adaptation: error against the number of online points");
+    md << "```\n" << adapt_results.value("text", std::string("(not run)\n")) << "```\n\n";
+    Figure(md, adapt_dir / "adapt_curve.png", root, "One-step MSE against the number n of online transitions");
+    Section(md, "Accumulated k-step error");
+    md << config.kstep_rollouts << " open-loop rollouts per model over the logged commands, from the logged state; "
+       << "error = mean over (x, y, heading, vx, vy, wz) of the squared error, accumulated over the steps. FE "
+       << "coefficients from " << config.eval_examples << " random transitions of the scene outside the window (as "
+       << "the one-step evaluation):\n\n```\n"
+       << kstep_results.value("text", std::string("(not run)\n")) << "```\n\n";
+    Figure(md, kstep_dir / "kstep.png", root, "Accumulated k-step MSE over the horizon: median and 10–90 % band");
+    md << "The same windows with the FE coefficients fitted on the " << config.eval_examples
+       << " transitions just before each window (what the robot has online):\n\n```\n"
+       << kstep_results.value("text_preceding", std::string("(not run)\n")) << "```\n\n";
+    Figure(md, kstep_dir / "preceding" / "kstep.png", root,
+           "Accumulated k-step MSE, FE coefficients from the preceding transitions");
+    Section(md, "Predicted rollouts during a fast turn on ice");
+    Figure(md, timelapse_png, root, "Timelapse of FE and NODE rollouts predicted from the logged state and commands");
+    Section(md, "Closed loop on ice in a forest");
+    if (nav_results.is_object() && nav_results.contains("table")) {
+      md << "MPPI at 10 Hz, K = " << config.nav_samples << ", T = " << config.nav_horizon << " (oracle K = "
+         << config.nav_oracle_samples << "), " << nav_results.value("precision", std::string()) << " rollouts, "
+         << config.nav_trials << " seeded forests (seeds " << config.nav_seed << "…"
+         << config.nav_seed + config.nav_trials - 1 << "); FE coefficients adapted online from the robot's odometry. "
+         << "Per-trial figures and tables: [navigate/comparison.md](navigate/comparison.md).\n\n"
+         << nav_results.value("table", std::string()) << "\n";
+      Figure(md, nav_dir / "paths_fe_vs_node.png", root, "Closed-loop paths, FE vs NODE, on the same forests");
+    } else {
+      md << "Not run" << (own_logs ? " (your logs: the closed loop needs the simulator)" : "") << ".\n";
+    }
+    Section(md, "Stages");
+    md << "| stage | this run | wall time when it ran |\n|---|---|---|\n";
+    for (const auto& o : outcomes) {
+      md << "| " << o.name << " | " << (o.skipped ? "reused" : "ran") << " | " << FormatDuration(o.wall_s) << " |\n";
+    }
+    WriteFileAtomically(root / "report.md", md.str());
+    std::cout << "wrote " << (root / "report.md").string() << "\n";
+  }
+  record("report", false, 0.0);
+  return outcomes;
+}
+
+}  // namespace terrafe::experiments

@@ -1,0 +1,42 @@
+#include "terrafe/experiments/training.h"
+
+#include <iostream>
+
+#include "terrafe/core/error.h"
+
+namespace terrafe::experiments {
+
+train::TrainerOptions PresetTrainerOptions(const std::string& model, const std::string& preset) {
+  if (model != "fe" && model != "node") throw OptionsError("model: '" + model + "' is not fe or node");
+  if (preset != "paper" && preset != "quick") throw OptionsError("preset: '" + preset + "' is not paper or quick");
+  train::TrainerOptions options;
+  options.model = model == "node" ? models::ModelConfig::PaperNeuralOde() : models::ModelConfig::PaperFunctionEncoder();
+  if (preset == "quick") {
+    options.steps = 1500;
+    options.functions_per_batch = 8;
+    options.query_points = 200;
+    options.eval_every = 100;
+    options.checkpoint_every = 250;
+  }
+  return options;
+}
+
+train::TrainSummary TrainOnRuns(const TrainRunRequest& request, const std::vector<data::TransitionSet>& sets) {
+  const auto& options = request.options;
+  const auto scenes = request.train_scenes.empty() ? PaperTrainScenes() : request.train_scenes;
+  data::SplitOptions split;
+  split.seed = options.seed;
+  const auto learning = BuildLearningData(sets, scenes, split);
+  if (request.verbose) {
+    std::cout << "training " << models::ToString(options.model.kind) << " (k=" << options.model.num_bases << ", "
+              << options.model.NumParameters() << " parameters, seed " << options.seed << ") on";
+    for (const auto& s : learning.train_scenes) std::cout << " " << s.scene << " (" << s.train.size() << ")";
+    std::cout << "; evaluating on";
+    for (const auto& e : learning.eval_sets) std::cout << " " << e.name << "/" << e.role;
+    std::cout << "\n";
+  }
+  WriteTrainingProvenance(request.out / "data.json", TrainingProvenance{scenes, split, request.run_paths});
+  return train::Train(options, learning.train_scenes, learning.eval_sets, request.out, request.show_progress);
+}
+
+}  // namespace terrafe::experiments

@@ -1,0 +1,220 @@
+#include "terrafe/experiments/kstep_eval.h"
+#include "rollout_test_support.h"
+#include "test_support.h"
+
+#include <cmath>
+#include <filesystem>
+#include <limits>
+
+#include <gtest/gtest.h>
+
+#include "terrafe/core/error.h"
+#include "terrafe/core/file_io.h"
+
+namespace terrafe::experiments {
+namespace {
+
+namespace fs = std::filesystem;
+using models::BasisSet;
+using testing::GeneratedLog;
+
+BasisSet Node(float gain) { return testing::VehicleNode(gain); }
+BasisSet Fe(float gain) { return testing::VehicleFe(gain); }
+
+KStepOptions SmallOptions() {
+  KStepOptions options;
+  options.scenes = {"sceneA"};
+  options.horizon_steps = 20;
+  options.rollouts_per_model = 12;
+  options.example_transitions = 15;
+  return options;
+}
+
+TEST(KStepEval, ExactModelGivesZeroErrorAndFeRecoversItFromExamples) {
+  const auto sets = GeneratedLog(Node(2.0f), {120, 80});
+  KStepOptions options = SmallOptions();
+  options.ridge_lambda = 1e-12;  // the generator is in the FE's span: no shrinkage wanted
+  const auto result = RunKStepEval({Node(2.0f), Fe(2.0f)}, {"NODE", "FE"}, sets, options);
+  ASSERT_EQ(result.curves.size(), 2u);
+  const auto* node = result.Find("NODE", "sceneA");
+  const auto* fe = result.Find("FE", "sceneA");
+  ASSERT_NE(node, nullptr);
+  ASSERT_NE(fe, nullptr);
+  EXPECT_EQ(node->rollouts, 12);
+  ASSERT_EQ(node->median.size(), 20u);
+  EXPECT_EQ(node->p90.back(), 0.0);  // the same computation as the generator, bit for bit
+  EXPECT_LT(fe->p90.back(), 1e-12);
+  EXPECT_EQ(fe->diverged, 0);
+  EXPECT_NEAR(result.nominal_dt, 0.1, 0.01);
+}
+
+TEST(KStepEval, WrongModelAccumulatesPositiveNonDecreasingError) {
+  const auto sets = GeneratedLog(Node(2.0f), {150});
+  const auto result = RunKStepEval({Node(1.0f)}, {"NODE"}, sets, SmallOptions());
+  ASSERT_EQ(result.rollouts.size(), 12u);
+  for (const auto& r : result.rollouts) {
+    ASSERT_EQ(r.accumulated.size(), 20u);
+    EXPECT_GT(r.accumulated.front(), 0.0);
+    for (std::size_t k = 1; k < r.accumulated.size(); ++k) EXPECT_GE(r.accumulated[k], r.accumulated[k - 1]);
+    EXPECT_EQ(r.diverged_at, 0);
+  }
+  const auto& c = result.curves.front();
+  for (std::size_t k = 0; k < c.median.size(); ++k) {
+    EXPECT_LE(c.p10[k], c.median[k]);
+    EXPECT_LE(c.median[k], c.p90[k]);
+  }
+  EXPECT_GT(c.median.back(), 10.0 * c.median.front());  // errors compound over the horizon
+}
+
+TEST(KStepEval, StateErrorWrapsHeadingAndAveragesSixComponents) {
+  const StateArray predicted{1.0, 2.0, M_PI - 0.1, 1.0, 0.5, 0.2};
+  const StateArray logged{0.0, 0.0, -M_PI + 0.1, 0.0, 0.0, 0.0};
+  // Heading difference 2π − 0.2 wraps to −0.2.
+  EXPECT_NEAR(StateSquaredError(predicted, logged), (1.0 + 4.0 + 0.04 + 1.0 + 0.25 + 0.04) / 6.0, 1e-12);
+  StateArray bad = predicted;
+  bad[kVx] = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_TRUE(std::isinf(StateSquaredError(bad, logged)));
+}
+
+TEST(KStepEval, WindowsStayInsideSegmentsWithTheirPrecedingExamples) {
+  // Segment 0: 30 transitions → starts 10..20 are eligible (10 examples before, 10 steps after);
+  // segment 1 (15) is too short; segment 2 belongs to another scene.
+  auto sets = GeneratedLog(Node(2.0f), {30, 15});
+  auto other = GeneratedLog(Node(2.0f), {200}, "sceneB");
+  sets.push_back(other.front());
+  KStepOptions options = SmallOptions();
+  options.horizon_steps = 10;
+  options.example_transitions = 10;
+  options.rollouts_per_model = 40;  // more than the 11 eligible windows: drawn with replacement
+  const auto draws = DrawKStepRollouts(sets, "sceneA", options, 0);
+  ASSERT_EQ(draws.size(), 40u);
+  for (const auto& d : draws) {
+    ASSERT_EQ(d.window.set, &sets[0]);
+    EXPECT_GE(d.window.start, 10u);
+    EXPECT_LE(d.window.start, 20u);
+    ASSERT_EQ(d.examples.size(), 10u);
+    for (std::size_t i = 0; i < 10; ++i) EXPECT_EQ(d.examples[i].time, sets[0].transitions[d.window.start - 10 + i].time);
+  }
+  // Elsewhere: examples from anywhere in the scene but never inside the window.
+  options.examples = KStepExamples::kElsewhere;
+  options.rollouts_per_model = 10;
+  for (const auto& d : DrawKStepRollouts(sets, "sceneA", options, 3)) {
+    const double t0 = d.window.set->transitions[d.window.start].time;
+    const double t1 = d.window.set->transitions[d.window.start + 9].time;
+    ASSERT_EQ(d.examples.size(), 10u);
+    for (const auto& e : d.examples) EXPECT_TRUE(e.time < t0 || e.time > t1) << e.time;
+  }
+  // Distinct windows when there are enough of them.
+  options.examples = KStepExamples::kPreceding;
+  options.rollouts_per_model = 11;
+  std::vector<std::size_t> starts;
+  for (const auto& d : DrawKStepRollouts(sets, "sceneA", options, 0)) starts.push_back(d.window.start);
+  std::sort(starts.begin(), starts.end());
+  EXPECT_EQ(std::unique(starts.begin(), starts.end()), starts.end());
+}
+
+TEST(KStepEval, SameSeedSameRolloutsAndLabelsArePairedBySeedIndex) {
+  const auto sets = GeneratedLog(Node(2.0f), {400});
+  const std::vector<BasisSet> models{Node(1.0f), Node(1.5f), Node(1.0f), Node(1.5f)};
+  const std::vector<std::string> labels{"A", "B", "A", "B"};
+  const auto first = RunKStepEval(models, labels, sets, SmallOptions());
+  const auto again = RunKStepEval(models, labels, sets, SmallOptions());
+  ASSERT_EQ(first.rollouts.size(), 48u);
+  for (std::size_t i = 0; i < first.rollouts.size(); ++i) {
+    EXPECT_EQ(first.rollouts[i].start_time, again.rollouts[i].start_time);
+    EXPECT_EQ(first.rollouts[i].accumulated, again.rollouts[i].accumulated);
+  }
+  auto starts = [&](const KStepResult& r, int model) {
+    std::vector<double> out;
+    for (const auto& x : r.rollouts) {
+      if (x.model == model) out.push_back(x.start_time);
+    }
+    return out;
+  };
+  EXPECT_EQ(starts(first, 0), starts(first, 1));  // seed 0 of A and of B: same windows
+  EXPECT_NE(starts(first, 0), starts(first, 2));  // seeds 0 and 1 of A: different windows
+  EXPECT_EQ(first.Find("A", "sceneA")->rollouts, 24);
+  EXPECT_EQ(first.Find("A", "sceneA")->models, 2);
+  KStepOptions other = SmallOptions();
+  other.seed = 7;
+  EXPECT_NE(starts(RunKStepEval(models, labels, sets, other), 0), starts(first, 0));
+}
+
+TEST(KStepEval, DivergingModelIsCountedNotFatal) {
+  const auto sets = GeneratedLog(Node(2.0f), {100});
+  const auto result = RunKStepEval({Node(-60.0f)}, {"unstable"}, sets, SmallOptions());
+  const auto& c = result.curves.front();
+  EXPECT_EQ(c.diverged, c.rollouts);
+  EXPECT_TRUE(std::isinf(c.median.back()));
+  for (const auto& r : result.rollouts) {
+    EXPECT_GT(r.diverged_at, 0);
+    EXPECT_TRUE(std::isinf(r.accumulated.back()));
+  }
+}
+
+TEST(KStepEval, RejectsBadOptionsMissingScenesAndShortSegments) {
+  KStepOptions bad = SmallOptions();
+  bad.horizon_steps = 0;
+  bad.rollouts_per_model = 0;
+  bad.ridge_lambda = 0.0;
+  bad.scenes = {};
+  std::string error;
+  EXPECT_FALSE(bad.IsValid(&error));
+  for (const char* field : {"horizon_steps", "rollouts_per_model", "ridge_lambda", "scenes"}) {
+    EXPECT_NE(error.find(field), std::string::npos) << error;
+  }
+  const auto sets = GeneratedLog(Node(2.0f), {30, 25});
+  EXPECT_THROW(RunKStepEval({Node(1.0f)}, {"N"}, sets, bad), OptionsError);
+  KStepOptions missing = SmallOptions();
+  missing.scenes = {"scene9"};
+  try {
+    RunKStepEval({Node(1.0f)}, {"N"}, sets, missing);
+    FAIL() << "expected an error for an absent scene";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("'scene9'"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("sceneA"), std::string::npos) << e.what();
+  }
+  // 15 examples + 20 steps need 35 consecutive transitions; the longest segment has 30.
+  try {
+    RunKStepEval({Node(1.0f)}, {"N"}, sets, SmallOptions());
+    FAIL() << "expected an error for short segments";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("sceneA"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("has 30"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(RunKStepEval({Node(1.0f)}, {"a", "b"}, sets, SmallOptions()), std::invalid_argument);
+  EXPECT_EQ(ParseKStepExamples("elsewhere"), KStepExamples::kElsewhere);
+  EXPECT_THROW(ParseKStepExamples("random"), std::invalid_argument);
+}
+
+TEST(KStepEval, WritesCsvTableAndPlot) {
+  const auto sets = GeneratedLog(Node(2.0f), {150});
+  KStepOptions options = SmallOptions();
+  const auto result = RunKStepEval({Node(1.0f), Node(1.5f)}, {"FE", "NODE"}, sets, options);
+  const fs::path dir = terrafe::testing::TempRoot() / "kstep_test";
+  fs::remove_all(dir);
+  WriteKStepCsv(dir / "kstep.csv", result);
+  const std::string csv = ReadFile(dir / "kstep.csv");
+  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 1 + 2 * 20);
+  EXPECT_EQ(csv.rfind("label,scene,role,step,time_s,median,p10,p90,rollouts,diverged\nFE,sceneA,heldout,1,", 0), 0u)
+      << csv.substr(0, 200);
+  WriteKStepRolloutsCsv(dir / "rollouts.csv", result);
+  const std::string raw = ReadFile(dir / "rollouts.csv");
+  EXPECT_EQ(std::count(raw.begin(), raw.end(), '\n'), 1 + 24);
+  const std::string table = FormatKStepTable(result);
+  EXPECT_NE(table.find("k=10"), std::string::npos) << table;  // 1 s at dt ≈ 0.1 s
+  EXPECT_NE(table.find("k=20"), std::string::npos) << table;  // the horizon
+  EXPECT_NE(table.find("NODE"), std::string::npos) << table;
+  std::string error;
+  const bool plotted = PlotKStep(dir / "kstep.png", result, &error);
+  EXPECT_TRUE(fs::exists(dir / "kstep.gp"));
+  const std::string dat = ReadFile(dir / "kstep.dat");
+  EXPECT_NE(dat.find("# NODE sceneA\n"), std::string::npos);
+  if (std::system("gnuplot --version > /dev/null 2>&1") != 0) GTEST_SKIP() << "no gnuplot";
+  ASSERT_TRUE(plotted) << error;
+  EXPECT_GT(fs::file_size(dir / "kstep.png"), 1000u);
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace terrafe::experiments

@@ -1,0 +1,222 @@
+#include "terrafe/experiments/reproduce.h"
+
+#include <filesystem>
+#include <fstream>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "terrafe/core/error.h"
+#include "terrafe/core/file_io.h"
+#include "../test_support.h"
+
+namespace terrafe::experiments {
+namespace {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+fs::path FreshDir(const std::string& name) {
+  const fs::path dir = testing::TempRoot() / name;
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir;
+}
+
+TEST(ReproduceStages, ConfigHashIsStableAndSeesEveryField) {
+  const json a = {{"steps", 300}, {"seeds", {0, 1}}};
+  EXPECT_EQ(ConfigHash(a), ConfigHash(json{{"seeds", {0, 1}}, {"steps", 300}}));  // key order is canonical
+  EXPECT_EQ(ConfigHash(a).size(), 16u);
+  EXPECT_NE(ConfigHash(a), ConfigHash(json{{"steps", 301}, {"seeds", {0, 1}}}));
+  EXPECT_NE(ConfigHash(a), ConfigHash(json{{"steps", 300}, {"seeds", {0, 2}}}));
+}
+
+TEST(ReproduceStages, FinishedStageWithTheSameConfigIsSkippedWithItsResults) {
+  const fs::path root = FreshDir("stage-skip");
+  const fs::path out = root / "a" / "result.txt";
+  int calls = 0;
+  auto body = [&] {
+    ++calls;
+    WriteFileAtomically(out, "x");
+    return json{{"value", 42}};
+  };
+  bool skipped = true;
+  auto rec = RunStage(root, "a", json{{"k", 1}}, root / "a", {out}, body, &skipped);
+  EXPECT_FALSE(skipped);
+  EXPECT_EQ(calls, 1);
+  EXPECT_TRUE(rec.finished);
+  rec = RunStage(root, "a", json{{"k", 1}}, root / "a", {out}, body, &skipped);
+  EXPECT_TRUE(skipped);
+  EXPECT_EQ(calls, 1);
+  EXPECT_EQ(rec.results.at("value"), 42);
+  // A missing output reruns the stage.
+  fs::remove(out);
+  RunStage(root, "a", json{{"k", 1}}, root / "a", {out}, body, &skipped);
+  EXPECT_FALSE(skipped);
+  EXPECT_EQ(calls, 2);
+}
+
+TEST(ReproduceStages, ChangedConfigMovesOldOutputsAsideAndReruns) {
+  const fs::path root = FreshDir("stage-change");
+  const fs::path dir = root / "train";
+  auto body = [&] {
+    WriteFileAtomically(dir / "weights.txt", "new");
+    return json::object();
+  };
+  bool skipped = false;
+  WriteFileAtomically(dir / "weights.txt", "old");
+  const auto first = RunStage(root, "train", json{{"steps", 10}}, dir, {dir / "weights.txt"}, [&] {
+    return json::object();
+  }, &skipped);
+  RunStage(root, "train", json{{"steps", 20}}, dir, {dir / "weights.txt"}, body, &skipped);
+  EXPECT_FALSE(skipped);
+  const fs::path aside = root / ("train.stale-" + first.hash);
+  ASSERT_TRUE(fs::exists(aside / "weights.txt")) << "old outputs must be kept, not deleted";
+  EXPECT_EQ(ReadFile(aside / "weights.txt"), "old");
+  EXPECT_EQ(ReadFile(dir / "weights.txt"), "new");
+}
+
+TEST(ReproduceStages, InterruptedStageIsRerun) {
+  const fs::path root = FreshDir("stage-interrupt");
+  bool skipped = false;
+  EXPECT_THROW(RunStage(root, "s", json{{"k", 1}}, {}, {}, []() -> json { throw Error("interrupted"); }, &skipped),
+               Error);
+  const auto record = json::parse(ReadFile(root / "stages" / "s.json"));
+  EXPECT_FALSE(record.at("finished").get<bool>());
+  int calls = 0;
+  RunStage(root, "s", json{{"k", 1}}, {}, {}, [&] {
+    ++calls;
+    return json::object();
+  }, &skipped);
+  EXPECT_FALSE(skipped);
+  EXPECT_EQ(calls, 1);
+}
+
+TEST(ReproduceStages, CorruptRecordIsAnErrorNamingTheFile) {
+  const fs::path root = FreshDir("stage-corrupt");
+  WriteFileAtomically(root / "stages" / "s.json", "{ not json");
+  try {
+    RunStage(root, "s", json::object(), {}, {}, [] { return json::object(); }, nullptr);
+    FAIL() << "expected an InputError";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("s.json"), std::string::npos) << e.what();
+  }
+}
+
+TEST(ReproducePresets, PaperUsesThePapersSizesAndQuickIsSmall) {
+  const auto paper = ReproducePreset("paper");
+  EXPECT_EQ(paper.seeds.size(), 10u);
+  EXPECT_EQ(paper.train_steps, 10000);
+  EXPECT_DOUBLE_EQ(paper.minutes_per_scene, 15.0);
+  EXPECT_EQ(paper.kstep_rollouts, 1000);
+  EXPECT_EQ(paper.nav_samples, 1000);
+  EXPECT_EQ(paper.nav_horizon, 100);
+  const auto quick = ReproducePreset("quick");
+  EXPECT_LT(quick.train_steps, paper.train_steps);
+  std::string error;
+  EXPECT_TRUE(quick.IsValid(&error)) << error;
+  EXPECT_TRUE(paper.IsValid(&error)) << error;
+  EXPECT_THROW(ReproducePreset("fast"), OptionsError);
+  auto bad = quick;
+  bad.nav_models = {"fe", "magic"};
+  EXPECT_FALSE(bad.IsValid(&error));
+  EXPECT_NE(error.find("magic"), std::string::npos);
+  bad = quick;
+  bad.seeds.clear();
+  EXPECT_FALSE(bad.IsValid(&error));
+}
+
+json EvalResults(double fe_in, double node_in, double fe5, double node5, double fe1, double node1) {
+  auto scene = [](const std::string& name, const std::string& role, double fe, double node) {
+    return json{{"scene", name}, {"role", role}, {"median", {{"FE", fe}, {"NODE", node}}}};
+  };
+  return json{{"labels", {"FE", "NODE"}},
+              {"scenes",
+               {scene("scene0", "in_distribution", fe_in, node_in), scene("scene2", "in_distribution", fe_in, node_in),
+                scene("scene5", "interpolation", fe5, node5), scene("scene1", "extrapolation", fe1, node1)}}};
+}
+
+TEST(ReproduceClaims, VerdictsFollowTheMeasuredNumbers) {
+  const json adapt = {{"first_n_beating_node",
+                       {{"scene1", {{"fe-window", 3}, {"fe-window-prior", 1}}},
+                        {"scene5", {{"fe-window", 5}, {"fe-window-prior", 2}}}}}};
+  const json kstep = {{"final", {{"scene1", {{"FE", 1.0}, {"NODE", 4.0}}}, {"scene5", {{"FE", 2.0}, {"NODE", 3.0}}}}},
+                      {"horizon_s", 10.0}};
+  const json nav = {{"models",
+                     {{"FE", {{"trials", 4}, {"collisions", 0}, {"collision_free", 4}}},
+                      {"NODE", {{"trials", 4}, {"collisions", 11}, {"collision_free", 1}}}}}};
+  auto claims = EvaluateClaims(EvalResults(1e-4, 2e-4, 1e-4, 5e-4, 2e-4, 2e-3), adapt, kstep, nav);
+  ASSERT_EQ(claims.size(), 6u);
+  for (const auto& c : claims) EXPECT_EQ(c.verdict, "holds") << c.paper << ": " << c.measured;
+
+  // NODE better in distribution, FE's scene5 degraded, 20 points needed, more k-step error, collisions.
+  const json adapt_slow = {{"first_n_beating_node", {{"scene1", {{"fe-window", 20}, {"fe-window-prior", nullptr}}}}}};
+  const json kstep_bad = {{"final", {{"scene1", {{"FE", 5.0}, {"NODE", 4.0}}}}}};
+  const json nav_bad = {{"models",
+                         {{"FE", {{"trials", 4}, {"collisions", 3}, {"collision_free", 2}}},
+                          {"NODE", {{"trials", 4}, {"collisions", 2}, {"collision_free", 2}}}}}};
+  claims = EvaluateClaims(EvalResults(3e-4, 2e-4, 9e-4, 5e-4, 2e-4, 2e-3), adapt_slow, kstep_bad, nav_bad);
+  EXPECT_EQ(claims[0].verdict, "does not hold");
+  EXPECT_EQ(claims[1].verdict, "does not hold");
+  EXPECT_EQ(claims[2].verdict, "holds");
+  EXPECT_EQ(claims[3].verdict, "does not hold");
+  EXPECT_NE(claims[3].measured.find("never"), std::string::npos) << claims[3].measured;
+  EXPECT_EQ(claims[4].verdict, "does not hold on scene1");
+  EXPECT_EQ(claims[5].verdict, "does not hold");
+
+  // k-step: FE wins with random examples but loses on scene5 with the preceding ones.
+  json kstep_mixed = kstep;
+  kstep_mixed["final_preceding"] = {{"scene1", {{"FE", 1.0}, {"NODE", 4.0}}}, {"scene5", {{"FE", 3.5}, {"NODE", 3.0}}}};
+  claims = EvaluateClaims(EvalResults(1e-4, 2e-4, 1e-4, 5e-4, 2e-4, 2e-3), adapt, kstep_mixed, nav);
+  EXPECT_EQ(claims[4].verdict, "holds with random examples; not on scene5 with the preceding transitions");
+
+  claims = EvaluateClaims(json(), json(), json(), json());
+  for (const auto& c : claims) EXPECT_EQ(c.verdict, "not run");
+  EXPECT_NE(FormatClaimsTable(claims).find("| 6 |"), std::string::npos);
+}
+
+// The whole pipeline at a toy size: every stage runs, writes its outputs and the report;
+// a second run reuses every stage.
+TEST(ReproducePipeline, TinyRunWritesTheReportAndResumes) {
+  const fs::path out = FreshDir("reproduce-tiny");
+  ReproduceRequest request;
+  auto& c = request.config;
+  c.minutes_per_scene = 1.0;
+  c.seeds = {0};
+  c.train_steps = 2;
+  c.eval_every = 1;
+  c.eval_examples = 20;
+  c.adapt_windows = {2, 5};
+  c.adapt_max_queries = 50;
+  c.kstep_horizon_steps = 10;
+  c.kstep_rollouts = 4;
+  c.nav_trials = 1;
+  c.nav_samples = 16;
+  c.nav_horizon = 8;
+  c.nav_max_time_s = 2.0;
+  c.nav_models = {"fe", "unicycle"};
+  c.nav_precision = "fp32";
+  c.threads = 1;
+  request.out = out;
+  request.show_progress = false;
+  const auto first = RunReproduce(request);
+  for (const auto& stage : first) {
+    if (stage.name != "claims" && stage.name != "report") EXPECT_FALSE(stage.skipped) << stage.name;
+  }
+  for (const char* path : {"report.md", "reproduce_config.json", "eval/one_step.csv", "adapt/adapt_curve.csv",
+                           "kstep/kstep.csv", "navigate/comparison.md", "models/fe-seed0/checkpoint/manifest.json",
+                           "models/node-seed0/checkpoint/manifest.json", "stages/train.json"}) {
+    EXPECT_TRUE(fs::exists(out / path)) << path;
+  }
+  const std::string report = ReadFile(out / "report.md");
+  EXPECT_NE(report.find("The paper's claims, measured"), std::string::npos);
+  EXPECT_NE(report.find("| scene1 | extrapolation |"), std::string::npos) << report;
+
+  const auto second = RunReproduce(request);
+  for (const auto& stage : second) {
+    if (stage.name != "claims" && stage.name != "report") EXPECT_TRUE(stage.skipped) << stage.name;
+  }
+  EXPECT_EQ(ReadFile(out / "report.md").find("The paper's claims"), report.find("The paper's claims"));
+}
+
+}  // namespace
+}  // namespace terrafe::experiments
