@@ -27,6 +27,7 @@ void RegisterBenchRollout(CLI::App& bench) {
     int repetitions = 5;
     int threads = 0;
     std::string threading = "partition";
+    bool amx_input = false;
     float dt = 0.1f;
     std::uint64_t seed = 1;
   };
@@ -58,6 +59,8 @@ void RegisterBenchRollout(CLI::App& bench) {
       ->check(CLI::IsMember({"partition", "openmp"}))
       ->capture_default_str();
   cmd->add_option("--dt", args->dt, "Step (s)")->check(CLI::PositiveNumber)->capture_default_str();
+  cmd->add_flag("--amx-input", args->amx_input,
+                "bf16: the input layer as a split-bf16 AMX matmul (RolloutEngineOptions::amx_input_layer)");
   cmd->add_option("--seed", args->seed, "Seed of the random weights and commands")->capture_default_str();
   cmd->callback([args] {
     std::optional<models::LoadedModel> loaded;
@@ -83,6 +86,7 @@ void RegisterBenchRollout(CLI::App& bench) {
       options.precision = precision;
       options.num_threads = args->threads;
       options.max_samples = args->samples;
+      options.amx_input_layer = args->amx_input;
       options.threading =
           args->threading == "openmp" ? control::Threading::kOneDnnOpenMp : control::Threading::kPartitionSamples;
       control::NeuralRolloutEngine engine(bases, options);
@@ -109,6 +113,7 @@ void RegisterBenchMppi(CLI::App& bench) {
     std::string model;
     int repetitions = 5;
     int threads = 0;
+    bool amx_input = false;
   };
   auto args = std::make_shared<Args>();
   auto* cmd = bench.add_subcommand("mppi",
@@ -125,6 +130,8 @@ void RegisterBenchMppi(CLI::App& bench) {
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   cmd->add_option("--threads", args->threads, "Engine threads (0: all cores)")->capture_default_str();
+  cmd->add_flag("--amx-input", args->amx_input,
+                "bf16: the input layer as a split-bf16 AMX matmul (RolloutEngineOptions::amx_input_layer)");
   cmd->callback([args] {
     std::optional<models::LoadedModel> loaded;
     if (!args->model.empty()) loaded.emplace(models::LoadCheckpoint(args->model));
@@ -143,6 +150,7 @@ void RegisterBenchMppi(CLI::App& bench) {
       eo.precision = control::ParsePrecision(name);
       eo.num_threads = args->threads;
       eo.max_samples = args->samples;
+      eo.amx_input_layer = args->amx_input;
       control::NeuralRolloutEngine engine(bases, eo);
       engine.SetCoefficients(std::vector<double>(static_cast<std::size_t>(bases.num_bases()), 1.0 / bases.num_bases()));
       const double gflop = engine.MatmulFlops(args->samples, args->horizon) * 1e-9;

@@ -32,7 +32,8 @@ void Run(const NavigateArgs& args) {
   if (!args.mppi_file.empty()) {
     // File values first, then the explicit flags below override them again.
     const auto json = nlohmann::json::parse(ReadFile(args.mppi_file));
-    control::MppiOptions from_file = json.get<control::MppiOptions>();
+    control::MppiOptions from_file = args.options.mppi;  // navigate's defaults for the keys the file omits
+    control::from_json(json, from_file);
     from_file.num_samples = args.options.mppi.num_samples;
     from_file.horizon = args.options.mppi.horizon;
     base.mppi = from_file;
@@ -103,6 +104,8 @@ void RegisterNavigate(CLI::App& app) {
       ->check(CLI::IsMember({"rls", "window"}))
       ->capture_default_str();
   cmd->add_flag("--change-detection", args->change_detection, "FE: re-adapt on detected terrain changes");
+  cmd->add_flag("--no-recovery{false}", o.recovery.enabled,
+                "disable the contact/stuck back-off (control/recovery.h) that takes over from MPPI");
   cmd->add_option("--prior-logs", args->prior_logs,
                   "training-scene logs (<dir>/scene*/odom.csv) for the FE prior (mean of per-scene fits)")
       ->capture_default_str();

@@ -35,7 +35,7 @@ void RegisterReproduce(CLI::App& app) {
       "that finished with the same configuration is skipped (stages/<stage>.json); rerun after an interruption.");
   cmd->add_option("--preset", args->preset,
                   "quick: minutes on 2 cores (3 min of driving per scene, 2 seeds, 300 steps, 4 closed-loop trials "
-                  "K=128 T=40); paper: the paper's sizes (15 min per scene, 10 seeds, 10k steps, 1000 rollouts, "
+                  "K=256 T=60); paper: the paper's sizes (15 min per scene, 10 seeds, 10k steps, 1000 rollouts, "
                   "20 trials K=1000 T=100) - days on 2 cores, see README")
       ->check(CLI::IsMember({"quick", "paper"}))
       ->capture_default_str();
@@ -78,11 +78,13 @@ void RegisterReproduce(CLI::App& app) {
       return;
     }
     const auto outcomes = experiments::RunReproduce(request);
-    double total = 0.0;
     std::cout << "\nstages:\n";
     for (const auto& o : outcomes) {
-      std::cout << "  " << o.name << ": " << (o.skipped ? "reused" : "ran") << " (" << FormatDuration(o.wall_s) << ")\n";
-      if (!o.skipped) total += o.wall_s;
+      const bool reused = o.skipped && o.note.rfind("done before", 0) == 0;
+      std::cout << "  " << o.name << ": "
+                << (reused ? "reused (" + FormatDuration(o.wall_s) + " when it ran)"
+                           : o.skipped ? "skipped (" + o.note + ")" : "ran (" + FormatDuration(o.wall_s) + ")")
+                << "\n";
     }
     std::cout << "report: " << (request.out / "report.md").string() << "\n";
   });

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <functional>
 #include <limits>
+#include <queue>
 #include <utility>
 
 #include "terrafe/core/error.h"
@@ -38,19 +39,60 @@ inline const float* StateAt(const CriticData& d, int k, int t) {
 
 // Remaining path length along the waypoints from a position, with the target advancing
 // past each waypoint whose radius the rollout enters (shared by goal and progress).
+// Geodesic mode: the distance to a waypoint is read from a grid distance field that
+// goes around the trees (each grown by the footprint's half width plus inflation_m):
+// cells inside a grown tree cost obstacle_factor times as much to cross, so the field
+// stays finite and smooth, and a rollout behind a tree sees the way round it instead
+// of a local minimum. Euclidean mode: straight-line distances.
 class PathCritic : public Critic {
  public:
   void SetScene(const PlanningScene& scene) override {
     waypoints_ = scene.waypoints;
+    fields_.clear();
+    if (geodesic_ && !waypoints_.empty()) BuildFields(scene);
     // legs_after_[i]: length of the path from waypoint i to the last one.
     legs_after_.assign(waypoints_.size() + 1, 0.0);
     for (int i = static_cast<int>(waypoints_.size()) - 2; i >= 0; --i) {
-      legs_after_[i] = legs_after_[i + 1] + std::hypot(waypoints_[i + 1].x - waypoints_[i].x,
-                                                         waypoints_[i + 1].y - waypoints_[i].y);
+      legs_after_[i] = legs_after_[i + 1] + Distance(i + 1, waypoints_[i].x, waypoints_[i].y);
     }
   }
 
  protected:
+  void DoInitialize(nlohmann::json* config) override {
+    if (const auto it = config->find("geodesic"); it != config->end()) {
+      if (!it->is_boolean()) throw OptionsError("critic " + name() + ": geodesic = " + it->dump() + ": must be true or false");
+      geodesic_ = it->get<bool>();
+      config->erase(it);
+    }
+    resolution_ = TakeNumber(config, name(), "grid_resolution_m", resolution_, kPositive, "must be > 0");
+    inflation_ = TakeNumber(config, name(), "inflation_m", inflation_, kNonNegative, "must be >= 0");
+    obstacle_factor_ = TakeNumber(config, name(), "obstacle_factor", obstacle_factor_,
+                                  [](double v) { return v >= 1.0; }, "must be >= 1");
+  }
+  void DoToJson(nlohmann::json* out) const override {
+    (*out)["geodesic"] = geodesic_;
+    (*out)["grid_resolution_m"] = resolution_;
+    (*out)["inflation_m"] = inflation_;
+    (*out)["obstacle_factor"] = obstacle_factor_;
+  }
+
+  // Path length from (x, y) to waypoint i: geodesic field (bilinear; outside the grid,
+  // the straight line to the grid's edge is added) or the straight line.
+  double Distance(int i, double x, double y) const {
+    const auto& w = waypoints_[static_cast<std::size_t>(i)];
+    if (fields_.empty()) return std::hypot(x - w.x, y - w.y);
+    const double cx = std::clamp(x, x0_, x0_ + (nx_ - 1) * resolution_);
+    const double cy = std::clamp(y, y0_, y0_ + (ny_ - 1) * resolution_);
+    const double gx = std::min((cx - x0_) / resolution_, nx_ - 1.000001);
+    const double gy = std::min((cy - y0_) / resolution_, ny_ - 1.000001);
+    const int ix = static_cast<int>(gx), iy = static_cast<int>(gy);
+    const double fx = gx - ix, fy = gy - iy;
+    const float* f = fields_[static_cast<std::size_t>(i)].data();
+    const std::size_t c = static_cast<std::size_t>(iy) * nx_ + ix;
+    const double d = (1 - fy) * ((1 - fx) * f[c] + fx * f[c + 1]) + fy * ((1 - fx) * f[c + nx_] + fx * f[c + nx_ + 1]);
+    return d + std::hypot(x - cx, y - cy);
+  }
+
   // Calls visit(t, remaining) for t = 1..T of sample k.
   template <typename Visit>
   void Walk(const CriticData& d, int k, Visit&& visit) const {
@@ -60,12 +102,12 @@ class PathCritic : public Critic {
       const float* s = StateAt(d, k, t);
       double remaining = 0.0;
       while (target < n) {
-        const double dist = std::hypot(s[kPx] - waypoints_[target].x, s[kPy] - waypoints_[target].y);
-        if (dist <= waypoints_[target].radius) {
+        const double straight = std::hypot(s[kPx] - waypoints_[target].x, s[kPy] - waypoints_[target].y);
+        if (straight <= waypoints_[target].radius) {
           ++target;
           continue;
         }
-        remaining = dist + legs_after_[target];
+        remaining = (fields_.empty() ? straight : Distance(target, s[kPx], s[kPy])) + legs_after_[target];
         break;
       }
       visit(t, remaining);
@@ -74,6 +116,84 @@ class PathCritic : public Critic {
 
   std::vector<sim::Waypoint> waypoints_;
   std::vector<double> legs_after_;
+
+ private:
+  // One Dijkstra per waypoint over a 16-connected grid (≤ 2.7 % longer than the straight
+  // line in free space).
+  void BuildFields(const PlanningScene& scene) {
+    constexpr double kBorder = 8.0;
+    double xa = 0.0, xb = 0.0, ya = 0.0, yb = 0.0;  // the origin (a typical start) is inside
+    for (const auto& w : waypoints_) {
+      xa = std::min(xa, w.x), xb = std::max(xb, w.x), ya = std::min(ya, w.y), yb = std::max(yb, w.y);
+    }
+    for (const auto& t : scene.trees) {
+      xa = std::min(xa, t.x), xb = std::max(xb, t.x), ya = std::min(ya, t.y), yb = std::max(yb, t.y);
+    }
+    x0_ = xa - kBorder;
+    y0_ = ya - kBorder;
+    nx_ = static_cast<int>(std::ceil((xb + kBorder - x0_) / resolution_)) + 1;
+    ny_ = static_cast<int>(std::ceil((yb + kBorder - y0_) / resolution_)) + 1;
+    const std::size_t cells = static_cast<std::size_t>(nx_) * ny_;
+    std::vector<float> step_cost(cells, 1.0f);
+    const double grow = 0.5 * scene.footprint_width_m + inflation_;
+    for (const auto& t : scene.trees) {
+      const double r = t.radius + grow;
+      const int ia = std::max(0, static_cast<int>(std::floor((t.x - r - x0_) / resolution_)));
+      const int ib = std::min(nx_ - 1, static_cast<int>(std::ceil((t.x + r - x0_) / resolution_)));
+      const int ja = std::max(0, static_cast<int>(std::floor((t.y - r - y0_) / resolution_)));
+      const int jb = std::min(ny_ - 1, static_cast<int>(std::ceil((t.y + r - y0_) / resolution_)));
+      for (int j = ja; j <= jb; ++j) {
+        for (int i = ia; i <= ib; ++i) {
+          if (std::hypot(x0_ + i * resolution_ - t.x, y0_ + j * resolution_ - t.y) <= r) {
+            step_cost[static_cast<std::size_t>(j) * nx_ + i] = static_cast<float>(obstacle_factor_);
+          }
+        }
+      }
+    }
+    static constexpr int kMoves[16][2] = {{1, 0},  {-1, 0}, {0, 1},  {0, -1}, {1, 1},  {1, -1}, {-1, 1}, {-1, -1},
+                                          {2, 1},  {2, -1}, {-2, 1}, {-2, -1}, {1, 2}, {1, -2}, {-1, 2}, {-1, -2}};
+    for (const auto& w : waypoints_) {
+      std::vector<float> dist(cells, std::numeric_limits<float>::infinity());
+      using Entry = std::pair<float, std::size_t>;
+      std::priority_queue<Entry, std::vector<Entry>, std::greater<>> open;
+      // Seed the cells around the waypoint with their straight-line distances.
+      const int wi = static_cast<int>(std::round((w.x - x0_) / resolution_));
+      const int wj = static_cast<int>(std::round((w.y - y0_) / resolution_));
+      for (int j = std::max(0, wj - 1); j <= std::min(ny_ - 1, wj + 1); ++j) {
+        for (int i = std::max(0, wi - 1); i <= std::min(nx_ - 1, wi + 1); ++i) {
+          const std::size_t c = static_cast<std::size_t>(j) * nx_ + i;
+          dist[c] = static_cast<float>(std::hypot(x0_ + i * resolution_ - w.x, y0_ + j * resolution_ - w.y));
+          open.push({dist[c], c});
+        }
+      }
+      while (!open.empty()) {
+        const auto [d, c] = open.top();
+        open.pop();
+        if (d > dist[c]) continue;
+        const int i = static_cast<int>(c % nx_), j = static_cast<int>(c / nx_);
+        for (const auto& m : kMoves) {
+          const int a = i + m[0], b = j + m[1];
+          if (a < 0 || b < 0 || a >= nx_ || b >= ny_) continue;
+          const std::size_t n = static_cast<std::size_t>(b) * nx_ + a;
+          const float length = static_cast<float>(resolution_ * std::hypot(m[0], m[1]));
+          const float nd = d + length * 0.5f * (step_cost[c] + step_cost[n]);
+          if (nd < dist[n]) {
+            dist[n] = nd;
+            open.push({nd, n});
+          }
+        }
+      }
+      fields_.push_back(std::move(dist));
+    }
+  }
+
+  bool geodesic_ = true;
+  double resolution_ = 0.2;
+  double inflation_ = 0.2;
+  double obstacle_factor_ = 4.0;
+  double x0_ = 0.0, y0_ = 0.0;
+  int nx_ = 0, ny_ = 0;
+  std::vector<std::vector<float>> fields_;  // [waypoint][ny][nx]
 };
 
 class GoalCritic final : public PathCritic {
@@ -104,23 +224,34 @@ class WaypointProgressCritic final : public PathCritic {
   }
 };
 
+// Signed distance from the footprint rectangle (length along the heading) at (x, y, psi)
+// to the disc of a tree: <= 0 when they touch or overlap.
+inline double FootprintToTree(double x, double y, double psi, double half_length, double half_width,
+                              const sim::Tree& tree) {
+  const double c = std::cos(psi), s = std::sin(psi);
+  const double dx = tree.x - x, dy = tree.y - y;
+  const double lx = std::abs(c * dx + s * dy), ly = std::abs(-s * dx + c * dy);
+  const double qx = std::max(lx - half_length, 0.0), qy = std::max(ly - half_width, 0.0);
+  return std::hypot(qx, qy) - tree.radius;
+}
+
 class TreeClearanceCritic final : public Critic {
  public:
   std::string name() const override { return "tree_clearance"; }
 
   void SetScene(const PlanningScene& scene) override {
     trees_ = scene.trees;
-    length_ = scene.footprint_length_m;
-    width_ = scene.footprint_width_m;
-    circumradius_ = 0.5 * std::hypot(length_, width_);
-    half_width_ = 0.5 * width_;
-    // A distance field to the nearest tree surface (and which tree), over the trees'
-    // bounding box grown by the largest distance that still costs anything.
+    half_length_ = 0.5 * scene.footprint_length_m;
+    half_width_ = 0.5 * scene.footprint_width_m;
+    circumradius_ = std::hypot(half_length_, half_width_);
+    // A distance field to the nearest tree surface from the robot's centre, with the two
+    // nearest trees per cell, over the trees' bounding box grown by the largest distance
+    // that still costs anything.
     field_.clear();
     nearest_.clear();
     nx_ = ny_ = 0;
     if (trees_.empty()) return;
-    const double reach = circumradius_ + margin_ + 2.0 * resolution_;
+    const double reach = circumradius_ + margin_ + margin_per_speed_ * kMaxSpeedMps + 2.0 * resolution_;
     double x0 = trees_[0].x, x1 = x0, y0 = trees_[0].y, y1 = y0;
     for (const auto& t : trees_) {
       x0 = std::min(x0, t.x - t.radius);
@@ -133,7 +264,8 @@ class TreeClearanceCritic final : public Critic {
     nx_ = static_cast<int>(std::ceil((x1 + reach - x0_) / resolution_)) + 1;
     ny_ = static_cast<int>(std::ceil((y1 + reach - y0_) / resolution_)) + 1;
     field_.assign(static_cast<std::size_t>(nx_) * ny_, std::numeric_limits<float>::max());
-    nearest_.assign(field_.size(), -1);
+    std::vector<float> second(field_.size(), std::numeric_limits<float>::max());
+    nearest_.assign(2 * field_.size(), -1);
     // Each tree stamps only the cells within `reach` of its surface.
     const int span = static_cast<int>(std::ceil(reach / resolution_)) + 1;
     for (int i = 0; i < static_cast<int>(trees_.size()); ++i) {
@@ -147,8 +279,13 @@ class TreeClearanceCritic final : public Critic {
           const float d = static_cast<float>(std::hypot(px - tree.x, py - tree.y) - tree.radius);
           const std::size_t c = static_cast<std::size_t>(iy) * nx_ + ix;
           if (d < field_[c]) {
+            second[c] = field_[c];
+            nearest_[2 * c + 1] = nearest_[2 * c];
             field_[c] = d;
-            nearest_[c] = i;
+            nearest_[2 * c] = i;
+          } else if (d < second[c]) {
+            second[c] = d;
+            nearest_[2 * c + 1] = i;
           }
         }
       }
@@ -159,60 +296,70 @@ class TreeClearanceCritic final : public Critic {
   void DoInitialize(nlohmann::json* config) override {
     collision_cost_ = TakeNumber(config, name(), "collision_cost", collision_cost_, kNonNegative, "must be >= 0");
     margin_ = TakeNumber(config, name(), "margin_m", margin_, kNonNegative, "must be >= 0");
+    margin_per_speed_ =
+        TakeNumber(config, name(), "margin_per_speed_s", margin_per_speed_, kNonNegative, "must be >= 0");
     resolution_ = TakeNumber(config, name(), "resolution_m", resolution_, kPositive, "must be > 0");
   }
   void DoToJson(nlohmann::json* out) const override {
     (*out)["collision_cost"] = collision_cost_;
     (*out)["margin_m"] = margin_;
+    (*out)["margin_per_speed_s"] = margin_per_speed_;
     (*out)["resolution_m"] = resolution_;
   }
   void DoScore(const CriticData& d) const override {
     if (field_.empty()) return;
     for (int k = 0; k < d.num_samples; ++k) {
       double sum = 0.0;
-      int colliding_steps = 0;
+      int contact_steps = 0;
+      int first_contact = 0;  // 0: none
       for (int t = 1; t <= d.horizon; ++t) {
         const float* s = StateAt(d, k, t);
         if (!std::isfinite(s[kPx]) || !std::isfinite(s[kPy])) continue;
-        // Bilinear in the distance field (smooth cost); the cell's corner tree for contact.
         const double gx = (s[kPx] - x0_) / resolution_, gy = (s[kPy] - y0_) / resolution_;
         if (gx < 0.0 || gy < 0.0 || gx >= nx_ - 1 || gy >= ny_ - 1) continue;
-        const int ix = static_cast<int>(gx), iy = static_cast<int>(gy);
-        const double fx = gx - ix, fy = gy - iy;
-        const std::size_t c = static_cast<std::size_t>(iy) * nx_ + ix;
-        const double f00 = field_[c], f10 = field_[c + 1], f01 = field_[c + nx_], f11 = field_[c + nx_ + 1];
-        if (f00 > 1e30 || f10 > 1e30 || f01 > 1e30 || f11 > 1e30) continue;  // beyond every tree's reach
-        const double surface = (1 - fy) * ((1 - fx) * f00 + fx * f10) + fy * ((1 - fx) * f01 + fx * f11);
-        const double clearance = surface - half_width_;
-        if (surface < circumradius_ && nearest_[c] >= 0) {
-          const auto& tree = trees_[nearest_[c]];
-          if (sim::FootprintIntersectsCircle(Pose2{s[kPx], s[kPy], s[kPsi]}, length_, width_, tree.x, tree.y,
-                                             tree.radius)) {
-            ++colliding_steps;
-            continue;
-          }
+        const std::size_t c = static_cast<std::size_t>(gy) * nx_ + static_cast<std::size_t>(gx);
+        const double speed = std::hypot(static_cast<double>(s[kVx]), static_cast<double>(s[kVy]));
+        const double margin = margin_ + margin_per_speed_ * std::min(speed, kMaxSpeedMps);
+        // Quick reject: the footprint reaches at most the circumradius from its centre,
+        // and the centre is within 1.5 cells of the cell's corner.
+        if (nearest_[2 * c] < 0 || field_[c] - circumradius_ - 1.5 * resolution_ > margin) continue;
+        double clearance = std::numeric_limits<double>::infinity();
+        for (int n = 0; n < 2; ++n) {
+          const int tree = nearest_[2 * c + n];
+          if (tree < 0) continue;
+          clearance = std::min(clearance, FootprintToTree(s[kPx], s[kPy], s[kPsi], half_length_, half_width_,
+                                                          trees_[static_cast<std::size_t>(tree)]));
         }
-        if (clearance < margin_) {
-          const double short_by = margin_ - clearance;
-          sum += short_by * short_by;
+        if (clearance <= 0.0) {
+          ++contact_steps;
+          if (first_contact == 0) first_contact = t;
+          continue;
         }
+        if (clearance < margin) sum += (margin - clearance) * (margin - clearance);
       }
-      // Proportional to the time spent in contact: equal for all samples would give no
-      // direction when the robot already touches a tree; backing out then costs less.
-      d.costs[k] += static_cast<float>(collision_cost_ * colliding_steps / d.horizon + weight_ * sum / d.horizon);
+      // A real robot stops dead at the first contact, so every step after it is lost:
+      // (steps in contact + steps from the first contact to the end) / 2T. An earlier hit
+      // costs more; when the robot already touches a tree, leaving contact sooner does.
+      double collision = 0.0;
+      if (first_contact > 0) {
+        collision = collision_cost_ * (contact_steps + (d.horizon - first_contact + 1)) / (2.0 * d.horizon);
+      }
+      d.costs[k] += static_cast<float>(collision + weight_ * sum / d.horizon);
     }
   }
 
  private:
+  static constexpr double kMaxSpeedMps = 5.0;  // speeds above count as this (bounds the field)
   double collision_cost_ = 1e4;
-  double margin_ = 0.8;
+  double margin_ = 0.5;
+  double margin_per_speed_ = 0.3;
   double resolution_ = 0.1;
   std::vector<sim::Tree> trees_;
-  double length_ = 1.52, width_ = 1.38, circumradius_ = 1.03, half_width_ = 0.69;
+  double half_length_ = 0.76, half_width_ = 0.69, circumradius_ = 1.03;
   double x0_ = 0.0, y0_ = 0.0;
   int nx_ = 0, ny_ = 0;
-  std::vector<float> field_;
-  std::vector<int> nearest_;
+  std::vector<float> field_;   // centre to the nearest tree surface, m
+  std::vector<int> nearest_;   // [cell][2]: the two nearest trees (-1: none)
 };
 
 class SpeedCritic final : public Critic {
@@ -371,11 +518,14 @@ CriticSet CriticSet::FromJson(const nlohmann::json& config) {
 }
 
 nlohmann::json CriticSet::DefaultConfig() {
+  // Tuned in closed loop on ice (seeds 0–9, not the evaluation seeds): a wide, speed-
+  // growing clearance and a moderate target speed keep the learned models, whose errors
+  // on unseen low-grip terrain are largest when sliding, off the trees.
   return nlohmann::json::parse(R"({"critics": [
     {"name": "goal", "weight": 3.0},
     {"name": "waypoint_progress", "weight": 2.0},
-    {"name": "tree_clearance", "weight": 10.0, "collision_cost": 10000.0, "margin_m": 0.8},
-    {"name": "speed", "weight": 1.0, "target_speed_mps": 2.0},
+    {"name": "tree_clearance", "weight": 20.0, "collision_cost": 10000.0, "margin_m": 0.6, "margin_per_speed_s": 0.5},
+    {"name": "speed", "weight": 1.0, "target_speed_mps": 1.5},
     {"name": "limits", "weight": 20.0, "max_lateral_mps": 0.3, "max_yaw_rate_radps": 1.0},
     {"name": "smoothness", "weight": 0.2}
   ]})");

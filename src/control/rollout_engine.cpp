@@ -29,6 +29,7 @@ using DataType = memory::data_type;
 
 constexpr int kIn = models::ModelConfig::kInputDim;    // [s (6), u (2)]
 constexpr int kOut = models::ModelConfig::kOutputDim;  // ds/dt (6)
+constexpr int kSplitK = 4 * kIn;                        // the split-bf16 input layer's K
 
 // ---------------------------------------------------------------------------------------
 // OpenMP thread count of the calling thread. oneDNN (Debian: OpenMP runtime) splits each
@@ -159,6 +160,44 @@ __attribute__((target("avx512f,avx512bw,avx512vl,avx512bf16"))) void InputLayerA
   }
 }
 
+// Rows of 8 floats -> rows of 32 bf16 [hi(8) lo(8) hi(8) lo(8)], hi = bf16(x),
+// lo = bf16(x − hi): the split input of the AMX input layer (rows must be even-padded:
+// the buffers hold capacity rows rounded up to 2).
+__attribute__((target("avx512f,avx512bw,avx512vl,avx512bf16"))) void SplitBf16Rows(const float* x, int rows,
+                                                                                   std::uint16_t* z) {
+  for (int r = 0; r < rows; r += 2) {
+    const __mmask16 mask = static_cast<__mmask16>(r + 1 < rows ? 0xffffu : 0x00ffu);
+    const __m512 v = _mm512_maskz_loadu_ps(mask, x + static_cast<std::ptrdiff_t>(r) * kIn);
+    const __m256bh hi = _mm512_cvtneps_pbh(v);
+    // The maskz forms (all lanes) avoid GCC's maybe-uninitialized false positive.
+    const __mmask16 all = 0xffffu;
+    const __m512 hi_f = _mm512_castsi512_ps(
+        _mm512_maskz_slli_epi32(all, _mm512_maskz_cvtepu16_epi32(all, reinterpret_cast<const __m256i&>(hi)), 16));
+    const __m256bh lo = _mm512_cvtneps_pbh(_mm512_sub_ps(v, hi_f));
+    const __m256i h = reinterpret_cast<const __m256i&>(hi), l = reinterpret_cast<const __m256i&>(lo);
+    for (int q = 0; q < 2 && r + q < rows; ++q) {
+      const __m128i hq = q == 0 ? _mm256_castsi256_si128(h) : _mm256_extracti128_si256(h, 1);
+      const __m128i lq = q == 0 ? _mm256_castsi256_si128(l) : _mm256_extracti128_si256(l, 1);
+      auto* row = reinterpret_cast<__m128i*>(z + static_cast<std::ptrdiff_t>(r + q) * 32);
+      _mm_storeu_si128(row + 0, hq);
+      _mm_storeu_si128(row + 1, lq);
+      _mm_storeu_si128(row + 2, hq);
+      _mm_storeu_si128(row + 3, lq);
+    }
+  }
+}
+
+// A float rounded to bf16 (nearest even) and back, for the weight split.
+float RoundToBf16(float f) {
+  std::uint32_t u = 0;
+  std::memcpy(&u, &f, sizeof(u));
+  u += 0x7fffu + ((u >> 16) & 1u);
+  u &= 0xffff0000u;
+  float out = 0.0f;
+  std::memcpy(&out, &u, sizeof(out));
+  return out;
+}
+
 dnnl::algorithm EltwiseOf(models::Activation activation, float* alpha) {
   *alpha = 0.0f;
   switch (activation) {
@@ -243,7 +282,7 @@ struct NeuralRolloutEngine::Impl {
   struct Worker {
     int capacity = 0;
     dnnl::stream stream;
-    AlignedBytes in0, in, tmp, act[2], kout, ksum, acc;
+    AlignedBytes in0, in, tmp, split, act[2], kout, ksum, acc;
     std::vector<unsigned char> bad;  // [capacity]: the sample's input is not finite
     std::vector<PrimitiveSet> sets;  // by row count; a new count builds one (warm-up)
     std::exception_ptr error;
@@ -294,6 +333,7 @@ struct NeuralRolloutEngine::Impl {
   std::vector<std::vector<PackedLayer>> packed;  // [layer] -> layouts seen
   std::vector<std::vector<memory>> bias;         // [layer][basis], f32 {1, out}
   bool fused_input = false;                      // InputLayerAvx512 instead of oneDNN's layer 0
+  bool amx_input = false;                        // layer 0 as a split-bf16 K = 32 AMX matmul
   std::vector<std::vector<float>> input_wt;      // [basis]: layer-0 W transposed, [8][width]
   std::vector<Worker> workers;
 
@@ -336,6 +376,8 @@ void NeuralRolloutEngine::Impl::Build() {
 
   fused_input = options.fused_input_layer && shapes.size() > 1 && config.activation == models::Activation::kRelu &&
                 __builtin_cpu_supports("avx512f") && (!bf16 || avx512bf16);
+  amx_input = bf16 && avx512bf16 && options.amx_input_layer && shapes.size() > 1;
+  if (amx_input) fused_input = false;
   for (int j = 0; fused_input && j < k; ++j) {
     const auto& w = bases.bases()[static_cast<std::size_t>(j)].layers[0].weight;  // [width, 8]
     std::vector<float> wt(static_cast<std::size_t>(kIn) * static_cast<std::size_t>(w.rows()));
@@ -389,6 +431,7 @@ void NeuralRolloutEngine::Impl::BuildWorkers() {
     worker.in0 = AllocateAligned(rows * kIn * sizeof(float));
     worker.in = AllocateAligned(rows * kIn * sizeof(float));
     worker.tmp = AllocateAligned(bf16 ? rows * static_cast<std::size_t>(shapes[0].out) * sizeof(float) : 0);
+    worker.split = AllocateAligned(amx_input ? (rows + 1) * kSplitK * sizeof(std::uint16_t) : 0);
     for (auto& a : worker.act) a = AllocateAligned(rows * static_cast<std::size_t>(max_width) * act_bytes);
     worker.kout = AllocateAligned(rows * kOut * sizeof(float));
     worker.ksum = AllocateAligned(rows * kOut * sizeof(float));
@@ -417,14 +460,30 @@ const NeuralRolloutEngine::Impl::PackedLayer& NeuralRolloutEngine::Impl::PackedF
   dnnl::stream stream(engine);
   // BasisSet stores W as [out, in] row-major: the matmul's {in, out} weights in "ba".
   const memory::desc plain({shape.in, shape.out}, DataType::f32, memory::format_tag::ba);
+  const bool split = layer == 0 && amx_input;
+  const memory::desc split_plain({kSplitK, shape.out}, DataType::f32, memory::format_tag::ab);
+  std::vector<float> stacked;
   for (int j = 0; j < k; ++j) {
     const auto& w = bases.bases()[static_cast<std::size_t>(j)].layers[static_cast<std::size_t>(layer)].weight;
     memory source(plain, engine, const_cast<float*>(w.data()));
+    if (split) {
+      // [W_hi; W_hi; W_lo; W_lo] (rows of {in, out}), each part exact in bf16.
+      stacked.assign(static_cast<std::size_t>(kSplitK) * shape.out, 0.0f);
+      for (int c = 0; c < kIn; ++c) {
+        for (int o = 0; o < shape.out; ++o) {
+          const float hi = RoundToBf16(w(o, c)), lo = RoundToBf16(w(o, c) - hi);
+          for (int part = 0; part < 4; ++part) {
+            stacked[static_cast<std::size_t>((part * kIn + c) * shape.out + o)] = part < 2 ? hi : lo;
+          }
+        }
+      }
+      source = memory(split_plain, engine, stacked.data());
+    }
     memory target(desc, engine);
     dnnl::reorder(source, target).execute(stream, source, target);
+    stream.wait();  // `stacked` is reused by the next basis
     p.per_basis.push_back(target);
   }
-  stream.wait();
   layouts.push_back(std::move(p));
   return layouts.back();
 }
@@ -441,10 +500,13 @@ NeuralRolloutEngine::Impl::PrimitiveSet NeuralRolloutEngine::Impl::MakeSet(Worke
     const LayerShape& shape = shapes[static_cast<std::size_t>(l)];
     // Layer 0 (K = 8) stays fp32: no AMX gain at K = 8 and the state input keeps full
     // precision; in bf16 mode its output is converted for the AMX layers that follow.
-    const DataType src_type = l == 0 ? DataType::f32 : act;
-    const DataType dst_type = shape.last ? DataType::f32 : (l == 0 ? DataType::f32 : act);
-    const memory::desc src({rows, shape.in}, src_type, memory::format_tag::ab);
-    const memory::desc wei({shape.in, shape.out}, src_type, memory::format_tag::any);
+    // With amx_input, layer 0 is the split-bf16 K = 32 product, bf16 in and out.
+    const bool split = l == 0 && amx_input;
+    const DataType src_type = l == 0 && !split ? DataType::f32 : act;
+    const DataType dst_type = shape.last ? DataType::f32 : (l == 0 && !split ? DataType::f32 : act);
+    const int in_dim = split ? kSplitK : shape.in;
+    const memory::desc src({rows, in_dim}, src_type, memory::format_tag::ab);
+    const memory::desc wei({in_dim, shape.out}, src_type, memory::format_tag::any);
     const memory::desc bia({1, shape.out}, DataType::f32, memory::format_tag::ab);
     const memory::desc dst({rows, shape.out}, dst_type, memory::format_tag::ab);
     dnnl::post_ops post;
@@ -478,14 +540,15 @@ NeuralRolloutEngine::Impl::PrimitiveSet NeuralRolloutEngine::Impl::MakeSet(Worke
   for (int l = 0; l < L; ++l) {
     const auto& pd = pds[static_cast<std::size_t>(l)];
     const LayerShape& shape = shapes[static_cast<std::size_t>(l)];
-    void* src_ptr = l == 0 ? static_cast<void*>(worker.in.get()) : static_cast<void*>(worker.act[(l - 1) % 2].get());
+    void* src_ptr = l == 0 ? (amx_input ? static_cast<void*>(worker.split.get()) : static_cast<void*>(worker.in.get()))
+                           : static_cast<void*>(worker.act[(l - 1) % 2].get());
     void* dst_ptr = shape.last ? static_cast<void*>(worker.kout.get())
-                               : (l == 0 && bf16 ? static_cast<void*>(worker.tmp.get())
-                                                 : static_cast<void*>(worker.act[l % 2].get()));
+                               : (l == 0 && bf16 && !amx_input ? static_cast<void*>(worker.tmp.get())
+                                                               : static_cast<void*>(worker.act[l % 2].get()));
     set.src.emplace_back(pd.src_desc(), engine, src_ptr);
     set.dst.emplace_back(pd.dst_desc(), engine, dst_ptr);
   }
-  set.in0 = memory(pds[0].src_desc(), engine, worker.in0.get());
+  set.in0 = memory(pds[0].src_desc(), engine, amx_input ? worker.split.get() : worker.in0.get());
 
   for (int j = 0; j < k; ++j) {
     for (int l = 0; l < L; ++l) {
@@ -543,7 +606,10 @@ void NeuralRolloutEngine::Impl::Forward(Worker& worker, PrimitiveSet& set, int b
       y[7] = x[7];
     }
   }
-  if (fused_input) {
+  if (amx_input) {
+    SplitBf16Rows(k_prev == nullptr ? in0 : in, rows, reinterpret_cast<std::uint16_t*>(worker.split.get()));
+    Execute(set.layers[0], worker.stream, set.args[j * L].data());
+  } else if (fused_input) {
     const float* x = k_prev == nullptr ? in0 : in;
     const float* b = bases.bases()[j].layers[0].bias.data();
     if (bf16) {
@@ -800,6 +866,7 @@ std::string NeuralRolloutEngine::implementation_info() const {
       info += " terrafe:avx512_fused";
       continue;
     }
+    if (l == 0 && impl_->amx_input) info += " split-bf16 K=32";
     for (const std::string& impl : seen) info += " " + impl;
   }
   return info;

@@ -11,6 +11,7 @@
 
 #include <fmt/format.h>
 
+#include "terrafe/control/recovery.h"
 #include "terrafe/control/rollout_models.h"
 #include "terrafe/core/body_frame.h"
 #include "terrafe/core/file_io.h"
@@ -158,12 +159,14 @@ void WritePlot(const std::filesystem::path& out_dir, const NavigationOptions& o,
 void WriteTrialsCsv(const std::filesystem::path& path, const NavigationRun& run) {
   std::ostringstream out;
   out << "model,world,terrain,trial,seed,waypoints_reached,num_waypoints,collisions,collision_free,completed,time_s,"
-         "path_length_m,peak_lateral_mps,peak_slip_angle_rad,safe_stops,mean_step_ms,max_step_ms,mean_ess,end_reason\n";
+         "path_length_m,peak_lateral_mps,peak_slip_angle_rad,safe_stops,recoveries,recovery_time_s,mean_step_ms,max_step_ms,"
+         "mean_ess,end_reason\n";
   for (const auto& r : run.trials) {
-    out << fmt::format("{},{},{},{},{},{},{},{},{},{},{:.2f},{:.2f},{:.3f},{:.3f},{},{:.2f},{:.2f},{:.1f},{}\n",
+    out << fmt::format("{},{},{},{},{},{},{},{},{},{},{:.2f},{:.2f},{:.3f},{:.3f},{},{},{:.1f},{:.2f},{:.2f},{:.1f},{}\n",
                        run.label, run.options.world, run.options.terrain, r.trial, r.seed, r.waypoints_reached,
                        r.num_waypoints, r.collisions, r.collisions == 0 ? 1 : 0, r.completed ? 1 : 0, r.time_s,
-                       r.path_length_m, r.peak_lateral_mps, r.peak_slip_angle_rad, r.safe_stops, r.mean_step_ms,
+                       r.path_length_m, r.peak_lateral_mps, r.peak_slip_angle_rad, r.safe_stops, r.recoveries,
+                       r.recovery_time_s, r.mean_step_ms,
                        r.max_step_ms, r.mean_ess, r.end_reason);
   }
   WriteFileAtomically(path, out.str());
@@ -171,7 +174,8 @@ void WriteTrialsCsv(const std::filesystem::path& path, const NavigationRun& run)
 
 struct Aggregate {
   int n = 0, completed = 0, collision_free = 0, collisions = 0, waypoints = 0, waypoint_total = 0;
-  double time_completed = 0.0, path = 0.0, lateral = 0.0, step_ms = 0.0;
+  int recoveries = 0;
+  double time_completed = 0.0, time_all = 0.0, path = 0.0, lateral = 0.0, step_ms = 0.0;
 };
 
 Aggregate Summarise(const NavigationRun& run) {
@@ -184,6 +188,8 @@ Aggregate Summarise(const NavigationRun& run) {
     a.waypoints += r.waypoints_reached;
     a.waypoint_total += r.num_waypoints;
     if (r.completed) a.time_completed += r.time_s;
+    a.time_all += r.time_s;
+    a.recoveries += r.recoveries;
     a.path += r.path_length_m;
     a.lateral = std::max(a.lateral, r.peak_lateral_mps);
     a.step_ms += r.mean_step_ms;
@@ -194,24 +200,35 @@ Aggregate Summarise(const NavigationRun& run) {
 std::string ComparisonTable(const std::vector<NavigationRun>& runs) {
   std::string out =
       "| model | world | terrain | K×T | trials | completed | collision-free | waypoints | collisions (total) | "
-      "mean time to finish (s) | mean path (m) | peak \\|vy\\| (m/s) | MPPI step (ms) |\n"
-      "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+      "mean time to finish (s) | mean time, all trials (s) | recoveries | mean path (m) | peak \\|vy\\| (m/s) | "
+      "MPPI step (ms) |\n"
+      "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& run : runs) {
     const Aggregate a = Summarise(run);
     if (a.n == 0) continue;
     const int k = run.options.model == "oracle" && run.options.oracle_samples > 0 ? run.options.oracle_samples
                                                                                   : run.options.mppi.num_samples;
-    out += fmt::format("| {} | {} | {} | {}×{} | {} | {} ({:.0f} %) | {} ({:.0f} %) | {}/{} | {} | {} | {:.1f} | {:.2f} | {:.1f} |\n",
+    out += fmt::format("| {} | {} | {} | {}×{} | {} | {} ({:.0f} %) | {} ({:.0f} %) | {}/{} | {} | {} | {:.1f} | {} | {:.1f} | "
+                       "{:.2f} | {:.1f} |\n",
                        run.label, run.options.world, run.options.terrain, k, run.options.mppi.horizon, a.n,
                        a.completed, 100.0 * a.completed / a.n, a.collision_free, 100.0 * a.collision_free / a.n,
                        a.waypoints, a.waypoint_total, a.collisions,
-                       a.completed > 0 ? fmt::format("{:.1f}", a.time_completed / a.completed) : "–", a.path / a.n,
+                       a.completed > 0 ? fmt::format("{:.1f}", a.time_completed / a.completed) : "–",
+                       a.time_all / a.n, a.recoveries, a.path / a.n,
                        a.lateral, a.step_ms / a.n);
   }
   return out;
 }
 
 }  // namespace
+
+control::MppiOptions DefaultNavigationMppi() {
+  control::MppiOptions o;
+  o.num_samples = 256;
+  o.horizon = 60;
+  o.temperature = 1.0;
+  return o;
+}
 
 bool NavigationOptions::IsValid(std::string* error) const {
   OptionsChecker check("NavigationOptions");
@@ -229,6 +246,7 @@ bool NavigationOptions::IsValid(std::string* error) const {
   check.Require(plot_rollouts >= 0, "plot_rollouts", plot_rollouts, "must be >= 0");
   std::string sub;
   check.Require(mppi.IsValid(&sub), "mppi", sub, "must be valid");
+  check.Require(recovery.IsValid(&sub), "recovery", sub, "must be valid");
   check.Require(forest.IsValid(&sub), "forest", sub, "must be valid");
   return check.Finish(error);
 }
@@ -248,6 +266,13 @@ nlohmann::json ToJson(const NavigationOptions& o) {
           {"precision", control::ToString(o.precision)},
           {"reference_rollout", o.reference_rollout},
           {"num_threads", o.num_threads},
+          {"recovery",
+           {{"enabled", o.recovery.enabled},
+            {"backoff_speed_mps", o.recovery.backoff_speed_mps},
+            {"backoff_time_s", o.recovery.backoff_time_s},
+            {"stuck_time_s", o.recovery.stuck_time_s},
+            {"stuck_distance_m", o.recovery.stuck_distance_m},
+            {"rate_limit_mps2", o.recovery.rate_limit_mps2}}},
           {"adaptation",
            {{"method", adapt::ToString(o.adaptation.method)},
             {"ridge_lambda", o.adaptation.ridge_lambda},
@@ -377,6 +402,8 @@ NavigationRun RunNavigation(const NavigationOptions& options, const std::filesys
     CommandArray previous_command{0.0, 0.0};
     double ess_sum = 0.0;
     double step_ms_sum = 0.0;
+    control::ContactRecovery recovery(options.recovery, dt);
+    int recovery_steps = 0;
     int steps = 0;
     Rng pick(r.seed ^ 0xabcdefULL);
     for (int step = 0; step < max_steps; ++step) {
@@ -401,6 +428,29 @@ NavigationRun RunNavigation(const NavigationOptions& options, const std::filesys
         r.peak_slip_angle_rad = std::max(r.peak_slip_angle_rad, std::abs(std::atan2(x[kVy], std::abs(x[kVx]))));
       }
       if (simulator.next_waypoint() >= r.num_waypoints) break;
+      // The bumper: which side of the robot the touched tree is on.
+      int obstacle_side = 0;
+      if (simulator.in_contact()) {
+        const int tree = world->FindCollision({x[kPx], x[kPy], x[kPsi]}, scene.footprint_length_m,
+                                              scene.footprint_width_m, 0.1);
+        if (tree >= 0) {
+          const auto& t = world->trees()[static_cast<std::size_t>(tree)];
+          const double ahead = std::cos(x[kPsi]) * (t.x - x[kPx]) + std::sin(x[kPsi]) * (t.y - x[kPy]);
+          obstacle_side = ahead >= 0.0 ? 1 : -1;
+        } else {
+          obstacle_side = 1;
+        }
+      }
+      CommandArray command{0.0, 0.0};
+      if (recovery.Update(x, obstacle_side, previous_command, &command)) {
+        ++recovery_steps;
+        // The planner takes over from the back-off's last command, without a stale plan.
+        if (recovery.finished()) mppi.Reset(command);
+        previous = x;
+        previous_command = command;
+        simulator.Step(Command::FromArray(command), dt);
+        continue;
+      }
       if (oracle) oracle->SetVehicleState(simulator.vehicle_state());
       mppi.SetNextWaypoint(simulator.next_waypoint());
       const control::MppiStepInfo info = mppi.Step(x);
@@ -438,15 +488,18 @@ NavigationRun RunNavigation(const NavigationOptions& options, const std::filesys
         if (std::isfinite(costs[best])) s.best = xy(best);
         snapshots.push_back(std::move(s));
       }
+      command = info.command;
       previous = x;
-      previous_command = info.command;
-      simulator.Step(Command::FromArray(info.command), dt);
+      previous_command = command;
+      simulator.Step(Command::FromArray(command), dt);
     }
     r.waypoints_reached = simulator.next_waypoint();
     r.completed = r.waypoints_reached >= r.num_waypoints;
     r.collisions = static_cast<int>(simulator.collisions().size());
     r.time_s = r.completed ? simulator.waypoints_reached().back().time : simulator.time();
     r.end_reason = r.completed ? "completed" : "time limit";
+    r.recoveries = recovery.num_triggers();
+    r.recovery_time_s = recovery_steps * dt;
     r.mean_step_ms = steps > 0 ? step_ms_sum / steps : 0.0;
     r.mean_ess = steps > 0 ? ess_sum / steps : 0.0;
     WritePlot(out_dir, options, run.label, *world, r, path, snapshots, simulator.collisions(), &r);
@@ -458,12 +511,12 @@ NavigationRun RunNavigation(const NavigationOptions& options, const std::filesys
   std::string md = fmt::format("# terrafe navigate: {} on {} ({})\n\n", run.label, options.world, options.terrain);
   md += ComparisonTable({run}) + "\n";
   md += "| trial | seed | waypoints | collisions | time (s) | path (m) | peak \\|vy\\| (m/s) | peak slip angle (rad) | "
-        "safe stops | MPPI step (ms) | ESS | plot |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+        "safe stops | recoveries | MPPI step (ms) | ESS | plot |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& r : run.trials) {
-    md += fmt::format("| {} | {} | {}/{} | {} | {:.1f}{} | {:.1f} | {:.2f} | {:.2f} | {} | {:.1f} | {:.1f} | {} |\n", r.trial,
+    md += fmt::format("| {} | {} | {}/{} | {} | {:.1f}{} | {:.1f} | {:.2f} | {:.2f} | {} | {} | {:.1f} | {:.1f} | {} |\n", r.trial,
                       r.seed, r.waypoints_reached, r.num_waypoints, r.collisions, r.time_s,
                       r.completed ? "" : " (limit)", r.path_length_m, r.peak_lateral_mps, r.peak_slip_angle_rad,
-                      r.safe_stops, r.mean_step_ms, r.mean_ess, r.plot.empty() ? "–" : r.plot.filename().string());
+                      r.safe_stops, r.recoveries, r.mean_step_ms, r.mean_ess, r.plot.empty() ? "–" : r.plot.filename().string());
   }
   WriteFileAtomically(out_dir / "summary.md", md);
   return run;

@@ -70,7 +70,7 @@ TEST(Critics, UnknownNamesKeysAndValuesAreRejectedByName) {
 
 TEST(Critics, GoalAndProgressMeasureTheRemainingPath) {
   auto goal = MakeCritic("goal");
-  goal->Initialize({{"weight", 2.0}});
+  goal->Initialize({{"weight", 2.0}, {"geodesic", false}});
   goal->SetScene(Scene());
   OneSample at_origin(4, {0, 0, 0, 0, 0, 0});
   goal->Score(at_origin.data);
@@ -86,27 +86,91 @@ TEST(Critics, GoalAndProgressMeasureTheRemainingPath) {
   goal->Score(skip.data);
   EXPECT_NEAR(skip.costs[0], 2.0 * std::hypot(10.0, 10.0), 1e-4);
   auto progress = MakeCritic("waypoint_progress");
-  progress->Initialize({{"weight", 1.0}});
+  progress->Initialize({{"weight", 1.0}, {"geodesic", false}});
   progress->SetScene(Scene());
   OneSample p(4, {0, 0, 0, 0, 0, 0});
   progress->Score(p.data);
   EXPECT_NEAR(p.costs[0], 20.0, 1e-4);
 }
 
-TEST(Critics, TreeClearancePenalisesCollisionAndProximity) {
+TEST(Critics, GeodesicPathGoesAroundTreesAndMatchesStraightLinesInTheOpen) {
+  PlanningScene scene;
+  scene.waypoints = {{10.0, 0.0, 1.0}};
+  auto goal = MakeCritic("goal");
+  goal->Initialize({{"weight", 1.0}, {"inflation_m", 0.0}, {"obstacle_factor", 1000.0}});
+  // In the open: the straight line, within the 16-connected grid's 2.7 %.
+  goal->SetScene(scene);
+  OneSample open(2, {0, 0, 0, 0, 0, 0});
+  goal->Score(open.data);
+  EXPECT_NEAR(open.costs[0], 10.0, 0.27);
+  // A wall of touching trees across x = 5 from y = −4 to 4, grown by half the footprint
+  // width (0.69): the way round passes its end at (5, ±(4 + 0.5 + 0.69)); the critic
+  // must see at least that detour, and the Euclidean critic does not.
+  for (double y = -4.0; y <= 4.0; y += 0.5) scene.trees.push_back({5.0, y, 0.5});
+  goal->SetScene(scene);
+  OneSample behind(2, {0, 0, 0, 0, 0, 0});
+  goal->Score(behind.data);
+  const double around = 2.0 * std::hypot(5.0, 4.0 + 0.5 + 0.69);
+  EXPECT_GT(behind.costs[0], around - 0.1);
+  EXPECT_LT(behind.costs[0], 1.05 * around + 0.5);
+  auto straight = MakeCritic("goal");
+  straight->Initialize({{"weight", 1.0}, {"geodesic", false}});
+  straight->SetScene(scene);
+  OneSample euclid(2, {0, 0, 0, 0, 0, 0});
+  straight->Score(euclid.data);
+  EXPECT_NEAR(euclid.costs[0], 10.0, 1e-4);
+}
+
+TEST(Critics, TreeClearanceUsesTheFootprintAndGrowsTheMarginWithSpeed) {
+  PlanningScene scene;
+  scene.trees = {{2.0, 0.0, 0.3}};  // footprint 1.52 × 1.38: half 0.76 × 0.69
   auto trees = MakeCritic("tree_clearance");
-  trees->Initialize({{"weight", 1.0}, {"collision_cost", 1000.0}, {"margin_m", 1.0}});
-  trees->SetScene(Scene());
-  OneSample on_tree(3, {5.0, 5.6, 0, 0, 0, 0});
-  trees->Score(on_tree.data);
-  EXPECT_FLOAT_EQ(on_tree.costs[0], 1000.0f);
-  // 1.5 m from the centre: surface 1.2 m, clearance 1.2 − 0.69 = 0.51 m (no contact:
-  // the footprint's half-length 0.76 along x < 1.5 − 0.3).
-  OneSample near(3, {3.5, 5.0, 0, 0, 0, 0});
-  trees->Score(near.data);
-  const double clearance = 1.2 - 0.5 * 1.38;
-  EXPECT_NEAR(near.costs[0], (1.0 - clearance) * (1.0 - clearance), 1e-2);
-  OneSample far(3, {0.0, 0.0, 0, 0, 0, 0});
+  trees->Initialize({{"weight", 1.0}, {"collision_cost", 1000.0}, {"margin_m", 1.0}, {"margin_per_speed_s", 0.5}});
+  trees->SetScene(scene);
+  // Facing the tree at rest: clearance 2 − 0.76 − 0.3 = 0.94, short of the 1.0 m margin by 0.06.
+  OneSample facing(4, {0, 0, 0, 0, 0, 0});
+  trees->Score(facing.data);
+  EXPECT_NEAR(facing.costs[0], 0.06 * 0.06, 1e-5);
+  // Side-on (the tree abeam): clearance 2 − 0.69 − 0.3 = 1.01 > 1.0: no cost at rest.
+  OneSample side_on(4, {0, 0, M_PI / 2, 0, 0, 0});
+  trees->Score(side_on.data);
+  EXPECT_FLOAT_EQ(side_on.costs[0], 0.0f);
+  // At |v| = 1 m/s (vx 0.6, vy 0.8) the margin is 1.0 + 0.5 = 1.5: short by 0.49.
+  OneSample fast(4, {0, 0, M_PI / 2, 0.6, 0.8, 0});
+  trees->Score(fast.data);
+  EXPECT_NEAR(fast.costs[0], 0.49 * 0.49, 1e-5);
+  // Corner-on at 45°: the nearest footprint point is the corner (0.76, 0.69) rotated,
+  // so the clearance is the distance from the tree centre in body axes to the rectangle.
+  OneSample corner(4, {0, 0, M_PI / 4, 0, 0, 0});
+  trees->Score(corner.data);
+  const double lx = 2.0 * std::cos(M_PI / 4), ly = 2.0 * std::sin(M_PI / 4);
+  const double c = std::hypot(lx - 0.76, ly - 0.69) - 0.3;
+  EXPECT_NEAR(corner.costs[0], (1.0 - c) * (1.0 - c), 1e-5);
+}
+
+TEST(Critics, TreeCollisionCostsTheStepsLostAfterTheFirstContact) {
+  PlanningScene scene;
+  scene.trees = {{2.0, 0.0, 0.3}};
+  auto trees = MakeCritic("tree_clearance");
+  trees->Initialize({{"weight", 1.0}, {"collision_cost", 1000.0}, {"margin_m", 0.0}, {"margin_per_speed_s", 0.0}});
+  trees->SetScene(scene);
+  // T = 4; steps 1..4 at x = 0, 0.5, 1.0, 1.5: contact when 2 − x − 0.76 − 0.3 <= 0, i.e.
+  // x >= 0.94: steps 3 and 4. Cost = 1000 · (2 + (4 − 3 + 1)) / 8 = 500.
+  OneSample drive(4, {0, 0, 0, 0, 0, 0});
+  for (int t = 0; t <= 4; ++t) drive.states[t * 6 + 0] = static_cast<float>(0.5 * (t - 1));
+  trees->Score(drive.data);
+  EXPECT_NEAR(drive.costs[0], 500.0, 1e-3);
+  // Already touching at every step: 1000 · (4 + 4) / 8.
+  OneSample pinned(4, {1.2, 0, 0, 0, 0, 0});
+  trees->Score(pinned.data);
+  EXPECT_NEAR(pinned.costs[0], 1000.0, 1e-3);
+  // Backing out: in contact at step 1 only: 1000 · (1 + 4) / 8 = 625 < 1000.
+  OneSample leaving(4, {0, 0, 0, 0, 0, 0});
+  for (int t = 0; t <= 4; ++t) leaving.states[t * 6 + 0] = static_cast<float>(1.2 - 0.4 * t + 0.4);
+  trees->Score(leaving.data);
+  EXPECT_NEAR(leaving.costs[0], 625.0, 1e-3);
+  // Far away: nothing.
+  OneSample far(4, {-10.0, 0, 0, 0, 0, 0});
   trees->Score(far.data);
   EXPECT_FLOAT_EQ(far.costs[0], 0.0f);
 }

@@ -21,10 +21,12 @@ namespace {
 
 using models::ModelConfig;
 
-RolloutEngineOptions Options(Precision precision, int max_samples = 256, int threads = 2, bool fused = true) {
+RolloutEngineOptions Options(Precision precision, int max_samples = 256, int threads = 2, bool fused = true,
+                             bool amx_input = true) {
   RolloutEngineOptions o;
   o.precision = precision;
   o.fused_input_layer = fused;
+  o.amx_input_layer = amx_input;
   o.max_samples = max_samples;
   o.num_threads = threads;
   return o;
@@ -71,7 +73,8 @@ double RelativeError(const std::vector<float>& ours, const torch::Tensor& theirs
 
 // One forward: every basis of the LibTorch network against the engine (α = e_j), and a
 // random combination. Returns the worst relative error.
-double ForwardError(const ModelConfig& config, Precision precision, std::uint64_t seed, bool fused) {
+double ForwardError(const ModelConfig& config, Precision precision, std::uint64_t seed, bool fused,
+                    bool amx_input = false) {
   torch::manual_seed(seed);
   models::torch_impl::BasisNetwork net(config);
   const models::BasisSet exported = models::torch_impl::Export(net);
@@ -83,7 +86,7 @@ double ForwardError(const ModelConfig& config, Precision precision, std::uint64_
   const auto ts = torch::from_blob(s.data(), {n, 6}, torch::kFloat32);
   const auto tu = torch::from_blob(u.data(), {n, 2}, torch::kFloat32);
   const auto g = net->Increments(ts, tu, torch::full({n}, dt));  // [k, n, 6]
-  NeuralRolloutEngine engine(exported, Options(precision, 256, 2, fused));
+  NeuralRolloutEngine engine(exported, Options(precision, 256, 2, fused, amx_input));
   const int k = config.num_bases;
   std::vector<float> dx(static_cast<std::size_t>(n) * 6);
   double worst = 0;
@@ -119,14 +122,25 @@ TEST(EngineParity, Fp32ForwardMatchesLibTorch) {
   }
 }
 
+// The three bf16 input-layer paths: the split-bf16 AMX matmul (default), the fused
+// AVX-512 kernel and oneDNN's fp32 matmul. The split path keeps ~16 mantissa bits in the
+// input layer, so it must be no less accurate than the fp32 input layers (same bf16
+// rounding of the activations after it).
 TEST(EngineParity, Bf16ForwardErrorIsSmall) {
-  for (bool fused : {true, false}) {
-    const double fe = ForwardError(ModelConfig::PaperFunctionEncoder(), Precision::kBf16, 11, fused);
-    const double node = ForwardError(ModelConfig::PaperNeuralOde(), Precision::kBf16, 12, fused);
+  double error[3][2] = {};
+  const char* names[3] = {"split-bf16 AMX", "fused", "oneDNN"};
+  for (int path = 0; path < 3; ++path) {
+    const bool amx = path == 0, fused = path != 2;
+    error[path][0] = ForwardError(ModelConfig::PaperFunctionEncoder(), Precision::kBf16, 11, fused, amx);
+    error[path][1] = ForwardError(ModelConfig::PaperNeuralOde(), Precision::kBf16, 12, fused, amx);
     std::printf("[ parity   ] one forward vs LibTorch fp32, engine bf16 (%s input layer): FE rel %.2e, NODE rel %.2e\n",
-                fused ? "fused" : "oneDNN", fe, node);
-    EXPECT_LT(fe, 2e-2) << fused;
-    EXPECT_LT(node, 2e-2) << fused;
+                names[path], error[path][0], error[path][1]);
+    EXPECT_LT(error[path][0], 2e-2) << names[path];
+    EXPECT_LT(error[path][1], 2e-2) << names[path];
+  }
+  if (__builtin_cpu_supports("avx512bf16")) {
+    EXPECT_LT(error[0][0], 1.25 * error[1][0]);
+    EXPECT_LT(error[0][1], 1.25 * error[1][1]);
   }
 }
 
@@ -375,6 +389,10 @@ TEST(EngineImplementation, NoPrimitiveIsReferenceAndBf16UsesAmx) {
           // Hidden and output layers (all but the K = 8 input layer) run on AMX.
           const std::string after_first = info.substr(info.find(';'));
           EXPECT_NE(after_first.find("amx"), std::string::npos) << info;
+          // The split-bf16 input layer (default) too, at the full batch.
+          if (max_samples == 1000) {
+            EXPECT_NE(info.substr(0, info.find(';')).find("amx"), std::string::npos) << info;
+          }
         }
       }
     }

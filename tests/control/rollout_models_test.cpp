@@ -6,7 +6,6 @@
 #include <gtest/gtest.h>
 
 #include "../models/test_networks.h"
-#include "terrafe/control/online_adaptation.h"
 #include "terrafe/core/body_frame.h"
 #include "terrafe/models/function_encoder.h"
 #include "terrafe/models/unicycle.h"
@@ -122,34 +121,6 @@ TEST(RolloutModels, OracleMatchesTheSimulator) {
       for (int c = 0; c < 6; ++c) EXPECT_NEAR(states[(s * (t + 1) + i + 1) * 6 + c], x[c], 1e-4 * (1 + std::abs(x[c])));
     }
   }
-}
-
-TEST(OnlineAdaptation, WindowEstimatorRecoversTheCoefficientsAndStartsAtThePrior) {
-  const auto bases = RandomBases(3, 8);
-  models::FunctionEncoder truth(bases);
-  Eigen::VectorXd alpha(3);
-  alpha << 1.2, -0.4, 0.3;
-  truth.SetCoefficients(alpha);
-  const Eigen::VectorXd prior = Eigen::VectorXd::Constant(3, 1.0 / 3.0);
-  WindowEstimatorOptions options;
-  options.ridge_lambda = 1e-7;  // small random bases: increments of ~1e-2, so the paper's 1e-3 would shrink hard
-  WindowCoefficientEstimator estimator(bases, options, prior);
-  EXPECT_TRUE(estimator.coefficients().isApprox(prior));
-  // At rest (no excitation) the estimate stays at the prior.
-  estimator.Update({0, 0, 0, 0, 0, 0}, {0, 0}, 0.1, {0, 0, 0, 0, 0, 0});
-  EXPECT_EQ(estimator.size(), 0);
-  Rng rng(5);
-  StateArray x{0, 0, 0, 1.0, 0.0, 0.0};
-  for (int i = 0; i < 60; ++i) {
-    const float v = static_cast<float>(rng.Uniform(0.5, 3.0)), w = static_cast<float>(rng.Uniform(-1, 1));
-    const StateArray next = StepModel(truth, x, v, w, 0.1);
-    estimator.Update(x, {v, w}, 0.1, next);
-    x = next;
-    x[kVx] = rng.Uniform(0.2, 3.0);  // keep excitation up and the state bounded
-  }
-  EXPECT_EQ(estimator.size(), 40);
-  EXPECT_LT((estimator.coefficients() - alpha).norm(), 0.05) << estimator.coefficients().transpose();
-  EXPECT_GT(estimator.min_eigenvalue(), 0.0);
 }
 
 }  // namespace

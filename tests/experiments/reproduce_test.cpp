@@ -200,7 +200,9 @@ TEST(ReproducePipeline, TinyRunWritesTheReportAndResumes) {
   request.show_progress = false;
   const auto first = RunReproduce(request);
   for (const auto& stage : first) {
-    if (stage.name != "claims" && stage.name != "report") EXPECT_FALSE(stage.skipped) << stage.name;
+    if (stage.name != "claims" && stage.name != "report") {
+      EXPECT_FALSE(stage.skipped) << stage.name;
+    }
   }
   for (const char* path : {"report.md", "reproduce_config.json", "eval/one_step.csv", "adapt/adapt_curve.csv",
                            "kstep/kstep.csv", "navigate/comparison.md", "models/fe-seed0/checkpoint/manifest.json",
@@ -213,7 +215,9 @@ TEST(ReproducePipeline, TinyRunWritesTheReportAndResumes) {
 
   const auto second = RunReproduce(request);
   for (const auto& stage : second) {
-    if (stage.name != "claims" && stage.name != "report") EXPECT_TRUE(stage.skipped) << stage.name;
+    if (stage.name != "claims" && stage.name != "report") {
+      EXPECT_TRUE(stage.skipped) << stage.name;
+    }
   }
   EXPECT_EQ(ReadFile(out / "report.md").find("The paper's claims"), report.find("The paper's claims"));
 }

@@ -167,7 +167,7 @@ class OnlineAdapter {
   // Evaluates the k bases on the transition (x_t, u_t, dt) and updates with its delta.
   const AdaptSummary& Update(const data::Transition& transition);
   // The same from raw odometry: x → x_next under command u over dt (world pose with
-  // unwrapped yaw, body velocities), as control::WindowCoefficientEstimator::Update.
+  // unwrapped yaw, body velocities), as the body-frame transitions of data::BuildTransitionSets.
   const AdaptSummary& Update(const StateArray& x, const CommandArray& u, double dt, const StateArray& x_next);
   void Reset() { estimator_.Reset(); }
 

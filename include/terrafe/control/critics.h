@@ -16,13 +16,23 @@
 //                     getting ahead early. "Remaining path length" = distance to the
 //                     rollout's current target waypoint + the lengths of the legs after it;
 //                     a rollout that passes within a waypoint's radius targets the next.
-//   tree_clearance    collision_cost · (fraction of the T steps at which the footprint
-//                     rectangle touches a tree) + weight · mean_t max(0, margin_m − clearance)²
-//                     over the steps without contact, with clearance = centre-to-tree-surface
-//                     distance − half the footprint width (so that the 2.5 m gaps of a
-//                     forest stay passable). Proportional rather than once, so that a robot
-//                     already touching a tree still sees which way is out.
-//                     Keys: collision_cost (1e4), margin_m (0.8), resolution_m (0.1).
+//                     Distances are geodesic by default: read from a grid distance field
+//                     (Dijkstra, 16-connected) around the trees grown by half the footprint
+//                     width + inflation_m, whose cells cost obstacle_factor times as much to
+//                     cross, so that a rollout behind a tree sees the way round it.
+//                     Keys (both): geodesic (true; false: straight lines),
+//                     grid_resolution_m (0.2), inflation_m (0.2), obstacle_factor (4, >= 1).
+//   tree_clearance    clearance = the exact distance from the footprint rectangle (at the
+//                     rollout's pose and heading) to the nearer of the two trees nearest
+//                     its centre; margin(t) = margin_m + margin_per_speed_s · |v_t| (sliding
+//                     on low grip needs more room at speed). Cost:
+//                       collision_cost · (n_contact + T − t_first + 1) / 2T
+//                       + weight · mean_t max(0, margin(t) − clearance)² over steps without contact,
+//                     where n_contact counts the steps in contact and t_first (1-based) is the
+//                     first: a robot stops dead at a contact, so an earlier hit costs more,
+//                     and when it already touches a tree, leaving contact sooner costs less.
+//                     Keys: collision_cost (1e4), margin_m (0.5), margin_per_speed_s (0.3),
+//                     resolution_m (0.1).
 //   speed             weight · mean_t (vx − target_speed_mps)². Keys: target_speed_mps (2.0).
 //   limits            weight · mean_t [max(0,|vy|−max_lateral_mps)² + max(0,−vx)² +
 //                     max(0,|wz|−max_yaw_rate_radps)²]. Keys: max_lateral_mps (0.3),

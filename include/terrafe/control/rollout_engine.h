@@ -34,6 +34,14 @@ struct RolloutEngineOptions {
   // combination and the bf16 conversion (ReLU models on AVX-512 CPUs; otherwise, or
   // when false, a oneDNN matmul). The other layers are always oneDNN matmuls.
   bool fused_input_layer = true;
+  // bf16 only, off by default (measured here: no faster than the fused kernel, 207 vs
+  // 213 ms per MPPI iteration on a loaded machine): the K = 8 input layer as an AMX
+  // matmul instead, on a split-bf16 input:
+  // x = x_hi + x_lo and W = W_hi + W_lo (each part bf16) packed as one K = 32 product
+  // [x_hi x_lo x_hi x_lo]·[W_hi; W_hi; W_lo; W_lo] = (x_hi + x_lo)(W_hi + W_lo), so the
+  // layer keeps ~16 mantissa bits (fp32 accumulation) at AMX speed; its output is
+  // bf16 like every AMX layer's. Needs avx512_bf16; takes precedence over the fused kernel.
+  bool amx_input_layer = false;
   bool IsValid(std::string* error) const;
 };
 

@@ -21,10 +21,14 @@
 #include "terrafe/adapt/coefficient_estimator.h"
 #include "terrafe/control/critics.h"
 #include "terrafe/control/mppi.h"
+#include "terrafe/control/recovery.h"
 #include "terrafe/control/rollout_engine.h"
 #include "terrafe/sim/world.h"
 
 namespace terrafe::experiments {
+
+// MppiOptions defaults with K = 256, T = 60 (6 s) and temperature λ = 1.0.
+control::MppiOptions DefaultNavigationMppi();
 
 struct NavigationOptions {
   std::string world = "forest";  // "forest" | "mixed"
@@ -33,13 +37,16 @@ struct NavigationOptions {
   std::string label;               // name in tables; default: model or checkpoint folder name
   int trials = 20;
   std::uint64_t seed = 0;          // trial i uses seed + i
-  control::MppiOptions mppi;       // K, T, noise, bounds ... (dt_s is the control period)
+  // K, T, noise, bounds ... (dt_s is the control period). Defaults: the closed-loop
+  // settings that worked best within 10 Hz on the 2 cores (K = 256, T = 60, λ = 1).
+  control::MppiOptions mppi = DefaultNavigationMppi();
   int oracle_samples = 0;          // > 0: K for the oracle instead of mppi.num_samples
   double oracle_physics_dt_s = 0.005;  // the oracle's rollout step (the simulator runs at 2 ms)
   nlohmann::json critics = control::CriticSet::DefaultConfig();
   control::Precision precision = control::Precision::kFp32;
   bool reference_rollout = false;  // learned models through ReferenceNeuralRollout (slow)
   int num_threads = 2;
+  control::RecoveryOptions recovery;     // contact / stuck back-off (control/recovery.h)
   adapt::AdaptationOptions adaptation;   // FE only
   std::filesystem::path prior_logs;      // training-scene logs for the FE prior (empty: uniform 1/k)
   double max_time_s = 80.0;
@@ -68,6 +75,8 @@ struct TrialResult {
   double peak_lateral_mps = 0.0; // max |vy| (body-frame sideways slip speed)
   double peak_slip_angle_rad = 0.0;  // max |atan2(vy, |vx|)| while |v| > 0.5 m/s
   int safe_stops = 0;
+  int recoveries = 0;            // back-offs (contact or stuck)
+  double recovery_time_s = 0.0;  // time driven by the recovery instead of MPPI
   double mean_step_ms = 0.0;     // MPPI wall time per control step
   double max_step_ms = 0.0;
   double mean_ess = 0.0;

@@ -50,8 +50,8 @@ struct ReproduceConfig {
   // navigate
   int nav_trials = 4;
   std::uint64_t nav_seed = 100;
-  int nav_samples = 128;
-  int nav_horizon = 40;
+  int nav_samples = 256;   // navigate's defaults (DefaultNavigationMppi)
+  int nav_horizon = 60;
   int nav_oracle_samples = 64;
   double nav_max_time_s = 80.0;  // per trial
   std::vector<std::string> nav_models = {"fe", "node", "unicycle", "oracle"};
