@@ -244,14 +244,7 @@ bool PlotAdaptCurve(const fs::path& csv_path, const AdaptCurveResult& result, st
     gp << "\n";
   }
   gp << "unset multiplot\n";
-  WriteFileAtomically(script, gp.str());
-  try {
-    RunGnuplot(script);
-  } catch (const Error& e) {
-    if (error) *error = e.what();
-    return false;
-  }
-  return true;
+  return WriteAndRenderGnuplot(script, gp.str(), error);
 }
 
 

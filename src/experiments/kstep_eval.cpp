@@ -539,14 +539,7 @@ bool PlotKStep(const fs::path& png, const KStepResult& result, std::string* erro
     gp << "\n";
   }
   gp << "unset multiplot\n";
-  WriteFileAtomically(gp_path, gp.str());
-  try {
-    RunGnuplot(gp_path);
-  } catch (const Error& e) {
-    if (error) *error = e.what();
-    return false;
-  }
-  return true;
+  return WriteAndRenderGnuplot(gp_path, gp.str(), error);
 }
 
 KStepResult RunKStepCommand(const std::vector<fs::path>& model_dirs, const std::vector<std::string>& labels,

@@ -31,6 +31,17 @@ void RunGnuplot(const fs::path& script) {
   }
 }
 
+bool WriteAndRenderGnuplot(const fs::path& script, const std::string& script_text, std::string* error) {
+  WriteFileAtomically(script, script_text);
+  try {
+    RunGnuplot(script);
+  } catch (const Error& e) {
+    if (error) *error = e.what();
+    return false;
+  }
+  return true;
+}
+
 namespace {
 
 struct Metrics {

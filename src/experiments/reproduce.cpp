@@ -460,14 +460,7 @@ bool PlotPathComparison(const std::vector<std::pair<std::string, fs::path>>& run
   gp << "unset multiplot\n";
   fs::path script = png;
   script.replace_extension(".gp");
-  WriteFileAtomically(script, gp.str());
-  try {
-    RunGnuplot(script);
-  } catch (const std::exception& e) {
-    if (error) *error = e.what();
-    return false;
-  }
-  return true;
+  return WriteAndRenderGnuplot(script, gp.str(), error);
 }
 
 }  // namespace

@@ -273,14 +273,7 @@ bool PlotRolloutTimelapse(const TimelapseResult& result, const fs::path& png, st
     gp << "\n";
   }
   gp << "unset multiplot\n";
-  WriteFileAtomically(gp_path, gp.str());
-  try {
-    RunGnuplot(gp_path);
-  } catch (const Error& e) {
-    if (error) *error = e.what();
-    return false;
-  }
-  return true;
+  return WriteAndRenderGnuplot(gp_path, gp.str(), error);
 }
 
 bool PlotRolloutTimelapse(const std::vector<fs::path>& checkpoint_dirs, const std::vector<std::string>& labels,

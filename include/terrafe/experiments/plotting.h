@@ -14,6 +14,10 @@ namespace terrafe::experiments {
 // output) when gnuplot is missing or fails.
 void RunGnuplot(const std::filesystem::path& script);
 
+// Writes the gnuplot `script_text` to `script` (atomically) and renders it; false, with
+// the reason in *error, when gnuplot fails (the script stays, to be run by hand).
+bool WriteAndRenderGnuplot(const std::filesystem::path& script, const std::string& script_text, std::string* error);
+
 // Training curves of runs written by `terrafe train` (their metrics.csv): one panel per
 // evaluation role (in-distribution = mean over the training scenes' test splits,
 // interpolation, extrapolation), one line per label with the median over the runs
