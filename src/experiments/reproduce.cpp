@@ -1,5 +1,7 @@
 #include "terrafe/experiments/reproduce.h"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -9,8 +11,6 @@
 #include <map>
 #include <optional>
 #include <sstream>
-
-#include <fmt/format.h>
 
 #include "terrafe/core/error.h"
 #include "terrafe/core/file_io.h"
@@ -119,7 +119,7 @@ namespace {
 fs::path RecordPath(const fs::path& root, const std::string& name) { return root / "stages" / (name + ".json"); }
 
 void WriteRecord(const fs::path& root, const StageRecord& record) {
-  const json j = {{"stage", record.name},     {"config_hash", record.hash}, {"finished", record.finished},
+  const json j = {{"stage", record.name},    {"config_hash", record.hash}, {"finished", record.finished},
                   {"wall_s", record.wall_s}, {"config", record.config},    {"results", record.results}};
   WriteFileAtomically(RecordPath(root, record.name), j.dump(2) + "\n");
 }
@@ -149,7 +149,8 @@ StageRecord RunStage(const fs::path& root, const std::string& name, const json& 
                      const std::vector<fs::path>& outputs, const std::function<json()>& body, bool* skipped) {
   const std::string hash = ConfigHash(config);
   if (auto previous = ReadRecord(root, name)) {
-    const bool outputs_there = std::all_of(outputs.begin(), outputs.end(), [](const fs::path& p) { return fs::exists(p); });
+    const bool outputs_there =
+        std::all_of(outputs.begin(), outputs.end(), [](const fs::path& p) { return fs::exists(p); });
     if (previous->hash == hash && previous->finished && outputs_there) {
       if (skipped) *skipped = true;
       return *previous;
@@ -216,8 +217,10 @@ std::vector<Claim> EvaluateClaims(const json& eval, const json& adapt, const jso
         const double f = SceneMedian(eval, scene, fe), n = SceneMedian(eval, scene, node);
         if (!std::isfinite(f) || !std::isfinite(n)) continue;
         ++total;
-        if (f <= n) ++wins;
-        else losses.push_back(scene);
+        if (f <= n)
+          ++wins;
+        else
+          losses.push_back(scene);
       }
       if (total > 0) {
         c.measured = fmt::format("FE ≤ NODE on {}/{} scenes (medians over seeds)", wins, total);
@@ -248,8 +251,9 @@ std::vector<Claim> EvaluateClaims(const json& eval, const json& adapt, const jso
         f_in /= count;
         n_in /= count;
         const double fr = f5 / f_in, nr = n5 / n_in;
-        c.measured = fmt::format("scene5: FE {} vs NODE {} ({:.1f}×); scene5 / in-distribution mean: FE {:.2f}, NODE {:.2f}",
-                                 Sci(f5), Sci(n5), n5 / f5, fr, nr);
+        c.measured =
+            fmt::format("scene5: FE {} vs NODE {} ({:.1f}×); scene5 / in-distribution mean: FE {:.2f}, NODE {:.2f}",
+                        Sci(f5), Sci(n5), n5 / f5, fr, nr);
         c.verdict = (f5 < n5 && fr < nr) ? "holds" : "does not hold";
       }
     }
@@ -308,7 +312,8 @@ std::vector<Claim> EvaluateClaims(const json& eval, const json& adapt, const jso
     if (kstep.is_object() && kstep.contains("final")) {
       std::vector<std::string> parts, losses, parts_pre, losses_pre;
       const bool any = compare(kstep["final"], &parts, &losses);
-      const bool any_pre = kstep.contains("final_preceding") && compare(kstep["final_preceding"], &parts_pre, &losses_pre);
+      const bool any_pre =
+          kstep.contains("final_preceding") && compare(kstep["final_preceding"], &parts_pre, &losses_pre);
       if (any) {
         c.measured = fmt::format("median accumulated MSE at {:.0f} s, α from {} random examples — {}",
                                  kstep.value("horizon_s", 10.0), kstep.value("examples", 100),
@@ -334,10 +339,12 @@ std::vector<Claim> EvaluateClaims(const json& eval, const json& adapt, const jso
       const auto& f = navigate["models"][fe];
       const auto& n = navigate["models"][node];
       const int fc = f.value("collisions", -1), nc = n.value("collisions", -1);
-      c.measured = fmt::format("{} trials: FE {} collisions ({} collision-free), NODE {} ({} collision-free)",
-                               f.value("trials", 0), fc, f.value("collision_free", 0), nc, n.value("collision_free", 0));
-      c.verdict = (fc == 0 && nc > 0) ? "holds" : (fc <= nc ? "holds in part (FE ≤ NODE, but FE is not collision-free)"
-                                                           : "does not hold");
+      c.measured =
+          fmt::format("{} trials: FE {} collisions ({} collision-free), NODE {} ({} collision-free)",
+                      f.value("trials", 0), fc, f.value("collision_free", 0), nc, n.value("collision_free", 0));
+      c.verdict = (fc == 0 && nc > 0)
+                      ? "holds"
+                      : (fc <= nc ? "holds in part (FE ≤ NODE, but FE is not collision-free)" : "does not hold");
       if (fc == 0 && nc == 0) c.verdict = "holds in part (both collision-free)";
     }
     claims.push_back(c);
@@ -463,406 +470,475 @@ bool PlotPathComparison(const std::vector<std::pair<std::string, fs::path>>& run
   return WriteAndRenderGnuplot(script, gp.str(), error);
 }
 
-}  // namespace
+// The stages of RunReproduce, in order, sharing what the later ones need from the
+// earlier ones (data paths, model folders, configuration hashes, results).
+struct ReproducePipeline {
+  explicit ReproducePipeline(const ReproduceRequest& r)
+      : request(r),
+        config(r.config),
+        root(r.out),
+        own_logs(!r.data.empty()),
+        logs_dir(root / "logs"),
+        models_dir(root / "models"),
+        eval_dir(root / "eval"),
+        adapt_dir(root / "adapt"),
+        kstep_dir(root / "kstep"),
+        timelapse_png(root / "timelapse" / "timelapse.png"),
+        nav_dir(root / "navigate"),
+        threads(r.config.threads),
+        train_scenes(r.config.train_scenes.empty() ? PaperTrainScenes() : r.config.train_scenes) {}
 
-std::vector<StageOutcome> RunReproduce(const ReproduceRequest& request) {
-  const ReproduceConfig& config = request.config;
-  std::string why;
-  if (!config.IsValid(&why)) throw OptionsError("reproduce: " + why);
-  const fs::path root = request.out;
-  fs::create_directories(root);
-  const bool own_logs = !request.data.empty();
-  const fs::path logs_dir = root / "logs";
-  const int threads = config.threads;
-  const auto train_scenes = config.train_scenes.empty() ? PaperTrainScenes() : config.train_scenes;
+  std::vector<StageOutcome> Run() {
+    std::string why;
+    if (!config.IsValid(&why)) throw OptionsError("reproduce: " + why);
+    fs::create_directories(root);
+    json effective = config;
+    effective["out"] = root.string();
+    for (const auto& d : request.data) effective["data"].push_back(d.string());
+    WriteFileAtomically(root / "reproduce_config.json", effective.dump(2) + "\n");
+    Collect();
+    Train();
+    Eval();
+    Adapt();
+    KStep();
+    Timelapse();
+    Navigate();
+    Report();
+    return outcomes;
+  }
 
-  json effective = config;
-  effective["out"] = root.string();
-  for (const auto& d : request.data) effective["data"].push_back(d.string());
-  WriteFileAtomically(root / "reproduce_config.json", effective.dump(2) + "\n");
-
-  std::vector<StageOutcome> outcomes;
-  const int num_stages = 9;
-  auto announce = [&](const std::string& name) {
-    std::cout << "\n== reproduce " << outcomes.size() + 1 << "/" << num_stages << ": " << name << "\n" << std::flush;
-  };
-  auto record = [&](const std::string& name, bool skipped, double wall_s, std::string note = {}) {
+  void Announce(const std::string& name) {
+    std::cout << "\n== reproduce " << outcomes.size() + 1 << "/" << kNumStages << ": " << name << "\n" << std::flush;
+  }
+  void Record(const std::string& name, bool skipped, double wall_s, std::string note = {}) {
     if (skipped && note.empty()) note = "done before with the same configuration (stages/" + name + ".json)";
     if (!note.empty()) std::cout << "   " << (skipped ? "skipped: " : "") << note << "\n";
     outcomes.push_back({name, skipped, note, wall_s});
-  };
-
-  // 1. collect
-  announce("collect");
-  std::vector<fs::path> data_paths;
-  json data_config;
-  if (own_logs) {
-    data_paths = request.data;
-    for (const auto& d : request.data) data_config["data"].push_back(fs::absolute(d).string());
-    record("collect", true, 0.0, "your logs: " + fmt::format("{}", fmt::join(data_config["data"], " ")));
-  } else {
-    data_paths = {logs_dir};
-    data_config = {{"minutes_per_scene", config.minutes_per_scene}, {"seed", config.collect_seed}, {"scenes", "all"}};
-    bool skipped = false;
-    const auto rec = RunStage(root, "collect", data_config, {}, {logs_dir}, [&] {
-      CollectRequest collect;
-      collect.scenes = {"all"};
-      collect.minutes = config.minutes_per_scene;
-      collect.seed = config.collect_seed;
-      collect.out = logs_dir;
-      collect.show_progress = request.show_progress;
-      json written = json::array();
-      for (const auto& dir : CollectScenes(collect)) written.push_back(dir.string());
-      return json{{"runs", written}};
-    }, &skipped);
-    record("collect", skipped, rec.wall_s);
   }
-  const std::string data_hash = ConfigHash(data_config);
-
-  std::optional<LoadedRuns> loaded;
-  auto runs = [&]() -> const LoadedRuns& {
+  // The logs, read and preprocessed once, when a stage first needs them.
+  const LoadedRuns& Runs() {
     if (!loaded) loaded = LoadRuns(ExpandRunDirs(data_paths), data::PreprocessOptions{});
     return *loaded;
-  };
+  }
 
-  // 2. train
-  announce("train");
-  const fs::path models_dir = root / "models";
-  std::vector<fs::path> model_dirs;
-  std::vector<std::string> model_labels;
-  json train_config = {{"data", data_hash}, {"train_scenes", train_scenes}, {"runs", json::object()}};
-  std::vector<std::pair<std::string, train::TrainerOptions>> train_runs;
-  for (const std::string kind : {"fe", "node"}) {
-    for (const auto seed : config.seeds) {
-      auto options = PresetTrainerOptions(kind, config.trainer_preset);
-      options.steps = config.train_steps;
-      options.eval_every = std::min(config.eval_every, config.train_steps);
-      options.checkpoint_every = std::max(options.eval_every, std::min(options.checkpoint_every, config.train_steps));
-      options.eval_examples = config.eval_examples;
-      options.seed = seed;
-      options.num_threads = threads;
-      const std::string name = ModelDirName(kind, seed);
-      train_config["runs"][name] = options;
-      train_runs.emplace_back(name, options);
-      model_dirs.push_back(models_dir / name);
-      model_labels.push_back(Label(kind));
+  // 1. simulated logs (or the user's)
+  void Collect() {
+    Announce("collect");
+    json data_config;
+    if (own_logs) {
+      data_paths = request.data;
+      for (const auto& d : request.data) data_config["data"].push_back(fs::absolute(d).string());
+      Record("collect", true, 0.0, "your logs: " + fmt::format("{}", fmt::join(data_config["data"], " ")));
+    } else {
+      data_paths = {logs_dir};
+      data_config = {{"minutes_per_scene", config.minutes_per_scene}, {"seed", config.collect_seed}, {"scenes", "all"}};
+      bool skipped = false;
+      const auto rec = RunStage(
+          root, "collect", data_config, {}, {logs_dir},
+          [&] {
+            CollectRequest collect;
+            collect.scenes = {"all"};
+            collect.minutes = config.minutes_per_scene;
+            collect.seed = config.collect_seed;
+            collect.out = logs_dir;
+            collect.show_progress = request.show_progress;
+            json written = json::array();
+            for (const auto& dir : CollectScenes(collect)) written.push_back(dir.string());
+            return json{{"runs", written}};
+          },
+          &skipped);
+      Record("collect", skipped, rec.wall_s);
+    }
+    data_hash = ConfigHash(data_config);
+  }
+
+  // 2. FE and NODE, one run per seed
+  void Train() {
+    Announce("train");
+    json train_config = {{"data", data_hash}, {"train_scenes", train_scenes}, {"runs", json::object()}};
+    std::vector<std::pair<std::string, train::TrainerOptions>> train_runs;
+    for (const std::string kind : {"fe", "node"}) {
+      for (const auto seed : config.seeds) {
+        auto options = PresetTrainerOptions(kind, config.trainer_preset);
+        options.steps = config.train_steps;
+        options.eval_every = std::min(config.eval_every, config.train_steps);
+        options.checkpoint_every = std::max(options.eval_every, std::min(options.checkpoint_every, config.train_steps));
+        options.eval_examples = config.eval_examples;
+        options.seed = seed;
+        options.num_threads = threads;
+        const std::string name = ModelDirName(kind, seed);
+        train_config["runs"][name] = options;
+        train_runs.emplace_back(name, options);
+        model_dirs.push_back(models_dir / name);
+        model_labels.push_back(Label(kind));
+      }
+    }
+    {
+      std::vector<fs::path> outputs;
+      for (const auto& d : model_dirs) outputs.push_back(d / "checkpoint" / "manifest.json");
+      bool skipped = false;
+      const auto rec = RunStage(
+          root, "train", train_config, models_dir, outputs,
+          [&] {
+            json results = json::object();
+            for (std::size_t i = 0; i < train_runs.size(); ++i) {
+              std::cout << "-- train " << train_runs[i].first << " (" << i + 1 << "/" << train_runs.size() << ")\n";
+              TrainRunRequest run;
+              run.options = train_runs[i].second;
+              run.train_scenes = train_scenes;
+              for (const auto& p : data_paths) run.run_paths.push_back(p.string());
+              run.out = models_dir / train_runs[i].first;
+              run.show_progress = request.show_progress;
+              const auto summary = TrainOnRuns(run, Runs().sets);
+              std::cout << summary.BriefReport() << "\n";
+              results[train_runs[i].first] = {{"steps", summary.steps_done},
+                                              {"wall_s", summary.wall_seconds},
+                                              {"steps_per_s", summary.steps_per_second},
+                                              {"final_train_loss", summary.final_train_loss}};
+            }
+            return results;
+          },
+          &skipped);
+      Record("train", skipped, rec.wall_s);
+    }
+    train_hash = ConfigHash(train_config);
+  }
+
+  // 3. one-step MSE per scene, training curves, error per scene
+  void Eval() {
+    Announce("eval: one-step MSE per scene, training curves");
+    {
+      const json stage_config = {{"train", train_hash}, {"examples", config.eval_examples}, {"seed", 0}};
+      bool skipped = false;
+      const auto rec = RunStage(
+          root, "eval", stage_config, eval_dir, {eval_dir / "one_step.csv"},
+          [&] {
+            train::OneStepOptions options;
+            options.num_examples = config.eval_examples;
+            options.seed = 0;
+            const auto table = EvaluateCheckpoints(model_dirs, model_labels, Runs().sets, options);
+            std::cout << "one-step MSE (raw units, mean over the 6 increment components)\n"
+                      << FormatOneStepTable(table);
+            WriteOneStepCsv(eval_dir / "one_step.csv", table);
+            const auto summary = SummarizeByLabel(table);
+            WriteOneStepSummaryCsv(eval_dir / "one_step.summary.csv", summary);
+            try {
+              PlotErrorPerScene(summary, eval_dir / "error_per_scene.png");
+            } catch (const std::exception& e) {
+              std::cerr << "warning: " << e.what() << "\n";
+            }
+            try {
+              PlotTrainingCurves(model_dirs, model_labels, eval_dir / "training_curves.png");
+            } catch (const std::exception& e) {
+              std::cerr << "warning: " << e.what() << "\n";
+            }
+            return SummaryToJson(summary);
+          },
+          &skipped);
+      eval_results = rec.results;
+      Record("eval", skipped, rec.wall_s);
     }
   }
-  {
-    std::vector<fs::path> outputs;
-    for (const auto& d : model_dirs) outputs.push_back(d / "checkpoint" / "manifest.json");
-    bool skipped = false;
-    const auto rec = RunStage(root, "train", train_config, models_dir, outputs, [&] {
-      json results = json::object();
-      for (std::size_t i = 0; i < train_runs.size(); ++i) {
-        std::cout << "-- train " << train_runs[i].first << " (" << i + 1 << "/" << train_runs.size() << ")\n";
-        TrainRunRequest run;
-        run.options = train_runs[i].second;
-        run.train_scenes = train_scenes;
-        for (const auto& p : data_paths) run.run_paths.push_back(p.string());
-        run.out = models_dir / train_runs[i].first;
-        run.show_progress = request.show_progress;
-        const auto summary = TrainOnRuns(run, runs().sets);
-        std::cout << summary.BriefReport() << "\n";
-        results[train_runs[i].first] = {{"steps", summary.steps_done},
-                                        {"wall_s", summary.wall_seconds},
-                                        {"steps_per_s", summary.steps_per_second},
-                                        {"final_train_loss", summary.final_train_loss}};
-      }
-      return results;
-    }, &skipped);
-    record("train", skipped, rec.wall_s);
-  }
-  const std::string train_hash = ConfigHash(train_config);
 
-  // 3. eval
-  announce("eval: one-step MSE per scene, training curves");
-  const fs::path eval_dir = root / "eval";
-  json eval_results;
-  {
-    const json stage_config = {{"train", train_hash}, {"examples", config.eval_examples}, {"seed", 0}};
-    bool skipped = false;
-    const auto rec = RunStage(root, "eval", stage_config, eval_dir,
-                              {eval_dir / "one_step.csv"}, [&] {
-      train::OneStepOptions options;
-      options.num_examples = config.eval_examples;
-      options.seed = 0;
-      const auto table = EvaluateCheckpoints(model_dirs, model_labels, runs().sets, options);
-      std::cout << "one-step MSE (raw units, mean over the 6 increment components)\n" << FormatOneStepTable(table);
-      WriteOneStepCsv(eval_dir / "one_step.csv", table);
-      const auto summary = SummarizeByLabel(table);
-      WriteOneStepSummaryCsv(eval_dir / "one_step.summary.csv", summary);
-      try {
-        PlotErrorPerScene(summary, eval_dir / "error_per_scene.png");
-      } catch (const std::exception& e) {
-        std::cerr << "warning: " << e.what() << "\n";
-      }
-      try {
-        PlotTrainingCurves(model_dirs, model_labels, eval_dir / "training_curves.png");
-      } catch (const std::exception& e) {
-        std::cerr << "warning: " << e.what() << "\n";
-      }
-      return SummaryToJson(summary);
-    }, &skipped);
-    eval_results = rec.results;
-    record("eval", skipped, rec.wall_s);
-  }
-
-  // 4. adapt
-  announce("adapt: one-step MSE against the number of online points");
-  const fs::path adapt_dir = root / "adapt";
-  json adapt_results;
-  {
-    const fs::path fe_dir = models_dir / ModelDirName("fe", config.seeds.front());
-    const fs::path node_dir = models_dir / ModelDirName("node", config.seeds.front());
-    const json stage_config = {{"train", train_hash},
-                               {"fe", fe_dir.filename().string()},
-                               {"node", node_dir.filename().string()},
-                               {"windows", config.adapt_windows},
-                               {"max_queries", config.adapt_max_queries}};
-    bool skipped = false;
-    const auto rec = RunStage(root, "adapt", stage_config, adapt_dir, {adapt_dir / "adapt_curve.csv"}, [&] {
-      AdaptCurveOptions options;
-      options.window_sizes = config.adapt_windows;
-      options.max_queries_per_scene = config.adapt_max_queries;
-      if (!config.train_scenes.empty()) options.prior_scenes = config.train_scenes;
-      const auto result = RunAdaptCurveCommand(fe_dir, node_dir, data_paths, adapt_dir, options);
-      json first = json::object(), table = json::array();
-      std::vector<int> windows = config.adapt_windows;
-      std::sort(windows.begin(), windows.end());
-      std::map<std::string, bool> scenes;
-      for (const auto& row : result.rows) {
-        scenes[row.scene] = true;
-        table.push_back({{"scene", row.scene}, {"role", row.role}, {"method", row.method}, {"n", row.n}, {"mse", row.mse}});
-      }
-      for (const auto& [scene, unused] : scenes) {
-        if (std::find(config.kstep_scenes.begin(), config.kstep_scenes.end(), scene) == config.kstep_scenes.end()) continue;
-        for (const std::string method : {"fe-window", "fe-window-prior", "fe-rls"}) {
-          json value;  // null: never
-          for (int n : windows) {
-            const double m = result.Mse(scene, method, n), b = result.Mse(scene, "node", n);
-            if (std::isfinite(m) && std::isfinite(b) && m < b) {
-              value = n;
-              break;
+  // 4. MSE against the number of online points
+  void Adapt() {
+    Announce("adapt: one-step MSE against the number of online points");
+    {
+      const fs::path fe_dir = models_dir / ModelDirName("fe", config.seeds.front());
+      const fs::path node_dir = models_dir / ModelDirName("node", config.seeds.front());
+      const json stage_config = {{"train", train_hash},
+                                 {"fe", fe_dir.filename().string()},
+                                 {"node", node_dir.filename().string()},
+                                 {"windows", config.adapt_windows},
+                                 {"max_queries", config.adapt_max_queries}};
+      bool skipped = false;
+      const auto rec = RunStage(
+          root, "adapt", stage_config, adapt_dir, {adapt_dir / "adapt_curve.csv"},
+          [&] {
+            AdaptCurveOptions options;
+            options.window_sizes = config.adapt_windows;
+            options.max_queries_per_scene = config.adapt_max_queries;
+            if (!config.train_scenes.empty()) options.prior_scenes = config.train_scenes;
+            const auto result = RunAdaptCurveCommand(fe_dir, node_dir, data_paths, adapt_dir, options);
+            json first = json::object(), table = json::array();
+            std::vector<int> windows = config.adapt_windows;
+            std::sort(windows.begin(), windows.end());
+            std::map<std::string, bool> scenes;
+            for (const auto& row : result.rows) {
+              scenes[row.scene] = true;
+              table.push_back(
+                  {{"scene", row.scene}, {"role", row.role}, {"method", row.method}, {"n", row.n}, {"mse", row.mse}});
             }
-          }
-          first[scene][method] = value;
-        }
-      }
-      // The report shows the held-out scenes; the CSV and the figure have every scene.
-      AdaptCurveResult held_out = result;
-      held_out.rows.clear();
-      for (const auto& row : result.rows) {
-        if (row.role != "in_distribution") held_out.rows.push_back(row);
-      }
-      return json{{"first_n_beating_node", first}, {"rows", table}, {"text", FormatAdaptCurveTable(held_out)}};
-    }, &skipped);
-    adapt_results = rec.results;
-    record("adapt", skipped, rec.wall_s);
+            for (const auto& [scene, unused] : scenes) {
+              if (std::find(config.kstep_scenes.begin(), config.kstep_scenes.end(), scene) == config.kstep_scenes.end())
+                continue;
+              for (const std::string method : {"fe-window", "fe-window-prior", "fe-rls"}) {
+                json value;  // null: never
+                for (int n : windows) {
+                  const double m = result.Mse(scene, method, n), b = result.Mse(scene, "node", n);
+                  if (std::isfinite(m) && std::isfinite(b) && m < b) {
+                    value = n;
+                    break;
+                  }
+                }
+                first[scene][method] = value;
+              }
+            }
+            // The report shows the held-out scenes; the CSV and the figure have every scene.
+            AdaptCurveResult held_out = result;
+            held_out.rows.clear();
+            for (const auto& row : result.rows) {
+              if (row.role != "in_distribution") held_out.rows.push_back(row);
+            }
+            return json{{"first_n_beating_node", first}, {"rows", table}, {"text", FormatAdaptCurveTable(held_out)}};
+          },
+          &skipped);
+      adapt_results = rec.results;
+      Record("adapt", skipped, rec.wall_s);
+    }
   }
 
-  // 5. kstep
-  announce("kstep: accumulated multi-step error");
-  const fs::path kstep_dir = root / "kstep";
-  json kstep_results;
-  {
-    KStepOptions options;
-    options.scenes = config.kstep_scenes;
-    options.horizon_steps = config.kstep_horizon_steps;
-    options.rollouts_per_model = config.kstep_rollouts;
-    options.example_transitions = config.eval_examples;
-    options.seed = 0;
-    const json stage_config = {{"train", train_hash},
-                               {"scenes", options.scenes},
-                               {"horizon_steps", options.horizon_steps},
-                               {"rollouts_per_model", options.rollouts_per_model},
-                               {"example_transitions", options.example_transitions},
-                               {"protocols", {"elsewhere", "preceding"}},
-                               {"seed", options.seed}};
-    bool skipped = false;
-    const auto rec = RunStage(root, "kstep", stage_config, kstep_dir, {kstep_dir / "kstep.csv"}, [&] {
-      auto finals = [](const KStepResult& result) {
-        json values = json::object();
-        for (const auto& curve : result.curves) {
-          if (!curve.median.empty()) values[curve.scene][curve.label] = curve.median.back();
-        }
-        return values;
-      };
-      KStepOptions random_examples = options;
-      random_examples.examples = KStepExamples::kElsewhere;
-      const auto primary = RunKStepCommand(model_dirs, model_labels, data_paths, kstep_dir, random_examples);
-      KStepOptions preceding = options;
-      preceding.examples = KStepExamples::kPreceding;
-      const auto online = RunKStepCommand(model_dirs, model_labels, data_paths, kstep_dir / "preceding", preceding);
-      return json{{"final", finals(primary)},
-                  {"final_preceding", finals(online)},
-                  {"examples", options.example_transitions},
-                  {"horizon_s", primary.nominal_dt * options.horizon_steps},
-                  {"text", FormatKStepTable(primary)},
-                  {"text_preceding", FormatKStepTable(online)}};
-    }, &skipped);
-    kstep_results = rec.results;
-    record("kstep", skipped, rec.wall_s);
+  // 5. accumulated k-step error
+  void KStep() {
+    Announce("kstep: accumulated multi-step error");
+    {
+      KStepOptions options;
+      options.scenes = config.kstep_scenes;
+      options.horizon_steps = config.kstep_horizon_steps;
+      options.rollouts_per_model = config.kstep_rollouts;
+      options.example_transitions = config.eval_examples;
+      options.seed = 0;
+      const json stage_config = {{"train", train_hash},
+                                 {"scenes", options.scenes},
+                                 {"horizon_steps", options.horizon_steps},
+                                 {"rollouts_per_model", options.rollouts_per_model},
+                                 {"example_transitions", options.example_transitions},
+                                 {"protocols", {"elsewhere", "preceding"}},
+                                 {"seed", options.seed}};
+      bool skipped = false;
+      const auto rec = RunStage(
+          root, "kstep", stage_config, kstep_dir, {kstep_dir / "kstep.csv"},
+          [&] {
+            auto finals = [](const KStepResult& result) {
+              json values = json::object();
+              for (const auto& curve : result.curves) {
+                if (!curve.median.empty()) values[curve.scene][curve.label] = curve.median.back();
+              }
+              return values;
+            };
+            KStepOptions random_examples = options;
+            random_examples.examples = KStepExamples::kElsewhere;
+            const auto primary = RunKStepCommand(model_dirs, model_labels, data_paths, kstep_dir, random_examples);
+            KStepOptions preceding = options;
+            preceding.examples = KStepExamples::kPreceding;
+            const auto online =
+                RunKStepCommand(model_dirs, model_labels, data_paths, kstep_dir / "preceding", preceding);
+            return json{{"final", finals(primary)},
+                        {"final_preceding", finals(online)},
+                        {"examples", options.example_transitions},
+                        {"horizon_s", primary.nominal_dt * options.horizon_steps},
+                        {"text", FormatKStepTable(primary)},
+                        {"text_preceding", FormatKStepTable(online)}};
+          },
+          &skipped);
+      kstep_results = rec.results;
+      Record("kstep", skipped, rec.wall_s);
+    }
   }
 
-  // 6. timelapse
-  announce("timelapse: predicted rollouts during a fast turn");
-  const fs::path timelapse_png = root / "timelapse" / "timelapse.png";
-  {
-    TimelapseOptions options;
-    options.scene = config.timelapse_scene;
-    const json stage_config = {{"train", train_hash}, {"scene", options.scene}};
-    bool skipped = false;
-    const auto rec = RunStage(root, "timelapse", stage_config, timelapse_png.parent_path(), {timelapse_png}, [&] {
-      std::vector<fs::path> dirs = {models_dir / ModelDirName("fe", config.seeds.front()),
-                                    models_dir / ModelDirName("node", config.seeds.front())};
-      std::string error;
-      if (!PlotRolloutTimelapse(dirs, {"FE", "NODE"}, runs().sets, options, timelapse_png, &error)) {
-        throw Error("timelapse: " + error);
-      }
-      return json::object();
-    }, &skipped);
-    record("timelapse", skipped, rec.wall_s);
+  // 6. predicted rollouts during a fast turn
+  void Timelapse() {
+    Announce("timelapse: predicted rollouts during a fast turn");
+    {
+      TimelapseOptions options;
+      options.scene = config.timelapse_scene;
+      const json stage_config = {{"train", train_hash}, {"scene", options.scene}};
+      bool skipped = false;
+      const auto rec = RunStage(
+          root, "timelapse", stage_config, timelapse_png.parent_path(), {timelapse_png},
+          [&] {
+            std::vector<fs::path> dirs = {models_dir / ModelDirName("fe", config.seeds.front()),
+                                          models_dir / ModelDirName("node", config.seeds.front())};
+            std::string error;
+            if (!PlotRolloutTimelapse(dirs, {"FE", "NODE"}, Runs().sets, options, timelapse_png, &error)) {
+              throw Error("timelapse: " + error);
+            }
+            return json::object();
+          },
+          &skipped);
+      Record("timelapse", skipped, rec.wall_s);
+    }
   }
 
-  // 7. navigate
-  announce("navigate: closed loop on ice in seeded forests");
-  const fs::path nav_dir = root / "navigate";
-  json nav_results;
-  if (own_logs) {
-    record("navigate", true, 0.0, "not applicable: the closed loop runs on the simulator, not on your logs");
-  } else if (config.nav_trials == 0) {
-    record("navigate", true, 0.0, "nav_trials = 0");
-  } else {
-    const std::string precision = config.nav_precision == "bf16" && !CpuHasAmxBf16() ? "fp32" : config.nav_precision;
-    const json stage_config = {{"train", train_hash},        {"data", data_hash},
-                               {"trials", config.nav_trials}, {"seed", config.nav_seed},
-                               {"samples", config.nav_samples}, {"horizon", config.nav_horizon},
-                               {"oracle_samples", config.nav_oracle_samples}, {"models", config.nav_models},
-                               {"max_time_s", config.nav_max_time_s},
-                               {"precision", precision}};
-    bool skipped = false;
-    const auto rec = RunStage(root, "navigate", stage_config, nav_dir, {nav_dir / "comparison.md"}, [&] {
-      std::vector<NavigationRun> nav_runs;
-      json models = json::object();
-      std::vector<std::pair<std::string, fs::path>> paths;
-      for (const auto& kind : config.nav_models) {
-        NavigationOptions options;
-        options.world = "forest";
-        options.terrain = "scene1";
-        options.trials = config.nav_trials;
-        options.seed = config.nav_seed;
-        options.mppi.num_samples = config.nav_samples;
-        options.mppi.horizon = config.nav_horizon;
-        options.oracle_samples = config.nav_oracle_samples;
-        options.max_time_s = config.nav_max_time_s;
-        options.precision = control::ParsePrecision(precision);
-        if (threads > 0) options.num_threads = threads;
-        options.prior_logs = logs_dir;
-        if (kind == "fe" || kind == "node") {
-          options.model = (models_dir / ModelDirName(kind, config.seeds.front())).string();
-        } else {
-          options.model = kind;
-        }
-        options.label = Label(kind);
-        const fs::path dir = nav_dir / options.label;
-        std::cout << "-- navigate " << options.label << ": " << options.trials << " trial(s)\n" << std::flush;
-        nav_runs.push_back(RunNavigation(options, dir));
-        const auto& run = nav_runs.back();
-        int collisions = 0, collision_free = 0, completed = 0, waypoints = 0, total_waypoints = 0;
-        double time_sum = 0.0;
-        for (const auto& t : run.trials) {
-          collisions += t.collisions;
-          collision_free += t.collisions == 0 ? 1 : 0;
-          completed += t.completed ? 1 : 0;
-          waypoints += t.waypoints_reached;
-          total_waypoints += t.num_waypoints;
-          time_sum += t.time_s;
-        }
-        models[run.label] = {{"trials", static_cast<int>(run.trials.size())}, {"collisions", collisions},
-                             {"collision_free", collision_free},              {"completed", completed},
-                             {"waypoints", waypoints},                        {"total_waypoints", total_waypoints},
-                             {"mean_time_s", run.trials.empty() ? 0.0 : time_sum / run.trials.size()}};
-        if (kind == "fe" || kind == "node") paths.emplace_back(run.label, dir);
-      }
-      WriteNavigationComparison(nav_dir / "comparison.md", nav_runs);
-      std::cout << FormatNavigationSummary(nav_runs);
-      std::string error;
-      if (!PlotPathComparison(paths, config.nav_trials, nav_dir / "paths_fe_vs_node.png", &error)) {
-        std::cerr << "warning: " << error << "\n";
-      }
-      return json{{"models", models}, {"table", FormatNavigationSummary(nav_runs)}, {"precision", precision}};
-    }, &skipped);
-    nav_results = rec.results;
-    record("navigate", skipped, rec.wall_s);
+  // 7. closed loop on ice (simulator only)
+  void Navigate() {
+    Announce("navigate: closed loop on ice in seeded forests");
+    if (own_logs) {
+      Record("navigate", true, 0.0, "not applicable: the closed loop runs on the simulator, not on your logs");
+    } else if (config.nav_trials == 0) {
+      Record("navigate", true, 0.0, "nav_trials = 0");
+    } else {
+      const std::string precision = config.nav_precision == "bf16" && !CpuHasAmxBf16() ? "fp32" : config.nav_precision;
+      const json stage_config = {{"train", train_hash},
+                                 {"data", data_hash},
+                                 {"trials", config.nav_trials},
+                                 {"seed", config.nav_seed},
+                                 {"samples", config.nav_samples},
+                                 {"horizon", config.nav_horizon},
+                                 {"oracle_samples", config.nav_oracle_samples},
+                                 {"models", config.nav_models},
+                                 {"max_time_s", config.nav_max_time_s},
+                                 {"precision", precision}};
+      bool skipped = false;
+      const auto rec = RunStage(
+          root, "navigate", stage_config, nav_dir, {nav_dir / "comparison.md"},
+          [&] {
+            std::vector<NavigationRun> nav_runs;
+            json models = json::object();
+            std::vector<std::pair<std::string, fs::path>> paths;
+            for (const auto& kind : config.nav_models) {
+              NavigationOptions options;
+              options.world = "forest";
+              options.terrain = "scene1";
+              options.trials = config.nav_trials;
+              options.seed = config.nav_seed;
+              options.mppi.num_samples = config.nav_samples;
+              options.mppi.horizon = config.nav_horizon;
+              options.oracle_samples = config.nav_oracle_samples;
+              options.max_time_s = config.nav_max_time_s;
+              options.precision = control::ParsePrecision(precision);
+              if (threads > 0) options.num_threads = threads;
+              options.prior_logs = logs_dir;
+              if (kind == "fe" || kind == "node") {
+                options.model = (models_dir / ModelDirName(kind, config.seeds.front())).string();
+              } else {
+                options.model = kind;
+              }
+              options.label = Label(kind);
+              const fs::path dir = nav_dir / options.label;
+              std::cout << "-- navigate " << options.label << ": " << options.trials << " trial(s)\n" << std::flush;
+              nav_runs.push_back(RunNavigation(options, dir));
+              const auto& run = nav_runs.back();
+              int collisions = 0, collision_free = 0, completed = 0, waypoints = 0, total_waypoints = 0;
+              double time_sum = 0.0;
+              for (const auto& t : run.trials) {
+                collisions += t.collisions;
+                collision_free += t.collisions == 0 ? 1 : 0;
+                completed += t.completed ? 1 : 0;
+                waypoints += t.waypoints_reached;
+                total_waypoints += t.num_waypoints;
+                time_sum += t.time_s;
+              }
+              models[run.label] = {{"trials", static_cast<int>(run.trials.size())},
+                                   {"collisions", collisions},
+                                   {"collision_free", collision_free},
+                                   {"completed", completed},
+                                   {"waypoints", waypoints},
+                                   {"total_waypoints", total_waypoints},
+                                   {"mean_time_s", run.trials.empty() ? 0.0 : time_sum / run.trials.size()}};
+              if (kind == "fe" || kind == "node") paths.emplace_back(run.label, dir);
+            }
+            WriteNavigationComparison(nav_dir / "comparison.md", nav_runs);
+            std::cout << FormatNavigationSummary(nav_runs);
+            std::string error;
+            if (!PlotPathComparison(paths, config.nav_trials, nav_dir / "paths_fe_vs_node.png", &error)) {
+              std::cerr << "warning: " << error << "\n";
+            }
+            return json{{"models", models}, {"table", FormatNavigationSummary(nav_runs)}, {"precision", precision}};
+          },
+          &skipped);
+      nav_results = rec.results;
+      Record("navigate", skipped, rec.wall_s);
+    }
   }
 
   // 8. claims + 9. report (always rewritten: cheap, and it reflects every stage's record)
-  announce("claims");
-  const auto claims = EvaluateClaims(eval_results, adapt_results, kstep_results, nav_results);
-  std::cout << FormatClaimsTable(claims);
-  record("claims", false, 0.0);
-  announce("report");
-  {
-    std::ostringstream md;
-    md << "# terrafe reproduce — preset " << config.preset << "\n\n"
-       << "Generated by `terrafe reproduce --preset " << config.preset << " --out " << root.string() << "`"
-       << (own_logs ? " on your logs" : " on the built-in simulator") << ". Effective configuration and seeds: "
-       << "[reproduce_config.json](reproduce_config.json); each stage's configuration, hash and wall time: "
-       << "`stages/*.json`.\n\n"
-       << "Models: FE (function encoder, k = 8 neural-ODE bases, coefficients by least squares) and NODE (one neural "
-       << "ODE), trained on " << fmt::format("{}", fmt::join(train_scenes, ", ")) << " for " << config.train_steps
-       << " steps (trainer preset " << config.trainer_preset << "), seeds " << fmt::format("{}", fmt::join(config.seeds, ", "))
-       << ". The ice (scene1) and scene5 are never trained on.\n";
-    Section(md, "The paper's claims, measured");
-    md << FormatClaimsTable(claims);
-    Section(md, "One-step error per scene");
-    md << "FE coefficients from " << config.eval_examples << " example transitions of each scene; training scenes "
-       << "scored on their 20 % test split. One-step MSE in raw units (mean over the 6 increment components), median "
-       << "[min, max] over seeds.\n\n"
-       << FormatEvalMarkdown(eval_results) << "\n";
-    Figure(md, eval_dir / "error_per_scene.png", root, "One-step MSE per scene (median, min–max over seeds)");
-    Figure(md, eval_dir / "training_curves.png", root,
-           "Training curves: median and min–max band over seeds, in-distribution, interpolation, extrapolation");
-    Section(md, "Online adaptation: error against the number of online points");
-    md << "```\n" << adapt_results.value("text", std::string("(not run)\n")) << "```\n\n";
-    Figure(md, adapt_dir / "adapt_curve.png", root, "One-step MSE against the number n of online transitions");
-    Section(md, "Accumulated k-step error");
-    md << config.kstep_rollouts << " open-loop rollouts per model over the logged commands, from the logged state; "
-       << "error = mean over (x, y, heading, vx, vy, wz) of the squared error, accumulated over the steps. FE "
-       << "coefficients from " << config.eval_examples << " random transitions of the scene outside the window (as "
-       << "the one-step evaluation):\n\n```\n"
-       << kstep_results.value("text", std::string("(not run)\n")) << "```\n\n";
-    Figure(md, kstep_dir / "kstep.png", root, "Accumulated k-step MSE over the horizon: median and 10–90 % band");
-    md << "The same windows with the FE coefficients fitted on the " << config.eval_examples
-       << " transitions just before each window (what the robot has online):\n\n```\n"
-       << kstep_results.value("text_preceding", std::string("(not run)\n")) << "```\n\n";
-    Figure(md, kstep_dir / "preceding" / "kstep.png", root,
-           "Accumulated k-step MSE, FE coefficients from the preceding transitions");
-    Section(md, "Predicted rollouts during a fast turn on ice");
-    Figure(md, timelapse_png, root, "Timelapse of FE and NODE rollouts predicted from the logged state and commands");
-    Section(md, "Closed loop on ice in a forest");
-    if (nav_results.is_object() && nav_results.contains("table")) {
-      md << "MPPI at 10 Hz, K = " << config.nav_samples << ", T = " << config.nav_horizon << " (oracle K = "
-         << config.nav_oracle_samples << "), " << nav_results.value("precision", std::string()) << " rollouts, "
-         << config.nav_trials << " seeded forests (seeds " << config.nav_seed << "…"
-         << config.nav_seed + config.nav_trials - 1 << "); FE coefficients adapted online from the robot's odometry. "
-         << "Per-trial figures and tables: [navigate/comparison.md](navigate/comparison.md).\n\n"
-         << nav_results.value("table", std::string()) << "\n";
-      Figure(md, nav_dir / "paths_fe_vs_node.png", root, "Closed-loop paths, FE vs NODE, on the same forests");
-    } else {
-      md << "Not run" << (own_logs ? " (your logs: the closed loop needs the simulator)" : "") << ".\n";
+  void Report() {
+    Announce("claims");
+    const auto claims = EvaluateClaims(eval_results, adapt_results, kstep_results, nav_results);
+    std::cout << FormatClaimsTable(claims);
+    Record("claims", false, 0.0);
+    Announce("report");
+    {
+      std::ostringstream md;
+      md << "# terrafe reproduce — preset " << config.preset << "\n\n"
+         << "Generated by `terrafe reproduce --preset " << config.preset << " --out " << root.string() << "`"
+         << (own_logs ? " on your logs" : " on the built-in simulator") << ". Effective configuration and seeds: "
+         << "[reproduce_config.json](reproduce_config.json); each stage's configuration, hash and wall time: "
+         << "`stages/*.json`.\n\n"
+         << "Models: FE (function encoder, k = 8 neural-ODE bases, coefficients by least squares) and NODE (one neural "
+         << "ODE), trained on " << fmt::format("{}", fmt::join(train_scenes, ", ")) << " for " << config.train_steps
+         << " steps (trainer preset " << config.trainer_preset << "), seeds "
+         << fmt::format("{}", fmt::join(config.seeds, ", ")) << ". The ice (scene1) and scene5 are never trained on.\n";
+      Section(md, "The paper's claims, measured");
+      md << FormatClaimsTable(claims);
+      Section(md, "One-step error per scene");
+      md << "FE coefficients from " << config.eval_examples << " example transitions of each scene; training scenes "
+         << "scored on their 20 % test split. One-step MSE in raw units (mean over the 6 increment components), median "
+         << "[min, max] over seeds.\n\n"
+         << FormatEvalMarkdown(eval_results) << "\n";
+      Figure(md, eval_dir / "error_per_scene.png", root, "One-step MSE per scene (median, min–max over seeds)");
+      Figure(md, eval_dir / "training_curves.png", root,
+             "Training curves: median and min–max band over seeds, in-distribution, interpolation, extrapolation");
+      Section(md, "Online adaptation: error against the number of online points");
+      md << "```\n" << adapt_results.value("text", std::string("(not run)\n")) << "```\n\n";
+      Figure(md, adapt_dir / "adapt_curve.png", root, "One-step MSE against the number n of online transitions");
+      Section(md, "Accumulated k-step error");
+      md << config.kstep_rollouts << " open-loop rollouts per model over the logged commands, from the logged state; "
+         << "error = mean over (x, y, heading, vx, vy, wz) of the squared error, accumulated over the steps. FE "
+         << "coefficients from " << config.eval_examples << " random transitions of the scene outside the window (as "
+         << "the one-step evaluation):\n\n```\n"
+         << kstep_results.value("text", std::string("(not run)\n")) << "```\n\n";
+      Figure(md, kstep_dir / "kstep.png", root, "Accumulated k-step MSE over the horizon: median and 10–90 % band");
+      md << "The same windows with the FE coefficients fitted on the " << config.eval_examples
+         << " transitions just before each window (what the robot has online):\n\n```\n"
+         << kstep_results.value("text_preceding", std::string("(not run)\n")) << "```\n\n";
+      Figure(md, kstep_dir / "preceding" / "kstep.png", root,
+             "Accumulated k-step MSE, FE coefficients from the preceding transitions");
+      Section(md, "Predicted rollouts during a fast turn on ice");
+      Figure(md, timelapse_png, root, "Timelapse of FE and NODE rollouts predicted from the logged state and commands");
+      Section(md, "Closed loop on ice in a forest");
+      if (nav_results.is_object() && nav_results.contains("table")) {
+        md << "MPPI at 10 Hz, K = " << config.nav_samples << ", T = " << config.nav_horizon
+           << " (oracle K = " << config.nav_oracle_samples << "), " << nav_results.value("precision", std::string())
+           << " rollouts, " << config.nav_trials << " seeded forests (seeds " << config.nav_seed << "…"
+           << config.nav_seed + config.nav_trials - 1 << "); FE coefficients adapted online from the robot's odometry. "
+           << "Per-trial figures and tables: [navigate/comparison.md](navigate/comparison.md).\n\n"
+           << nav_results.value("table", std::string()) << "\n";
+        Figure(md, nav_dir / "paths_fe_vs_node.png", root, "Closed-loop paths, FE vs NODE, on the same forests");
+      } else {
+        md << "Not run" << (own_logs ? " (your logs: the closed loop needs the simulator)" : "") << ".\n";
+      }
+      Section(md, "Stages");
+      md << "| stage | this run | wall time when it ran |\n|---|---|---|\n";
+      for (const auto& o : outcomes) {
+        md << "| " << o.name << " | " << (o.skipped ? "reused" : "ran") << " | " << FormatDuration(o.wall_s) << " |\n";
+      }
+      WriteFileAtomically(root / "report.md", md.str());
+      std::cout << "wrote " << (root / "report.md").string() << "\n";
     }
-    Section(md, "Stages");
-    md << "| stage | this run | wall time when it ran |\n|---|---|---|\n";
-    for (const auto& o : outcomes) {
-      md << "| " << o.name << " | " << (o.skipped ? "reused" : "ran") << " | " << FormatDuration(o.wall_s) << " |\n";
-    }
-    WriteFileAtomically(root / "report.md", md.str());
-    std::cout << "wrote " << (root / "report.md").string() << "\n";
+    Record("report", false, 0.0);
   }
-  record("report", false, 0.0);
-  return outcomes;
-}
+
+  static constexpr int kNumStages = 9;
+  const ReproduceRequest& request;
+  const ReproduceConfig& config;
+  const fs::path root;
+  const bool own_logs;
+  const fs::path logs_dir, models_dir, eval_dir, adapt_dir, kstep_dir, timelapse_png, nav_dir;
+  const int threads;
+  const std::vector<std::string> train_scenes;
+  std::vector<StageOutcome> outcomes;
+  std::vector<fs::path> data_paths;
+  std::optional<LoadedRuns> loaded;
+  std::string data_hash, train_hash;
+  std::vector<fs::path> model_dirs;
+  std::vector<std::string> model_labels;
+  json eval_results, adapt_results, kstep_results, nav_results;
+};
+
+}  // namespace
+
+std::vector<StageOutcome> RunReproduce(const ReproduceRequest& request) { return ReproducePipeline(request).Run(); }
 
 }  // namespace terrafe::experiments
