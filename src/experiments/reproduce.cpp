@@ -16,6 +16,8 @@
 #include "terrafe/core/file_io.h"
 #include "terrafe/core/hash.h"
 #include "terrafe/core/progress.h"
+#include "terrafe/data/log_io.h"
+#include "terrafe/data/preprocess.h"
 #include "terrafe/experiments/adapt_curve.h"
 #include "terrafe/experiments/collect.h"
 #include "terrafe/experiments/datasets.h"
@@ -752,15 +754,27 @@ struct ReproducePipeline {
     {
       TimelapseOptions options;
       options.scene = config.timelapse_scene;
-      const json stage_config = {{"train", train_hash}, {"scene", options.scene}};
+      // On the simulator the turn is a scripted one at 4.5 m/s (random driving seldom turns
+      // hard at speed); on the user's logs, the fastest turn of their scene.
+      const std::string source = own_logs ? "logs" : "scripted fast turn";
+      const json stage_config = {{"train", train_hash}, {"scene", options.scene}, {"source", source}};
       bool skipped = false;
       const auto rec = RunStage(
           root, "timelapse", stage_config, timelapse_png.parent_path(), {timelapse_png},
           [&] {
             std::vector<fs::path> dirs = {models_dir / ModelDirName("fe", config.seeds.front()),
                                           models_dir / ModelDirName("node", config.seeds.front())};
+            std::vector<data::TransitionSet> scripted;
+            if (!own_logs) {
+              const auto log = SimulateFastTurnLog(options.scene);
+              data::WriteDrivingLog(timelapse_png.parent_path() / "fast_turn_log", log);
+              data::PreprocessOptions preprocess;
+              preprocess.scene = options.scene;
+              scripted = data::BuildTransitionSets(log, preprocess);
+            }
+            const auto& sets = own_logs ? Runs().sets : scripted;
             std::string error;
-            if (!PlotRolloutTimelapse(dirs, {"FE", "NODE"}, Runs().sets, options, timelapse_png, &error)) {
+            if (!PlotRolloutTimelapse(dirs, {"FE", "NODE"}, sets, options, timelapse_png, &error)) {
               throw Error("timelapse: " + error);
             }
             return json::object();

@@ -15,6 +15,8 @@
 #include "terrafe/experiments/one_step_eval.h"
 #include "terrafe/experiments/plotting.h"
 #include "terrafe/models/checkpoint.h"
+#include "terrafe/sim/simulator.h"
+#include "terrafe/sim/terrain.h"
 
 namespace terrafe::experiments {
 namespace fs = std::filesystem;
@@ -287,6 +289,44 @@ bool PlotRolloutTimelapse(const std::vector<fs::path>& checkpoint_dirs, const st
   }
   const TimelapseResult result = ComputeRolloutTimelapse(models, names, sets, options);
   return PlotRolloutTimelapse(result, png, error);
+}
+
+DrivingLog SimulateFastTurnLog(const std::string& scene) {
+  constexpr double kCommandPeriod = 0.1, kOdomPeriod = 0.02, kSlalomS = 12.0, kTurnS = 10.0;
+  constexpr double kPi = 3.14159265358979323846;
+  sim::Simulator simulator(sim::SimulatorOptions{}, sim::SceneTerrain(scene), scene);
+  simulator.Reset(State{});
+  DrivingLog log;
+  log.name = "fast-turn-" + scene;
+  auto record_odometry = [&] {
+    const State& x = simulator.state();
+    const double t = simulator.time();
+    log.odom.push_back({t, t, x.px, x.py, x.psi, x.vx, x.vy, x.wz});
+  };
+  record_odometry();
+  const int commands = static_cast<int>(std::lround((kSlalomS + kTurnS) / kCommandPeriod));
+  const int odom_per_command = static_cast<int>(std::lround(kCommandPeriod / kOdomPeriod));
+  for (int c = 0; c < commands; ++c) {
+    const double t = c * kCommandPeriod;
+    Command u;
+    if (t < kSlalomS) {
+      u.v = 1.0 + 3.5 * t / kSlalomS;
+      u.w = 0.8 * std::sin(2.0 * kPi * t / 3.0);
+    } else {
+      u.v = 4.5;
+      u.w = 1.0;
+    }
+    CommandSample command;
+    command.time = t;
+    command.linear_x = u.v;
+    command.angular_z = u.w;
+    log.commands.push_back(command);
+    for (int k = 0; k < odom_per_command; ++k) {
+      simulator.Step(u, kOdomPeriod);
+      record_odometry();
+    }
+  }
+  return log;
 }
 
 }  // namespace terrafe::experiments

@@ -10,6 +10,7 @@
 #include "terrafe/core/body_frame.h"
 #include "terrafe/core/error.h"
 #include "terrafe/core/file_io.h"
+#include "terrafe/data/preprocess.h"
 
 namespace terrafe::experiments {
 namespace {
@@ -138,6 +139,47 @@ TEST(Timelapse, WritesDataAndScriptAndRejectsShortData) {
   ASSERT_TRUE(plotted) << error;
   EXPECT_GT(fs::file_size(dir / "timelapse.png"), 1000u);
   fs::remove_all(dir);
+}
+
+// The scripted manoeuvre turns hard at speed. On pavement the robot follows a curve with
+// little sideways slip; on ice the same commands spin it out: the body turns while its
+// momentum carries it on, so the sideways speed becomes a large part of the motion.
+TEST(Timelapse, ScriptedFastTurnSlidesOnIceAndTheWindowIsTheTurn) {
+  struct TurnPhase {
+    double yaw_rate = 0, max_slip = 0, speed = 0;
+  };
+  auto turn_phase = [](const DrivingLog& log) {
+    TurnPhase p;
+    int n = 0;
+    for (const auto& o : log.odom) {
+      if (o.stamp < 12.0) continue;  // the turn
+      p.yaw_rate += std::abs(o.wz);
+      p.max_slip = std::max(p.max_slip, std::abs(o.vy));
+      p.speed += std::hypot(o.vx, o.vy);
+      ++n;
+    }
+    p.yaw_rate /= n;
+    p.speed /= n;
+    return p;
+  };
+  const auto ice_log = SimulateFastTurnLog("scene1");
+  ASSERT_EQ(ice_log.commands.size(), 220u);      // 22 s at 10 Hz
+  ASSERT_EQ(ice_log.odom.size(), 220u * 5 + 1);  // 50 Hz, from t = 0
+  const auto ice = turn_phase(ice_log);
+  const auto pavement = turn_phase(SimulateFastTurnLog("scene0"));
+  EXPECT_GT(pavement.yaw_rate, 0.3);  // pavement turns
+  EXPECT_LT(pavement.max_slip, 1.0);
+  EXPECT_GT(ice.max_slip, 3.0);       // ice slides sideways at metres per second
+  EXPECT_GT(ice.speed, 2.5);          // and fast
+  EXPECT_EQ(SimulateFastTurnLog("scene1").odom.back().x, ice_log.odom.back().x);  // deterministic
+
+  data::PreprocessOptions preprocess;
+  preprocess.scene = "scene1";
+  const auto sets = data::BuildTransitionSets(ice_log, preprocess);
+  ASSERT_EQ(sets.size(), 1u);
+  TimelapseOptions options;
+  const auto result = ComputeRolloutTimelapse({KinematicNode()}, {"kinematic"}, sets, options);
+  EXPECT_GE(result.start_time, 10.0) << "the window should be the hard turn, not the slalom";
 }
 
 }  // namespace

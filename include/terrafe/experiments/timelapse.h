@@ -18,6 +18,7 @@
 #include <string>
 #include <vector>
 
+#include "terrafe/core/driving_log.h"
 #include "terrafe/core/types.h"
 #include "terrafe/data/transition.h"
 #include "terrafe/models/basis_set.h"
@@ -84,6 +85,14 @@ bool PlotRolloutTimelapse(const TimelapseResult& result, const std::filesystem::
 bool PlotRolloutTimelapse(const std::vector<std::filesystem::path>& checkpoint_dirs,
                           const std::vector<std::string>& labels, const std::vector<data::TransitionSet>& sets,
                           const TimelapseOptions& options, const std::filesystem::path& png, std::string* error);
+
+// A scripted manoeuvre on the built-in simulator, for a timelapse through a turn faster
+// than random driving produces: 12 s of slalom (ω = 0.8·sin(2πt / 3 s)) while the speed
+// command ramps from 1 to 4.5 m/s, then 10 s of a hard turn at full speed (v = 4.5 m/s,
+// ω = 1.0 rad/s; on ice the robot spins out and slides). The whole plane is `scene`;
+// exact odometry at 50 Hz, commands at 10 Hz.
+// Deterministic. Throws terrafe::Error for an unknown scene.
+DrivingLog SimulateFastTurnLog(const std::string& scene);
 
 // One line per snapshot and model: time, final position error.
 std::string FormatTimelapseSummary(const TimelapseResult& result);
