@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include "../models/test_networks.h"
+#include "regression_samples.h"
 #include "terrafe/adapt/coefficient_estimator.h"
 #include "terrafe/core/body_frame.h"
 #include "terrafe/core/error.h"
@@ -26,16 +27,7 @@ Eigen::VectorXd RandomAlpha(Rng& rng, int k = kK) {
   return a;
 }
 
-RegressionSample RandomSample(Rng& rng, const Eigen::VectorXd& alpha, double noise) {
-  RegressionSample s;
-  s.basis.resize(kStateDim, static_cast<Eigen::Index>(alpha.size()));
-  for (Eigen::Index r = 0; r < s.basis.rows(); ++r) {
-    for (Eigen::Index c = 0; c < s.basis.cols(); ++c) s.basis(r, c) = rng.Normal(0.0, 0.3);
-  }
-  s.target = s.basis * alpha;
-  for (int c = 0; c < kStateDim; ++c) s.target[c] += rng.Normal(0.0, noise);
-  return s;
-}
+using testing::RandomSample;
 
 std::shared_ptr<const models::BasisSet> RandomBases(std::uint64_t seed, int k = kK) {
   models::ModelConfig config;

@@ -5,6 +5,7 @@
 #include <Eigen/Eigenvalues>
 #include <gtest/gtest.h>
 
+#include "regression_samples.h"
 #include "terrafe/adapt/least_squares.h"
 #include "terrafe/core/rng.h"
 
@@ -13,16 +14,7 @@ namespace {
 
 constexpr int kK = 8;
 
-RegressionSample RandomSample(Rng& rng, const Eigen::VectorXd& alpha, double noise) {
-  RegressionSample s;
-  s.basis.resize(kStateDim, static_cast<Eigen::Index>(alpha.size()));
-  for (Eigen::Index r = 0; r < s.basis.rows(); ++r) {
-    for (Eigen::Index c = 0; c < s.basis.cols(); ++c) s.basis(r, c) = rng.Normal(0.0, 0.3);
-  }
-  s.target = s.basis * alpha;
-  for (int c = 0; c < kStateDim; ++c) s.target[c] += rng.Normal(0.0, noise);
-  return s;
-}
+using testing::RandomSample;
 
 std::vector<RegressionSample> RandomSamples(Rng& rng, int n, const Eigen::VectorXd& alpha, double noise) {
   std::vector<RegressionSample> out;
