@@ -252,13 +252,7 @@ class TreeClearanceCritic final : public Critic {
     nx_ = ny_ = 0;
     if (trees_.empty()) return;
     const double reach = circumradius_ + margin_ + margin_per_speed_ * kMaxSpeedMps + 2.0 * resolution_;
-    double x0 = trees_[0].x, x1 = x0, y0 = trees_[0].y, y1 = y0;
-    for (const auto& t : trees_) {
-      x0 = std::min(x0, t.x - t.radius);
-      x1 = std::max(x1, t.x + t.radius);
-      y0 = std::min(y0, t.y - t.radius);
-      y1 = std::max(y1, t.y + t.radius);
-    }
+    const auto [x0, x1, y0, y1] = sim::BoundsOfTrees(trees_);
     x0_ = x0 - reach;
     y0_ = y0 - reach;
     nx_ = static_cast<int>(std::ceil((x1 + reach - x0_) / resolution_)) + 1;

@@ -101,6 +101,17 @@ bool FootprintIntersectsCircle(const Pose2& pose, double length, double width, d
   return ex * ex + ey * ey <= reach * reach;
 }
 
+TreeBounds BoundsOfTrees(const std::vector<Tree>& trees) {
+  TreeBounds b{trees.at(0).x, trees[0].x, trees[0].y, trees[0].y};
+  for (const Tree& t : trees) {
+    b.x_min = std::min(b.x_min, t.x - t.radius);
+    b.x_max = std::max(b.x_max, t.x + t.radius);
+    b.y_min = std::min(b.y_min, t.y - t.radius);
+    b.y_max = std::max(b.y_max, t.y + t.radius);
+  }
+  return b;
+}
+
 World::World(TerrainMap terrain, std::vector<Tree> trees, std::vector<Waypoint> waypoints)
     : terrain_(std::move(terrain)), trees_(std::move(trees)), waypoints_(std::move(waypoints)) {
   for (std::size_t i = 0; i < trees_.size(); ++i) {
@@ -117,14 +128,8 @@ World::World(TerrainMap terrain, std::vector<Tree> trees, std::vector<Waypoint> 
     }
   }
   if (trees_.empty()) return;
-  double x_min = trees_[0].x, x_max = x_min, y_min = trees_[0].y, y_max = y_min;
-  for (const Tree& t : trees_) {
-    x_min = std::min(x_min, t.x - t.radius);
-    x_max = std::max(x_max, t.x + t.radius);
-    y_min = std::min(y_min, t.y - t.radius);
-    y_max = std::max(y_max, t.y + t.radius);
-    max_tree_radius_ = std::max(max_tree_radius_, t.radius);
-  }
+  for (const Tree& t : trees_) max_tree_radius_ = std::max(max_tree_radius_, t.radius);
+  const auto [x_min, x_max, y_min, y_max] = BoundsOfTrees(trees_);
   // ~1 tree per cell on average, cells no smaller than 1 m, at most ~1e6 cells.
   const double area = std::max((x_max - x_min) * (y_max - y_min), 1.0);
   cell_size_ = std::max({1.0, std::sqrt(area / static_cast<double>(trees_.size())), std::sqrt(area / 1e6)});

@@ -62,6 +62,12 @@ struct Tree {
   double radius = 0.2;
 };
 
+// The axis-aligned box that holds every tree's disc; `trees` must not be empty.
+struct TreeBounds {
+  double x_min = 0.0, x_max = 0.0, y_min = 0.0, y_max = 0.0;
+};
+TreeBounds BoundsOfTrees(const std::vector<Tree>& trees);
+
 // A goal point; reached when the robot's centre comes within `radius`.
 struct Waypoint {
   double x = 0.0;
