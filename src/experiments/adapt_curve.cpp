@@ -251,11 +251,17 @@ bool PlotAdaptCurve(const fs::path& csv_path, const AdaptCurveResult& result, st
 
 AdaptCurveResult RunAdaptCurveCommand(const fs::path& fe_dir, const fs::path& node_dir, const std::vector<fs::path>& data,
                                       const fs::path& out_dir, const AdaptCurveOptions& options) {
+  const auto runs = LoadRuns(ExpandRunDirs(data), data::PreprocessOptions{});
+  return RunAdaptCurveCommand(fe_dir, node_dir, runs.sets, data, out_dir, options);
+}
+
+AdaptCurveResult RunAdaptCurveCommand(const fs::path& fe_dir, const fs::path& node_dir,
+                                      const std::vector<data::TransitionSet>& sets, const std::vector<fs::path>& data,
+                                      const fs::path& out_dir, const AdaptCurveOptions& options) {
   const auto fe = models::LoadCheckpoint(ResolveCheckpointDir(fe_dir));
   std::optional<models::LoadedModel> node;
   if (!node_dir.empty()) node = models::LoadCheckpoint(ResolveCheckpointDir(node_dir));
-  const auto runs = LoadRuns(ExpandRunDirs(data), data::PreprocessOptions{});
-  const auto result = RunAdaptCurve(fe.bases, node ? &node->bases : nullptr, runs.sets, options);
+  const auto result = RunAdaptCurve(fe.bases, node ? &node->bases : nullptr, sets, options);
   fs::create_directories(out_dir);
   nlohmann::json config = {{"fe_model", fe_dir.string()},
                            {"fe_steps", fe.manifest.step},

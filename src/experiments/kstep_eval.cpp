@@ -545,9 +545,15 @@ bool PlotKStep(const fs::path& png, const KStepResult& result, std::string* erro
 KStepResult RunKStepCommand(const std::vector<fs::path>& model_dirs, const std::vector<std::string>& labels,
                             const std::vector<fs::path>& data, const fs::path& out_dir, const KStepOptions& options) {
   Validate(options);
-  const auto t0 = std::chrono::steady_clock::now();
   const auto runs = LoadRuns(ExpandRunDirs(data), data::PreprocessOptions{});
-  const KStepResult result = RunKStepEval(model_dirs, labels, runs.sets, options);
+  return RunKStepCommand(model_dirs, labels, runs.sets, data, out_dir, options);
+}
+
+KStepResult RunKStepCommand(const std::vector<fs::path>& model_dirs, const std::vector<std::string>& labels,
+                            const std::vector<data::TransitionSet>& sets, const std::vector<fs::path>& data,
+                            const fs::path& out_dir, const KStepOptions& options) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const KStepResult result = RunKStepEval(model_dirs, labels, sets, options);
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   fs::create_directories(out_dir);
   nlohmann::json config = {{"scenes", options.scenes},

@@ -661,7 +661,7 @@ struct ReproducePipeline {
             options.window_sizes = config.adapt_windows;
             options.max_queries_per_scene = config.adapt_max_queries;
             if (!config.train_scenes.empty()) options.prior_scenes = config.train_scenes;
-            const auto result = RunAdaptCurveCommand(fe_dir, node_dir, data_paths, adapt_dir, options);
+            const auto result = RunAdaptCurveCommand(fe_dir, node_dir, Runs().sets, data_paths, adapt_dir, options);
             json first = json::object(), table = json::array();
             std::vector<int> windows = config.adapt_windows;
             std::sort(windows.begin(), windows.end());
@@ -730,11 +730,12 @@ struct ReproducePipeline {
             };
             KStepOptions random_examples = options;
             random_examples.examples = KStepExamples::kElsewhere;
-            const auto primary = RunKStepCommand(model_dirs, model_labels, data_paths, kstep_dir, random_examples);
+            const auto primary =
+                RunKStepCommand(model_dirs, model_labels, Runs().sets, data_paths, kstep_dir, random_examples);
             KStepOptions preceding = options;
             preceding.examples = KStepExamples::kPreceding;
             const auto online =
-                RunKStepCommand(model_dirs, model_labels, data_paths, kstep_dir / "preceding", preceding);
+                RunKStepCommand(model_dirs, model_labels, Runs().sets, data_paths, kstep_dir / "preceding", preceding);
             return json{{"final", finals(primary)},
                         {"final_preceding", finals(online)},
                         {"examples", options.example_transitions},

@@ -62,8 +62,10 @@ bool PlotAdaptCurve(const std::filesystem::path& csv_path, const AdaptCurveResul
 AdaptCurveResult RunAdaptCurveCommand(const std::filesystem::path& fe_dir, const std::filesystem::path& node_dir,
                                       const std::vector<std::filesystem::path>& data, const std::filesystem::path& out_dir,
                                       const AdaptCurveOptions& options);
-
-// Runs `gnuplot script`; false with the reason when it fails or is missing.
-
+// The same on runs already loaded (`sets`); `data` only names them in config.json.
+AdaptCurveResult RunAdaptCurveCommand(const std::filesystem::path& fe_dir, const std::filesystem::path& node_dir,
+                                      const std::vector<data::TransitionSet>& sets,
+                                      const std::vector<std::filesystem::path>& data, const std::filesystem::path& out_dir,
+                                      const AdaptCurveOptions& options);
 
 }  // namespace terrafe::experiments

@@ -157,5 +157,10 @@ bool PlotKStep(const std::filesystem::path& png, const KStepResult& result, std:
 KStepResult RunKStepCommand(const std::vector<std::filesystem::path>& model_dirs, const std::vector<std::string>& labels,
                             const std::vector<std::filesystem::path>& data, const std::filesystem::path& out_dir,
                             const KStepOptions& options);
+// The same on runs already loaded (`sets`); `data` only names them in config.json.
+KStepResult RunKStepCommand(const std::vector<std::filesystem::path>& model_dirs, const std::vector<std::string>& labels,
+                            const std::vector<data::TransitionSet>& sets,
+                            const std::vector<std::filesystem::path>& data, const std::filesystem::path& out_dir,
+                            const KStepOptions& options);
 
 }  // namespace terrafe::experiments
