@@ -24,6 +24,7 @@ struct TrainArgs {
   int threads = 0;
   int num_bases = 0;
   bool bf16 = false;
+  bool reset_optimizer = false;
   bool quiet = false;
 };
 
@@ -60,11 +61,17 @@ void RegisterTrain(CLI::App& app) {
       ->check(CLI::IsMember({"paper", "quick"}))
       ->capture_default_str();
   cmd->add_option("--seed", args->seed, "Seed of initialisation, batches and split")->capture_default_str();
-  cmd->add_option("--steps", args->steps, "Override the number of training steps")->check(CLI::PositiveNumber);
+  cmd->add_option("--steps", args->steps,
+                  "Override the number of training steps: the total, so a resumed run continues up to it; a "
+                  "checkpoint already at it is left as is, one past it is refused")
+      ->check(CLI::PositiveNumber);
   cmd->add_option("--bases", args->num_bases, "Override k, the number of basis functions (fe)")
       ->check(CLI::PositiveNumber);
   cmd->add_option("--threads", args->threads, "Threads (default: all cores)")->check(CLI::PositiveNumber);
   cmd->add_flag("--bf16", args->bf16, "bf16 matmuls (AMX), fp32 weights and integration");
+  cmd->add_flag("--reset-optimizer", args->reset_optimizer,
+                "Resume even when the checkpoint's optimizer state is missing or corrupted, with a fresh Adam state "
+                "(recorded in the manifest; results differ from an uninterrupted run)");
   cmd->add_flag("-q,--quiet", args->quiet, "No progress bar");
   cmd->callback([args] {
     const auto options = OptionsFor(*args);
@@ -76,6 +83,7 @@ void RegisterTrain(CLI::App& app) {
     request.run_paths = args->data;
     request.out = args->out;
     request.show_progress = !args->quiet;
+    request.reset_optimizer = args->reset_optimizer;
     const auto summary = experiments::TrainOnRuns(request, runs.sets);
     std::cout << summary.BriefReport() << "\n";
   });

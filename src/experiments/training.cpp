@@ -36,7 +36,8 @@ train::TrainSummary TrainOnRuns(const TrainRunRequest& request, const std::vecto
     std::cout << "\n";
   }
   WriteTrainingProvenance(request.out / "data.json", TrainingProvenance{scenes, split, request.run_paths});
-  return train::Train(options, learning.train_scenes, learning.eval_sets, request.out, request.show_progress);
+  return train::Train(options, learning.train_scenes, learning.eval_sets, request.out,
+                      train::TrainRunOptions{request.show_progress, request.reset_optimizer});
 }
 
 }  // namespace terrafe::experiments

@@ -3,6 +3,7 @@
 
 #include <cmath>
 #include <regex>
+#include <sstream>
 
 #include "terrafe/core/file_io.h"
 #include "terrafe/core/options.h"
@@ -130,20 +131,21 @@ void Import(const BasisSet& bases, BasisNetwork& network) {
 void SaveCheckpoint(const fs::path& dir, const BasisNetwork& network, CheckpointManifest manifest) {
   fs::create_directories(dir);
   const std::string weights_name = "weights-" + std::to_string(manifest.step) + ".pt";
-  const fs::path temp = dir / (weights_name + ".partial");
   {
     torch::serialize::OutputArchive archive;
     const auto params = network->named_parameters();
     for (const auto& item : params) archive.write(item.key(), item.value().detach());
-    archive.save_to(temp.string());
+    // In memory, then one checked atomic write: LibTorch's file writer ends in std::terminate on a full disk.
+    std::ostringstream bytes;
+    archive.save_to(bytes);
+    WriteFileAtomically(dir / weights_name, bytes.view());
   }
-  fs::rename(temp, dir / weights_name);
   manifest.weights_file = weights_name;
   manifest.weights_hash = HashFile(dir / weights_name);
   manifest.model = network->config();
   WriteFileAtomically(dir / "manifest.json", ToJson(manifest).dump(2) + "\n");
   // The new manifest is in place: older weights are no longer referenced.
-  static const std::regex kWeightsPattern(R"(weights-\d+\.pt(\.partial)?)");
+  static const std::regex kWeightsPattern(R"(weights-\d+\.pt(\.partial|\.tmp\.\d+\.\d+)?)");
   for (const auto& entry : fs::directory_iterator(dir)) {
     const auto name = entry.path().filename().string();
     if (name != weights_name && std::regex_match(name, kWeightsPattern)) fs::remove(entry.path());

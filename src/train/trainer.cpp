@@ -6,9 +6,15 @@
 #include <malloc.h>
 #endif
 #include <chrono>
+#include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <iostream>
+#include <limits>
+#include <memory>
+#include <optional>
 #include <regex>
+#include <set>
 #include <sstream>
 
 #include <nlohmann/json.hpp>
@@ -84,7 +90,15 @@ void from_json(const nlohmann::json& j, TrainerOptions& o) {
 
 std::string TrainSummary::BriefReport() const {
   std::ostringstream out;
+  if (already_complete) {
+    out << "nothing to train: the checkpoint is already at the " << steps_done
+        << " steps requested; its final train loss " << final_train_loss;
+    for (const auto& [name, mse] : final_mse) out << "; " << name << " MSE " << mse;
+    out << "; checkpoint " << checkpoint_dir;
+    return out.str();
+  }
   out << "trained " << steps_done << " steps";
+  if (optimizer_reset) out << " (optimizer state reset at step " << resumed_from_step << ")";
   if (resumed_from_step > 0) out << " (resumed from step " << resumed_from_step << ")";
   out << " in " << FormatDuration(wall_seconds) << " (" << steps_per_second << " steps/s); final train loss "
       << final_train_loss;
@@ -190,10 +204,126 @@ std::vector<MetricsRow> ReadMetrics(const fs::path& path, long up_to_step, std::
   return rows;
 }
 
+// The integrity hash of checkpoint files written here (the optimizer state), in one
+// place: moving it to SHA-256 (terrafe/core/hash.h) is a one-line change.
+std::string HashForIntegrity(const fs::path& file) { return models::HashFile(file); }
+
+// A LibTorch message's first line, without its C++ backtrace.
+std::string TorchMessage(const c10::Error& error) {
+  std::string text = error.what_without_backtrace();
+  const auto newline = text.find('\n');
+  if (newline != std::string::npos) text.resize(newline);
+  return text;
+}
+
+// Training runs in float32: refuse, before any step, values it cannot hold (they end
+// in a singular ridge solve or a NaN loss several layers later).
+void CheckTrainable(const std::string& what, const std::vector<data::Transition>& transitions) {
+  static const char* const kStateNames[] = {"px", "py", "psi", "vx", "vy", "wz"};
+  static const char* const kCommandNames[] = {"v_cmd", "w_cmd"};
+  constexpr double kFloatMax = std::numeric_limits<float>::max();
+  auto check = [&](std::size_t i, const std::string& field, double value) {
+    if (std::isfinite(value) && std::abs(value) <= kFloatMax) return;
+    std::ostringstream message;
+    message << what << ", transition " << i << ": " << field << " = " << value
+            << " is not a finite float32 value; training stopped before step 1 (check the logs this set came from "
+               "with 'terrafe data stats')";
+    throw TrainingError(message.str());
+  };
+  for (std::size_t i = 0; i < transitions.size(); ++i) {
+    const auto& t = transitions[i];
+    // The pose columns are zeroed for the networks (pose invariance).
+    for (int c = 3; c < kStateDim; ++c) check(i, std::string("state ") + kStateNames[c], t.state[c]);
+    for (int c = 0; c < kCommandDim; ++c) check(i, std::string("command ") + kCommandNames[c], t.command[c]);
+    check(i, "dt", t.dt);
+    for (int c = 0; c < kStateDim; ++c) check(i, std::string("delta ") + kStateNames[c], t.delta[c]);
+  }
+}
+
+// A resumed run continues the same training: only the step target and the thread
+// count may change, or the written config would contradict the checkpoint.
+void CheckSameTraining(const nlohmann::json& recorded, const nlohmann::json& requested, const fs::path& dir) {
+  if (!recorded.is_object()) return;
+  std::string differences;
+  for (const auto& [key, value] : requested.items()) {
+    if (key == "steps" || key == "num_threads" || !recorded.contains(key) || recorded[key] == value) continue;
+    if (!differences.empty()) differences += "; ";
+    differences += key + ": checkpoint " + recorded[key].dump() + ", now " + value.dump();
+  }
+  if (!differences.empty()) {
+    throw models::CheckpointError(dir.string() + ": was trained with other options (" + differences +
+                                  "); resume with the same options or train into a new --out");
+  }
+}
+
+// Loads the Adam state the manifest names after checking its hash. A missing,
+// unhashed, corrupted or unreadable state is refused unless `reset` (then Adam
+// starts afresh and false is returned).
+bool RestoreOptimizer(torch::optim::Adam& optimizer, const fs::path& dir, const models::CheckpointManifest& manifest,
+                      bool reset) {
+  static const std::regex kOptimizerPattern(R"(optimizer-\d+\.pt)");
+  const std::string file = manifest.resume.value("optimizer_file", std::string());
+  const std::string recorded_hash = manifest.resume.value("optimizer_hash", std::string());
+  const fs::path path = dir / file;
+  std::string problem;
+  if (!std::regex_match(file, kOptimizerPattern)) {
+    problem = "the manifest names no optimizer state file";
+  } else if (!fs::is_regular_file(path)) {
+    problem = "the optimizer state " + path.string() + " is missing";
+  } else if (recorded_hash.empty()) {
+    problem = "the manifest records no hash for the optimizer state " + path.string() + " (an older checkpoint)";
+  } else if (const std::string hash = HashForIntegrity(path); hash != recorded_hash) {
+    problem = "the optimizer state " + path.string() + " is corrupted (hash " + hash + ", the manifest says " +
+              recorded_hash + ")";
+  } else {
+    try {
+      torch::load(optimizer, path.string());
+      return true;
+    } catch (const c10::Error& e) {
+      problem = "cannot read the optimizer state " + path.string() + ": " + TorchMessage(e);
+    }
+  }
+  if (!reset) {
+    throw models::CheckpointError(dir.string() + ": cannot resume: " + problem +
+                                  "; rerun with --reset-optimizer to continue the weights with a fresh Adam state "
+                                  "(results then differ from an uninterrupted run), or train into a new --out");
+  }
+  std::cerr << "terrafe: warning: " << problem << "; continuing the weights with a fresh Adam state (--reset-optimizer)\n";
+  return false;
+}
+
+// Why the ridge solve of a batch failed or gave a non-finite loss: the first function
+// whose basis increments or Gram matrix is not finite, named with its terrain.
+// g: the example increments [k, B, n, 6].
+std::string DiagnoseGram(const torch::Tensor& g, const std::vector<std::size_t>& function_scenes,
+                         const std::vector<SceneData>& scenes) {
+  torch::NoGradGuard no_grad;
+  const auto k = g.size(0), b = g.size(1), n = g.size(2);
+  const auto columns = g.detach().permute({1, 2, 3, 0}).reshape({b, n * kStateDim, k});
+  const auto gram = torch::bmm(columns.transpose(1, 2), columns) / static_cast<double>(n);
+  for (long f = 0; f < b; ++f) {
+    const std::string function = "function " + std::to_string(f) + " of the batch (terrain '" +
+                                 scenes[function_scenes[static_cast<std::size_t>(f)]].scene + "')";
+    if (!torch::isfinite(columns[f]).all().item<bool>()) {
+      return "the basis increments of " + function + " are not finite, so its Gram matrix is not either";
+    }
+    if (!torch::isfinite(gram[f]).all().item<bool>()) {
+      std::ostringstream message;
+      message << "the Gram matrix of " << function << " is not finite (basis increments up to "
+              << columns[f].abs().max().item<double>() << ", beyond float32 once squared)";
+      return message.str();
+    }
+  }
+  return "the Gram matrices are finite but singular (ridge_lambda 0 and too few distinct example points?)";
+}
+
 }  // namespace
 
-TrainSummary Train(const TrainerOptions& options, const std::vector<SceneData>& scenes,
-                   const std::vector<EvalSet>& eval_sets, const fs::path& out_dir, bool show_progress) {
+namespace {
+
+TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<SceneData>& scenes,
+                               const std::vector<EvalSet>& eval_sets, const fs::path& out_dir,
+                               const TrainRunOptions& run) {
   Validate(options);
   if (scenes.empty()) throw std::invalid_argument("training needs at least one scene");
   for (const auto& scene : scenes) {
@@ -201,43 +331,81 @@ TrainSummary Train(const TrainerOptions& options, const std::vector<SceneData>& 
       throw std::invalid_argument("scene '" + scene.scene + "' has " + std::to_string(scene.train.size()) +
                                   " training transitions; at least 2 are needed");
     }
+    CheckTrainable("training data of scene '" + scene.scene + "'", scene.train);
   }
+  for (const auto& set : eval_sets) CheckTrainable("evaluation set '" + set.name + "'", set.transitions);
   const bool is_fe = options.model.kind == models::ModelKind::kFunctionEncoder;
   if (options.num_threads > 0) torch::set_num_threads(options.num_threads);
   KeepFreedMemoryInTheHeap();
   const fs::path checkpoint_dir = out_dir / "checkpoint";
-  fs::create_directories(out_dir);
   const std::string fingerprint = FingerprintData(scenes);
   const nlohmann::json options_json = options;
+
+  // An existing checkpoint must be this training's, and not past the requested steps,
+  // before anything is written.
+  std::optional<models::CheckpointManifest> resumed;
+  if (fs::exists(checkpoint_dir / "manifest.json")) {
+    resumed = models::ReadManifest(checkpoint_dir);
+    models::CheckCompatible(*resumed, options.model);
+    if (resumed->data_fingerprint != fingerprint) {
+      throw models::CheckpointError(checkpoint_dir.string() +
+                                    ": was trained on different data (fingerprint " + resumed->data_fingerprint +
+                                    ", now " + fingerprint + "); use a new --out directory");
+    }
+    if (resumed->step > options.steps) {
+      throw TrainingError(checkpoint_dir.string() + ": the checkpoint is already at step " +
+                          std::to_string(resumed->step) + ", past the " + std::to_string(options.steps) +
+                          " steps requested, and a run cannot be shortened; ask for --steps " +
+                          std::to_string(resumed->step) + " or more to keep it, or train into a new --out");
+    }
+    CheckSameTraining(resumed->training, options_json, checkpoint_dir);
+  }
+  fs::create_directories(out_dir);
   WriteFileAtomically(out_dir / "train_config.json", options_json.dump(2) + "\n");
+
+  if (resumed && resumed->step == options.steps) {
+    const auto rows = ReadMetrics(out_dir / "metrics.csv", resumed->step, eval_sets.size());
+    TrainSummary summary;
+    summary.steps_done = resumed->step;
+    summary.resumed_from_step = resumed->step;
+    summary.already_complete = true;
+    const double logged_loss = rows.empty() ? std::numeric_limits<double>::quiet_NaN() : rows.back().train_loss;
+    summary.final_train_loss = resumed->resume.value("last_train_loss", logged_loss);
+    for (const auto& set : eval_sets) {
+      const auto mse = resumed->metrics.find("mse_" + set.name);
+      if (mse != resumed->metrics.end() && mse->is_number()) summary.final_mse.emplace_back(set.name, mse->get<double>());
+    }
+    summary.checkpoint_dir = checkpoint_dir.string();
+    return summary;
+  }
 
   torch::manual_seed(options.seed);
   BasisNetwork network(options.model);
   network->set_bf16_matmuls(options.bf16_matmuls);
-  torch::optim::Adam optimizer(network->parameters(), torch::optim::AdamOptions(options.learning_rate));
+  auto optimizer =
+      std::make_unique<torch::optim::Adam>(network->parameters(), torch::optim::AdamOptions(options.learning_rate));
   long start_step = 0;
+  bool optimizer_reset = false;
+  nlohmann::json optimizer_resets = nlohmann::json::array();  // steps at which Adam restarted, over all resumes
   std::vector<MetricsRow> rows;
-  if (fs::exists(checkpoint_dir / "manifest.json")) {
-    const auto manifest = models::ReadManifest(checkpoint_dir);
-    models::CheckCompatible(manifest, options.model);
-    if (manifest.data_fingerprint != fingerprint) {
-      throw models::CheckpointError(checkpoint_dir.string() +
-                                    ": was trained on different data (fingerprint " + manifest.data_fingerprint +
-                                    ", now " + fingerprint + "); use a new --out directory");
-    }
+  if (resumed) {
     {
       // Copy into the existing parameters: the optimizer holds references to them.
-      const auto loaded = models::torch_impl::LoadNetwork(checkpoint_dir, manifest);
+      const auto loaded = models::torch_impl::LoadNetwork(checkpoint_dir, *resumed);
       torch::NoGradGuard no_grad;
       auto target = network->parameters();
       const auto source = loaded->parameters();
       for (std::size_t i = 0; i < target.size(); ++i) target[i].copy_(source[i]);
     }
-    const std::string optimizer_file = manifest.resume.value("optimizer_file", std::string());
-    if (!optimizer_file.empty() && fs::exists(checkpoint_dir / optimizer_file)) {
-      torch::load(optimizer, (checkpoint_dir / optimizer_file).string());
+    optimizer_resets = resumed->resume.value("optimizer_reset_at_steps", nlohmann::json::array());
+    if (!RestoreOptimizer(*optimizer, checkpoint_dir, *resumed, run.reset_optimizer)) {
+      // A failed load may have left part of a state behind.
+      optimizer = std::make_unique<torch::optim::Adam>(network->parameters(),
+                                                       torch::optim::AdamOptions(options.learning_rate));
+      optimizer_reset = true;
+      optimizer_resets.push_back(resumed->step);
     }
-    start_step = manifest.step;
+    start_step = resumed->step;
     rows = ReadMetrics(out_dir / "metrics.csv", start_step, eval_sets.size());
   }
 
@@ -257,7 +425,10 @@ TrainSummary Train(const TrainerOptions& options, const std::vector<SceneData>& 
       mse->push_back(EvaluateOneStep(exported, eval_sets[i].transitions, eval_options).mse);
     }
   };
-  auto save = [&](long step, const std::vector<double>& last_mse) {
+  // The optimizer state first, then the weights and the manifest (the commit point),
+  // then the files the new manifest no longer names; every file atomically, so a
+  // failure (disk full) anywhere leaves the previous checkpoint complete.
+  auto save = [&](long step, const std::vector<double>& last_mse, double last_loss) {
     models::CheckpointManifest manifest;
     manifest.step = step;
     manifest.training = options_json;
@@ -265,12 +436,18 @@ TrainSummary Train(const TrainerOptions& options, const std::vector<SceneData>& 
     for (std::size_t i = 0; i < eval_sets.size() && i < last_mse.size(); ++i) {
       manifest.metrics["mse_" + eval_sets[i].name] = last_mse[i];
     }
-    fs::create_directories(checkpoint_dir);
     const std::string optimizer_file = "optimizer-" + std::to_string(step) + ".pt";
-    torch::save(optimizer, (checkpoint_dir / optimizer_file).string());
+    // Serialised in memory: LibTorch's own file writer ends in std::terminate on a full disk.
+    std::ostringstream optimizer_bytes;
+    torch::save(*optimizer, optimizer_bytes);
+    WriteFileAtomically(checkpoint_dir / optimizer_file, optimizer_bytes.view());
     manifest.resume["optimizer_file"] = optimizer_file;
+    manifest.resume["optimizer_hash"] = HashForIntegrity(checkpoint_dir / optimizer_file);
+    manifest.resume["last_train_loss"] = last_loss;
+    if (!optimizer_resets.empty()) manifest.resume["optimizer_reset_at_steps"] = optimizer_resets;
     models::torch_impl::SaveCheckpoint(checkpoint_dir, network, manifest);
-    static const std::regex kOptimizerPattern(R"(optimizer-\d+\.pt)");
+    // Older states and the temporaries of writes a crash interrupted.
+    static const std::regex kOptimizerPattern(R"(optimizer-\d+\.pt(\.tmp\.\d+\.\d+)?)");
     for (const auto& entry : fs::directory_iterator(checkpoint_dir)) {
       const auto name = entry.path().filename().string();
       if (name != optimizer_file && std::regex_match(name, kOptimizerPattern)) fs::remove(entry.path());
@@ -283,7 +460,7 @@ TrainSummary Train(const TrainerOptions& options, const std::vector<SceneData>& 
   const double wall_offset = rows.empty() ? 0.0 : rows.back().wall_s;
   auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(); };
   std::unique_ptr<ProgressBar> progress;
-  if (show_progress) {
+  if (run.show_progress) {
     progress = std::make_unique<ProgressBar>("train " + models::ToString(options.model.kind), options.steps);
     progress->Update(start_step);
   }
@@ -291,55 +468,97 @@ TrainSummary Train(const TrainerOptions& options, const std::vector<SceneData>& 
   long loss_count = 0;
   std::vector<double> last_mse;
   long step = start_step;
-  for (; step < options.steps && !g_interrupted; ++step) {
-    // Stateless per-step sampling: a resumed run draws exactly the batches it would have.
-    Rng rng = Rng(options.seed).Fork(static_cast<std::uint64_t>(step) + 1);
-    std::vector<torch::Tensor> parts;
-    for (long f = 0; f < b; ++f) {
-      const auto scene = static_cast<std::size_t>(rng.UniformInt(0, static_cast<long>(scenes.size()) - 1));
-      auto indices = SampleIndices(packed[scene].size(0), points, rng);
-      parts.push_back(packed[scene].index_select(0, torch::tensor(indices, torch::kLong)));
+  std::vector<std::size_t> function_scenes(static_cast<std::size_t>(b));
+  // "training step 7 of 10 (terrains a, b)": the context of every error of a step.
+  auto where = [&](long done) {
+    std::set<std::string> names;
+    for (const auto scene : function_scenes) names.insert(scenes[scene].scene);
+    std::string text = "training step " + std::to_string(done) + " of " + std::to_string(options.steps) + " (" +
+                       models::ToString(options.model.kind) + ", batch from terrain" + (names.size() > 1 ? "s" : "");
+    for (const auto& name : names) text += (name == *names.begin() ? " " : ", ") + name;
+    return text + ")";
+  };
+  const std::string kHint =
+      "; the data may hold values too large for float32 training (check the logs with 'terrafe data stats') or the "
+      "weights diverged (lower learning_rate, raise ridge_lambda); the last checkpoint is unchanged";
+  try {
+    for (; step < options.steps && !g_interrupted; ++step) {
+      const long done = step + 1;
+      // Stateless per-step sampling: a resumed run draws exactly the batches it would have.
+      Rng rng = Rng(options.seed).Fork(static_cast<std::uint64_t>(step) + 1);
+      std::vector<torch::Tensor> parts;
+      for (long f = 0; f < b; ++f) {
+        const auto scene = static_cast<std::size_t>(rng.UniformInt(0, static_cast<long>(scenes.size()) - 1));
+        function_scenes[static_cast<std::size_t>(f)] = scene;
+        auto indices = SampleIndices(packed[scene].size(0), points, rng);
+        parts.push_back(packed[scene].index_select(0, torch::tensor(indices, torch::kLong)));
+      }
+      const auto batch = torch::stack(parts);  // [B, points, 15]
+      const auto flat = batch.reshape({b * points, 15});
+      const auto g = network->Increments(flat.slice(1, 0, 6), flat.slice(1, 6, 8), flat.slice(1, 8, 9).reshape({-1}))
+                         .reshape({options.model.num_bases, b, points, kStateDim});
+      const auto dx = batch.slice(2, 9, 15);
+      torch::Tensor loss;
+      if (is_fe) {
+        const auto example_g = g.slice(2, 0, num_examples);
+        torch::Tensor alpha;
+        try {
+          alpha = models::torch_impl::FitCoefficients(example_g, dx.slice(1, 0, num_examples),
+                                                      options.model.ridge_lambda);
+        } catch (const c10::Error& e) {
+          throw TrainingError(where(done) + ": the ridge solve for the coefficients failed (" + TorchMessage(e) +
+                              "): " + DiagnoseGram(example_g, function_scenes, scenes) + kHint);
+        }
+        const auto prediction = models::torch_impl::CombineBases(alpha, g.slice(2, num_examples, points));
+        loss = torch::mse_loss(prediction, dx.slice(1, num_examples, points));
+        loss_value = loss.item<double>();
+        if (!std::isfinite(loss_value)) {
+          throw TrainingError(where(done) + ": the training loss is " + std::to_string(loss_value) + ": " +
+                              DiagnoseGram(example_g, function_scenes, scenes) + kHint);
+        }
+      } else {
+        loss = torch::mse_loss(g[0], dx);
+        loss_value = loss.item<double>();
+        if (!std::isfinite(loss_value)) {
+          throw TrainingError(where(done) + ": the training loss is " + std::to_string(loss_value) + kHint);
+        }
+      }
+      optimizer->zero_grad();
+      loss.backward();
+      const double gradient_norm = torch::nn::utils::clip_grad_norm_(network->parameters(), options.grad_clip_norm);
+      if (!std::isfinite(gradient_norm)) {
+        throw TrainingError(where(done) + ": the gradient norm is " + std::to_string(gradient_norm) +
+                            " (the loss was " + std::to_string(loss_value) + ")" + kHint);
+      }
+      optimizer->step();
+      loss_sum += loss_value;
+      ++loss_count;
+      if (done % options.eval_every == 0 || done == options.steps) {
+        last_mse.clear();
+        evaluate(&last_mse);
+        rows.push_back({done, wall_offset + elapsed(), loss_sum / static_cast<double>(loss_count), last_mse});
+        loss_sum = 0.0;
+        loss_count = 0;
+        WriteMetrics(out_dir / "metrics.csv", eval_sets, rows);
+      }
+      if (done % options.checkpoint_every == 0 || done == options.steps) save(done, last_mse, loss_value);
+      if (progress) progress->Update(done);
     }
-    const auto batch = torch::stack(parts);  // [B, points, 15]
-    const auto flat = batch.reshape({b * points, 15});
-    const auto g = network->Increments(flat.slice(1, 0, 6), flat.slice(1, 6, 8), flat.slice(1, 8, 9).reshape({-1}))
-                       .reshape({options.model.num_bases, b, points, kStateDim});
-    const auto dx = batch.slice(2, 9, 15);
-    torch::Tensor loss;
-    if (is_fe) {
-      const auto alpha = models::torch_impl::FitCoefficients(g.slice(2, 0, num_examples),
-                                                             dx.slice(1, 0, num_examples), options.model.ridge_lambda);
-      const auto prediction = models::torch_impl::CombineBases(alpha, g.slice(2, num_examples, points));
-      loss = torch::mse_loss(prediction, dx.slice(1, num_examples, points));
-    } else {
-      loss = torch::mse_loss(g[0], dx);
-    }
-    optimizer.zero_grad();
-    loss.backward();
-    torch::nn::utils::clip_grad_norm_(network->parameters(), options.grad_clip_norm);
-    optimizer.step();
-    loss_value = loss.item<double>();
-    loss_sum += loss_value;
-    ++loss_count;
-    const long done = step + 1;
-    if (done % options.eval_every == 0 || done == options.steps) {
-      last_mse.clear();
-      evaluate(&last_mse);
-      rows.push_back({done, wall_offset + elapsed(), loss_sum / static_cast<double>(loss_count), last_mse});
-      loss_sum = 0.0;
-      loss_count = 0;
-      WriteMetrics(out_dir / "metrics.csv", eval_sets, rows);
-    }
-    if (done % options.checkpoint_every == 0 || done == options.steps) save(done, last_mse);
-    if (progress) progress->Update(done);
+    if (g_interrupted && step > start_step) save(step, last_mse, loss_value);  // keep the work done before Ctrl-C
+  } catch (const c10::Error& e) {
+    std::signal(SIGINT, previous_handler);
+    throw TrainingError(where(step + 1) + ": LibTorch failed: " + TorchMessage(e) + kHint);
+  } catch (...) {
+    std::signal(SIGINT, previous_handler);
+    throw;
   }
-  if (g_interrupted && step > start_step) save(step, last_mse);  // keep the work done before Ctrl-C
   std::signal(SIGINT, previous_handler);
   if (progress) progress->Finish();
 
   TrainSummary summary;
   summary.steps_done = step;
   summary.resumed_from_step = start_step;
+  summary.optimizer_reset = optimizer_reset;
   summary.wall_seconds = elapsed();
   summary.steps_per_second = summary.wall_seconds > 0 ? static_cast<double>(step - start_step) / summary.wall_seconds : 0;
   summary.final_train_loss = loss_value;
@@ -350,6 +569,18 @@ TrainSummary Train(const TrainerOptions& options, const std::vector<SceneData>& 
   if (g_interrupted) throw Error("training interrupted at step " + std::to_string(step) + "; checkpoint saved in " +
                                  checkpoint_dir.string() + " — rerun the same command to resume");
   return summary;
+}
+
+}  // namespace
+
+TrainSummary Train(const TrainerOptions& options, const std::vector<SceneData>& scenes,
+                   const std::vector<EvalSet>& eval_sets, const fs::path& out_dir, const TrainRunOptions& run) {
+  try {
+    return TrainOrThrowTorch(options, scenes, eval_sets, out_dir, run);
+  } catch (const c10::Error& e) {
+    // Outside the steps: loading the checkpoint or setting up the networks.
+    throw TrainingError("training into " + out_dir.string() + ": LibTorch failed: " + TorchMessage(e));
+  }
 }
 
 }  // namespace terrafe::train

@@ -1,7 +1,17 @@
 #include "terrafe/core/file_io.h"
 #include "test_support.h"
 
+#include <algorithm>
+#include <csignal>
+#include <cstdio>
+#include <functional>
+#include <string>
+#include <vector>
+
 #include <gtest/gtest.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include "terrafe/core/error.h"
 
@@ -45,6 +55,69 @@ TEST_F(FileIoTest, AbandonedWriterLeavesTargetUntouched) {
   int entries = 0;
   for ([[maybe_unused]] const auto& entry : fs::directory_iterator(dir_)) ++entries;
   EXPECT_EQ(entries, 1);
+}
+
+// Runs `write` in a child process whose files may not grow beyond `limit_bytes`
+// (RLIMIT_FSIZE, SIGXFSZ ignored: write(2) fails with EFBIG as on a full disk).
+// Returns the IoError message the child caught, or "" when it caught none.
+std::string ErrorWhenFilesAreLimited(rlim_t limit_bytes, const std::function<void()>& write) {
+  int pipe_fds[2];
+  EXPECT_EQ(::pipe(pipe_fds), 0);
+  const pid_t child = ::fork();
+  if (child == 0) {
+    ::close(pipe_fds[0]);
+    std::signal(SIGXFSZ, SIG_IGN);
+    const rlimit limit{limit_bytes, limit_bytes};
+    ::setrlimit(RLIMIT_FSIZE, &limit);
+    std::string message;
+    try {
+      write();
+    } catch (const IoError& e) {
+      message = e.what();
+    }
+    [[maybe_unused]] const auto sent = ::write(pipe_fds[1], message.data(), message.size());
+    ::_exit(0);
+  }
+  ::close(pipe_fds[1]);
+  std::string message;
+  char buffer[512];
+  for (ssize_t n; (n = ::read(pipe_fds[0], buffer, sizeof buffer)) > 0;) message.append(buffer, n);
+  ::close(pipe_fds[0]);
+  int status = 0;
+  ::waitpid(child, &status, 0);
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << "child status " << status;
+  return message;
+}
+
+std::vector<std::string> FileNames(const fs::path& dir) {
+  std::vector<std::string> names;
+  for (const auto& entry : fs::directory_iterator(dir)) names.push_back(entry.path().filename().string());
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
+TEST_F(FileIoTest, FullDiskIsACleanErrorAndKeepsThePreviousFile) {
+  const fs::path target = dir_ / "checkpoint.bin";
+  WriteFileAtomically(target, "previous");
+  const std::string big(1 << 20, 'x');
+  const std::string error = ErrorWhenFilesAreLimited(64 * 1024, [&] { WriteFileAtomically(target, big); });
+  EXPECT_NE(error.find(target.string()), std::string::npos) << error;
+  EXPECT_NE(error.find("File too large"), std::string::npos) << error;  // EFBIG's text
+  EXPECT_EQ(ReadFile(target), "previous");
+  EXPECT_EQ(FileNames(dir_), std::vector<std::string>{"checkpoint.bin"});  // no temporary left
+
+  const std::string streamed = ErrorWhenFilesAreLimited(64 * 1024, [&] {
+    AtomicFileWriter writer(target);
+    writer.stream() << big;
+    writer.Commit();
+  });
+  EXPECT_NE(streamed.find("File too large"), std::string::npos) << streamed;
+  EXPECT_EQ(ReadFile(target), "previous");
+  EXPECT_EQ(FileNames(dir_), std::vector<std::string>{"checkpoint.bin"});
+
+  // Within the limit the same child writes normally.
+  EXPECT_EQ(ErrorWhenFilesAreLimited(4 << 20, [&] { WriteFileAtomically(target, big); }), "");
+  EXPECT_EQ(ReadFile(target), big);
 }
 
 TEST_F(FileIoTest, MissingFileNamesThePath) {

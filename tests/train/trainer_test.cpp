@@ -2,12 +2,23 @@
 #include "test_support.h"
 
 #include <algorithm>
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
 #include <filesystem>
+#include <fstream>
+#include <functional>
 
+#include <fcntl.h>
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include "terrafe/core/body_frame.h"
 #include "terrafe/core/error.h"
+#include "terrafe/core/file_io.h"
 #include "terrafe/core/rng.h"
 #include "terrafe/models/checkpoint.h"
 #include "terrafe/train/evaluate.h"
@@ -174,6 +185,201 @@ TEST_F(TrainerTest, InvalidOptionsAndTinyDataAreRejected) {
   std::vector<SceneData> tiny{{"x", {scenes_[0].train[0]}, {}}};
   EXPECT_THROW(Train(options, tiny, eval_, out_ / "tiny", false), std::invalid_argument);
   EXPECT_THROW(Train(options, {}, eval_, out_ / "none", false), std::invalid_argument);
+}
+
+// A few steps, checkpoints every 5: for the resume and failure tests.
+TrainerOptions FewSteps(int steps) {
+  auto options = TinyOptions(models::ModelKind::kFunctionEncoder);
+  options.steps = steps;
+  options.checkpoint_every = 5;
+  options.eval_every = 5;
+  return options;
+}
+
+std::vector<std::string> FileNames(const fs::path& dir) {
+  std::vector<std::string> names;
+  for (const auto& entry : fs::directory_iterator(dir)) names.push_back(entry.path().filename().string());
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
+std::string MessageOf(const std::function<void()>& run) {
+  try {
+    run();
+  } catch (const std::exception& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST_F(TrainerTest, NonFiniteDataIsRefusedBeforeAnyStepNamingTheTransition) {
+  auto scenes = scenes_;
+  scenes[1].train[17].command[0] = 1e300;  // finite in double, +inf in float32
+  try {
+    Train(FewSteps(5), scenes, eval_, out_ / "run", false);
+    FAIL() << "expected TrainingError";
+  } catch (const TrainingError& e) {
+    const std::string message = e.what();
+    EXPECT_NE(message.find("scene '" + scenes[1].scene + "', transition 17: command v_cmd = 1e+300"),
+              std::string::npos)
+        << message;
+    EXPECT_NE(message.find("before step 1"), std::string::npos) << message;
+  }
+  EXPECT_FALSE(fs::exists(out_ / "run"));  // nothing written
+  auto eval = eval_;
+  eval[0].transitions[3].delta[kVy] = std::nan("");
+  const std::string message = MessageOf([&] { Train(FewSteps(5), scenes_, eval, out_ / "run", false); });
+  EXPECT_NE(message.find("evaluation set 'heldout', transition 3: delta vy = nan"), std::string::npos) << message;
+}
+
+TEST_F(TrainerTest, OverflowingInputsFailWithTheStepAndTheTerrainNotALibTorchError) {
+  // 1e30 is a float32, but the basis increments it drives overflow their Gram matrix.
+  std::vector<SceneData> scenes{scenes_[2]};
+  for (auto& t : scenes[0].train) t.command[0] = 1e30;
+  try {
+    Train(FewSteps(5), scenes, eval_, out_ / "fe", false);
+    FAIL() << "expected TrainingError";
+  } catch (const TrainingError& e) {
+    const std::string message = e.what();
+    EXPECT_NE(message.find("training step 1 of 5 (fe, batch from terrain " + scenes[0].scene + ")"),
+              std::string::npos)
+        << message;
+    EXPECT_NE(message.find("terrain '" + scenes[0].scene + "'"), std::string::npos) << message;
+    EXPECT_NE(message.find("Gram matrix"), std::string::npos) << message;
+    EXPECT_NE(message.find("not finite"), std::string::npos) << message;
+    EXPECT_EQ(message.find("Exception raised from"), std::string::npos) << message;  // no LibTorch backtrace
+  }
+  EXPECT_FALSE(fs::exists(out_ / "fe" / "checkpoint"));
+  auto node = TinyOptions(models::ModelKind::kNeuralOde);
+  node.steps = 5;
+  const std::string message = MessageOf([&] { Train(node, scenes, eval_, out_ / "node", false); });
+  EXPECT_NE(message.find("training step 1 of 5 (node"), std::string::npos) << message;
+  EXPECT_NE(message.find("the training loss is"), std::string::npos) << message;
+}
+
+TEST_F(TrainerTest, FewerStepsThanTheCheckpointAreRefusedAndItsStepsAreANoOp) {
+  const auto options = FewSteps(10);
+  const auto first = Train(options, scenes_, eval_, out_ / "run", false);
+  const std::string message = MessageOf([&] { Train(FewSteps(5), scenes_, eval_, out_ / "run", false); });
+  EXPECT_NE(message.find("already at step 10, past the 5 steps requested"), std::string::npos) << message;
+  // The config still describes the model that is there.
+  EXPECT_EQ(nlohmann::json::parse(ReadFile(out_ / "run" / "train_config.json")).at("steps"), 10);
+  EXPECT_EQ(models::ReadManifest(out_ / "run" / "checkpoint").step, 10);
+
+  const auto again = Train(options, scenes_, eval_, out_ / "run", false);
+  EXPECT_TRUE(again.already_complete);
+  EXPECT_EQ(again.steps_done, 10);
+  EXPECT_NE(first.final_train_loss, 0.0);
+  EXPECT_EQ(again.final_train_loss, first.final_train_loss);
+  EXPECT_EQ(again.final_mse, first.final_mse);
+  EXPECT_NE(again.BriefReport().find("nothing to train: the checkpoint is already at the 10 steps requested"),
+            std::string::npos)
+      << again.BriefReport();
+}
+
+TEST_F(TrainerTest, ResumingWithOtherTrainingOptionsIsRefused) {
+  Train(FewSteps(5), scenes_, eval_, out_ / "run", false);
+  auto options = FewSteps(10);
+  options.learning_rate = 1e-3;
+  const std::string message = MessageOf([&] { Train(options, scenes_, eval_, out_ / "run", false); });
+  EXPECT_NE(message.find("learning_rate: checkpoint 0.003, now 0.001"), std::string::npos) << message;
+  options = FewSteps(10);
+  options.num_threads = 2;  // a machine setting, not the training's
+  EXPECT_EQ(Train(options, scenes_, eval_, out_ / "run", false).resumed_from_step, 5);
+}
+
+TEST_F(TrainerTest, CorruptedOptimizerStateIsRefusedUnlessReset) {
+  Train(FewSteps(5), scenes_, eval_, out_ / "run", false);
+  const fs::path checkpoint = out_ / "run" / "checkpoint";
+  const fs::path state = checkpoint / "optimizer-5.pt";
+  EXPECT_EQ(models::ReadManifest(checkpoint).resume.at("optimizer_hash"), models::HashFile(state));
+  std::string bytes = ReadFile(state);
+  bytes[bytes.size() / 2] ^= 0x10;
+  std::ofstream(state, std::ios::binary | std::ios::trunc) << bytes;
+
+  const std::string message = MessageOf([&] { Train(FewSteps(10), scenes_, eval_, out_ / "run", false); });
+  EXPECT_NE(message.find("optimizer state " + state.string() + " is corrupted"), std::string::npos) << message;
+  EXPECT_NE(message.find("--reset-optimizer"), std::string::npos) << message;
+  EXPECT_EQ(models::ReadManifest(checkpoint).step, 5);
+
+  const auto summary = Train(FewSteps(10), scenes_, eval_, out_ / "run", TrainRunOptions{false, true});
+  EXPECT_EQ(summary.steps_done, 10);
+  EXPECT_TRUE(summary.optimizer_reset);
+  EXPECT_EQ(models::ReadManifest(checkpoint).resume.at("optimizer_reset_at_steps"), nlohmann::json::array({5}));
+}
+
+TEST_F(TrainerTest, MissingOptimizerStateIsRefusedUnlessReset) {
+  Train(FewSteps(5), scenes_, eval_, out_ / "run", false);
+  const fs::path state = out_ / "run" / "checkpoint" / "optimizer-5.pt";
+  fs::remove(state);
+  const std::string message = MessageOf([&] { Train(FewSteps(10), scenes_, eval_, out_ / "run", false); });
+  EXPECT_NE(message.find("optimizer state " + state.string() + " is missing"), std::string::npos) << message;
+  const auto summary = Train(FewSteps(10), scenes_, eval_, out_ / "run", TrainRunOptions{false, true});
+  EXPECT_EQ(summary.resumed_from_step, 5);
+  EXPECT_TRUE(summary.optimizer_reset);
+  EXPECT_EQ(FileNames(out_ / "run" / "checkpoint"),
+            (std::vector<std::string>{"manifest.json", "optimizer-10.pt", "weights-10.pt"}));
+}
+
+// Run only as the child of DiskFullDuringCheckpointIsACleanErrorAndKeepsThePreviousCheckpoint,
+// under its file-size limit; exits as the CLI does (1 on a terrafe error).
+TEST_F(TrainerTest, DiskFullChild) {
+  const char* out = std::getenv("TERRAFE_TEST_DISK_FULL_OUT");
+  if (out == nullptr) GTEST_SKIP() << "runs only as a child process of the disk-full test";
+  try {
+    Train(FewSteps(10), scenes_, eval_, out, false);
+  } catch (const Error& e) {
+    std::fprintf(stderr, "terrafe: error: %s\n", e.what());
+    std::fflush(stderr);
+    std::_Exit(1);
+  }
+  std::_Exit(0);
+}
+
+TEST_F(TrainerTest, DiskFullDuringCheckpointIsACleanErrorAndKeepsThePreviousCheckpoint) {
+  const fs::path run = out_ / "run";
+  Train(FewSteps(5), scenes_, eval_, run, false);
+  const fs::path child_stderr = out_ / "child-stderr.txt";
+  // Everything for the child prepared before fork(): it only execs itself afresh
+  // (no LibTorch threads), its files capped at 8 KiB as on a full disk (the
+  // optimizer state is ~50 KB; EFBIG instead of SIGXFSZ).
+  std::vector<std::string> environment{"TERRAFE_TEST_DISK_FULL_OUT=" + run.string()};
+  for (char** e = environ; *e != nullptr; ++e) environment.emplace_back(*e);
+  std::vector<char*> envp;
+  for (auto& entry : environment) envp.push_back(entry.data());
+  envp.push_back(nullptr);
+  std::string filter = "--gtest_filter=TrainerTest.DiskFullChild";
+  char* argv[] = {filter.data(), filter.data(), nullptr};
+  const pid_t child = ::fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    const int err = ::open(child_stderr.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    const int null = ::open("/dev/null", O_WRONLY);
+    ::dup2(null, 1);
+    ::dup2(err, 2);
+    std::signal(SIGXFSZ, SIG_IGN);
+    const rlimit limit{8192, 8192};
+    ::setrlimit(RLIMIT_FSIZE, &limit);
+    ::execve("/proc/self/exe", argv, envp.data());
+    ::_exit(127);
+  }
+  int status = 0;
+  ASSERT_EQ(::waitpid(child, &status, 0), child);
+  const std::string error = ReadFile(child_stderr);
+  ASSERT_TRUE(WIFEXITED(status)) << "child ended by signal " << (WIFSIGNALED(status) ? WTERMSIG(status) : 0) << "\n"
+                                 << error;
+  EXPECT_EQ(WEXITSTATUS(status), 1) << error;
+  EXPECT_NE(error.find("cannot write " + (run / "checkpoint" / "optimizer-10.pt").string()), std::string::npos)
+      << error;
+  EXPECT_NE(error.find("File too large"), std::string::npos) << error;
+  // The step-5 checkpoint is whole, nothing partial or temporary is left, and it resumes.
+  EXPECT_EQ(FileNames(run / "checkpoint"),
+            (std::vector<std::string>{"manifest.json", "optimizer-5.pt", "weights-5.pt"}));
+  EXPECT_EQ(models::LoadCheckpoint(run / "checkpoint").manifest.step, 5);
+  const auto summary = Train(FewSteps(10), scenes_, eval_, run, false);
+  EXPECT_EQ(summary.resumed_from_step, 5);
+  EXPECT_FALSE(summary.optimizer_reset);
+  EXPECT_EQ(summary.steps_done, 10);
 }
 
 }  // namespace

@@ -5,18 +5,22 @@
 
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <string>
 #include <string_view>
 
 namespace terrafe {
 
-// Writes `content` to `path` atomically (temp file + fsync-free rename).
-// Creates missing parent directories. Throws IoError on failure.
+// Writes `content` to `path` atomically: a temporary file beside it, written with
+// checked write(2)s, fsync'd, then renamed over `path` (and the directory synced).
+// Creates missing parent directories. On failure (ENOSPC, EFBIG, EIO, ...) throws
+// IoError naming `path` and the errno text, removes the temporary file and leaves
+// any previous `path` untouched.
 void WriteFileAtomically(const std::filesystem::path& path, std::string_view content);
 
-// Streams into a temporary file; Commit() renames it onto the target. If the
-// writer is destroyed without Commit() (an exception, an early return), the
-// temporary file is removed and the target is untouched.
+// Collects the content in memory; Commit() writes it with WriteFileAtomically. If the
+// writer is destroyed without Commit() (an exception, an early return), nothing is
+// written and the target is untouched.
 class AtomicFileWriter {
  public:
   explicit AtomicFileWriter(std::filesystem::path path);
@@ -29,8 +33,7 @@ class AtomicFileWriter {
 
  private:
   std::filesystem::path path_;
-  std::filesystem::path temp_path_;
-  std::ofstream out_;
+  std::ostringstream out_;
   bool committed_ = false;
 };
 

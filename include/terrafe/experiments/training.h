@@ -24,6 +24,7 @@ struct TrainRunRequest {
   std::filesystem::path out;
   bool show_progress = true;
   bool verbose = true;                      // print what is trained on what
+  bool reset_optimizer = false;             // see train::TrainRunOptions
 };
 
 // Splits the training scenes (seeded), writes out/data.json, then trains (resuming a

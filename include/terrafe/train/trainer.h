@@ -13,6 +13,7 @@
 
 #include <nlohmann/json_fwd.hpp>
 
+#include "terrafe/core/error.h"
 #include "terrafe/data/transition.h"
 #include "terrafe/models/model_config.h"
 
@@ -55,9 +56,27 @@ struct EvalSet {
   std::vector<data::Transition> transitions;
 };
 
+// Training failed at a step (a LibTorch error, a failed ridge solve, a non-finite loss
+// or gradient) or its input data cannot be trained on in float32; the message names
+// the step or the transition, the terrains involved and what to do.
+class TrainingError : public Error {
+ public:
+  using Error::Error;
+};
+
+// How one Train call behaves; not part of the training configuration (never recorded).
+struct TrainRunOptions {
+  bool show_progress = true;
+  // When the checkpoint's optimizer state is missing or fails its hash, continue the
+  // weights with a fresh Adam state (recorded in the manifest) instead of refusing.
+  bool reset_optimizer = false;
+};
+
 struct TrainSummary {
   long steps_done = 0;
   long resumed_from_step = 0;
+  bool already_complete = false;  // the checkpoint was already at options.steps: nothing trained
+  bool optimizer_reset = false;   // resumed with a fresh Adam state (TrainRunOptions::reset_optimizer)
   double wall_seconds = 0.0;
   double steps_per_second = 0.0;
   double final_train_loss = 0.0;
@@ -67,11 +86,21 @@ struct TrainSummary {
 };
 
 // Trains into out_dir (checkpoint/, metrics.csv, train_config.json). If
-// out_dir/checkpoint exists, resumes from it after checking that the model and data
-// fingerprint match; a different model configuration is an error.
+// out_dir/checkpoint exists, resumes from it after checking that the model, the data
+// fingerprint and the training options (all but steps and num_threads) match, and
+// that the optimizer state has the hash the manifest records. options.steps is the
+// total: a checkpoint already at it returns at once (already_complete), one past it
+// is refused (a run cannot be shortened). Every file is written atomically; a failed
+// write (disk full) throws IoError and leaves the previous checkpoint loadable.
+// Throws TrainingError for non-finite data or a step that fails.
 TrainSummary Train(const TrainerOptions& options, const std::vector<SceneData>& scenes,
                    const std::vector<EvalSet>& eval_sets, const std::filesystem::path& out_dir,
-                   bool show_progress = true);
+                   const TrainRunOptions& run);
+inline TrainSummary Train(const TrainerOptions& options, const std::vector<SceneData>& scenes,
+                          const std::vector<EvalSet>& eval_sets, const std::filesystem::path& out_dir,
+                          bool show_progress = true) {
+  return Train(options, scenes, eval_sets, out_dir, TrainRunOptions{show_progress, false});
+}
 
 // Fingerprint of the training transitions (FNV-1a over their bytes, per scene).
 std::string FingerprintData(const std::vector<SceneData>& scenes);
