@@ -98,8 +98,10 @@ std::string TrainSummary::BriefReport() const {
     return out.str();
   }
   out << "trained " << steps_done << " steps";
-  if (optimizer_reset) out << " (optimizer state reset at step " << resumed_from_step << ")";
-  if (resumed_from_step > 0) out << " (resumed from step " << resumed_from_step << ")";
+  if (resumed_from_step > 0) {
+    out << " (resumed from step " << resumed_from_step << (optimizer_reset ? " with a fresh optimizer state" : "")
+        << ")";
+  }
   out << " in " << FormatDuration(wall_seconds) << " (" << steps_per_second << " steps/s); final train loss "
       << final_train_loss;
   for (const auto& [name, mse] : final_mse) out << "; " << name << " MSE " << mse;
@@ -207,6 +209,14 @@ std::vector<MetricsRow> ReadMetrics(const fs::path& path, long up_to_step, std::
 // The integrity hash of checkpoint files written here (the optimizer state), in one
 // place: moving it to SHA-256 (terrafe/core/hash.h) is a one-line change.
 std::string HashForIntegrity(const fs::path& file) { return models::HashFile(file); }
+
+// "NaN", "inf" or the number (std::to_string prints glibc's "-nan").
+std::string FormatValue(double value) {
+  if (std::isnan(value)) return "NaN";
+  std::ostringstream out;
+  out << value;
+  return out.str();
+}
 
 // A LibTorch message's first line, without its C++ backtrace.
 std::string TorchMessage(const c10::Error& error) {
@@ -513,22 +523,22 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
         loss = torch::mse_loss(prediction, dx.slice(1, num_examples, points));
         loss_value = loss.item<double>();
         if (!std::isfinite(loss_value)) {
-          throw TrainingError(where(done) + ": the training loss is " + std::to_string(loss_value) + ": " +
+          throw TrainingError(where(done) + ": the training loss is " + FormatValue(loss_value) + ": " +
                               DiagnoseGram(example_g, function_scenes, scenes) + kHint);
         }
       } else {
         loss = torch::mse_loss(g[0], dx);
         loss_value = loss.item<double>();
         if (!std::isfinite(loss_value)) {
-          throw TrainingError(where(done) + ": the training loss is " + std::to_string(loss_value) + kHint);
+          throw TrainingError(where(done) + ": the training loss is " + FormatValue(loss_value) + kHint);
         }
       }
       optimizer->zero_grad();
       loss.backward();
       const double gradient_norm = torch::nn::utils::clip_grad_norm_(network->parameters(), options.grad_clip_norm);
       if (!std::isfinite(gradient_norm)) {
-        throw TrainingError(where(done) + ": the gradient norm is " + std::to_string(gradient_norm) +
-                            " (the loss was " + std::to_string(loss_value) + ")" + kHint);
+        throw TrainingError(where(done) + ": the gradient norm is " + FormatValue(gradient_norm) +
+                            " (the loss was " + FormatValue(loss_value) + ")" + kHint);
       }
       optimizer->step();
       loss_sum += loss_value;

@@ -305,6 +305,7 @@ TEST_F(TrainerTest, CorruptedOptimizerStateIsRefusedUnlessReset) {
   const auto summary = Train(FewSteps(10), scenes_, eval_, out_ / "run", TrainRunOptions{false, true});
   EXPECT_EQ(summary.steps_done, 10);
   EXPECT_TRUE(summary.optimizer_reset);
+  EXPECT_NE(summary.BriefReport().find("(resumed from step 5 with a fresh optimizer state)"), std::string::npos);
   EXPECT_EQ(models::ReadManifest(checkpoint).resume.at("optimizer_reset_at_steps"), nlohmann::json::array({5}));
 }
 
