@@ -75,7 +75,9 @@ void WriteFileAtomically(const std::filesystem::path& path, std::string_view con
   EnsureParent(path);
   const auto temp = TempPathFor(path);
   int fd = ::open(temp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
-  if (fd < 0) throw IoError("cannot write " + path.string() + ": cannot create " + temp.string() + ": " + ErrnoText(errno));
+  if (fd < 0) {
+    throw IoError("cannot write " + path.string() + ": cannot create " + temp.string() + ": " + ErrnoText(errno));
+  }
   // On any failure the temporary file goes and the target keeps its previous content.
   auto fail = [&](const char* what) {
     const int error = errno;
