@@ -2,6 +2,8 @@
 #include <memory>
 
 #include "commands.h"
+#include "log_options.h"
+#include "terrafe/core/error.h"
 #include "terrafe/experiments/datasets.h"
 #include "terrafe/experiments/one_step_eval.h"
 
@@ -16,6 +18,7 @@ void RegisterEval(CLI::App& app) {
     int examples = 100;
     std::uint64_t seed = 0;
     bool consecutive = false;
+    LogLoadingArgs loading;
   };
   auto args = std::make_shared<Args>();
   auto* cmd = app.add_subcommand("eval", "One-step MSE per scene; an FE identifies its coefficients from "
@@ -32,9 +35,18 @@ void RegisterEval(CLI::App& app) {
   cmd->add_flag("--consecutive", args->consecutive,
                 "Examples are consecutive transitions (a stretch of driving) instead of a random subset");
   cmd->add_option("--out", args->out, "CSV output (default: <first model>/eval_one_step.csv)");
+  args->loading.AddTo(cmd);
   cmd->callback([args] {
     std::vector<std::filesystem::path> paths(args->data.begin(), args->data.end());
-    const auto runs = experiments::LoadRuns(experiments::ExpandRunDirs(paths), data::PreprocessOptions{});
+    const auto runs = experiments::LoadRuns(experiments::ExpandRunDirs(paths), args->loading.Options());
+    // Runs that gave nothing (time running backwards, all rows dropped) are named, not skipped silently.
+    std::vector<std::string> not_evaluated;
+    for (const auto& report : runs.reports) {
+      if (report.transitions == 0) {
+        not_evaluated.push_back("run " + report.source + ": no transitions (" + std::to_string(report.odom_rows_read) +
+                                " odometry rows, dropped: " + report.BriefDrops() + ")");
+      }
+    }
     train::OneStepOptions options;
     options.num_examples = args->examples;
     options.seed = args->seed;
@@ -45,6 +57,12 @@ void RegisterEval(CLI::App& app) {
       for (const auto& m : models) labels.push_back(m.filename().string());
     }
     const auto table = experiments::EvaluateCheckpoints(models, labels, runs.sets, options);
+    not_evaluated.insert(not_evaluated.end(), table.dropped.begin(), table.dropped.end());
+    for (const auto& why : not_evaluated) std::cerr << "not evaluated: " << why << "\n";
+    if (table.scenes.empty()) {
+      throw Error("nothing was evaluated (" + std::to_string(not_evaluated.size()) +
+                  " scene(s)/run(s) not evaluable, listed above)");
+    }
     std::cout << "one-step MSE (raw units, mean over the 6 increment components)\n"
               << experiments::FormatOneStepTable(table);
     const std::filesystem::path out = args->out.empty() ? models.front() / "eval_one_step.csv" : std::filesystem::path(args->out);

@@ -4,6 +4,7 @@
 #include <nlohmann/json.hpp>
 
 #include "commands.h"
+#include "log_options.h"
 #include "terrafe/core/file_io.h"
 #include "terrafe/experiments/datasets.h"
 #include "terrafe/experiments/training.h"
@@ -25,6 +26,7 @@ struct TrainArgs {
   int num_bases = 0;
   bool bf16 = false;
   bool quiet = false;
+  LogLoadingArgs loading;
 };
 
 train::TrainerOptions OptionsFor(const TrainArgs& args) {
@@ -66,11 +68,14 @@ void RegisterTrain(CLI::App& app) {
   cmd->add_option("--threads", args->threads, "Threads (default: all cores)")->check(CLI::PositiveNumber);
   cmd->add_flag("--bf16", args->bf16, "bf16 matmuls (AMX), fp32 weights and integration");
   cmd->add_flag("-q,--quiet", args->quiet, "No progress bar");
+  args->loading.AddTo(cmd);
   cmd->callback([args] {
     const auto options = OptionsFor(*args);
     std::vector<std::filesystem::path> paths(args->data.begin(), args->data.end());
-    const auto runs = experiments::LoadRuns(experiments::ExpandRunDirs(paths), data::PreprocessOptions{});
+    const auto loading = args->loading.Options();
+    const auto runs = experiments::LoadRuns(experiments::ExpandRunDirs(paths), loading);
     experiments::TrainRunRequest request;
+    request.loading = loading;
     request.options = options;
     request.train_scenes = args->train_scenes;
     request.run_paths = args->data;

@@ -1,7 +1,12 @@
 #include "terrafe/core/file_io.h"
 
 #include <atomic>
+#include <cerrno>
+#include <cstring>
+#include <fcntl.h>
+#include <new>
 #include <sstream>
+#include <sys/stat.h>
 #include <system_error>
 #include <unistd.h>
 
@@ -58,13 +63,92 @@ void WriteFileAtomically(const std::filesystem::path& path, std::string_view con
   writer.Commit();
 }
 
+namespace {
+
+// An open file descriptor for reading, closed on scope exit.
+class ReadDescriptor {
+ public:
+  explicit ReadDescriptor(const std::filesystem::path& path) : path_(path) {
+    do {
+      fd_ = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    } while (fd_ < 0 && errno == EINTR);
+    if (fd_ < 0) throw IoError("cannot open " + path.string() + " for reading: " + std::strerror(errno));
+  }
+  ~ReadDescriptor() { ::close(fd_); }
+  ReadDescriptor(const ReadDescriptor&) = delete;
+  ReadDescriptor& operator=(const ReadDescriptor&) = delete;
+
+  // The size of a regular file, or -1 for anything else (a FIFO, a device).
+  long long RegularSize() const {
+    struct stat info {};
+    if (::fstat(fd_, &info) != 0) throw IoError("cannot stat " + path_.string() + ": " + std::strerror(errno));
+    return S_ISREG(info.st_mode) ? static_cast<long long>(info.st_size) : -1;
+  }
+
+  // Up to `size` bytes into `buffer`; 0 at the end of the file. Throws on a read error.
+  std::size_t Read(char* buffer, std::size_t size) {
+    while (true) {
+      const ssize_t got = ::read(fd_, buffer, size);
+      if (got >= 0) return static_cast<std::size_t>(got);
+      if (errno == EINTR) continue;
+      throw IoError("read of " + path_.string() + " failed: " + std::strerror(errno));
+    }
+  }
+
+ private:
+  std::filesystem::path path_;
+  int fd_ = -1;
+};
+
+}  // namespace
+
+void ReadFileInChunks(const std::filesystem::path& path, const std::function<void(std::string_view)>& on_chunk,
+                      std::size_t chunk_size) {
+  ReadDescriptor file(path);
+  std::string buffer(std::max<std::size_t>(chunk_size, 1), '\0');
+  while (true) {
+    const std::size_t got = file.Read(buffer.data(), buffer.size());
+    if (got == 0) return;
+    on_chunk(std::string_view(buffer.data(), got));
+  }
+}
+
 std::string ReadFile(const std::filesystem::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw IoError("cannot open " + path.string() + " for reading");
-  std::ostringstream content;
-  content << in.rdbuf();
-  if (in.bad()) throw IoError("read of " + path.string() + " failed");
-  return content.str();
+  ReadDescriptor file(path);
+  const long long expected = file.RegularSize();
+  std::string content;
+  // Allocate the whole file up front: running out of memory is an error, never a prefix.
+  try {
+    content.resize(expected > 0 ? static_cast<std::size_t>(expected) : std::size_t{0});
+  } catch (const std::bad_alloc&) {
+    throw IoError("cannot read " + path.string() + ": not enough memory for its " + std::to_string(expected) +
+                  " bytes");
+  }
+  std::size_t filled = 0;
+  while (filled < content.size()) {
+    const std::size_t got = file.Read(content.data() + filled, content.size() - filled);
+    if (got == 0) break;
+    filled += got;
+  }
+  // A stream of unknown size, or a regular file that grew meanwhile: read on to the end.
+  if (filled == content.size()) {
+    char piece[64 * 1024];
+    while (const std::size_t got = file.Read(piece, sizeof(piece))) {
+      try {
+        content.append(piece, got);
+      } catch (const std::bad_alloc&) {
+        throw IoError("cannot read " + path.string() + ": not enough memory after " + std::to_string(filled) +
+                      " bytes");
+      }
+      filled += got;
+    }
+  }
+  if (expected >= 0 && filled < static_cast<std::size_t>(expected)) {
+    throw IoError("read of " + path.string() + " ended after " + std::to_string(filled) + " of " +
+                  std::to_string(expected) + " bytes");
+  }
+  content.resize(filled);
+  return content;
 }
 
 }  // namespace terrafe

@@ -5,9 +5,13 @@
 #include <cmath>
 #include <string_view>
 #include <system_error>
+#include <type_traits>
+
+#include <fmt/format.h>
 
 #include "terrafe/core/error.h"
 #include "terrafe/core/file_io.h"
+#include "terrafe/core/options.h"
 
 namespace terrafe::data {
 namespace {
@@ -72,80 +76,147 @@ void SplitFields(std::string_view line, std::vector<std::string_view>& fields) {
 
 bool IsBlank(std::string_view line) { return Trim(line).empty(); }
 
-// A CSV file with a header naming its columns; calls on_row(line_number, values) for every
-// data row, where values[k] is the field of columns[k].
+// A CSV file with a header naming its columns, fed one line at a time (without its '\n'):
+// calls on_row(line_number, values) for every data row, where values[k] is the field of
+// columns[k]. The same parser serves text in memory and files streamed in chunks.
+template <std::size_t N, typename OnRow>
+class CsvParser {
+ public:
+  CsvParser(const std::string& file, const std::array<std::string_view, N>& columns, bool rows_required,
+            OnRow& on_row)
+      : file_(file), columns_(columns), rows_required_(rows_required), on_row_(on_row) {
+    for (std::size_t k = 0; k < N; ++k) expected_header_.append(k ? "," : "").append(columns[k]);
+  }
+
+  void Line(std::string_view line) {
+    ++line_number_;
+    if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
+    if (line_number_ == 1) {
+      if (line.starts_with("\xEF\xBB\xBF")) line.remove_prefix(3);
+      Header(line);
+      return;
+    }
+    if (IsBlank(line)) {
+      if (blank_line_ == 0) blank_line_ = line_number_;
+      return;
+    }
+    if (blank_line_ != 0) {
+      throw InputError(file_, blank_line_, "", "blank line inside the data (more rows follow at line " +
+                                                   std::to_string(line_number_) + ")");
+    }
+    SplitFields(line, fields_);
+    if (fields_.size() != width_) {
+      // Name the first column that is missing, or the first extra field.
+      const std::string field = fields_.size() < width_ ? header_names_[fields_.size()]
+                                                        : "column " + std::to_string(width_ + 1) + " (extra)";
+      throw InputError(file_, line_number_, field,
+                       "wrong number of fields: " + std::to_string(fields_.size()) + " instead of " +
+                           std::to_string(width_));
+    }
+    for (std::size_t k = 0; k < N; ++k) values_[k] = fields_[index_[k]];
+    on_row_(line_number_, values_);
+    ++rows_;
+  }
+
+  void Finish() const {
+    if (line_number_ == 0) EmptyFile();
+    if (rows_ == 0 && rows_required_) throw InputError(file_, 2, "", "no data rows after the header");
+  }
+
+ private:
+  [[noreturn]] void EmptyFile() const {
+    throw InputError(file_, 1, "header", "file is empty; expected the header '" + expected_header_ + "'");
+  }
+
+  void Header(std::string_view line) {
+    if (IsBlank(line)) EmptyFile();
+    SplitFields(line, fields_);
+    width_ = fields_.size();
+    for (std::string_view f : fields_) header_names_.emplace_back(Trim(f));
+    for (std::size_t k = 0; k < N; ++k) {
+      std::size_t found = width_;
+      for (std::size_t j = 0; j < width_; ++j) {
+        if (Trim(fields_[j]) != columns_[k]) continue;
+        if (found != width_) {
+          throw InputError(file_, 1, std::string(columns_[k]), "column appears twice in the header");
+        }
+        found = j;
+      }
+      if (found == width_) {
+        throw InputError(file_, 1, std::string(columns_[k]),
+                         "missing column (header is " + Quote(line) + ", expected '" + expected_header_ + "')");
+      }
+      index_[k] = found;
+    }
+  }
+
+  const std::string& file_;
+  const std::array<std::string_view, N>& columns_;
+  bool rows_required_;
+  OnRow& on_row_;
+  std::string expected_header_;
+  std::size_t line_number_ = 0;
+  std::size_t width_ = 0;
+  std::vector<std::string> header_names_;
+  std::array<std::size_t, N> index_{};
+  std::vector<std::string_view> fields_;
+  std::array<std::string_view, N> values_;
+  std::size_t rows_ = 0;
+  std::size_t blank_line_ = 0;  // first blank line seen, allowed only at the end
+};
+
+// Feeds `text` line by line ('\n'-separated; a last line without '\n' counts).
+template <typename Parser>
+void FeedText(std::string_view text, Parser& parser) {
+  std::size_t pos = 0;
+  while (pos < text.size()) {
+    std::size_t end = text.find('\n', pos);
+    if (end == std::string_view::npos) end = text.size();
+    parser.Line(text.substr(pos, end - pos));
+    pos = end + 1;
+  }
+}
+
+// Streams a file through `parser` in chunks: only one chunk and one line are in memory.
+template <typename Parser>
+void FeedFile(const fs::path& path, Parser& parser) {
+  std::string partial;  // a line cut by the chunk boundary
+  ReadFileInChunks(path, [&](std::string_view chunk) {
+    std::size_t pos = 0;
+    while (true) {
+      const std::size_t end = chunk.find('\n', pos);
+      if (end == std::string_view::npos) {
+        partial.append(chunk.substr(pos));
+        return;
+      }
+      if (partial.empty()) {
+        parser.Line(chunk.substr(pos, end - pos));
+      } else {
+        partial.append(chunk.substr(pos, end - pos));
+        parser.Line(partial);
+        partial.clear();
+      }
+      pos = end + 1;
+    }
+  });
+  if (!partial.empty()) parser.Line(partial);
+}
+
 template <std::size_t N, typename OnRow>
 void ParseCsv(std::string_view text, const std::string& file, const std::array<std::string_view, N>& columns,
               bool rows_required, OnRow&& on_row) {
-  if (text.starts_with("\xEF\xBB\xBF")) text.remove_prefix(3);
-  std::string expected_header;
-  for (std::size_t k = 0; k < N; ++k) expected_header.append(k ? "," : "").append(columns[k]);
+  CsvParser<N, std::remove_reference_t<OnRow>> parser(file, columns, rows_required, on_row);
+  FeedText(text, parser);
+  parser.Finish();
+}
 
-  std::size_t pos = 0;
-  std::size_t line_number = 0;
-  auto next_line = [&](std::string_view& line) {
-    if (pos >= text.size()) return false;
-    std::size_t end = text.find('\n', pos);
-    if (end == std::string_view::npos) end = text.size();
-    line = text.substr(pos, end - pos);
-    if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
-    pos = end + 1;
-    ++line_number;
-    return true;
-  };
-
-  std::string_view line;
-  if (!next_line(line) || IsBlank(line)) {
-    throw InputError(file, 1, "header", "file is empty; expected the header '" + expected_header + "'");
-  }
-  std::vector<std::string_view> fields;
-  SplitFields(line, fields);
-  const std::size_t width = fields.size();
-  std::vector<std::string> header_names;
-  for (std::string_view f : fields) header_names.emplace_back(Trim(f));
-  std::array<std::size_t, N> index{};
-  for (std::size_t k = 0; k < N; ++k) {
-    std::size_t found = width;
-    for (std::size_t j = 0; j < width; ++j) {
-      if (Trim(fields[j]) != columns[k]) continue;
-      if (found != width) {
-        throw InputError(file, 1, std::string(columns[k]), "column appears twice in the header");
-      }
-      found = j;
-    }
-    if (found == width) {
-      throw InputError(file, 1, std::string(columns[k]),
-                       "missing column (header is " + Quote(line) + ", expected '" + expected_header + "')");
-    }
-    index[k] = found;
-  }
-
-  std::array<std::string_view, N> values;
-  std::size_t rows = 0;
-  std::size_t blank_line = 0;  // first blank line seen, allowed only at the end
-  while (next_line(line)) {
-    if (IsBlank(line)) {
-      if (blank_line == 0) blank_line = line_number;
-      continue;
-    }
-    if (blank_line != 0) {
-      throw InputError(file, blank_line, "", "blank line inside the data (more rows follow at line " +
-                                                 std::to_string(line_number) + ")");
-    }
-    SplitFields(line, fields);
-    if (fields.size() != width) {
-      // Name the first column that is missing, or the first extra field.
-      const std::string field = fields.size() < width ? header_names[fields.size()]
-                                                      : "column " + std::to_string(width + 1) + " (extra)";
-      throw InputError(file, line_number, field,
-                       "wrong number of fields: " + std::to_string(fields.size()) + " instead of " +
-                           std::to_string(width));
-    }
-    for (std::size_t k = 0; k < N; ++k) values[k] = fields[index[k]];
-    on_row(line_number, values);
-    ++rows;
-  }
-  if (rows == 0 && rows_required) throw InputError(file, 2, "", "no data rows after the header");
+template <std::size_t N, typename OnRow>
+void ParseCsvFile(const fs::path& path, const std::array<std::string_view, N>& columns, bool rows_required,
+                  OnRow&& on_row) {
+  const std::string file = path.string();
+  CsvParser<N, std::remove_reference_t<OnRow>> parser(file, columns, rows_required, on_row);
+  FeedFile(path, parser);
+  parser.Finish();
 }
 
 void AppendDouble(std::string& out, double value) {
@@ -161,20 +232,19 @@ void RequireFinite(double value, std::string_view what, std::size_t row, std::st
               "' is not finite; it cannot be written");
 }
 
-std::string ReadRequired(const fs::path& path) {
+void RequireFile(const fs::path& path) {
   std::error_code ec;
   if (!fs::exists(path, ec)) {
     throw InputError(path.string(), 0, "", "required file is missing (a run folder holds odom.csv and cmd_vel.csv)");
   }
-  return ReadFile(path);
 }
 
 }  // namespace
 
-std::vector<OdomSample> ParseOdomCsv(std::string_view text, const std::string& file) {
-  std::vector<OdomSample> rows;
-  rows.reserve(text.size() / 120 + 1);
-  ParseCsv(text, file, kOdomColumns, true, [&](std::size_t line, const auto& v) {
+namespace {
+
+auto OdomRowParser(std::vector<OdomSample>& rows, const std::string& file) {
+  return [&rows, &file](std::size_t line, const auto& v) {
     OdomSample s;
     s.record_time = ParseDouble(v[0], file, line, kOdomColumns[0]);
     s.stamp = ParseDouble(v[1], file, line, kOdomColumns[1]);
@@ -185,36 +255,86 @@ std::vector<OdomSample> ParseOdomCsv(std::string_view text, const std::string& f
     s.vy = ParseDouble(v[6], file, line, kOdomColumns[6]);
     s.wz = ParseDouble(v[7], file, line, kOdomColumns[7]);
     rows.push_back(s);
-  });
-  return rows;
+  };
 }
 
-std::vector<CommandSample> ParseCommandCsv(std::string_view text, const std::string& file) {
-  std::vector<CommandSample> rows;
-  rows.reserve(text.size() / 60 + 1);
-  ParseCsv(text, file, kCommandColumns, true, [&](std::size_t line, const auto& v) {
+// A command component beyond its plausible bound is a corrupted file, not a command.
+double CheckedCommand(double value, double bound, const char* unit, const std::string& file, std::size_t line,
+                      std::string_view field) {
+  if (std::abs(value) <= bound) return value;
+  throw InputError(file, line, std::string(field),
+                   fmt::format("implausible command {:g} {} (|value| must be <= {:g}; see CommandLimits)", value,
+                               unit, bound));
+}
+
+auto CommandRowParser(std::vector<CommandSample>& rows, const std::string& file, const CommandLimits& limits) {
+  return [&rows, &file, limits](std::size_t line, const auto& v) {
+    const auto linear = [&](std::size_t k) {
+      return CheckedCommand(ParseDouble(v[k], file, line, kCommandColumns[k]), limits.max_linear_mps, "m/s", file,
+                            line, kCommandColumns[k]);
+    };
+    const auto angular = [&](std::size_t k) {
+      return CheckedCommand(ParseDouble(v[k], file, line, kCommandColumns[k]), limits.max_angular_rps, "rad/s",
+                            file, line, kCommandColumns[k]);
+    };
     CommandSample c;
     c.time = ParseDouble(v[0], file, line, kCommandColumns[0]);
-    c.linear_x = ParseDouble(v[1], file, line, kCommandColumns[1]);
-    c.linear_y = ParseDouble(v[2], file, line, kCommandColumns[2]);
-    c.linear_z = ParseDouble(v[3], file, line, kCommandColumns[3]);
-    c.angular_x = ParseDouble(v[4], file, line, kCommandColumns[4]);
-    c.angular_y = ParseDouble(v[5], file, line, kCommandColumns[5]);
-    c.angular_z = ParseDouble(v[6], file, line, kCommandColumns[6]);
+    c.linear_x = linear(1);
+    c.linear_y = linear(2);
+    c.linear_z = linear(3);
+    c.angular_x = angular(4);
+    c.angular_y = angular(5);
+    c.angular_z = angular(6);
     rows.push_back(c);
-  });
-  return rows;
+  };
 }
 
-std::vector<TerrainTrigger> ParseTriggerCsv(std::string_view text, const std::string& file) {
-  std::vector<TerrainTrigger> rows;
-  ParseCsv(text, file, kTriggerColumns, false, [&](std::size_t line, const auto& v) {
+auto TriggerRowParser(std::vector<TerrainTrigger>& rows, const std::string& file) {
+  return [&rows, &file](std::size_t line, const auto& v) {
     TerrainTrigger t;
     t.time = ParseDouble(v[0], file, line, kTriggerColumns[0]);
     t.scene = std::string(Trim(v[1]));
     if (t.scene.empty()) throw InputError(file, line, "Scene", "empty scene label");
     rows.push_back(std::move(t));
-  });
+  };
+}
+
+// Room for the rows of a file of `bytes`, estimated generously from a typical row width
+// (pages of an over-estimate that are never written do not become resident).
+std::size_t RowEstimate(const fs::path& path, std::size_t bytes_per_row) {
+  std::error_code ec;
+  const auto size = fs::file_size(path, ec);
+  return ec ? 0 : static_cast<std::size_t>(size / bytes_per_row) + 1;
+}
+
+}  // namespace
+
+bool CommandLimits::IsValid(std::string* error) const {
+  OptionsChecker check("CommandLimits");
+  check.Require(max_linear_mps > 0, "max_linear_mps", max_linear_mps, "must be > 0");
+  check.Require(max_angular_rps > 0, "max_angular_rps", max_angular_rps, "must be > 0");
+  return check.Finish(error);
+}
+
+std::vector<OdomSample> ParseOdomCsv(std::string_view text, const std::string& file) {
+  std::vector<OdomSample> rows;
+  rows.reserve(text.size() / 120 + 1);
+  ParseCsv(text, file, kOdomColumns, true, OdomRowParser(rows, file));
+  return rows;
+}
+
+std::vector<CommandSample> ParseCommandCsv(std::string_view text, const std::string& file,
+                                           const CommandLimits& limits) {
+  Validate(limits);
+  std::vector<CommandSample> rows;
+  rows.reserve(text.size() / 60 + 1);
+  ParseCsv(text, file, kCommandColumns, true, CommandRowParser(rows, file, limits));
+  return rows;
+}
+
+std::vector<TerrainTrigger> ParseTriggerCsv(std::string_view text, const std::string& file) {
+  std::vector<TerrainTrigger> rows;
+  ParseCsv(text, file, kTriggerColumns, false, TriggerRowParser(rows, file));
   return rows;
 }
 
@@ -268,7 +388,7 @@ std::string FormatTriggerCsv(const std::vector<TerrainTrigger>& triggers) {
   return out;
 }
 
-DrivingLog ReadDrivingLog(const fs::path& run_dir, LoadReport* report) {
+DrivingLog ReadDrivingLog(const fs::path& run_dir, LoadReport* report, const CommandLimits& limits) {
   std::error_code ec;
   if (!fs::is_directory(run_dir, ec)) {
     throw InputError(run_dir.string(), 0, "", fs::exists(run_dir, ec) ? "not a directory" : "run folder not found");
@@ -281,10 +401,19 @@ DrivingLog ReadDrivingLog(const fs::path& run_dir, LoadReport* report) {
   const fs::path odom_path = run_dir / kOdomFileName;
   const fs::path command_path = run_dir / kCommandFileName;
   const fs::path trigger_path = run_dir / kTriggerFileName;
-  log.odom = ParseOdomCsv(ReadRequired(odom_path), odom_path.string());
-  log.commands = ParseCommandCsv(ReadRequired(command_path), command_path.string());
+  // Streamed: the file's text is never held whole, only the parsed rows.
+  RequireFile(odom_path);
+  RequireFile(command_path);
+  Validate(limits);
+  const std::string odom_file = odom_path.string();
+  const std::string command_file = command_path.string();
+  const std::string trigger_file = trigger_path.string();
+  log.odom.reserve(RowEstimate(odom_path, 100));
+  ParseCsvFile(odom_path, kOdomColumns, true, OdomRowParser(log.odom, odom_file));
+  log.commands.reserve(RowEstimate(command_path, 50));
+  ParseCsvFile(command_path, kCommandColumns, true, CommandRowParser(log.commands, command_file, limits));
   const bool has_triggers = fs::exists(trigger_path, ec);
-  if (has_triggers) log.triggers = ParseTriggerCsv(ReadFile(trigger_path), trigger_path.string());
+  if (has_triggers) ParseCsvFile(trigger_path, kTriggerColumns, false, TriggerRowParser(log.triggers, trigger_file));
 
   if (report != nullptr) {
     report->run_dir = run_dir;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <iomanip>
 #include <sstream>
 
 #include "terrafe/core/body_frame.h"
@@ -124,6 +125,9 @@ bool PreprocessOptions::IsValid(std::string* error) const {
   check.Require(max_yaw_accel_rps2 > 0, "max_yaw_accel_rps2", max_yaw_accel_rps2, "must be > 0");
   check.Require(max_consecutive_spikes >= 1, "max_consecutive_spikes", max_consecutive_spikes, "must be >= 1");
   check.Require(min_segment_transitions >= 1, "min_segment_transitions", min_segment_transitions, "must be >= 1");
+  std::string nested_error;
+  check.Require(sample_times.IsValid(&nested_error), "sample_times", "", nested_error);
+  check.Require(command_limits.IsValid(&nested_error), "command_limits", "", nested_error);
   return check.Finish(error);
 }
 
@@ -147,7 +151,11 @@ std::string PreprocessReport::BriefDrops() const {
   item("spike", spike_rows);
   item("before-cmd", before_first_command_rows);
   item("stale-cmd", stale_command_rows);
-  item("unlabelled", unlabelled_rows);
+  if (unlabelled_rows > 0) {
+    out << (first ? "" : ", ") << "unlabelled " << unlabelled_rows << " (" << std::fixed << std::setprecision(1)
+        << unlabelled_s << std::defaultfloat << " s before the first trigger)";
+    first = false;
+  }
   item("short-seg", short_segment_rows);
   if (first) out << "none";
   return out.str();
@@ -168,7 +176,11 @@ std::string PreprocessReport::Summary() const {
   line(spike_rows, "spike rows (speed, yaw rate or acceleration beyond physical bounds)");
   line(before_first_command_rows, "rows before the first command");
   line(stale_command_rows, "rows whose latest command was too old");
-  line(unlabelled_rows, "rows before the first terrain trigger (terrain unknown)");
+  if (unlabelled_rows > 0) {
+    out << "  dropped " << unlabelled_rows << " rows (" << std::fixed << std::setprecision(1) << unlabelled_s
+        << std::defaultfloat << " s) before the first terrain trigger at t=" << first_trigger_time
+        << " s: terrain unknown (give it with --initial-scene NAME to keep them)\n";
+  }
   line(short_segment_rows, "rows in segments too short to keep");
   auto split = [&](std::size_t n, const char* what) {
     if (n > 0) out << "  split " << n << " time(s) at " << what << "\n";
@@ -179,6 +191,7 @@ std::string PreprocessReport::Summary() const {
   split(command_splits, "rows without a command in force");
   split(scene_splits, "terrain switches");
   split(sampling_splits, "places with no row near the sampling period");
+  out << "  sample times: " << timing.Describe() << "\n";
   out << "  commands: " << command_rows_read << " read";
   if (command_non_increasing_rows > 0) out << ", " << command_non_increasing_rows << " dropped (non-increasing time)";
   if (commands_before_odometry > 0) out << ", " << commands_before_odometry << " before the first odometry row";
@@ -212,9 +225,13 @@ std::vector<TransitionSet> BuildTransitionSets(const DrivingLog& log, const Prep
   report.command_rows_read = log.commands.size();
   report.trigger_rows_read = log.triggers.size();
 
-  const auto clock = [&](const OdomSample& s) {
-    return options.odom_clock == OdomClock::kMeasurement ? s.stamp : s.record_time;
-  };
+  // Times on the chosen clock, then the sample times when the run was received in bursts.
+  std::vector<double> row_time(log.odom.size());
+  for (std::size_t i = 0; i < log.odom.size(); ++i) {
+    row_time[i] = options.odom_clock == OdomClock::kMeasurement ? log.odom[i].stamp : log.odom[i].record_time;
+  }
+  row_time = RecoverSampleTimes(log.odom, row_time, options.sample_times, &report.timing);
+  const auto clock = [&](std::size_t i) { return row_time[i]; };
   const std::vector<CommandSample> commands = EffectiveCommands(log.commands, &report.command_non_increasing_rows);
 
   // 1a. Duplicates and non-increasing time.
@@ -226,7 +243,7 @@ std::vector<TransitionSet> BuildTransitionSets(const DrivingLog& log, const Prep
       ++report.duplicate_rows;
       continue;
     }
-    if (!ordered.empty() && clock(s) <= ordered.back().t) {
+    if (!ordered.empty() && clock(i) <= ordered.back().t) {
       const OdomSample& last = log.odom[ordered.back().row];
       if (SamePayload(s, last)) {
         ++report.repeated_rows;  // a stale re-publication, out of order
@@ -236,7 +253,7 @@ std::vector<TransitionSet> BuildTransitionSets(const DrivingLog& log, const Prep
       // Jackal logs do this): the new one replaces the stale one.
       const bool last_is_stale =
           ordered.size() >= 2 && SamePayload(last, log.odom[ordered[ordered.size() - 2].row]);
-      if (clock(s) == ordered.back().t && last_is_stale) {
+      if (clock(i) == ordered.back().t && last_is_stale) {
         ++report.repeated_rows;
         ordered.back().row = i;
         continue;
@@ -246,7 +263,7 @@ std::vector<TransitionSet> BuildTransitionSets(const DrivingLog& log, const Prep
     }
     Candidate c;
     c.row = i;
-    c.t = clock(s);
+    c.t = clock(i);
     ordered.push_back(std::move(c));
   }
   if (!ordered.empty()) {
@@ -287,6 +304,8 @@ std::vector<TransitionSet> BuildTransitionSets(const DrivingLog& log, const Prep
     std::vector<std::size_t> pending;
     Split pending_split = Split::kNone;
     bool force_accept = false;
+    // A rewind revisits rows: an absolutely bad one is counted on its first visit only.
+    std::vector<char> counted_bad(unfrozen.size(), 0);
     for (std::size_t k = 0; k < unfrozen.size();) {
       Candidate c = unfrozen[k];
       const OdomSample& s = log.odom[c.row];
@@ -294,7 +313,8 @@ std::vector<TransitionSet> BuildTransitionSets(const DrivingLog& log, const Prep
       const bool absolute_bad = std::abs(s.vx) > options.max_speed_mps || std::abs(s.vy) > options.max_speed_mps ||
                                 std::abs(s.wz) > options.max_yaw_rate_rps;
       if (absolute_bad) {
-        ++report.spike_rows;
+        if (!counted_bad[k]) ++report.spike_rows;
+        counted_bad[k] = 1;
         ++k;
         continue;
       }
@@ -336,9 +356,12 @@ std::vector<TransitionSet> BuildTransitionSets(const DrivingLog& log, const Prep
   }
 
   // 2-3. Commands in force and terrain labels.
-  const std::string initial_scene = NormalizeSceneLabel(options.scene);
-  const std::vector<SceneChange> changes = SceneChanges(log.triggers, initial_scene);
   const bool has_triggers = !log.triggers.empty();
+  // Before the first trigger: options.initial_scene if given, else options.scene.
+  const std::string initial_scene =
+      NormalizeSceneLabel(has_triggers && !options.initial_scene.empty() ? options.initial_scene : options.scene);
+  const std::vector<SceneChange> changes = SceneChanges(log.triggers, initial_scene);
+  double first_unlabelled_t = 0.0;
   std::vector<Candidate> labelled;
   labelled.reserve(clean.size());
   carry = Split::kNone;
@@ -357,6 +380,7 @@ std::vector<TransitionSet> BuildTransitionSets(const DrivingLog& log, const Prep
     }
     const std::string& scene = SceneAt(changes, initial_scene, c.t);
     if (has_triggers && scene.empty()) {
+      if (report.unlabelled_rows == 0) first_unlabelled_t = c.t;
       ++report.unlabelled_rows;
       carry = Split::kScene;
       continue;
@@ -366,6 +390,12 @@ std::vector<TransitionSet> BuildTransitionSets(const DrivingLog& log, const Prep
     c.split = carry;
     carry = Split::kNone;
     labelled.push_back(std::move(c));
+  }
+
+  if (report.unlabelled_rows > 0 && !changes.empty()) {
+    // Unlabelled rows are exactly those before the first trigger.
+    report.first_trigger_time = changes.front().time;
+    report.unlabelled_s = changes.front().time - first_unlabelled_t;
   }
 
   // 4. Segments.

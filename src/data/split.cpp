@@ -41,8 +41,19 @@ std::uint64_t SplitStreamId(const TransitionSet& set) {
   return h;
 }
 
+std::size_t TrainCount(std::size_t n, double train_fraction, std::uint64_t seed) {
+  const double exact = train_fraction * static_cast<double>(n);
+  const auto nearest = static_cast<std::size_t>(std::llround(exact));
+  if (n == 0 || (nearest > 0 && nearest < n)) return nearest;
+  // Nearest rounding would leave one side empty (a set of 1-2 transitions at 80/20): round
+  // at random instead, so that over many short sets each side gets its fraction.
+  const double floor = std::floor(exact);
+  const double u = static_cast<double>(Rng(seed ^ 0x5851f42d4c957f2dULL).engine()() >> 11) * 0x1.0p-53;
+  return static_cast<std::size_t>(floor) + (u < exact - floor ? 1 : 0);
+}
+
 IndexSplit SplitIndices(std::size_t n, double train_fraction, std::uint64_t seed, bool contiguous) {
-  const auto n_train = static_cast<std::size_t>(std::llround(train_fraction * static_cast<double>(n)));
+  const std::size_t n_train = TrainCount(n, train_fraction, seed);
   std::vector<std::size_t> order(n);
   std::iota(order.begin(), order.end(), std::size_t{0});
   if (!contiguous) {

@@ -78,6 +78,9 @@ RunStats ComputeRunStats(const DrivingLog& log, const PreprocessReport& report, 
   s.rows_kept = report.rows_kept;
   s.rows_dropped = report.dropped_rows();
   s.drops = report.BriefDrops();
+  s.retimed = report.timing.retimed;
+  s.bunched = report.timing.retimed || !report.timing.rejected.empty();
+  s.timing = report.timing.Describe();
   return s;
 }
 
@@ -112,6 +115,13 @@ std::string FormatRunStatsTable(const std::vector<RunStats>& stats) {
   out += "dropped odometry rows:\n";
   for (const RunStats& s : stats) {
     out += fmt::format("  {:<{}}  {:>6} dropped: {}\n", s.name, name_width, s.rows_dropped, s.drops);
+  }
+  const bool any_bunched = std::any_of(stats.begin(), stats.end(), [](const RunStats& s) { return s.bunched; });
+  if (any_bunched) {
+    out += "sample times (runs received in bursts):\n";
+    for (const RunStats& s : stats) {
+      if (s.bunched) out += fmt::format("  {:<{}}  {}\n", s.name, name_width, s.timing);
+    }
   }
   return out;
 }

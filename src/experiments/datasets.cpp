@@ -53,7 +53,7 @@ std::vector<fs::path> ExpandRunDirs(const std::vector<fs::path>& paths) {
 LoadedRuns LoadRuns(const std::vector<fs::path>& run_dirs, const data::PreprocessOptions& options) {
   LoadedRuns loaded;
   for (const auto& dir : run_dirs) {
-    const DrivingLog log = data::ReadDrivingLog(dir);
+    const DrivingLog log = data::ReadDrivingLog(dir, nullptr, options.command_limits);
     data::PreprocessOptions run_options = options;
     if (run_options.scene.empty() && log.triggers.empty()) run_options.scene = dir.filename().string();
     data::PreprocessReport report;
@@ -94,11 +94,33 @@ LearningData BuildLearningData(const std::vector<data::TransitionSet>& sets, con
   return out;
 }
 
+std::vector<std::string> DropEvalSetsTooSmall(std::vector<train::EvalSet>* eval_sets, int num_examples) {
+  std::vector<std::string> warnings;
+  const auto needed = static_cast<std::size_t>(std::max(num_examples, 0)) + 1;
+  std::vector<train::EvalSet> kept;
+  for (auto& set : *eval_sets) {
+    if (set.transitions.size() >= needed) {
+      kept.push_back(std::move(set));
+      continue;
+    }
+    warnings.push_back("evaluation set '" + set.name + "' (" + set.role + ") has " +
+                       std::to_string(set.transitions.size()) + " transitions, the in-training evaluation needs " +
+                       std::to_string(needed) + " (" + std::to_string(num_examples) +
+                       " examples + 1 query): not evaluated during training");
+  }
+  *eval_sets = std::move(kept);
+  return warnings;
+}
+
 void WriteTrainingProvenance(const fs::path& path, const TrainingProvenance& p) {
   const nlohmann::json json{{"train_scenes", p.train_scenes},
                             {"split", {{"train_fraction", p.split.train_fraction}, {"seed", p.split.seed},
                                        {"contiguous", p.split.contiguous}}},
-                            {"runs", p.runs}};
+                            {"runs", p.runs},
+                            {"loading", {{"initial_scene", p.loading.initial_scene},
+                                         {"max_command_speed_mps", p.loading.command_limits.max_linear_mps},
+                                         {"max_command_yaw_rate_rps", p.loading.command_limits.max_angular_rps},
+                                         {"recover_sample_times", p.loading.sample_times.enabled}}}};
   WriteFileAtomically(path, json.dump(2) + "\n");
 }
 
@@ -113,6 +135,15 @@ bool ReadTrainingProvenance(const fs::path& model_dir, TrainingProvenance* prove
     provenance->split.seed = json.at("split").at("seed").get<std::uint64_t>();
     provenance->split.contiguous = json.at("split").value("contiguous", false);
     provenance->runs = json.value("runs", std::vector<std::string>{});
+    if (json.contains("loading")) {
+      const auto& loading = json.at("loading");
+      provenance->loading.initial_scene = loading.value("initial_scene", std::string());
+      provenance->loading.command_limits.max_linear_mps =
+          loading.value("max_command_speed_mps", provenance->loading.command_limits.max_linear_mps);
+      provenance->loading.command_limits.max_angular_rps =
+          loading.value("max_command_yaw_rate_rps", provenance->loading.command_limits.max_angular_rps);
+      provenance->loading.sample_times.enabled = loading.value("recover_sample_times", true);
+    }
   } catch (const nlohmann::json::exception& e) {
     throw InputError(path.string(), 0, "", std::string("malformed training provenance: ") + e.what());
   }

@@ -51,7 +51,16 @@ OneStepTable EvaluateCheckpoints(const std::vector<fs::path>& checkpoint_dirs, c
     const auto too_small = [&](const std::vector<data::Transition>& t) {
       return t.size() <= static_cast<std::size_t>(options.num_examples);
     };
-    if (std::any_of(per_model.begin(), per_model.end(), too_small)) continue;
+    if (std::any_of(per_model.begin(), per_model.end(), too_small)) {
+      std::string why = merged.scene + ": too few transitions for " + std::to_string(options.num_examples) +
+                        " examples + 1 query (";
+      for (std::size_t m = 0; m < loaded.size(); ++m) {
+        why += (m ? ", " : "") + table.models[m] + " has " + std::to_string(per_model[m].size());
+        if (per_model[m].size() != merged.transitions.size()) why += " in its test split";
+      }
+      table.dropped.push_back(why + "; lower --examples to evaluate it)");
+      continue;
+    }
     table.scenes.push_back(merged.scene);
     std::string role = PaperSceneRole(merged.scene);
     if (trained_on) role = "in_distribution";

@@ -26,7 +26,10 @@ train::TrainSummary TrainOnRuns(const TrainRunRequest& request, const std::vecto
   const auto scenes = request.train_scenes.empty() ? PaperTrainScenes() : request.train_scenes;
   data::SplitOptions split;
   split.seed = options.seed;
-  const auto learning = BuildLearningData(sets, scenes, split);
+  auto learning = BuildLearningData(sets, scenes, split);
+  for (const auto& warning : DropEvalSetsTooSmall(&learning.eval_sets, options.eval_examples)) {
+    std::cerr << "warning: " << warning << "\n";
+  }
   if (request.verbose) {
     std::cout << "training " << models::ToString(options.model.kind) << " (k=" << options.model.num_bases << ", "
               << options.model.NumParameters() << " parameters, seed " << options.seed << ") on";
@@ -35,7 +38,7 @@ train::TrainSummary TrainOnRuns(const TrainRunRequest& request, const std::vecto
     for (const auto& e : learning.eval_sets) std::cout << " " << e.name << "/" << e.role;
     std::cout << "\n";
   }
-  WriteTrainingProvenance(request.out / "data.json", TrainingProvenance{scenes, split, request.run_paths});
+  WriteTrainingProvenance(request.out / "data.json", TrainingProvenance{scenes, split, request.run_paths, request.loading});
   return train::Train(options, learning.train_scenes, learning.eval_sets, request.out, request.show_progress);
 }
 

@@ -5,6 +5,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <string>
 #include <string_view>
 
@@ -34,7 +35,15 @@ class AtomicFileWriter {
   bool committed_ = false;
 };
 
-// Reads a whole file. Throws IoError naming the path on failure.
+// Reads a whole file (a regular file, or a FIFO/device read to its end). Throws IoError
+// naming the path and the errno text when it cannot be opened or a read fails, or when
+// memory for it cannot be allocated: never returns a prefix of the file.
 std::string ReadFile(const std::filesystem::path& path);
+
+// Reads a file front to back in pieces of at most chunk_size bytes, calling on_chunk for
+// each (the view is valid during the call only), so that a large file is never held in
+// memory whole. Throws IoError like ReadFile; exceptions of on_chunk propagate.
+void ReadFileInChunks(const std::filesystem::path& path, const std::function<void(std::string_view)>& on_chunk,
+                      std::size_t chunk_size = std::size_t{1} << 20);
 
 }  // namespace terrafe

@@ -16,7 +16,7 @@
 // a missing required file or column, an empty file, a header without rows (allowed in
 // triggers.csv: no triggers), a row with
 // the wrong number of fields, a blank line inside the data, a non-numeric, NaN, Inf or
-// out-of-range number, an empty scene label.
+// out-of-range number, a command beyond CommandLimits, an empty scene label.
 
 #include <cstddef>
 #include <filesystem>
@@ -32,6 +32,15 @@ inline constexpr std::string_view kOdomFileName = "odom.csv";
 inline constexpr std::string_view kCommandFileName = "cmd_vel.csv";
 inline constexpr std::string_view kTriggerFileName = "triggers.csv";
 
+// Plausible bounds of the commands in cmd_vel.csv: a value beyond them (1e300, a unit
+// mix-up) is refused with an InputError naming file, line and field, like a non-finite one.
+struct CommandLimits {
+  double max_linear_mps = 50.0;   // |linear.x|, |linear.y|, |linear.z|
+  double max_angular_rps = 50.0;  // |angular.x|, |angular.y|, |angular.z|
+
+  bool IsValid(std::string* error) const;
+};
+
 // What the reader saw (it never drops a row; see PreprocessReport for that).
 struct LoadReport {
   std::filesystem::path run_dir;
@@ -44,7 +53,10 @@ struct LoadReport {
 // Reads a run folder. DrivingLog::name is the folder's name. Throws InputError (bad or
 // missing content, missing required file, run_dir not a directory) or IoError (a file
 // exists but cannot be read).
-DrivingLog ReadDrivingLog(const std::filesystem::path& run_dir, LoadReport* report = nullptr);
+// The files are streamed (read in chunks and parsed line by line): memory holds the rows,
+// not the text. Commands beyond `limits` are refused (InputError).
+DrivingLog ReadDrivingLog(const std::filesystem::path& run_dir, LoadReport* report = nullptr,
+                          const CommandLimits& limits = {});
 
 // Writes a run folder (created if missing) in the same layout: odom.csv, cmd_vel.csv and,
 // only when the log has triggers, triggers.csv (a stale triggers.csv is removed otherwise).
@@ -58,7 +70,8 @@ void WriteDrivingLog(const std::filesystem::path& run_dir, const DrivingLog& log
 // The per-file parsers and formatters behind the two functions above. `file` is only used
 // in error messages.
 std::vector<OdomSample> ParseOdomCsv(std::string_view text, const std::string& file);
-std::vector<CommandSample> ParseCommandCsv(std::string_view text, const std::string& file);
+std::vector<CommandSample> ParseCommandCsv(std::string_view text, const std::string& file,
+                                           const CommandLimits& limits = {});
 std::vector<TerrainTrigger> ParseTriggerCsv(std::string_view text, const std::string& file);
 std::string FormatOdomCsv(const std::vector<OdomSample>& odom);
 std::string FormatCommandCsv(const std::vector<CommandSample>& commands);

@@ -3,6 +3,9 @@
 //
 // Pipeline, in order (each odometry row ends in exactly one bucket of PreprocessReport:
 // kept, subsampled out, or dropped for one reason):
+//  0. Sample times: when the run was received in bursts (many new measurements logged
+//     microseconds apart), every row's time is replaced by its recovered sample time
+//     (sample_times.h); the steps below use those times. Other runs keep their times.
 //  1. Clean the native-rate odometry (50-100 Hz):
 //     - duplicate:        identical to the previous row in every column (time included);
 //     - non-increasing:   time not after the last accepted row (but different content);
@@ -23,9 +26,10 @@
 //     replacing the earlier). Rows before the first command, or whose latest command is
 //     older than max_command_age_s, are dropped.
 //  3. Label rows with the terrain: the scene of the latest trigger at or before the row's
-//     time (labels normalised, "scene_1" -> "scene1"); before the first trigger, or with
-//     no triggers at all, options.scene. Rows with no label while the log has triggers
-//     are dropped (terrain unknown). Consecutive triggers with the same scene do not split.
+//     time (labels normalised, "scene_1" -> "scene1"); before the first trigger
+//     options.initial_scene (else options.scene), with no triggers at all options.scene.
+//     Rows with no label while the log has triggers are dropped (terrain unknown).
+//     Consecutive triggers with the same scene do not split.
 //  4. Split into segments at every gap longer than max_gap_s, every stall or
 //     discontinuity, every dropped row of step 2/3 and every change of scene; a
 //     transition never bridges a split.
@@ -48,6 +52,8 @@
 #include <vector>
 
 #include "terrafe/core/driving_log.h"
+#include "terrafe/data/log_io.h"
+#include "terrafe/data/sample_times.h"
 #include "terrafe/data/transition.h"
 
 namespace terrafe::data {
@@ -85,6 +91,17 @@ struct PreprocessOptions {
   // Terrain label for a log without triggers, and for the rows before its first trigger.
   // Normalised like trigger labels.
   std::string scene;
+  // The terrain before the first trigger of a log *with* triggers (CLI --initial-scene);
+  // overrides `scene` there. Empty: those rows are dropped as unlabelled.
+  std::string initial_scene;
+
+  // Sample-time recovery for runs received in bursts (see sample_times.h).
+  SampleTimeOptions sample_times;
+
+  // Plausible command bounds, applied when the log is read by a loader that takes these
+  // options (experiments::LoadRuns, `terrafe data stats`); BuildTransitionSets itself
+  // receives commands already read.
+  CommandLimits command_limits;
 
   bool IsValid(std::string* error) const;
 };
@@ -105,6 +122,8 @@ struct PreprocessReport {
   std::size_t before_first_command_rows = 0;
   std::size_t stale_command_rows = 0;
   std::size_t unlabelled_rows = 0;      // before the first trigger, no options.scene
+  double unlabelled_s = 0.0;            // seconds of odometry dropped before the first trigger
+  double first_trigger_time = 0.0;      // when unlabelled_rows > 0
   std::size_t short_segment_rows = 0;   // in segments below min_segment_transitions
 
   std::size_t subsampled_out_rows = 0;  // valid rows skipped by the ~10 Hz subsampling
@@ -119,6 +138,9 @@ struct PreprocessReport {
   std::size_t command_splits = 0;       // a row without a command in force
   std::size_t scene_splits = 0;
   std::size_t sampling_splits = 0;      // no row within [min_dt_s, max_gap_s] of the last kept one
+
+  // Sample times: whether the run was bunched and re-timed, and by how much.
+  SampleTimeReport timing;
 
   // Commands.
   std::size_t commands_before_odometry = 0;  // timed before the first odometry row

@@ -15,7 +15,11 @@
 namespace terrafe::data {
 
 struct SplitOptions {
-  double train_fraction = 0.8;  // in [0, 1]; round(train_fraction * n) transitions train
+  // In [0, 1]; round(train_fraction * n) transitions of a set train, except where that
+  // leaves one side empty (sets of 1-2 transitions at 0.8): there the count is rounded up
+  // with probability frac(train_fraction * n) (seeded), so short segments split 80/20 in
+  // expectation instead of all going to train.
+  double train_fraction = 0.8;
   std::uint64_t seed = 0;
   // false: a random subset (transitions keep their time order, chains are broken);
   // true: the first part of each set trains, the tail tests (chains kept, for k-step tests).
@@ -31,6 +35,9 @@ struct TrainTestSplit {
 
 // Throws OptionsError for invalid options.
 TrainTestSplit SplitTrainTest(const std::vector<TransitionSet>& sets, const SplitOptions& options = {});
+
+// The number of train transitions of a set of n (see SplitOptions::train_fraction).
+std::size_t TrainCount(std::size_t n, double train_fraction, std::uint64_t seed);
 
 // The split of one set of n transitions: sorted indices of the train and test parts.
 struct IndexSplit {

@@ -38,6 +38,9 @@ struct RunStats {
   std::size_t rows_kept = 0;
   std::size_t rows_dropped = 0;
   std::string drops;                  // PreprocessReport::BriefDrops()
+  bool retimed = false;               // sample times recovered (the run was received in bursts)
+  bool bunched = false;               // received in bursts (re-timed or not)
+  std::string timing;                 // SampleTimeReport::Describe()
 };
 
 RunStats ComputeRunStats(const DrivingLog& log, const PreprocessReport& report,
@@ -47,7 +50,8 @@ RunStats ComputeRunStats(const DrivingLog& log, const PreprocessReport& report,
 // per DIR). Throws what ReadDrivingLog and BuildTransitionSets throw.
 RunStats ComputeRunStats(const std::filesystem::path& run_dir, const PreprocessOptions& options = {});
 
-// A fixed-width table, one row per run, then one "drops" line per run.
+// A fixed-width table, one row per run, then one "drops" line per run, then one "sample
+// times" line per run that was received in bursts (re-timed, and by how much, or why not).
 std::string FormatRunStatsTable(const std::vector<RunStats>& stats);
 
 }  // namespace terrafe::data

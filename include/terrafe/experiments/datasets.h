@@ -45,12 +45,21 @@ struct LearningData {
 LearningData BuildLearningData(const std::vector<data::TransitionSet>& sets,
                                const std::vector<std::string>& train_scenes, const data::SplitOptions& split);
 
+// The in-training evaluation needs more than `num_examples` transitions per set: removes
+// the sets that have fewer (a run split into short segments, a scene with a few seconds of
+// driving) and returns one warning per removed set, naming it, so training goes on
+// without them instead of aborting.
+std::vector<std::string> DropEvalSetsTooSmall(std::vector<train::EvalSet>* eval_sets, int num_examples);
+
 // What a model was trained on, written by `terrafe train` as <out>/data.json, so
 // evaluations score training scenes on their held-out test split only.
 struct TrainingProvenance {
   std::vector<std::string> train_scenes;
   data::SplitOptions split;
   std::vector<std::string> runs;
+  // How the logs were loaded (written as "loading": initial_scene, command bounds,
+  // sample-time recovery); read back into these fields of PreprocessOptions.
+  data::PreprocessOptions loading;
 };
 void WriteTrainingProvenance(const std::filesystem::path& path, const TrainingProvenance& provenance);
 // Looks for data.json in `model_dir` and its parent (for a checkpoint folder);

@@ -17,9 +17,13 @@ struct OneStepTable {
   std::vector<std::string> roles;
   std::vector<long> num_queries;
   std::vector<std::vector<double>> mse;  // [scene][model]
+  // Scenes present in the data but not evaluated, each "scene: why".
+  std::vector<std::string> dropped;
 };
 
-// Evaluates every checkpoint on every scene of `sets` (grouped by scene label).
+// Evaluates every checkpoint on every scene of `sets` (grouped by scene label). A scene
+// with too few transitions for options.num_examples (for any model) is not evaluated and
+// listed in OneStepTable::dropped with the counts.
 OneStepTable EvaluateCheckpoints(const std::vector<std::filesystem::path>& checkpoint_dirs,
                                  const std::vector<std::string>& labels, const std::vector<data::TransitionSet>& sets,
                                  const train::OneStepOptions& options);

@@ -21,6 +21,7 @@ struct TrainRunRequest {
   train::TrainerOptions options;            // options.seed also seeds the 80/20 split
   std::vector<std::string> train_scenes;    // empty: the paper's training scenes
   std::vector<std::string> run_paths;       // recorded in data.json (provenance)
+  data::PreprocessOptions loading;          // how the runs were loaded, recorded in data.json
   std::filesystem::path out;
   bool show_progress = true;
   bool verbose = true;                      // print what is trained on what
