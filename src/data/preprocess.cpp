@@ -3,8 +3,9 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
-#include <iomanip>
 #include <sstream>
+
+#include <fmt/format.h>
 
 #include "terrafe/core/body_frame.h"
 #include "terrafe/core/error.h"
@@ -152,8 +153,8 @@ std::string PreprocessReport::BriefDrops() const {
   item("before-cmd", before_first_command_rows);
   item("stale-cmd", stale_command_rows);
   if (unlabelled_rows > 0) {
-    out << (first ? "" : ", ") << "unlabelled " << unlabelled_rows << " (" << std::fixed << std::setprecision(1)
-        << unlabelled_s << std::defaultfloat << " s before the first trigger)";
+    out << (first ? "" : ", ") << fmt::format("unlabelled {} ({:.1f} s before the first trigger)", unlabelled_rows,
+                                               unlabelled_s);
     first = false;
   }
   item("short-seg", short_segment_rows);
@@ -177,9 +178,9 @@ std::string PreprocessReport::Summary() const {
   line(before_first_command_rows, "rows before the first command");
   line(stale_command_rows, "rows whose latest command was too old");
   if (unlabelled_rows > 0) {
-    out << "  dropped " << unlabelled_rows << " rows (" << std::fixed << std::setprecision(1) << unlabelled_s
-        << std::defaultfloat << " s) before the first terrain trigger at t=" << first_trigger_time
-        << " s: terrain unknown (give it with --initial-scene NAME to keep them)\n";
+    out << fmt::format("  dropped {} rows ({:.1f} s) before the first terrain trigger at t={:.3f} s: terrain unknown "
+                       "(give it with --initial-scene NAME to keep them)\n",
+                       unlabelled_rows, unlabelled_s, first_trigger_time);
   }
   line(short_segment_rows, "rows in segments too short to keep");
   auto split = [&](std::size_t n, const char* what) {

@@ -70,11 +70,14 @@ void FitPiece(const std::vector<double>& r, const SampleTimeOptions& options, st
       std::clamp<std::size_t>(static_cast<std::size_t>(std::llround(options.block_s / T)), 2, m);
   std::vector<double> centers, offsets;
   for (std::size_t b = 0; b < m; b += block) {
-    const std::size_t end = std::min(m, b + block);
+    // A short last block (a burst or two) joins the one before: its minimum says little.
+    std::size_t end = std::min(m, b + block);
+    if (m - end < block / 2) end = m;
     double low = r[b] - static_cast<double>(b) * T;
     for (std::size_t k = b + 1; k < end; ++k) low = std::min(low, r[k] - static_cast<double>(k) * T);
     centers.push_back(0.5 * static_cast<double>(b + end - 1));
     offsets.push_back(low);
+    if (end == m) break;
   }
   std::size_t seg = 0;
   for (std::size_t k = 0; k < m; ++k) {

@@ -1,5 +1,6 @@
 terrafe_add_test(test_data
-  SOURCES log_io_test.cpp preprocess_test.cpp real_logs_test.cpp split_test.cpp dataset_test.cpp
+  SOURCES log_io_test.cpp preprocess_test.cpp real_logs_test.cpp split_test.cpp dataset_test.cpp bursty_log_test.cpp
+    read_file_test.cpp preprocess_invariant_test.cpp
   DEPS terrafe::data)
 
 # A bursty copy of a run folder, for trying the loader by hand (not a test).

@@ -91,7 +91,9 @@ TEST_F(LogIoTest, WriteReadRoundTripIsBitExact) {
   log.triggers = {{0.5, "scene_0"}, {1.0 / 7.0, "scene_1"}};
   WriteDrivingLog(dir_, log);
   LoadReport report;
-  const DrivingLog back = ReadDrivingLog(dir_, &report);
+  // Extreme commands are implausible (CommandLimits) but must still round-trip when allowed.
+  const CommandLimits unbounded{std::numeric_limits<double>::max(), std::numeric_limits<double>::max()};
+  const DrivingLog back = ReadDrivingLog(dir_, &report, unbounded);
   ExpectBitExact(log, back);
   EXPECT_EQ(back.name, dir_.filename().string());
   EXPECT_TRUE(report.has_triggers);

@@ -50,7 +50,9 @@ TEST(SplitTest, DeterministicDisjointCoveringWithTheRightFraction) {
     for (double t : Times(split.train[k])) EXPECT_TRUE(all.insert(t).second);
     for (double t : Times(split.test[k])) EXPECT_TRUE(all.insert(t).second) << "train and test overlap";
     EXPECT_EQ(all.size(), sets[k].size());
-    EXPECT_EQ(split.train[k].size(), static_cast<std::size_t>(std::llround(0.8 * sets[k].size())));
+    if (sets[k].size() >= 3) {  // nearest rounding; 1-2 transitions round at random (below)
+      EXPECT_EQ(split.train[k].size(), static_cast<std::size_t>(std::llround(0.8 * sets[k].size())));
+    }
     // Kept in time order.
     EXPECT_TRUE(std::is_sorted(split.train[k].transitions.begin(), split.train[k].transitions.end(),
                                [](const Transition& a, const Transition& b) { return a.time < b.time; }));
@@ -91,6 +93,35 @@ TEST(SplitTest, FractionAndContiguousMode) {
   EXPECT_THROW(SplitTrainTest({set}, options), OptionsError);
   const IndexSplit empty = SplitIndices(0, 0.8, 1);
   EXPECT_TRUE(empty.train.empty() && empty.test.empty());
+}
+
+// Issue 12 A.1: a run split into many 1-2 transition segments sent every one of them to
+// train (round(0.8) = 1, round(1.6) = 2) and left the test split empty.
+TEST(SplitTest, ShortSegmentsSplitEightyTwentyInExpectation) {
+  for (std::size_t n : {1u, 2u}) {
+    std::vector<TransitionSet> sets;
+    for (int i = 0; i < 2000; ++i) sets.push_back(MakeSet("run", "grass", n, 10.0 * i));
+    SplitOptions options;
+    options.seed = 3;
+    const TrainTestSplit split = SplitTrainTest(sets, options);
+    std::size_t train = 0, test = 0;
+    for (std::size_t k = 0; k < sets.size(); ++k) {
+      train += split.train[k].size();
+      test += split.test[k].size();
+      EXPECT_EQ(split.train[k].size() + split.test[k].size(), n);
+    }
+    const double fraction = static_cast<double>(test) / static_cast<double>(train + test);
+    EXPECT_NEAR(fraction, 0.2, 0.03) << n << "-transition sets: " << train << " train, " << test << " test";
+    // Still a property of the seed and the set alone.
+    EXPECT_EQ(Times(SplitTrainTest({sets[17]}, options).test[0]), Times(split.test[17]));
+  }
+  // Where nearest rounding leaves both sides non-empty it is unchanged.
+  for (std::size_t n = 3; n < 50; ++n) {
+    EXPECT_EQ(TrainCount(n, 0.8, 99), static_cast<std::size_t>(std::llround(0.8 * n)));
+  }
+  EXPECT_EQ(TrainCount(1, 1.0, 5), 1u);
+  EXPECT_EQ(TrainCount(1, 0.0, 5), 0u);
+  EXPECT_EQ(TrainCount(0, 0.8, 5), 0u);
 }
 
 }  // namespace
