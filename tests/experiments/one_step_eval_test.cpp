@@ -2,6 +2,13 @@
 
 #include <gtest/gtest.h>
 
+#include <filesystem>
+
+#include "data/synthetic_log.h"
+#include "terrafe/data/preprocess.h"
+#include "terrafe/experiments/datasets.h"
+#include "terrafe/experiments/training.h"
+
 namespace terrafe::experiments {
 namespace {
 
@@ -20,6 +27,61 @@ TEST(OneStepSummary, MedianMinMaxOverModelsSharingALabel) {
   EXPECT_DOUBLE_EQ(summary.max[0][0], 3.0);
   EXPECT_DOUBLE_EQ(summary.median[0][1], 15.0);
   EXPECT_NE(FormatOneStepTable(table).find("2 [1, 3]"), std::string::npos) << FormatOneStepTable(table);
+}
+
+std::vector<data::TransitionSet> SyntheticScene(const std::string& scene, double seconds) {
+  data::PreprocessOptions options;
+  options.scene = scene;
+  return data::BuildTransitionSets(data::testing::MakeSyntheticLog({.duration_s = seconds}), options);
+}
+
+// Issue 12 A.1 and A.6: a scene too small for the requested examples neither aborts a
+// training run (its in-training evaluation is skipped with a warning naming it) nor
+// disappears silently from `eval` (it is listed with the counts).
+TEST(OneStepEval, ScenesTooSmallAreSkippedByTrainingAndNamedByEval) {
+  namespace fs = std::filesystem;
+  const fs::path out = fs::temp_directory_path() / ("terrafe_small_eval_" + std::to_string(::getpid()));
+  fs::remove_all(out);
+  std::vector<data::TransitionSet> sets = SyntheticScene("big", 30.0);  // ~300 transitions
+  for (auto& s : SyntheticScene("small", 3.0)) sets.push_back(s);      // ~30
+  TrainRunRequest request;
+  request.options = PresetTrainerOptions("fe", "quick");
+  request.options.model.num_bases = 2;
+  request.options.model.hidden = {8};
+  request.options.steps = 2;
+  request.options.functions_per_batch = 2;
+  request.options.example_points = 5;
+  request.options.query_points = 10;
+  request.options.eval_every = 1;
+  request.options.checkpoint_every = 2;
+  request.options.eval_examples = 100;  // big's 20 % test split (~60) and small (~30) are too small
+  request.options.num_threads = 1;
+  request.train_scenes = {"big"};
+  request.out = out;
+  request.show_progress = false;
+  request.verbose = false;
+  ASSERT_NO_THROW(TrainOnRuns(request, sets));
+
+  std::vector<train::EvalSet> eval_sets = {{"big", "in_distribution", sets.front().transitions},
+                                           {"small", "heldout", sets.back().transitions}};
+  const auto warnings = DropEvalSetsTooSmall(&eval_sets, 100);
+  ASSERT_EQ(eval_sets.size(), 1u);
+  ASSERT_EQ(warnings.size(), 1u);
+  EXPECT_NE(warnings[0].find("'small'"), std::string::npos) << warnings[0];
+
+  train::OneStepOptions options;
+  options.num_examples = 100;
+  auto table = EvaluateCheckpoints({out}, {"fe"}, sets, options);
+  EXPECT_TRUE(table.scenes.empty());
+  ASSERT_EQ(table.dropped.size(), 2u);
+  EXPECT_EQ(table.dropped[0].rfind("big: too few transitions", 0), 0u) << table.dropped[0];
+  EXPECT_NE(table.dropped[0].find("in its test split"), std::string::npos) << table.dropped[0];
+  EXPECT_EQ(table.dropped[1].rfind("small:", 0), 0u) << table.dropped[1];
+  options.num_examples = 10;
+  table = EvaluateCheckpoints({out}, {"fe"}, sets, options);
+  EXPECT_EQ(table.scenes, (std::vector<std::string>{"big", "small"}));
+  EXPECT_TRUE(table.dropped.empty());
+  fs::remove_all(out);
 }
 
 }  // namespace
