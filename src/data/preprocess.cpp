@@ -298,6 +298,9 @@ std::vector<TransitionSet> BuildTransitionSets(const DrivingLog& log, const Prep
     a = b + 1;
   }
 
+  // Each stage's input is released once the next holds the survivors (peak memory on big logs).
+  std::vector<Candidate>().swap(ordered);
+
   // 1c. Spikes, relative to the last accepted row; a persistent jump is a discontinuity.
   std::vector<Candidate> clean;
   clean.reserve(unfrozen.size());
@@ -356,6 +359,8 @@ std::vector<TransitionSet> BuildTransitionSets(const DrivingLog& log, const Prep
     report.spike_rows += pending.size();
   }
 
+  std::vector<Candidate>().swap(unfrozen);
+
   // 2-3. Commands in force and terrain labels.
   const bool has_triggers = !log.triggers.empty();
   // Before the first trigger: options.initial_scene if given, else options.scene.
@@ -398,6 +403,9 @@ std::vector<TransitionSet> BuildTransitionSets(const DrivingLog& log, const Prep
     report.first_trigger_time = changes.front().time;
     report.unlabelled_s = changes.front().time - first_unlabelled_t;
   }
+
+  std::vector<Candidate>().swap(clean);
+  std::vector<double>().swap(row_time);
 
   // 4. Segments.
   std::vector<std::vector<const Candidate*>> segments;
