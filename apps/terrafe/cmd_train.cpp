@@ -4,6 +4,7 @@
 #include <nlohmann/json.hpp>
 
 #include "commands.h"
+#include "log_options.h"
 #include "terrafe/core/file_io.h"
 #include "terrafe/experiments/datasets.h"
 #include "terrafe/experiments/training.h"
@@ -26,6 +27,7 @@ struct TrainArgs {
   bool bf16 = false;
   bool reset_optimizer = false;
   bool quiet = false;
+  LogLoadingArgs loading;
 };
 
 train::TrainerOptions OptionsFor(const TrainArgs& args) {
@@ -73,11 +75,14 @@ void RegisterTrain(CLI::App& app) {
                 "Resume even when the checkpoint's optimizer state is missing or corrupted, with a fresh Adam state "
                 "(recorded in the manifest; results differ from an uninterrupted run)");
   cmd->add_flag("-q,--quiet", args->quiet, "No progress bar");
+  args->loading.AddTo(cmd);
   cmd->callback([args] {
     const auto options = OptionsFor(*args);
     std::vector<std::filesystem::path> paths(args->data.begin(), args->data.end());
-    const auto runs = experiments::LoadRuns(experiments::ExpandRunDirs(paths), data::PreprocessOptions{});
+    const auto loading = args->loading.Options();
+    const auto runs = experiments::LoadRuns(experiments::ExpandRunDirs(paths), loading);
     experiments::TrainRunRequest request;
+    request.loading = loading;
     request.options = options;
     request.train_scenes = args->train_scenes;
     request.run_paths = args->data;
