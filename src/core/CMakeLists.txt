@@ -1,3 +1,5 @@
 terrafe_add_library(core
-  SOURCES body_frame.cpp error.cpp file_io.cpp options.cpp progress.cpp se2.cpp
+  SOURCES body_frame.cpp error.cpp file_io.cpp folder_lock.cpp memory.cpp options.cpp progress.cpp rng.cpp se2.cpp
   DEPS Eigen3::Eigen Threads::Threads)
+# The portable sampler's arithmetic must not be fused into FMAs differently per target.
+set_source_files_properties(rng.cpp PROPERTIES COMPILE_OPTIONS "-ffp-contract=off")

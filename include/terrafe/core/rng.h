@@ -2,6 +2,17 @@
 // Seeded random numbers. Every random thing in terrafe takes an Rng (or a seed),
 // so every run can be replayed. Streams for sub-components are derived with
 // Fork(), which depends only on the parent seed and the stream id.
+//
+// Portable: the same seed gives the same numbers with any standard library. The
+// engine is std::mt19937_64 (its output sequence is fixed by the C++ standard); the
+// <random> distributions are not (their algorithms are implementation-defined), so
+// every conversion below is terrafe's own fixed recipe (src/core/rng.cpp, compiled
+// without floating-point contraction, with no libm call other than sqrt):
+//   Uniform      the top 53 bits of one engine output times 2^-53, in [0, 1), scaled;
+//   Normal       Marsaglia's polar method on two such uniforms mapped to [-1, 1),
+//                with a fixed series for the logarithm; the second value of each
+//                accepted pair is returned by the next call;
+//   UniformInt   one engine output modulo the range, rejecting the biased low outputs.
 
 #include <cstdint>
 #include <random>
@@ -14,16 +25,11 @@ class Rng {
 
   std::uint64_t seed() const { return seed_; }
 
-  double Uniform(double lo = 0.0, double hi = 1.0) {
-    return lo + (hi - lo) * std::uniform_real_distribution<double>(0.0, 1.0)(engine_);
-  }
-  double Normal(double mean = 0.0, double stddev = 1.0) {
-    return mean + stddev * normal_(engine_);
-  }
-  // Uniform integer in [lo, hi].
-  std::int64_t UniformInt(std::int64_t lo, std::int64_t hi) {
-    return std::uniform_int_distribution<std::int64_t>(lo, hi)(engine_);
-  }
+  // Uniform in [lo, hi).
+  double Uniform(double lo = 0.0, double hi = 1.0);
+  double Normal(double mean = 0.0, double stddev = 1.0);
+  // Uniform integer in [lo, hi] (lo <= hi).
+  std::int64_t UniformInt(std::int64_t lo, std::int64_t hi);
   bool Bernoulli(double p) { return Uniform() < p; }
 
   // An independent generator for a named sub-stream.
@@ -42,7 +48,8 @@ class Rng {
 
   std::uint64_t seed_;
   std::mt19937_64 engine_;
-  std::normal_distribution<double> normal_{0.0, 1.0};
+  bool has_spare_normal_ = false;  // the polar method's second value, not yet returned
+  double spare_normal_ = 0.0;
 };
 
 }  // namespace terrafe
