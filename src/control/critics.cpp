@@ -37,6 +37,20 @@ inline const float* StateAt(const CriticData& d, int k, int t) {
   return d.states.data() + (static_cast<std::size_t>(k) * (d.horizon + 1) + t) * kStateDim;
 }
 
+inline bool FiniteState(const float* s) {
+  bool finite = true;
+  for (int i = 0; i < kStateDim; ++i) finite = finite && std::isfinite(s[i]);
+  return finite;
+}
+
+constexpr float kInfiniteCost = std::numeric_limits<float>::infinity();
+
+// A critic's term as a float cost: NaN and anything beyond float's range become +∞
+// (a double above FLT_MAX has no float value to convert to).
+inline float ToCost(double term) {
+  return term <= std::numeric_limits<float>::max() ? static_cast<float>(term) : kInfiniteCost;
+}
+
 // Remaining path length along the waypoints from a position, with the target advancing
 // past each waypoint whose radius the rollout enters (shared by goal and progress).
 // Geodesic mode: the distance to a waypoint is read from a grid distance field that
@@ -80,6 +94,8 @@ class PathCritic : public Critic {
   // the straight line to the grid's edge is added) or the straight line.
   double Distance(int i, double x, double y) const {
     const auto& w = waypoints_[static_cast<std::size_t>(i)];
+    // NaN would survive the clamps below and reach the int conversion (an index anywhere).
+    if (!std::isfinite(x) || !std::isfinite(y)) return std::numeric_limits<double>::infinity();
     if (fields_.empty()) return std::hypot(x - w.x, y - w.y);
     const double cx = std::clamp(x, x0_, x0_ + (nx_ - 1) * resolution_);
     const double cy = std::clamp(y, y0_, y0_ + (ny_ - 1) * resolution_);
@@ -93,13 +109,15 @@ class PathCritic : public Critic {
     return d + std::hypot(x - cx, y - cy);
   }
 
-  // Calls visit(t, remaining) for t = 1..T of sample k.
+  // Calls visit(t, remaining) for t = 1..T of sample k; stops and returns false at the
+  // first step whose state is not finite (the sample then costs +∞).
   template <typename Visit>
-  void Walk(const CriticData& d, int k, Visit&& visit) const {
+  bool Walk(const CriticData& d, int k, Visit&& visit) const {
     const int n = static_cast<int>(waypoints_.size());
     int target = std::clamp(d.next_waypoint, 0, n);
     for (int t = 1; t <= d.horizon; ++t) {
       const float* s = StateAt(d, k, t);
+      if (!FiniteState(s)) return false;
       double remaining = 0.0;
       while (target < n) {
         const double straight = std::hypot(s[kPx] - waypoints_[target].x, s[kPy] - waypoints_[target].y);
@@ -112,6 +130,7 @@ class PathCritic : public Critic {
       }
       visit(t, remaining);
     }
+    return true;
   }
 
   std::vector<sim::Waypoint> waypoints_;
@@ -204,8 +223,8 @@ class GoalCritic final : public PathCritic {
   void DoScore(const CriticData& d) const override {
     for (int k = 0; k < d.num_samples; ++k) {
       double last = 0.0;
-      Walk(d, k, [&](int, double remaining) { last = remaining; });
-      d.costs[k] += static_cast<float>(weight_ * last);
+      const bool finite = Walk(d, k, [&](int, double remaining) { last = remaining; });
+      d.costs[k] += finite ? ToCost(weight_ * last) : kInfiniteCost;
     }
   }
 };
@@ -218,8 +237,8 @@ class WaypointProgressCritic final : public PathCritic {
   void DoScore(const CriticData& d) const override {
     for (int k = 0; k < d.num_samples; ++k) {
       double sum = 0.0;
-      Walk(d, k, [&](int, double remaining) { sum += remaining; });
-      d.costs[k] += static_cast<float>(weight_ * sum / d.horizon);
+      const bool finite = Walk(d, k, [&](int, double remaining) { sum += remaining; });
+      d.costs[k] += finite ? ToCost(weight_ * sum / d.horizon) : kInfiniteCost;
     }
   }
 };
@@ -306,9 +325,12 @@ class TreeClearanceCritic final : public Critic {
       double sum = 0.0;
       int contact_steps = 0;
       int first_contact = 0;  // 0: none
+      bool finite = true;
       for (int t = 1; t <= d.horizon; ++t) {
         const float* s = StateAt(d, k, t);
-        if (!std::isfinite(s[kPx]) || !std::isfinite(s[kPy])) continue;
+        finite = FiniteState(s);
+        if (!finite) break;
+        // Outside the field (huge coordinates included) is compared before any index is made.
         const double gx = (s[kPx] - x0_) / resolution_, gy = (s[kPy] - y0_) / resolution_;
         if (gx < 0.0 || gy < 0.0 || gx >= nx_ - 1 || gy >= ny_ - 1) continue;
         const std::size_t c = static_cast<std::size_t>(gy) * nx_ + static_cast<std::size_t>(gx);
@@ -338,7 +360,7 @@ class TreeClearanceCritic final : public Critic {
       if (first_contact > 0) {
         collision = collision_cost_ * (contact_steps + (d.horizon - first_contact + 1)) / (2.0 * d.horizon);
       }
-      d.costs[k] += static_cast<float>(collision + weight_ * sum / d.horizon);
+      d.costs[k] += finite ? ToCost(collision + weight_ * sum / d.horizon) : kInfiniteCost;
     }
   }
 
@@ -368,11 +390,14 @@ class SpeedCritic final : public Critic {
   void DoScore(const CriticData& d) const override {
     for (int k = 0; k < d.num_samples; ++k) {
       double sum = 0.0;
-      for (int t = 1; t <= d.horizon; ++t) {
-        const double e = StateAt(d, k, t)[kVx] - target_;
+      bool finite = true;
+      for (int t = 1; t <= d.horizon && finite; ++t) {
+        const float* s = StateAt(d, k, t);
+        finite = FiniteState(s);
+        const double e = s[kVx] - target_;
         sum += e * e;
       }
-      d.costs[k] += static_cast<float>(weight_ * sum / d.horizon);
+      d.costs[k] += finite ? ToCost(weight_ * sum / d.horizon) : kInfiniteCost;
     }
   }
 
@@ -397,14 +422,17 @@ class LimitsCritic final : public Critic {
   void DoScore(const CriticData& d) const override {
     for (int k = 0; k < d.num_samples; ++k) {
       double sum = 0.0;
-      for (int t = 1; t <= d.horizon; ++t) {
+      bool finite = true;
+      for (int t = 1; t <= d.horizon && finite; ++t) {
         const float* s = StateAt(d, k, t);
+        // max(0, NaN) is 0: a NaN must be caught here, not in the sum.
+        finite = FiniteState(s);
         const double lateral = std::max(0.0, std::abs(static_cast<double>(s[kVy])) - max_lateral_);
         const double reverse = std::max(0.0, -static_cast<double>(s[kVx]));
         const double yaw = std::max(0.0, std::abs(static_cast<double>(s[kWz])) - max_yaw_rate_);
         sum += lateral * lateral + reverse * reverse + yaw * yaw;
       }
-      d.costs[k] += static_cast<float>(weight_ * sum / d.horizon);
+      d.costs[k] += finite ? ToCost(weight_ * sum / d.horizon) : kInfiniteCost;
     }
   }
 
@@ -424,13 +452,15 @@ class SmoothnessCritic final : public Critic {
       const float* u = d.controls.data() + static_cast<std::size_t>(k) * d.horizon * kCommandDim;
       double prev_v = d.previous_command[kVCmd], prev_w = d.previous_command[kWCmd];
       double sum = 0.0;
-      for (int t = 0; t < d.horizon; ++t) {
+      bool finite = std::isfinite(prev_v) && std::isfinite(prev_w);
+      for (int t = 0; t < d.horizon && finite; ++t) {
+        finite = std::isfinite(u[2 * t]) && std::isfinite(u[2 * t + 1]);
         const double dv = (u[2 * t] - prev_v) * inv_dt, dw = (u[2 * t + 1] - prev_w) * inv_dt;
         sum += dv * dv + dw * dw;
         prev_v = u[2 * t];
         prev_w = u[2 * t + 1];
       }
-      d.costs[k] += static_cast<float>(weight_ * sum / d.horizon);
+      d.costs[k] += finite ? ToCost(weight_ * sum / d.horizon) : kInfiniteCost;
     }
   }
 };
@@ -535,16 +565,25 @@ void CriticSet::SetScene(const PlanningScene& scene) {
 }
 
 void CriticSet::Score(const CriticData& data, bool record_contributions) {
+  if (record_contributions && before_.size() < static_cast<std::size_t>(data.num_samples)) {
+    before_.resize(static_cast<std::size_t>(data.num_samples));
+  }
   for (std::size_t i = 0; i < critics_.size(); ++i) {
     if (!record_contributions) {
       critics_[i]->Score(data);
       continue;
     }
-    double before = 0.0, after = 0.0;
-    for (int k = 0; k < data.num_samples; ++k) before += data.costs[k];
+    std::copy(data.costs.begin(), data.costs.begin() + data.num_samples, before_.begin());
     critics_[i]->Score(data);
-    for (int k = 0; k < data.num_samples; ++k) after += data.costs[k];
-    contributions_[i] = (after - before) / std::max(1, data.num_samples);
+    // Over the samples still finite: one +∞ sample would make every mean ∞ or NaN.
+    double added = 0.0;
+    int finite = 0;
+    for (int k = 0; k < data.num_samples; ++k) {
+      if (!std::isfinite(data.costs[k])) continue;
+      added += static_cast<double>(data.costs[k]) - before_[static_cast<std::size_t>(k)];
+      ++finite;
+    }
+    contributions_[i] = finite > 0 ? added / finite : 0.0;
   }
 }
 

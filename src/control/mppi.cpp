@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "terrafe/control/savitzky_golay.h"
+#include "terrafe/core/memory.h"
 #include "terrafe/core/options.h"
 
 namespace terrafe::control {
@@ -21,10 +22,13 @@ double Ms(Clock::time_point a, Clock::time_point b) { return std::chrono::durati
 
 bool MppiOptions::IsValid(std::string* error) const {
   OptionsChecker check("MppiOptions");
-  check.Require(num_samples >= 1, "num_samples", num_samples, "must be >= 1");
-  check.Require(horizon >= 1, "horizon", horizon, "must be >= 1");
-  check.Require(std::isfinite(dt_s) && dt_s > 0, "dt_s", dt_s, "must be > 0");
-  check.Require(num_iterations >= 1, "num_iterations", num_iterations, "must be >= 1");
+  check.Require(num_samples >= 1 && num_samples <= kMaxSamples, "num_samples", num_samples,
+                "must be in [1, " + std::to_string(kMaxSamples) + "]");
+  check.Require(horizon >= 1 && horizon <= kMaxHorizon, "horizon", horizon,
+                "must be in [1, " + std::to_string(kMaxHorizon) + "]");
+  check.Require(std::isfinite(dt_s) && dt_s >= kMinDt && dt_s <= kMaxDt, "dt_s", dt_s, "must be in [1e-4, 10] s");
+  check.Require(num_iterations >= 1 && num_iterations <= kMaxIterations, "num_iterations", num_iterations,
+                "must be in [1, " + std::to_string(kMaxIterations) + "] (passes per control step)");
   check.Require(std::isfinite(temperature) && temperature > 0, "temperature", temperature, "must be > 0");
   check.Require(std::isfinite(control_cost_gamma) && control_cost_gamma >= 0, "control_cost_gamma",
                 control_cost_gamma, "must be >= 0");
@@ -32,8 +36,8 @@ bool MppiOptions::IsValid(std::string* error) const {
   check.Require(std::isfinite(noise_std[1]) && noise_std[1] > 0, "noise_std[1]", noise_std[1], "must be > 0");
   check.Require(zero_mean_fraction >= 0 && zero_mean_fraction <= 0.5, "zero_mean_fraction", zero_mean_fraction,
                 "must be in [0, 0.5]");
-  check.Require(savgol_window == 0 || (savgol_window >= 3 && savgol_window % 2 == 1), "savgol_window",
-                savgol_window, "must be 0 (off) or odd and >= 3");
+  check.Require(savgol_window == 0 || (savgol_window >= 3 && savgol_window <= kMaxSavgolWindow && savgol_window % 2 == 1),
+                "savgol_window", savgol_window, "must be 0 (off) or odd and in [3, 1001]");
   check.Require(savgol_window == 0 || (savgol_order >= 0 && savgol_order < savgol_window), "savgol_order",
                 savgol_order, "must be in [0, savgol_window)");
   check.Require(std::isfinite(v_min_mps) && v_min_mps <= 0, "v_min_mps", v_min_mps, "must be <= 0");
@@ -45,6 +49,30 @@ bool MppiOptions::IsValid(std::string* error) const {
   check.Require(std::isfinite(w_rate_max_radps2) && w_rate_max_radps2 > 0, "w_rate_max_radps2",
                 w_rate_max_radps2, "must be > 0");
   return check.Finish(error);
+}
+
+std::uint64_t MppiBufferBytes(const MppiOptions& o) {
+  const auto k = static_cast<std::uint64_t>(std::max(o.num_samples, 0));
+  const auto t = static_cast<std::uint64_t>(std::max(o.horizon, 0));
+  const std::uint64_t window = o.savgol_window > 0 ? static_cast<std::uint64_t>(o.savgol_window) : 0;
+  const std::uint64_t m = window / 2;
+  constexpr std::uint64_t kD = sizeof(double), kF = sizeof(float), kU = kCommandDim, kS = kStateDim;
+  // The members the constructor sizes, in its order.
+  const std::uint64_t parts[] = {
+      SaturatingProduct({t, kU, kD}),         // mean_ [T][2]
+      SaturatingProduct({k, t, kU, kD}),      // noise_ [K][T][2]
+      SaturatingProduct({t, kU, kD}),         // scratch_ [T][2]
+      SaturatingProduct({k, t, kU, kF}),      // controls_ [K][T][2]
+      SaturatingProduct({k, t + 1, kS, kF}),  // states_ [K][T+1][6]
+      SaturatingProduct({k, kF}),             // costs_ [K]
+      SaturatingProduct({k, kD}),             // weights_ [K]
+      SaturatingProduct({window, kD}),        // savgol_ [2m+1]
+      SaturatingProduct({m, kU, kD}),         // history_ [m][2]
+      SaturatingProduct({t + 2 * m, kU, kD}), // padded_ [T+2m][2]
+  };
+  std::uint64_t total = 0;
+  for (std::uint64_t part : parts) total = SaturatingSum(total, part);
+  return total;
 }
 
 void to_json(nlohmann::json& j, const MppiOptions& o) {
@@ -105,6 +133,8 @@ Mppi::Mppi(const MppiOptions& options, RolloutModel* model, CriticSet critics)
     : options_(options), model_(model), critics_(std::move(critics)), rng_(options.seed) {
   Validate(options_);
   if (model_ == nullptr) throw OptionsError("Mppi: model must not be null");
+  RequireMemory(MppiBufferBytes(options_), "MPPI",
+                "K×T = " + std::to_string(options_.num_samples) + "×" + std::to_string(options_.horizon));
   const std::size_t k = static_cast<std::size_t>(options_.num_samples);
   const std::size_t t = static_cast<std::size_t>(options_.horizon);
   mean_.assign(t * kCommandDim, 0.0);
@@ -257,6 +287,8 @@ MppiStepInfo Mppi::SafeStop(std::string_view reason, MppiStepInfo info) {
   const double w = std::clamp(0.0, last_command_[kWCmd] - dw, last_command_[kWCmd] + dw);
   info.command = {v, w};
   std::fill(mean_.begin(), mean_.end(), 0.0);
+  // No sample carries weight: nothing of this step's samples may be read as a plan.
+  std::fill(weights_.begin(), weights_.end(), 0.0);
   return info;
 }
 

@@ -19,6 +19,7 @@
 #include <thread>
 #include <vector>
 
+#include "terrafe/core/memory.h"
 #include "terrafe/models/model_config.h"
 
 namespace terrafe::control {
@@ -84,8 +85,10 @@ struct FreeDeleter {
 };
 using AlignedBytes = std::unique_ptr<std::byte, FreeDeleter>;
 
+std::uint64_t AlignedSize(std::uint64_t bytes) { return (std::max<std::uint64_t>(bytes, 1) + 63) / 64 * 64; }
+
 AlignedBytes AllocateAligned(std::size_t bytes) {
-  const std::size_t rounded = (std::max<std::size_t>(bytes, 1) + 63) / 64 * 64;
+  const std::size_t rounded = AlignedSize(bytes);
   void* p = std::aligned_alloc(64, rounded);
   if (p == nullptr) throw std::bad_alloc();
   std::memset(p, 0, rounded);
@@ -420,8 +423,39 @@ void NeuralRolloutEngine::Impl::Build() {
   }
 }
 
+namespace {
+// The bytes BuildWorkers allocates per worker for `capacity` rows (keep the two in step).
+std::uint64_t WorkerBufferBytes(std::uint64_t rows, std::uint64_t first_width, std::uint64_t max_width, bool bf16,
+                                bool amx_input) {
+  const std::uint64_t act_bytes = bf16 ? sizeof(std::uint16_t) : sizeof(float);
+  const std::uint64_t sizes[] = {
+      AlignedSize(SaturatingProduct({rows, kIn, sizeof(float)})),                           // in0
+      AlignedSize(SaturatingProduct({rows, kIn, sizeof(float)})),                           // in
+      AlignedSize(bf16 ? SaturatingProduct({rows, first_width, sizeof(float)}) : 0),        // tmp
+      AlignedSize(amx_input ? SaturatingProduct({rows + 1, kSplitK, sizeof(std::uint16_t)}) : 0),  // split
+      AlignedSize(SaturatingProduct({rows, max_width, act_bytes})),                         // act[0]
+      AlignedSize(SaturatingProduct({rows, max_width, act_bytes})),                         // act[1]
+      AlignedSize(SaturatingProduct({rows, kOut, sizeof(float)})),                          // kout
+      AlignedSize(SaturatingProduct({rows, kOut, sizeof(float)})),                          // ksum
+      AlignedSize(SaturatingProduct({rows, kOut, sizeof(float)})),                          // acc
+      rows,                                                                                 // bad
+  };
+  std::uint64_t total = 0;
+  for (std::uint64_t size : sizes) total = SaturatingSum(total, size);
+  return total;
+}
+}  // namespace
+
 void NeuralRolloutEngine::Impl::BuildWorkers() {
   const int capacity = (options.max_samples + num_workers - 1) / num_workers;
+  const int first_width = shapes[0].out;
+  RequireMemory(SaturatingProduct({static_cast<std::uint64_t>(num_workers),
+                                   WorkerBufferBytes(static_cast<std::uint64_t>(capacity),
+                                                     static_cast<std::uint64_t>(first_width),
+                                                     static_cast<std::uint64_t>(max_width), bf16, amx_input)}),
+                "the rollout engine's workspace",
+                "K = " + std::to_string(options.max_samples) + " samples over " + std::to_string(num_workers) +
+                    " worker(s)");
   const std::size_t act_bytes = bf16 ? sizeof(std::uint16_t) : sizeof(float);
   const auto rows = static_cast<std::size_t>(capacity);
   workers.resize(static_cast<std::size_t>(num_workers));
@@ -875,6 +909,25 @@ std::string NeuralRolloutEngine::implementation_info() const {
 int NeuralRolloutEngine::num_bases() const { return impl_->k; }
 const RolloutEngineOptions& NeuralRolloutEngine::options() const { return impl_->options; }
 int NeuralRolloutEngine::num_threads() const { return impl_->threads; }
+
+std::uint64_t NeuralRolloutEngine::WorkspaceBytes(const models::ModelConfig& config,
+                                                  const RolloutEngineOptions& options) {
+  // The same resolution as Build(): workers, rows per worker, the bf16 and AMX buffers.
+  const int threads = options.num_threads > 0 ? options.num_threads : AvailableCores();
+  const int workers =
+      options.threading == Threading::kPartitionSamples ? std::max(1, std::min(threads, options.max_samples)) : 1;
+  const int capacity = (std::max(options.max_samples, 0) + workers - 1) / workers;
+  const bool bf16 = options.precision == Precision::kBf16;
+  const bool amx_input =
+      bf16 && __builtin_cpu_supports("avx512bf16") && options.amx_input_layer && !config.hidden.empty();
+  int max_width = 0;
+  for (int width : config.hidden) max_width = std::max(max_width, width);
+  const int first_width = config.hidden.empty() ? kOut : config.hidden.front();
+  return SaturatingProduct({static_cast<std::uint64_t>(workers),
+                            WorkerBufferBytes(static_cast<std::uint64_t>(capacity),
+                                              static_cast<std::uint64_t>(first_width),
+                                              static_cast<std::uint64_t>(max_width), bf16, amx_input)});
+}
 
 double NeuralRolloutEngine::MatmulFlops(int num_samples, int horizon) const {
   double per_forward = 0.0;

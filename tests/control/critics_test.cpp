@@ -1,6 +1,7 @@
 #include "terrafe/control/critics.h"
 
 #include <cmath>
+#include <limits>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -204,6 +205,105 @@ TEST(Critics, RecordsContributions) {
   double total = 0.0;
   for (double c : set.contributions()) total += c;
   EXPECT_NEAR(total, s.costs[0], 1e-3);
+}
+
+// Every critic, default-configured as navigate uses them (geodesic path fields, tree
+// field), scoring one sample whose state at step 2 of 4 holds `value` in component c.
+float ScoreWithStateValue(const std::string& name, int c, float value) {
+  const auto set = CriticSet::FromJson(CriticSet::DefaultConfig());
+  for (std::size_t i = 0; i < set.size(); ++i) {
+    if (set.critic(i).name() != name) continue;
+    auto critic = MakeCritic(name);
+    critic->Initialize(set.critic(i).ToJson());
+    critic->SetScene(Scene());
+    OneSample sample(4, {4.0, 4.6, 0.3, 1.0, 0.1, 0.2});  // near the tree at (5, 5)
+    sample.states[2 * 6 + c] = value;
+    critic->Score(sample.data);
+    return sample.costs[0];
+  }
+  ADD_FAILURE() << "no critic " << name;
+  return 0.0f;
+}
+
+TEST(Critics, EveryCriticCostsANonFiniteStateInfinity) {
+  const float nan = std::numeric_limits<float>::quiet_NaN(), inf = std::numeric_limits<float>::infinity();
+  for (const auto& name : CriticNames()) {
+    if (name == "smoothness") continue;  // reads controls only (below)
+    for (int c = 0; c < 6; ++c) {
+      for (float bad : {nan, inf, -inf}) {
+        const float cost = ScoreWithStateValue(name, c, bad);
+        EXPECT_TRUE(std::isinf(cost) && cost > 0) << name << " state[" << c << "] = " << bad << ": cost " << cost;
+      }
+    }
+  }
+  auto smooth = MakeCritic("smoothness");
+  for (float bad : {nan, inf, -inf}) {
+    OneSample m(3, {0, 0, 0, 0, 0, 0});
+    m.controls[3] = bad;
+    smooth->Score(m.data);
+    EXPECT_TRUE(std::isinf(m.costs[0]) && m.costs[0] > 0) << "control " << bad << ": cost " << m.costs[0];
+  }
+}
+
+TEST(Critics, HugeFiniteStatesNeverIndexOutsideTheFieldsNorCostNaN) {
+  for (const auto& name : CriticNames()) {
+    for (int c = 0; c < 6; ++c) {
+      for (float huge : {1e30f, -1e30f, std::numeric_limits<float>::max(), -std::numeric_limits<float>::max()}) {
+        const float cost = ScoreWithStateValue(name, c, huge);
+        EXPECT_FALSE(std::isnan(cost)) << name << " state[" << c << "] = " << huge;
+        EXPECT_GE(cost, 0.0f) << name << " state[" << c << "] = " << huge;
+      }
+    }
+  }
+  // Far off the geodesic grid the goal cost is the straight line to the grid plus the
+  // field at its edge: ~1e30 m, finite in float.
+  auto goal = MakeCritic("goal");
+  goal->Initialize({{"weight", 1.0}});
+  goal->SetScene(Scene());
+  OneSample far(2, {1e30, 0, 0, 0, 0, 0});
+  goal->Score(far.data);
+  EXPECT_TRUE(std::isfinite(far.costs[0]));
+  EXPECT_NEAR(far.costs[0] / 1e30f, 1.0f, 1e-6f);
+  // A term beyond float's range is +∞, not an undefined conversion.
+  auto speed = MakeCritic("speed");
+  OneSample fast(2, {0, 0, 0, 1e30, 0, 0});
+  speed->Score(fast.data);
+  EXPECT_TRUE(std::isinf(fast.costs[0]) && fast.costs[0] > 0);
+}
+
+TEST(Critics, ANonFiniteSampleLeavesTheOthersUntouched) {
+  auto set = CriticSet::FromJson(CriticSet::DefaultConfig());
+  set.SetScene(Scene());
+  constexpr int kT = 4;
+  const StateArray x{4.0, 4.6, 0.3, 1.0, 0.1, 0.2};
+  std::vector<float> states(3 * (kT + 1) * 6), controls(3 * kT * 2, 0.5f), costs(3, 0.0f);
+  for (int k = 0; k < 3; ++k) {
+    for (int t = 0; t <= kT; ++t) {
+      for (int i = 0; i < 6; ++i) states[(k * (kT + 1) + t) * 6 + i] = static_cast<float>(x[i]);
+    }
+  }
+  states[(1 * (kT + 1) + 3) * 6 + 0] = std::numeric_limits<float>::quiet_NaN();  // sample 1, step 3, px
+  CriticData data;
+  data.states = states;
+  data.controls = controls;
+  data.costs = costs;
+  data.num_samples = 3;
+  data.horizon = kT;
+  set.Score(data, true);
+  OneSample alone(kT, x);
+  alone.controls.assign(kT * 2, 0.5f);
+  alone.data.controls = alone.controls;
+  set.Score(alone.data);
+  EXPECT_EQ(costs[0], alone.costs[0]);
+  EXPECT_TRUE(std::isinf(costs[1]));
+  EXPECT_EQ(costs[2], alone.costs[0]);
+  // Contributions are means over the finite samples: finite, and they add up to a finite sample's cost.
+  double total = 0.0;
+  for (double c : set.contributions()) {
+    EXPECT_TRUE(std::isfinite(c));
+    total += c;
+  }
+  EXPECT_NEAR(total, alone.costs[0], 1e-3 * alone.costs[0]);
 }
 
 }  // namespace

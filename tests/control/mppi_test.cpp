@@ -11,6 +11,7 @@
 
 #include "terrafe/control/rollout_models.h"
 #include "terrafe/core/error.h"
+#include "terrafe/core/memory.h"
 #include "terrafe/core/rng.h"
 
 namespace terrafe::control {
@@ -297,7 +298,7 @@ TEST(Mppi, InvalidOptionsAreRejectedWithFieldNames) {
   o.v_min_mps = 0.5;
   std::string error;
   EXPECT_FALSE(o.IsValid(&error));
-  EXPECT_NE(error.find("MppiOptions.num_samples = 0: must be >= 1"), std::string::npos) << error;
+  EXPECT_NE(error.find("MppiOptions.num_samples = 0: must be in [1, 10000000]"), std::string::npos) << error;
   EXPECT_NE(error.find("MppiOptions.temperature = -1"), std::string::npos) << error;
   EXPECT_NE(error.find("MppiOptions.savgol_window = 4"), std::string::npos) << error;
   EXPECT_NE(error.find("MppiOptions.v_min_mps = 0.5"), std::string::npos) << error;
@@ -326,6 +327,173 @@ TEST(Mppi, SmoothingKeepsAPolynomialMeanAndDefaultsMatchThePaper) {
   UnicycleRollout model;
   Mppi mppi(paper, &model, CriticSet{});
   EXPECT_EQ(mppi.savgol_coefficients().size(), 9u);
+}
+
+// Like BrokenModel, but the poison sits in the position (px, py) of step T/2, where the
+// path critics look it up in their distance fields, or every state is huge.
+class PoisonedPositionModel final : public RolloutModel {
+ public:
+  enum Mode { kHalfNaN, kAllNaN, kAllInfinite, kAllHuge };
+  explicit PoisonedPositionModel(Mode mode) : mode_(mode) {}
+  std::string name() const override { return "poisoned"; }
+  void Rollout(const StateArray& x0, std::span<const float> controls, int k, int t, float dt,
+               std::span<float> states) override {
+    good_.Rollout(x0, controls, k, t, dt, states);
+    const std::size_t traj = static_cast<std::size_t>(t + 1) * 6;
+    for (int i = 0; i < k; ++i) {
+      if (mode_ == kHalfNaN && i % 2 == 0) continue;
+      float* s = states.data() + i * traj;
+      if (mode_ == kAllHuge) {
+        for (std::size_t j = 6; j < traj; ++j) s[j] = (j % 2 == 0 ? 1e30f : -1e30f);
+        continue;
+      }
+      const float bad =
+          mode_ == kAllInfinite ? std::numeric_limits<float>::infinity() : std::numeric_limits<float>::quiet_NaN();
+      s[(t / 2) * 6 + 0] = bad;
+      s[(t / 2) * 6 + 1] = bad;
+    }
+  }
+
+ private:
+  Mode mode_;
+  UnicycleRollout good_;
+};
+
+// navigate's critics (geodesic path fields, tree field) on a course with trees.
+Mppi PoisonedMppi(PoisonedPositionModel* model) {
+  Mppi mppi(SmallOptions(), model, CriticSet::FromJson(CriticSet::DefaultConfig()));
+  PlanningScene scene;
+  scene.waypoints = {{5.0, 0.0, 0.5}, {10.0, 3.0, 0.5}};
+  scene.trees = {{3.0, 1.0, 0.3}, {7.0, -1.0, 0.4}};
+  mppi.SetScene(scene);
+  return mppi;
+}
+
+TEST(Mppi, NaNPositionsInSomeRolloutsCostInfinityAndGetNoWeight) {
+  PoisonedPositionModel model(PoisonedPositionModel::kHalfNaN);
+  Mppi mppi = PoisonedMppi(&model);
+  for (int step = 0; step < 3; ++step) {
+    const auto info = mppi.Step({0, 0, 0, 0.5, 0, 0});
+    ASSERT_EQ(info.status, MppiStatus::kOk) << info.reason;
+    EXPECT_EQ(info.num_finite, 100);
+    double weight_sum = 0.0;
+    for (int k = 0; k < 200; ++k) {
+      ASSERT_FALSE(std::isnan(mppi.weights()[k])) << k;
+      weight_sum += mppi.weights()[k];
+      if (k % 2 == 1) {
+        EXPECT_TRUE(std::isinf(mppi.costs()[k]) && mppi.costs()[k] > 0) << k;
+        EXPECT_EQ(mppi.weights()[k], 0.0) << k;
+      } else {
+        EXPECT_TRUE(std::isfinite(mppi.costs()[k])) << k;
+      }
+    }
+    EXPECT_NEAR(weight_sum, 1.0, 1e-9);
+    EXPECT_TRUE(std::isfinite(info.command[0]) && std::isfinite(info.command[1]));
+  }
+}
+
+TEST(Mppi, NaNOrInfinitePositionsInEveryRolloutStopSafelyWithAReason) {
+  for (auto mode : {PoisonedPositionModel::kAllNaN, PoisonedPositionModel::kAllInfinite}) {
+    PoisonedPositionModel model(mode);
+    Mppi mppi = PoisonedMppi(&model);
+    const auto info = mppi.Step({0, 0, 0, 0, 0, 0});  // from rest: the safe stop is exactly zero
+    EXPECT_EQ(info.status, MppiStatus::kSafeStop);
+    EXPECT_EQ(info.reason, "every rollout is non-finite");
+    EXPECT_EQ(info.command[0], 0.0);
+    EXPECT_EQ(info.command[1], 0.0);
+    EXPECT_EQ(info.num_finite, 0);
+    for (int k = 0; k < 200; ++k) {
+      EXPECT_TRUE(std::isinf(mppi.costs()[k])) << k;
+      EXPECT_EQ(mppi.weights()[k], 0.0) << k;
+    }
+    for (double u : mppi.mean_controls()) EXPECT_EQ(u, 0.0);
+  }
+}
+
+TEST(Mppi, HugeStatesInEveryRolloutNeverCrashNorGiveNaN) {
+  PoisonedPositionModel model(PoisonedPositionModel::kAllHuge);
+  Mppi mppi = PoisonedMppi(&model);
+  const auto info = mppi.Step({0, 0, 0, 0, 0, 0});
+  // The speed and limits terms of 1e30 m/s overflow float: every sample costs +∞.
+  EXPECT_EQ(info.status, MppiStatus::kSafeStop);
+  EXPECT_EQ(info.command[0], 0.0);
+  EXPECT_EQ(info.command[1], 0.0);
+  for (int k = 0; k < 200; ++k) {
+    EXPECT_FALSE(std::isnan(mppi.costs()[k])) << k;
+    EXPECT_FALSE(std::isnan(mppi.weights()[k])) << k;
+  }
+}
+
+TEST(Mppi, BufferBytesAreExactForASmallConfig) {
+  MppiOptions o;
+  o.num_samples = 10;
+  o.horizon = 5;
+  o.savgol_window = 3;  // m = 1
+  o.savgol_order = 1;
+  // mean 5·2·8 = 80, noise 10·5·2·8 = 800, scratch 80, controls 10·5·2·4 = 400,
+  // states 10·6·6·4 = 1440, costs 40, weights 80, Savitzky–Golay 3·8 = 24,
+  // history 1·2·8 = 16, padded (5 + 2)·2·8 = 112.
+  EXPECT_EQ(MppiBufferBytes(o), 3072u);
+  // The controller's own arrays are the sizes counted.
+  UnicycleRollout model;
+  Mppi mppi(o, &model, CriticSet{});
+  EXPECT_EQ(mppi.sampled_controls().size() * 4 + mppi.sampled_states().size() * 4 + mppi.costs().size() * 4 +
+                mppi.weights().size() * 8 + mppi.mean_controls().size() * 8 + mppi.savgol_coefficients().size() * 8,
+            400u + 1440 + 40 + 80 + 80 + 24);
+}
+
+TEST(Mppi, AConfigurationTooLargeForTheMachineIsRefusedWithTheNumbersBeforeAllocating) {
+  MppiOptions o;
+  o.num_samples = 5'000'000;
+  o.horizon = 100;
+  // noise 8e9 + controls 4e9 + states 5e6·101·24 = 12.12e9 + costs 2e7 + weights 4e7 + 5,064 (per-T arrays).
+  EXPECT_EQ(MppiBufferBytes(o), 24'180'005'064u);
+  try {
+    RequireMemory(MppiBufferBytes(o), "MPPI", "K×T = 5000000×100", 23'500'000'000u);
+    FAIL();
+  } catch (const InsufficientMemoryError& e) {
+    EXPECT_STREQ(e.what(), "MPPI needs 24.2 GB for K×T = 5000000×100, this machine has 23.5 GB available");
+  }
+  // The largest valid K and T need 48 TB: refused by the constructor, not std::bad_alloc.
+  o.num_samples = MppiOptions::kMaxSamples;
+  o.horizon = MppiOptions::kMaxHorizon;
+  ASSERT_TRUE(o.IsValid(nullptr));
+  UnicycleRollout model;
+  try {
+    Mppi mppi(o, &model, CriticSet{});
+    FAIL() << "allocated " << MppiBufferBytes(o) << " bytes";
+  } catch (const InsufficientMemoryError& e) {
+    EXPECT_NE(std::string(e.what()).find("MPPI needs 48.0 TB for K×T = 10000000×100000"), std::string::npos)
+        << e.what();
+  }
+}
+
+TEST(Mppi, OptionRangesRejectOverflowingAndHangingValues) {
+  const auto error_for = [](auto change) {
+    MppiOptions o;
+    change(o);
+    std::string error;
+    EXPECT_FALSE(o.IsValid(&error));
+    return error;
+  };
+  EXPECT_NE(error_for([](MppiOptions& o) { o.dt_s = 1e-300; }).find("MppiOptions.dt_s = 1e-300: must be in [1e-4, 10] s"),
+            std::string::npos);
+  EXPECT_NE(error_for([](MppiOptions& o) { o.dt_s = 1e10; }).find("MppiOptions.dt_s = 1e+10"), std::string::npos);
+  EXPECT_NE(error_for([](MppiOptions& o) { o.dt_s = std::numeric_limits<double>::quiet_NaN(); }).find("dt_s = nan"),
+            std::string::npos);
+  EXPECT_NE(error_for([](MppiOptions& o) { o.num_iterations = 100000; })
+                .find("MppiOptions.num_iterations = 100000: must be in [1, 100]"),
+            std::string::npos);
+  EXPECT_NE(error_for([](MppiOptions& o) { o.num_samples = 10'000'001; }).find("MppiOptions.num_samples = 10000001"),
+            std::string::npos);
+  EXPECT_NE(error_for([](MppiOptions& o) { o.horizon = 100'001; }).find("MppiOptions.horizon = 100001"),
+            std::string::npos);
+  EXPECT_NE(error_for([](MppiOptions& o) { o.savgol_window = 1'000'001; }).find("MppiOptions.savgol_window = 1000001"),
+            std::string::npos);
+  MppiOptions edge;
+  edge.dt_s = 1e-4;
+  edge.num_iterations = 100;
+  EXPECT_TRUE(edge.IsValid(nullptr));
 }
 
 }  // namespace

@@ -39,6 +39,11 @@
 //                     max_yaw_rate_radps (1.0).
 //   smoothness        weight · mean_t Σ_c ((u_t,c − u_{t−1},c)/dt)², u_{−1} = the last
 //                     command applied.
+//
+// Non-finite input: a sample with any non-finite state at t = 1..T (or, for smoothness,
+// a non-finite control) costs +∞ in every critic, and a term too large for a float
+// (e.g. states of 1e30) is +∞ as well; no critic turns a NaN or an out-of-range
+// coordinate into a grid index. Costs are never NaN.
 
 #include <memory>
 #include <span>
@@ -119,8 +124,8 @@ class CriticSet {
   void Add(std::unique_ptr<Critic> critic);
   void SetScene(const PlanningScene& scene);
   // Scores every enabled critic. With record_contributions, also stores each critic's
-  // mean added cost over the samples (contributions()); no allocation either way once
-  // the set has seen K samples (SetScene or a first Score sizes nothing per call).
+  // mean added cost over the samples whose cost stays finite (contributions()); the
+  // first recording Score for K samples allocates a [K] scratch, later calls nothing.
   void Score(const CriticData& data, bool record_contributions = false);
 
   std::size_t size() const { return critics_.size(); }
@@ -131,6 +136,7 @@ class CriticSet {
  private:
   std::vector<std::unique_ptr<Critic>> critics_;
   std::vector<double> contributions_;
+  std::vector<float> before_;  // [K] costs before a critic, when recording contributions
 };
 
 }  // namespace terrafe::control

@@ -20,8 +20,11 @@
 //
 // Safety: if the state is non-finite, the model throws, or every rollout is non-finite,
 // Step() commands a safe stop — each channel moved towards 0 as fast as the rate bounds
-// allow — reports why in MppiStepInfo::reason and resets U to zero. The emitted command
-// is always finite and within the control and rate bounds.
+// allow (0 itself when the last command is within one rate step of it) — reports why in
+// MppiStepInfo::reason, sets every weight to 0 and resets U to zero. The critics never
+// see a non-finite value as a grid index (critics.h), so NaN or ±∞ from a model costs +∞
+// and nothing else. The emitted command is always finite and within the control and
+// rate bounds.
 //
 // Real-time: after the first Step() (which sizes the workspaces) Step() does not allocate
 // (proved by a test with the unicycle model). Not thread-safe; one instance per robot.
@@ -43,10 +46,18 @@
 namespace terrafe::control {
 
 struct MppiOptions {
-  int num_samples = 1000;  // K (paper: 1000)
-  int horizon = 100;       // T steps (paper: 100 = 10 s at 10 Hz)
-  double dt_s = 0.1;       // step of the plan = control period, s
-  int num_iterations = 1;  // optimisation passes per Step()
+  // Range limits (IsValid): beyond them a configuration is a typo or an effective hang.
+  static constexpr int kMaxSamples = 10'000'000;
+  static constexpr int kMaxHorizon = 100'000;
+  static constexpr int kMaxIterations = 100;
+  static constexpr double kMinDt = 1e-4;  // s
+  static constexpr double kMaxDt = 10.0;  // s
+  static constexpr int kMaxSavgolWindow = 1001;
+
+  int num_samples = 1000;  // K (paper: 1000), in [1, kMaxSamples]
+  int horizon = 100;       // T steps (paper: 100 = 10 s at 10 Hz), in [1, kMaxHorizon]
+  double dt_s = 0.1;       // step of the plan = control period, s, in [kMinDt, kMaxDt]
+  int num_iterations = 1;  // optimisation passes per Step(), in [1, kMaxIterations]
   double temperature = 0.3;         // λ > 0 (Nav2: 0.3)
   double control_cost_gamma = 0.015;  // γ >= 0 of the affine control-cost term (Nav2: 0.015)
   std::array<double, kCommandDim> noise_std = {0.5, 0.5};  // Σ^(1/2): m/s, rad/s
@@ -64,6 +75,12 @@ struct MppiOptions {
 
   bool IsValid(std::string* error) const;
 };
+
+// Bytes the Mppi buffers take for these options (the sampled noise, controls, states,
+// costs, weights and the mean/smoothing arrays; not the critics' scene fields nor the
+// rollout model's workspace), saturating instead of overflowing. The constructor refuses
+// (InsufficientMemoryError, core/memory.h) a configuration needing more than is available.
+std::uint64_t MppiBufferBytes(const MppiOptions& options);
 
 void to_json(nlohmann::json& j, const MppiOptions& options);
 // Missing keys keep their defaults; unknown keys throw OptionsError.
@@ -115,7 +132,8 @@ class Mppi {
   RolloutModel& model() { return *model_; }
   CriticSet& critics() { return critics_; }
   // Of the last iteration of the last Step(): the sampled controls [K][T][2], the states
-  // [K][T+1][6], the costs [K] (+∞ for non-finite rollouts) and the weights [K].
+  // [K][T+1][6], the costs [K] (+∞ for non-finite rollouts) and the weights [K] (all 0
+  // after a safe stop).
   std::span<const float> sampled_controls() const { return controls_; }
   std::span<const float> sampled_states() const { return states_; }
   std::span<const float> costs() const { return costs_; }

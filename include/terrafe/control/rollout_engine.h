@@ -7,6 +7,7 @@
 // Rolls out in the model frame of DESIGN.md: each step predicts dx from
 // [0,0,0,vx,vy,wz], u, dt and composes it onto the world pose.
 
+#include <cstdint>
 #include <memory>
 #include <span>
 #include <string>
@@ -78,6 +79,11 @@ class NeuralRolloutEngine final : public RolloutModel {
   int num_bases() const;
   const RolloutEngineOptions& options() const;
   int num_threads() const;  // the resolved thread count
+  // Bytes of the per-worker buffers the constructor allocates for this model and these
+  // options (∝ max_samples × the widest layer; T does not matter), saturating. oneDNN's
+  // packed weights and scratchpads come on top. The constructor refuses
+  // (InsufficientMemoryError, core/memory.h) when they exceed the available memory.
+  static std::uint64_t WorkspaceBytes(const models::ModelConfig& config, const RolloutEngineOptions& options);
   // Floating-point operations of the matmuls of one Rollout(): 2·in·out per layer, per
   // sample, integrator stage, basis and step (≈ 116 GFLOP at the paper's size).
   double MatmulFlops(int num_samples, int horizon) const;
