@@ -9,6 +9,7 @@
 
 #include "commands.h"
 #include "terrafe/core/file_io.h"
+#include "terrafe/core/options.h"
 #include "terrafe/experiments/navigation.h"
 
 namespace terrafe::cli {
@@ -43,6 +44,8 @@ void Run(const NavigateArgs& args) {
   base.adaptation.method = adapt::ParseEstimatorMethod(args.adapt_method);
   base.adaptation.change_detection.enabled = args.change_detection;
   if (!args.prior_logs.empty() && std::filesystem::exists(args.prior_logs)) base.prior_logs = args.prior_logs;
+  // Every range before any output or work (OptionsError: exit 2).
+  Validate(base);
   const std::filesystem::path root = std::filesystem::path(args.out) / (base.world + "-" + base.terrain);
   std::vector<experiments::NavigationRun> runs;
   for (std::size_t i = 0; i < args.models.size(); ++i) {

@@ -27,6 +27,10 @@ int main(int argc, char** argv) {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
+  } catch (const terrafe::OptionsError& e) {
+    // Options out of range: a usage error.
+    std::fprintf(stderr, "terrafe: error: %s\n", e.what());
+    return 2;
   } catch (const terrafe::Error& e) {
     std::fprintf(stderr, "terrafe: error: %s\n", e.what());
     return 1;

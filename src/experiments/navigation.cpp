@@ -234,14 +234,26 @@ bool NavigationOptions::IsValid(std::string* error) const {
   OptionsChecker check("NavigationOptions");
   check.Require(world == "forest" || world == "mixed", "world", world, "must be forest or mixed");
   check.Require(sim::TerrainLibrary::BuiltIn().Contains(terrain), "terrain", terrain, "must be a known terrain");
-  check.Require(trials >= 1, "trials", trials, "must be >= 1");
-  check.Require(oracle_samples >= 0, "oracle_samples", oracle_samples, "must be >= 0");
+  check.Require(trials >= 1 && trials <= kMaxTrials, "trials", trials,
+                "must be in [1, " + std::to_string(kMaxTrials) + "]");
+  check.Require(oracle_samples >= 0 && oracle_samples <= control::MppiOptions::kMaxSamples, "oracle_samples",
+                oracle_samples, "must be in [0, " + std::to_string(control::MppiOptions::kMaxSamples) + "]");
   check.Require(oracle_physics_dt_s >= 0 && oracle_physics_dt_s <= 0.005, "oracle_physics_dt_s", oracle_physics_dt_s,
                 "must be in [0, 0.005]");
-  check.Require(num_threads >= 1, "num_threads", num_threads, "must be >= 1");
-  check.Require(max_time_s > 0, "max_time_s", max_time_s, "must be > 0");
-  check.Require(waypoint_spread_m >= 0, "waypoint_spread_m", waypoint_spread_m, "must be >= 0");
-  check.Require(waypoint_radius_m > 0, "waypoint_radius_m", waypoint_radius_m, "must be > 0");
+  check.Require(num_threads >= 1 && num_threads <= 1024, "num_threads", num_threads, "must be in [1, 1024]");
+  check.Require(std::isfinite(max_time_s) && max_time_s > 0 && max_time_s <= kMaxTimeS, "max_time_s", max_time_s,
+                "must be in (0, 86400] s");
+  // The trial's step count is an int: a long limit over a tiny dt_s must not overflow it
+  // (it used to wrap to 0 steps, a trial counted collision-free without driving).
+  if (std::isfinite(max_time_s) && max_time_s > 0 && std::isfinite(mppi.dt_s) && mppi.dt_s > 0) {
+    const double steps = std::ceil(max_time_s / mppi.dt_s);
+    check.Require(steps <= kMaxSteps, "max_time_s / mppi.dt_s", steps,
+                  "must be <= " + std::to_string(kMaxSteps) + " control steps per trial");
+  }
+  check.Require(std::isfinite(waypoint_spread_m) && waypoint_spread_m >= 0, "waypoint_spread_m", waypoint_spread_m,
+                "must be >= 0");
+  check.Require(std::isfinite(waypoint_radius_m) && waypoint_radius_m > 0, "waypoint_radius_m", waypoint_radius_m,
+                "must be > 0");
   check.Require(plot_every_steps >= 1, "plot_every_steps", plot_every_steps, "must be >= 1");
   check.Require(plot_rollouts >= 0, "plot_rollouts", plot_rollouts, "must be >= 0");
   std::string sub;

@@ -14,6 +14,7 @@
 
 #include "terrafe/core/error.h"
 #include "terrafe/core/file_io.h"
+#include "terrafe/core/folder_lock.h"
 #include "terrafe/core/hash.h"
 #include "terrafe/core/progress.h"
 #include "terrafe/data/log_io.h"
@@ -494,6 +495,8 @@ struct ReproducePipeline {
     std::string why;
     if (!config.IsValid(&why)) throw OptionsError("reproduce: " + why);
     fs::create_directories(root);
+    // One run per output folder: a second one would mix its stages into this one's.
+    const FolderLock lock(root);
     json effective = config;
     effective["out"] = root.string();
     for (const auto& d : request.data) effective["data"].push_back(d.string());

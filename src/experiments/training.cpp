@@ -3,6 +3,7 @@
 #include <iostream>
 
 #include "terrafe/core/error.h"
+#include "terrafe/core/folder_lock.h"
 
 namespace terrafe::experiments {
 
@@ -22,6 +23,8 @@ train::TrainerOptions PresetTrainerOptions(const std::string& model, const std::
 }
 
 train::TrainSummary TrainOnRuns(const TrainRunRequest& request, const std::vector<data::TransitionSet>& sets) {
+  // One training per run folder: two would interleave checkpoints and metrics.
+  const FolderLock lock(request.out);
   const auto& options = request.options;
   const auto scenes = request.train_scenes.empty() ? PaperTrainScenes() : request.train_scenes;
   data::SplitOptions split;

@@ -31,11 +31,16 @@ namespace terrafe::experiments {
 control::MppiOptions DefaultNavigationMppi();
 
 struct NavigationOptions {
+  // Range limits (IsValid), beyond which a run is a typo or an effective hang.
+  static constexpr int kMaxTrials = 100'000;
+  static constexpr double kMaxTimeS = 86'400.0;  // one day per trial
+  static constexpr int kMaxSteps = 10'000'000;   // control steps per trial (max_time_s / mppi.dt_s)
+
   std::string world = "forest";  // "forest" | "mixed"
   std::string terrain = "scene1";
   std::string model = "unicycle";  // "unicycle" | "oracle" | checkpoint directory
   std::string label;               // name in tables; default: model or checkpoint folder name
-  int trials = 20;
+  int trials = 20;                 // in [1, kMaxTrials]
   std::uint64_t seed = 0;          // trial i uses seed + i
   // K, T, noise, bounds ... (dt_s is the control period). Defaults: the closed-loop
   // settings that worked best within 10 Hz on the 2 cores (K = 256, T = 60, λ = 1).
@@ -49,7 +54,7 @@ struct NavigationOptions {
   control::RecoveryOptions recovery;     // contact / stuck back-off (control/recovery.h)
   adapt::AdaptationOptions adaptation;   // FE only
   std::filesystem::path prior_logs;      // training-scene logs for the FE prior (empty: uniform 1/k)
-  double max_time_s = 80.0;
+  double max_time_s = 80.0;        // in (0, kMaxTimeS], and max_time_s / mppi.dt_s <= kMaxSteps
   // Course: start at (0, 0) facing +x, three waypoints at x = 15, 30, 45 m with y drawn
   // in [-waypoint_spread_m, waypoint_spread_m] (the last at y = 0), trees in between.
   double waypoint_spread_m = 7.0;

@@ -1,0 +1,77 @@
+// NavigationOptions range validation (issue 12 C.16): values that used to overflow the
+// step count (and count a trial that never drove as collision-free) or hang are refused.
+#include <cmath>
+#include <limits>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "terrafe/core/error.h"
+#include "terrafe/experiments/navigation.h"
+
+namespace terrafe::experiments {
+namespace {
+
+template <typename Change>
+std::string ErrorFor(Change change) {
+  NavigationOptions o;
+  change(o);
+  std::string error;
+  EXPECT_FALSE(o.IsValid(&error));
+  return error;
+}
+
+TEST(NavigationOptions, DefaultsAreValid) {
+  std::string error;
+  EXPECT_TRUE(NavigationOptions{}.IsValid(&error)) << error;
+}
+
+TEST(NavigationOptions, TimeLimitsThatOverflowTheStepCountAreRefused) {
+  EXPECT_NE(ErrorFor([](NavigationOptions& o) { o.max_time_s = 1e10; })
+                .find("NavigationOptions.max_time_s = 1e+10: must be in (0, 86400] s"),
+            std::string::npos);
+  EXPECT_NE(ErrorFor([](NavigationOptions& o) { o.max_time_s = std::numeric_limits<double>::infinity(); })
+                .find("NavigationOptions.max_time_s = inf"),
+            std::string::npos);
+  EXPECT_NE(ErrorFor([](NavigationOptions& o) { o.max_time_s = std::nan(""); }).find("max_time_s = nan"),
+            std::string::npos);
+  // dt_s 1e-300: the MPPI options say so, and the step count would not fit an int.
+  const std::string tiny = ErrorFor([](NavigationOptions& o) { o.mppi.dt_s = 1e-300; });
+  EXPECT_NE(tiny.find("MppiOptions.dt_s = 1e-300"), std::string::npos) << tiny;
+  EXPECT_NE(tiny.find("NavigationOptions.max_time_s / mppi.dt_s = 8e+301"), std::string::npos) << tiny;
+  // Each value in range, the product not: one day at 0.1 ms is 8.64e8 steps.
+  const std::string steps = ErrorFor([](NavigationOptions& o) {
+    o.max_time_s = 86400.0;
+    o.mppi.dt_s = 1e-4;
+  });
+  EXPECT_NE(steps.find("NavigationOptions.max_time_s / mppi.dt_s = 8.64e+08: must be <= 10000000 control steps"),
+            std::string::npos)
+      << steps;
+}
+
+TEST(NavigationOptions, TrialsSamplesAndIterationsAreBounded) {
+  EXPECT_NE(ErrorFor([](NavigationOptions& o) { o.trials = 0; }).find("NavigationOptions.trials = 0"),
+            std::string::npos);
+  EXPECT_NE(ErrorFor([](NavigationOptions& o) { o.trials = 100'001; }).find("NavigationOptions.trials = 100001"),
+            std::string::npos);
+  EXPECT_NE(ErrorFor([](NavigationOptions& o) { o.mppi.num_iterations = 100000; }).find("num_iterations = 100000"),
+            std::string::npos);
+  EXPECT_NE(ErrorFor([](NavigationOptions& o) { o.mppi.num_samples = 0; }).find("num_samples = 0"),
+            std::string::npos);
+  EXPECT_NE(ErrorFor([](NavigationOptions& o) { o.mppi.horizon = 1'000'000; }).find("horizon = 1000000"),
+            std::string::npos);
+  EXPECT_NE(ErrorFor([](NavigationOptions& o) { o.oracle_samples = 20'000'000; }).find("oracle_samples = 20000000"),
+            std::string::npos);
+}
+
+TEST(NavigationOptions, RunNavigationRefusesBeforeWritingAnything) {
+  NavigationOptions o;
+  o.max_time_s = 1e10;
+  const auto out = std::filesystem::path(testing::TempDir()) / "terrafe_nav_refused";
+  std::filesystem::remove_all(out);
+  EXPECT_THROW(RunNavigation(o, out), OptionsError);
+  EXPECT_FALSE(std::filesystem::exists(out));
+}
+
+}  // namespace
+}  // namespace terrafe::experiments
