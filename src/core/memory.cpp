@@ -1,12 +1,12 @@
 #include "terrafe/core/memory.h"
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <cstdio>
 #include <fstream>
 #include <limits>
 #include <sstream>
-
-#include <unistd.h>
 
 namespace terrafe {
 namespace {

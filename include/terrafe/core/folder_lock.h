@@ -22,9 +22,9 @@
 namespace terrafe {
 
 struct FolderLockHolder {
-  long pid = 0;          // 0: not known (the holder had not written its name yet)
+  long pid = 0;  // 0: not known (the holder had not written its name yet)
   std::string host;
-  std::string command;   // its command line, arguments separated by spaces
+  std::string command;  // its command line, arguments separated by spaces
 };
 
 // Another run holds the folder's lock. what(): "<folder> is in use by another terrafe
