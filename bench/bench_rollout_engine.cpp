@@ -21,6 +21,7 @@
 #include "terrafe/control/rollout_engine.h"
 #include "terrafe/control/rollout_engine_benchmark.h"
 #include "terrafe/models/checkpoint.h"
+#include "terrafe/train/checkpoint_io.h"
 
 #if __has_include(<torch/torch.h>) && __has_include("torch_networks.h")
 #define TERRAFE_BENCH_TORCH 1
@@ -137,7 +138,7 @@ double LoadAverage() {
 int Main(int argc, char** argv) {
   const Args args = Parse(argc, argv);
   std::optional<models::LoadedModel> loaded;
-  if (!args.model.empty()) loaded.emplace(models::LoadCheckpoint(args.model));
+  if (!args.model.empty()) loaded.emplace(train::LoadCheckpoint(args.model));
   const models::ModelConfig config = loaded ? loaded->manifest.model : models::ModelConfig::PaperFunctionEncoder();
   const int k = config.num_bases;
   const std::vector<double> alpha(static_cast<std::size_t>(k),

@@ -11,6 +11,7 @@
 #include "terrafe/control/rollout_engine_benchmark.h"
 #include "terrafe/control/rollout_models.h"
 #include "terrafe/models/checkpoint.h"
+#include "terrafe/train/checkpoint_io.h"
 
 namespace terrafe::cli {
 namespace {
@@ -64,7 +65,7 @@ void RegisterBenchRollout(CLI::App& bench) {
   cmd->add_option("--seed", args->seed, "Seed of the random weights and commands")->capture_default_str();
   cmd->callback([args] {
     std::optional<models::LoadedModel> loaded;
-    if (!args->model.empty()) loaded.emplace(models::LoadCheckpoint(args->model));
+    if (!args->model.empty()) loaded.emplace(train::LoadCheckpoint(args->model));
     models::ModelConfig config = models::ModelConfig::PaperFunctionEncoder();
     config.num_bases = args->bases;
     const models::BasisSet bases = loaded ? loaded->bases : control::RandomBasisSet(config, args->seed);
@@ -134,7 +135,7 @@ void RegisterBenchMppi(CLI::App& bench) {
                 "bf16: the input layer as a split-bf16 AMX matmul (RolloutEngineOptions::amx_input_layer)");
   cmd->callback([args] {
     std::optional<models::LoadedModel> loaded;
-    if (!args->model.empty()) loaded.emplace(models::LoadCheckpoint(args->model));
+    if (!args->model.empty()) loaded.emplace(train::LoadCheckpoint(args->model));
     models::ModelConfig config = models::ModelConfig::PaperFunctionEncoder();
     config.num_bases = args->bases;
     const models::BasisSet bases = loaded ? loaded->bases : control::RandomBasisSet(config, 1);

@@ -21,6 +21,7 @@
 #include "terrafe/experiments/datasets.h"
 #include "terrafe/experiments/one_step_eval.h"
 #include "terrafe/models/checkpoint.h"
+#include "terrafe/train/checkpoint_io.h"
 
 namespace terrafe::experiments {
 namespace fs = std::filesystem;
@@ -258,9 +259,9 @@ AdaptCurveResult RunAdaptCurveCommand(const fs::path& fe_dir, const fs::path& no
 AdaptCurveResult RunAdaptCurveCommand(const fs::path& fe_dir, const fs::path& node_dir,
                                       const std::vector<data::TransitionSet>& sets, const std::vector<fs::path>& data,
                                       const fs::path& out_dir, const AdaptCurveOptions& options) {
-  const auto fe = models::LoadCheckpoint(ResolveCheckpointDir(fe_dir));
+  const auto fe = train::LoadCheckpoint(ResolveCheckpointDir(fe_dir));
   std::optional<models::LoadedModel> node;
-  if (!node_dir.empty()) node = models::LoadCheckpoint(ResolveCheckpointDir(node_dir));
+  if (!node_dir.empty()) node = train::LoadCheckpoint(ResolveCheckpointDir(node_dir));
   const auto result = RunAdaptCurve(fe.bases, node ? &node->bases : nullptr, sets, options);
   fs::create_directories(out_dir);
   nlohmann::json config = {{"fe_model", fe_dir.string()},

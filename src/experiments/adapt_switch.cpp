@@ -18,6 +18,7 @@
 #include "terrafe/experiments/adapt_curve.h"
 #include "terrafe/experiments/one_step_eval.h"
 #include "terrafe/models/checkpoint.h"
+#include "terrafe/train/checkpoint_io.h"
 
 namespace terrafe::experiments {
 namespace fs = std::filesystem;
@@ -340,9 +341,9 @@ SwitchExperimentResult RunSwitchPipeline(const SwitchPipelineOptions& options) {
 
   std::vector<NamedBases> bases;
   bases.push_back({"log-fe", std::make_shared<const models::BasisSet>(
-                                 models::LoadCheckpoint(ResolveCheckpointDir(options.out_dir / "fe-log")).bases)});
+                                 train::LoadCheckpoint(ResolveCheckpointDir(options.out_dir / "fe-log")).bases)});
   for (const auto& dir : options.extra_models) {
-    auto loaded = models::LoadCheckpoint(ResolveCheckpointDir(dir));
+    auto loaded = train::LoadCheckpoint(ResolveCheckpointDir(dir));
     bases.push_back({"sim-" + dir.filename().string(), std::make_shared<const models::BasisSet>(std::move(loaded.bases))});
   }
   const auto result = RunSwitchExperiment(bases, sets, options.experiment);

@@ -25,6 +25,7 @@
 #include "terrafe/models/checkpoint.h"
 #include "terrafe/models/function_encoder.h"
 #include "terrafe/models/transition_batch.h"
+#include "terrafe/train/checkpoint_io.h"
 
 namespace terrafe::experiments {
 namespace fs = std::filesystem;
@@ -401,7 +402,7 @@ KStepResult RunKStepEval(const std::vector<fs::path>& checkpoint_dirs, const std
   std::vector<models::BasisSet> models;
   std::vector<std::string> names = labels;
   for (const auto& dir : checkpoint_dirs) {
-    models.push_back(models::LoadCheckpoint(ResolveCheckpointDir(dir)).bases);
+    models.push_back(train::LoadCheckpoint(ResolveCheckpointDir(dir)).bases);
     if (labels.empty()) names.push_back((dir.has_filename() ? dir : dir.parent_path()).filename().string());
   }
   return RunKStepEval(models, names, sets, options);

@@ -23,6 +23,7 @@
 #include "terrafe/models/checkpoint.h"
 #include "terrafe/sim/simulator.h"
 #include "terrafe/sim/terrain.h"
+#include "terrafe/train/checkpoint_io.h"
 
 namespace terrafe::experiments {
 namespace {
@@ -50,7 +51,7 @@ struct LearnedModel {
 
 LearnedModel LoadLearned(const NavigationOptions& o) {
   const auto dir = ResolveCheckpointDir(o.model);
-  auto loaded = models::LoadCheckpoint(dir);
+  auto loaded = train::LoadCheckpoint(dir);
   LearnedModel m;
   m.is_fe = loaded.manifest.model.kind == models::ModelKind::kFunctionEncoder;
   m.bases = std::make_shared<const models::BasisSet>(std::move(loaded.bases));

@@ -10,15 +10,10 @@
 #include "terrafe/data/split.h"
 #include "terrafe/experiments/datasets.h"
 #include "terrafe/models/checkpoint.h"
+#include "terrafe/train/checkpoint_io.h"
 
 namespace terrafe::experiments {
 namespace fs = std::filesystem;
-
-fs::path ResolveCheckpointDir(const fs::path& dir) {
-  if (fs::exists(dir / "manifest.json")) return dir;
-  if (fs::exists(dir / "checkpoint" / "manifest.json")) return dir / "checkpoint";
-  throw models::CheckpointError(dir.string() + ": not a checkpoint (no manifest.json in it or in checkpoint/)");
-}
 
 OneStepTable EvaluateCheckpoints(const std::vector<fs::path>& checkpoint_dirs, const std::vector<std::string>& labels,
                                  const std::vector<data::TransitionSet>& sets, const train::OneStepOptions& options) {
@@ -27,7 +22,7 @@ OneStepTable EvaluateCheckpoints(const std::vector<fs::path>& checkpoint_dirs, c
   std::vector<std::optional<TrainingProvenance>> provenance;
   for (std::size_t i = 0; i < checkpoint_dirs.size(); ++i) {
     const fs::path dir = ResolveCheckpointDir(checkpoint_dirs[i]);
-    loaded.push_back(models::LoadCheckpoint(dir));
+    loaded.push_back(train::LoadCheckpoint(dir));
     TrainingProvenance p;
     provenance.push_back(ReadTrainingProvenance(dir, &p) ? std::optional(p) : std::nullopt);
     table.models.push_back(i < labels.size() ? labels[i] : checkpoint_dirs[i].filename().string());

@@ -17,6 +17,7 @@
 #include "terrafe/models/checkpoint.h"
 #include "terrafe/sim/simulator.h"
 #include "terrafe/sim/terrain.h"
+#include "terrafe/train/checkpoint_io.h"
 
 namespace terrafe::experiments {
 namespace fs = std::filesystem;
@@ -284,7 +285,7 @@ bool PlotRolloutTimelapse(const std::vector<fs::path>& checkpoint_dirs, const st
   std::vector<models::BasisSet> models;
   std::vector<std::string> names = labels;
   for (const auto& dir : checkpoint_dirs) {
-    models.push_back(models::LoadCheckpoint(ResolveCheckpointDir(dir)).bases);
+    models.push_back(train::LoadCheckpoint(ResolveCheckpointDir(dir)).bases);
     if (labels.empty()) names.push_back((dir.has_filename() ? dir : dir.parent_path()).filename().string());
   }
   const TimelapseResult result = ComputeRolloutTimelapse(models, names, sets, options);

@@ -1,9 +1,7 @@
-find_package(Torch REQUIRED)
-# torch-free sources (exported models, unicycle, manifest) and the single LibTorch TU.
+# The runtime: exported models, unicycle, manifests and the runtime model file. No
+# LibTorch here (tests/models/link_interface_test.cmake checks it); the LibTorch side
+# of the models (torch_networks, .pt checkpoints) lives in train/.
 terrafe_add_library(models
-  SOURCES basis_set.cpp checkpoint.cpp dynamics_model.cpp function_encoder.cpp model_config.cpp
-          torch_networks.cpp transition_batch.cpp
-  DEPS terrafe::core Eigen3::Eigen nlohmann_json::nlohmann_json
-  PRIVATE_DEPS torch)
-# torch_networks.h is internal: train/ and the model tests reach it through this path.
-set(TERRAFE_MODELS_INTERNAL_DIR ${CMAKE_CURRENT_SOURCE_DIR} CACHE INTERNAL "")
+  SOURCES basis_set.cpp checkpoint.cpp dynamics_model.cpp function_encoder.cpp model_config.cpp prior.cpp
+          runtime_model.cpp transition_batch.cpp
+  DEPS terrafe::core Eigen3::Eigen nlohmann_json::nlohmann_json)

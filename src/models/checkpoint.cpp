@@ -14,9 +14,15 @@ std::string HashBytes(const void* data, std::size_t size, std::uint64_t seed) {
   return HexDigest(Fnv1a64(std::string_view(static_cast<const char*>(data), size), seed));
 }
 
-std::string HashFile(const fs::path& path) {
-  const std::string content = ReadFile(path);
-  return HashBytes(content.data(), content.size());
+std::string WeightsHash(const fs::path& path) { return "sha256:" + Sha256HexOfFile(path); }
+
+fs::path ResolveCheckpointDir(const fs::path& path) {
+  if (path.filename() == "manifest.json" && fs::is_regular_file(path)) {
+    return path.parent_path().empty() ? fs::path(".") : path.parent_path();
+  }
+  if (fs::exists(path / "manifest.json")) return path;
+  if (fs::exists(path / "checkpoint" / "manifest.json")) return path / "checkpoint";
+  throw CheckpointError(path.string() + ": not a checkpoint (no manifest.json in it or in checkpoint/)");
 }
 
 nlohmann::json ToJson(const CheckpointManifest& manifest) {
@@ -77,11 +83,18 @@ CheckpointManifest ReadManifest(const fs::path& dir) {
   }
   CheckpointManifest manifest = ManifestFromJson(json, path.string());
   const fs::path weights = dir / manifest.weights_file;
-  if (!fs::exists(weights)) throw CheckpointError(weights.string() + ": weights file named by the manifest is missing");
-  const std::string hash = HashFile(weights);
+  const auto status = fs::symlink_status(weights);
+  if (!fs::exists(status)) throw CheckpointError(weights.string() + ": weights file named by the manifest is missing");
+  if (!fs::is_regular_file(status)) {
+    throw CheckpointError(weights.string() + ": weights file must be a regular file (not a symlink, FIFO or device)");
+  }
+  // Legacy manifests (before SHA-256) hold a bare FNV-1a hash: verified as such.
+  const bool legacy = manifest.weights_hash.rfind("sha256:", 0) != 0;
+  const std::string content = legacy ? ReadFile(weights) : std::string();
+  const std::string hash = legacy ? HashBytes(content.data(), content.size()) : WeightsHash(weights);
   if (hash != manifest.weights_hash) {
-    throw CheckpointError(weights.string() + ": corrupted (hash " + hash + ", manifest says " + manifest.weights_hash +
-                          ")");
+    throw CheckpointError(weights.string() + ": corrupted or tampered with (hash " + hash + ", manifest says " +
+                          manifest.weights_hash + ")");
   }
   return manifest;
 }

@@ -1,5 +1,6 @@
 #include "terrafe/models/model_config.h"
 
+#include <cstdint>
 #include <stdexcept>
 
 #include <nlohmann/json.hpp>
@@ -20,13 +21,15 @@ ModelConfig ModelConfig::PaperNeuralOde() {
 
 bool ModelConfig::IsValid(std::string* error) const {
   OptionsChecker check("ModelConfig");
-  check.Require(num_bases >= 1, "num_bases", num_bases, "must be >= 1");
+  check.Require(num_bases >= 1 && num_bases <= kMaxBases, "num_bases", num_bases,
+                "must be in [1, " + std::to_string(kMaxBases) + "]");
   check.Require(kind != ModelKind::kNeuralOde || num_bases == 1, "num_bases", num_bases,
                 "must be 1 for a neural ODE");
-  check.Require(!hidden.empty(), "hidden", hidden.size(), "needs at least one hidden layer");
+  check.Require(!hidden.empty() && hidden.size() <= static_cast<std::size_t>(kMaxHiddenLayers), "hidden",
+                hidden.size(), "needs 1 to " + std::to_string(kMaxHiddenLayers) + " hidden layers");
   for (std::size_t i = 0; i < hidden.size(); ++i) {
-    check.Require(hidden[i] >= 1 && hidden[i] <= 8192, "hidden[" + std::to_string(i) + "]", hidden[i],
-                  "must be in [1, 8192]");
+    check.Require(hidden[i] >= 1 && hidden[i] <= kMaxWidth, "hidden[" + std::to_string(i) + "]", hidden[i],
+                  "must be in [1, " + std::to_string(kMaxWidth) + "]");
   }
   check.Require(ridge_lambda >= 0.0 && ridge_lambda < 1e6, "ridge_lambda", ridge_lambda, "must be in [0, 1e6)");
   return check.Finish(error);
@@ -84,16 +87,58 @@ void to_json(nlohmann::json& j, const ModelConfig& config) {
                      {"ridge_lambda", config.ridge_lambda}};
 }
 
+namespace {
+
+// An integer JSON value in [min, max], checked as a JSON number before converting
+// (8.9e22 or 1e300 must not reach a float-to-int conversion).
+int BoundedInt(const nlohmann::json& value, const std::string& field, int min, int max) {
+  const std::string rule = "must be an integer in [" + std::to_string(min) + ", " + std::to_string(max) + "]";
+  bool in_range = false;
+  if (value.is_number_unsigned()) {
+    const std::uint64_t v = value.get<std::uint64_t>();
+    in_range = v <= static_cast<std::uint64_t>(max) && static_cast<std::int64_t>(v) >= min;
+  } else if (value.is_number_integer()) {
+    const std::int64_t v = value.get<std::int64_t>();
+    in_range = v >= min && v <= max;
+  }
+  if (!in_range) throw std::invalid_argument("field '" + field + "' = " + value.dump() + ": " + rule);
+  return value.get<int>();
+}
+
+std::string String(const nlohmann::json& value, const std::string& field) {
+  if (!value.is_string()) throw std::invalid_argument("field '" + field + "' = " + value.dump() + ": must be a string");
+  return value.get<std::string>();
+}
+
+}  // namespace
+
 void from_json(const nlohmann::json& j, ModelConfig& config) {
   if (!j.is_object()) throw std::invalid_argument("model config must be a JSON object");
   for (const auto& [key, value] : j.items()) {
-    if (key == "kind") config.kind = ParseModelKind(value.get<std::string>());
-    else if (key == "num_bases") config.num_bases = value.get<int>();
-    else if (key == "hidden") config.hidden = value.get<std::vector<int>>();
-    else if (key == "activation") config.activation = ParseActivation(value.get<std::string>());
-    else if (key == "integrator") config.integrator = ParseIntegrator(value.get<std::string>());
-    else if (key == "ridge_lambda") config.ridge_lambda = value.get<double>();
-    else throw std::invalid_argument("unknown model config field '" + key + "'");
+    if (key == "kind") {
+      config.kind = ParseModelKind(String(value, key));
+    } else if (key == "num_bases") {
+      config.num_bases = BoundedInt(value, key, 1, ModelConfig::kMaxBases);
+    } else if (key == "hidden") {
+      if (!value.is_array() || value.empty() || value.size() > static_cast<std::size_t>(ModelConfig::kMaxHiddenLayers)) {
+        throw std::invalid_argument("field 'hidden' = " + value.dump().substr(0, 80) + ": must be an array of 1 to " +
+                                    std::to_string(ModelConfig::kMaxHiddenLayers) + " widths");
+      }
+      std::vector<int> hidden;
+      for (std::size_t i = 0; i < value.size(); ++i) {
+        hidden.push_back(BoundedInt(value[i], "hidden[" + std::to_string(i) + "]", 1, ModelConfig::kMaxWidth));
+      }
+      config.hidden = std::move(hidden);
+    } else if (key == "activation") {
+      config.activation = ParseActivation(String(value, key));
+    } else if (key == "integrator") {
+      config.integrator = ParseIntegrator(String(value, key));
+    } else if (key == "ridge_lambda") {
+      if (!value.is_number()) throw std::invalid_argument("field 'ridge_lambda' = " + value.dump() + ": must be a number");
+      config.ridge_lambda = value.get<double>();
+    } else {
+      throw std::invalid_argument("unknown model config field '" + key + "'");
+    }
   }
 }
 

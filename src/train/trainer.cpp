@@ -18,6 +18,7 @@
 #include "terrafe/core/progress.h"
 #include "terrafe/core/rng.h"
 #include "terrafe/models/checkpoint.h"
+#include "terrafe/train/checkpoint_io.h"
 #include "terrafe/train/evaluate.h"
 #include "terrafe/train/metrics_csv.h"
 #include "torch_networks.h"
@@ -270,6 +271,7 @@ TrainSummary Train(const TrainerOptions& options, const std::vector<SceneData>& 
     torch::save(optimizer, (checkpoint_dir / optimizer_file).string());
     manifest.resume["optimizer_file"] = optimizer_file;
     models::torch_impl::SaveCheckpoint(checkpoint_dir, network, manifest);
+    WriteTrainingRuntimeModel(checkpoint_dir, models::torch_impl::Export(network), step, scenes);
     static const std::regex kOptimizerPattern(R"(optimizer-\d+\.pt)");
     for (const auto& entry : fs::directory_iterator(checkpoint_dir)) {
       const auto name = entry.path().filename().string();
@@ -336,6 +338,10 @@ TrainSummary Train(const TrainerOptions& options, const std::vector<SceneData>& 
   if (g_interrupted && step > start_step) save(step, last_mse);  // keep the work done before Ctrl-C
   std::signal(SIGINT, previous_handler);
   if (progress) progress->Finish();
+  // A resumed run with no step left still gets its runtime model (checkpoints older than it).
+  if (step > 0 && step == start_step) {
+    WriteTrainingRuntimeModel(checkpoint_dir, models::torch_impl::Export(network), step, scenes, /*only_if_stale=*/true);
+  }
 
   TrainSummary summary;
   summary.steps_done = step;

@@ -10,6 +10,9 @@
 #include "terrafe/core/error.h"
 #include "terrafe/core/rng.h"
 #include "terrafe/models/checkpoint.h"
+#include "terrafe/models/runtime_model.h"
+#include "terrafe/models/transition_batch.h"
+#include "terrafe/train/checkpoint_io.h"
 #include "terrafe/train/evaluate.h"
 
 namespace terrafe::train {
@@ -123,7 +126,7 @@ TEST_F(TrainerTest, FunctionEncoderTrainingLowersHeldOutLossTenfold) {
   EXPECT_LT(final_mse, initial / 10.0);
   EXPECT_TRUE(fs::exists(out_ / "fe" / "metrics.csv"));
   EXPECT_TRUE(fs::exists(out_ / "fe" / "train_config.json"));
-  const auto loaded = models::LoadCheckpoint(out_ / "fe" / "checkpoint");
+  const auto loaded = train::LoadCheckpoint(out_ / "fe" / "checkpoint");
   EXPECT_EQ(loaded.manifest.step, 300);
 }
 
@@ -148,9 +151,45 @@ TEST_F(TrainerTest, ResumedRunEqualsUninterruptedRun) {
   EXPECT_EQ(summary.resumed_from_step, 40);
   Rng rng(3);
   const auto batch = ToModelBatch(scenes_[0].test);
-  const auto a = models::LoadCheckpoint(out_ / "straight" / "checkpoint").bases.Increments(batch);
-  const auto b = models::LoadCheckpoint(out_ / "resumed" / "checkpoint").bases.Increments(batch);
+  const auto a = train::LoadCheckpoint(out_ / "straight" / "checkpoint").bases.Increments(batch);
+  const auto b = train::LoadCheckpoint(out_ / "resumed" / "checkpoint").bases.Increments(batch);
   for (std::size_t j = 0; j < a.size(); ++j) EXPECT_LT((a[j] - b[j]).norm(), 1e-4 * a[j].norm()) << j;
+}
+
+TEST_F(TrainerTest, TrainingWritesARuntimeModelThatPredictsBitIdenticallyWithItsPrior) {
+  auto options = TinyOptions(models::ModelKind::kFunctionEncoder);
+  options.steps = 20;
+  options.checkpoint_every = 10;
+  Train(options, scenes_, eval_, out_ / "run", false);
+  // LoadModel takes the run folder the CLI takes; no LibTorch on that path.
+  const models::RuntimeModel runtime = models::LoadModel(out_ / "run");
+  const models::LoadedModel torch_loaded = train::LoadCheckpoint(out_ / "run");
+  EXPECT_EQ(runtime.manifest.step, 20);
+  EXPECT_EQ(runtime.manifest.model, options.model);
+  const auto batch = ToModelBatch(scenes_[1].test);
+  const auto a = runtime.bases.Increments(batch);
+  const auto b = torch_loaded.bases.Increments(batch);
+  for (std::size_t j = 0; j < a.size(); ++j) EXPECT_EQ(a[j], b[j]) << "basis " << j;
+  // The prior: the mean fit over the six training scenes, recorded with their names.
+  const models::ModelPrior expected = TrainingPrior(torch_loaded.bases, scenes_);
+  EXPECT_EQ(runtime.manifest.prior.alpha, expected.alpha);
+  ASSERT_EQ(runtime.manifest.prior.scenes.size(), scenes_.size());
+  for (std::size_t i = 0; i < scenes_.size(); ++i) EXPECT_EQ(runtime.manifest.prior.scenes[i], scenes_[i].scene);
+  // A finished checkpoint without its runtime model (trained before they existed) gets
+  // one from a rerun of the same command, with no training step.
+  fs::remove(out_ / "run" / "checkpoint" / models::kRuntimeManifestName);
+  const auto again = Train(options, scenes_, eval_, out_ / "run", false);
+  EXPECT_EQ(again.resumed_from_step, 20);
+  EXPECT_EQ(models::LoadModel(out_ / "run").manifest.prior.alpha, expected.alpha);
+}
+
+TEST_F(TrainerTest, NeuralOdeRuntimeModelHasNoPrior) {
+  auto options = TinyOptions(models::ModelKind::kNeuralOde);
+  options.steps = 5;
+  Train(options, scenes_, eval_, out_ / "node", false);
+  const auto runtime = models::LoadModel(out_ / "node" / "checkpoint");
+  EXPECT_TRUE(runtime.manifest.prior.alpha.empty());
+  EXPECT_EQ(models::MakeDynamicsModel(runtime)->kind(), "node");
 }
 
 TEST_F(TrainerTest, ResumingWithAnotherArchitectureFails) {

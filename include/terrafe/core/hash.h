@@ -4,6 +4,7 @@
 
 #include <cstdint>
 #include <cstdio>
+#include <filesystem>
 #include <string>
 #include <string_view>
 
@@ -25,5 +26,12 @@ inline std::string HexDigest(std::uint64_t hash) {
   std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(hash));
   return hex;
 }
+
+// SHA-256 (OpenSSL libcrypto) as 64 lower-case hex digits: the integrity hash of weights
+// and optimizer state, where tampering must be detected and not only accidents. FNV-1a
+// above stays for non-integrity uses (splits, data fingerprints, stage hashes).
+std::string Sha256Hex(std::string_view bytes);
+// Streams the file; throws IoError naming the file and the errno text.
+std::string Sha256HexOfFile(const std::filesystem::path& path);
 
 }  // namespace terrafe

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "terrafe/data/transition.h"
+#include "terrafe/models/checkpoint.h"
 #include "terrafe/train/evaluate.h"
 
 namespace terrafe::experiments {
@@ -41,7 +42,7 @@ std::string FormatOneStepTable(const OneStepTable& table);
 void WriteOneStepSummaryCsv(const std::filesystem::path& path, const OneStepSummary& summary);
 void WriteOneStepCsv(const std::filesystem::path& path, const OneStepTable& table);
 
-// A checkpoint folder: DIR itself if it has manifest.json, else DIR/checkpoint.
-std::filesystem::path ResolveCheckpointDir(const std::filesystem::path& dir);
+// Moved to models (terrafe/models/checkpoint.h); kept visible here for callers.
+using models::ResolveCheckpointDir;
 
 }  // namespace terrafe::experiments

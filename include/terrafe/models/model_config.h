@@ -23,6 +23,11 @@ struct ModelConfig {
 
   static constexpr int kInputDim = 8;   // [s (6), u (2)]
   static constexpr int kOutputDim = 6;  // ds/dt
+  // Sanity bounds, checked by IsValid and by from_json before any value is converted
+  // (a manifest must not make a loader allocate gigabytes or overflow an int).
+  static constexpr int kMaxBases = 64;
+  static constexpr int kMaxWidth = 4096;
+  static constexpr int kMaxHiddenLayers = 8;
 
   // The paper's function encoder and its neural-ODE baseline ([8, 362, 362, 6]).
   static ModelConfig PaperFunctionEncoder();
@@ -44,7 +49,9 @@ Activation ParseActivation(const std::string& name);
 Integrator ParseIntegrator(const std::string& name);
 
 void to_json(nlohmann::json& j, const ModelConfig& config);
-// Missing fields keep their defaults; unknown or ill-typed fields throw.
+// Missing fields keep their defaults; unknown, ill-typed or out-of-range fields throw
+// std::invalid_argument naming the field (numbers are range-checked as JSON numbers,
+// before any conversion to int).
 void from_json(const nlohmann::json& j, ModelConfig& config);
 
 }  // namespace terrafe::models

@@ -46,10 +46,10 @@ inline constexpr int kRuntimeFormatVersion = 1;
 inline constexpr const char* kRuntimeFormatName = "terrafe-runtime-model";
 inline constexpr const char* kRuntimeManifestName = "model.json";
 
-// Sanity bounds applied to a manifest before allocating anything.
-inline constexpr int kMaxRuntimeBases = 64;
-inline constexpr int kMaxRuntimeWidth = 4096;
-inline constexpr int kMaxRuntimeHiddenLayers = 8;
+// Sanity bounds applied to a manifest before allocating anything (ModelConfig's).
+inline constexpr int kMaxRuntimeBases = ModelConfig::kMaxBases;
+inline constexpr int kMaxRuntimeWidth = ModelConfig::kMaxWidth;
+inline constexpr int kMaxRuntimeHiddenLayers = ModelConfig::kMaxHiddenLayers;
 
 class RuntimeModelError : public Error {
  public:

@@ -1,14 +1,18 @@
 // LibTorch side: parity with the exported models, gradients through the
-// least-squares solve, and the checkpoint format.
+// least-squares solve, the checkpoint format, and the runtime model written from it.
 #include <filesystem>
-#include "test_support.h"
 #include <fstream>
+#include <limits>
+
+#include "test_support.h"
 
 #include <gtest/gtest.h>
 
 #include "terrafe/core/file_io.h"
 #include "terrafe/models/function_encoder.h"
-#include "test_networks.h"
+#include "terrafe/models/runtime_model.h"
+#include "models/test_networks.h"
+#include "terrafe/train/checkpoint_io.h"
 #include "torch_networks.h"
 
 namespace terrafe::models {
@@ -116,7 +120,7 @@ class CheckpointTest : public ::testing::Test {
 
   std::string LoadError() {
     try {
-      LoadCheckpoint(dir_);
+      train::LoadCheckpoint(dir_);
     } catch (const CheckpointError& e) {
       return e.what();
     }
@@ -128,7 +132,7 @@ class CheckpointTest : public ::testing::Test {
 };
 
 TEST_F(CheckpointTest, SaveThenLoadGivesBitIdenticalPredictions) {
-  const LoadedModel loaded = LoadCheckpoint(dir_);
+  const LoadedModel loaded = train::LoadCheckpoint(dir_);
   EXPECT_EQ(loaded.manifest.step, 42);
   EXPECT_EQ(loaded.manifest.model, SmallFe());
   Rng rng(8);
@@ -143,7 +147,7 @@ TEST_F(CheckpointTest, SaveThenLoadGivesBitIdenticalPredictions) {
   int weights_files = 0;
   for (const auto& e : fs::directory_iterator(dir_)) weights_files += e.path().extension() == ".pt";
   EXPECT_EQ(weights_files, 1);
-  EXPECT_EQ(LoadCheckpoint(dir_).manifest.step, 43);
+  EXPECT_EQ(train::LoadCheckpoint(dir_).manifest.step, 43);
 }
 
 TEST_F(CheckpointTest, CorruptedWeightsAreRejected) {
@@ -187,6 +191,57 @@ TEST_F(CheckpointTest, MismatchedConfigurationIsNamed) {
     EXPECT_NE(std::string(e.what()).find("activation: checkpoint relu, expected tanh"), std::string::npos);
   }
   EXPECT_NO_THROW(CheckCompatible(manifest, SmallFe()));
+}
+
+TEST_F(CheckpointTest, ExportedRuntimeModelPredictsBitIdenticallyToTheLibTorchLoad) {
+  // An "old" checkpoint: .pt weights only. Export writes model.json + weights-42.bin.
+  EXPECT_THROW(LoadModel(dir_), RuntimeModelError);
+  train::ExportRuntimeModel(dir_, ModelPrior{{0.25, 0.5, 0.25}, {"a", "b"}});
+  const RuntimeModel runtime = LoadModel(dir_);
+  const LoadedModel torch_loaded = train::LoadCheckpoint(dir_);
+  EXPECT_EQ(runtime.manifest.step, 42);
+  EXPECT_EQ(runtime.manifest.prior.scenes, (std::vector<std::string>{"a", "b"}));
+  Rng rng(12);
+  const ModelBatch batch = testing::RandomBatch(rng, 50);
+  const auto a = runtime.bases.Increments(batch);
+  const auto b = torch_loaded.bases.Increments(batch);
+  for (std::size_t j = 0; j < a.size(); ++j) EXPECT_EQ(a[j], b[j]) << "basis " << j;
+  const auto fe = MakeDynamicsModel(runtime);
+  EXPECT_EQ(fe->Predict(batch), Combine(b, Eigen::Vector3d(0.25, 0.5, 0.25)));
+}
+
+TEST_F(CheckpointTest, NonFiniteParameterIsRejectedNamingLayerBasisAndIndex) {
+  {
+    torch::NoGradGuard no_grad;
+    net_->weights[1][2][5][7] = std::numeric_limits<float>::quiet_NaN();  // [k, in, out]
+  }
+  CheckpointManifest manifest;
+  manifest.step = 42;
+  torch_impl::SaveCheckpoint(dir_, net_, manifest);
+  EXPECT_NE(LoadError().find("parameter 'weight_1' has a non-finite value nan at layer 1, basis 2, weight[out 7][in 5]"),
+            std::string::npos)
+      << LoadError();
+  {
+    torch::NoGradGuard no_grad;
+    net_->weights[1][2][5][7] = 0.0f;
+    net_->biases[2][1][0][4] = -std::numeric_limits<float>::infinity();
+  }
+  torch_impl::SaveCheckpoint(dir_, net_, manifest);
+  EXPECT_NE(LoadError().find("'bias_2' has a non-finite value -inf at layer 2, basis 1, bias[4]"), std::string::npos)
+      << LoadError();
+}
+
+TEST_F(CheckpointTest, ManifestsWithTheLegacyFnvHashStillLoadAndStillDetectCorruption) {
+  auto json = nlohmann::json::parse(ReadFile(dir_ / "manifest.json"));
+  EXPECT_EQ(json["weights_hash"].get<std::string>().rfind("sha256:", 0), 0u) << json["weights_hash"];
+  const fs::path weights = dir_ / json["weights_file"].get<std::string>();
+  std::string bytes = ReadFile(weights);
+  json["weights_hash"] = HashBytes(bytes.data(), bytes.size());
+  WriteFileAtomically(dir_ / "manifest.json", json.dump());
+  EXPECT_EQ(LoadError(), "");
+  bytes[300] = static_cast<char>(bytes[300] ^ 0x5a);
+  WriteFileAtomically(weights, bytes);
+  EXPECT_NE(LoadError().find("corrupted"), std::string::npos) << LoadError();
 }
 
 TEST_F(CheckpointTest, NotACheckpointDirectory) {

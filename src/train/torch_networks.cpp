@@ -1,8 +1,11 @@
-// All LibTorch code of the models module lives in this one translation unit.
+// The LibTorch side of the learned models (training only; the runtime never links it).
 #include "torch_networks.h"
 
 #include <cmath>
+#include <limits>
 #include <regex>
+
+#include "terrafe/train/checkpoint_io.h"
 
 #include "terrafe/core/file_io.h"
 #include "terrafe/core/options.h"
@@ -139,7 +142,7 @@ void SaveCheckpoint(const fs::path& dir, const BasisNetwork& network, Checkpoint
   }
   fs::rename(temp, dir / weights_name);
   manifest.weights_file = weights_name;
-  manifest.weights_hash = HashFile(dir / weights_name);
+  manifest.weights_hash = WeightsHash(dir / weights_name);
   manifest.model = network->config();
   WriteFileAtomically(dir / "manifest.json", ToJson(manifest).dump(2) + "\n");
   // The new manifest is in place: older weights are no longer referenced.
@@ -149,6 +152,55 @@ void SaveCheckpoint(const fs::path& dir, const BasisNetwork& network, Checkpoint
     if (name != weights_name && std::regex_match(name, kWeightsPattern)) fs::remove(entry.path());
   }
 }
+
+namespace {
+
+// The elements a tensor's sizes and strides reach, past its storage offset, must lie
+// inside its storage; the unpickler does not check this, so a crafted file could make
+// copy_ read past the heap buffer.
+void CheckStorageBounds(const torch::Tensor& value, const std::string& where) {
+  if (!value.has_storage()) throw CheckpointError(where + ": has no storage");
+  if (value.numel() == 0) return;
+  long long last = value.storage_offset();
+  if (last < 0) throw CheckpointError(where + ": negative storage offset " + std::to_string(last));
+  for (long d = 0; d < value.dim(); ++d) {
+    const long long stride = value.stride(d);
+    if (stride < 0) throw CheckpointError(where + ": negative stride " + std::to_string(stride));
+    const long long size = value.size(d);
+    // Overflow-safe: the storage bytes bound any reachable offset.
+    if (stride > 0 && size - 1 > (std::numeric_limits<long long>::max() - last) / stride) {
+      throw CheckpointError(where + ": sizes and strides overflow");
+    }
+    last += (size - 1) * stride;
+  }
+  const auto item = static_cast<long long>(value.element_size());
+  const auto storage_bytes = static_cast<long long>(value.storage().nbytes());
+  if ((last + 1) > storage_bytes / item) {
+    throw CheckpointError(where + ": sizes " + c10::str(value.sizes()) + " and strides " + c10::str(value.strides()) +
+                          " (offset " + std::to_string(value.storage_offset()) + ") reach element " +
+                          std::to_string(last) + " of a storage holding " + std::to_string(storage_bytes / item));
+  }
+}
+
+// Names the first non-finite value of parameter `key` (weight_l [k, in, out] or
+// bias_l [k, 1, out]) by layer, basis and index.
+void CheckFinite(const torch::Tensor& value, const std::string& key, const std::string& where) {
+  const auto finite = torch::isfinite(value);
+  if (finite.all().item<bool>()) return;
+  const auto first = torch::nonzero(finite.logical_not())[0];
+  const long basis = first[0].item<long>();
+  const long row = first[1].item<long>();
+  const long col = first[2].item<long>();
+  const bool is_weight = key.rfind("weight_", 0) == 0;
+  const std::string layer = key.substr(key.find('_') + 1);
+  const std::string index = is_weight ? "weight[out " + std::to_string(col) + "][in " + std::to_string(row) + "]"
+                                      : "bias[" + std::to_string(col) + "]";
+  throw CheckpointError(where + ": parameter '" + key + "' has a non-finite value " +
+                        std::to_string(value.index({basis, row, col}).item<double>()) + " at layer " + layer +
+                        ", basis " + std::to_string(basis) + ", " + index);
+}
+
+}  // namespace
 
 BasisNetwork LoadNetwork(const fs::path& dir, const CheckpointManifest& manifest) {
   BasisNetwork network(manifest.model);
@@ -167,10 +219,18 @@ BasisNetwork LoadNetwork(const fs::path& dir, const CheckpointManifest& manifest
     } catch (const std::exception&) {
       throw CheckpointError(path.string() + ": parameter '" + item.key() + "' is missing");
     }
+    const std::string where = path.string() + ": parameter '" + item.key() + "'";
+    if (!value.defined()) throw CheckpointError(where + " is not a tensor");
     if (value.sizes() != item.value().sizes()) {
-      throw CheckpointError(path.string() + ": parameter '" + item.key() + "' has shape " +
-                            c10::str(value.sizes()) + ", the manifest implies " + c10::str(item.value().sizes()));
+      throw CheckpointError(where + " has shape " + c10::str(value.sizes()) + ", the manifest implies " +
+                            c10::str(item.value().sizes()));
     }
+    if (value.scalar_type() != torch::kFloat32 || value.layout() != torch::kStrided || !value.device().is_cpu()) {
+      throw CheckpointError(where + " must be a dense CPU float32 tensor, is " + c10::str(value.scalar_type()) + " " +
+                            c10::str(value.layout()) + " on " + value.device().str());
+    }
+    CheckStorageBounds(value, where);
+    CheckFinite(value, item.key(), path.string());
     item.value().copy_(value);
   }
   return network;
@@ -178,12 +238,13 @@ BasisNetwork LoadNetwork(const fs::path& dir, const CheckpointManifest& manifest
 
 }  // namespace terrafe::models::torch_impl
 
-namespace terrafe::models {
+namespace terrafe::train {
 
-LoadedModel LoadCheckpoint(const std::filesystem::path& dir) {
-  CheckpointManifest manifest = ReadManifest(dir);
-  const auto network = torch_impl::LoadNetwork(dir, manifest);
-  return LoadedModel{std::move(manifest), torch_impl::Export(network)};
+models::LoadedModel LoadCheckpoint(const std::filesystem::path& path) {
+  const auto dir = models::ResolveCheckpointDir(path);
+  models::CheckpointManifest manifest = models::ReadManifest(dir);
+  const auto network = models::torch_impl::LoadNetwork(dir, manifest);
+  return models::LoadedModel{std::move(manifest), models::torch_impl::Export(network)};
 }
 
-}  // namespace terrafe::models
+}  // namespace terrafe::train
