@@ -16,5 +16,6 @@ void RegisterBench(CLI::App& app);
 void RegisterPlot(CLI::App& app);
 void RegisterKStep(CLI::App& app);
 void RegisterReproduce(CLI::App& app);
+void RegisterExport(CLI::App& app);
 
 }  // namespace terrafe::cli

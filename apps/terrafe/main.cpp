@@ -23,6 +23,7 @@ int main(int argc, char** argv) {
   terrafe::cli::RegisterPlot(app);
   terrafe::cli::RegisterKStep(app);
   terrafe::cli::RegisterReproduce(app);
+  terrafe::cli::RegisterExport(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -3,6 +3,7 @@
 #include <iostream>
 
 #include "terrafe/core/error.h"
+#include "terrafe/train/checkpoint_io.h"
 
 namespace terrafe::experiments {
 
@@ -37,6 +38,23 @@ train::TrainSummary TrainOnRuns(const TrainRunRequest& request, const std::vecto
   }
   WriteTrainingProvenance(request.out / "data.json", TrainingProvenance{scenes, split, request.run_paths});
   return train::Train(options, learning.train_scenes, learning.eval_sets, request.out, request.show_progress);
+}
+
+std::filesystem::path ExportRuntimeModel(const std::filesystem::path& model_path) {
+  const auto dir = models::ResolveCheckpointDir(model_path);
+  const auto loaded = train::LoadCheckpoint(dir);
+  std::vector<train::SceneData> scenes;
+  if (loaded.manifest.model.kind == models::ModelKind::kFunctionEncoder) {
+    TrainingProvenance provenance;
+    if (!ReadTrainingProvenance(dir, &provenance)) {
+      throw Error(dir.string() + ": no data.json beside the checkpoint: the prior's training data is unknown");
+    }
+    std::vector<std::filesystem::path> paths(provenance.runs.begin(), provenance.runs.end());
+    const auto runs = LoadRuns(ExpandRunDirs(paths), data::PreprocessOptions{});
+    scenes = BuildLearningData(runs.sets, provenance.train_scenes, provenance.split).train_scenes;
+  }
+  train::WriteTrainingRuntimeModel(dir, loaded.bases, loaded.manifest.step, scenes);
+  return dir;
 }
 
 }  // namespace terrafe::experiments

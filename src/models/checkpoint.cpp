@@ -1,5 +1,7 @@
 #include "terrafe/models/checkpoint.h"
 
+#include <algorithm>
+#include <cstdint>
 #include <cstdio>
 #include <fstream>
 
@@ -9,6 +11,10 @@
 
 namespace terrafe::models {
 namespace fs = std::filesystem;
+namespace {
+// A manifest is a few kB; larger files (or special files) are refused unread.
+constexpr std::uintmax_t kMaxManifestBytes = 1 << 20;
+}  // namespace
 
 std::string HashBytes(const void* data, std::size_t size, std::uint64_t seed) {
   return HexDigest(Fnv1a64(std::string_view(static_cast<const char*>(data), size), seed));
@@ -44,15 +50,24 @@ CheckpointManifest ManifestFromJson(const nlohmann::json& json, const std::strin
   if (json.value("format", std::string()) != kCheckpointFormatName) {
     throw fail("not a terrafe checkpoint (field 'format' is not '" + std::string(kCheckpointFormatName) + "')");
   }
+  // Integers are range-checked as JSON numbers: 1e300 must not reach a float-to-int conversion.
+  auto integer = [&](const char* field) {
+    const auto& value = json.at(field);
+    if (!value.is_number_integer() || (!value.is_number_unsigned() && value.get<std::int64_t>() < 0) ||
+        (value.is_number_unsigned() && value.get<std::uint64_t>() > (1ULL << 40))) {
+      throw fail(std::string("field '") + field + "' = " + value.dump() + ": must be an integer in [0, 2^40]");
+    }
+    return value.get<long>();
+  };
   CheckpointManifest manifest;
   try {
-    manifest.format_version = json.at("format_version").get<int>();
+    manifest.format_version = static_cast<int>(std::min(integer("format_version"), 1L << 20));
     if (manifest.format_version != kCheckpointFormatVersion) {
       throw fail("format version " + std::to_string(manifest.format_version) + " is not supported (this build reads " +
                  std::to_string(kCheckpointFormatVersion) + ")");
     }
     manifest.model = json.at("model").get<ModelConfig>();
-    manifest.step = json.at("step").get<long>();
+    manifest.step = integer("step");
     manifest.training = json.value("training", nlohmann::json::object());
     manifest.data_fingerprint = json.value("data_fingerprint", std::string());
     manifest.metrics = json.value("metrics", nlohmann::json::object());
@@ -75,6 +90,11 @@ CheckpointManifest ManifestFromJson(const nlohmann::json& json, const std::strin
 CheckpointManifest ReadManifest(const fs::path& dir) {
   const fs::path path = dir / "manifest.json";
   if (!fs::exists(path)) throw CheckpointError(dir.string() + ": not a checkpoint (no manifest.json)");
+  // A manifest is a few kB: refuse special files and absurd sizes before reading.
+  if (!fs::is_regular_file(path) || fs::file_size(path) > kMaxManifestBytes) {
+    throw CheckpointError(path.string() + ": must be a regular file of at most " + std::to_string(kMaxManifestBytes) +
+                          " bytes");
+  }
   nlohmann::json json;
   try {
     json = nlohmann::json::parse(ReadFile(path));

@@ -24,6 +24,8 @@ namespace fs = std::filesystem;
 namespace {
 
 constexpr std::size_t kFloatBytes = 4;
+// A manifest is a few kB; larger files (or special files) are refused unread.
+constexpr std::uintmax_t kMaxManifestBytes = 1 << 20;
 static_assert(sizeof(float) == kFloatBytes && std::numeric_limits<float>::is_iec559);
 
 std::string WeightsFileName(long step) { return "weights-" + std::to_string(step) + ".bin"; }
@@ -268,6 +270,11 @@ fs::path ResolveModelDir(const fs::path& path) {
 RuntimeModel LoadModel(const fs::path& path) {
   const fs::path dir = ResolveModelDir(path);
   const fs::path manifest_path = dir / kRuntimeManifestName;
+  std::error_code ec;
+  if (!fs::is_regular_file(manifest_path, ec) || fs::file_size(manifest_path, ec) > kMaxManifestBytes) {
+    throw RuntimeModelError(manifest_path.string() + ": must be a regular file of at most " +
+                            std::to_string(kMaxManifestBytes) + " bytes");
+  }
   nlohmann::json json;
   try {
     json = nlohmann::json::parse(ReadFile(manifest_path));

@@ -255,6 +255,10 @@ TEST_F(RuntimeModelTest, WeightsFileMustBeARegularFileInsideTheFolder) {
   fs::create_directory(dir_ / "folder.bin");
   EXPECT_NE(with_file("folder.bin").find("must be a regular file"), std::string::npos) << with_file("folder.bin");
   EXPECT_NE(with_file("missing.bin").find("cannot open weights file: No such file or directory"), std::string::npos);
+  // The manifest itself: no endless read either.
+  fs::remove(dir_ / kRuntimeManifestName);
+  fs::create_symlink("/dev/zero", dir_ / kRuntimeManifestName);
+  EXPECT_NE(LoadError().find("must be a regular file of at most 1048576 bytes"), std::string::npos) << LoadError();
 }
 
 TEST_F(RuntimeModelTest, WeightsFileOfTheWrongSizeIsRejectedBeforeReading) {

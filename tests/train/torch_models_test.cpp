@@ -2,10 +2,12 @@
 // least-squares solve, the checkpoint format, and the runtime model written from it.
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <limits>
 
 #include "test_support.h"
 
+#include <caffe2/serialize/inline_container.h>
 #include <gtest/gtest.h>
 
 #include "terrafe/core/file_io.h"
@@ -242,6 +244,50 @@ TEST_F(CheckpointTest, ManifestsWithTheLegacyFnvHashStillLoadAndStillDetectCorru
   bytes[300] = static_cast<char>(bytes[300] ^ 0x5a);
   WriteFileAtomically(weights, bytes);
   EXPECT_NE(LoadError().find("corrupted"), std::string::npos) << LoadError();
+}
+
+// Rewrites one record of a LibTorch zip archive (data.pkl: the pickled tensors) and
+// copies the others, as an attacker crafting a .pt would.
+void RewriteRecord(const fs::path& path, const std::string& suffix, const std::function<void(std::string&)>& patch) {
+  std::vector<std::pair<std::string, std::string>> records;
+  {
+    caffe2::serialize::PyTorchStreamReader reader(path.string());
+    for (const auto& name : reader.getAllRecords()) {
+      auto [data, size] = reader.getRecord(name);
+      records.emplace_back(name, std::string(static_cast<const char*>(data.get()), size));
+    }
+  }
+  caffe2::serialize::PyTorchStreamWriter writer(path.string());
+  bool patched = false;
+  for (auto& [name, bytes] : records) {
+    if (name.size() >= suffix.size() && name.compare(name.size() - suffix.size(), suffix.size(), suffix) == 0) {
+      patch(bytes);
+      patched = true;
+    }
+    writer.writeRecord(name, bytes.data(), bytes.size());
+  }
+  writer.writeEndOfFile();
+  ASSERT_TRUE(patched) << "no record " << suffix;
+}
+
+TEST_F(CheckpointTest, CraftedStridesBeyondTheStorageAreRejectedBeforeCopying) {
+  auto json = nlohmann::json::parse(ReadFile(dir_ / "manifest.json"));
+  const fs::path weights = dir_ / json["weights_file"].get<std::string>();
+  // weight_0 is [3, 8, 16] with strides (128, 16, 1): pickled as BININT1 128, 16, 1, TUPLE3.
+  // Declare a first stride of 2^24 instead (BININT): 2 * 2^24 elements past a 384-element storage.
+  const std::string contiguous("K\x80K\x10K\x01\x87", 7);
+  const std::string crafted("J\x00\x00\x00\x01K\x10K\x01\x87", 10);
+  RewriteRecord(weights, "data.pkl", [&](std::string& pickle) {
+    const auto at = pickle.find(contiguous);
+    ASSERT_NE(at, std::string::npos) << "stride tuple not found in data.pkl";
+    pickle.replace(at, contiguous.size(), crafted);
+  });
+  json["weights_hash"] = WeightsHash(weights);  // the hash is no defence: the attacker rewrites it
+  WriteFileAtomically(dir_ / "manifest.json", json.dump());
+  const std::string error = LoadError();
+  EXPECT_NE(error.find("parameter 'weight_0': sizes [3, 8, 16] and strides [16777216, 16, 1]"), std::string::npos)
+      << error;
+  EXPECT_NE(error.find("of a storage holding 384"), std::string::npos) << error;
 }
 
 TEST_F(CheckpointTest, NotACheckpointDirectory) {

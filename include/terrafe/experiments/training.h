@@ -30,4 +30,10 @@ struct TrainRunRequest {
 // checkpoint in `out`, if any).
 train::TrainSummary TrainOnRuns(const TrainRunRequest& request, const std::vector<data::TransitionSet>& sets);
 
+// Writes the runtime model (terrafe/models/runtime_model.h) of a trained model folder
+// whose checkpoint predates runtime models: the prior α is recomputed from the runs and
+// split its data.json records, exactly as training computes it. Returns the folder
+// written. Throws when there is no checkpoint or no data.json.
+std::filesystem::path ExportRuntimeModel(const std::filesystem::path& model_path);
+
 }  // namespace terrafe::experiments
