@@ -10,9 +10,10 @@ namespace terrafe::cli {
 void RegisterExport(CLI::App& app) {
   auto model = std::make_shared<std::string>();
   auto quiet = std::make_shared<bool>(false);
-  auto* cmd = app.add_subcommand("export", "Write the LibTorch-free runtime model (model.json + weights-<step>.bin, "
-                                           "with the prior of the training scenes) of a checkpoint trained before "
-                                           "training wrote one");
+  auto* cmd = app.add_subcommand("export",
+                                 "Write the LibTorch-free runtime model (model.json + weights-<step>.bin, "
+                                 "with the prior of the training scenes) of a checkpoint trained before "
+                                 "training wrote one");
   cmd->add_option("model", *model, "Run folder or checkpoint folder")->required()->check(CLI::ExistingDirectory);
   cmd->add_flag("-q,--quiet", *quiet, "Print nothing on success");
   cmd->callback([model, quiet] {

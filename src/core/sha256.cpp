@@ -1,11 +1,10 @@
+#include <fcntl.h>
+#include <openssl/evp.h>
+#include <unistd.h>
+
 #include <cerrno>
 #include <cstring>
 #include <memory>
-
-#include <fcntl.h>
-#include <unistd.h>
-
-#include <openssl/evp.h>
 
 #include "terrafe/core/error.h"
 #include "terrafe/core/hash.h"

@@ -1,18 +1,17 @@
 #include "terrafe/models/runtime_model.h"
 
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <bit>
 #include <cerrno>
 #include <cmath>
 #include <cstring>
 #include <limits>
-#include <regex>
-
-#include <fcntl.h>
-#include <sys/stat.h>
-#include <unistd.h>
-
 #include <nlohmann/json.hpp>
+#include <regex>
 
 #include "terrafe/core/file_io.h"
 #include "terrafe/core/hash.h"
@@ -92,8 +91,9 @@ std::string ReadRegularFileExactly(const fs::path& path, long expected) {
     const ssize_t n = ::read(fd, bytes.data() + done, bytes.size() - done);
     if (n < 0 && errno == EINTR) continue;
     if (n < 0) throw RuntimeModelError(path.string() + ": cannot read: " + std::strerror(errno));
-    if (n == 0) throw RuntimeModelError(path.string() + ": file shrank while reading (" + std::to_string(done) + " of " +
-                                        std::to_string(expected) + " bytes)");
+    if (n == 0)
+      throw RuntimeModelError(path.string() + ": file shrank while reading (" + std::to_string(done) + " of " +
+                              std::to_string(expected) + " bytes)");
     done += static_cast<std::size_t>(n);
   }
   return bytes;
@@ -130,9 +130,7 @@ std::vector<MlpWeights> DecodeWeights(const ModelConfig& config, const std::stri
   return bases;
 }
 
-long ExpectedWeightsBytes(const ModelConfig& config) {
-  return config.NumParameters() * static_cast<long>(kFloatBytes);
-}
+long ExpectedWeightsBytes(const ModelConfig& config) { return config.NumParameters() * static_cast<long>(kFloatBytes); }
 
 }  // namespace
 
@@ -175,7 +173,8 @@ RuntimeManifest RuntimeManifestFromJson(const nlohmann::json& json, const std::s
       ok = value.get<std::int64_t>() >= min && value.get<std::int64_t>() <= max;
     }
     if (!ok) {
-      throw fail(field, value.dump() + " must be an integer in [" + std::to_string(min) + ", " + std::to_string(max) + "]");
+      throw fail(field,
+                 value.dump() + " must be an integer in [" + std::to_string(min) + ", " + std::to_string(max) + "]");
     }
     return value.get<long>();
   };
@@ -202,8 +201,8 @@ RuntimeManifest RuntimeManifestFromJson(const nlohmann::json& json, const std::s
   if (!prior["alpha"].is_array()) throw fail("prior.alpha", "must be an array of numbers");
   const std::size_t k = static_cast<std::size_t>(manifest.model.num_bases);
   if (!prior["alpha"].empty() && prior["alpha"].size() != k) {
-    throw fail("prior.alpha", "has " + std::to_string(prior["alpha"].size()) + " values, the model has k = " +
-                                  std::to_string(k));
+    throw fail("prior.alpha",
+               "has " + std::to_string(prior["alpha"].size()) + " values, the model has k = " + std::to_string(k));
   }
   for (std::size_t i = 0; i < prior["alpha"].size(); ++i) {
     const auto& v = prior["alpha"][i];
@@ -228,8 +227,8 @@ RuntimeManifest RuntimeManifestFromJson(const nlohmann::json& json, const std::s
   manifest.weights_bytes = integer("weights_bytes", 0, std::numeric_limits<long>::max() / 2);
   const long expected = ExpectedWeightsBytes(manifest.model);
   if (manifest.weights_bytes != expected) {
-    throw fail("weights_bytes", std::to_string(manifest.weights_bytes) + " but the architecture implies " +
-                                    std::to_string(expected));
+    throw fail("weights_bytes",
+               std::to_string(manifest.weights_bytes) + " but the architecture implies " + std::to_string(expected));
   }
   if (!at("weights_sha256").is_string()) throw fail("weights_sha256", "must be a string");
   manifest.weights_sha256 = json["weights_sha256"].get<std::string>();
@@ -246,8 +245,9 @@ fs::path ResolveModelDir(const fs::path& path) {
     if (path.filename() == kRuntimeManifestName) return path.parent_path().empty() ? fs::path(".") : path.parent_path();
     if (path.filename() == "manifest.json") {
       throw RuntimeModelError(path.string() + ": a LibTorch checkpoint manifest, not a runtime model; load " +
-                              (path.parent_path() / kRuntimeManifestName).string() + " (export it with `terrafe export " +
-                              path.parent_path().string() + "` if it is missing)");
+                              (path.parent_path() / kRuntimeManifestName).string() +
+                              " (export it with `terrafe export " + path.parent_path().string() +
+                              "` if it is missing)");
     }
     throw RuntimeModelError(path.string() + ": not a runtime model (expected a folder or its " +
                             std::string(kRuntimeManifestName) + ")");

@@ -7,7 +7,8 @@
 
 int main(int argc, char** argv) {
   if (argc < 2) {
-    std::printf("usage: runtime_link_probe MODEL_DIR (MppiOptions K = %d)\n", terrafe::control::MppiOptions{}.num_samples);
+    std::printf("usage: runtime_link_probe MODEL_DIR (MppiOptions K = %d)\n",
+                terrafe::control::MppiOptions{}.num_samples);
     return 2;
   }
   const auto model = terrafe::models::LoadModel(argv[1]);

@@ -2,6 +2,7 @@
 // and hostile files (non-finite weights, tampering, absurd sizes, special files).
 #include "terrafe/models/runtime_model.h"
 
+#include <gtest/gtest.h>
 #include <sys/stat.h>
 
 #include <cmath>
@@ -9,8 +10,6 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
-
-#include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
 #include "terrafe/core/file_io.h"
@@ -53,9 +52,7 @@ class RuntimeModelTest : public ::testing::Test {
   void TearDown() override { fs::remove_all(run_); }
 
   nlohmann::json Manifest() const { return nlohmann::json::parse(ReadFile(dir_ / kRuntimeManifestName)); }
-  void SetManifest(const nlohmann::json& json) const {
-    WriteFileAtomically(dir_ / kRuntimeManifestName, json.dump(2));
-  }
+  void SetManifest(const nlohmann::json& json) const { WriteFileAtomically(dir_ / kRuntimeManifestName, json.dump(2)); }
   fs::path WeightsPath() const { return dir_ / Manifest()["weights_file"].get<std::string>(); }
 
   std::string LoadError(const fs::path& path) const {
@@ -211,9 +208,9 @@ TEST_F(RuntimeModelTest, HugeOrNonIntegerSizesAreRejectedBeforeAllocating) {
 TEST_F(RuntimeModelTest, IllTypedTopLevelFieldsNameFileAndField) {
   const auto original = Manifest();
   const std::vector<std::pair<std::string, nlohmann::json>> cases = {
-      {"step", "ten"},         {"step", 1e300},           {"weights_bytes", -4},      {"weights_bytes", 12},
-      {"weights_file", 7},     {"weights_sha256", "abc"}, {"format_version", 2},     {"format_version", 1.5},
-      {"prior", "none"},       {"surprise", 1},
+      {"step", "ten"},     {"step", 1e300},           {"weights_bytes", -4}, {"weights_bytes", 12},
+      {"weights_file", 7}, {"weights_sha256", "abc"}, {"format_version", 2}, {"format_version", 1.5},
+      {"prior", "none"},   {"surprise", 1},
   };
   for (const auto& [field, value] : cases) {
     auto json = original;

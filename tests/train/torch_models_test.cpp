@@ -273,10 +273,11 @@ void RewriteRecord(const fs::path& path, const std::string& suffix, const std::f
 TEST_F(CheckpointTest, CraftedStridesBeyondTheStorageAreRejectedBeforeCopying) {
   auto json = nlohmann::json::parse(ReadFile(dir_ / "manifest.json"));
   const fs::path weights = dir_ / json["weights_file"].get<std::string>();
-  // weight_0 is [3, 8, 16] with strides (128, 16, 1): pickled as BININT1 128, 16, 1, TUPLE3.
-  // Declare a first stride of 2^24 instead (BININT): 2 * 2^24 elements past a 384-element storage.
-  const std::string contiguous("K\x80K\x10K\x01\x87", 7);
-  const std::string crafted("J\x00\x00\x00\x01K\x10K\x01\x87", 10);
+  // weight_0 is [3, 8, 16] with strides (128, 16, 1), pickled as MARK BININT1 128, 16, 1
+  // TUPLE. Declare a first stride of 2^24 (BININT) instead: 2^25 elements past a
+  // 384-element storage.
+  const std::string contiguous("(K\x80K\x10K\x01t", 8);
+  const std::string crafted("(J\x00\x00\x00\x01K\x10K\x01t", 11);
   RewriteRecord(weights, "data.pkl", [&](std::string& pickle) {
     const auto at = pickle.find(contiguous);
     ASSERT_NE(at, std::string::npos) << "stride tuple not found in data.pkl";

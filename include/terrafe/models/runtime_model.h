@@ -30,10 +30,9 @@
 
 #include <filesystem>
 #include <memory>
+#include <nlohmann/json_fwd.hpp>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json_fwd.hpp>
 
 #include "terrafe/core/error.h"
 #include "terrafe/models/basis_set.h"
@@ -58,25 +57,25 @@ class RuntimeModelError : public Error {
 
 // The FE prior: the mean of per-terrain coefficient fits over the training scenes.
 struct ModelPrior {
-  std::vector<double> alpha;         // k values (FE); empty for a neural ODE
-  std::vector<std::string> scenes;   // the scenes alpha was averaged over
+  std::vector<double> alpha;        // k values (FE); empty for a neural ODE
+  std::vector<std::string> scenes;  // the scenes alpha was averaged over
 };
 
 struct RuntimeManifest {
   int format_version = kRuntimeFormatVersion;
-  ModelConfig model;                 // architecture; model.ridge_lambda is λ
-  long step = 0;                     // training steps of the weights
+  ModelConfig model;  // architecture; model.ridge_lambda is λ
+  long step = 0;      // training steps of the weights
   ModelPrior prior;
-  std::string weights_file;          // relative to the manifest's folder
+  std::string weights_file;  // relative to the manifest's folder
   long weights_bytes = 0;
-  std::string weights_sha256;        // 64 lower-case hex digits
+  std::string weights_sha256;  // 64 lower-case hex digits
 
   double lambda() const { return model.ridge_lambda; }
 };
 
 struct RuntimeModel {
   RuntimeManifest manifest;
-  std::filesystem::path dir;         // the folder model.json was read from
+  std::filesystem::path dir;  // the folder model.json was read from
   BasisSet bases;
 };
 
