@@ -1,5 +1,9 @@
+# libcrypto (libssl-dev) for SHA-256 integrity hashes (core/hash.h).
+find_package(OpenSSL REQUIRED COMPONENTS Crypto)
 terrafe_add_library(core
   SOURCES body_frame.cpp error.cpp file_io.cpp folder_lock.cpp memory.cpp options.cpp progress.cpp rng.cpp se2.cpp
-  DEPS Eigen3::Eigen Threads::Threads)
+          sha256.cpp
+  DEPS Eigen3::Eigen Threads::Threads
+  PRIVATE_DEPS OpenSSL::Crypto)
 # The portable sampler's arithmetic must not be fused into FMAs differently per target.
 set_source_files_properties(rng.cpp PROPERTIES COMPILE_OPTIONS "-ffp-contract=off")

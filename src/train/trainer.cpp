@@ -24,6 +24,7 @@
 #include "terrafe/core/progress.h"
 #include "terrafe/core/rng.h"
 #include "terrafe/models/checkpoint.h"
+#include "terrafe/train/checkpoint_io.h"
 #include "terrafe/train/evaluate.h"
 #include "terrafe/train/metrics_csv.h"
 #include "torch_networks.h"
@@ -206,9 +207,8 @@ std::vector<MetricsRow> ReadMetrics(const fs::path& path, long up_to_step, std::
   return rows;
 }
 
-// The integrity hash of checkpoint files written here (the optimizer state), in one
-// place: moving it to SHA-256 (terrafe/core/hash.h) is a one-line change.
-std::string HashForIntegrity(const fs::path& file) { return models::HashFile(file); }
+// The integrity hash of checkpoint files written here (the optimizer state): SHA-256, as for the weights.
+std::string HashForIntegrity(const fs::path& file) { return models::WeightsHash(file); }
 
 // "NaN", "inf" or the number (std::to_string prints glibc's "-nan").
 std::string FormatValue(double value) {
@@ -456,6 +456,7 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
     manifest.resume["last_train_loss"] = last_loss;
     if (!optimizer_resets.empty()) manifest.resume["optimizer_reset_at_steps"] = optimizer_resets;
     models::torch_impl::SaveCheckpoint(checkpoint_dir, network, manifest);
+    WriteTrainingRuntimeModel(checkpoint_dir, models::torch_impl::Export(network), step, scenes);
     // Older states and the temporaries of writes a crash interrupted.
     static const std::regex kOptimizerPattern(R"(optimizer-\d+\.pt(\.tmp\.\d+\.\d+)?)");
     for (const auto& entry : fs::directory_iterator(checkpoint_dir)) {
@@ -564,6 +565,10 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
   }
   std::signal(SIGINT, previous_handler);
   if (progress) progress->Finish();
+  // A resumed run with no step left still gets its runtime model (checkpoints older than it).
+  if (step > 0 && step == start_step) {
+    WriteTrainingRuntimeModel(checkpoint_dir, models::torch_impl::Export(network), step, scenes, /*only_if_stale=*/true);
+  }
 
   TrainSummary summary;
   summary.steps_done = step;
