@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "commands.h"
+#include "terrafe/control/controller_config.h"
 #include "terrafe/core/file_io.h"
 #include "terrafe/experiments/navigation.h"
 
@@ -20,8 +21,18 @@ struct NavigateArgs {
   std::vector<std::string> labels;
   std::string out = "out/navigate";
   std::string precision = "fp32";
+  std::string config_file;
   std::string critics_file;
   std::string mppi_file;
+  // Flags that override the --config file only when given on the command line.
+  CLI::Option* samples = nullptr;
+  CLI::Option* horizon = nullptr;
+  CLI::Option* precision_flag = nullptr;
+  CLI::Option* reference = nullptr;
+  CLI::Option* threads = nullptr;
+  CLI::Option* adapt_method_flag = nullptr;
+  CLI::Option* change_detection_flag = nullptr;
+  CLI::Option* no_recovery = nullptr;
   std::string adapt_method = "rls";
   std::string prior_logs = "out/logs15";
   bool change_detection = false;
@@ -29,19 +40,36 @@ struct NavigateArgs {
 
 void Run(const NavigateArgs& args) {
   experiments::NavigationOptions base = args.options;
+  if (!args.config_file.empty()) {
+    // Defaults, then the file, then only the flags given on the command line.
+    const auto config = control::LoadControllerConfig(args.config_file,
+                                                      experiments::MakeControllerConfig(experiments::NavigationOptions{}));
+    experiments::ApplyControllerConfig(config, &base);
+    const auto& cli = args.options;
+    if (args.samples->count() > 0) base.mppi.num_samples = cli.mppi.num_samples;
+    if (args.horizon->count() > 0) base.mppi.horizon = cli.mppi.horizon;
+    if (args.reference->count() > 0) base.reference_rollout = cli.reference_rollout;
+    if (args.threads->count() > 0) base.num_threads = cli.num_threads;
+    if (args.no_recovery->count() > 0) base.recovery.enabled = cli.recovery.enabled;
+  }
   if (!args.mppi_file.empty()) {
     // File values first, then the explicit flags below override them again.
     const auto json = nlohmann::json::parse(ReadFile(args.mppi_file));
     control::MppiOptions from_file = args.options.mppi;  // navigate's defaults for the keys the file omits
     control::from_json(json, from_file);
-    from_file.num_samples = args.options.mppi.num_samples;
-    from_file.horizon = args.options.mppi.horizon;
+    from_file.num_samples = base.mppi.num_samples;
+    from_file.horizon = base.mppi.horizon;
     base.mppi = from_file;
   }
   if (!args.critics_file.empty()) base.critics = nlohmann::json::parse(ReadFile(args.critics_file));
-  base.precision = control::ParsePrecision(args.precision);
-  base.adaptation.method = adapt::ParseEstimatorMethod(args.adapt_method);
-  base.adaptation.change_detection.enabled = args.change_detection;
+  const bool from_file = !args.config_file.empty();
+  if (!from_file || args.precision_flag->count() > 0) base.precision = control::ParsePrecision(args.precision);
+  if (!from_file || args.adapt_method_flag->count() > 0) {
+    base.adaptation.method = adapt::ParseEstimatorMethod(args.adapt_method);
+  }
+  if (!from_file || args.change_detection_flag->count() > 0) {
+    base.adaptation.change_detection.enabled = args.change_detection;
+  }
   if (!args.prior_logs.empty() && std::filesystem::exists(args.prior_logs)) base.prior_logs = args.prior_logs;
   const std::filesystem::path root = std::filesystem::path(args.out) / (base.world + "-" + base.terrain);
   std::vector<experiments::NavigationRun> runs;
@@ -49,14 +77,8 @@ void Run(const NavigateArgs& args) {
     experiments::NavigationOptions options = base;
     options.model = args.models[i];
     if (i < args.labels.size()) options.label = args.labels[i];
-    // The output folder is the run's label: the one RunNavigation would derive.
-    if (options.label.empty()) {
-      const bool learned = options.model != "unicycle" && options.model != "oracle";
-      const std::filesystem::path p(options.model);
-      options.label = learned ? p.filename().string() : options.model;
-      if (options.label.empty() || options.label == "checkpoint") options.label = p.parent_path().filename().string();
-      if (learned && !options.reference_rollout) options.label += "-" + control::ToString(options.precision);
-    }
+    // The output folder is the run's label.
+    options.label = experiments::NavigationLabel(options);
     const std::filesystem::path dir = root / options.label;
     std::fprintf(stderr, "navigate: %s, %d trial(s) -> %s\n", options.label.c_str(), options.trials, dir.c_str());
     runs.push_back(experiments::RunNavigation(options, dir));
@@ -87,24 +109,29 @@ void RegisterNavigate(CLI::App& app) {
   cmd->add_option("--trials", o.trials, "seeded trials (forest layouts) per model")->capture_default_str();
   cmd->add_option("--seed", o.seed, "seed of trial 0 (trial i uses seed + i)")->capture_default_str();
   cmd->add_option("--out", args->out, "output root")->capture_default_str();
-  cmd->add_option("--samples", o.mppi.num_samples, "MPPI samples K")->capture_default_str();
-  cmd->add_option("--horizon", o.mppi.horizon, "MPPI horizon T (steps of 0.1 s)")->capture_default_str();
+  args->samples = cmd->add_option("--samples", o.mppi.num_samples, "MPPI samples K (batch_size)")->capture_default_str();
+  args->horizon =
+      cmd->add_option("--horizon", o.mppi.horizon, "MPPI horizon T (time_steps of 0.1 s)")->capture_default_str();
   cmd->add_option("--oracle-samples", o.oracle_samples, "K for the oracle (0: --samples)")->capture_default_str();
-  cmd->add_option("--precision", args->precision, "rollout engine precision for learned models")
+  args->precision_flag = cmd->add_option("--precision", args->precision, "rollout engine precision for learned models")
       ->check(CLI::IsMember({"fp32", "bf16"}))
       ->capture_default_str();
-  cmd->add_flag("--reference-rollout", o.reference_rollout,
+  args->reference = cmd->add_flag("--reference-rollout", o.reference_rollout,
                 "learned models through the Eigen reference rollout instead of the oneDNN engine (slow)");
-  cmd->add_option("--threads", o.num_threads, "rollout threads (engine, oracle)")->capture_default_str();
+  args->threads = cmd->add_option("--threads", o.num_threads, "rollout threads (engine, oracle)")->capture_default_str();
   cmd->add_option("--max-time", o.max_time_s, "time limit per trial, s")->capture_default_str();
   cmd->add_option("--trees", o.forest.num_trees, "trees per forest")->capture_default_str();
+  cmd->add_option("--config", args->config_file,
+                  "controller config YAML (configs/controller.yaml); flags given on the command line override it")
+      ->check(CLI::ExistingFile);
   cmd->add_option("--critics", args->critics_file, "critic config JSON {\"critics\": [...]}");
   cmd->add_option("--mppi", args->mppi_file, "MppiOptions JSON (K and T still come from --samples/--horizon)");
-  cmd->add_option("--adapt-method", args->adapt_method, "FE online estimator: rls | window")
+  args->adapt_method_flag = cmd->add_option("--adapt-method", args->adapt_method, "FE online estimator: rls | window")
       ->check(CLI::IsMember({"rls", "window"}))
       ->capture_default_str();
-  cmd->add_flag("--change-detection", args->change_detection, "FE: re-adapt on detected terrain changes");
-  cmd->add_flag("--no-recovery{false}", o.recovery.enabled,
+  args->change_detection_flag =
+      cmd->add_flag("--change-detection", args->change_detection, "FE: re-adapt on detected terrain changes");
+  args->no_recovery = cmd->add_flag("--no-recovery{false}", o.recovery.enabled,
                 "disable the contact/stuck back-off (control/recovery.h) that takes over from MPPI");
   cmd->add_option("--prior-logs", args->prior_logs,
                   "training-scene logs (<dir>/scene*/odom.csv) for the FE prior (mean of per-scene fits)")

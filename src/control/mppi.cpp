@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <exception>
 #include <limits>
 
 #include <nlohmann/json.hpp>
@@ -277,7 +278,12 @@ MppiStepInfo Mppi::Step(const StateArray& state) {
       try {
         model_->Rollout(state, controls_, options_.num_samples, options_.horizon,
                         static_cast<float>(options_.dt_s), states_);
+      } catch (const std::exception& e) {
+        // The reason keeps the model's message (truncated to the buffer, no allocation).
+        std::snprintf(failure_reason_.data(), failure_reason_.size(), "rollout model failed: %s", e.what());
+        model_failed = true;
       } catch (...) {
+        std::snprintf(failure_reason_.data(), failure_reason_.size(), "rollout model failed: unknown exception");
         model_failed = true;
       }
       const auto c = Clock::now();
@@ -287,7 +293,7 @@ MppiStepInfo Mppi::Step(const StateArray& state) {
       info.timings.rollout_ms += Ms(b, c);
       info.timings.cost_ms += Ms(c, d);
       if (model_failed) {
-        info = SafeStop("rollout model failed (threw)", info);
+        info = SafeStop(std::string_view(failure_reason_.data()), info);
         break;
       }
       if (!any_finite) {

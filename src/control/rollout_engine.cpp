@@ -355,7 +355,9 @@ void NeuralRolloutEngine::Impl::Build() {
   bf16 = options.precision == Precision::kBf16;
   avx512bf16 = __builtin_cpu_supports("avx512bf16");
   num_stages = config.integrator == models::Integrator::kEuler ? 1 : 4;
-  alpha.assign(static_cast<std::size_t>(k), config.kind == models::ModelKind::kNeuralOde ? 1.0f : 0.0f);
+  // Until SetCoefficients: 1/k each (the mean of the bases, as ReferenceNeuralRollout),
+  // so a forgotten call never rolls out a zero model. A neural ODE's one basis has weight 1.
+  alpha.assign(static_cast<std::size_t>(k), 1.0f / static_cast<float>(k));
 
   int in = kIn;
   for (int width : config.hidden) {

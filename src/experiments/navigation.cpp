@@ -11,6 +11,8 @@
 
 #include <fmt/format.h>
 
+#include "terrafe/control/adaptive_controller.h"
+#include "terrafe/control/controller_config.h"
 #include "terrafe/control/recovery.h"
 #include "terrafe/control/rollout_models.h"
 #include "terrafe/core/body_frame.h"
@@ -78,6 +80,28 @@ struct Snapshot {
   std::vector<std::vector<std::array<float, 2>>> rollouts;  // sampled
   std::vector<std::array<float, 2>> best;                   // lowest cost
 };
+
+// A sample of the last plan's rollouts and its lowest-cost one, for the trial plot.
+Snapshot TakeSnapshot(const control::Mppi& mppi, int step, int num_rollouts, Rng* pick) {
+  Snapshot s;
+  s.step = step;
+  const int k_total = mppi.options().num_samples, t_total = mppi.options().horizon;
+  const auto states = mppi.sampled_states();
+  const auto costs = mppi.costs();
+  const auto xy = [&](int k) {
+    std::vector<std::array<float, 2>> out;
+    for (int t = 0; t <= t_total; ++t) {
+      const float* p = states.data() + (static_cast<std::size_t>(k) * (t_total + 1) + t) * kStateDim;
+      if (std::isfinite(p[0]) && std::isfinite(p[1])) out.push_back({p[0], p[1]});
+    }
+    return out;
+  };
+  for (int i = 0; i < num_rollouts; ++i) s.rollouts.push_back(xy(static_cast<int>(pick->UniformInt(0, k_total - 1))));
+  int best = 0;
+  for (int k = 1; k < k_total; ++k) best = costs[k] < costs[best] ? k : best;
+  if (std::isfinite(costs[best])) s.best = xy(best);
+  return s;
+}
 
 std::string TrialName(int trial) { return fmt::format("trial_{:02d}", trial); }
 
@@ -222,13 +246,7 @@ std::string ComparisonTable(const std::vector<NavigationRun>& runs) {
 
 }  // namespace
 
-control::MppiOptions DefaultNavigationMppi() {
-  control::MppiOptions o;
-  o.num_samples = 256;
-  o.horizon = 60;
-  o.temperature = 1.0;
-  return o;
-}
+control::MppiOptions DefaultNavigationMppi() { return control::DefaultControllerMppi(); }
 
 bool NavigationOptions::IsValid(std::string* error) const {
   OptionsChecker check("NavigationOptions");
@@ -280,6 +298,7 @@ nlohmann::json ToJson(const NavigationOptions& o) {
             {"forgetting", o.adaptation.forgetting},
             {"low_excitation", adapt::ToString(o.adaptation.low_excitation)},
             {"change_detection", o.adaptation.change_detection.enabled}}},
+          {"adapt_online", o.adapt_online},
           {"prior_logs", o.prior_logs.string()},
           {"max_time_s", o.max_time_s},
           {"waypoint_spread_m", o.waypoint_spread_m},
@@ -318,43 +337,58 @@ sim::World MakeNavigationWorld(const NavigationOptions& o, std::uint64_t trial_s
   return sim::World(MakeTerrain(o), std::move(trees), std::move(waypoints));
 }
 
+std::string NavigationLabel(const NavigationOptions& options) {
+  if (!options.label.empty()) return options.label;
+  const std::filesystem::path p(options.model);
+  std::string label = IsLearned(options.model) ? p.filename().string() : options.model;
+  if (label.empty() || label == "checkpoint") label = p.parent_path().filename().string();
+  if (IsLearned(options.model) && !options.reference_rollout) label += "-" + control::ToString(options.precision);
+  return label;
+}
+
+control::ControllerConfig MakeControllerConfig(const NavigationOptions& o) {
+  control::ControllerConfig c;
+  c.mppi = o.mppi;
+  if (o.model == "oracle" && o.oracle_samples > 0) c.mppi.num_samples = o.oracle_samples;
+  c.critics = o.critics;
+  c.engine = o.engine;
+  c.engine.precision = o.precision;
+  c.engine.num_threads = o.num_threads;
+  c.reference_rollout = o.reference_rollout;
+  c.recovery = o.recovery;
+  c.adaptation = o.adaptation;
+  c.adapt_online = o.adapt_online;
+  return c;
+}
+
+void ApplyControllerConfig(const control::ControllerConfig& c, NavigationOptions* o) {
+  o->mppi = c.mppi;
+  o->critics = c.critics;
+  o->engine = c.engine;
+  o->precision = c.engine.precision;
+  o->num_threads = c.engine.num_threads;
+  o->reference_rollout = c.reference_rollout;
+  o->recovery = c.recovery;
+  o->adaptation = c.adaptation;
+  o->adapt_online = c.adapt_online;
+}
+
 NavigationRun RunNavigation(const NavigationOptions& options, const std::filesystem::path& out_dir) {
   Validate(options);
   NavigationRun run;
   run.options = options;
-  run.label = options.label;
-  if (run.label.empty()) {
-    run.label = IsLearned(options.model) ? std::filesystem::path(options.model).filename().string() : options.model;
-    if (run.label.empty() || run.label == "checkpoint") {
-      run.label = std::filesystem::path(options.model).parent_path().filename().string();
-    }
-    if (IsLearned(options.model) && !options.reference_rollout) run.label += "-" + control::ToString(options.precision);
-  }
+  run.label = NavigationLabel(options);
   std::filesystem::create_directories(out_dir);
   LearnedModel learned;
-  std::unique_ptr<control::NeuralRolloutEngine> engine;
-  std::unique_ptr<control::ReferenceNeuralRollout> reference;
-  if (IsLearned(options.model)) {
-    learned = LoadLearned(options);
-    if (options.reference_rollout) {
-      reference = std::make_unique<control::ReferenceNeuralRollout>(*learned.bases);
-    } else {
-      control::RolloutEngineOptions eo;
-      eo.precision = options.precision;
-      eo.num_threads = options.num_threads;
-      eo.max_samples = options.mppi.num_samples;
-      engine = std::make_unique<control::NeuralRolloutEngine>(*learned.bases, eo);
-    }
-  }
-  const auto set_coefficients = [&](const Eigen::VectorXd& alpha) {
-    const std::span<const double> a(alpha.data(), static_cast<std::size_t>(alpha.size()));
-    if (engine) engine->SetCoefficients(a);
-    if (reference) reference->SetCoefficients(a);
-  };
+  if (IsLearned(options.model)) learned = LoadLearned(options);
+  const control::ControllerConfig controller_config = MakeControllerConfig(options);
+  Validate(controller_config);
   nlohmann::json config = ToJson(options);
   config["label"] = run.label;
+  config["controller"] = control::ToJson(controller_config);
   if (learned.is_fe) config["fe_prior"] = std::vector<double>(learned.prior.data(), learned.prior.data() + learned.prior.size());
   WriteFileAtomically(out_dir / "config.json", config.dump(2) + "\n");
+  WriteFileAtomically(out_dir / "controller.yaml", control::ToYaml(controller_config));
 
   ProgressBar progress("navigate " + run.label, options.trials);
   for (int trial = 0; trial < options.trials; ++trial) {
@@ -367,138 +401,89 @@ NavigationRun RunNavigation(const NavigationOptions& options, const std::filesys
     const auto& w0 = world->waypoints().front();
     simulator.Reset(State{0.0, 0.0, std::atan2(w0.y, w0.x), 0.0, 0.0, 0.0});
 
-    control::UnicycleRollout unicycle;
-    std::unique_ptr<control::OracleRollout> oracle;
-    control::RolloutModel* model = &unicycle;
-    control::MppiOptions mppi_options = options.mppi;
-    mppi_options.seed = options.mppi.seed ^ (r.seed * 0x9e3779b97f4a7c15ULL);
-    if (options.model == "oracle") {
-      oracle = std::make_unique<control::OracleRollout>(simulator, options.num_threads, options.oracle_physics_dt_s);
-      model = oracle.get();
-      if (options.oracle_samples > 0) mppi_options.num_samples = options.oracle_samples;
-    } else if (engine) {
-      model = engine.get();
-    } else if (reference) {
-      model = reference.get();
+    // One controller per trial: its MPPI noise stream is seeded from the trial's seed.
+    control::ControllerConfig trial_config = controller_config;
+    trial_config.mppi.seed = options.mppi.seed ^ (r.seed * 0x9e3779b97f4a7c15ULL);
+    std::shared_ptr<control::OracleRollout> oracle;
+    std::unique_ptr<control::AdaptiveController> controller;
+    if (learned.bases != nullptr) {
+      controller = std::make_unique<control::AdaptiveController>(learned.bases, trial_config,
+                                                                 learned.is_fe ? learned.prior : Eigen::VectorXd());
+    } else if (options.model == "oracle") {
+      oracle = std::make_shared<control::OracleRollout>(simulator, options.num_threads, options.oracle_physics_dt_s);
+      controller = std::make_unique<control::AdaptiveController>(oracle, trial_config);
+    } else {
+      controller = std::make_unique<control::AdaptiveController>(std::make_shared<control::UnicycleRollout>(),
+                                                                 trial_config);
     }
-    std::unique_ptr<adapt::OnlineAdapter> adapter;
-    if (learned.is_fe) {
-      adapter = std::make_unique<adapt::OnlineAdapter>(learned.bases, options.adaptation, learned.prior);
-      set_coefficients(learned.prior);
-    }
-    control::Mppi mppi(mppi_options, model, control::CriticSet::FromJson(options.critics));
     control::PlanningScene scene;
     scene.waypoints = world->waypoints();
     scene.trees = world->trees();
     scene.footprint_length_m = simulator.model().params().footprint_length_m;
     scene.footprint_width_m = simulator.model().params().footprint_width_m;
-    mppi.SetScene(scene);
+    controller->SetScene(scene);
 
     std::vector<std::array<double, 2>> path;
     std::vector<Snapshot> snapshots;
     const double dt = options.mppi.dt_s;
     const int max_steps = static_cast<int>(std::ceil(options.max_time_s / dt));
     StateArray previous = simulator.state().ToArray();
-    CommandArray previous_command{0.0, 0.0};
     double ess_sum = 0.0;
     double step_ms_sum = 0.0;
-    control::ContactRecovery recovery(options.recovery, dt);
     int recovery_steps = 0;
     int steps = 0;
     Rng pick(r.seed ^ 0xabcdefULL);
+    const bool debug = std::getenv("TERRAFE_NAV_DEBUG") != nullptr;
     for (int step = 0; step < max_steps; ++step) {
       const StateArray x = simulator.state().ToArray();
       path.push_back({x[kPx], x[kPy]});
-      if (step > 0) {
-        r.path_length_m += std::hypot(x[kPx] - previous[kPx], x[kPy] - previous[kPy]);
-        // Transitions while touching a tree (the bumper stop) are not terrain dynamics.
-        if (adapter && !simulator.in_contact()) {
-          data::Transition t;
-          t.time = simulator.time() - dt;
-          t.state = previous;
-          t.command = previous_command;
-          t.dt = dt;
-          t.delta = BodyFrameDelta(previous, x);
-          adapter->Update(t);
-          set_coefficients(adapter->coefficients());
-        }
-      }
+      if (step > 0) r.path_length_m += std::hypot(x[kPx] - previous[kPx], x[kPy] - previous[kPy]);
+      previous = x;
       r.peak_lateral_mps = std::max(r.peak_lateral_mps, std::abs(x[kVy]));
       if (std::hypot(x[kVx], x[kVy]) > 0.5) {
         r.peak_slip_angle_rad = std::max(r.peak_slip_angle_rad, std::abs(std::atan2(x[kVy], std::abs(x[kVx]))));
       }
       if (simulator.next_waypoint() >= r.num_waypoints) break;
       // The bumper: which side of the robot the touched tree is on.
-      int obstacle_side = 0;
+      control::OdometrySample odometry;
+      odometry.state = x;
       if (simulator.in_contact()) {
         const int tree = world->FindCollision({x[kPx], x[kPy], x[kPsi]}, scene.footprint_length_m,
                                               scene.footprint_width_m, 0.1);
+        odometry.contact_side = 1;
         if (tree >= 0) {
           const auto& t = world->trees()[static_cast<std::size_t>(tree)];
           const double ahead = std::cos(x[kPsi]) * (t.x - x[kPx]) + std::sin(x[kPsi]) * (t.y - x[kPy]);
-          obstacle_side = ahead >= 0.0 ? 1 : -1;
-        } else {
-          obstacle_side = 1;
+          odometry.contact_side = ahead >= 0.0 ? 1 : -1;
         }
-      }
-      CommandArray command{0.0, 0.0};
-      if (recovery.Update(x, obstacle_side, previous_command, &command)) {
-        ++recovery_steps;
-        // The planner takes over from the back-off's last command, without a stale plan.
-        if (recovery.finished()) mppi.Reset(command);
-        previous = x;
-        previous_command = command;
-        simulator.Step(Command::FromArray(command), dt);
-        continue;
       }
       if (oracle) oracle->SetVehicleState(simulator.vehicle_state());
-      mppi.SetNextWaypoint(simulator.next_waypoint());
-      const control::MppiStepInfo info = mppi.Step(x);
-      ++steps;
-      step_ms_sum += info.timings.total_ms;
-      r.max_step_ms = std::max(r.max_step_ms, info.timings.total_ms);
-      ess_sum += info.effective_sample_size;
-      if (info.status != control::MppiStatus::kOk) ++r.safe_stops;
-      if (std::getenv("TERRAFE_NAV_DEBUG") != nullptr && step % 10 == 0) {
-        std::fprintf(stderr, "t %.1f x %.2f %.2f psi %.2f v %.2f %.2f %.2f u %.2f %.2f wp %d | %s", simulator.time(),
-                     x[0], x[1], x[2], x[3], x[4], x[5], info.command[0], info.command[1], simulator.next_waypoint(),
-                     info.BriefReport(mppi_options.num_samples).c_str());
-        if (adapter) std::fprintf(stderr, " | %s", adapter->summary().BriefReport().c_str());
-        std::fprintf(stderr, "\n");
-      }
-      if (step % options.plot_every_steps == 0 && options.plot_rollouts > 0) {
-        Snapshot s;
-        s.step = step;
-        const int k_total = mppi_options.num_samples, t_total = mppi_options.horizon;
-        const auto states = mppi.sampled_states();
-        const auto costs = mppi.costs();
-        const auto xy = [&](int k) {
-          std::vector<std::array<float, 2>> out;
-          for (int t = 0; t <= t_total; ++t) {
-            const float* p = states.data() + (static_cast<std::size_t>(k) * (t_total + 1) + t) * kStateDim;
-            if (std::isfinite(p[0]) && std::isfinite(p[1])) out.push_back({p[0], p[1]});
-          }
-          return out;
-        };
-        for (int i = 0; i < options.plot_rollouts; ++i) {
-          s.rollouts.push_back(xy(static_cast<int>(pick.UniformInt(0, k_total - 1))));
+      controller->SetNextWaypoint(simulator.next_waypoint());
+      const control::ControllerStepInfo& info = controller->Step(odometry, simulator.time());
+      if (info.mode == control::ControllerMode::kRecovery) {
+        ++recovery_steps;
+      } else {
+        ++steps;
+        step_ms_sum += info.mppi.timings.total_ms;
+        r.max_step_ms = std::max(r.max_step_ms, info.mppi.timings.total_ms);
+        ess_sum += info.mppi.effective_sample_size;
+        if (info.mode == control::ControllerMode::kSafeStop) ++r.safe_stops;
+        if (debug && step % 10 == 0) {
+          std::fprintf(stderr, "t %.1f x %.2f %.2f psi %.2f v %.2f %.2f %.2f wp %d | %s\n", simulator.time(), x[0], x[1],
+                       x[2], x[3], x[4], x[5], simulator.next_waypoint(), info.BriefReport().c_str());
         }
-        int best = 0;
-        for (int k = 1; k < k_total; ++k) best = costs[k] < costs[best] ? k : best;
-        if (std::isfinite(costs[best])) s.best = xy(best);
-        snapshots.push_back(std::move(s));
+        if (step % options.plot_every_steps == 0 && options.plot_rollouts > 0) {
+          snapshots.push_back(TakeSnapshot(controller->mppi(), step, options.plot_rollouts, &pick));
+        }
       }
-      command = info.command;
-      previous = x;
-      previous_command = command;
-      simulator.Step(Command::FromArray(command), dt);
+      simulator.Step(Command::FromArray(info.command), dt);
     }
     r.waypoints_reached = simulator.next_waypoint();
     r.completed = r.waypoints_reached >= r.num_waypoints;
     r.collisions = static_cast<int>(simulator.collisions().size());
     r.time_s = r.completed ? simulator.waypoints_reached().back().time : simulator.time();
     r.end_reason = r.completed ? "completed" : "time limit";
-    r.recoveries = recovery.num_triggers();
+    r.recoveries = controller->recovery().num_triggers();
     r.recovery_time_s = recovery_steps * dt;
     r.mean_step_ms = steps > 0 ? step_ms_sum / steps : 0.0;
     r.mean_ess = steps > 0 ? ess_sum / steps : 0.0;

@@ -204,7 +204,7 @@ TEST(Mppi, EveryRolloutNonFiniteCommandsASafeStopWithReason) {
 }
 
 TEST(Mppi, ModelThatThrowsCommandsASafeStopWithReason) {
-  ExpectSafeStop(BrokenModel::kThrows, "rollout model failed (threw)");
+  ExpectSafeStop(BrokenModel::kThrows, "rollout model failed: weights missing");
 }
 
 TEST(Mppi, NonFiniteStateCommandsASafeStop) {

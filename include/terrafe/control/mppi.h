@@ -84,7 +84,7 @@ struct MppiTimings {  // wall time of the last Step(), ms
 
 struct MppiStepInfo {
   MppiStatus status = MppiStatus::kOk;
-  std::string_view reason = "ok";  // static text, no allocation
+  std::string_view reason = "ok";  // static text or the Mppi's buffer: valid until its next Step()
   CommandArray command{};
   double cost_min = 0.0;   // over finite samples (last iteration)
   double cost_mean = 0.0;  // over finite samples
@@ -149,6 +149,7 @@ class Mppi {
   std::vector<double> savgol_;   // 2m+1 coefficients
   std::array<double, kCommandDim> inv_variance_{};
   StateArray state_{};
+  std::array<char, 512> failure_reason_{};  // MppiStepInfo::reason of a failed rollout
 };
 
 }  // namespace terrafe::control

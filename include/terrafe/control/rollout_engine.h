@@ -58,7 +58,7 @@ class NeuralRolloutEngine final : public RolloutModel {
   ~NeuralRolloutEngine() override;
 
   std::string name() const override;
-  // FE coefficients α (k values; all zero until set, like models::FunctionEncoder);
+  // FE coefficients α (k values; 1/k each until set, like ReferenceNeuralRollout);
   // a neural ODE ignores them (its one basis has weight 1). Throws std::invalid_argument
   // on a wrong count or a non-finite value. Not to be called during Rollout().
   void SetCoefficients(std::span<const double> coefficients);

@@ -19,6 +19,7 @@
 #include <nlohmann/json.hpp>
 
 #include "terrafe/adapt/coefficient_estimator.h"
+#include "terrafe/control/adaptive_controller.h"
 #include "terrafe/control/critics.h"
 #include "terrafe/control/mppi.h"
 #include "terrafe/control/recovery.h"
@@ -27,7 +28,7 @@
 
 namespace terrafe::experiments {
 
-// MppiOptions defaults with K = 256, T = 60 (6 s) and temperature λ = 1.0.
+// control::DefaultControllerMppi(): K = 256, T = 60 (6 s), temperature λ = 1.0.
 control::MppiOptions DefaultNavigationMppi();
 
 struct NavigationOptions {
@@ -45,9 +46,13 @@ struct NavigationOptions {
   nlohmann::json critics = control::CriticSet::DefaultConfig();
   control::Precision precision = control::Precision::kFp32;
   bool reference_rollout = false;  // learned models through ReferenceNeuralRollout (slow)
+  // The engine's kernel choices (threading, fused / AMX input layer); its precision and
+  // num_threads come from `precision` and `num_threads` here.
+  control::RolloutEngineOptions engine = control::ControllerConfig::DefaultControllerEngine();
   int num_threads = 2;
   control::RecoveryOptions recovery;     // contact / stuck back-off (control/recovery.h)
   adapt::AdaptationOptions adaptation;   // FE only
+  bool adapt_online = true;              // FE: adapt α online (false: the prior throughout)
   std::filesystem::path prior_logs;      // training-scene logs for the FE prior (empty: uniform 1/k)
   double max_time_s = 80.0;
   // Course: start at (0, 0) facing +x, three waypoints at x = 15, 30, 45 m with y drawn
@@ -93,8 +98,18 @@ struct NavigationRun {
 // Builds the world of one trial (trees clear of the start and of every waypoint).
 sim::World MakeNavigationWorld(const NavigationOptions& options, std::uint64_t trial_seed);
 
+// The run's name in tables and its output folder: options.label, or derived from the
+// model (a checkpoint folder's name, "-fp32"/"-bf16" for the engine's precision).
+std::string NavigationLabel(const NavigationOptions& options);
+// The controller each trial runs (its MPPI seed is set per trial).
+control::ControllerConfig MakeControllerConfig(const NavigationOptions& options);
+// The inverse: the controller fields of *options from a controller config (e.g. a YAML file).
+void ApplyControllerConfig(const control::ControllerConfig& config, NavigationOptions* options);
+
 // Runs options.trials trials and writes, under out_dir: trial_<i>.png (+ .dat/.gp in
-// plots/), trials.csv, summary.md and config.json (effective options, seeds).
+// plots/), trials.csv, summary.md, config.json (effective options, seeds) and
+// controller.yaml (the effective controller config, readable by navigate --config).
+// Each step: simulator -> odometry -> AdaptiveController::Step -> command.
 NavigationRun RunNavigation(const NavigationOptions& options, const std::filesystem::path& out_dir);
 
 // One line per run (model): trials, completed, collision-free, waypoints, collisions, time.

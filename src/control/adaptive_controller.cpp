@@ -1,0 +1,292 @@
+#include "terrafe/control/adaptive_controller.h"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <exception>
+#include <utility>
+
+#include "terrafe/control/rollout_models.h"
+#include "terrafe/core/body_frame.h"
+#include "terrafe/core/error.h"
+#include "terrafe/core/options.h"
+
+namespace terrafe::control {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Ms(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double, std::milli>(b - a).count(); }
+
+// Time stamps closer than this to one control period are one period (clock rounding).
+constexpr double kPeriodTolerance = 1e-9;
+
+bool IsFunctionEncoder(const models::BasisSet& bases) {
+  return bases.config().kind == models::ModelKind::kFunctionEncoder;
+}
+
+}  // namespace
+
+MppiOptions DefaultControllerMppi() {
+  MppiOptions o;
+  o.num_samples = 256;
+  o.horizon = 60;
+  o.temperature = 1.0;
+  return o;
+}
+
+RolloutEngineOptions ControllerConfig::DefaultControllerEngine() {
+  RolloutEngineOptions o;
+  o.precision = Precision::kFp32;
+  o.num_threads = 2;
+  o.max_samples = 0;
+  return o;
+}
+
+bool ControllerConfig::IsValid(std::string* error) const {
+  OptionsChecker check("ControllerConfig");
+  std::string sub;
+  check.Require(mppi.IsValid(&sub), "mppi", sub, "must be valid");
+  RolloutEngineOptions resolved = engine;
+  if (resolved.max_samples == 0) resolved.max_samples = mppi.num_samples;
+  check.Require(resolved.IsValid(&sub), "engine", sub, "must be valid");
+  check.Require(resolved.max_samples >= mppi.num_samples, "engine.max_samples", resolved.max_samples,
+                "must be >= mppi.num_samples = " + std::to_string(mppi.num_samples) +
+                    " (the engine's workspaces hold max_samples rollouts; 0 sizes them for num_samples)");
+  check.Require(recovery.IsValid(&sub), "recovery", sub, "must be valid");
+  check.Require(adaptation.IsValid(&sub), "adaptation", sub, "must be valid");
+  try {
+    (void)CriticSet::FromJson(critics);
+  } catch (const std::exception& e) {
+    check.Require(false, "critics", e.what(), "must be a valid critic list");
+  }
+  return check.Finish(error);
+}
+
+nlohmann::json ToJson(const ControllerConfig& c) {
+  nlohmann::json critics;
+  try {
+    critics = CriticSet::FromJson(c.critics).ToJson();
+  } catch (const std::exception&) {
+    critics = c.critics;
+  }
+  const auto& a = c.adaptation;
+  const auto& cd = a.change_detection;
+  return {{"mppi", c.mppi},
+          {"critics", critics},
+          {"engine",
+           {{"precision", ToString(c.engine.precision)},
+            {"num_threads", c.engine.num_threads},
+            {"max_samples", c.engine.max_samples},
+            {"threading", c.engine.threading == Threading::kPartitionSamples ? "partition" : "openmp"},
+            {"fused_input_layer", c.engine.fused_input_layer},
+            {"amx_input_layer", c.engine.amx_input_layer}}},
+          {"reference_rollout", c.reference_rollout},
+          {"recovery",
+           {{"enabled", c.recovery.enabled},
+            {"backoff_speed_mps", c.recovery.backoff_speed_mps},
+            {"backoff_time_s", c.recovery.backoff_time_s},
+            {"stuck_time_s", c.recovery.stuck_time_s},
+            {"stuck_distance_m", c.recovery.stuck_distance_m},
+            {"rate_limit_mps2", c.recovery.rate_limit_mps2}}},
+          {"adapt_online", c.adapt_online},
+          {"adaptation",
+           {{"method", adapt::ToString(a.method)},
+            {"ridge_lambda", a.ridge_lambda},
+            {"window_size", a.window_size},
+            {"refresh_interval", a.refresh_interval},
+            {"forgetting", a.forgetting},
+            {"min_effective_samples", a.min_effective_samples},
+            {"min_eigenvalue", a.min_eigenvalue},
+            {"low_excitation", adapt::ToString(a.low_excitation)},
+            {"max_coefficient_deviation", a.max_coefficient_deviation},
+            {"alarm_retain", a.alarm_retain},
+            {"max_onset_samples", a.max_onset_samples},
+            {"alarm_refractory_samples", a.alarm_refractory_samples},
+            {"change_detection",
+             {{"enabled", cd.enabled},
+              {"drift", cd.drift},
+              {"threshold", cd.threshold},
+              {"clip", cd.clip},
+              {"variance_forgetting", cd.variance_forgetting},
+              {"warmup_samples", cd.warmup_samples},
+              {"min_variance", cd.min_variance}}}}}};
+}
+
+std::string ToString(ControllerMode mode) {
+  switch (mode) {
+    case ControllerMode::kMppi: return "mppi";
+    case ControllerMode::kRecovery: return "recovery";
+    case ControllerMode::kSafeStop: return "safe-stop";
+  }
+  return "?";
+}
+
+std::string ControllerStepInfo::BriefReport() const {
+  char buffer[512];
+  std::snprintf(buffer, sizeof(buffer), "%s (%.*s): u = [%.2f, %.2f], ESS %.1f, adapt %s, %.1f ms (adapt %.2f, plan %.1f)",
+                ToString(mode).c_str(), static_cast<int>(reason.size()), reason.data(), command[kVCmd],
+                command[kWCmd], mppi.effective_sample_size,
+                adaptation == nullptr ? "off" : adapt::ToString(adaptation->status).c_str(), timings.total_ms,
+                timings.adapt_ms, timings.plan_ms);
+  std::string out = buffer;
+  if (!adaptation_error.empty()) out += " | " + std::string(adaptation_error);
+  return out;
+}
+
+AdaptiveController::AdaptiveController(std::shared_ptr<const models::BasisSet> bases, const ControllerConfig& config,
+                                       Eigen::VectorXd prior)
+    : config_(config), bases_(std::move(bases)), prior_(std::move(prior)) {
+  if (bases_ == nullptr) throw OptionsError("AdaptiveController: the model (bases) must not be null");
+  Build();
+}
+
+AdaptiveController::AdaptiveController(std::shared_ptr<RolloutModel> model, const ControllerConfig& config)
+    : config_(config), model_(std::move(model)) {
+  if (model_ == nullptr) throw OptionsError("AdaptiveController: the rollout model must not be null");
+  Build();
+}
+
+AdaptiveController::~AdaptiveController() = default;
+
+void AdaptiveController::Build() {
+  Validate(config_);
+  if (bases_ != nullptr) {
+    const int k = bases_->num_bases();
+    if (IsFunctionEncoder(*bases_)) {
+      // Without a prior, every basis weighs the same: the mean of the bases, never a zero model.
+      if (prior_.size() == 0) prior_ = Eigen::VectorXd::Constant(k, 1.0 / k);
+      if (prior_.size() != k) {
+        throw OptionsError("AdaptiveController: prior has " + std::to_string(prior_.size()) +
+                           " coefficients, the function encoder has k = " + std::to_string(k) + " bases");
+      }
+      for (Eigen::Index j = 0; j < prior_.size(); ++j) {
+        if (!std::isfinite(prior_[j])) {
+          throw OptionsError("AdaptiveController: prior coefficient " + std::to_string(j) + " is not finite");
+        }
+      }
+    } else if (prior_.size() != 0) {
+      throw OptionsError("AdaptiveController: a prior (" + std::to_string(prior_.size()) +
+                         " coefficients) was given for a neural ODE, which has none");
+    }
+    if (config_.reference_rollout) {
+      auto reference = std::make_shared<ReferenceNeuralRollout>(*bases_);
+      reference_ = reference.get();
+      model_ = std::move(reference);
+    } else {
+      RolloutEngineOptions eo = config_.engine;
+      if (eo.max_samples == 0) eo.max_samples = config_.mppi.num_samples;
+      auto engine = std::make_shared<NeuralRolloutEngine>(*bases_, eo);
+      engine_ = engine.get();
+      model_ = std::move(engine);
+    }
+    if (IsFunctionEncoder(*bases_) && config_.adapt_online) {
+      adapter_ = std::make_unique<adapt::OnlineAdapter>(bases_, config_.adaptation, prior_);
+    }
+    if (IsFunctionEncoder(*bases_)) SetModelCoefficients(prior_);
+  }
+  recovery_ = std::make_unique<ContactRecovery>(config_.recovery, config_.mppi.dt_s);
+  mppi_ = std::make_unique<Mppi>(config_.mppi, model_.get(), CriticSet::FromJson(config_.critics));
+  mppi_->SetScene(scene_);
+}
+
+void AdaptiveController::SetModelCoefficients(const Eigen::VectorXd& alpha) {
+  coefficients_.assign(alpha.data(), alpha.data() + alpha.size());
+  const std::span<const double> a(coefficients_.data(), coefficients_.size());
+  if (engine_ != nullptr) engine_->SetCoefficients(a);
+  if (reference_ != nullptr) reference_->SetCoefficients(a);
+}
+
+void AdaptiveController::SetScene(const PlanningScene& scene) {
+  scene_ = scene;
+  mppi_->SetScene(scene_);
+}
+
+void AdaptiveController::SetGoal(const std::vector<sim::Waypoint>& route) {
+  scene_.waypoints = route;
+  next_waypoint_ = 0;
+  mppi_->SetScene(scene_);
+}
+
+void AdaptiveController::SetNextWaypoint(int index) { next_waypoint_ = index; }
+
+void AdaptiveController::Reset() {
+  if (adapter_ != nullptr) adapter_->Reset();
+  if (bases_ != nullptr && IsFunctionEncoder(*bases_)) SetModelCoefficients(prior_);
+  recovery_->Reset();
+  mppi_ = std::make_unique<Mppi>(config_.mppi, model_.get(), CriticSet::FromJson(config_.critics));
+  mppi_->SetScene(scene_);
+  next_waypoint_ = 0;
+  previous_state_.reset();
+  previous_time_ = 0.0;
+  previous_command_ = {0.0, 0.0};
+  info_ = ControllerStepInfo{};
+  adaptation_error_.clear();
+}
+
+const ControllerStepInfo& AdaptiveController::Step(const OdometrySample& odometry, double time_s) {
+  const auto t0 = Clock::now();
+  info_ = ControllerStepInfo{};
+  const StateArray& x = odometry.state;
+
+  // Learn from the transition since the last sample (not while pressed against a tree).
+  if (adapter_ != nullptr && previous_state_.has_value() && odometry.contact_side == 0) {
+    double dt = time_s - previous_time_;
+    if (std::abs(dt - config_.mppi.dt_s) <= kPeriodTolerance) dt = config_.mppi.dt_s;
+    if (dt > 0.0 && std::isfinite(dt)) {
+      try {
+        data::Transition t;
+        t.time = previous_time_;
+        t.state = *previous_state_;
+        t.command = previous_command_;
+        t.dt = dt;
+        t.delta = BodyFrameDelta(*previous_state_, x);
+        adapter_->Update(t);
+        SetModelCoefficients(adapter_->coefficients());
+        info_.adapted = true;
+      } catch (const std::exception& e) {
+        // α keeps its last value; the step still plans.
+        adaptation_error_ = std::string("adaptation failed: ") + e.what();
+        info_.adaptation_error = adaptation_error_;
+      }
+    }
+  }
+  const auto t1 = Clock::now();
+
+  CommandArray command{0.0, 0.0};
+  const bool recovering = recovery_->Update(x, odometry.contact_side, previous_command_, &command);
+  const auto t2 = Clock::now();
+  if (recovering) {
+    // The planner takes over from the back-off's last command, without a stale plan.
+    if (recovery_->finished()) mppi_->Reset(command);
+    info_.mode = ControllerMode::kRecovery;
+    info_.reason = recovery_->last_reason() == "stuck" ? "recovery: stuck" : "recovery: contact";
+  } else {
+    mppi_->SetNextWaypoint(next_waypoint_);
+    info_.mppi = mppi_->Step(x);
+    command = info_.mppi.command;
+    info_.mode = info_.mppi.status == MppiStatus::kOk ? ControllerMode::kMppi : ControllerMode::kSafeStop;
+    info_.reason = info_.mppi.reason;
+  }
+  const auto t3 = Clock::now();
+
+  previous_state_ = x;
+  previous_time_ = time_s;
+  previous_command_ = command;
+  info_.command = command;
+  info_.coefficients = coefficients();
+  info_.adaptation = adapter_ != nullptr ? &adapter_->summary() : nullptr;
+  info_.timings.adapt_ms = Ms(t0, t1);
+  info_.timings.recovery_ms = Ms(t1, t2);
+  info_.timings.plan_ms = Ms(t2, t3);
+  info_.timings.total_ms = Ms(t0, Clock::now());
+  return info_;
+}
+
+nlohmann::json AdaptiveController::ToJson() const {
+  nlohmann::json j = control::ToJson(config_);
+  j["model"] = model_->name();
+  if (prior_.size() > 0) j["prior"] = std::vector<double>(prior_.data(), prior_.data() + prior_.size());
+  return j;
+}
+
+}  // namespace terrafe::control

@@ -1,0 +1,256 @@
+// AdaptiveController: construction checks, the coefficient default, the failure reason,
+// equivalence with the hand-composed loop it replaced, adaptation, contact and Reset.
+#include "terrafe/control/adaptive_controller.h"
+
+#include <cmath>
+#include <memory>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "rollout_engine_test_util.h"
+#include "terrafe/control/rollout_models.h"
+#include "terrafe/core/body_frame.h"
+#include "terrafe/core/error.h"
+#include "terrafe/models/batch.h"
+
+namespace terrafe::control {
+namespace {
+
+models::ModelConfig SmallFe(int k = 3) {
+  models::ModelConfig c;
+  c.kind = models::ModelKind::kFunctionEncoder;
+  c.num_bases = k;
+  c.hidden = {16, 16};
+  return c;
+}
+
+std::shared_ptr<const models::BasisSet> SmallBases(std::uint64_t seed = 7, int k = 3) {
+  return std::make_shared<const models::BasisSet>(test::RandomBasisSet(SmallFe(k), seed));
+}
+
+ControllerConfig SmallConfig() {
+  ControllerConfig c;
+  c.mppi.num_samples = 32;
+  c.mppi.horizon = 10;
+  c.mppi.seed = 11;
+  c.engine.num_threads = 1;
+  return c;
+}
+
+PlanningScene OneWaypoint() {
+  PlanningScene scene;
+  scene.waypoints = {{8.0, 2.0, 1.0}};
+  scene.trees = {{4.0, 0.5, 0.3}};
+  return scene;
+}
+
+// x_{t+1} of the function encoder with coefficients alpha (the "plant" is the model).
+StateArray PlantStep(const models::BasisSet& bases, const std::vector<double>& alpha, const StateArray& x,
+                     const CommandArray& u, double dt) {
+  models::ModelBatch b;
+  b.states.resize(1, 6);
+  b.commands.resize(1, 2);
+  b.dt = Eigen::VectorXd::Constant(1, dt);
+  const StateArray s = ModelFrameState(x);
+  for (int i = 0; i < 6; ++i) b.states(0, i) = s[i];
+  b.commands(0, 0) = u[0];
+  b.commands(0, 1) = u[1];
+  const auto g = bases.Increments(b);
+  StateArray d{};
+  for (std::size_t j = 0; j < g.size(); ++j) {
+    for (int i = 0; i < 6; ++i) d[i] += alpha[j] * g[j](0, i);
+  }
+  return ApplyBodyFrameDelta(x, d);
+}
+
+TEST(AdaptiveController, RejectsABatchLargerThanTheEngineHoldsNamingTheFields) {
+  ControllerConfig c = SmallConfig();
+  c.engine.max_samples = 16;
+  try {
+    AdaptiveController controller(SmallBases(), c);
+    FAIL() << "no error";
+  } catch (const OptionsError& e) {
+    const std::string message = e.what();
+    EXPECT_NE(message.find("engine.max_samples = 16"), std::string::npos) << message;
+    EXPECT_NE(message.find("mppi.num_samples = 32"), std::string::npos) << message;
+  }
+}
+
+TEST(AdaptiveController, RejectsAPriorOfTheWrongSizeOrNotFinite) {
+  EXPECT_THROW(AdaptiveController(SmallBases(), SmallConfig(), Eigen::VectorXd::Zero(2)), OptionsError);
+  Eigen::VectorXd prior = Eigen::VectorXd::Zero(3);
+  prior[1] = std::nan("");
+  EXPECT_THROW(AdaptiveController(SmallBases(), SmallConfig(), prior), OptionsError);
+  EXPECT_THROW(AdaptiveController(std::shared_ptr<RolloutModel>(), SmallConfig()), OptionsError);
+  ControllerConfig bad = SmallConfig();
+  bad.mppi.horizon = 0;
+  try {
+    AdaptiveController controller(std::make_shared<UnicycleRollout>(), bad);
+    FAIL() << "no error";
+  } catch (const OptionsError& e) {
+    EXPECT_NE(std::string(e.what()).find("horizon"), std::string::npos) << e.what();
+  }
+}
+
+TEST(AdaptiveController, StartsFromThePriorOrOneOverK) {
+  AdaptiveController uniform(SmallBases(), SmallConfig());
+  ASSERT_EQ(uniform.coefficients().size(), 3u);
+  for (double a : uniform.coefficients()) EXPECT_EQ(a, 1.0 / 3.0);
+  const Eigen::Vector3d prior(0.5, -0.25, 2.0);
+  AdaptiveController given(SmallBases(), SmallConfig(), prior);
+  for (int j = 0; j < 3; ++j) EXPECT_EQ(given.coefficients()[static_cast<std::size_t>(j)], prior[j]);
+}
+
+// Forgetting SetCoefficients must not roll out a zero model: the engine starts at 1/k
+// like the reference rollout (before the fix it started at 0).
+TEST(AdaptiveController, EngineWithoutCoefficientsRollsOutTheMeanOfTheBases) {
+  const auto bases = SmallBases();
+  RolloutEngineOptions eo;
+  eo.num_threads = 1;
+  eo.max_samples = 8;
+  NeuralRolloutEngine fresh(*bases, eo);
+  NeuralRolloutEngine set(*bases, eo);
+  set.SetCoefficients(std::vector<double>(3, 1.0 / 3.0));
+  const auto controls = test::RandomControls(8, 5, 3);
+  std::vector<float> a(8 * 6 * 6), b(a.size());
+  const StateArray x0{0, 0, 0, 1.0, 0, 0.1};
+  fresh.Rollout(x0, controls, 8, 5, 0.1f, a);
+  set.Rollout(x0, controls, 8, 5, 0.1f, b);
+  EXPECT_EQ(a, b);
+  // The end state moved: not a zero model.
+  EXPECT_GT(std::abs(a[5 * 6 + kPx] - x0[kPx]) + std::abs(a[5 * 6 + kPy]), 1e-3);
+}
+
+class ThrowingModel final : public RolloutModel {
+ public:
+  std::string name() const override { return "throwing"; }
+  void Rollout(const StateArray&, std::span<const float>, int, int, float, std::span<float>) override {
+    throw std::runtime_error("weights file truncated at byte 42");
+  }
+};
+
+TEST(AdaptiveController, AFailingModelCommandsASafeStopCarryingItsMessage) {
+  AdaptiveController controller(std::make_shared<ThrowingModel>(), SmallConfig());
+  controller.SetScene(OneWaypoint());
+  const auto& info = controller.Step({{0, 0, 0, 0, 0, 0}, 0}, 0.0);
+  EXPECT_EQ(info.mode, ControllerMode::kSafeStop);
+  EXPECT_EQ(info.reason, "rollout model failed: weights file truncated at byte 42");
+  EXPECT_EQ(info.command[0], 0.0);
+  EXPECT_EQ(info.command[1], 0.0);
+  EXPECT_NE(info.BriefReport().find("weights file truncated"), std::string::npos);
+}
+
+// The controller is the loop RunNavigation used to spell out: OnlineAdapter + engine
+// coefficients + ContactRecovery + Mppi, step for step, bit for bit.
+TEST(AdaptiveController, EqualsTheHandComposedLoop) {
+  const auto bases = SmallBases(21);
+  const std::vector<double> truth = {0.9, 0.2, -0.1};
+  const Eigen::Vector3d prior(0.4, 0.3, 0.3);
+  const ControllerConfig config = SmallConfig();
+  AdaptiveController controller(bases, config, prior);
+  controller.SetScene(OneWaypoint());
+
+  RolloutEngineOptions eo = config.engine;
+  eo.max_samples = config.mppi.num_samples;
+  NeuralRolloutEngine engine(*bases, eo);
+  adapt::OnlineAdapter adapter(bases, config.adaptation, prior);
+  engine.SetCoefficients(std::vector<double>(prior.data(), prior.data() + 3));
+  Mppi mppi(config.mppi, &engine, CriticSet::FromJson(config.critics));
+  mppi.SetScene(OneWaypoint());
+  ContactRecovery recovery(config.recovery, config.mppi.dt_s);
+
+  StateArray x{0, 0, 0.2, 0, 0, 0}, previous = x;
+  CommandArray previous_command{0, 0};
+  double time = 0.0;
+  for (int step = 0; step < 25; ++step) {
+    const int contact = step == 12 ? 1 : 0;  // one bumper event: back-off and no adaptation
+    if (step > 0 && contact == 0) {
+      adapter.Update(previous, previous_command, config.mppi.dt_s, x);
+      const auto& a = adapter.coefficients();
+      engine.SetCoefficients(std::vector<double>(a.data(), a.data() + a.size()));
+    }
+    CommandArray expected{0, 0};
+    const bool recovering = recovery.Update(x, contact, previous_command, &expected);
+    if (recovering) {
+      if (recovery.finished()) mppi.Reset(expected);
+    } else {
+      expected = mppi.Step(x).command;
+    }
+    const auto& info = controller.Step({x, contact}, time);
+    ASSERT_EQ(info.command[0], expected[0]) << "step " << step;
+    ASSERT_EQ(info.command[1], expected[1]) << "step " << step;
+    EXPECT_EQ(info.adapted, step > 0 && contact == 0) << "step " << step;
+    EXPECT_EQ(info.mode == ControllerMode::kRecovery, recovering) << "step " << step;
+    for (int j = 0; j < 3; ++j) {
+      EXPECT_EQ(info.coefficients[static_cast<std::size_t>(j)], adapter.coefficients()[j]) << "step " << step;
+    }
+    previous = x;
+    previous_command = expected;
+    x = PlantStep(*bases, truth, x, expected, config.mppi.dt_s);
+    time += config.mppi.dt_s;  // accumulated: not exact multiples of 0.1, within 1 ns
+  }
+}
+
+TEST(AdaptiveController, AdaptsTowardsTheTerrainItDrivesOn) {
+  const auto bases = SmallBases(5);
+  const std::vector<double> truth = {1.2, -0.3, 0.4};
+  ControllerConfig config = SmallConfig();
+  config.mppi.noise_std = {1.0, 1.0};
+  config.adaptation.ridge_lambda = 1e-9;  // the paper's 1e-3 (raw units) dominates this small model's Gram
+  config.adaptation.forgetting = 1.0;
+  AdaptiveController controller(bases, config);
+  PlanningScene scene;
+  scene.waypoints = {{20.0, 5.0, 1.0}};
+  controller.SetScene(scene);
+  StateArray x{0, 0, 0, 0, 0, 0};
+  for (int step = 0; step < 60; ++step) {
+    const auto& info = controller.Step({x, 0}, 0.1 * step);
+    x = PlantStep(*bases, truth, x, info.command, 0.1);
+  }
+  ASSERT_NE(controller.adapter(), nullptr);
+  EXPECT_EQ(controller.adapter()->summary().status, adapt::AdaptStatus::kOk)
+      << controller.adapter()->summary().BriefReport();
+  // The plant is the model itself (no noise): the estimate reaches the truth.
+  for (int j = 0; j < 3; ++j) EXPECT_NEAR(controller.coefficients()[static_cast<std::size_t>(j)], truth[j], 1e-3) << j;
+}
+
+TEST(AdaptiveController, ResetReplaysTheSameCommands) {
+  AdaptiveController controller(SmallBases(), SmallConfig());
+  controller.SetScene(OneWaypoint());
+  const auto run = [&] {
+    std::vector<double> out;
+    StateArray x{0, 0, 0, 0, 0, 0};
+    for (int step = 0; step < 8; ++step) {
+      const auto& info = controller.Step({x, 0}, 0.1 * step);
+      out.push_back(info.command[0]);
+      out.push_back(info.command[1]);
+      x[kPx] += 0.1 * info.command[0];
+      x[kVx] = info.command[0] * 0.9;
+    }
+    return out;
+  };
+  const auto first = run();
+  controller.Reset();
+  for (double a : controller.coefficients()) EXPECT_EQ(a, 1.0 / 3.0);
+  EXPECT_EQ(run(), first);
+}
+
+TEST(AdaptiveController, NeuralOdeHasNoCoefficientsAndRefusesAPrior) {
+  models::ModelConfig c = SmallFe(1);
+  c.kind = models::ModelKind::kNeuralOde;
+  const auto node = std::make_shared<const models::BasisSet>(test::RandomBasisSet(c, 3));
+  AdaptiveController controller(node, SmallConfig());
+  EXPECT_FALSE(controller.adapts());
+  EXPECT_TRUE(controller.coefficients().empty());
+  EXPECT_THROW(AdaptiveController(node, SmallConfig(), Eigen::VectorXd::Ones(1)), OptionsError);
+  controller.SetScene(OneWaypoint());
+  const auto& info = controller.Step({{0, 0, 0, 0, 0, 0}, 0}, 0.0);
+  EXPECT_EQ(info.mode, ControllerMode::kMppi);
+  EXPECT_EQ(info.adaptation, nullptr);
+}
+
+}  // namespace
+}  // namespace terrafe::control
