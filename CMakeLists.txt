@@ -35,6 +35,7 @@ find_package(CLI11 REQUIRED)
 find_package(Threads REQUIRED)
 
 add_subdirectory(src)
+add_subdirectory(bench/support)
 add_subdirectory(apps/terrafe)
 
 if(BUILD_TESTING)

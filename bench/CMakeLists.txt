@@ -2,7 +2,7 @@
 file(GLOB bench_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench_*.cpp)
 foreach(source ${bench_sources})
   get_filename_component(name ${source} NAME_WE)
-  set(deps terrafe::experiments)
+  set(deps terrafe::experiments terrafe::bench_support)
   foreach(module adapt control)
     if(TARGET terrafe::${module})
       list(APPEND deps terrafe::${module})

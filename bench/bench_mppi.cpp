@@ -4,9 +4,9 @@
 
 #include <vector>
 
-#include "terrafe/control/mppi_benchmark.h"
+#include "terrafe/bench/mppi_benchmark.h"
 #include "terrafe/control/rollout_engine.h"
-#include "terrafe/control/rollout_engine_benchmark.h"
+#include "terrafe/bench/rollout_engine_benchmark.h"
 #include "terrafe/control/rollout_models.h"
 
 namespace terrafe::control {

@@ -19,7 +19,7 @@
 #include <vector>
 
 #include "terrafe/control/rollout_engine.h"
-#include "terrafe/control/rollout_engine_benchmark.h"
+#include "terrafe/bench/rollout_engine_benchmark.h"
 #include "terrafe/models/checkpoint.h"
 
 #if __has_include(<torch/torch.h>) && __has_include("torch_networks.h")

@@ -2,13 +2,15 @@
 #include <iostream>
 #include <memory>
 #include <optional>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
 #include "commands.h"
-#include "terrafe/control/mppi_benchmark.h"
+#include "terrafe/bench/controller_benchmark.h"
+#include "terrafe/bench/mppi_benchmark.h"
 #include "terrafe/control/rollout_engine.h"
-#include "terrafe/control/rollout_engine_benchmark.h"
+#include "terrafe/bench/rollout_engine_benchmark.h"
 #include "terrafe/control/rollout_models.h"
 #include "terrafe/models/checkpoint.h"
 
@@ -161,14 +163,71 @@ void RegisterBenchMppi(CLI::App& bench) {
   });
 }
 
+// `terrafe bench controller`: whole AdaptiveController::Step() calls (FE adapted online).
+void RegisterBenchController(CLI::App& bench) {
+  struct Args {
+    std::vector<std::string> sizes = {"256x60", "1000x100"};
+    std::string precision = "both";
+    std::string model;
+    int steps = 50;
+    int threads = 2;
+  };
+  auto args = std::make_shared<Args>();
+  auto* cmd = bench.add_subcommand("controller",
+                                   "Latency of one AdaptiveController::Step (online adaptation + MPPI) for a function "
+                                   "encoder: median and p99 per size KxT and precision, and the share spent adapting");
+  cmd->add_option("--size", args->sizes, "KxT, repeatable")->capture_default_str();
+  cmd->add_option("--precision", args->precision, "fp32, bf16 or both")
+      ->check(CLI::IsMember({"fp32", "bf16", "both"}))
+      ->capture_default_str();
+  cmd->add_option("--model", args->model, "FE checkpoint folder; default: random weights of the paper's size");
+  cmd->add_option("--steps", args->steps, "Timed steps per case (after 3 warm-up steps)")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  cmd->add_option("--threads", args->threads, "Engine threads (0: all cores)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  cmd->callback([args] {
+    std::shared_ptr<const models::BasisSet> bases;
+    if (!args->model.empty()) {
+      bases = std::make_shared<const models::BasisSet>(models::LoadCheckpoint(args->model).bases);
+    } else {
+      bases = std::make_shared<const models::BasisSet>(
+          control::RandomBasisSet(models::ModelConfig::PaperFunctionEncoder(), 1));
+    }
+    if (bases->config().kind != models::ModelKind::kFunctionEncoder) {
+      throw std::runtime_error("bench controller: --model " + args->model + " is not a function encoder (the bench measures its adaptation)");
+    }
+    for (const std::string& size : args->sizes) {
+      int k = 0, t = 0;
+      char extra = 0;
+      if (std::sscanf(size.c_str(), "%dx%d%c", &k, &t, &extra) != 2 || k < 1 || t < 1) {
+        throw CLI::ValidationError("--size", "'" + size + "' is not KxT with K, T >= 1 (e.g. 256x60)");
+      }
+      for (const char* name : {"fp32", "bf16"}) {
+        if (args->precision != "both" && args->precision != name) continue;
+        control::ControllerConfig config;
+        config.mppi.num_samples = k;
+        config.mppi.horizon = t;
+        config.engine.precision = control::ParsePrecision(name);
+        config.engine.num_threads = args->threads;
+        std::cout << control::FormatControllerBench(
+                         control::BenchmarkController(name, bases, config, args->steps))
+                  << std::endl;
+      }
+    }
+  });
+}
+
 }  // namespace
 
 // Owned by the control work (issue 5): `terrafe bench mppi|rollout`.
 void RegisterBench(CLI::App& app) {
-  auto* bench = app.add_subcommand("bench", "Timing of the control hot path");
+  auto* bench = app.add_subcommand("bench", "Timing of the control hot path (numbers under load mean little: quote them from a quiet machine)");
   bench->require_subcommand(1);
   RegisterBenchRollout(*bench);
   RegisterBenchMppi(*bench);
+  RegisterBenchController(*bench);
 }
 
 }  // namespace terrafe::cli

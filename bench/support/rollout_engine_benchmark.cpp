@@ -1,4 +1,4 @@
-#include "terrafe/control/rollout_engine_benchmark.h"
+#include "terrafe/bench/rollout_engine_benchmark.h"
 
 #include <algorithm>
 #include <chrono>

@@ -1,4 +1,4 @@
-#include "terrafe/control/mppi_benchmark.h"
+#include "terrafe/bench/mppi_benchmark.h"
 
 #include <algorithm>
 #include <cstdio>
