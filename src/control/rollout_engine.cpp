@@ -19,6 +19,7 @@
 #include <thread>
 #include <vector>
 
+#include "terrafe/core/thread_pool.h"
 #include "terrafe/models/model_config.h"
 
 namespace terrafe::control {
@@ -301,7 +302,6 @@ struct NeuralRolloutEngine::Impl {
   };
 
   Impl(const models::BasisSet& b, const RolloutEngineOptions& o) : bases(b), options(o) {}
-  ~Impl() { StopThreads(); }
 
   void Build();
   void BuildWorkers();
@@ -313,7 +313,6 @@ struct NeuralRolloutEngine::Impl {
   void Forward(Worker& worker, PrimitiveSet& set, int basis, const float* k_prev, float coef);
   void Step(Worker& worker, PrimitiveSet& set, float dt);
   void PoisonNonFinite(Worker& worker, int rows);
-  void StopThreads();
   std::pair<int, int> Chunk(int w, int samples) const;
 
   models::BasisSet bases;
@@ -337,10 +336,9 @@ struct NeuralRolloutEngine::Impl {
   std::vector<std::vector<float>> input_wt;      // [basis]: layer-0 W transposed, [8][width]
   std::vector<Worker> workers;
 
-  std::vector<std::thread> pool;
-  std::atomic<std::uint64_t> generation{0};
-  std::atomic<int> pending{0};
-  std::atomic<bool> stopping{false};
+  std::unique_ptr<ThreadPool> pool;  // num_workers threads with the caller; null for one worker
+  const float* active_alpha = nullptr;  // this call's α: `alpha` or `call_alpha`
+  std::vector<float> call_alpha;        // [k]: coefficients passed with a Rollout() call
   Job job;
 };
 
@@ -358,6 +356,8 @@ void NeuralRolloutEngine::Impl::Build() {
   // Until SetCoefficients: 1/k each (the mean of the bases, as ReferenceNeuralRollout),
   // so a forgotten call never rolls out a zero model. A neural ODE's one basis has weight 1.
   alpha.assign(static_cast<std::size_t>(k), 1.0f / static_cast<float>(k));
+  call_alpha.assign(static_cast<std::size_t>(k), 0.0f);
+  active_alpha = alpha.data();
 
   int in = kIn;
   for (int width : config.hidden) {
@@ -407,19 +407,8 @@ void NeuralRolloutEngine::Impl::Build() {
     if (end > begin) SetFor(workers[static_cast<std::size_t>(w)], end - begin);
   }
 
-  for (int w = 1; w < num_workers; ++w) {
-    pool.emplace_back([this, w] {
-      omp.Set(omp_threads_per_worker);
-      std::uint64_t seen = 0;
-      for (;;) {
-        generation.wait(seen, std::memory_order_acquire);
-        seen = generation.load(std::memory_order_acquire);
-        if (stopping.load(std::memory_order_acquire)) return;
-        RunChunk(w, job);
-        if (pending.fetch_sub(1, std::memory_order_acq_rel) == 1) pending.notify_all();
-      }
-    });
-  }
+  // The workers' threads start once; each Rollout() is one fork-join over them.
+  if (num_workers > 1) pool = std::make_unique<ThreadPool>(num_workers);
 }
 
 void NeuralRolloutEngine::Impl::BuildWorkers() {
@@ -638,7 +627,7 @@ void NeuralRolloutEngine::Impl::Step(Worker& worker, PrimitiveSet& set, float dt
   std::fill(acc, acc + n, 0.0f);
   const float half = 0.5f * dt;
   for (int j = 0; j < k; ++j) {
-    const float a = alpha[static_cast<std::size_t>(j)];
+    const float a = active_alpha[j];
     if (num_stages == 1) {
       Forward(worker, set, j, nullptr, 0.0f);
       const float w = a * dt;
@@ -731,18 +720,16 @@ void NeuralRolloutEngine::Impl::Run(const Job& task) {
     const auto [begin, end] = Chunk(w, task.samples);
     if (end > begin) SetFor(workers[static_cast<std::size_t>(w)], end - begin);
   }
-  ScopedOmpThreads scoped(omp, omp_threads_per_worker);
   job = task;
-  if (num_workers > 1) {
-    pending.store(num_workers - 1, std::memory_order_release);
-    generation.fetch_add(1, std::memory_order_acq_rel);
-    generation.notify_all();
-  }
-  RunChunk(0, job);
-  if (num_workers > 1) {
-    for (int p = pending.load(std::memory_order_acquire); p != 0; p = pending.load(std::memory_order_acquire)) {
-      pending.wait(p, std::memory_order_acquire);
-    }
+  if (pool == nullptr) {
+    ScopedOmpThreads scoped(omp, omp_threads_per_worker);
+    RunChunk(0, job);
+  } else {
+    pool->ParallelFor(num_workers, [this](int w) {
+      // oneDNN splits each primitive over the OpenMP threads of the thread that runs it.
+      ScopedOmpThreads scoped(omp, omp_threads_per_worker);
+      RunChunk(w, job);
+    });
   }
   for (Worker& worker : workers) {
     if (worker.error) {
@@ -751,15 +738,6 @@ void NeuralRolloutEngine::Impl::Run(const Job& task) {
       std::rethrow_exception(error);
     }
   }
-}
-
-void NeuralRolloutEngine::Impl::StopThreads() {
-  if (pool.empty()) return;
-  stopping.store(true, std::memory_order_release);
-  generation.fetch_add(1, std::memory_order_acq_rel);
-  generation.notify_all();
-  for (std::thread& t : pool) t.join();
-  pool.clear();
 }
 
 // ---------------------------------------------------------------------------------------
@@ -791,30 +769,24 @@ void NeuralRolloutEngine::SetCoefficients(std::span<const double> coefficients) 
   for (std::size_t j = 0; j < coefficients.size(); ++j) impl_->alpha[j] = static_cast<float>(coefficients[j]);
 }
 
-void NeuralRolloutEngine::Rollout(const StateArray& x0, std::span<const float> controls, int num_samples, int horizon,
-                                  float dt, std::span<float> states) {
-  const int max = impl_->options.max_samples;
-  if (num_samples < 1 || num_samples > max) {
-    throw std::invalid_argument("NeuralRolloutEngine::Rollout: num_samples must be in [1, " + std::to_string(max) +
-                                "] (max_samples), got " + std::to_string(num_samples));
+int NeuralRolloutEngine::max_samples() const { return impl_->options.max_samples; }
+
+int NeuralRolloutEngine::num_coefficients() const {
+  return impl_->bases.config().kind == models::ModelKind::kNeuralOde ? 0 : impl_->k;
+}
+
+void NeuralRolloutEngine::DoRollout(const StateArray& /*x0*/, std::span<const float> controls, int num_samples,
+                                    int horizon, float dt, std::span<float> states,
+                                    std::span<const double> coefficients) {
+  // RolloutModel::Rollout checked the arguments and wrote x0 into states[k][0].
+  struct UseCoefficients {  // this call's α, back to the set ones on any exit
+    Impl& impl;
+    ~UseCoefficients() { impl.active_alpha = impl.alpha.data(); }
+  } use{*impl_};
+  if (!coefficients.empty()) {
+    for (std::size_t j = 0; j < coefficients.size(); ++j) impl_->call_alpha[j] = static_cast<float>(coefficients[j]);
+    impl_->active_alpha = impl_->call_alpha.data();
   }
-  if (horizon < 0) throw std::invalid_argument("NeuralRolloutEngine::Rollout: horizon must be >= 0");
-  if (!(dt > 0.0f) || !std::isfinite(dt)) {
-    throw std::invalid_argument("NeuralRolloutEngine::Rollout: dt must be finite and > 0, got " + std::to_string(dt));
-  }
-  const auto K = static_cast<std::size_t>(num_samples), T = static_cast<std::size_t>(horizon);
-  if (controls.size() != K * T * kCommandDim || states.size() != K * (T + 1) * kStateDim) {
-    throw std::invalid_argument("NeuralRolloutEngine::Rollout: expected controls of " +
-                                std::to_string(K * T * kCommandDim) + " and states of " +
-                                std::to_string(K * (T + 1) * kStateDim) + " floats, got " +
-                                std::to_string(controls.size()) + " and " + std::to_string(states.size()));
-  }
-  for (std::size_t s = 0; s < K; ++s) {
-    for (int m = 0; m < kStateDim; ++m)
-      states[s * (T + 1) * kStateDim + static_cast<std::size_t>(m)] =
-          static_cast<float>(x0[static_cast<std::size_t>(m)]);
-  }
-  if (horizon == 0) return;
   Impl::Job task;
   task.controls = controls.data();
   task.states = states.data();

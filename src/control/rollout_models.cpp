@@ -12,28 +12,9 @@
 
 namespace terrafe::control {
 
-void CheckRolloutArgs(std::span<const float> controls, int num_samples, int horizon, float dt,
-                      std::span<float> states) {
-  if (num_samples < 1 || horizon < 1) {
-    throw std::invalid_argument("Rollout: num_samples = " + std::to_string(num_samples) +
-                                ", horizon = " + std::to_string(horizon) + ": both must be >= 1");
-  }
-  if (!(dt > 0.0f) || !std::isfinite(dt)) throw std::invalid_argument("Rollout: dt must be finite and > 0");
-  const std::size_t k = static_cast<std::size_t>(num_samples), t = static_cast<std::size_t>(horizon);
-  if (controls.size() != k * t * kCommandDim) {
-    throw std::invalid_argument("Rollout: controls.size() = " + std::to_string(controls.size()) + ", expected K*T*2 = " +
-                                std::to_string(k * t * kCommandDim));
-  }
-  if (states.size() != k * (t + 1) * kStateDim) {
-    throw std::invalid_argument("Rollout: states.size() = " + std::to_string(states.size()) +
-                                ", expected K*(T+1)*6 = " + std::to_string(k * (t + 1) * kStateDim));
-  }
-}
-
 // ---------------------------------------------------------------------------------------
-void UnicycleRollout::Rollout(const StateArray& x0, std::span<const float> controls, int num_samples, int horizon,
-                              float dt, std::span<float> states) {
-  CheckRolloutArgs(controls, num_samples, horizon, dt, states);
+void UnicycleRollout::DoRollout(const StateArray& x0, std::span<const float> controls, int num_samples, int horizon,
+                                float dt, std::span<float> states, std::span<const double> /*coefficients*/) {
   const std::size_t traj = static_cast<std::size_t>(horizon + 1) * kStateDim;
   for (int k = 0; k < num_samples; ++k) {
     float* s = states.data() + k * traj;
@@ -74,6 +55,7 @@ OracleRollout::OracleRollout(const sim::Simulator& simulator, int num_threads, d
       world_(simulator.shared_world()),
       physics_dt_(physics_dt_s > 0.0 ? physics_dt_s : simulator.physics_dt()),
       num_threads_(std::max(1, num_threads)),
+      pool_(std::make_unique<ThreadPool>(num_threads_)),
       vehicle_state_(simulator.vehicle_state()) {}
 
 OracleRollout::~OracleRollout() = default;
@@ -106,9 +88,8 @@ void OracleRollout::RolloutRange(int begin, int end, const sim::VehicleState& st
   }
 }
 
-void OracleRollout::Rollout(const StateArray& x0, std::span<const float> controls, int num_samples, int horizon,
-                            float dt, std::span<float> states) {
-  CheckRolloutArgs(controls, num_samples, horizon, dt, states);
+void OracleRollout::DoRollout(const StateArray& x0, std::span<const float> controls, int num_samples, int horizon,
+                              float dt, std::span<float> states, std::span<const double> /*coefficients*/) {
   sim::VehicleState start = vehicle_state_;
   if (!have_state_) start = model_.MakeState(State::FromArray(x0));
   start.body = State::FromArray(x0);
@@ -117,14 +98,12 @@ void OracleRollout::Rollout(const StateArray& x0, std::span<const float> control
     RolloutRange(0, num_samples, start, controls, horizon, dt, states);
     return;
   }
-  std::vector<std::thread> workers;
+  // One contiguous block of samples per thread of the pool.
   const int chunk = (num_samples + threads - 1) / threads;
-  for (int i = 1; i < threads; ++i) {
+  pool_->ParallelFor(threads, [&](int i) {
     const int begin = i * chunk, end = std::min(num_samples, begin + chunk);
-    if (begin < end) workers.emplace_back([&, begin, end] { RolloutRange(begin, end, start, controls, horizon, dt, states); });
-  }
-  RolloutRange(0, std::min(num_samples, chunk), start, controls, horizon, dt, states);
-  for (auto& w : workers) w.join();
+    if (begin < end) RolloutRange(begin, end, start, controls, horizon, dt, states);
+  });
 }
 
 // ---------------------------------------------------------------------------------------
@@ -144,9 +123,14 @@ void ReferenceNeuralRollout::SetCoefficients(std::span<const double> coefficient
   coefficients_.assign(coefficients.begin(), coefficients.end());
 }
 
-void ReferenceNeuralRollout::Rollout(const StateArray& x0, std::span<const float> controls, int num_samples,
-                                     int horizon, float dt, std::span<float> states) {
-  CheckRolloutArgs(controls, num_samples, horizon, dt, states);
+int ReferenceNeuralRollout::num_coefficients() const {
+  return bases_.config().kind == models::ModelKind::kNeuralOde ? 0 : bases_.num_bases();
+}
+
+void ReferenceNeuralRollout::DoRollout(const StateArray& x0, std::span<const float> controls, int num_samples,
+                                       int horizon, float dt, std::span<float> states,
+                                       std::span<const double> coefficients) {
+  const std::span<const double> alpha = coefficients.empty() ? std::span<const double>(coefficients_) : coefficients;
   const std::size_t traj = static_cast<std::size_t>(horizon + 1) * kStateDim;
   std::vector<StateArray> current(static_cast<std::size_t>(num_samples), x0);
   for (int k = 0; k < num_samples; ++k) {
@@ -174,7 +158,7 @@ void ReferenceNeuralRollout::Rollout(const StateArray& x0, std::span<const float
     for (int k = 0; k < num_samples; ++k) {
       StateArray delta{};
       for (std::size_t j = 0; j < g.size(); ++j) {
-        for (int i = 0; i < kStateDim; ++i) delta[i] += coefficients_[j] * g[j](k, i);
+        for (int i = 0; i < kStateDim; ++i) delta[i] += alpha[j] * g[j](k, i);
       }
       bool finite = true;
       for (double v : current[k]) finite = finite && std::isfinite(v);

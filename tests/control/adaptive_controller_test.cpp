@@ -127,7 +127,10 @@ TEST(AdaptiveController, EngineWithoutCoefficientsRollsOutTheMeanOfTheBases) {
 class ThrowingModel final : public RolloutModel {
  public:
   std::string name() const override { return "throwing"; }
-  void Rollout(const StateArray&, std::span<const float>, int, int, float, std::span<float>) override {
+
+ private:
+  void DoRollout(const StateArray&, std::span<const float>, int, int, float, std::span<float>,
+                 std::span<const double>) override {
     throw std::runtime_error("weights file truncated at byte 42");
   }
 };
@@ -250,6 +253,61 @@ TEST(AdaptiveController, NeuralOdeHasNoCoefficientsAndRefusesAPrior) {
   const auto& info = controller.Step({{0, 0, 0, 0, 0, 0}, 0}, 0.0);
   EXPECT_EQ(info.mode, ControllerMode::kMppi);
   EXPECT_EQ(info.adaptation, nullptr);
+}
+
+// The case: K above the engine's capacity. The reason names the limit, not "threw".
+TEST(AdaptiveController, MppiReportsWhyTheEngineRefusedABatch) {
+  const auto bases = SmallBases();
+  RolloutEngineOptions eo;
+  eo.num_threads = 1;
+  eo.max_samples = 16;
+  NeuralRolloutEngine engine(*bases, eo);
+  MppiOptions o = SmallConfig().mppi;  // K = 32
+  Mppi mppi(o, &engine, CriticSet::FromJson(CriticSet::DefaultConfig()));
+  mppi.SetScene(OneWaypoint());
+  const MppiStepInfo info = mppi.Step({0, 0, 0, 0, 0, 0});
+  EXPECT_EQ(info.status, MppiStatus::kSafeStop);
+  EXPECT_NE(info.reason.find("num_samples = 32 exceeds max_samples = 16"), std::string_view::npos) << info.reason;
+  EXPECT_NE(info.reason.find("fe-engine"), std::string_view::npos) << info.reason;
+}
+
+// Coefficients passed with a call are used for that call only, identically to set ones.
+TEST(RolloutModel, CoefficientsPassedWithACallEqualSetOnesAndDoNotStick) {
+  const auto bases = SmallBases(9);
+  const std::vector<double> alpha = {0.7, -0.2, 0.4};
+  const auto controls = test::RandomControls(6, 7, 5);
+  const StateArray x0{1, 2, 0.3, 1.0, 0.1, 0.0};
+  RolloutEngineOptions eo;
+  eo.num_threads = 2;
+  eo.max_samples = 6;
+  NeuralRolloutEngine engine(*bases, eo);
+  ReferenceNeuralRollout reference(*bases);
+  for (RolloutModel* model : {static_cast<RolloutModel*>(&engine), static_cast<RolloutModel*>(&reference)}) {
+    std::vector<float> passed(6 * 8 * 6), plain(passed.size()), set(passed.size());
+    model->Rollout(x0, controls, 6, 7, 0.1f, passed, alpha);
+    model->Rollout(x0, controls, 6, 7, 0.1f, plain);  // back to the model's own (1/k)
+    if (model == &engine) engine.SetCoefficients(alpha); else reference.SetCoefficients(alpha);
+    model->Rollout(x0, controls, 6, 7, 0.1f, set);
+    EXPECT_EQ(passed, set) << model->name();
+    EXPECT_NE(passed, plain) << model->name();
+    EXPECT_EQ(model->num_coefficients(), 3);
+    try {
+      model->Rollout(x0, controls, 6, 7, 0.1f, set, std::vector<double>{1.0, 2.0});
+      ADD_FAILURE() << "no error";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find("2 coefficients given, the model takes 3"), std::string::npos) << e.what();
+    }
+  }
+  // One checked entry point: every model names itself and the broken rule.
+  UnicycleRollout unicycle;
+  std::vector<float> states(6 * 8 * 6);
+  try {
+    unicycle.Rollout(x0, controls, 6, 7, 0.0f, states);
+    FAIL() << "no error";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_EQ(std::string(e.what()).rfind("unicycle: Rollout: dt = ", 0), 0u) << e.what();
+  }
+  EXPECT_THROW(unicycle.Rollout(x0, controls, 6, 7, 0.1f, states, alpha), std::invalid_argument);  // takes none
 }
 
 }  // namespace

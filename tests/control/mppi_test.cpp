@@ -161,8 +161,10 @@ class BrokenModel final : public RolloutModel {
   enum Mode { kAllNaN, kHalfNaN, kThrows, kInfinite };
   explicit BrokenModel(Mode mode) : mode_(mode) {}
   std::string name() const override { return "broken"; }
-  void Rollout(const StateArray& x0, std::span<const float> controls, int k, int t, float dt,
-               std::span<float> states) override {
+
+ private:
+  void DoRollout(const StateArray& x0, std::span<const float> controls, int k, int t, float dt, std::span<float> states,
+                 std::span<const double> /*coefficients*/) override {
     if (mode_ == kThrows) throw std::runtime_error("weights missing");
     good_.Rollout(x0, controls, k, t, dt, states);
     const std::size_t traj = static_cast<std::size_t>(t + 1) * 6;
@@ -173,7 +175,6 @@ class BrokenModel final : public RolloutModel {
     }
   }
 
- private:
   Mode mode_;
   UnicycleRollout good_;
 };

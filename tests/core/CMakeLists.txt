@@ -1,3 +1,3 @@
 terrafe_add_test(test_core
-  SOURCES body_frame_test.cpp se2_test.cpp options_test.cpp file_io_test.cpp rng_test.cpp
+  SOURCES body_frame_test.cpp se2_test.cpp options_test.cpp file_io_test.cpp rng_test.cpp thread_pool_test.cpp
   DEPS terrafe::core)

@@ -62,8 +62,8 @@ class NeuralRolloutEngine final : public RolloutModel {
   // a neural ODE ignores them (its one basis has weight 1). Throws std::invalid_argument
   // on a wrong count or a non-finite value. Not to be called during Rollout().
   void SetCoefficients(std::span<const double> coefficients);
-  void Rollout(const StateArray& x0, std::span<const float> controls, int num_samples, int horizon, float dt,
-               std::span<float> states) override;
+  int max_samples() const override;       // options().max_samples
+  int num_coefficients() const override;  // k for a function encoder, 0 for a neural ODE
   // oneDNN implementation of every primitive (e.g. "brg:avx512_core_amx"), for checks
   // that no primitive fell back to a reference implementation.
   std::string implementation_info() const;
@@ -83,6 +83,10 @@ class NeuralRolloutEngine final : public RolloutModel {
   double MatmulFlops(int num_samples, int horizon) const;
 
  private:
+  // Coefficients passed with the call override the set ones for that call only.
+  void DoRollout(const StateArray& x0, std::span<const float> controls, int num_samples, int horizon, float dt,
+                 std::span<float> states, std::span<const double> coefficients) override;
+
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };

@@ -7,7 +7,12 @@
 // and the function encoder (the latter two through the batched oneDNN rollout engine).
 // Rollout() is the control hot path: after the first call for a given (K, T) it must not
 // allocate. A non-finite state is left in the output; MPPI gives that sample infinite cost.
+//
+// Non-virtual interface (as models::DynamicsModel): Rollout() checks every argument in
+// one place — throwing std::invalid_argument that names the model, the argument and the
+// rule — and then calls the implementation's DoRollout() with valid arguments only.
 
+#include <limits>
 #include <span>
 #include <string>
 
@@ -15,15 +20,31 @@
 
 namespace terrafe::control {
 
+// Checks the spans of a Rollout call; throws std::invalid_argument naming the mismatch.
+// num_samples >= 1, horizon >= 0, dt finite and > 0, controls K*T*2, states K*(T+1)*6.
+void CheckRolloutArgs(std::span<const float> controls, int num_samples, int horizon, float dt,
+                      std::span<float> states);
+
 class RolloutModel {
  public:
   virtual ~RolloutModel() = default;
 
   virtual std::string name() const = 0;
+  // The most samples one call takes (e.g. the engine's workspaces); unlimited by default.
+  virtual int max_samples() const { return std::numeric_limits<int>::max(); }
+  // Coefficients a call may pass (a function encoder's k); 0: the model takes none.
+  virtual int num_coefficients() const { return 0; }
 
-  // controls.size() == K*T*2, states.size() == K*(T+1)*6, dt > 0 (s).
-  virtual void Rollout(const StateArray& x0, std::span<const float> controls, int num_samples, int horizon, float dt,
-                       std::span<float> states) = 0;
+  // controls.size() == K*T*2, states.size() == K*(T+1)*6, dt > 0 (s), K <= max_samples().
+  // coefficients: empty (the model's own, e.g. those last set) or num_coefficients()
+  // finite values used for this call only. Writes states[k][0] = x0 for every k.
+  void Rollout(const StateArray& x0, std::span<const float> controls, int num_samples, int horizon, float dt,
+               std::span<float> states, std::span<const double> coefficients = {});
+
+ private:
+  // Arguments already checked; states[k][0] already holds x0; horizon >= 1.
+  virtual void DoRollout(const StateArray& x0, std::span<const float> controls, int num_samples, int horizon,
+                         float dt, std::span<float> states, std::span<const double> coefficients) = 0;
 };
 
 }  // namespace terrafe::control

@@ -20,20 +20,19 @@
 #include <Eigen/Core>
 
 #include "terrafe/control/rollout_model.h"
+#include "terrafe/core/thread_pool.h"
 #include "terrafe/models/basis_set.h"
 #include "terrafe/sim/simulator.h"
 
 namespace terrafe::control {
 
-// Checks the spans of a Rollout call; throws std::invalid_argument naming the mismatch.
-void CheckRolloutArgs(std::span<const float> controls, int num_samples, int horizon, float dt,
-                      std::span<float> states);
-
 class UnicycleRollout final : public RolloutModel {
  public:
   std::string name() const override { return "unicycle"; }
-  void Rollout(const StateArray& x0, std::span<const float> controls, int num_samples, int horizon, float dt,
-               std::span<float> states) override;
+
+ private:
+  void DoRollout(const StateArray& x0, std::span<const float> controls, int num_samples, int horizon, float dt,
+                 std::span<float> states, std::span<const double> coefficients) override;
 };
 
 class OracleRollout final : public RolloutModel {
@@ -47,10 +46,10 @@ class OracleRollout final : public RolloutModel {
   std::string name() const override { return "oracle"; }
   // The full vehicle state to roll out from (its body part must equal x0 in Rollout).
   void SetVehicleState(const sim::VehicleState& state) { vehicle_state_ = state; have_state_ = true; }
-  void Rollout(const StateArray& x0, std::span<const float> controls, int num_samples, int horizon, float dt,
-               std::span<float> states) override;
 
  private:
+  void DoRollout(const StateArray& x0, std::span<const float> controls, int num_samples, int horizon, float dt,
+                 std::span<float> states, std::span<const double> coefficients) override;
   void RolloutRange(int begin, int end, const sim::VehicleState& start, std::span<const float> controls,
                     int horizon, float dt, std::span<float> states) const;
 
@@ -58,6 +57,7 @@ class OracleRollout final : public RolloutModel {
   std::shared_ptr<const sim::World> world_;
   double physics_dt_;
   int num_threads_;
+  std::unique_ptr<ThreadPool> pool_;  // started once, reused by every Rollout()
   sim::VehicleState vehicle_state_;
   bool have_state_ = false;
 };
@@ -70,10 +70,12 @@ class ReferenceNeuralRollout final : public RolloutModel {
   std::string name() const override;
   void SetCoefficients(std::span<const double> coefficients);
   std::span<const double> coefficients() const { return {coefficients_.data(), coefficients_.size()}; }
-  void Rollout(const StateArray& x0, std::span<const float> controls, int num_samples, int horizon, float dt,
-               std::span<float> states) override;
+  // A function encoder's k; a neural ODE takes none (its one basis has weight 1).
+  int num_coefficients() const override;
 
  private:
+  void DoRollout(const StateArray& x0, std::span<const float> controls, int num_samples, int horizon, float dt,
+                 std::span<float> states, std::span<const double> coefficients) override;
   models::BasisSet bases_;
   std::vector<double> coefficients_;
 };
