@@ -2,7 +2,7 @@
 find_package(OpenSSL REQUIRED COMPONENTS Crypto)
 terrafe_add_library(core
   SOURCES body_frame.cpp error.cpp file_io.cpp folder_lock.cpp memory.cpp options.cpp progress.cpp rng.cpp se2.cpp
-          sha256.cpp
+          sha256.cpp thread_pool.cpp
   DEPS Eigen3::Eigen Threads::Threads
   PRIVATE_DEPS OpenSSL::Crypto)
 # The portable sampler's arithmetic must not be fused into FMAs differently per target.
