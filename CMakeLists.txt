@@ -12,6 +12,7 @@ endif()
 
 option(BUILD_TESTING "Build the GoogleTest suite" ON)
 option(BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
+option(TERRAFE_BUILD_PYTHON "Build the Python module (python/, pybind11) and its tests" ON)
 option(TERRAFE_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 
 find_program(CCACHE_PROGRAM ccache)
@@ -47,6 +48,10 @@ endif()
 if(BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)
   add_subdirectory(bench)
+endif()
+
+if(TERRAFE_BUILD_PYTHON)
+  add_subdirectory(python)
 endif()
 
 # Installation: `find_package(terrafe)` from another project.
