@@ -10,9 +10,9 @@ rm -rf "$out"
 mkdir -p "$out"
 "$cli" collect --scene scene0,scene1 --minutes 0.5 --seed 3 --out "$out/logs" -q >/dev/null
 common='"steps": 30, "functions_per_batch": 4, "example_points": 20, "query_points": 50,
-        "eval_every": 30, "checkpoint_every": 30, "num_threads": 1'
+        "eval_every": 30, "eval_examples": 20, "checkpoint_every": 30, "num_threads": 1'
 echo "{\"model\": {\"num_bases\": 4, \"hidden\": [16, 16]}, $common}" >"$out/fe.json"
-echo "{\"model\": {\"hidden\": [16, 16]}, $common}" >"$out/node.json"
+echo "{\"model\": {\"kind\": \"node\", \"num_bases\": 1, \"hidden\": [16, 16]}, $common}" >"$out/node.json"
 for kind in fe node; do
   "$cli" train --model "$kind" --data "$out/logs" --train-scenes scene0,scene1 --out "$out/$kind" \
     --config "$out/$kind.json" -q >/dev/null
