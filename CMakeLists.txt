@@ -53,6 +53,20 @@ endif()
 if(TERRAFE_BUILD_PYTHON)
   add_subdirectory(python)
 endif()
+# Whether a runtime library (what a robot links) still links LibTorch: then the installed
+# package must find Torch for everyone; otherwise only for find_package(terrafe COMPONENTS train).
+set(TERRAFE_RUNTIME_LINKS_TORCH OFF)
+foreach(runtime_target terrafe_core terrafe_sim terrafe_data terrafe_models terrafe_adapt terrafe_control)
+  if(TARGET ${runtime_target})
+    get_target_property(runtime_links ${runtime_target} LINK_LIBRARIES)
+    if("torch" IN_LIST runtime_links)
+      set(TERRAFE_RUNTIME_LINKS_TORCH ON)
+    endif()
+  endif()
+endforeach()
+if(BUILD_TESTING)
+  add_subdirectory(examples)
+endif()
 
 # Installation: `find_package(terrafe)` from another project.
 include(CMakePackageConfigHelpers)

@@ -147,6 +147,8 @@ effective_sample_size, timings_ms), timings_ms (adapt, recovery, plan, total), b
         const auto c = self.controller->coefficients();
         return FromArray(c.data(), static_cast<py::ssize_t>(c.size()));
       }, "α the model rolls out with now [k] (empty for a NODE)")
+      .def_property_readonly("dt_s", [](const PyController& self) { return self.controller->config().mppi.dt_s; },
+                             "the control period (= MPPI step), s: call step() this often")
       .def_property_readonly("adapts", [](const PyController& self) { return self.controller->adapts(); })
       .def_property_readonly("config", [](const PyController& self) { return JsonToPython(self.controller->ToJson()); },
                              "the effective configuration as a dict")

@@ -1,6 +1,7 @@
 // The simulator: worlds (terrain map, trees, waypoints), Simulator (reset, step) and
 // data collection into a log folder.
 
+#include <cmath>
 #include <memory>
 #include <string>
 #include <vector>
@@ -123,6 +124,20 @@ start (0, 0) and the goal, which is the one waypoint; the whole plane is `terrai
       .def_property_readonly("time", &sim::Simulator::time, "s")
       .def_property_readonly("terrain_name", &sim::Simulator::terrain_name, "terrain under the robot's centre")
       .def_property_readonly("in_contact", &sim::Simulator::in_contact, "footprint touching a tree")
+      .def_property_readonly(
+          "contact_side",
+          [](const sim::Simulator& self) {
+            // The bumper signal the controller takes, as terrafe navigate derives it.
+            // TODO(sim): one sim::Simulator::ContactSide() for navigation and the bindings.
+            if (!self.in_contact()) return 0;
+            const State& x = self.state();
+            const auto& v = self.options().vehicle;
+            const int tree = self.world().FindCollision({x.px, x.py, x.psi}, v.footprint_length_m, v.footprint_width_m, 0.1);
+            if (tree < 0) return 1;
+            const auto& t = self.world().trees()[static_cast<std::size_t>(tree)];
+            return std::cos(x.psi) * (t.x - x.px) + std::sin(x.psi) * (t.y - x.py) >= 0.0 ? 1 : -1;
+          },
+          "the bumper: +1 touching a tree ahead of the robot's centre, -1 behind, 0 free")
       .def_property_readonly("next_waypoint", &sim::Simulator::next_waypoint,
                              "index of the waypoint to reach next (= number of waypoints when done)")
       .def_property_readonly("energy", &sim::Simulator::energy, "kinetic energy, J")

@@ -65,3 +65,17 @@ def test_bad_logs_raise_input_errors_naming_the_line(tmp_path):
         terrafe.Simulator(terrain="lava")
     with pytest.raises(terrafe.OptionsError, match="physics_dt_s"):
         terrafe.Simulator(physics_dt_s=0.1)
+
+
+def test_contact_side_is_the_bumper():
+    world = terrafe.World("scene0", trees=[[4.0, 0.0, 0.4]])
+    sim = terrafe.Simulator(world)
+    sim.reset()
+    assert sim.contact_side == 0
+    for _ in range(40):
+        sim.step([2.0, 0.0], 0.1)
+    assert sim.contact_side == 1  # the tree is ahead
+    sim.reset([6.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    for _ in range(40):
+        sim.step([-1.0, 0.0], 0.1)
+    assert sim.in_contact and sim.contact_side == -1  # reversed into it
