@@ -1,7 +1,8 @@
 # The examples run as a user would run them (ctest entries, no in-tree targets):
 #   examples.cpp     installs terrafe into a temporary prefix, builds examples/cpp against
 #                    it with find_package(terrafe) and drives 30 s on ice;
-#   examples.python  examples/python/drive_on_ice.py on build/python.
+#   examples.python  examples/python/drive_on_ice.py on build/python (plots the path);
+#   examples.python_quickstart  examples/python/quickstart.py, the README's listing.
 # Both drive the tiny model of the terrafe_tiny_models fixture (tests/python) and need
 # the adaptive controller and the runtime model file; until those exist they are not added.
 if(NOT EXISTS ${PROJECT_SOURCE_DIR}/include/terrafe/control/adaptive_controller.h
@@ -21,5 +22,10 @@ if(TARGET terrafe_python)
     COMMAND ${Python_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/python/drive_on_ice.py ${TERRAFE_TINY_MODELS_DIR}/fe
             --seconds 30 --plot ${CMAKE_CURRENT_BINARY_DIR}/drive_on_ice.png)
   set_tests_properties(examples.python PROPERTIES FIXTURES_REQUIRED terrafe_tiny_models TIMEOUT 600
+    ENVIRONMENT "PYTHONPATH=${TERRAFE_PYTHON_MODULE_DIR};OMP_NUM_THREADS=1")
+  add_test(NAME examples.python_quickstart
+    COMMAND ${Python_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/python/quickstart.py ${TERRAFE_TINY_MODELS_DIR}/fe
+            ${TERRAFE_TINY_MODELS_DIR}/logs/scene1)
+  set_tests_properties(examples.python_quickstart PROPERTIES FIXTURES_REQUIRED terrafe_tiny_models TIMEOUT 600
     ENVIRONMENT "PYTHONPATH=${TERRAFE_PYTHON_MODULE_DIR};OMP_NUM_THREADS=1")
 endif()

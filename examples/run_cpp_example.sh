@@ -11,7 +11,7 @@ cmake --install "$build" --prefix "$work/prefix" >/dev/null
 cmake -S "$source/examples/cpp" -B "$work/build" -G Ninja -DCMAKE_BUILD_TYPE=Release \
   -DCMAKE_PREFIX_PATH="$work/prefix" >"$work/configure.log" || { cat "$work/configure.log"; exit 1; }
 cmake --build "$work/build" >"$work/build.log" || { tail -40 "$work/build.log"; exit 1; }
-echo "example: $(grep -c '' "$source/examples/cpp/drive_on_ice.cpp") lines"
+echo "example: $(wc -l <"$source/examples/cpp/drive_on_ice.cpp") lines"
 if ldd "$work/build/drive_on_ice" | grep -i 'libtorch'; then
   if [[ "$runtime_links_torch" == "OFF" ]]; then
     echo "FAIL: drive_on_ice loads LibTorch although the runtime libraries link none" >&2

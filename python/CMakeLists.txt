@@ -27,12 +27,19 @@ if(EXISTS ${PROJECT_SOURCE_DIR}/include/terrafe/control/adaptive_controller.h)
 endif()
 
 # NO_EXTRAS: no LTO (a serial link of the static libraries on 2 cores) and no stripping.
+# The runtime model loader (models::LoadModel) replaces the checkpoint loader once it exists.
+set(TERRAFE_PYTHON_HAS_RUNTIME_MODEL OFF)
+if(EXISTS ${PROJECT_SOURCE_DIR}/src/models/runtime_model.cpp)
+  set(TERRAFE_PYTHON_HAS_RUNTIME_MODEL ON)
+endif()
+
 pybind11_add_module(terrafe_python NO_EXTRAS ${python_sources})
 set_target_properties(terrafe_python PROPERTIES OUTPUT_NAME terrafe LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 target_link_libraries(terrafe_python PRIVATE ${python_deps} nlohmann_json::nlohmann_json)
 target_compile_options(terrafe_python PRIVATE -Wall -Wextra)
 target_compile_definitions(terrafe_python PRIVATE TERRAFE_VERSION="${PROJECT_VERSION}"
-  $<$<BOOL:${TERRAFE_PYTHON_HAS_CONTROLLER}>:TERRAFE_PYTHON_HAS_CONTROLLER>)
+  $<$<BOOL:${TERRAFE_PYTHON_HAS_CONTROLLER}>:TERRAFE_PYTHON_HAS_CONTROLLER>
+  $<$<BOOL:${TERRAFE_PYTHON_HAS_RUNTIME_MODEL}>:TERRAFE_PYTHON_HAS_RUNTIME_MODEL>)
 set(TERRAFE_PYTHON_MODULE_DIR ${CMAKE_CURRENT_BINARY_DIR} CACHE INTERNAL "folder holding the terrafe Python module")
 set(TERRAFE_PYTHON_HAS_CONTROLLER ${TERRAFE_PYTHON_HAS_CONTROLLER} CACHE INTERNAL "")
 

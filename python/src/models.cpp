@@ -16,6 +16,9 @@
 #include "terrafe/data/log_io.h"
 #include "terrafe/data/preprocess.h"
 #include "terrafe/models/checkpoint.h"
+#ifdef TERRAFE_PYTHON_HAS_RUNTIME_MODEL
+#include "terrafe/models/runtime_model.h"
+#endif
 #include "terrafe/models/function_encoder.h"
 #include "terrafe/models/transition_batch.h"
 
@@ -69,8 +72,22 @@ Eigen::VectorXd Model::Coefficients(const py::object& given) const {
 
 namespace {
 
-// The checkpoint folder of a trained model: the folder itself or its checkpoint/.
-// TODO(models split): models::LoadModel accepts run folder, checkpoint folder and manifest.
+#ifdef TERRAFE_PYTHON_HAS_RUNTIME_MODEL
+// The LibTorch-free runtime model (model.json + weights-*.bin, prior α).
+std::shared_ptr<Model> LoadModel(const fs::path& path) {
+  py::gil_scoped_release release;
+  auto loaded = models::LoadModel(path);
+  auto model = std::make_shared<Model>();
+  model->manifest_json = models::ToJson(loaded.manifest).dump();
+  const auto& alpha = loaded.manifest.prior.alpha;
+  model->prior = Eigen::Map<const Eigen::VectorXd>(alpha.data(), static_cast<Eigen::Index>(alpha.size()));
+  model->bases = std::make_shared<const models::BasisSet>(std::move(loaded.bases));
+  model->source = path.string();
+  return model;
+}
+#else
+// Until the runtime model exists: the checkpoint folder of a trained model (the folder
+// itself or its checkpoint/), loaded through models::LoadCheckpoint; no prior.
 fs::path ResolveModelDir(const fs::path& path) {
   if (fs::is_regular_file(path) && path.filename() == "manifest.json") return path.parent_path();
   if (fs::exists(path / "manifest.json")) return path;
@@ -87,6 +104,7 @@ std::shared_ptr<Model> LoadModel(const fs::path& path) {
   model->source = path.string();
   return model;
 }
+#endif
 
 std::vector<data::Transition> ToTransitions(const models::ModelBatch& batch, const models::StateBatch& targets) {
   std::vector<data::Transition> transitions(static_cast<std::size_t>(batch.rows()));

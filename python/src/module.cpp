@@ -6,6 +6,9 @@
 #include "bindings.h"
 #include "terrafe/core/error.h"
 #include "terrafe/models/checkpoint.h"
+#ifdef TERRAFE_PYTHON_HAS_RUNTIME_MODEL
+#include "terrafe/models/runtime_model.h"
+#endif
 
 namespace terrafe::python {
 
@@ -16,6 +19,9 @@ void RegisterErrors(py::module_& m) {
   py::register_exception<OptionsError>(m, "OptionsError", base.ptr());
   py::register_exception<IoError>(m, "IoError", base.ptr());
   py::register_exception<models::CheckpointError>(m, "CheckpointError", base.ptr());
+#ifdef TERRAFE_PYTHON_HAS_RUNTIME_MODEL
+  py::register_exception<models::RuntimeModelError>(m, "RuntimeModelError", base.ptr());
+#endif
 }
 
 }  // namespace terrafe::python
@@ -29,7 +35,7 @@ Conventions (SI units, radians, seconds):
   command  u = [v, w]: forward speed (m/s), yaw rate (rad/s)
   model-frame increment dx = [dx_b, dy_b, dpsi, dvx, dvy, dwz] (body frame at t)
 Arrays are numpy, C-contiguous (other layouts and dtypes are converted once).
-Errors raise terrafe.Error (InputError, OptionsError, IoError, CheckpointError) or
+Errors raise terrafe.Error (InputError, OptionsError, IoError, CheckpointError, RuntimeModelError) or
 ValueError for bad arguments, with terrafe's message.)doc";
   m.attr("__version__") = TERRAFE_VERSION;
   m.attr("STATE_DIM") = static_cast<int>(terrafe::kStateDim);

@@ -10,6 +10,8 @@ set(TERRAFE_TINY_MODELS_DIR ${tiny_models_dir} CACHE INTERNAL "models of the ter
 add_executable(python_reference reference_outputs.cpp)
 target_link_libraries(python_reference PRIVATE terrafe::models terrafe::adapt terrafe::control terrafe::sim)
 target_compile_options(python_reference PRIVATE -Wall -Wextra)
+target_compile_definitions(python_reference PRIVATE
+  $<$<BOOL:${TERRAFE_PYTHON_HAS_RUNTIME_MODEL}>:TERRAFE_PYTHON_HAS_RUNTIME_MODEL>)
 
 execute_process(COMMAND ${Python_EXECUTABLE} -c "import numpy, pytest" RESULT_VARIABLE python_test_deps_missing
   OUTPUT_QUIET ERROR_QUIET)

@@ -26,6 +26,9 @@
 #include "terrafe/control/rollout_models.h"
 #include "terrafe/models/checkpoint.h"
 #include "terrafe/models/function_encoder.h"
+#ifdef TERRAFE_PYTHON_HAS_RUNTIME_MODEL
+#include "terrafe/models/runtime_model.h"
+#endif
 #include "terrafe/sim/simulator.h"
 
 namespace fs = std::filesystem;
@@ -52,8 +55,19 @@ void WriteRaw(const fs::path& path, const T* data, std::size_t count) {
   if (!out) throw std::runtime_error(path.string() + ": write failed");
 }
 
-fs::path CheckpointDir(const fs::path& path) {
-  return fs::exists(path / "manifest.json") ? path : path / "checkpoint";
+struct Loaded {
+  models::ModelConfig config;
+  models::BasisSet bases;
+};
+
+Loaded Load(const fs::path& path) {
+#ifdef TERRAFE_PYTHON_HAS_RUNTIME_MODEL
+  auto model = models::LoadModel(path);
+  return {model.manifest.model, std::move(model.bases)};
+#else
+  auto model = models::LoadCheckpoint(fs::exists(path / "manifest.json") ? path : path / "checkpoint");
+  return {model.manifest.model, std::move(model.bases)};
+#endif
 }
 
 }  // namespace
@@ -69,9 +83,9 @@ int main(int argc, char** argv) try {
   std::ifstream dims(io / "dims.txt");
   if (!(dims >> n >> num_samples >> horizon >> max_samples >> step_dt)) throw std::runtime_error("bad dims.txt");
 
-  const auto loaded = models::LoadCheckpoint(CheckpointDir(argv[1]));
+  const Loaded loaded = Load(argv[1]);
   const int k = loaded.bases.num_bases();
-  const bool fe = loaded.manifest.model.kind == models::ModelKind::kFunctionEncoder;
+  const bool fe = loaded.config.kind == models::ModelKind::kFunctionEncoder;
 
   models::ModelBatch batch;
   const auto states = ReadRaw<double>(io / "states.f64", n * kStateDim);
