@@ -11,7 +11,8 @@ add_executable(python_reference reference_outputs.cpp)
 target_link_libraries(python_reference PRIVATE terrafe::models terrafe::adapt terrafe::control terrafe::sim)
 target_compile_options(python_reference PRIVATE -Wall -Wextra)
 target_compile_definitions(python_reference PRIVATE
-  $<$<BOOL:${TERRAFE_PYTHON_HAS_RUNTIME_MODEL}>:TERRAFE_PYTHON_HAS_RUNTIME_MODEL>)
+  $<$<BOOL:${TERRAFE_PYTHON_HAS_RUNTIME_MODEL}>:TERRAFE_PYTHON_HAS_RUNTIME_MODEL>
+  $<$<BOOL:${TERRAFE_PYTHON_HAS_CONTROLLER}>:TERRAFE_PYTHON_HAS_CONTROLLER>)
 
 execute_process(COMMAND ${Python_EXECUTABLE} -c "import numpy, pytest" RESULT_VARIABLE python_test_deps_missing
   OUTPUT_QUIET ERROR_QUIET)

@@ -9,12 +9,16 @@
 //   io/x0.f64 [6]        controls.f32 [K,T,2]
 // Writes io/predict.f64 [n,6], fit.f64 [k], rls.f64 [k], engine_dx.f32 [n,6],
 //   rollout_fp32.f32 [K,T+1,6], rollout_reference.f32 [K,T+1,6],
-//   rollout_bf16.f32 (only when this CPU offers a non-reference bf16 engine), sim.f64 [T,6].
+//   rollout_bf16.f32 (only when this CPU offers a non-reference bf16 engine), sim.f64 [T,6],
+//   and with io/controller.yaml: controller.f64 [T, 2 + k] (command, α of every step of a
+//   closed loop on ice in forest_world(seed=3), the prior = alpha.f64).
 
 #include <cstdio>
 #include <exception>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
+#include <memory>
 #include <iostream>
 #include <stdexcept>
 #include <string>
@@ -30,6 +34,11 @@
 #include "terrafe/models/runtime_model.h"
 #endif
 #include "terrafe/sim/simulator.h"
+#ifdef TERRAFE_PYTHON_HAS_CONTROLLER
+#include "terrafe/control/adaptive_controller.h"
+#include "terrafe/control/controller_config.h"
+#include "terrafe/sim/world.h"
+#endif
 
 namespace fs = std::filesystem;
 using namespace terrafe;
@@ -172,6 +181,31 @@ int main(int argc, char** argv) try {
     trajectory.insert(trajectory.end(), s.begin(), s.end());
   }
   WriteRaw(io / "sim.f64", trajectory.data(), trajectory.size());
+
+#ifdef TERRAFE_PYTHON_HAS_CONTROLLER
+  if (fs::exists(io / "controller.yaml")) {
+    std::ifstream yaml_file(io / "controller.yaml");
+    const std::string yaml((std::istreambuf_iterator<char>(yaml_file)), std::istreambuf_iterator<char>());
+    const auto config = control::ParseControllerConfig(yaml, "<config_yaml>");
+    control::AdaptiveController controller(std::make_shared<const models::BasisSet>(loaded.bases), config,
+                                           fe ? Eigen::Map<const Eigen::VectorXd>(alpha.data(), k) : Eigen::VectorXd());
+    sim::ForestOptions forest;
+    forest.seed = 3;
+    auto world = std::make_shared<const sim::World>(sim::MakeForestWorld(forest, sim::TerrainMap::Uniform("scene1")));
+    controller.SetScene({.waypoints = world->waypoints(), .trees = world->trees()});
+    sim::Simulator closed_loop(sim::SimulatorOptions{}, world);
+    closed_loop.Reset(State{});
+    std::vector<double> rows;
+    for (long t = 0; t < horizon; ++t) {
+      controller.SetNextWaypoint(closed_loop.next_waypoint());
+      const auto& step = controller.Step({closed_loop.state().ToArray(), 0}, closed_loop.time());
+      rows.insert(rows.end(), step.command.begin(), step.command.end());
+      for (int j = 0; j < k; ++j) rows.push_back(fe ? step.coefficients[j] : 1.0);
+      closed_loop.Step(Command::FromArray(step.command), config.mppi.dt_s);
+    }
+    WriteRaw(io / "controller.f64", rows.data(), rows.size());
+  }
+#endif
   return 0;
 } catch (const std::exception& e) {
   std::cerr << "python_reference: " << e.what() << "\n";

@@ -11,6 +11,10 @@ import terrafe
 from conftest import random_controls, random_inputs
 
 N, K, T, MAX_SAMPLES, DT = 64, 48, 20, 64, 0.1
+# A small, single-threaded controller, so that both sides compute the same sums.
+CONTROLLER_YAML = """controller: {batch_size: 48, time_steps: 15}
+rollout: {num_threads: 1}
+"""
 
 
 def _read(path, dtype, shape):
@@ -29,6 +33,8 @@ def parity(request, tiny_dir, reference_program, tmp_path_factory):
     x0 = np.array([1.0, -2.0, 0.3, 1.5, 0.1, -0.2])
     controls = random_controls(K, T, seed=6)
     (io / "dims.txt").write_text(f"{N} {K} {T} {MAX_SAMPLES} {DT!r}\n")
+    if hasattr(terrafe, "Controller"):
+        (io / "controller.yaml").write_text(CONTROLLER_YAML)
     for name, array in [("states.f64", s), ("commands.f64", u), ("dt.f64", dt), ("targets.f64", targets),
                         ("alpha.f64", alpha), ("x0.f64", x0), ("controls.f32", controls)]:
         np.ascontiguousarray(array).tofile(io / name)
@@ -81,3 +87,24 @@ def test_simulator_is_bit_identical(parity):
     sim.reset(p["x0"])
     ours = np.array([sim.step(p["controls"][0, t].astype(np.float64), DT) for t in range(T)])
     np.testing.assert_array_equal(ours, _read(p["io"] / "sim.f64", np.float64, (T, 6)))
+
+
+def test_controller_closed_loop_is_bit_identical(parity):
+    p = parity
+    if not hasattr(terrafe, "Controller"):
+        pytest.skip("no adaptive controller in this build")
+    kind = p["model"].kind
+    controller = terrafe.Controller(p["model"], config_yaml=CONTROLLER_YAML, prior=p["alpha"] if kind == "fe" else None)
+    world = terrafe.forest_world(seed=3, terrain="scene1")
+    controller.set_scene(world)
+    sim = terrafe.Simulator(world)
+    sim.reset()
+    rows = []
+    for _ in range(T):
+        controller.set_next_waypoint(sim.next_waypoint)
+        step = controller.step(sim.state, sim.time)
+        alpha = step["coefficients"] if kind == "fe" else np.ones(1)
+        rows.append(np.concatenate([step["command"], alpha]))
+        sim.step(step["command"], controller.dt_s)
+    expected = _read(p["io"] / "controller.f64", np.float64, (T, 2 + p["model"].num_bases))
+    np.testing.assert_array_equal(np.array(rows), expected)
