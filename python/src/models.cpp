@@ -239,8 +239,9 @@ Returns (coefficients [k], diagnostics dict: effective_samples, min/max_eigenval
 
   m.def(
       "load_model", [](const std::string& path) { return LoadModel(path); }, py::arg("path"),
-      R"doc(Loads a trained model: the `terrafe train --out` folder, its checkpoint/ folder or a manifest.json.
-Raises terrafe.CheckpointError naming the file and the problem.)doc");
+      R"doc(Loads a trained model without LibTorch: the `terrafe train --out` folder, its checkpoint/
+folder or the runtime manifest model.json (with the prior α of the training scenes).
+Raises terrafe.RuntimeModelError (or CheckpointError) naming the file and the problem.)doc");
 
   m.def(
       "mean_terrain_coefficients",

@@ -136,3 +136,9 @@ def test_bad_arguments_raise_with_terrafe_messages(fe_model, tmp_path):
         terrafe.RecursiveLs(4, forgetting=2.0)
     # terrafe.Error is the common base, itself a RuntimeError.
     assert issubclass(terrafe.CheckpointError, terrafe.Error) and issubclass(terrafe.Error, RuntimeError)
+
+
+def test_the_module_loads_no_libtorch():
+    # The module binds the runtime only (models, adapt, control, sim, data): no LibTorch.
+    maps = open("/proc/self/maps").read()
+    assert "libtorch" not in maps and "libc10" not in maps
