@@ -12,6 +12,7 @@ endif()
 
 option(BUILD_TESTING "Build the GoogleTest suite" ON)
 option(BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
+option(TERRAFE_BUILD_PYTHON "Build the Python module (python/, pybind11) and its tests" ON)
 option(TERRAFE_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 
 find_program(CCACHE_PROGRAM ccache)
@@ -48,6 +49,24 @@ endif()
 if(BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)
   add_subdirectory(bench)
+endif()
+
+if(TERRAFE_BUILD_PYTHON)
+  add_subdirectory(python)
+endif()
+# Whether a runtime library (what a robot links) still links LibTorch: then the installed
+# package must find Torch for everyone; otherwise only for find_package(terrafe COMPONENTS train).
+set(TERRAFE_RUNTIME_LINKS_TORCH OFF)
+foreach(runtime_target terrafe_core terrafe_sim terrafe_data terrafe_models terrafe_adapt terrafe_control)
+  if(TARGET ${runtime_target})
+    get_target_property(runtime_links ${runtime_target} LINK_LIBRARIES)
+    if("torch" IN_LIST runtime_links)
+      set(TERRAFE_RUNTIME_LINKS_TORCH ON)
+    endif()
+  endif()
+endforeach()
+if(BUILD_TESTING)
+  add_subdirectory(examples)
 endif()
 
 # Installation: `find_package(terrafe)` from another project.
