@@ -1,3 +1,4 @@
+#include <algorithm>
 #include <iostream>
 #include <memory>
 
@@ -16,6 +17,8 @@ void RegisterEval(CLI::App& app) {
     int examples = 100;
     std::uint64_t seed = 0;
     bool consecutive = false;
+    std::vector<std::string> heldout;
+    bool quiet = false;
   };
   auto args = std::make_shared<Args>();
   auto* cmd = app.add_subcommand("eval", "One-step MSE per scene; an FE identifies its coefficients from "
@@ -32,7 +35,21 @@ void RegisterEval(CLI::App& app) {
   cmd->add_flag("--consecutive", args->consecutive,
                 "Examples are consecutive transitions (a stretch of driving) instead of a random subset");
   cmd->add_option("--out", args->out, "CSV output (default: <first model>/eval_one_step.csv)");
+  cmd->add_option("--heldout", args->heldout,
+                  "Scenes (any names) to report as held out; every other untrained scene is 'other'. A scene is "
+                  "in-distribution only if the model was trained on it (its data.json). Default: the paper's "
+                  "names (scene5 interpolation, scene1 extrapolation, other untrained scenes heldout)")
+      ->delimiter(',');
+  AddQuietFlag(cmd, args->quiet);
   cmd->callback([args] {
+    // Held-out scenes no model was trained on, checked before the logs are read.
+    for (const auto& model : args->models) {
+      for (const auto& scene : experiments::TrainedScenes(model)) {
+        if (std::find(args->heldout.begin(), args->heldout.end(), scene) != args->heldout.end()) {
+          ThrowUsageError("--heldout " + scene + ": " + model + " was trained on it (its data.json)");
+        }
+      }
+    }
     std::vector<std::filesystem::path> paths(args->data.begin(), args->data.end());
     const auto runs = experiments::LoadRuns(experiments::ExpandRunDirs(paths), data::PreprocessOptions{});
     train::OneStepOptions options;
@@ -44,7 +61,7 @@ void RegisterEval(CLI::App& app) {
     if (labels.empty()) {
       for (const auto& m : models) labels.push_back(m.filename().string());
     }
-    const auto table = experiments::EvaluateCheckpoints(models, labels, runs.sets, options);
+    const auto table = experiments::EvaluateCheckpoints(models, labels, runs.sets, options, args->heldout);
     std::cout << "one-step MSE (raw units, mean over the 6 increment components)\n"
               << experiments::FormatOneStepTable(table);
     const std::filesystem::path out = args->out.empty() ? models.front() / "eval_one_step.csv" : std::filesystem::path(args->out);

@@ -1,4 +1,5 @@
 // `terrafe navigate`: closed-loop MPPI trials in a seeded forest (experiments/navigation.h).
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <memory>
@@ -9,6 +10,8 @@
 
 #include "commands.h"
 #include "terrafe/core/file_io.h"
+#include "terrafe/experiments/collect.h"
+#include "terrafe/experiments/datasets.h"
 #include "terrafe/experiments/navigation.h"
 
 namespace terrafe::cli {
@@ -25,7 +28,43 @@ struct NavigateArgs {
   std::string adapt_method = "rls";
   std::string prior_logs = "out/logs15";
   bool change_detection = false;
+  // Issue 12 (D.20, D.22, A.5): which flags were given, so a --mppi file's K and T win
+  // over the defaults, and an explicit --prior-logs must exist.
+  bool quiet = false;
+  const CLI::Option* samples_flag = nullptr;
+  const CLI::Option* horizon_flag = nullptr;
+  const CLI::Option* prior_logs_flag = nullptr;
 };
+
+// Issue 12 (D.22): an explicit --prior-logs must hold training-scene logs; the default
+// may be absent, and then the FE prior is uniform, said once before any work.
+std::filesystem::path ResolvePriorLogs(const NavigateArgs& args) {
+  const std::filesystem::path dir = args.prior_logs;
+  bool has_logs = false;
+  for (const auto& scene : experiments::PaperTrainScenes()) {
+    has_logs = has_logs || std::filesystem::exists(dir / scene / "odom.csv");
+  }
+  const bool explicit_flag = args.prior_logs_flag != nullptr && args.prior_logs_flag->count() > 0;
+  if (explicit_flag && !args.prior_logs.empty() && !has_logs) {
+    ThrowUsageError("--prior-logs " + args.prior_logs + ": no training-scene logs (<dir>/scene*/odom.csv of " +
+                    "scene0 scene2 scene3 scene4 scene6 scene7) there");
+  }
+  return has_logs ? dir : std::filesystem::path();
+}
+
+// Issue 12 (A.5): --terrain NAME or FILE.json (a file that defines exactly one terrain).
+void ResolveTerrain(experiments::NavigationOptions* options) {
+  const std::filesystem::path value = options->terrain;
+  if (value.extension() != ".json") return;
+  if (!std::filesystem::is_regular_file(value)) ThrowUsageError("--terrain " + value.string() + ": no such file");
+  const auto names = experiments::TerrainFileNames(value);
+  if (names.size() != 1) {
+    ThrowUsageError("--terrain " + value.string() + ": defines " + std::to_string(names.size()) +
+                    " terrains; navigate drives on one, so the file must define exactly one");
+  }
+  options->terrain_file = value;
+  options->terrain = names.front();
+}
 
 void Run(const NavigateArgs& args) {
   experiments::NavigationOptions base = args.options;
@@ -34,15 +73,31 @@ void Run(const NavigateArgs& args) {
     const auto json = nlohmann::json::parse(ReadFile(args.mppi_file));
     control::MppiOptions from_file = args.options.mppi;  // navigate's defaults for the keys the file omits
     control::from_json(json, from_file);
-    from_file.num_samples = args.options.mppi.num_samples;
-    from_file.horizon = args.options.mppi.horizon;
+    // The file's K and T win unless --samples / --horizon is given.
+    if (args.samples_flag->count() > 0 || !json.contains("num_samples")) from_file.num_samples = args.options.mppi.num_samples;
+    if (args.horizon_flag->count() > 0 || !json.contains("horizon")) from_file.horizon = args.options.mppi.horizon;
     base.mppi = from_file;
   }
   if (!args.critics_file.empty()) base.critics = nlohmann::json::parse(ReadFile(args.critics_file));
   base.precision = control::ParsePrecision(args.precision);
   base.adaptation.method = adapt::ParseEstimatorMethod(args.adapt_method);
   base.adaptation.change_detection.enabled = args.change_detection;
-  if (!args.prior_logs.empty() && std::filesystem::exists(args.prior_logs)) base.prior_logs = args.prior_logs;
+  ResolveTerrain(&base);
+  base.prior_logs = ResolvePriorLogs(args);
+  // Every option is checked before the first line of output (issue 12, D.20).
+  std::string error;
+  if (!base.IsValid(&error)) ThrowUsageError(error);
+  const bool any_learned = std::any_of(args.models.begin(), args.models.end(),
+                                       [](const std::string& m) { return m != "unicycle" && m != "oracle"; });
+  if (any_learned && !args.quiet) {
+    if (base.prior_logs.empty()) {
+      std::fprintf(stderr, "navigate: FE prior = uniform 1/k (no training-scene logs at %s; give --prior-logs DIR)\n",
+                   args.prior_logs.c_str());
+    } else {
+      std::fprintf(stderr, "navigate: FE prior = mean of the per-scene fits on the logs under %s\n",
+                   base.prior_logs.c_str());
+    }
+  }
   const std::filesystem::path root = std::filesystem::path(args.out) / (base.world + "-" + base.terrain);
   std::vector<experiments::NavigationRun> runs;
   for (std::size_t i = 0; i < args.models.size(); ++i) {
@@ -58,7 +113,9 @@ void Run(const NavigateArgs& args) {
       if (learned && !options.reference_rollout) options.label += "-" + control::ToString(options.precision);
     }
     const std::filesystem::path dir = root / options.label;
-    std::fprintf(stderr, "navigate: %s, %d trial(s) -> %s\n", options.label.c_str(), options.trials, dir.c_str());
+    if (!args.quiet) {
+      std::fprintf(stderr, "navigate: %s, %d trial(s) -> %s\n", options.label.c_str(), options.trials, dir.c_str());
+    }
     runs.push_back(experiments::RunNavigation(options, dir));
     std::printf("%s", experiments::FormatNavigationSummary({runs.back()}).c_str());
   }
@@ -78,17 +135,26 @@ void RegisterNavigate(CLI::App& app) {
   cmd->add_option("--world", o.world, "forest (uniform terrain) | mixed (pavement with ice bands)")
       ->check(CLI::IsMember({"forest", "mixed"}))
       ->capture_default_str();
-  cmd->add_option("--terrain", o.terrain, "terrain of the forest (mixed: of its bands), e.g. scene1 = ice")
+  cmd->add_option("--terrain", o.terrain,
+                  "terrain of the forest (mixed: of its bands), e.g. scene1 = ice, or a terrain JSON file defining "
+                  "one terrain (configs/terrains/)")
       ->capture_default_str();
   cmd->add_option("--model", args->models,
                   "unicycle | oracle | checkpoint DIR (FE: adapted online; NODE); repeat to compare on the same seeds")
       ->capture_default_str();
   cmd->add_option("--label", args->labels, "table name per --model (default: derived)");
-  cmd->add_option("--trials", o.trials, "seeded trials (forest layouts) per model")->capture_default_str();
+  cmd->add_option("--trials", o.trials, "seeded trials (forest layouts) per model")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
   cmd->add_option("--seed", o.seed, "seed of trial 0 (trial i uses seed + i)")->capture_default_str();
   cmd->add_option("--out", args->out, "output root")->capture_default_str();
-  cmd->add_option("--samples", o.mppi.num_samples, "MPPI samples K")->capture_default_str();
-  cmd->add_option("--horizon", o.mppi.horizon, "MPPI horizon T (steps of 0.1 s)")->capture_default_str();
+  args->samples_flag = cmd->add_option("--samples", o.mppi.num_samples, "MPPI samples K (default: --mppi's, else this)")
+                           ->check(CLI::PositiveNumber)
+                           ->capture_default_str();
+  args->horizon_flag =
+      cmd->add_option("--horizon", o.mppi.horizon, "MPPI horizon T (steps of 0.1 s; default: --mppi's, else this)")
+          ->check(CLI::PositiveNumber)
+          ->capture_default_str();
   cmd->add_option("--oracle-samples", o.oracle_samples, "K for the oracle (0: --samples)")->capture_default_str();
   cmd->add_option("--precision", args->precision, "rollout engine precision for learned models")
       ->check(CLI::IsMember({"fp32", "bf16"}))
@@ -99,19 +165,23 @@ void RegisterNavigate(CLI::App& app) {
   cmd->add_option("--max-time", o.max_time_s, "time limit per trial, s")->capture_default_str();
   cmd->add_option("--trees", o.forest.num_trees, "trees per forest")->capture_default_str();
   cmd->add_option("--critics", args->critics_file, "critic config JSON {\"critics\": [...]}");
-  cmd->add_option("--mppi", args->mppi_file, "MppiOptions JSON (K and T still come from --samples/--horizon)");
+  cmd->add_option("--mppi", args->mppi_file, "MppiOptions JSON; its K and T win unless --samples/--horizon is given")
+      ->check(CLI::ExistingFile);
   cmd->add_option("--adapt-method", args->adapt_method, "FE online estimator: rls | window")
       ->check(CLI::IsMember({"rls", "window"}))
       ->capture_default_str();
   cmd->add_flag("--change-detection", args->change_detection, "FE: re-adapt on detected terrain changes");
   cmd->add_flag("--no-recovery{false}", o.recovery.enabled,
                 "disable the contact/stuck back-off (control/recovery.h) that takes over from MPPI");
-  cmd->add_option("--prior-logs", args->prior_logs,
-                  "training-scene logs (<dir>/scene*/odom.csv) for the FE prior (mean of per-scene fits)")
-      ->capture_default_str();
+  args->prior_logs_flag =
+      cmd->add_option("--prior-logs", args->prior_logs,
+                      "training-scene logs (<dir>/scene*/odom.csv) for the FE prior (mean of per-scene fits); given, "
+                      "it must hold them; the default, when absent, leaves a uniform prior (said on stderr)")
+          ->capture_default_str();
   cmd->add_option("--plot-rollouts", o.plot_rollouts, "sampled rollouts drawn per snapshot")->capture_default_str();
   cmd->add_option("--plot-every", o.plot_every_steps, "control steps between rollout snapshots")
       ->capture_default_str();
+  AddQuietFlag(cmd, args->quiet);
   cmd->callback([args] { Run(*args); });
 }
 

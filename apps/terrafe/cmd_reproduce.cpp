@@ -18,6 +18,8 @@ void RegisterReproduce(CLI::App& app) {
     std::vector<std::string> kstep_scenes;
     std::vector<std::uint64_t> seeds;
     std::string timelapse_scene;
+    std::vector<std::string> heldout;
+    std::string terrain;
     int steps = 0;
     double minutes = 0.0;
     int trials = -1;
@@ -34,9 +36,9 @@ void RegisterReproduce(CLI::App& app) {
       "report.md with every table and figure and the paper's claims against the measured figures. Resumable: a stage "
       "that finished with the same configuration is skipped (stages/<stage>.json); rerun after an interruption.");
   cmd->add_option("--preset", args->preset,
-                  "quick: minutes on 2 cores (3 min of driving per scene, 2 seeds, 300 steps, 4 closed-loop trials "
-                  "K=256 T=60); paper: the paper's sizes (15 min per scene, 10 seeds, 10k steps, 1000 rollouts, "
-                  "20 trials K=1000 T=100) - days on 2 cores, see README")
+                  "quick: minutes on 2 cores (3 min of driving per scene, 2 seeds, train's quick preset = 300 steps, "
+                  "4 closed-loop trials K=256 T=60); paper: the paper's sizes (15 min per scene, 10 seeds, train's "
+                  "paper preset = 10k steps, 1000 rollouts, 20 trials K=1000 T=100) - days on 2 cores, see README")
       ->check(CLI::IsMember({"quick", "paper"}))
       ->capture_default_str();
   cmd->add_option("--out", args->out, "Output folder (report.md, reproduce_config.json, stages/, one folder per stage)")
@@ -47,6 +49,16 @@ void RegisterReproduce(CLI::App& app) {
   cmd->add_option("--train-scenes", args->train_scenes, "Scenes to train on (default: the paper's six)")->delimiter(',');
   cmd->add_option("--kstep-scenes", args->kstep_scenes, "Scenes of the k-step evaluation (default scene5,scene1)")
       ->delimiter(',');
+  cmd->add_option("--heldout", args->heldout,
+                  "Scenes (any names) the evaluation, the claims and the report treat as held out; none may be a "
+                  "training scene. Default: the paper's (scene5 interpolation, scene1 extrapolation). Also the "
+                  "default --kstep-scenes and --timelapse-scene")
+      ->delimiter(',');
+  cmd->add_option("--terrain", args->terrain,
+                  "Terrain JSON file (format: sim/terrain.h, example: configs/terrains/): its terrains replace the "
+                  "built-in ones of the same name (the closed loop runs on scene1) and new names are collected as "
+                  "more scenes (held out unless in --train-scenes). Simulated logs only")
+      ->check(CLI::ExistingFile);
   cmd->add_option("--timelapse-scene", args->timelapse_scene, "Scene of the rollout timelapse (default scene1)");
   cmd->add_option("--seeds", args->seeds, "Override the training seeds, e.g. 0,1,2")->delimiter(',');
   cmd->add_option("--steps", args->steps, "Override the training steps")->check(CLI::PositiveNumber);
@@ -56,13 +68,22 @@ void RegisterReproduce(CLI::App& app) {
   cmd->add_option("--rollouts", args->rollouts, "Override the k-step rollouts per model")->check(CLI::PositiveNumber);
   cmd->add_option("--threads", args->threads, "Threads (default: all cores)")->check(CLI::PositiveNumber);
   cmd->add_flag("--print-config", args->print_config, "Print the effective configuration as JSON and exit");
-  cmd->add_flag("-q,--quiet", args->quiet, "No progress bars");
+  AddQuietFlag(cmd, args->quiet, "No progress bars");
   cmd->callback([args] {
+    if (!args->terrain.empty() && !args->data.empty()) {
+      ThrowUsageError("--terrain makes simulated logs; with --data (your logs) nothing is simulated");
+    }
     experiments::ReproduceRequest request;
     request.config = experiments::ReproducePreset(args->preset);
     auto& c = request.config;
     if (!args->train_scenes.empty()) c.train_scenes = args->train_scenes;
     if (!args->kstep_scenes.empty()) c.kstep_scenes = args->kstep_scenes;
+    if (!args->heldout.empty()) {
+      c.heldout_scenes = args->heldout;
+      if (args->kstep_scenes.empty()) c.kstep_scenes = args->heldout;
+      if (args->timelapse_scene.empty()) c.timelapse_scene = args->heldout.front();
+    }
+    c.terrain_file = args->terrain;
     if (!args->timelapse_scene.empty()) c.timelapse_scene = args->timelapse_scene;
     if (!args->seeds.empty()) c.seeds = args->seeds;
     if (args->steps > 0) c.train_steps = args->steps;
@@ -73,6 +94,9 @@ void RegisterReproduce(CLI::App& app) {
     request.out = args->out;
     request.data.assign(args->data.begin(), args->data.end());
     request.show_progress = !args->quiet;
+    request.command_line = CommandLine();
+    std::string error;
+    if (!c.IsValid(&error)) ThrowUsageError(error);
     if (args->print_config) {
       std::cout << nlohmann::json(c).dump(2) << "\n";
       return;

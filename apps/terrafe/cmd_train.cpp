@@ -18,7 +18,7 @@ struct TrainArgs {
   std::vector<std::string> train_scenes;
   std::string out;
   std::string config;
-  std::string preset = "paper";
+  std::string preset = "quick";
   std::uint64_t seed = 0;
   int steps = 0;
   int threads = 0;
@@ -55,9 +55,9 @@ void RegisterTrain(CLI::App& app) {
   cmd->add_option("--out", args->out, "Output folder (checkpoint/, metrics.csv, train_config.json)")->required();
   cmd->add_option("--config", args->config, "Trainer options as JSON (fields of TrainerOptions); flags override it")
       ->check(CLI::ExistingFile);
-  cmd->add_option("--preset", args->preset, "paper: the paper's sizes (10k steps, 32 functions x 1100 points); "
-                                            "quick: 1.5k steps, 8 functions x 300 points")
-      ->check(CLI::IsMember({"paper", "quick"}))
+  cmd->add_option("--preset", args->preset, "Trainer sizes, the same as reproduce's preset of that name. " +
+                                                experiments::TrainerPresetHelp())
+      ->check(CLI::IsMember(experiments::TrainerPresetNames()))
       ->capture_default_str();
   cmd->add_option("--seed", args->seed, "Seed of initialisation, batches and split")->capture_default_str();
   cmd->add_option("--steps", args->steps, "Override the number of training steps")->check(CLI::PositiveNumber);
@@ -65,9 +65,11 @@ void RegisterTrain(CLI::App& app) {
       ->check(CLI::PositiveNumber);
   cmd->add_option("--threads", args->threads, "Threads (default: all cores)")->check(CLI::PositiveNumber);
   cmd->add_flag("--bf16", args->bf16, "bf16 matmuls (AMX), fp32 weights and integration");
-  cmd->add_flag("-q,--quiet", args->quiet, "No progress bar");
+  AddQuietFlag(cmd, args->quiet);
   cmd->callback([args] {
     const auto options = OptionsFor(*args);
+    std::string error;
+    if (!options.IsValid(&error)) ThrowUsageError(error);
     std::vector<std::filesystem::path> paths(args->data.begin(), args->data.end());
     const auto runs = experiments::LoadRuns(experiments::ExpandRunDirs(paths), data::PreprocessOptions{});
     experiments::TrainRunRequest request;
@@ -76,6 +78,7 @@ void RegisterTrain(CLI::App& app) {
     request.run_paths = args->data;
     request.out = args->out;
     request.show_progress = !args->quiet;
+    request.verbose = !args->quiet;
     const auto summary = experiments::TrainOnRuns(request, runs.sets);
     std::cout << summary.BriefReport() << "\n";
   });

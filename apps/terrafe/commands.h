@@ -2,9 +2,34 @@
 // Subcommands of the terrafe CLI. Each Register* adds one subcommand (with its
 // options and --help) whose callback parses arguments and calls the library.
 
+#include <string>
+
 #include <CLI/CLI.hpp>
 
 namespace terrafe::cli {
+
+// Exit statuses of every command.
+inline constexpr int kExitOk = 0;
+inline constexpr int kExitRuntime = 1;  // bad input file, failed run
+inline constexpr int kExitUsage = 2;    // unknown, missing or invalid option
+inline constexpr const char* kExitStatusHelp =
+    "Exit status: 0 success, 1 runtime error (unreadable or invalid input file, failed run), "
+    "2 usage error (unknown, missing or invalid option).";
+
+// The command line of this process, shell-quoted (recorded in reports).
+const std::string& CommandLine();
+
+// Rejects the command's options (exit status 2, with CLI11's "Run with --help" hint).
+// Call it before any work or output.
+[[noreturn]] void ThrowUsageError(const std::string& message);
+
+// `-q,--quiet` on `cmd`: no progress bars and no status messages (results, warnings and
+// errors still print).
+inline CLI::Option* AddQuietFlag(CLI::App* cmd, bool& quiet,
+                                 const std::string& help = "No progress bars or status messages (results, warnings "
+                                                           "and errors still print)") {
+  return cmd->add_flag("-q,--quiet", quiet, help);
+}
 
 void RegisterCollect(CLI::App& app);
 void RegisterData(CLI::App& app);

@@ -1,16 +1,49 @@
 // terrafe: terrain-adaptive learned dynamics and MPPI for ground robots.
 #include <cstdio>
 #include <exception>
+#include <string>
 
 #include <CLI/CLI.hpp>
 
 #include "commands.h"
 #include "terrafe/core/error.h"
 
+namespace terrafe::cli {
+namespace {
+
+std::string& StoredCommandLine() {
+  static std::string line;
+  return line;
+}
+
+// One argument as a POSIX shell would need it to reproduce the same argv.
+std::string ShellQuote(const std::string& arg) {
+  if (!arg.empty() && arg.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-+=/.,:@%") ==
+                          std::string::npos) {
+    return arg;
+  }
+  std::string quoted = "'";
+  for (const char c : arg) quoted += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return quoted + "'";
+}
+
+}  // namespace
+
+const std::string& CommandLine() { return StoredCommandLine(); }
+
+void ThrowUsageError(const std::string& message) { throw CLI::ValidationError(message); }
+
+}  // namespace terrafe::cli
+
 int main(int argc, char** argv) {
+  std::string& line = terrafe::cli::StoredCommandLine();
+  line = "terrafe";
+  for (int i = 1; i < argc; ++i) line += " " + terrafe::cli::ShellQuote(argv[i]);
+
   CLI::App app{
       "terrafe: learn terrain-spanning dynamics from driving logs, adapt them online by least squares, "
       "plan through them with MPPI.\nRun 'terrafe <command> --help' for a command's options."};
+  app.footer(terrafe::cli::kExitStatusHelp);
   app.require_subcommand(1);
   app.set_version_flag("--version", "terrafe 0.1.0");
   terrafe::cli::RegisterCollect(app);
@@ -23,16 +56,28 @@ int main(int argc, char** argv) {
   terrafe::cli::RegisterPlot(app);
   terrafe::cli::RegisterKStep(app);
   terrafe::cli::RegisterReproduce(app);
+  // Every command documents the exit statuses and takes -q; a command with no progress
+  // or status output of its own accepts -q as a no-op, so scripts can pass it everywhere.
+  const auto finish = [](CLI::App* cmd) {
+    cmd->footer(terrafe::cli::kExitStatusHelp);
+    if (cmd->get_subcommands({}).empty() && cmd->get_option_no_throw("--quiet") == nullptr) {
+      cmd->add_flag("-q,--quiet")->description("Accepted on every command; this one prints only results, warnings and errors");
+    }
+  };
+  for (CLI::App* cmd : app.get_subcommands({})) {
+    finish(cmd);
+    for (CLI::App* sub : cmd->get_subcommands({})) finish(sub);
+  }
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
-  } catch (const terrafe::Error& e) {
-    std::fprintf(stderr, "terrafe: error: %s\n", e.what());
-    return 1;
+    // --help and --version end the parse with CLI11's exit code 0; everything else that
+    // CLI11 (or a command's own option check) rejects is a usage error.
+    const int code = app.exit(e);
+    return code == 0 ? terrafe::cli::kExitOk : terrafe::cli::kExitUsage;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "terrafe: error: %s\n", e.what());
-    return 1;
+    return terrafe::cli::kExitRuntime;
   }
-  return 0;
+  return terrafe::cli::kExitOk;
 }

@@ -11,6 +11,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "terrafe/core/error.h"
 #include "terrafe/core/file_io.h"
 #include "terrafe/core/options.h"
 #include "terrafe/data/log_io.h"
@@ -117,20 +118,80 @@ double MeanOver(const SwitchTrace& trace, double from, double to) {
 
 }  // namespace
 
+std::vector<SwitchPoint> FindSwitches(const std::vector<data::TransitionSet>& sets,
+                                      const SwitchExperimentOptions& options) {
+  std::vector<SwitchPoint> switches;
+  if (sets.empty()) return switches;
+  for (std::size_t i = 1; i < sets.size(); ++i) {
+    if (sets[i].scene != sets[i - 1].scene && sets[i].start_time >= options.train_until_s - 0.5) {
+      switches.push_back({sets[i].start_time, 0.0, sets[i].scene, {}});
+    }
+  }
+  const double log_end = sets.back().end_time;
+  for (std::size_t w = 0; w < switches.size(); ++w) {
+    auto& s = switches[w];
+    s.end = w + 1 < switches.size() ? switches[w + 1].time : log_end;
+    const double length = s.end - s.time;
+    if (length < options.settle_s + options.smoothing_s) {
+      s.not_measurable = fmt::format("{:.1f} s to the {}, shorter than settle {:.1f} s + smoothing {:.1f} s", length,
+                                     w + 1 < switches.size() ? "next switch" : "end of the log", options.settle_s,
+                                     options.smoothing_s);
+      continue;
+    }
+    bool settled_data = false;
+    for (const auto& set : sets) {
+      for (const auto& t : set.transitions) settled_data = settled_data || (t.time >= s.time + options.settle_s && t.time < s.end);
+    }
+    if (!settled_data) {
+      s.not_measurable = fmt::format("no transition in [{:.1f}, {:.1f}) s to settle on", s.time + options.settle_s, s.end);
+    }
+  }
+  return switches;
+}
+
+void CheckSwitchLogMeasurable(const std::vector<data::TransitionSet>& sets, const SwitchExperimentOptions& options) {
+  if (sets.empty()) throw Error("adapt-switch: not measurable: the log gave no transitions");
+  double first_end = std::numeric_limits<double>::infinity();
+  long train = 0;
+  for (const auto& set : sets) {
+    if (set.empty()) continue;
+    const double end = set.transitions.back().time + set.transitions.back().dt;
+    first_end = std::min(first_end, end);
+    if (end <= options.train_until_s + 1e-6) train += static_cast<long>(set.size());
+  }
+  if (train == 0) {
+    throw Error(fmt::format("adapt-switch: not measurable: no segment ends by --train-until {:.1f} s (the first ends "
+                            "at {:.1f} s), so there is nothing to train the log's FE on",
+                            options.train_until_s, first_end));
+  }
+  const auto switches = FindSwitches(sets, options);
+  if (switches.empty()) {
+    std::vector<std::string> all;
+    for (std::size_t i = 1; i < sets.size(); ++i) {
+      if (sets[i].scene != sets[i - 1].scene) all.push_back(fmt::format("{:.1f} s", sets[i].start_time));
+    }
+    throw Error(fmt::format("adapt-switch: not measurable: no terrain switch at or after --train-until {:.1f} s "
+                            "(the log ends at {:.1f} s; its switches: {})",
+                            options.train_until_s, sets.back().end_time,
+                            all.empty() ? std::string("none") : fmt::format("{}", fmt::join(all, ", "))));
+  }
+  std::vector<std::string> reasons;
+  for (const auto& s : switches) {
+    if (s.not_measurable.empty()) return;
+    reasons.push_back(fmt::format("{:.1f} s: {}", s.time, s.not_measurable));
+  }
+  throw Error(fmt::format("adapt-switch: not measurable: no switch after --train-until {:.1f} s can settle ({})",
+                          options.train_until_s, fmt::join(reasons, "; ")));
+}
+
 SwitchExperimentResult RunSwitchExperiment(const std::vector<NamedBases>& bases,
                                            const std::vector<data::TransitionSet>& sets,
                                            const SwitchExperimentOptions& options) {
   Validate(options);
-  if (sets.empty()) throw std::invalid_argument("adapt-switch: the log gave no transitions");
+  CheckSwitchLogMeasurable(sets, options);
   SwitchExperimentResult result;
-  // Switches: starts of segments with a new scene, at or after train_until_s.
-  std::vector<std::pair<double, std::string>> switches;
-  for (std::size_t i = 1; i < sets.size(); ++i) {
-    if (sets[i].scene != sets[i - 1].scene && sets[i].start_time >= options.train_until_s - 0.5) {
-      switches.emplace_back(sets[i].start_time, sets[i].scene);
-    }
-  }
-  for (const auto& s : switches) result.switch_times.push_back(s.first);
+  const std::vector<SwitchPoint> switches = FindSwitches(sets, options);
+  for (const auto& s : switches) result.switch_times.push_back(s.time);
   const double log_end = sets.back().end_time;
   std::vector<data::TransitionSet> training_sets;
   for (const auto& set : sets) {
@@ -185,14 +246,24 @@ SwitchExperimentResult RunSwitchExperiment(const std::vector<NamedBases>& bases,
       }
       ms.low_excitation_fraction = after > 0 ? static_cast<double>(low) / static_cast<double>(after) : 0.0;
       double recovery_sum = 0.0;
+      int recovered = 0;
       for (std::size_t w = 0; w < switches.size(); ++w) {
-        const double start = switches[w].first;
-        const double end = w + 1 < switches.size() ? switches[w + 1].first : log_end + 1.0;
+        const double start = switches[w].time;
+        const double end = w + 1 < switches.size() ? switches[w + 1].time : log_end + 1.0;
         SwitchRecovery r;
         r.bases = named.label;
         r.method = method.name;
         r.switch_time = start;
-        r.to_scene = switches[w].second;
+        r.to_scene = switches[w].to_scene;
+        if (!switches[w].not_measurable.empty()) {
+          // No settled level: report why instead of figures that mean nothing.
+          r.not_measurable = switches[w].not_measurable;
+          r.settled = r.peak = r.recovery_s = std::numeric_limits<double>::quiet_NaN();
+          ++ms.unmeasurable_switches;
+          result.recoveries.push_back(r);
+          continue;
+        }
+        ++ms.measured_switches;
         r.settled = MeanOver(trace, start + options.settle_s, end);
         r.recovery_s = std::numeric_limits<double>::infinity();
         for (std::size_t i = 0; i < trace.time.size(); ++i) {
@@ -204,10 +275,16 @@ SwitchExperimentResult RunSwitchExperiment(const std::vector<NamedBases>& bases,
             r.recovery_s = t - start;
           }
         }
-        recovery_sum += r.recovery_s;
+        if (std::isinf(r.recovery_s)) {
+          ++ms.never_recovered;
+        } else {
+          recovery_sum += r.recovery_s;
+          ++recovered;
+        }
         result.recoveries.push_back(r);
       }
-      ms.mean_recovery_s = switches.empty() ? 0.0 : recovery_sum / static_cast<double>(switches.size());
+      ms.mean_recovery_s =
+          recovered > 0 ? recovery_sum / static_cast<double>(recovered) : std::numeric_limits<double>::quiet_NaN();
       result.summaries.push_back(ms);
       result.traces.push_back(std::move(trace));
     }
@@ -220,32 +297,47 @@ std::string FormatSwitchTable(const SwitchExperimentResult& result) {
   out << fmt::format("{:<12} {:<14} {:>9} {:>10} {:>10} {:>10} {:>10} {:>9}\n", "bases", "method", "switch_s", "to",
                      "settled", "peak", "recover_s", "alarm_s");
   for (const auto& r : result.recoveries) {
+    if (!r.not_measurable.empty()) {
+      out << fmt::format("{:<12} {:<14} {:>9.1f} {:>10} not measurable ({})\n", r.bases, r.method, r.switch_time,
+                         r.to_scene, r.not_measurable);
+      continue;
+    }
     out << fmt::format("{:<12} {:<14} {:>9.1f} {:>10} {:>10.3e} {:>10.3e} {:>10.2f} {:>9}\n", r.bases, r.method,
                        r.switch_time, r.to_scene, r.settled, r.peak, r.recovery_s,
                        r.alarm_delay_s < 0 ? std::string("-") : fmt::format("{:.1f}", r.alarm_delay_s));
   }
-  out << fmt::format("\n{:<12} {:<14} {:>16} {:>18} {:>8} {:>10}\n", "bases", "method", "mean_recover_s",
-                     "mean_err_after", "alarms", "low_excit");
+  out << fmt::format("\n{:<12} {:<14} {:>16} {:>9} {:>18} {:>8} {:>10}\n", "bases", "method", "mean_recover_s",
+                     "never", "mean_err_after", "alarms", "low_excit");
+  int skipped = 0;
   for (const auto& s : result.summaries) {
-    out << fmt::format("{:<12} {:<14} {:>16.2f} {:>18.3e} {:>8} {:>9.1f}%\n", s.bases, s.method, s.mean_recovery_s,
-                       s.mean_error, s.alarms, 100.0 * s.low_excitation_fraction);
+    const std::string mean = std::isfinite(s.mean_recovery_s) ? fmt::format("{:.2f}", s.mean_recovery_s) : "-";
+    out << fmt::format("{:<12} {:<14} {:>16} {:>9} {:>18.3e} {:>8} {:>9.1f}%\n", s.bases, s.method, mean,
+                       fmt::format("{}/{}", s.never_recovered, s.measured_switches), s.mean_error, s.alarms,
+                       100.0 * s.low_excitation_fraction);
+    skipped = std::max(skipped, s.unmeasurable_switches);
   }
+  out << fmt::format("mean_recover_s: over the measurable switches that recovered; never: measurable switches "
+                     "without recovery");
+  if (skipped > 0) out << fmt::format("; {} switch(es) not measurable, left out", skipped);
+  out << "\n";
   return out.str();
 }
 
 void WriteSwitchResults(const fs::path& dir, const SwitchExperimentResult& result) {
   std::ostringstream sw;
-  sw << "bases,method,switch_time,to_scene,settled,peak,recovery_s,alarm_delay_s\n";
+  sw << "bases,method,switch_time,to_scene,settled,peak,recovery_s,alarm_delay_s,not_measurable\n";
   for (const auto& r : result.recoveries) {
-    sw << fmt::format("{},{},{:.3f},{},{:.9g},{:.9g},{:.3f},{:.3f}\n", r.bases, r.method, r.switch_time, r.to_scene,
-                      r.settled, r.peak, r.recovery_s, r.alarm_delay_s);
+    sw << fmt::format("{},{},{:.3f},{},{:.9g},{:.9g},{:.3f},{:.3f},\"{}\"\n", r.bases, r.method, r.switch_time, r.to_scene,
+                      r.settled, r.peak, r.recovery_s, r.alarm_delay_s, r.not_measurable);
   }
   WriteFileAtomically(dir / "switches.csv", sw.str());
   std::ostringstream sm;
-  sm << "bases,method,mean_recovery_s,mean_error_after_train,alarms_after_train,low_excitation_fraction\n";
+  sm << "bases,method,mean_recovery_s,mean_error_after_train,alarms_after_train,low_excitation_fraction,"
+        "measured_switches,never_recovered,unmeasurable_switches\n";
   for (const auto& s : result.summaries) {
-    sm << fmt::format("{},{},{:.3f},{:.9g},{},{:.4f}\n", s.bases, s.method, s.mean_recovery_s, s.mean_error, s.alarms,
-                      s.low_excitation_fraction);
+    sm << fmt::format("{},{},{:.3f},{:.9g},{},{:.4f},{},{},{}\n", s.bases, s.method, s.mean_recovery_s, s.mean_error,
+                      s.alarms, s.low_excitation_fraction, s.measured_switches, s.never_recovered,
+                      s.unmeasurable_switches);
   }
   WriteFileAtomically(dir / "summary.csv", sm.str());
   std::vector<std::string> labels;
@@ -274,7 +366,7 @@ void WriteSwitchResults(const fs::path& dir, const SwitchExperimentResult& resul
     const fs::path png = dir / ("switch-" + label + ".png");
     gp << "# Generated by terrafe adapt-switch\n";
     gp << "set terminal pngcairo size 1400,900 font 'Sans,10'\n";
-    gp << "set output '" << png.string() << "'\n";
+    gp << "set output " << GnuplotQuote(png) << "\n";
     gp << "set datafile separator ','\n";
     gp << "set logscale y\nset format y '10^{%L}'\nset grid\nset key inside top left horizontal font ',9' opaque\n";
     gp << "set yrange [1e-6:1]\n";
@@ -296,11 +388,11 @@ void WriteSwitchResults(const fs::path& dir, const SwitchExperimentResult& resul
       gp << "set ylabel 'MSE'\n";
       gp << fmt::format("b0 = b1 = b2 = b3 = b4 = NaN\n");
       gp << fmt::format(
-          "plot '{0}' every ::1 using 1:{1} with lines lw 0.6 lc rgb '#cccccc' title '{2} (per step)', \\\n"
+          "plot {0} every ::1 using 1:{1} with lines lw 0.6 lc rgb '#cccccc' title '{2} (per step)', \\\n"
           "     '' every ::1 using ($1 - 0.2):(ma({1})) with lines lw 2 lc rgb '{3}' title '{2}', \\\n"
           "     '' every ::1 using 1:(column({4}) > 0 ? column({1}) : 1/0) with points pt 9 ps 1.2 lc rgb '#d62728' "
           "title 'change alarm'\n",
-          trace_csv.string(), col, traces[m]->method, colors[m % 7], col + 1);
+          GnuplotQuote(trace_csv), col, traces[m]->method, colors[m % 7], col + 1);
     }
     gp << "unset multiplot\n";
     const fs::path script = dir / ("switch-" + label + ".gp");
@@ -323,8 +415,9 @@ SwitchExperimentResult RunSwitchPipeline(const SwitchPipelineOptions& options) {
     std::cout << fmt::format("  segment {:<8} {:7.1f} - {:7.1f} s  {:4} transitions\n", s.scene, s.start_time,
                              s.end_time, s.size());
   }
+  // Refuse before training when no recovery can be measured.
+  CheckSwitchLogMeasurable(sets, options.experiment);
   const auto functions = SwitchTrainingFunctions(sets, options.experiment.train_until_s);
-  if (functions.empty()) throw std::invalid_argument("adapt-switch: no segment ends before train_until_s");
   std::vector<train::EvalSet> eval_sets;
   for (const auto& s : sets) {
     if (s.start_time >= options.experiment.train_until_s - 0.5 && s.size() > static_cast<std::size_t>(options.trainer.eval_examples)) {

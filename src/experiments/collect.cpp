@@ -39,7 +39,29 @@ nlohmann::json CollectOptionsToJson(const sim::CollectOptions& o) {
                           {"wrap_yaw", o.odometry.wrap_yaw}}}};
 }
 
-std::vector<fs::path> CollectScenes(const CollectRequest& request) {
+std::vector<std::string> TerrainFileNames(const fs::path& file) {
+  sim::LoadTerrainLibrary(file);  // validates the file: names, fields, values
+  const auto json = nlohmann::ordered_json::parse(ReadFile(file));  // keeps the file's order
+  std::vector<std::string> names;
+  for (const auto& item : json.items()) names.push_back(sim::CanonicalSceneName(item.key()));
+  return names;
+}
+
+sim::TerrainLibrary TerrainsWithFile(const fs::path& file) {
+  return file.empty() ? sim::TerrainLibrary::BuiltIn() : sim::LoadTerrainLibrary(file);
+}
+
+nlohmann::json TerrainParamsToJson(const sim::TerrainParams& params) {
+  const auto curve = [](const sim::FrictionCurve& c) {
+    return nlohmann::json{{"extremum_slip", c.extremum_slip},   {"extremum_value", c.extremum_value},
+                          {"asymptote_slip", c.asymptote_slip}, {"asymptote_value", c.asymptote_value},
+                          {"stiffness", c.stiffness}};
+  };
+  return {{"forward", curve(params.forward)}, {"sideways", curve(params.sideways)}};
+}
+
+std::vector<std::string> ResolveCollectScenes(const CollectRequest& request) {
+  const sim::TerrainLibrary library = TerrainsWithFile(request.base.terrain_config);
   std::vector<std::string> scenes;
   for (const auto& s : request.scenes) {
     if (s == "all") {
@@ -49,6 +71,14 @@ std::vector<fs::path> CollectScenes(const CollectRequest& request) {
     }
   }
   if (scenes.empty()) throw std::invalid_argument("collect: no scene given");
+  for (const auto& scene : scenes) library.Get(scene);  // throws "unknown terrain 'x'; known: ..."
+  if (!request.cross_scene.empty()) library.Get(request.cross_scene);
+  return scenes;
+}
+
+std::vector<fs::path> CollectScenes(const CollectRequest& request) {
+  const std::vector<std::string> scenes = ResolveCollectScenes(request);
+  const sim::TerrainLibrary library = TerrainsWithFile(request.base.terrain_config);
   const bool single = scenes.size() == 1;
   std::vector<fs::path> written;
   for (const auto& scene : scenes) {
@@ -60,6 +90,11 @@ std::vector<fs::path> CollectScenes(const CollectRequest& request) {
     nlohmann::json config = CollectOptionsToJson(options);
     config["cross_scene"] = request.cross_scene;
     config["request_seed"] = request.seed;
+    // A user terrain file can change under the same name: the parameters decide a rerun.
+    if (!options.terrain_config.empty()) {
+      config["terrain_params"] = TerrainParamsToJson(library.Get(scene));
+      if (!request.cross_scene.empty()) config["cross_terrain_params"] = TerrainParamsToJson(library.Get(request.cross_scene));
+    }
     const fs::path config_path = dir / "collect_config.json";
     if (fs::exists(config_path) && fs::exists(dir / data::kOdomFileName)) {
       try {
@@ -74,7 +109,6 @@ std::vector<fs::path> CollectScenes(const CollectRequest& request) {
     }
     std::unique_ptr<sim::TerrainMap> map;
     if (!request.cross_scene.empty()) {
-      const auto library = sim::TerrainLibrary::BuiltIn();
       map = std::make_unique<sim::TerrainMap>(scene, library.Get(scene));
       const std::string other = sim::CanonicalSceneName(request.cross_scene);
       map->AddHalfPlane(1.0, 0.0, 0.0, map->AddTerrain(other, library.Get(other)));

@@ -27,6 +27,15 @@ std::string PaperSceneRole(const std::string& scene) {
   return "heldout";
 }
 
+std::string EvaluationRole(const std::string& scene, bool trained_on, const std::vector<std::string>& heldout) {
+  if (trained_on) return "in_distribution";
+  if (!heldout.empty()) {
+    return std::find(heldout.begin(), heldout.end(), scene) != heldout.end() ? "heldout" : "other";
+  }
+  const std::string role = PaperSceneRole(scene);
+  return role == "in_distribution" ? "heldout" : role;
+}
+
 std::vector<fs::path> ExpandRunDirs(const std::vector<fs::path>& paths) {
   std::vector<fs::path> runs;
   for (const auto& path : paths) {

@@ -499,7 +499,7 @@ bool PlotKStep(const fs::path& png, const KStepResult& result, std::string* erro
   std::ostringstream gp;
   gp << "# terrafe k-step error: gnuplot " << gp_path.filename().string() << "\n"
      << fmt::format("set terminal pngcairo size {},480 font 'DejaVu Sans,11'\n", std::max(560, 520 * cols))
-     << "set output '" << png.string() << "'\n"
+     << "set output " << GnuplotQuote(png) << "\n"
      << fmt::format("set multiplot layout 1,{} title 'Accumulated k-step MSE of open-loop rollouts over logged "
                     "commands: median, band = 10-90 %'\n",
                     cols)
@@ -529,9 +529,9 @@ bool PlotKStep(const fs::path& png, const KStepResult& result, std::string* erro
       if (c.scene != scene) continue;
       const auto l = static_cast<std::size_t>(std::find(labels.begin(), labels.end(), c.label) - labels.begin());
       const std::string& color = colors[l % colors.size()];
-      gp << (first ? "" : ", \\\n     ") << "'" << dat_path.string() << "' index " << b
-         << " using 1:3:4 with filledcurves fs transparent solid 0.2 noborder lc rgb '" << color << "' notitle, \\\n     '"
-         << dat_path.string() << "' index " << b << " using 1:2 with lines lw 2 lc rgb '" << color << "' title '"
+      gp << (first ? "" : ", \\\n     ") << GnuplotQuote(dat_path) << " index " << b
+         << " using 1:3:4 with filledcurves fs transparent solid 0.2 noborder lc rgb '" << color << "' notitle, \\\n     "
+         << GnuplotQuote(dat_path) << " index " << b << " using 1:2 with lines lw 2 lc rgb '" << color << "' title '"
          << c.label << fmt::format(" ({} models, {} rollouts{})' noenhanced", c.models, c.rollouts,
                                    c.diverged ? fmt::format(", {} diverged", c.diverged) : "");
       first = false;

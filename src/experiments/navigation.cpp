@@ -18,6 +18,7 @@
 #include "terrafe/core/options.h"
 #include "terrafe/core/progress.h"
 #include "terrafe/core/rng.h"
+#include "terrafe/experiments/collect.h"
 #include "terrafe/experiments/datasets.h"
 #include "terrafe/experiments/one_step_eval.h"
 #include "terrafe/models/checkpoint.h"
@@ -33,7 +34,7 @@ bool IsLearned(const std::string& model) { return model != "unicycle" && model !
 constexpr double kMixedBands[][2] = {{12.0, 24.0}, {34.0, 46.0}};
 
 sim::TerrainMap MakeTerrain(const NavigationOptions& o) {
-  const auto& library = sim::TerrainLibrary::BuiltIn();
+  const auto library = TerrainsWithFile(o.terrain_file);
   if (o.world == "forest") return sim::TerrainMap::Uniform(o.terrain, library);
   sim::TerrainMap map = sim::TerrainMap::Uniform("pavement", library);
   const int band = map.AddTerrain(sim::CanonicalSceneName(o.terrain), library.Get(o.terrain));
@@ -124,7 +125,7 @@ void WritePlot(const std::filesystem::path& out_dir, const NavigationOptions& o,
   const auto png = out_dir / (name + ".png");
   std::ostringstream gp;
   gp << "set terminal pngcairo size 1400,900 font 'Sans,12'\n";
-  gp << "set output '" << png.string() << "'\n";
+  gp << "set output " << GnuplotQuote(png) << "\n";
   gp << fmt::format("set title \"{} — {} {} — trial {} (seed {}): {}/{} waypoints, {} collision(s), {:.1f} s, "
                     "peak |vy| {:.2f} m/s\" noenhanced\n",
                     label, o.world, o.terrain, r.trial, r.seed, r.waypoints_reached, r.num_waypoints, r.collisions,
@@ -138,14 +139,14 @@ void WritePlot(const std::filesystem::path& out_dir, const NavigationOptions& o,
     }
     gp << "set label 'ice' at 18,15.5 center tc rgb '#4a7fb0'\nset label 'ice' at 40,15.5 center tc rgb '#4a7fb0'\n";
   }
-  const std::string d = (plots / (name + ".dat")).string();
-  gp << "plot '" << d << "' index 2 using 1:2 with lines lw 0.6 lc rgb '#b0b8c8' title 'sampled rollouts', \\\n"
-     << "     '" << d << "' index 3 using 1:2 with lines lw 1.5 lc rgb '#ff9900' title 'lowest-cost rollout', \\\n"
-     << "     '" << d << "' index 0 using 1:2:3 with circles fs solid 1.0 lc rgb '#2e7d32' title 'trees', \\\n"
-     << "     '" << d << "' index 1 using 1:2:3 with circles lw 2 lc rgb '#7b1fa2' title 'waypoints', \\\n"
-     << "     '" << d << "' index 1 using 1:2:4 with labels offset 0,1.8 tc rgb '#7b1fa2' notitle, \\\n"
-     << "     '" << d << "' index 4 using 1:2 with lines lw 2.5 lc rgb '#1565c0' title 'path', \\\n"
-     << "     '" << d << "' index 5 using 1:2 with points pt 2 ps 2.5 lw 3 lc rgb '#d50000' title 'collisions'\n";
+  const std::string d = GnuplotQuote(plots / (name + ".dat"));
+  gp << "plot " << d << " index 2 using 1:2 with lines lw 0.6 lc rgb '#b0b8c8' title 'sampled rollouts', \\\n"
+     << "     " << d << " index 3 using 1:2 with lines lw 1.5 lc rgb '#ff9900' title 'lowest-cost rollout', \\\n"
+     << "     " << d << " index 0 using 1:2:3 with circles fs solid 1.0 lc rgb '#2e7d32' title 'trees', \\\n"
+     << "     " << d << " index 1 using 1:2:3 with circles lw 2 lc rgb '#7b1fa2' title 'waypoints', \\\n"
+     << "     " << d << " index 1 using 1:2:4 with labels offset 0,1.8 tc rgb '#7b1fa2' notitle, \\\n"
+     << "     " << d << " index 4 using 1:2 with lines lw 2.5 lc rgb '#1565c0' title 'path', \\\n"
+     << "     " << d << " index 5 using 1:2 with points pt 2 ps 2.5 lw 3 lc rgb '#d50000' title 'collisions'\n";
   const auto gp_path = plots / (name + ".gp");
   WriteFileAtomically(gp_path, gp.str());
   try {
@@ -233,7 +234,8 @@ control::MppiOptions DefaultNavigationMppi() {
 bool NavigationOptions::IsValid(std::string* error) const {
   OptionsChecker check("NavigationOptions");
   check.Require(world == "forest" || world == "mixed", "world", world, "must be forest or mixed");
-  check.Require(sim::TerrainLibrary::BuiltIn().Contains(terrain), "terrain", terrain, "must be a known terrain");
+  check.Require(TerrainsWithFile(terrain_file).Contains(terrain), "terrain", terrain,
+                terrain_file.empty() ? "must be a known terrain" : "must be built in or defined in " + terrain_file.string());
   check.Require(trials >= 1, "trials", trials, "must be >= 1");
   check.Require(oracle_samples >= 0, "oracle_samples", oracle_samples, "must be >= 0");
   check.Require(oracle_physics_dt_s >= 0 && oracle_physics_dt_s <= 0.005, "oracle_physics_dt_s", oracle_physics_dt_s,
@@ -254,6 +256,8 @@ bool NavigationOptions::IsValid(std::string* error) const {
 nlohmann::json ToJson(const NavigationOptions& o) {
   return {{"world", o.world},
           {"terrain", o.terrain},
+          {"terrain_file", o.terrain_file.string()},
+          {"terrain_params", TerrainParamsToJson(TerrainsWithFile(o.terrain_file).Get(o.terrain))},
           {"model", o.model},
           {"label", o.label},
           {"trials", o.trials},

@@ -20,8 +20,14 @@ fs::path ResolveCheckpointDir(const fs::path& dir) {
   throw models::CheckpointError(dir.string() + ": not a checkpoint (no manifest.json in it or in checkpoint/)");
 }
 
+std::vector<std::string> TrainedScenes(const fs::path& model_dir) {
+  TrainingProvenance p;
+  return ReadTrainingProvenance(ResolveCheckpointDir(model_dir), &p) ? p.train_scenes : std::vector<std::string>{};
+}
+
 OneStepTable EvaluateCheckpoints(const std::vector<fs::path>& checkpoint_dirs, const std::vector<std::string>& labels,
-                                 const std::vector<data::TransitionSet>& sets, const train::OneStepOptions& options) {
+                                 const std::vector<data::TransitionSet>& sets, const train::OneStepOptions& options,
+                                 const std::vector<std::string>& heldout) {
   OneStepTable table;
   std::vector<models::LoadedModel> loaded;
   std::vector<std::optional<TrainingProvenance>> provenance;
@@ -33,6 +39,20 @@ OneStepTable EvaluateCheckpoints(const std::vector<fs::path>& checkpoint_dirs, c
     table.models.push_back(i < labels.size() ? labels[i] : checkpoint_dirs[i].filename().string());
   }
   const auto groups = data::GroupByScene(sets);
+  for (const auto& scene : heldout) {
+    if (groups.count(scene) == 0) {
+      std::string known;
+      for (const auto& [name, unused] : groups) known += (known.empty() ? "" : ", ") + name;
+      throw std::invalid_argument("held-out scene '" + scene + "' is not in the data (scenes found: " + known + ")");
+    }
+    for (std::size_t m = 0; m < provenance.size(); ++m) {
+      const auto& p = provenance[m];
+      if (p && std::find(p->train_scenes.begin(), p->train_scenes.end(), scene) != p->train_scenes.end()) {
+        throw std::invalid_argument("held-out scene '" + scene + "': " + checkpoint_dirs[m].string() +
+                                    " was trained on it (its data.json)");
+      }
+    }
+  }
   for (const auto& merged : data::MergeByScene(sets)) {
     // A scene a model was trained on is scored on that model's held-out test split only.
     std::vector<std::vector<data::Transition>> per_model(loaded.size());
@@ -53,10 +73,7 @@ OneStepTable EvaluateCheckpoints(const std::vector<fs::path>& checkpoint_dirs, c
     };
     if (std::any_of(per_model.begin(), per_model.end(), too_small)) continue;
     table.scenes.push_back(merged.scene);
-    std::string role = PaperSceneRole(merged.scene);
-    if (trained_on) role = "in_distribution";
-    else if (role == "in_distribution") role = "heldout";
-    table.roles.push_back(role);
+    table.roles.push_back(EvaluationRole(merged.scene, trained_on, heldout));
     std::vector<double> row;
     long queries = 0;
     for (std::size_t m = 0; m < loaded.size(); ++m) {

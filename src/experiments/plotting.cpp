@@ -12,23 +12,35 @@
 #include "terrafe/core/error.h"
 #include "terrafe/core/file_io.h"
 #include "terrafe/experiments/datasets.h"
+#include "terrafe/experiments/subprocess.h"
 #include "terrafe/train/metrics_csv.h"
 
 namespace terrafe::experiments {
 namespace fs = std::filesystem;
 
 void RunGnuplot(const fs::path& script) {
-  const std::string command = "gnuplot '" + script.string() + "' 2>&1";
-  FILE* pipe = ::popen(command.c_str(), "r");
-  if (pipe == nullptr) throw Error("cannot run gnuplot for " + script.string());
-  std::string output;
-  std::array<char, 256> buffer{};
-  while (std::fgets(buffer.data(), buffer.size(), pipe) != nullptr) output += buffer.data();
-  const int status = ::pclose(pipe);
-  if (status != 0) {
-    throw Error("gnuplot failed on " + script.string() + " (is gnuplot installed? scripts/install-deps installs it): " +
-                output.substr(0, 500));
+  const ProcessResult run = RunProcess({"gnuplot", script.string()});
+  if (!run.started) {
+    throw Error("cannot run gnuplot for " + script.string() + " (" + run.start_error +
+                "; scripts/install-deps installs it)");
   }
+  if (run.exit_code != 0) {
+    throw Error("gnuplot failed on " + script.string() + " (exit status " + std::to_string(run.exit_code) +
+                "): " + run.output.substr(0, 500));
+  }
+}
+
+std::string GnuplotQuote(const std::string& text) {
+  if (text.find_first_of("\n\r") != std::string::npos) {
+    throw Error("gnuplot script: '" + text + "' holds a line break");
+  }
+  std::string quoted = "'";
+  for (const char c : text) quoted += c == '\'' ? std::string("''") : std::string(1, c);
+  return quoted + "'";
+}
+
+bool AnyFinite(const std::vector<double>& values) {
+  return std::any_of(values.begin(), values.end(), [](double v) { return std::isfinite(v); });
 }
 
 bool WriteAndRenderGnuplot(const fs::path& script, const std::string& script_text, std::string* error) {
@@ -49,8 +61,20 @@ struct Metrics {
   std::map<std::string, std::vector<double>> role_mse;  // role -> value per step
 };
 
+// A metrics column's scene is in-distribution only if the run was trained on it (its
+// data.json); runs without one fall back to the paper's scene names.
+std::string MetricsRole(const std::string& scene, const TrainingProvenance* provenance) {
+  if (provenance == nullptr) return PaperSceneRole(scene);
+  const auto& trained = provenance->train_scenes;
+  if (std::find(trained.begin(), trained.end(), scene) != trained.end()) return "in_distribution";
+  const std::string role = PaperSceneRole(scene);
+  return role == "in_distribution" ? "heldout" : role;
+}
+
 Metrics ReadRunMetrics(const fs::path& run_dir) {
   const fs::path path = run_dir / "metrics.csv";
+  TrainingProvenance provenance;
+  const bool has_provenance = ReadTrainingProvenance(run_dir, &provenance);
   const train::MetricsCsv csv = train::ReadMetricsCsv(path);
   if (csv.columns.empty()) throw InputError(path.string(), 1, "", "empty metrics file");
   Metrics metrics;
@@ -63,7 +87,7 @@ Metrics ReadRunMetrics(const fs::path& run_dir) {
     std::map<std::string, std::pair<double, int>> sums;
     for (std::size_t c = 3; c < csv.columns.size(); ++c) {
       const std::string scene = csv.columns[c].substr(4);  // "mse_<scene>"
-      auto& [sum, count] = sums[PaperSceneRole(scene)];
+      auto& [sum, count] = sums[MetricsRole(scene, has_provenance ? &provenance : nullptr)];
       sum += values[c];
       ++count;
     }
@@ -84,10 +108,26 @@ void PlotTrainingCurves(const std::vector<fs::path>& run_dirs, const std::vector
     if (!by_label.count(label)) unique_labels.push_back(label);
     by_label[label].push_back(ReadRunMetrics(run_dirs[i]));
   }
-  const std::vector<std::pair<std::string, std::string>> panels{
-      {"in_distribution", "in-distribution (test splits)"},
-      {"interpolation", "interpolation (scene5)"},
-      {"extrapolation", "extrapolation (scene1, ice)"}};
+  // One panel per role that some run has a finite value for.
+  std::vector<std::pair<std::string, std::string>> panels;
+  for (const auto& [role, title] : std::vector<std::pair<std::string, std::string>>{
+           {"in_distribution", "in-distribution (test splits)"},
+           {"interpolation", "interpolation (scene5)"},
+           {"extrapolation", "extrapolation (scene1, ice)"},
+           {"heldout", "held out (never trained on)"}}) {
+    bool finite = false;
+    for (const auto& [label, runs] : by_label) {
+      for (const auto& m : runs) {
+        const auto it = m.role_mse.find(role);
+        finite = finite || (it != m.role_mse.end() && AnyFinite(it->second));
+      }
+    }
+    if (finite) panels.emplace_back(role, title);
+  }
+  if (panels.empty()) {
+    throw Error("training curves " + png.string() + ": no finite data to plot (metrics.csv of " +
+                run_dirs.front().string() + " has no finite evaluation MSE)");
+  }
   // Data: one gnuplot index block per (panel, label): step median min max.
   std::ostringstream dat;
   int block = 0;
@@ -125,9 +165,9 @@ void PlotTrainingCurves(const std::vector<fs::path>& run_dirs, const std::vector
   const std::vector<std::string> colors{"#1565c0", "#c62828", "#2e7d32", "#6a1b9a", "#ef6c00"};
   std::ostringstream gp;
   gp << "# terrafe training curves: gnuplot " << gp_path.filename().string() << "\n"
-     << "set terminal pngcairo size 1500,460 font 'DejaVu Sans,11'\n"
-     << "set output '" << png.string() << "'\n"
-     << "set multiplot layout 1,3 title 'One-step MSE during training: median over seeds, band = min-max'\n"
+     << fmt::format("set terminal pngcairo size {},460 font 'DejaVu Sans,11'\n", 500 * panels.size())
+     << "set output " << GnuplotQuote(png) << "\n"
+     << "set multiplot layout 1," << panels.size() << " title 'One-step MSE during training: median over seeds, band = min-max'\n"
      << "set logscale y\nset format y '%.0e'\nset grid\nset key top right\n"
      << "set xlabel 'training step'\nset ylabel 'one-step MSE (raw units)'\n";
   for (const auto& [role, title] : panels) {
@@ -135,10 +175,10 @@ void PlotTrainingCurves(const std::vector<fs::path>& run_dirs, const std::vector
     for (std::size_t l = 0; l < unique_labels.size(); ++l) {
       const int b = block_of[{role, unique_labels[l]}];
       const std::string& color = colors[l % colors.size()];
-      gp << (l ? ", \\\n     " : "") << "'" << dat_path.string() << "' index " << b
-         << " using 1:3:4 with filledcurves fs transparent solid 0.2 noborder lc rgb '" << color << "' notitle, \\\n     '"
-         << dat_path.string() << "' index " << b << " using 1:2 with lines lw 2 lc rgb '" << color << "' title '"
-         << unique_labels[l] << " (" << by_label[unique_labels[l]].size() << ")'";
+      gp << (l ? ", \\\n     " : "") << GnuplotQuote(dat_path) << " index " << b
+         << " using 1:3:4 with filledcurves fs transparent solid 0.2 noborder lc rgb '" << color << "' notitle, \\\n     "
+         << GnuplotQuote(dat_path) << " index " << b << " using 1:2 with lines lw 2 lc rgb '" << color << "' title "
+         << GnuplotQuote(unique_labels[l] + " (" + std::to_string(by_label[unique_labels[l]].size()) + ")");
     }
     gp << "\n";
   }
@@ -259,6 +299,9 @@ OneStepSummary ReadOneStepSummaryCsv(const fs::path& path) {
 
 void PlotErrorPerScene(const OneStepSummary& summary, const fs::path& png) {
   if (summary.scenes.empty() || summary.labels.empty()) throw Error("error-per-scene plot: no scenes or labels to plot");
+  bool finite = false;
+  for (const auto& row : summary.median) finite = finite || AnyFinite(row);
+  if (!finite) throw Error("error-per-scene plot " + png.string() + ": no finite data to plot (every MSE is NaN)");
   // Scenes by iciness (pavement → ice), other scenes after them by name.
   std::vector<std::size_t> order(summary.scenes.size());
   for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
@@ -299,7 +342,7 @@ void PlotErrorPerScene(const OneStepSummary& summary, const fs::path& png) {
   std::ostringstream gp;
   gp << "# terrafe one-step error per scene: gnuplot " << gp_path.filename().string() << "\n"
      << fmt::format("set terminal pngcairo size {},520 font 'DejaVu Sans,11'\n", std::max(700, 110 * static_cast<int>(order.size()) + 200))
-     << "set output '" << png.string() << "'\n"
+     << "set output " << GnuplotQuote(png) << "\n"
      << "set title 'One-step MSE per scene: median over models sharing a label, bars = min-max'\n"
      << "set logscale y\nset format y '10^{%T}'\nset mytics 10\nset grid ytics mytics lw 0.5\n"
      << "set key outside right top\nset bmargin 7\n"
@@ -311,10 +354,10 @@ void PlotErrorPerScene(const OneStepSummary& summary, const fs::path& png) {
     const std::string& color = colors[l % colors.size()];
     std::string title = summary.labels[l];
     if (l < summary.runs.size() && summary.runs[l] > 0) title += fmt::format(" ({} models)", summary.runs[l]);
-    gp << (l ? ", \\\n     " : "") << "'" << dat_path.string() << "' index " << l
-       << " using 1:2 with lines lw 1 dt 2 lc rgb '" << color << "' notitle, \\\n     '" << dat_path.string()
-       << "' index " << l << " using 1:2:3:4 with yerrorbars pt " << point_types[l % point_types.size()]
-       << " ps 1.3 lw 1.5 lc rgb '" << color << "' title '" << title << "' noenhanced";
+    gp << (l ? ", \\\n     " : "") << GnuplotQuote(dat_path) << " index " << l
+       << " using 1:2 with lines lw 1 dt 2 lc rgb '" << color << "' notitle, \\\n     " << GnuplotQuote(dat_path)
+       << " index " << l << " using 1:2:3:4 with yerrorbars pt " << point_types[l % point_types.size()]
+       << " ps 1.3 lw 1.5 lc rgb '" << color << "' title " << GnuplotQuote(title) << " noenhanced";
   }
   gp << "\n";
   WriteFileAtomically(gp_path, gp.str());

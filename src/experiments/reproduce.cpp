@@ -42,7 +42,10 @@ bool ReproduceConfig::IsValid(std::string* error) const {
   };
   if (!(minutes_per_scene > 0.0) || !std::isfinite(minutes_per_scene)) return fail("minutes_per_scene must be > 0");
   if (seeds.empty()) return fail("seeds: need at least one");
-  if (trainer_preset != "quick" && trainer_preset != "paper") return fail("trainer_preset: quick or paper");
+  const auto& presets = TrainerPresetNames();
+  if (std::find(presets.begin(), presets.end(), trainer_preset) == presets.end()) {
+    return fail("trainer_preset: smoke, quick or paper");
+  }
   if (train_steps < 1) return fail("train_steps must be >= 1");
   if (eval_every < 1) return fail("eval_every must be >= 1");
   if (eval_examples < 1) return fail("eval_examples must be >= 1");
@@ -63,19 +66,27 @@ bool ReproduceConfig::IsValid(std::string* error) const {
   }
   if (nav_precision != "fp32" && nav_precision != "bf16") return fail("nav_precision: fp32 or bf16");
   if (threads < 0) return fail("threads must be >= 0");
+  for (const auto& scene : heldout_scenes) {
+    if (std::find(train_scenes.begin(), train_scenes.end(), scene) != train_scenes.end() ||
+        (train_scenes.empty() && PaperSceneRole(scene) == "in_distribution")) {
+      return fail("heldout_scenes: '" + scene + "' is also a training scene");
+    }
+  }
   return true;
 }
 
 ReproduceConfig ReproducePreset(const std::string& name) {
   ReproduceConfig config;  // the defaults are the quick preset
+  if (name != "quick" && name != "paper") throw OptionsError("preset: '" + name + "' is not quick or paper");
+  // Training sizes come from the trainer preset of the same name (one definition, training.h).
+  const train::TrainerOptions trainer = PresetTrainerOptions("fe", name);
+  config.trainer_preset = name;
+  config.train_steps = trainer.steps;
+  config.eval_every = trainer.eval_every;
   if (name == "quick") return config;
-  if (name != "paper") throw OptionsError("preset: '" + name + "' is not quick or paper");
   config.preset = "paper";
   config.minutes_per_scene = 15.0;
   config.seeds = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9};
-  config.trainer_preset = "paper";
-  config.train_steps = 10000;
-  config.eval_every = 250;
   config.adapt_max_queries = 2000;
   config.kstep_rollouts = 1000;
   config.nav_trials = 20;
@@ -94,6 +105,8 @@ void to_json(json& j, const ReproduceConfig& c) {
            {"train_steps", c.train_steps},
            {"eval_every", c.eval_every},
            {"train_scenes", c.train_scenes},
+           {"heldout_scenes", c.heldout_scenes},
+           {"terrain_file", c.terrain_file},
            {"eval_examples", c.eval_examples},
            {"adapt_windows", c.adapt_windows},
            {"adapt_max_queries", c.adapt_max_queries},
@@ -201,6 +214,17 @@ double SceneMedian(const json& eval, const std::string& scene, const std::string
   return std::numeric_limits<double>::quiet_NaN();
 }
 
+// Scenes of the eval results whose role is one of `roles`, in table order.
+std::vector<std::string> ScenesWithRole(const json& eval, const std::vector<std::string>& roles) {
+  std::vector<std::string> scenes;
+  for (const auto& s : eval.value("scenes", json::array())) {
+    if (std::find(roles.begin(), roles.end(), s.value("role", std::string())) != roles.end()) {
+      scenes.push_back(s.value("scene", std::string()));
+    }
+  }
+  return scenes;
+}
+
 }  // namespace
 
 std::vector<Claim> EvaluateClaims(const json& eval, const json& adapt, const json& kstep, const json& navigate) {
@@ -235,8 +259,12 @@ std::vector<Claim> EvaluateClaims(const json& eval, const json& adapt, const jso
   // 2. Interpolation: NODE degrades, FE does not.
   {
     Claim c{"NODE degrades on the interpolation scene (scene5), FE does not", "", "not run"};
-    if (have_eval) {
-      const double f5 = SceneMedian(eval, "scene5", fe), n5 = SceneMedian(eval, "scene5", node);
+    // The interpolation scene is the one the evaluation gave that role (scene5, untrained).
+    const auto interpolation = have_eval ? ScenesWithRole(eval, {"interpolation"}) : std::vector<std::string>{};
+    if (have_eval && interpolation.empty()) c.measured = "no interpolation scene (an untrained scene5) in the data";
+    if (!interpolation.empty()) {
+      const std::string s5 = interpolation.front();
+      const double f5 = SceneMedian(eval, s5, fe), n5 = SceneMedian(eval, s5, node);
       double f_in = 0, n_in = 0;
       int count = 0;
       for (const auto& s : eval["scenes"]) {
@@ -254,8 +282,8 @@ std::vector<Claim> EvaluateClaims(const json& eval, const json& adapt, const jso
         n_in /= count;
         const double fr = f5 / f_in, nr = n5 / n_in;
         c.measured =
-            fmt::format("scene5: FE {} vs NODE {} ({:.1f}×); scene5 / in-distribution mean: FE {:.2f}, NODE {:.2f}",
-                        Sci(f5), Sci(n5), n5 / f5, fr, nr);
+            fmt::format("{0}: FE {1} vs NODE {2} ({3:.1f}×); {0} / in-distribution mean: FE {4:.2f}, NODE {5:.2f}",
+                        s5, Sci(f5), Sci(n5), n5 / f5, fr, nr);
         c.verdict = (f5 < n5 && fr < nr) ? "holds" : "does not hold";
       }
     }
@@ -264,12 +292,25 @@ std::vector<Claim> EvaluateClaims(const json& eval, const json& adapt, const jso
   // 3. Extrapolation (ice).
   {
     Claim c{"On ice, a terrain no model was trained on (scene1), FE predicts better than NODE", "", "not run"};
-    if (have_eval) {
-      const double f1 = SceneMedian(eval, "scene1", fe), n1 = SceneMedian(eval, "scene1", node);
-      if (std::isfinite(f1) && std::isfinite(n1)) {
-        c.measured = fmt::format("scene1: FE {} vs NODE {} ({:.1f}×)", Sci(f1), Sci(n1), n1 / f1);
-        c.verdict = f1 < n1 ? "holds" : "does not hold";
-      }
+    // The held-out scenes are those the evaluation says no model was trained on: scene1
+    // (extrapolation) in the paper's roles, the user's --heldout otherwise.
+    const auto heldout = have_eval ? ScenesWithRole(eval, {"extrapolation", "heldout"}) : std::vector<std::string>{};
+    if (!(heldout.size() == 1 && heldout.front() == "scene1") && !heldout.empty()) {
+      c.paper = fmt::format("On terrain no model was trained on ({}), FE predicts better than NODE (the paper: ice, "
+                            "scene1)",
+                            fmt::join(heldout, ", "));
+    }
+    if (have_eval && heldout.empty()) c.measured = "no held-out scene in the data";
+    std::vector<std::string> parts, losses;
+    for (const auto& scene : heldout) {
+      const double f1 = SceneMedian(eval, scene, fe), n1 = SceneMedian(eval, scene, node);
+      if (!std::isfinite(f1) || !std::isfinite(n1)) continue;
+      parts.push_back(fmt::format("{}: FE {} vs NODE {} ({:.1f}×)", scene, Sci(f1), Sci(n1), n1 / f1));
+      if (!(f1 < n1)) losses.push_back(scene);
+    }
+    if (!parts.empty()) {
+      c.measured = fmt::format("{}", fmt::join(parts, "; "));
+      c.verdict = losses.empty() ? "holds" : fmt::format("does not hold on {}", fmt::join(losses, ", "));
     }
     claims.push_back(c);
   }
@@ -421,6 +462,20 @@ std::string FormatEvalMarkdown(const json& eval) {
   return out.str();
 }
 
+// "Never trained on: scene5 (interpolation), scene1 (extrapolation)." from the eval
+// stage's roles, so the report names the scenes the data really holds.
+std::string NeverTrainedSentence(const json& eval) {
+  std::vector<std::string> parts;
+  for (const auto& s : eval.value("scenes", json::array())) {
+    const std::string role = s.value("role", std::string());
+    if (role == "in_distribution" || role == "other") continue;
+    parts.push_back(s.value("scene", std::string()) + (role == "heldout" ? "" : " (" + role + ")"));
+  }
+  if (!eval.is_object() || !eval.contains("scenes")) return "";
+  if (parts.empty()) return "Every evaluated scene was trained on: nothing is held out.";
+  return fmt::format("Held out, never trained on: {}.", fmt::join(parts, ", "));
+}
+
 void Section(std::ostream& out, const std::string& title) { out << "\n## " << title << "\n\n"; }
 
 void Figure(std::ostream& out, const fs::path& png, const fs::path& root, const std::string& caption) {
@@ -444,7 +499,7 @@ bool PlotPathComparison(const std::vector<std::pair<std::string, fs::path>>& run
   static const char* kColours[] = {"#1565c0", "#d84315", "#6a1b9a", "#2e7d32"};
   std::ostringstream gp;
   gp << "set terminal pngcairo size 1600," << (panels > 2 ? 1000 : 560) << " font 'Sans,11'\n"
-     << "set output '" << png.string() << "'\n"
+     << "set output " << GnuplotQuote(png) << "\n"
      << "set multiplot layout " << (panels > 2 ? 2 : 1) << "," << std::min(panels, 2)
      << " title 'Closed loop on ice (scene1) in seeded forests: the same forests for every model' font 'Sans,14'\n"
      << "set size ratio -1\nset xrange [-4:52]\nset yrange [-14:14]\nset xlabel 'x [m]'\nset ylabel 'y [m]'\n"
@@ -453,15 +508,15 @@ bool PlotPathComparison(const std::vector<std::pair<std::string, fs::path>>& run
     const std::string name = fmt::format("trial_{:02d}.dat", t);
     const fs::path first = runs.front().second / "plots" / name;
     gp << "set title 'trial " << t << "' noenhanced\n";
-    gp << "plot '" << first.string() << "' index 0 using 1:2:3 with circles fs solid 1.0 lc rgb '#81c784' notitle, \\\n"
-       << "     '" << first.string() << "' index 1 using 1:2:3 with circles lw 2 lc rgb '#7b1fa2' title 'waypoints'";
+    gp << "plot " << GnuplotQuote(first) << " index 0 using 1:2:3 with circles fs solid 1.0 lc rgb '#81c784' notitle, \\\n"
+       << "     " << GnuplotQuote(first) << " index 1 using 1:2:3 with circles lw 2 lc rgb '#7b1fa2' title 'waypoints'";
     for (std::size_t r = 0; r < runs.size(); ++r) {
       const fs::path dat = runs[r].second / "plots" / name;
       if (!fs::exists(dat)) continue;
       const char* colour = kColours[r % 4];
-      gp << ", \\\n     '" << dat.string() << "' index 4 using 1:2 with lines lw 2.5 lc rgb '" << colour << "' title '"
+      gp << ", \\\n     " << GnuplotQuote(dat) << " index 4 using 1:2 with lines lw 2.5 lc rgb '" << colour << "' title '"
          << runs[r].first << "' noenhanced"
-         << ", \\\n     '" << dat.string() << "' index 5 using 1:2 with points pt 2 ps 2.5 lw 3 lc rgb '" << colour
+         << ", \\\n     " << GnuplotQuote(dat) << " index 5 using 1:2 with points pt 2 ps 2.5 lw 3 lc rgb '" << colour
          << "' title '" << runs[r].first << " collisions' noenhanced";
     }
     gp << "\n";
@@ -534,12 +589,25 @@ struct ReproducePipeline {
     } else {
       data_paths = {logs_dir};
       data_config = {{"minutes_per_scene", config.minutes_per_scene}, {"seed", config.collect_seed}, {"scenes", "all"}};
+      // A terrain file adds its terrains (and its parameters decide a rerun).
+      std::vector<std::string> scenes = {"all"};
+      if (!config.terrain_file.empty()) {
+        const auto library = TerrainsWithFile(config.terrain_file);
+        json terrains = json::object();
+        for (const auto& name : TerrainFileNames(config.terrain_file)) {
+          terrains[name] = TerrainParamsToJson(library.Get(name));
+          const auto& paper = sim::PaperSceneNames();
+          if (std::find(paper.begin(), paper.end(), name) == paper.end()) scenes.push_back(name);
+        }
+        data_config["terrains"] = terrains;
+      }
       bool skipped = false;
       const auto rec = RunStage(
           root, "collect", data_config, {}, {logs_dir},
           [&] {
             CollectRequest collect;
-            collect.scenes = {"all"};
+            collect.scenes = scenes;
+            collect.base.terrain_config = config.terrain_file;
             collect.minutes = config.minutes_per_scene;
             collect.seed = config.collect_seed;
             collect.out = logs_dir;
@@ -610,7 +678,8 @@ struct ReproducePipeline {
   void Eval() {
     Announce("eval: one-step MSE per scene, training curves");
     {
-      const json stage_config = {{"train", train_hash}, {"examples", config.eval_examples}, {"seed", 0}};
+      json stage_config = {{"train", train_hash}, {"examples", config.eval_examples}, {"seed", 0}};
+      if (!config.heldout_scenes.empty()) stage_config["heldout"] = config.heldout_scenes;
       bool skipped = false;
       const auto rec = RunStage(
           root, "eval", stage_config, eval_dir, {eval_dir / "one_step.csv"},
@@ -618,7 +687,7 @@ struct ReproducePipeline {
             train::OneStepOptions options;
             options.num_examples = config.eval_examples;
             options.seed = 0;
-            const auto table = EvaluateCheckpoints(model_dirs, model_labels, Runs().sets, options);
+            const auto table = EvaluateCheckpoints(model_dirs, model_labels, Runs().sets, options, config.heldout_scenes);
             std::cout << "one-step MSE (raw units, mean over the 6 increment components)\n"
                       << FormatOneStepTable(table);
             WriteOneStepCsv(eval_dir / "one_step.csv", table);
@@ -794,7 +863,7 @@ struct ReproducePipeline {
       Record("navigate", true, 0.0, "nav_trials = 0");
     } else {
       const std::string precision = config.nav_precision == "bf16" && !CpuHasAmxBf16() ? "fp32" : config.nav_precision;
-      const json stage_config = {{"train", train_hash},
+      json stage_config = {{"train", train_hash},
                                  {"data", data_hash},
                                  {"trials", config.nav_trials},
                                  {"seed", config.nav_seed},
@@ -804,6 +873,7 @@ struct ReproducePipeline {
                                  {"models", config.nav_models},
                                  {"max_time_s", config.nav_max_time_s},
                                  {"precision", precision}};
+      if (!config.terrain_file.empty()) stage_config["terrain_file"] = config.terrain_file;
       bool skipped = false;
       const auto rec = RunStage(
           root, "navigate", stage_config, nav_dir, {nav_dir / "comparison.md"},
@@ -815,6 +885,7 @@ struct ReproducePipeline {
               NavigationOptions options;
               options.world = "forest";
               options.terrain = "scene1";
+              options.terrain_file = config.terrain_file;
               options.trials = config.nav_trials;
               options.seed = config.nav_seed;
               options.mppi.num_samples = config.nav_samples;
@@ -877,14 +948,17 @@ struct ReproducePipeline {
     {
       std::ostringstream md;
       md << "# terrafe reproduce — preset " << config.preset << "\n\n"
-         << "Generated by `terrafe reproduce --preset " << config.preset << " --out " << root.string() << "`"
+         << "Generated by `"
+         << (request.command_line.empty() ? "terrafe reproduce --preset " + config.preset + " --out " + root.string()
+                                          : request.command_line)
+         << "`"
          << (own_logs ? " on your logs" : " on the built-in simulator") << ". Effective configuration and seeds: "
          << "[reproduce_config.json](reproduce_config.json); each stage's configuration, hash and wall time: "
          << "`stages/*.json`.\n\n"
          << "Models: FE (function encoder, k = 8 neural-ODE bases, coefficients by least squares) and NODE (one neural "
          << "ODE), trained on " << fmt::format("{}", fmt::join(train_scenes, ", ")) << " for " << config.train_steps
          << " steps (trainer preset " << config.trainer_preset << "), seeds "
-         << fmt::format("{}", fmt::join(config.seeds, ", ")) << ". The ice (scene1) and scene5 are never trained on.\n";
+         << fmt::format("{}", fmt::join(config.seeds, ", ")) << ". " << NeverTrainedSentence(eval_results) << "\n";
       Section(md, "The paper's claims, measured");
       md << FormatClaimsTable(claims);
       Section(md, "One-step error per scene");

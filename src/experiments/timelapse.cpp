@@ -223,7 +223,7 @@ bool PlotRolloutTimelapse(const TimelapseResult& result, const fs::path& png, st
   std::ostringstream gp;
   gp << "# terrafe rollout timelapse: gnuplot " << gp_path.filename().string() << "\n"
      << fmt::format("set terminal pngcairo size {},{} font 'DejaVu Sans,11'\n", 80 + 520 * cols, 600)
-     << "set output '" << png.string() << "'\n"
+     << "set output " << GnuplotQuote(png) << "\n"
      << fmt::format("set multiplot layout 1,{} title \"{} ({}): fastest turn, t = {:.1f}-{:.1f} s, mean speed {:.2f} "
                     "m/s, mean |yaw rate| {:.2f} rad/s\\n{:.1f} s open-loop rollouts on the logged commands every "
                     "{:.1f} s (FE coefficients from the {} preceding transitions)\" noenhanced\n",
@@ -234,7 +234,7 @@ bool PlotRolloutTimelapse(const TimelapseResult& result, const fs::path& png, st
      << "set xlabel 'x (m, world)'\nset ylabel 'y (m, world)'\n"
      << fmt::format("set xrange [{:.3f}:{:.3f}]\nset yrange [{:.3f}:{:.3f}]\n", cx - half, cx + half, cy - half,
                     cy + half);
-  const std::string d = dat_path.string();
+  const std::string d = GnuplotQuote(dat_path);
   for (int l = 0; l < cols; ++l) {
     const std::string& label = labels[static_cast<std::size_t>(l)];
     const std::string& color = colors[static_cast<std::size_t>(l) % colors.size()];
@@ -260,16 +260,16 @@ bool PlotRolloutTimelapse(const TimelapseResult& result, const fs::path& png, st
     for (std::size_t m = 0; m < result.models.size(); ++m) {
       if (result.models[m].label != label) continue;
       for (int b : blocks_of_model[m]) {
-        gp << (first ? "" : ", \\\n     ") << "'" << d << "' index " << b << " using 1:2 with lines lw 1.6 lc rgb '"
+        gp << (first ? "" : ", \\\n     ") << d << " index " << b << " using 1:2 with lines lw 1.6 lc rgb '"
            << color << "' " << (first ? "title '" + label + " predicted' noenhanced" : "notitle");
-        gp << ", \\\n     '" << d << "' index " << b << " every ::" << result.horizon_steps << "::" << result.horizon_steps
+        gp << ", \\\n     " << d << " index " << b << " every ::" << result.horizon_steps << "::" << result.horizon_steps
            << " using 1:2 with points pt 6 ps 0.9 lc rgb '" << color << "' notitle";
         first = false;
       }
     }
-    gp << ", \\\n     '" << d << "' index 0 using 1:2 with lines lw 2 lc rgb 'black' title 'logged path', \\\n     '" << d
-       << "' index 1 using 1:2 with points pt 7 ps 1.1 lc rgb 'black' title 'rollout starts', \\\n     '" << d
-       << fmt::format("' index 1 using {}:{}:(sprintf('+%.0f s', $3 - {:.3f})) with labels center "
+    gp << ", \\\n     " << d << " index 0 using 1:2 with lines lw 2 lc rgb 'black' title 'logged path', \\\n     " << d
+       << " index 1 using 1:2 with points pt 7 ps 1.1 lc rgb 'black' title 'rollout starts', \\\n     " << d
+       << fmt::format(" index 1 using {}:{}:(sprintf('+%.0f s', $3 - {:.3f})) with labels center "
                       "font ',9' tc rgb '#444444' notitle",
                       4 + 2 * l, 5 + 2 * l, result.start_time);
     gp << "\n";

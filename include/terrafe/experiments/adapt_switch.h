@@ -60,11 +60,31 @@ struct SwitchTrace {
   std::vector<char> low_excitation;
 };
 
+// A terrain switch of the log, and whether a recovery time can be measured after it.
+struct SwitchPoint {
+  double time = 0.0;           // start of the segment with the new scene, s
+  double end = 0.0;            // next switch (or the log's end), s
+  std::string to_scene;
+  std::string not_measurable;  // empty: measurable; else why not (e.g. "12.0 s to the next switch, ...")
+};
+
+// The switches at or after train_until_s. A switch is not measurable when the settled
+// level cannot be formed: fewer than settle_s + smoothing_s seconds to the next switch,
+// or no transition in [switch + settle_s, next switch).
+std::vector<SwitchPoint> FindSwitches(const std::vector<data::TransitionSet>& sets,
+                                      const SwitchExperimentOptions& options);
+
+// Refuses (terrafe::Error with the reason) a log on which nothing can be measured: no
+// segment ends by train_until_s (no training data), no switch at or after it, or no
+// switch measurable. Called before any training.
+void CheckSwitchLogMeasurable(const std::vector<data::TransitionSet>& sets, const SwitchExperimentOptions& options);
+
 struct SwitchRecovery {
   std::string bases;
   std::string method;
   double switch_time = 0.0;
   std::string to_scene;
+  std::string not_measurable;  // non-empty: no figures below (NaN), and why
   double settled = 0.0;        // L
   double peak = 0.0;           // max error in the first 2 s
   double recovery_s = 0.0;     // +inf if never
@@ -79,7 +99,10 @@ struct SwitchExperimentResult {
   // train_until_s.
   struct MethodSummary {
     std::string bases, method;
-    double mean_recovery_s = 0.0;
+    double mean_recovery_s = 0.0;  // over the measurable switches that recovered (NaN: none)
+    int measured_switches = 0;     // measurable switches
+    int unmeasurable_switches = 0; // skipped (SwitchRecovery::not_measurable)
+    int never_recovered = 0;       // measurable switches without a recovery (recovery_s = +inf)
     double mean_error = 0.0;
     long alarms = 0;
     double low_excitation_fraction = 0.0;  // of the updates after train_until_s

@@ -11,11 +11,14 @@
 #include <nlohmann/json_fwd.hpp>
 
 #include "terrafe/sim/collect.h"
+#include "terrafe/sim/terrain.h"
 
 namespace terrafe::experiments {
 
 struct CollectRequest {
-  std::vector<std::string> scenes;  // "all" expands to the 8 paper scenes
+  // Terrain names: the 8 paper scenes ("all" expands to them) and, with
+  // base.terrain_config (a terrain JSON file, sim/terrain.h), the file's terrains.
+  std::vector<std::string> scenes;
   double minutes = 15.0;
   std::uint64_t seed = 0;
   std::filesystem::path out;        // one scene: the run folder; several: out/<scene>/
@@ -29,9 +32,25 @@ struct CollectRequest {
 // The seed used for one scene of a request: depends on the request seed and the scene name only.
 std::uint64_t SceneSeed(std::uint64_t seed, const std::string& scene);
 
-// Runs the collections; returns the run folders written. A run folder whose
-// collect_config.json matches the effective config is skipped (resumable).
+// The scene list of a request ("all" expanded, names canonical), every name checked
+// against the terrains known (built-in + base.terrain_config) before anything runs.
+// Throws terrafe::Error naming an unknown terrain and listing the known ones, and
+// IoError / InputError for an unreadable or invalid terrain file.
+std::vector<std::string> ResolveCollectScenes(const CollectRequest& request);
+
+// Runs the collections; returns the run folders written. Every scene is checked first
+// (ResolveCollectScenes), so a bad name fails before any output. A run folder whose
+// collect_config.json matches the effective config (terrain parameters included) is
+// skipped (resumable).
 std::vector<std::filesystem::path> CollectScenes(const CollectRequest& request);
+
+// The terrains a terrain JSON file defines (canonical names, in file order). Throws like
+// sim::LoadTerrainLibrary for an unreadable or invalid file.
+std::vector<std::string> TerrainFileNames(const std::filesystem::path& file);
+// Built-in terrains, plus those of `file` when it is not empty.
+sim::TerrainLibrary TerrainsWithFile(const std::filesystem::path& file);
+// The friction parameters of a terrain, as the JSON a terrain file would hold.
+nlohmann::json TerrainParamsToJson(const sim::TerrainParams& params);
 
 nlohmann::json CollectOptionsToJson(const sim::CollectOptions& options);
 

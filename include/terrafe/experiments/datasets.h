@@ -19,6 +19,13 @@ const std::vector<std::string>& PaperTrainScenes();  // scene0, 2, 3, 4, 6, 7
 std::string PaperSceneRole(const std::string& scene);  // "in_distribution", "interpolation" (scene5),
                                                        // "extrapolation" (scene1), "heldout"
 
+// The role of a scene in evaluations, claims and reports. "in_distribution" only when a
+// model was trained on it (trained_on: from its data.json), never because of its name.
+// Otherwise, with `heldout` given (the user's --heldout): "heldout" for the scenes it
+// names and "other" for the rest; without it, the paper's names: "interpolation"
+// (scene5), "extrapolation" (scene1), "heldout" for any other scene.
+std::string EvaluationRole(const std::string& scene, bool trained_on, const std::vector<std::string>& heldout);
+
 // Run folders named by `paths`: a folder holding odom.csv is a run; otherwise each of
 // its immediate subfolders holding odom.csv is (sorted by name). Throws InputError
 // for a path that is neither.

@@ -33,6 +33,7 @@ control::MppiOptions DefaultNavigationMppi();
 struct NavigationOptions {
   std::string world = "forest";  // "forest" | "mixed"
   std::string terrain = "scene1";
+  std::filesystem::path terrain_file;  // terrain JSON (sim/terrain.h) adding to the built-ins; empty: built-ins
   std::string model = "unicycle";  // "unicycle" | "oracle" | checkpoint directory
   std::string label;               // name in tables; default: model or checkpoint folder name
   int trials = 20;

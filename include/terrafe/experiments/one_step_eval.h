@@ -19,10 +19,16 @@ struct OneStepTable {
   std::vector<std::vector<double>> mse;  // [scene][model]
 };
 
-// Evaluates every checkpoint on every scene of `sets` (grouped by scene label).
+// Evaluates every checkpoint on every scene of `sets` (grouped by scene label); roles
+// by EvaluationRole (datasets.h) with `heldout` (empty: the paper's names). Throws
+// std::invalid_argument when a `heldout` scene is absent from `sets` or a model was
+// trained on it (its data.json).
 OneStepTable EvaluateCheckpoints(const std::vector<std::filesystem::path>& checkpoint_dirs,
                                  const std::vector<std::string>& labels, const std::vector<data::TransitionSet>& sets,
-                                 const train::OneStepOptions& options);
+                                 const train::OneStepOptions& options, const std::vector<std::string>& heldout = {});
+
+// The scenes each model folder was trained on (its data.json; empty when it has none).
+std::vector<std::string> TrainedScenes(const std::filesystem::path& model_dir);
 
 // Models that share a label (e.g. one per training seed) summarised together.
 struct OneStepSummary {

@@ -10,9 +10,20 @@
 
 namespace terrafe::experiments {
 
-// Runs `gnuplot script`; throws terrafe::Error naming the script (and gnuplot's
-// output) when gnuplot is missing or fails.
+// Runs gnuplot on `script` (spawned with an argument vector, no shell: any character in
+// the path is safe); throws terrafe::Error naming the script and saying whether gnuplot
+// is missing (not in PATH) or failed (with its output).
 void RunGnuplot(const std::filesystem::path& script);
+
+// `text` (a path, a title) as a gnuplot single-quoted string ('a''b' for a'b): inside
+// single quotes gnuplot does no backslash processing and no backquote command
+// substitution. Throws terrafe::Error for text holding a line break (it would end the
+// gnuplot command).
+std::string GnuplotQuote(const std::string& text);
+
+// True when at least one value is finite: gnuplot refuses a plot whose every point is
+// undefined, and the reason is then the data, not gnuplot.
+bool AnyFinite(const std::vector<double>& values);
 
 // Writes the gnuplot `script_text` to `script` (atomically) and renders it; false, with
 // the reason in *error, when gnuplot fails (the script stays, to be run by hand).

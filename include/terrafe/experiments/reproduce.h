@@ -32,10 +32,17 @@ struct ReproduceConfig {
   std::uint64_t collect_seed = 0;
   // train: every model kind × every seed
   std::vector<std::uint64_t> seeds = {0, 1};
-  std::string trainer_preset = "quick";  // PresetTrainerOptions
-  int train_steps = 300;                 // overrides the trainer preset's steps
-  int eval_every = 50;                   // steps between the training curves' points
+  std::string trainer_preset = "quick";  // PresetTrainerOptions (ReproducePreset: the same name)
+  int train_steps = 300;                 // the trainer preset's steps unless overridden (--steps)
+  int eval_every = 50;                   // steps between the training curves' points (the preset's)
   std::vector<std::string> train_scenes; // empty: the paper's
+  // Scenes the evaluation, the claims and the report treat as held out (any names; none
+  // may be trained on). Empty: the paper's roles (scene5 interpolation, scene1 extrapolation).
+  std::vector<std::string> heldout_scenes;
+  // Terrain JSON (sim/terrain.h) for the simulated logs and the closed loop: its terrains
+  // replace the built-in ones of the same name and any new name is collected as one more
+  // scene. Empty: the built-in terrains.
+  std::string terrain_file;
   // eval
   int eval_examples = 100;
   // adapt
@@ -73,6 +80,7 @@ struct ReproduceRequest {
   // scenes are the folder names or trigger labels; train_scenes must name some of them.
   std::vector<std::filesystem::path> data;
   bool show_progress = true;
+  std::string command_line;  // recorded verbatim in report.md (empty: a command is reconstructed)
 };
 
 struct StageOutcome {

@@ -12,9 +12,18 @@
 
 namespace terrafe::experiments {
 
-// model: "fe" | "node"; preset: "paper" (the paper's sizes: 10k steps, 32 functions ×
-// (100 + 1000) points) | "quick" (1.5k steps, 8 functions × (100 + 200) points: the same
-// method at a laptop-minute per model). Throws OptionsError for other names.
+// The trainer presets, one definition each, shared by `terrafe train` and `terrafe
+// reproduce` (whose preset of the same name trains with it):
+//   smoke  40 steps, 4 functions × (50 + 100) points: checks that a pipeline runs (seconds)
+//   quick  300 steps, 8 functions × (100 + 200) points: the method at minutes per model
+//          (the default of `train`; what `reproduce --preset quick` and `make demo` train)
+//   paper  the paper's sizes: 10k steps, 32 functions × (100 + 1000) points (hours per model)
+const std::vector<std::string>& TrainerPresetNames();  // smoke, quick, paper
+// One line per preset, for --help: "smoke: 40 steps, ...; quick: ...; paper: ...".
+std::string TrainerPresetHelp();
+
+// model: "fe" | "node"; preset: one of TrainerPresetNames(). Throws OptionsError for other
+// names.
 train::TrainerOptions PresetTrainerOptions(const std::string& model, const std::string& preset);
 
 struct TrainRunRequest {

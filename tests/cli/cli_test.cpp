@@ -1,0 +1,161 @@
+// The terrafe command line as a user meets it (issue 12, D.19-D.22, A.3-A.5): exit status 2
+// for usage errors and 1 for runtime errors, options checked before any output, -q
+// everywhere, and the options that used to be ignored silently.
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "terrafe/core/file_io.h"
+#include "terrafe/experiments/subprocess.h"
+#include "test_support.h"
+
+namespace terrafe {
+namespace {
+
+namespace fs = std::filesystem;
+using experiments::ProcessResult;
+
+ProcessResult Terrafe(std::vector<std::string> args) {
+  args.insert(args.begin(), TERRAFE_CLI_PATH);
+  return experiments::RunProcess(args);
+}
+
+fs::path FreshDir(const std::string& name) {
+  const fs::path dir = terrafe::testing::TempRoot() / name;
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir;
+}
+
+const fs::path kTerrains = fs::path(TERRAFE_SOURCE_DIR) / "configs" / "terrains";
+
+TEST(CliExitStatus, UsageErrorsAreTwoAndHelpDocumentsThem) {
+  for (const std::vector<std::string>& args :
+       std::vector<std::vector<std::string>>{{"--no-such-flag"},
+                                             {},
+                                             {"train"},  // --data and --out are required
+                                             {"train", "--data", "x", "--out", "y", "--preset", "huge"},
+                                             {"collect", "--out", "x", "--minutes", "-1"},
+                                             {"eval", "--model", "m", "--data", "d", "--examples", "zero"}}) {
+    const auto run = Terrafe(args);
+    EXPECT_EQ(run.exit_code, 2) << (args.empty() ? "(no args)" : args[0]) << ": " << run.output;
+  }
+  const auto help = Terrafe({"--help"});
+  EXPECT_EQ(help.exit_code, 0);
+  EXPECT_NE(help.output.find("Exit status: 0 success, 1 runtime error"), std::string::npos) << help.output;
+  const auto sub_help = Terrafe({"navigate", "--help"});
+  EXPECT_EQ(sub_help.exit_code, 0);
+  EXPECT_NE(sub_help.output.find("2 usage error"), std::string::npos);
+  EXPECT_EQ(Terrafe({"--version"}).exit_code, 0);
+}
+
+TEST(CliExitStatus, RuntimeErrorsAreOne) {
+  const fs::path dir = FreshDir("cli-runtime");
+  const auto run = Terrafe({"eval", "--model", (dir / "none").string(), "--data", (dir / "none").string()});
+  EXPECT_EQ(run.exit_code, 1) << run.output;
+  EXPECT_NE(run.output.find("terrafe: error:"), std::string::npos) << run.output;
+}
+
+TEST(CliOptions, EveryCommandTakesQuiet) {
+  for (const std::vector<std::string>& cmd : std::vector<std::vector<std::string>>{
+           {"collect"}, {"data", "stats"}, {"train"}, {"eval"}, {"adapt-curve"}, {"adapt-switch"}, {"navigate"},
+           {"bench", "rollout"}, {"bench", "mppi"}, {"plot", "training"}, {"plot", "timelapse"},
+           {"plot", "error-per-scene"}, {"kstep"}, {"reproduce"}}) {
+    auto args = cmd;
+    args.push_back("-q");
+    args.push_back("--help");
+    const auto run = Terrafe(args);
+    EXPECT_EQ(run.exit_code, 0) << cmd.back() << ": " << run.output;
+    EXPECT_NE(run.output.find("--quiet"), std::string::npos) << cmd.back();
+  }
+}
+
+TEST(CliOptions, BadOptionsFailBeforeAnyWorkOrOutput) {
+  const fs::path dir = FreshDir("cli-validate");
+  auto collect = Terrafe({"collect", "--scene", "scene9", "--out", (dir / "c").string()});
+  EXPECT_EQ(collect.exit_code, 2) << collect.output;
+  EXPECT_NE(collect.output.find("unknown terrain 'scene9'"), std::string::npos) << collect.output;
+  EXPECT_EQ(collect.output.find("collect scene"), std::string::npos) << "a progress bar was drawn: " << collect.output;
+  EXPECT_FALSE(fs::exists(dir / "c"));
+
+  auto navigate = Terrafe({"navigate", "--trials", "0", "--out", (dir / "n").string()});
+  EXPECT_EQ(navigate.exit_code, 2) << navigate.output;
+  EXPECT_EQ(navigate.output.find("navigate:"), std::string::npos) << "a banner was printed: " << navigate.output;
+  EXPECT_FALSE(fs::exists(dir / "n"));
+}
+
+TEST(CliNavigate, ExplicitPriorLogsMustExist) {
+  const fs::path dir = FreshDir("cli-prior");
+  const auto run = Terrafe({"navigate", "--model", "unicycle", "--prior-logs", (dir / "missing").string(), "--out",
+                            (dir / "n").string()});
+  EXPECT_EQ(run.exit_code, 2) << run.output;
+  EXPECT_NE(run.output.find("--prior-logs"), std::string::npos) << run.output;
+  EXPECT_FALSE(fs::exists(dir / "n"));
+}
+
+// The --mppi file's K and T are used unless --samples / --horizon is given.
+TEST(CliNavigate, MppiFileKAndTWinUnlessTheFlagsAreGiven) {
+  const fs::path dir = FreshDir("cli-mppi");
+  WriteFileAtomically(dir / "mppi.json", R"({"num_samples": 16, "horizon": 10})");
+  auto config_of = [&](const std::vector<std::string>& extra, const std::string& name) {
+    std::vector<std::string> args = {"navigate", "--model", "unicycle", "--trials", "1", "--max-time", "0.5",
+                                     "--mppi", (dir / "mppi.json").string(), "--out", (dir / name).string(), "-q"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    const auto run = Terrafe(args);
+    EXPECT_EQ(run.exit_code, 0) << run.output;
+    return nlohmann::json::parse(ReadFile(dir / name / "forest-scene1" / "unicycle" / "config.json"));
+  };
+  const auto from_file = config_of({}, "file");
+  EXPECT_EQ(from_file["mppi"]["num_samples"], 16);
+  EXPECT_EQ(from_file["mppi"]["horizon"], 10);
+  const auto flags = config_of({"--samples", "24", "--horizon", "12"}, "flags");
+  EXPECT_EQ(flags["mppi"]["num_samples"], 24);
+  EXPECT_EQ(flags["mppi"]["horizon"], 12);
+}
+
+TEST(CliTerrain, CollectAndNavigateTakeATerrainFile) {
+  const fs::path dir = FreshDir("cli-terrain");
+  const auto collect = Terrafe({"collect", "--terrain", (kTerrains / "gravel.json").string(), "--minutes", "0.05",
+                                "--out", (dir / "gravel").string(), "-q"});
+  ASSERT_EQ(collect.exit_code, 0) << collect.output;
+  const auto config = nlohmann::json::parse(ReadFile(dir / "gravel" / "collect_config.json"));
+  EXPECT_EQ(config["scene"], "gravel");
+  EXPECT_DOUBLE_EQ(config["terrain_params"]["forward"]["extremum_value"].get<double>(), 0.6);
+
+  const auto several = Terrafe({"navigate", "--terrain", (kTerrains / "mixed_user_terrains.json").string(), "--out",
+                                (dir / "n").string()});
+  EXPECT_EQ(several.exit_code, 2) << several.output;
+  EXPECT_NE(several.output.find("defines 2 terrains"), std::string::npos) << several.output;
+
+  const auto navigate = Terrafe({"navigate", "--terrain", (kTerrains / "gravel.json").string(), "--model", "unicycle",
+                                 "--trials", "1", "--max-time", "0.5", "--samples", "16", "--horizon", "8", "--out",
+                                 (dir / "n").string(), "-q"});
+  ASSERT_EQ(navigate.exit_code, 0) << navigate.output;
+  const auto nav_config = nlohmann::json::parse(ReadFile(dir / "n" / "forest-gravel" / "unicycle" / "config.json"));
+  EXPECT_EQ(nav_config["terrain"], "gravel");
+  EXPECT_DOUBLE_EQ(nav_config["terrain_params"]["sideways"]["extremum_value"].get<double>(), 0.55);
+
+  const auto reproduce = Terrafe({"reproduce", "--terrain", (kTerrains / "gravel.json").string(), "--data",
+                                  (dir / "gravel").string(), "--out", (dir / "r").string()});
+  EXPECT_EQ(reproduce.exit_code, 2) << reproduce.output;
+}
+
+// A log without a terrain switch: adapt-switch refuses with the reason before training
+// (it used to print recovery 0.00, error nan, and exit 0).
+TEST(CliAdaptSwitch, LogWithoutASwitchIsRefusedBeforeTraining) {
+  const fs::path dir = FreshDir("cli-adapt-switch");
+  ASSERT_EQ(Terrafe({"collect", "--scene", "scene0", "--minutes", "0.5", "--out", (dir / "log").string(), "-q"})
+                .exit_code,
+            0);
+  const auto run = Terrafe({"adapt-switch", "--log", (dir / "log").string(), "--train-until", "100", "--out",
+                            (dir / "out").string(), "-q"});
+  EXPECT_EQ(run.exit_code, 1) << run.output;
+  EXPECT_NE(run.output.find("not measurable: no terrain switch"), std::string::npos) << run.output;
+  EXPECT_FALSE(fs::exists(dir / "out" / "fe-log")) << "trained before refusing";
+}
+
+}  // namespace
+}  // namespace terrafe
