@@ -1,3 +1,4 @@
+#include <algorithm>
 #include <iostream>
 #include <memory>
 
@@ -19,6 +20,8 @@ void RegisterEval(CLI::App& app) {
     std::uint64_t seed = 0;
     bool consecutive = false;
     LogLoadingArgs loading;
+    std::vector<std::string> heldout;
+    bool quiet = false;
   };
   auto args = std::make_shared<Args>();
   auto* cmd = app.add_subcommand("eval", "One-step MSE per scene; an FE identifies its coefficients from "
@@ -36,7 +39,21 @@ void RegisterEval(CLI::App& app) {
                 "Examples are consecutive transitions (a stretch of driving) instead of a random subset");
   cmd->add_option("--out", args->out, "CSV output (default: <first model>/eval_one_step.csv)");
   args->loading.AddTo(cmd);
+  cmd->add_option("--heldout", args->heldout,
+                  "Scenes (any names) to report as held out; every other untrained scene is 'other'. A scene is "
+                  "in-distribution only if the model was trained on it (its data.json). Default: the paper's "
+                  "names (scene5 interpolation, scene1 extrapolation, other untrained scenes heldout)")
+      ->delimiter(',');
+  AddQuietFlag(cmd, args->quiet);
   cmd->callback([args] {
+    // Held-out scenes no model was trained on, checked before the logs are read.
+    for (const auto& model : args->models) {
+      for (const auto& scene : experiments::TrainedScenes(model)) {
+        if (std::find(args->heldout.begin(), args->heldout.end(), scene) != args->heldout.end()) {
+          ThrowUsageError("--heldout " + scene + ": " + model + " was trained on it (its data.json)");
+        }
+      }
+    }
     std::vector<std::filesystem::path> paths(args->data.begin(), args->data.end());
     const auto runs = experiments::LoadRuns(experiments::ExpandRunDirs(paths), args->loading.Options());
     // Runs that gave nothing (time running backwards, all rows dropped) are named, not skipped silently.
@@ -56,7 +73,7 @@ void RegisterEval(CLI::App& app) {
     if (labels.empty()) {
       for (const auto& m : models) labels.push_back(m.filename().string());
     }
-    const auto table = experiments::EvaluateCheckpoints(models, labels, runs.sets, options);
+    const auto table = experiments::EvaluateCheckpoints(models, labels, runs.sets, options, args->heldout);
     not_evaluated.insert(not_evaluated.end(), table.dropped.begin(), table.dropped.end());
     for (const auto& why : not_evaluated) std::cerr << "not evaluated: " << why << "\n";
     if (table.scenes.empty()) {

@@ -19,7 +19,7 @@ struct TrainArgs {
   std::vector<std::string> train_scenes;
   std::string out;
   std::string config;
-  std::string preset = "paper";
+  std::string preset = "quick";
   std::uint64_t seed = 0;
   int steps = 0;
   int threads = 0;
@@ -58,9 +58,9 @@ void RegisterTrain(CLI::App& app) {
   cmd->add_option("--out", args->out, "Output folder (checkpoint/, metrics.csv, train_config.json)")->required();
   cmd->add_option("--config", args->config, "Trainer options as JSON (fields of TrainerOptions); flags override it")
       ->check(CLI::ExistingFile);
-  cmd->add_option("--preset", args->preset, "paper: the paper's sizes (10k steps, 32 functions x 1100 points); "
-                                            "quick: 1.5k steps, 8 functions x 300 points")
-      ->check(CLI::IsMember({"paper", "quick"}))
+  cmd->add_option("--preset", args->preset, "Trainer sizes, the same as reproduce's preset of that name. " +
+                                                experiments::TrainerPresetHelp())
+      ->check(CLI::IsMember(experiments::TrainerPresetNames()))
       ->capture_default_str();
   cmd->add_option("--seed", args->seed, "Seed of initialisation, batches and split")->capture_default_str();
   cmd->add_option("--steps", args->steps,
@@ -74,10 +74,12 @@ void RegisterTrain(CLI::App& app) {
   cmd->add_flag("--reset-optimizer", args->reset_optimizer,
                 "Resume even when the checkpoint's optimizer state is missing or corrupted, with a fresh Adam state "
                 "(recorded in the manifest; results differ from an uninterrupted run)");
-  cmd->add_flag("-q,--quiet", args->quiet, "No progress bar");
+  AddQuietFlag(cmd, args->quiet);
   args->loading.AddTo(cmd);
   cmd->callback([args] {
     const auto options = OptionsFor(*args);
+    std::string error;
+    if (!options.IsValid(&error)) ThrowUsageError(error);
     std::vector<std::filesystem::path> paths(args->data.begin(), args->data.end());
     const auto loading = args->loading.Options();
     const auto runs = experiments::LoadRuns(experiments::ExpandRunDirs(paths), loading);
@@ -89,6 +91,7 @@ void RegisterTrain(CLI::App& app) {
     request.out = args->out;
     request.show_progress = !args->quiet;
     request.reset_optimizer = args->reset_optimizer;
+    request.verbose = !args->quiet;
     const auto summary = experiments::TrainOnRuns(request, runs.sets);
     std::cout << summary.BriefReport() << "\n";
   });
