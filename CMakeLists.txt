@@ -13,6 +13,7 @@ endif()
 option(BUILD_TESTING "Build the GoogleTest suite" ON)
 option(BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
 option(TERRAFE_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(TERRAFE_FUZZ "Build the libFuzzer harnesses in fuzz/ (needs clang; see fuzz/CMakeLists.txt)" OFF)
 
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)
@@ -36,6 +37,9 @@ find_package(Threads REQUIRED)
 
 add_subdirectory(src)
 add_subdirectory(apps/terrafe)
+if(TERRAFE_FUZZ)
+  add_subdirectory(fuzz)
+endif()
 
 if(BUILD_TESTING)
   enable_testing()

@@ -6,6 +6,8 @@
 #   make build          configure + build (Release) into build/
 #   make bench          build, then run the benchmarks (results in out/bench/)
 #   make test-sanitize  ASan + UBSan build in build-sanitize/, then the whole suite
+#   make fuzz           clang + libFuzzer build in build-fuzz/, then every harness of fuzz/ for
+#                       FUZZ_SECONDS (default 60) each, all at once; findings in build-fuzz/fuzz/campaign/
 #   make clean          remove build directories
 
 BUILD_DIR    ?= build
@@ -16,8 +18,10 @@ DEMO_OUT     ?= out/demo
 DEMO_ARGS    ?=
 TERRAFE      := $(BUILD_DIR)/apps/terrafe/terrafe
 CMAKE_ARGS   ?=
+FUZZ_DIR     ?= build-fuzz
+FUZZ_SECONDS ?= 60
 
-.PHONY: all deps configure build test demo bench test-sanitize clean
+.PHONY: all deps configure build test demo bench test-sanitize fuzz fuzz-build test-fuzz clean
 
 all: build
 
@@ -32,6 +36,7 @@ build: configure
 
 test: build
 	@ctest --test-dir $(BUILD_DIR) --output-on-failure -j$(JOBS)
+	@$(MAKE) --no-print-directory test-fuzz
 
 demo: build
 	@scripts/demo "$(TERRAFE)" "$(DEMO_OUT)" $(DEMO_ARGS)
@@ -46,5 +51,18 @@ test-sanitize: deps
 	@ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
 	  ctest --test-dir $(SANITIZE_DIR) --output-on-failure -j$(JOBS)
 
+# The fuzz harnesses need only a few libraries: build just those (target `fuzzers`).
+fuzz-build: deps
+	@cmake -S . -B $(FUZZ_DIR) -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=clang++ \
+	  -DTERRAFE_FUZZ=ON -DBUILD_TESTING=OFF -DBUILD_BENCHMARKS=OFF $(CMAKE_ARGS) >/dev/null
+	@cmake --build $(FUZZ_DIR) -j$(JOBS) --target fuzzers
+
+# A few seconds per harness from its committed seed corpus (part of `make test`).
+test-fuzz: fuzz-build
+	@ctest --test-dir $(FUZZ_DIR)/fuzz --output-on-failure -j$(JOBS)
+
+fuzz: fuzz-build
+	@fuzz/run-all $(FUZZ_DIR) $(FUZZ_SECONDS)
+
 clean:
-	rm -rf $(BUILD_DIR) $(SANITIZE_DIR)
+	rm -rf $(BUILD_DIR) $(SANITIZE_DIR) $(FUZZ_DIR)

@@ -1,0 +1,64 @@
+# libFuzzer harnesses (issue 12, E.25), built with clang in a build of their own:
+#   cmake -S . -B build-fuzz -G Ninja -DCMAKE_CXX_COMPILER=clang++ -DTERRAFE_FUZZ=ON \
+#         -DBUILD_TESTING=OFF -DBUILD_BENCHMARKS=OFF && cmake --build build-fuzz --target fuzzers
+# (`make fuzz FUZZ_SECONDS=N` does this and runs each harness for N seconds; `make test`
+# runs each for a few seconds from its seed corpus through the ctest entries below).
+# The terrafe libraries a harness links get libFuzzer's coverage instrumentation plus
+# AddressSanitizer and UndefinedBehaviorSanitizer; the harnesses link libFuzzer's main.
+if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+  message(FATAL_ERROR "TERRAFE_FUZZ needs clang and libFuzzer: configure with -DCMAKE_CXX_COMPILER=clang++ "
+                      "(Debian: clang libclang-rt-14-dev, see scripts/install-deps)")
+endif()
+
+# Checks of issue-12 fixes that live on other branches (row invariant of item 18, only
+# terrafe errors for bad MPPI JSON, unbounded K, T, iterations and grids of items 16-17):
+# turn on once those are merged.
+option(TERRAFE_FUZZ_PENDING_CHECKS "Fuzz harnesses also assert the fixes not merged yet" OFF)
+
+set(TERRAFE_FUZZ_SANITIZERS -fsanitize=address,undefined -fno-sanitize-recover=undefined)
+foreach(library terrafe_core terrafe_data terrafe_sim terrafe_models terrafe_control)
+  if(TARGET ${library})
+    target_compile_options(${library} PRIVATE -fsanitize=fuzzer-no-link ${TERRAFE_FUZZ_SANITIZERS}
+                           -fno-omit-frame-pointer -g)
+    # Whatever links an instrumented library gets the sanitizer runtimes with it.
+    target_link_options(${library} INTERFACE ${TERRAFE_FUZZ_SANITIZERS})
+  endif()
+endforeach()
+
+# Seconds and runs per harness in the ctest entries (CI: a fresh 2-core machine).
+set(TERRAFE_FUZZ_TEST_SECONDS 5 CACHE STRING "Seconds each fuzz harness runs under ctest")
+set(TERRAFE_FUZZ_TEST_RUNS 20000 CACHE STRING "Most executions of each fuzz harness under ctest")
+
+enable_testing()
+add_custom_target(fuzzers)
+# terrafe_add_fuzzer(<name> DEPS ... [MAX_LEN n]): fuzz_<name> from fuzz_<name>.cpp, its seeds in
+# corpus/<name>/, a ctest entry fuzz.<name>.
+function(terrafe_add_fuzzer name)
+  cmake_parse_arguments(ARG "" "MAX_LEN" "DEPS" ${ARGN})
+  set(target fuzz_${name})
+  add_executable(${target} ${target}.cpp)
+  target_link_libraries(${target} PRIVATE ${ARG_DEPS})
+  target_compile_options(${target} PRIVATE -fsanitize=fuzzer ${TERRAFE_FUZZ_SANITIZERS} -fno-omit-frame-pointer -g
+                         -Wall -Wextra)
+  target_link_options(${target} PRIVATE -fsanitize=fuzzer ${TERRAFE_FUZZ_SANITIZERS})
+  if(TERRAFE_FUZZ_PENDING_CHECKS)
+    target_compile_definitions(${target} PRIVATE TERRAFE_FUZZ_PENDING_CHECKS TERRAFE_FUZZ_ROW_INVARIANT)
+  endif()
+  add_dependencies(fuzzers ${target})
+  if(NOT ARG_MAX_LEN)
+    set(ARG_MAX_LEN 4096)
+  endif()
+  # A fixed seed and a bounded number of runs: the same executions on every machine
+  # that is fast enough; new inputs go to a scratch folder, never into the source tree.
+  add_test(NAME fuzz.${name}
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/run-fuzzer --fresh $<TARGET_FILE:${target}> ${CMAKE_CURRENT_SOURCE_DIR}/corpus/${name}
+                   ${CMAKE_CURRENT_BINARY_DIR}/work/${name} -seed=1 -runs=${TERRAFE_FUZZ_TEST_RUNS}
+                   -max_total_time=${TERRAFE_FUZZ_TEST_SECONDS} -max_len=${ARG_MAX_LEN} -timeout=10
+                   -rss_limit_mb=2048)
+  set_tests_properties(fuzz.${name} PROPERTIES TIMEOUT 120 LABELS fuzz)
+endfunction()
+
+terrafe_add_fuzzer(log_preprocess DEPS terrafe::data MAX_LEN 16384)
+terrafe_add_fuzzer(manifest DEPS terrafe::models nlohmann_json::nlohmann_json)
+terrafe_add_fuzzer(terrain DEPS terrafe::sim nlohmann_json::nlohmann_json)
+terrafe_add_fuzzer(mppi_config DEPS terrafe::control nlohmann_json::nlohmann_json)
