@@ -141,7 +141,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* bytes, std::size_t siz
   json config;
   try {
     config = json::parse(std::string_view(reinterpret_cast<const char*>(bytes), size));
-  } catch (const json::parse_error&) {
+  } catch (const json::exception&) {  // not JSON (parse_error), or a number out of range (out_of_range)
     return 0;
   }
   if (config.is_object() && config.contains("critics")) {

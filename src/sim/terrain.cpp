@@ -183,7 +183,7 @@ TerrainLibrary ParseTerrainLibrary(std::string_view json_text, const std::string
   nlohmann::json root;
   try {
     root = nlohmann::json::parse(json_text);
-  } catch (const nlohmann::json::parse_error& e) {
+  } catch (const nlohmann::json::exception& e) {  // parse_error, and out_of_range for 1e999
     throw InputError(source, 0, "", fmt::format("invalid JSON: {}", e.what()));
   }
   if (!root.is_object()) throw InputError(source, 0, "", "must be a JSON object: terrain name -> terrain");

@@ -125,6 +125,7 @@ TEST_F(TerrainFile, LoadsUserTerrains) {
 TEST_F(TerrainFile, RejectsBadFilesNamingTheFile) {
   const std::vector<std::pair<std::string, std::string>> cases{
       {"{ not json", "invalid JSON"},
+      {R"({"mud": {"iciness": 1e999}})", "invalid JSON"},  // found by fuzz_terrain: a number out of range
       {R"({"mud": {"forward": {"extremum_slip": 0.5}, "sideways": {}}})", "mud.forward.extremum_value"},
       {R"({"mud": {"forward": {"extremum_slip": 0.5, "extremum_value": 1, "asymptote_slip": 0.2,
           "asymptote_value": 0.5, "stiffness": 1}, "sideways": {"extremum_slip": 0.2, "extremum_value": 1,
