@@ -1,4 +1,4 @@
-foreach(module core sim data models train adapt control experiments)
+foreach(module core sim data models train adapt control experiments fault)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
     add_subdirectory(${module})
   endif()
