@@ -61,7 +61,8 @@ bool CoarseGrids(const control::CriticSet& critics) {
   return true;
 #else
   for (std::size_t i = 0; i < critics.size(); ++i) {
-    for (const auto& [key, value] : critics.critic(i).ToJson().items()) {
+    const json config = critics.critic(i).ToJson();  // named: items() must not outlive it
+    for (const auto& [key, value] : config.items()) {
       if (key.ends_with("resolution_m") && value.get<double>() < 0.02) return false;
     }
   }

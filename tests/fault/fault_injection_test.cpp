@@ -15,6 +15,7 @@
 #include <algorithm>
 #include <chrono>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <sstream>
 #include <string>
@@ -93,12 +94,16 @@ RunOutcome RunCli(const std::vector<std::string>& args, double kill_after_s, con
 // after `marker` appears (see RunCli), then reruns it to the end; returns the number of
 // runs killed mid-way.
 int RunWithKills(const std::vector<std::string>& args, double window_s, int kills, std::uint64_t seed,
-                 const fs::path& log, const fs::path& marker = {}) {
+                 const fs::path& log, const fs::path& marker = {}, const std::function<void()>& on_kill = {}) {
   Rng rng(seed);
   int killed = 0;
   for (int i = 0; i < kills; ++i) {
     const double at = rng.Uniform(0.05, 1.0) * window_s;
     const RunOutcome outcome = RunCli(args, at, log, marker);
+    if (outcome.killed && on_kill) on_kill();
+    WriteFileAtomically(log.string() + ".kills", (fs::exists(log.string() + ".kills") ? ReadFile(log.string() + ".kills") : "") +
+                                                   "kill at " + std::to_string(at) + " s: " +
+                                                   (outcome.killed ? "killed" : "had ended") + "\n");
     if (outcome.killed) {
       ++killed;
     } else {
@@ -110,10 +115,10 @@ int RunWithKills(const std::vector<std::string>& args, double window_s, int kill
   return killed;
 }
 
-// A JSON file without its wall-clock fields (keys "wall_s", "wall_seconds", "steps_per_second").
+// A JSON file without its wall-clock fields (keys "wall_s", "wall_seconds", "steps_per_second", "steps_per_s").
 json WithoutTimes(json value) {
   if (value.is_object()) {
-    for (const char* key : {"wall_s", "wall_seconds", "steps_per_second"}) value.erase(key);
+    for (const char* key : {"wall_s", "wall_seconds", "steps_per_second", "steps_per_s"}) value.erase(key);
     for (auto& [key, item] : value.items()) item = WithoutTimes(item);
   } else if (value.is_array()) {
     for (auto& item : value) item = WithoutTimes(item);
@@ -181,7 +186,12 @@ std::map<std::string, std::string> Results(const fs::path& root, const std::vect
     bool skipped = false;
     for (const auto& s : skip) skipped = skipped || rel.find(s) != std::string::npos;
     if (skipped) continue;
-    const std::string content = ReadFile(entry.path());
+    // Paths inside the outputs name their own folder: compare them relative to it.
+    std::string content = ReadFile(entry.path());
+    for (std::size_t at = content.find(root.string()); at != std::string::npos;
+         at = content.find(root.string(), at)) {
+      content.replace(at, root.string().size(), "<out>");
+    }
     if (entry.path().extension() == ".json") {
       out[rel] = WithoutTimes(json::parse(content)).dump(1);
     } else if (entry.path().extension() == ".csv") {
@@ -250,12 +260,25 @@ TEST(FaultInjection, TrainKilledAtRandomMomentsResumesToTheSameResults) {
       RunCli(args(root / "reference"), -1.0, log, root / "reference" / "train_config.json", &training_start_s);
   ASSERT_EQ(reference.exit_code, 0) << ReadFile(log);
   ASSERT_GE(training_start_s, 0.0);
+  // The training loop's length: from train_config.json to the last checkpoint's manifest.
+  const double training_s = std::chrono::duration<double>(
+                                fs::last_write_time(root / "reference" / "checkpoint" / "manifest.json") -
+                                fs::last_write_time(root / "reference" / "train_config.json"))
+                                .count();
+  ASSERT_GT(training_s, 0.0);
 
-  const int killed = RunWithKills(args(root / "interrupted"), reference.seconds - training_start_s, 4, /*seed=*/12,
-                                  log, root / "interrupted" / "train_config.json");
+  // The step of the checkpoint each kill left behind: the next run resumes from it.
+  std::vector<long> left_at;
+  const fs::path manifest = root / "interrupted" / "checkpoint" / "manifest.json";
+  const int killed = RunWithKills(args(root / "interrupted"), training_s, 4, /*seed=*/12, log,
+                                  root / "interrupted" / "train_config.json", [&] {
+                                    left_at.push_back(fs::exists(manifest)
+                                                          ? json::parse(ReadFile(manifest)).at("step").get<long>()
+                                                          : 0L);
+                                  });
   EXPECT_GE(killed, 1) << "no run was killed mid-way; the test proved nothing";
-  EXPECT_NE(ReadFile(log).find("resumed from step"), std::string::npos)
-      << "no rerun resumed from a checkpoint; the kills all came too early:\n" << ReadFile(log);
+  EXPECT_TRUE(std::any_of(left_at.begin(), left_at.end(), [](long step) { return step > 0 && step < 40; }))
+      << "no kill fell inside the training loop (no part-way checkpoint to resume from); the test proved nothing";
   ExpectSameResults(root / "reference", root / "interrupted", {});
 }
 
@@ -270,7 +293,8 @@ TEST(FaultInjection, ReproduceKilledAtRandomMomentsResumesToTheSameResults) {
   const RunOutcome reference = RunCli(args(root / "reference"), -1.0, log);
   ASSERT_EQ(reference.exit_code, 0) << ReadFile(log);
 
-  const int killed = RunWithKills(args(root / "interrupted"), reference.seconds, 3, /*seed=*/26, log);
+  // A rerun skips the stages that finished, so it is shorter: draw within 60 % of the reference.
+  const int killed = RunWithKills(args(root / "interrupted"), 0.6 * reference.seconds, 3, /*seed=*/26, log);
   EXPECT_GE(killed, 1) << "no run was killed mid-way; the test proved nothing";
   // The figures (PNG via gnuplot) and the report's prose carry no result of their own.
   ExpectSameResults(root / "reference", root / "interrupted", {".png", "report.md", ".stale-"});
