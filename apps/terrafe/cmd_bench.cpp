@@ -13,6 +13,7 @@
 #include "terrafe/bench/rollout_engine_benchmark.h"
 #include "terrafe/control/rollout_models.h"
 #include "terrafe/models/checkpoint.h"
+#include "terrafe/models/runtime_model.h"
 #include "terrafe/train/checkpoint_io.h"
 
 namespace terrafe::cli {
@@ -191,7 +192,7 @@ void RegisterBenchController(CLI::App& bench) {
   cmd->callback([args] {
     std::shared_ptr<const models::BasisSet> bases;
     if (!args->model.empty()) {
-      bases = std::make_shared<const models::BasisSet>(models::LoadCheckpoint(args->model).bases);
+      bases = std::make_shared<const models::BasisSet>(models::LoadModel(args->model).bases);
     } else {
       bases = std::make_shared<const models::BasisSet>(
           control::RandomBasisSet(models::ModelConfig::PaperFunctionEncoder(), 1));

@@ -166,18 +166,15 @@ void RegisterNavigate(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--label", args->labels, "table name per --model (default: derived)");
   cmd->add_option("--trials", o.trials, "seeded trials (forest layouts) per model")
-      ->check(CLI::PositiveNumber)
       ->capture_default_str();
   cmd->add_option("--seed", o.seed, "seed of trial 0 (trial i uses seed + i)")->capture_default_str();
   cmd->add_option("--out", args->out, "output root")->capture_default_str();
   args->samples_flag = args->samples =
       cmd->add_option("--samples", o.mppi.num_samples, "MPPI samples K (batch_size; default: --mppi's, else this)")
-          ->check(CLI::PositiveNumber)
           ->capture_default_str();
   args->horizon_flag = args->horizon =
       cmd->add_option("--horizon", o.mppi.horizon,
                       "MPPI horizon T (time_steps of 0.1 s; default: --mppi's, else this)")
-          ->check(CLI::PositiveNumber)
           ->capture_default_str();
   cmd->add_option("--oracle-samples", o.oracle_samples, "K for the oracle (0: --samples)")->capture_default_str();
   args->precision_flag = cmd->add_option("--precision", args->precision, "rollout engine precision for learned models")

@@ -371,6 +371,29 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
     CheckSameTraining(resumed->training, options_json, checkpoint_dir);
   }
   fs::create_directories(out_dir);
+  // Temporaries of atomic writes that a kill interrupted (metrics.csv.tmp.<pid>.<n>, ...).
+  static const std::regex kStaleTemp(R"(.+\.tmp\.\d+\.\d+)");
+  for (const fs::path& dir : {out_dir, checkpoint_dir}) {
+    if (!fs::is_directory(dir)) continue;
+    for (const auto& entry : fs::directory_iterator(dir)) {
+      if (entry.is_regular_file() && std::regex_match(entry.path().filename().string(), kStaleTemp)) {
+        fs::remove(entry.path());
+      }
+    }
+  }
+  // Files of other steps that a kill between the manifest's commit and their removal left.
+  if (resumed) {
+    static const std::regex kStepFile(R"((optimizer|weights)-(\d+)\.(pt|bin))");
+    const std::string keep_optimizer = resumed->resume.value("optimizer_file", std::string());
+    for (const auto& entry : fs::directory_iterator(checkpoint_dir)) {
+      const std::string name = entry.path().filename().string();
+      std::smatch match;
+      if (!entry.is_regular_file() || !std::regex_match(name, match, kStepFile)) continue;
+      if (name == keep_optimizer || name == resumed->weights_file) continue;
+      if (match[3] == "bin" && match[2] == std::to_string(resumed->step)) continue;
+      fs::remove(entry.path());
+    }
+  }
   WriteFileAtomically(out_dir / "train_config.json", options_json.dump(2) + "\n");
 
   if (resumed && resumed->step == options.steps) {
@@ -386,6 +409,9 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
       if (mse != resumed->metrics.end() && mse->is_number()) summary.final_mse.emplace_back(set.name, mse->get<double>());
     }
     summary.checkpoint_dir = checkpoint_dir.string();
+    // A checkpoint trained before runtime models existed gets one, with no training step.
+    WriteTrainingRuntimeModel(checkpoint_dir, LoadCheckpoint(checkpoint_dir).bases, resumed->step, scenes,
+                              /*only_if_stale=*/true);
     return summary;
   }
 

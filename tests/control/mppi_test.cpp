@@ -337,8 +337,10 @@ class PoisonedPositionModel final : public RolloutModel {
   enum Mode { kHalfNaN, kAllNaN, kAllInfinite, kAllHuge };
   explicit PoisonedPositionModel(Mode mode) : mode_(mode) {}
   std::string name() const override { return "poisoned"; }
-  void Rollout(const StateArray& x0, std::span<const float> controls, int k, int t, float dt,
-               std::span<float> states) override {
+
+ private:
+  void DoRollout(const StateArray& x0, std::span<const float> controls, int k, int t, float dt, std::span<float> states,
+                 std::span<const double> /*coefficients*/) override {
     good_.Rollout(x0, controls, k, t, dt, states);
     const std::size_t traj = static_cast<std::size_t>(t + 1) * 6;
     for (int i = 0; i < k; ++i) {
@@ -355,7 +357,6 @@ class PoisonedPositionModel final : public RolloutModel {
     }
   }
 
- private:
   Mode mode_;
   UnicycleRollout good_;
 };

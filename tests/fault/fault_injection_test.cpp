@@ -118,7 +118,11 @@ int RunWithKills(const std::vector<std::string>& args, double window_s, int kill
 // A JSON file without its wall-clock fields (keys "wall_s", "wall_seconds", "steps_per_second", "steps_per_s").
 json WithoutTimes(json value) {
   if (value.is_object()) {
-    for (const char* key : {"wall_s", "wall_seconds", "steps_per_second", "steps_per_s"}) value.erase(key);
+    // optimizer_hash: the optimizer file's bytes follow LibTorch's address order from run to
+    // run (its records are compared by ZipEntriesSorted instead).
+    for (const char* key : {"wall_s", "wall_seconds", "steps_per_second", "steps_per_s", "optimizer_hash"}) {
+      value.erase(key);
+    }
     for (auto& [key, item] : value.items()) item = WithoutTimes(item);
   } else if (value.is_array()) {
     for (auto& item : value) item = WithoutTimes(item);
@@ -267,19 +271,31 @@ TEST(FaultInjection, TrainKilledAtRandomMomentsResumesToTheSameResults) {
                                 .count();
   ASSERT_GT(training_s, 0.0);
 
-  // The step of the checkpoint each kill left behind: the next run resumes from it.
+  // The step of the checkpoint each kill left behind: the next run resumes from it. The
+  // kill times come from the reference run's duration; on a loaded machine they may all
+  // miss the training loop, so a few seeded attempts, each in a fresh folder.
   std::vector<long> left_at;
-  const fs::path manifest = root / "interrupted" / "checkpoint" / "manifest.json";
-  const int killed = RunWithKills(args(root / "interrupted"), training_s, 4, /*seed=*/12, log,
-                                  root / "interrupted" / "train_config.json", [&] {
-                                    left_at.push_back(fs::exists(manifest)
-                                                          ? json::parse(ReadFile(manifest)).at("step").get<long>()
-                                                          : 0L);
-                                  });
+  int killed = 0;
+  fs::path interrupted;
+  const auto part_way = [&] {
+    return std::any_of(left_at.begin(), left_at.end(), [](long step) { return step > 0 && step < 40; });
+  };
+  for (int attempt = 0; attempt < 4; ++attempt) {
+    interrupted = root / ("interrupted-" + std::to_string(attempt));
+    const fs::path manifest = interrupted / "checkpoint" / "manifest.json";
+    left_at.clear();
+    killed = RunWithKills(args(interrupted), training_s, 4, /*seed=*/12 + attempt, log,
+                          interrupted / "train_config.json", [&] {
+                            left_at.push_back(fs::exists(manifest)
+                                                  ? json::parse(ReadFile(manifest)).at("step").get<long>()
+                                                  : 0L);
+                          });
+    if (killed >= 1 && part_way()) break;
+  }
   EXPECT_GE(killed, 1) << "no run was killed mid-way; the test proved nothing";
-  EXPECT_TRUE(std::any_of(left_at.begin(), left_at.end(), [](long step) { return step > 0 && step < 40; }))
+  EXPECT_TRUE(part_way())
       << "no kill fell inside the training loop (no part-way checkpoint to resume from); the test proved nothing";
-  ExpectSameResults(root / "reference", root / "interrupted", {});
+  ExpectSameResults(root / "reference", interrupted, {});
 }
 
 TEST(FaultInjection, ReproduceKilledAtRandomMomentsResumesToTheSameResults) {

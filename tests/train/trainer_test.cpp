@@ -331,7 +331,7 @@ TEST_F(TrainerTest, CorruptedOptimizerStateIsRefusedUnlessReset) {
   Train(FewSteps(5), scenes_, eval_, out_ / "run", false);
   const fs::path checkpoint = out_ / "run" / "checkpoint";
   const fs::path state = checkpoint / "optimizer-5.pt";
-  EXPECT_EQ(models::ReadManifest(checkpoint).resume.at("optimizer_hash"), models::HashFile(state));
+  EXPECT_EQ(models::ReadManifest(checkpoint).resume.at("optimizer_hash"), models::WeightsHash(state));
   std::string bytes = ReadFile(state);
   bytes[bytes.size() / 2] ^= 0x10;
   std::ofstream(state, std::ios::binary | std::ios::trunc) << bytes;
@@ -358,7 +358,7 @@ TEST_F(TrainerTest, MissingOptimizerStateIsRefusedUnlessReset) {
   EXPECT_EQ(summary.resumed_from_step, 5);
   EXPECT_TRUE(summary.optimizer_reset);
   EXPECT_EQ(FileNames(out_ / "run" / "checkpoint"),
-            (std::vector<std::string>{"manifest.json", "optimizer-10.pt", "weights-10.pt"}));
+            (std::vector<std::string>{"manifest.json", "model.json", "optimizer-10.pt", "weights-10.bin", "weights-10.pt"}));
 }
 
 // Run only as the child of DiskFullDuringCheckpointIsACleanErrorAndKeepsThePreviousCheckpoint,
@@ -414,8 +414,8 @@ TEST_F(TrainerTest, DiskFullDuringCheckpointIsACleanErrorAndKeepsThePreviousChec
   EXPECT_NE(error.find("File too large"), std::string::npos) << error;
   // The step-5 checkpoint is whole, nothing partial or temporary is left, and it resumes.
   EXPECT_EQ(FileNames(run / "checkpoint"),
-            (std::vector<std::string>{"manifest.json", "optimizer-5.pt", "weights-5.pt"}));
-  EXPECT_EQ(models::LoadCheckpoint(run / "checkpoint").manifest.step, 5);
+            (std::vector<std::string>{"manifest.json", "model.json", "optimizer-5.pt", "weights-5.bin", "weights-5.pt"}));
+  EXPECT_EQ(train::LoadCheckpoint(run / "checkpoint").manifest.step, 5);
   const auto summary = Train(FewSteps(10), scenes_, eval_, run, false);
   EXPECT_EQ(summary.resumed_from_step, 5);
   EXPECT_FALSE(summary.optimizer_reset);
