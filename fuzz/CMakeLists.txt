@@ -50,8 +50,10 @@ function(terrafe_add_fuzzer name)
   target_compile_options(${target} PRIVATE -fsanitize=fuzzer ${TERRAFE_FUZZ_SANITIZERS} -fno-omit-frame-pointer -g
                          -Wall -Wextra)
   target_link_options(${target} PRIVATE -fsanitize=fuzzer ${TERRAFE_FUZZ_SANITIZERS})
+  # The row invariant (issue 12 item 18) is fixed: always checked.
+  target_compile_definitions(${target} PRIVATE TERRAFE_FUZZ_ROW_INVARIANT)
   if(TERRAFE_FUZZ_PENDING_CHECKS)
-    target_compile_definitions(${target} PRIVATE TERRAFE_FUZZ_PENDING_CHECKS TERRAFE_FUZZ_ROW_INVARIANT)
+    target_compile_definitions(${target} PRIVATE TERRAFE_FUZZ_PENDING_CHECKS)
   endif()
   add_dependencies(fuzzers ${target})
   if(NOT ARG_MAX_LEN)
