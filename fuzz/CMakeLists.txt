@@ -25,14 +25,8 @@ foreach(library terrafe_core terrafe_data terrafe_sim terrafe_models terrafe_con
   endif()
 endforeach()
 
-# LibTorch 1.13's headers do not compile with clang 14 as C++20 (a std::vector of the then
-# incomplete c10::IValue): models' single LibTorch translation unit is compiled as C++17
-# here, until it moves out of models (issue 12, branch models).
-set(TERRAFE_FUZZ_TORCH_TU ${PROJECT_SOURCE_DIR}/src/models/torch_networks.cpp)
-if(EXISTS ${TERRAFE_FUZZ_TORCH_TU})
-  set_source_files_properties(${TERRAFE_FUZZ_TORCH_TU} DIRECTORY ${PROJECT_SOURCE_DIR}/src/models
-                              PROPERTIES COMPILE_OPTIONS -std=c++17)
-endif()
+# The harnesses link no LibTorch (only `fuzzers` is built here); train, where LibTorch
+# lives, is configured but not built by this build.
 
 # Seconds and runs per harness in the ctest entries (CI: a fresh 2-core machine).
 set(TERRAFE_FUZZ_TEST_SECONDS 5 CACHE STRING "Seconds each fuzz harness runs under ctest")
