@@ -19,6 +19,7 @@ void RegisterReproduce(CLI::App& app) {
     std::vector<std::uint64_t> seeds;
     std::string timelapse_scene;
     std::vector<std::string> heldout;
+    std::string initial_scene;
     std::string terrain;
     int steps = 0;
     double minutes = 0.0;
@@ -59,6 +60,9 @@ void RegisterReproduce(CLI::App& app) {
                   "built-in ones of the same name (the closed loop runs on scene1) and new names are collected as "
                   "more scenes (held out unless in --train-scenes). Simulated logs only")
       ->check(CLI::ExistingFile);
+  cmd->add_option("--initial-scene", args->initial_scene,
+                  "With --data: the terrain of the rows before the first trigger of logs with triggers.csv "
+                  "(default: those rows are dropped as unlabelled; data stats says how many seconds)");
   cmd->add_option("--timelapse-scene", args->timelapse_scene, "Scene of the rollout timelapse (default scene1)");
   cmd->add_option("--seeds", args->seeds, "Override the training seeds, e.g. 0,1,2")->delimiter(',');
   cmd->add_option("--steps", args->steps, "Override the training steps")->check(CLI::PositiveNumber);
@@ -84,6 +88,10 @@ void RegisterReproduce(CLI::App& app) {
       if (args->timelapse_scene.empty()) c.timelapse_scene = args->heldout.front();
     }
     c.terrain_file = args->terrain;
+    if (!args->initial_scene.empty() && args->data.empty()) {
+      ThrowUsageError("--initial-scene labels your logs' first rows; it needs --data");
+    }
+    c.initial_scene = args->initial_scene;
     if (!args->timelapse_scene.empty()) c.timelapse_scene = args->timelapse_scene;
     if (!args->seeds.empty()) c.seeds = args->seeds;
     if (args->steps > 0) c.train_steps = args->steps;

@@ -8,6 +8,7 @@
 #include "terrafe/core/hash.h"
 #include "terrafe/core/options.h"
 #include "terrafe/core/rng.h"
+#include "terrafe/core/shuffle.h"
 
 namespace terrafe::data {
 namespace {
@@ -60,10 +61,7 @@ IndexSplit SplitIndices(std::size_t n, double train_fraction, std::uint64_t seed
     // Fisher-Yates with our own index draws: std::shuffle's output differs between
     // standard libraries.
     Rng rng(seed);
-    for (std::size_t i = n; i > 1; --i) {
-      const auto j = static_cast<std::size_t>(rng.engine()() % i);
-      std::swap(order[i - 1], order[j]);
-    }
+    Shuffle(order.begin(), order.end(), rng);
   }
   IndexSplit split;
   split.train.assign(order.begin(), order.begin() + static_cast<std::ptrdiff_t>(n_train));

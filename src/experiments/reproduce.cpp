@@ -108,6 +108,7 @@ void to_json(json& j, const ReproduceConfig& c) {
            {"train_scenes", c.train_scenes},
            {"heldout_scenes", c.heldout_scenes},
            {"terrain_file", c.terrain_file},
+           {"initial_scene", c.initial_scene},
            {"eval_examples", c.eval_examples},
            {"adapt_windows", c.adapt_windows},
            {"adapt_max_queries", c.adapt_max_queries},
@@ -577,7 +578,11 @@ struct ReproducePipeline {
   }
   // The logs, read and preprocessed once, when a stage first needs them.
   const LoadedRuns& Runs() {
-    if (!loaded) loaded = LoadRuns(ExpandRunDirs(data_paths), data::PreprocessOptions{});
+    if (!loaded) {
+      data::PreprocessOptions preprocess;
+      preprocess.initial_scene = config.initial_scene;
+      loaded = LoadRuns(ExpandRunDirs(data_paths), preprocess);
+    }
     return *loaded;
   }
 
@@ -588,6 +593,8 @@ struct ReproducePipeline {
     if (own_logs) {
       data_paths = request.data;
       for (const auto& d : request.data) data_config["data"].push_back(fs::absolute(d).string());
+      // Only when given, so the hashes of earlier runs stay valid.
+      if (!config.initial_scene.empty()) data_config["initial_scene"] = config.initial_scene;
       Record("collect", true, 0.0, "your logs: " + fmt::format("{}", fmt::join(data_config["data"], " ")));
     } else {
       data_paths = {logs_dir};

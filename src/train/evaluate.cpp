@@ -5,6 +5,7 @@
 #include <stdexcept>
 
 #include "terrafe/core/rng.h"
+#include "terrafe/core/shuffle.h"
 #include "terrafe/models/function_encoder.h"
 
 namespace terrafe::train {
@@ -22,9 +23,9 @@ ExampleQueryIndices DrawExamplesAndQueries(std::size_t n, const OneStepOptions& 
   if (options.consecutive_examples) {
     const auto start = static_cast<std::size_t>(rng.UniformInt(0, static_cast<std::int64_t>(n - num_examples)));
     std::rotate(order.begin(), order.begin() + static_cast<std::ptrdiff_t>(start), order.end());
-    std::shuffle(order.begin() + static_cast<std::ptrdiff_t>(num_examples), order.end(), rng.engine());
+    Shuffle(order.begin() + static_cast<std::ptrdiff_t>(num_examples), order.end(), rng);
   } else {
-    std::shuffle(order.begin(), order.end(), rng.engine());
+    Shuffle(order.begin(), order.end(), rng);
   }
   std::size_t end = n;
   if (options.max_queries > 0) end = std::min(n, num_examples + static_cast<std::size_t>(options.max_queries));

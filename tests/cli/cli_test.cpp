@@ -39,7 +39,9 @@ TEST(CliExitStatus, UsageErrorsAreTwoAndHelpDocumentsThem) {
                                              {"train"},  // --data and --out are required
                                              {"train", "--data", "x", "--out", "y", "--preset", "huge"},
                                              {"collect", "--out", "x", "--minutes", "-1"},
-                                             {"eval", "--model", "m", "--data", "d", "--examples", "zero"}}) {
+                                             {"eval", "--model", "m", "--data", "d", "--examples", "zero"},
+                                             // --initial-scene labels the user's logs: it needs --data
+                                             {"reproduce", "--initial-scene", "grass", "--out", "x"}}) {
     const auto run = Terrafe(args);
     EXPECT_EQ(run.exit_code, 2) << (args.empty() ? "(no args)" : args[0]) << ": " << run.output;
   }

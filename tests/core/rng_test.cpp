@@ -1,7 +1,10 @@
 #include "terrafe/core/rng.h"
+#include "terrafe/core/shuffle.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <numeric>
 #include <random>
 #include <vector>
 
@@ -117,4 +120,22 @@ TEST(Rng, NormalTailsAndQuantilesAreRight) {
 }
 
 }  // namespace
+// Shuffle is Fisher–Yates with one engine output modulo the remaining length per swap,
+// so a seeded shuffle is the same with every standard library (std::shuffle is not).
+TEST(Rng, ShuffleIsFisherYatesOverTheEngineOutputs) {
+  std::vector<int> shuffled(10);
+  std::iota(shuffled.begin(), shuffled.end(), 0);
+  Rng rng(7);
+  Shuffle(shuffled.begin(), shuffled.end(), rng);
+  std::vector<int> expected(10);
+  std::iota(expected.begin(), expected.end(), 0);
+  std::mt19937_64 engine(Rng(7).engine());
+  for (std::uint64_t i = 10; i > 1; --i) std::swap(expected[i - 1], expected[engine() % i]);
+  EXPECT_EQ(shuffled, expected);
+  std::vector<int> sorted = shuffled;
+  std::sort(sorted.begin(), sorted.end());
+  EXPECT_EQ(sorted, (std::vector<int>{0, 1, 2, 3, 4, 5, 6, 7, 8, 9}));
+  EXPECT_NE(shuffled, sorted);
+}
+
 }  // namespace terrafe

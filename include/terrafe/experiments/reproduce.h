@@ -43,6 +43,8 @@ struct ReproduceConfig {
   // replace the built-in ones of the same name and any new name is collected as one more
   // scene. Empty: the built-in terrains.
   std::string terrain_file;
+  // Your logs (--data): the terrain of rows before the first trigger (empty: dropped).
+  std::string initial_scene;
   // eval
   int eval_examples = 100;
   // adapt
