@@ -1,4 +1,5 @@
 #include "terrafe/bench/controller_benchmark.h"
+#include "terrafe/bench/statistics.h"
 
 #include <algorithm>
 #include <cmath>
@@ -9,14 +10,9 @@
 #include "terrafe/models/batch.h"
 
 namespace terrafe::control {
-namespace {
+using bench::Median;
 
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const std::size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
+namespace {
 
 // Nearest rank: the smallest value with at least p of the samples at or below it.
 double Percentile(std::vector<double> v, double p) {

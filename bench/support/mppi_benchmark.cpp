@@ -1,19 +1,11 @@
 #include "terrafe/bench/mppi_benchmark.h"
+#include "terrafe/bench/statistics.h"
 
 #include <algorithm>
 #include <cstdio>
 
 namespace terrafe::control {
-namespace {
-
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const std::size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
-}  // namespace
+using bench::Median;
 
 MppiBenchResult BenchmarkMppi(const std::string& label, RolloutModel* model, MppiOptions options, int repetitions,
                               double gflop_per_iteration) {

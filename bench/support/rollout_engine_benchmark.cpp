@@ -1,4 +1,5 @@
 #include "terrafe/bench/rollout_engine_benchmark.h"
+#include "terrafe/bench/statistics.h"
 
 #include <algorithm>
 #include <chrono>
@@ -9,6 +10,8 @@
 #include "terrafe/core/rng.h"
 
 namespace terrafe::control {
+using bench::Median;
+
 
 models::BasisSet RandomBasisSet(const models::ModelConfig& config, std::uint64_t seed) {
   Rng rng(seed);
@@ -51,15 +54,6 @@ double ProcessCpuMs() {
   clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
   return static_cast<double>(ts.tv_sec) * 1e3 + static_cast<double>(ts.tv_nsec) * 1e-6;
 }
-
-namespace {
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const std::size_t n = v.size();
-  return n % 2 == 1 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-}  // namespace
 
 void Summarize(RolloutTiming& timing) {
   if (timing.ms.empty()) return;
