@@ -13,6 +13,7 @@
 #include "bindings.h"
 #include "terrafe/control/adaptive_controller.h"
 #include "terrafe/control/controller_config.h"
+#include "terrafe/sim/world.h"
 
 namespace terrafe::python {
 
@@ -57,8 +58,8 @@ py::dict StepDict(const control::ControllerStepInfo& info) {
 
 }  // namespace
 
-py::array_t<double> TreesArray(const std::vector<sim::Tree>& trees);               // sim.cpp
-py::array_t<double> WaypointsArray(const std::vector<sim::Waypoint>& waypoints);  // sim.cpp
+py::array_t<double> TreesArray(const std::vector<Tree>& trees);               // sim.cpp
+py::array_t<double> WaypointsArray(const std::vector<Waypoint>& waypoints);  // sim.cpp
 
 void RegisterController(py::module_& m) {
   py::class_<PyController>(m, "Controller", R"doc(The adaptive controller (control::AdaptiveController): odometry in,
@@ -112,7 +113,7 @@ naming the field for an invalid config or a config/model mismatch.)doc")
           "set_goal",
           [](PyController& self, const CArray<double>& waypoints) {
             CheckShape("waypoints", waypoints, {-1, 3});
-            std::vector<sim::Waypoint> route;
+            std::vector<Waypoint> route;
             for (py::ssize_t i = 0; i < waypoints.shape(0); ++i) {
               route.push_back({waypoints.at(i, 0), waypoints.at(i, 1), waypoints.at(i, 2)});
             }

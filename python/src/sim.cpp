@@ -51,14 +51,14 @@ py::array_t<double> FromState(const State& s) {
 
 }  // namespace
 
-py::array_t<double> TreesArray(const std::vector<sim::Tree>& trees) { return FromCircles(trees); }
-py::array_t<double> WaypointsArray(const std::vector<sim::Waypoint>& waypoints) { return FromCircles(waypoints); }
+py::array_t<double> TreesArray(const std::vector<Tree>& trees) { return FromCircles(trees); }
+py::array_t<double> WaypointsArray(const std::vector<Waypoint>& waypoints) { return FromCircles(waypoints); }
 
 void RegisterSim(py::module_& m) {
   py::class_<sim::World, WorldPtr>(m, "World", "Terrain map, trees and waypoints (world frame, m). Immutable.")
       .def(py::init([](const std::string& terrain, const py::object& trees, const py::object& waypoints) {
-             return std::make_shared<sim::World>(sim::TerrainMap::Uniform(terrain), ToCircles<sim::Tree>("trees", trees),
-                                                       ToCircles<sim::Waypoint>("waypoints", waypoints));
+             return std::make_shared<sim::World>(sim::TerrainMap::Uniform(terrain), ToCircles<Tree>("trees", trees),
+                                                       ToCircles<Waypoint>("waypoints", waypoints));
            }),
            py::arg("terrain") = "scene0", py::arg("trees") = py::none(), py::arg("waypoints") = py::none(),
            R"doc(The whole plane is library terrain `terrain` ("scene0" pavement .. "scene1" ice, "ice", "pavement");

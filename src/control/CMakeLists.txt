@@ -5,6 +5,6 @@ file(GLOB control_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 if(control_sources)
   terrafe_add_library(control
     SOURCES ${control_sources}
-    DEPS terrafe::models terrafe::adapt terrafe::sim Eigen3::Eigen Threads::Threads
+    DEPS terrafe::models terrafe::adapt Eigen3::Eigen Threads::Threads
     PRIVATE_DEPS DNNL::dnnl yaml-cpp fmt::fmt)
 endif()

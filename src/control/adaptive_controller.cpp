@@ -201,7 +201,7 @@ void AdaptiveController::SetScene(const PlanningScene& scene) {
   mppi_->SetScene(scene_);
 }
 
-void AdaptiveController::SetGoal(const std::vector<sim::Waypoint>& route) {
+void AdaptiveController::SetGoal(const std::vector<Waypoint>& route) {
   scene_.waypoints = route;
   next_waypoint_ = 0;
   mppi_->SetScene(scene_);

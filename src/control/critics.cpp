@@ -133,7 +133,7 @@ class PathCritic : public Critic {
     return true;
   }
 
-  std::vector<sim::Waypoint> waypoints_;
+  std::vector<Waypoint> waypoints_;
   std::vector<double> legs_after_;
 
  private:
@@ -246,7 +246,7 @@ class WaypointProgressCritic final : public PathCritic {
 // Signed distance from the footprint rectangle (length along the heading) at (x, y, psi)
 // to the disc of a tree: <= 0 when they touch or overlap.
 inline double FootprintToTree(double x, double y, double psi, double half_length, double half_width,
-                              const sim::Tree& tree) {
+                              const Tree& tree) {
   const double c = std::cos(psi), s = std::sin(psi);
   const double dx = tree.x - x, dy = tree.y - y;
   const double lx = std::abs(c * dx + s * dy), ly = std::abs(-s * dx + c * dy);
@@ -271,7 +271,7 @@ class TreeClearanceCritic final : public Critic {
     nx_ = ny_ = 0;
     if (trees_.empty()) return;
     const double reach = circumradius_ + margin_ + margin_per_speed_ * kMaxSpeedMps + 2.0 * resolution_;
-    const auto [x0, x1, y0, y1] = sim::BoundsOfTrees(trees_);
+    const auto [x0, x1, y0, y1] = BoundsOfTrees(trees_);
     x0_ = x0 - reach;
     y0_ = y0 - reach;
     nx_ = static_cast<int>(std::ceil((x1 + reach - x0_) / resolution_)) + 1;
@@ -370,7 +370,7 @@ class TreeClearanceCritic final : public Critic {
   double margin_ = 0.5;
   double margin_per_speed_ = 0.3;
   double resolution_ = 0.1;
-  std::vector<sim::Tree> trees_;
+  std::vector<Tree> trees_;
   double half_length_ = 0.76, half_width_ = 0.69, circumradius_ = 1.03;
   double x0_ = 0.0, y0_ = 0.0;
   int nx_ = 0, ny_ = 0;

@@ -15,6 +15,7 @@
 #include "terrafe/control/controller_config.h"
 #include "terrafe/control/recovery.h"
 #include "terrafe/control/rollout_models.h"
+#include "terrafe/experiments/oracle_rollout.h"
 #include "terrafe/core/body_frame.h"
 #include "terrafe/core/file_io.h"
 #include "terrafe/core/options.h"
@@ -421,13 +422,13 @@ NavigationRun RunNavigation(const NavigationOptions& options, const std::filesys
     // One controller per trial: its MPPI noise stream is seeded from the trial's seed.
     control::ControllerConfig trial_config = controller_config;
     trial_config.mppi.seed = options.mppi.seed ^ (r.seed * 0x9e3779b97f4a7c15ULL);
-    std::shared_ptr<control::OracleRollout> oracle;
+    std::shared_ptr<OracleRollout> oracle;
     std::unique_ptr<control::AdaptiveController> controller;
     if (learned.bases != nullptr) {
       controller = std::make_unique<control::AdaptiveController>(learned.bases, trial_config,
                                                                  learned.is_fe ? learned.prior : Eigen::VectorXd());
     } else if (options.model == "oracle") {
-      oracle = std::make_shared<control::OracleRollout>(simulator, options.num_threads, options.oracle_physics_dt_s);
+      oracle = std::make_shared<OracleRollout>(simulator, options.num_threads, options.oracle_physics_dt_s);
       controller = std::make_unique<control::AdaptiveController>(oracle, trial_config);
     } else {
       controller = std::make_unique<control::AdaptiveController>(std::make_shared<control::UnicycleRollout>(),

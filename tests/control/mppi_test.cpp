@@ -72,7 +72,7 @@ TEST(Mppi, ConvergesThroughTheFullCriticSetAvoidingATree) {
     const MppiStepInfo info = mppi.Step(x);
     ASSERT_EQ(info.status, MppiStatus::kOk) << info.reason;
     x = Advance(model, x, info.command, 0.1);
-    EXPECT_FALSE(sim::FootprintIntersectsCircle({x[kPx], x[kPy], x[kPsi]}, 1.52, 1.38, 6.0, 0.0, 0.4))
+    EXPECT_FALSE(FootprintIntersectsCircle({x[kPx], x[kPy], x[kPsi]}, 1.52, 1.38, 6.0, 0.0, 0.4))
         << "step " << step << " at " << x[kPx] << ", " << x[kPy];
     reached = std::hypot(x[kPx] - 12.0, x[kPy]) < 1.0;
   }

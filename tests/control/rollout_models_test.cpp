@@ -9,7 +9,6 @@
 #include "terrafe/core/body_frame.h"
 #include "terrafe/models/function_encoder.h"
 #include "terrafe/models/unicycle.h"
-#include "terrafe/sim/terrain.h"
 
 namespace terrafe::control {
 namespace {
@@ -100,27 +99,6 @@ TEST(RolloutModels, ReferenceNeuralMatchesTheFunctionEncoderStepByStep) {
     }
   }
   EXPECT_THROW(rollout.SetCoefficients(std::vector<double>{1.0}), std::invalid_argument);
-}
-
-TEST(RolloutModels, OracleMatchesTheSimulator) {
-  sim::Simulator simulator(sim::SimulatorOptions{}, sim::SceneTerrain("scene1"), "ice");
-  simulator.Reset(State{0, 0, 0.3, 0, 0, 0});
-  simulator.Step(Command{1.5, 0.2}, 1.0);  // moving, with wheel states away from rolling
-  OracleRollout oracle(simulator, 2);
-  oracle.SetVehicleState(simulator.vehicle_state());
-  Rng rng(3);
-  const int k = 3, t = 10;
-  const auto u = RandomControls(rng, k, t);
-  std::vector<float> states(k * (t + 1) * 6);
-  oracle.Rollout(simulator.state().ToArray(), u, k, t, 0.1f, states);
-  for (int s = 0; s < k; ++s) {
-    sim::Simulator copy = simulator;
-    for (int i = 0; i < t; ++i) {
-      copy.Step(Command{u[(s * t + i) * 2], u[(s * t + i) * 2 + 1]}, 0.1);
-      const StateArray x = copy.state().ToArray();
-      for (int c = 0; c < 6; ++c) EXPECT_NEAR(states[(s * (t + 1) + i + 1) * 6 + c], x[c], 1e-4 * (1 + std::abs(x[c])));
-    }
-  }
 }
 
 }  // namespace

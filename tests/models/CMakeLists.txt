@@ -44,6 +44,18 @@ foreach(runtime models control)
   endif()
 endforeach()
 
+# Layering (DESIGN.md): the runtime does not depend on the simulator or the experiments.
+foreach(runtime models adapt control)
+  if(TARGET terrafe::${runtime})
+    terrafe_link_closure(terrafe::${runtime} closure)
+    string(REPLACE ";" "|" closure "${closure}")
+    add_test(NAME ${runtime}_link_interface_has_no_sim
+             COMMAND ${CMAKE_COMMAND} -DTARGET=terrafe::${runtime} "-DCLOSURE=${closure}"
+                     "-DFORBIDDEN=terrafe::sim|terrafe::experiments|terrafe::train|sim|experiments|train"
+                     -P ${CMAKE_CURRENT_SOURCE_DIR}/check_no_torch.cmake)
+  endif()
+endforeach()
+
 if(TARGET terrafe::control)
   add_executable(runtime_link_probe runtime_link_probe.cpp)
   target_link_libraries(runtime_link_probe PRIVATE terrafe::control)

@@ -1,6 +1,8 @@
 # cmake -DTARGET=name -DCLOSURE="a|b|..." -P check_no_torch.cmake: fails when the link
 # closure of a runtime target names LibTorch. cmake -DBINARY=path -P ...: fails when
 # `ldd` of the binary lists a LibTorch library (or the binary cannot be inspected).
+# With -DFORBIDDEN="terrafe::sim|...", the closure must not contain those targets either
+# (the layering: the controller's libraries do not depend on the simulator).
 set(torch_pattern "(^|[/|])(torch|torch_cpu|torch_library|c10|caffe2|kineto)([|.]|$)|libtorch|libc10")
 if(DEFINED CLOSURE)
   string(REPLACE "|" ";" items "${CLOSURE}")
@@ -13,6 +15,15 @@ if(DEFINED CLOSURE)
       message(FATAL_ERROR "${TARGET} links LibTorch through '${item}' (closure: ${CLOSURE})")
     endif()
   endforeach()
+  if(DEFINED FORBIDDEN)
+    string(REPLACE "|" ";" forbidden "${FORBIDDEN}")
+    foreach(item ${items})
+      list(FIND forbidden "${item}" index)
+      if(NOT index EQUAL -1)
+        message(FATAL_ERROR "${TARGET} depends on ${item}, which the layering forbids (closure: ${CLOSURE})")
+      endif()
+    endforeach()
+  endif()
   message(STATUS "${TARGET}: ${count} libraries in the link closure, none of them LibTorch: ${CLOSURE}")
 endif()
 if(DEFINED BINARY)

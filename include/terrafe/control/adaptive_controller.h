@@ -135,7 +135,7 @@ class AdaptiveController {
   // The static world the critics see (trees, the route's waypoints, footprint). May allocate.
   void SetScene(const PlanningScene& scene);
   // The route alone (replaces the scene's waypoints, back to the first). May allocate.
-  void SetGoal(const std::vector<sim::Waypoint>& route);
+  void SetGoal(const std::vector<Waypoint>& route);
   // The waypoint the robot heads for now (index into the route).
   void SetNextWaypoint(int index);
 

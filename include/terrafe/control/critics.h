@@ -54,14 +54,14 @@
 #include <nlohmann/json.hpp>
 
 #include "terrafe/core/types.h"
-#include "terrafe/sim/world.h"
+#include "terrafe/core/planning_geometry.h"
 
 namespace terrafe::control {
 
 // The static part of the planning problem: set once per world (may allocate).
 struct PlanningScene {
-  std::vector<sim::Waypoint> waypoints;  // visited in order
-  std::vector<sim::Tree> trees;
+  std::vector<Waypoint> waypoints;  // visited in order
+  std::vector<Tree> trees;
   double footprint_length_m = 1.52;  // collision rectangle centred on the robot, along its heading
   double footprint_width_m = 1.38;
 };

@@ -6,10 +6,18 @@
 #include <string>
 #include <vector>
 
+#include "terrafe/core/planning_geometry.h"
 #include "terrafe/core/se2.h"
 #include "terrafe/sim/terrain.h"
 
 namespace terrafe::sim {
+
+// The planning geometry lives in core (shared with control); sim uses it under its old names.
+using terrafe::BoundsOfTrees;
+using terrafe::FootprintIntersectsCircle;
+using terrafe::Tree;
+using terrafe::TreeBounds;
+using terrafe::Waypoint;
 
 // Terrain as a function of position: a default terrain plus regions, each region
 // assigning one terrain; where regions overlap, the one added last wins.
@@ -56,25 +64,6 @@ class TerrainMap {
   std::vector<Region> regions_;
 };
 
-struct Tree {
-  double x = 0.0;
-  double y = 0.0;
-  double radius = 0.2;
-};
-
-// The axis-aligned box that holds every tree's disc; `trees` must not be empty.
-struct TreeBounds {
-  double x_min = 0.0, x_max = 0.0, y_min = 0.0, y_max = 0.0;
-};
-TreeBounds BoundsOfTrees(const std::vector<Tree>& trees);
-
-// A goal point; reached when the robot's centre comes within `radius`.
-struct Waypoint {
-  double x = 0.0;
-  double y = 0.0;
-  double radius = 1.0;
-};
-
 // Recorded when the robot's footprint starts touching a tree (once per contact episode).
 struct CollisionEvent {
   double time = 0.0;   // s
@@ -84,11 +73,6 @@ struct CollisionEvent {
   double speed = 0.0;  // |(vx, vy)| just before the contact, m/s
   int tree = -1;       // index into World::trees()
 };
-
-// True when the rectangle length × width centred at `pose` (length along its heading),
-// grown by `margin` on every side, intersects the disc (cx, cy, radius). Touching counts.
-bool FootprintIntersectsCircle(const Pose2& pose, double length, double width, double cx, double cy,
-                               double radius, double margin = 0.0);
 
 // Immutable after construction (share it between simulators); trees are indexed by a
 // uniform grid so that collision queries cost O(trees near the robot).

@@ -1,0 +1,45 @@
+#include "terrafe/experiments/oracle_rollout.h"
+
+#include <cmath>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "terrafe/core/rng.h"
+#include "terrafe/sim/terrain.h"
+
+namespace terrafe::experiments {
+namespace {
+
+std::vector<float> RandomControls(Rng& rng, int k, int t) {
+  std::vector<float> u(static_cast<std::size_t>(k) * t * 2);
+  for (std::size_t i = 0; i < u.size(); i += 2) {
+    u[i] = static_cast<float>(rng.Uniform(-0.5, 3.0));
+    u[i + 1] = static_cast<float>(rng.Uniform(-1.0, 1.0));
+  }
+  return u;
+}
+
+TEST(OracleRollout, MatchesTheSimulator) {
+  sim::Simulator simulator(sim::SimulatorOptions{}, sim::SceneTerrain("scene1"), "ice");
+  simulator.Reset(State{0, 0, 0.3, 0, 0, 0});
+  simulator.Step(Command{1.5, 0.2}, 1.0);  // moving, with wheel states away from rolling
+  OracleRollout oracle(simulator, 2);
+  oracle.SetVehicleState(simulator.vehicle_state());
+  Rng rng(3);
+  const int k = 3, t = 10;
+  const auto u = RandomControls(rng, k, t);
+  std::vector<float> states(k * (t + 1) * 6);
+  oracle.Rollout(simulator.state().ToArray(), u, k, t, 0.1f, states);
+  for (int s = 0; s < k; ++s) {
+    sim::Simulator copy = simulator;
+    for (int i = 0; i < t; ++i) {
+      copy.Step(Command{u[(s * t + i) * 2], u[(s * t + i) * 2 + 1]}, 0.1);
+      const StateArray x = copy.state().ToArray();
+      for (int c = 0; c < 6; ++c) EXPECT_NEAR(states[(s * (t + 1) + i + 1) * 6 + c], x[c], 1e-4 * (1 + std::abs(x[c])));
+    }
+  }
+}
+
+}  // namespace
+}  // namespace terrafe::experiments
