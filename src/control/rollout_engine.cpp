@@ -23,184 +23,19 @@
 #include "terrafe/core/thread_pool.h"
 #include "terrafe/models/model_config.h"
 
+#include "aligned_buffer.h"
+#include "engine_threads.h"
+#include "rollout_kernels.h"
+
 namespace terrafe::control {
 namespace {
 
+using namespace detail;  // the engine's internal kernels, buffers and thread control
 using dnnl::memory;
 using DataType = memory::data_type;
 
-constexpr int kIn = models::ModelConfig::kInputDim;    // [s (6), u (2)]
 constexpr int kOut = models::ModelConfig::kOutputDim;  // ds/dt (6)
 constexpr int kSplitK = 4 * kIn;                        // the split-bf16 input layer's K
-
-// ---------------------------------------------------------------------------------------
-// OpenMP thread count of the calling thread. oneDNN (Debian: OpenMP runtime) splits each
-// primitive over omp_get_max_threads() of the thread that executes it; libgomp is already
-// loaded as oneDNN's dependency, so it is reached without linking OpenMP ourselves.
-class OmpControl {
- public:
-  OmpControl() {
-#if DNNL_CPU_THREADING_RUNTIME == DNNL_RUNTIME_OMP
-    set_ = reinterpret_cast<void (*)(int)>(dlsym(RTLD_DEFAULT, "omp_set_num_threads"));
-    get_ = reinterpret_cast<int (*)()>(dlsym(RTLD_DEFAULT, "omp_get_max_threads"));
-#endif
-  }
-  int Get() const { return get_ != nullptr ? get_() : 1; }
-  void Set(int n) const {
-    if (set_ != nullptr) set_(n);
-  }
-
- private:
-  void (*set_)(int) = nullptr;
-  int (*get_)() = nullptr;
-};
-
-// Restores the calling thread's OpenMP thread count on scope exit.
-class ScopedOmpThreads {
- public:
-  ScopedOmpThreads(const OmpControl& omp, int n) : omp_(omp), saved_(omp.Get()) {
-    if (saved_ != n) omp_.Set(n);
-  }
-  ~ScopedOmpThreads() {
-    if (omp_.Get() != saved_) omp_.Set(saved_);
-  }
-  ScopedOmpThreads(const ScopedOmpThreads&) = delete;
-  ScopedOmpThreads& operator=(const ScopedOmpThreads&) = delete;
-
- private:
-  const OmpControl& omp_;
-  int saved_;
-};
-
-int AvailableCores() {
-  cpu_set_t set;
-  CPU_ZERO(&set);
-  if (sched_getaffinity(0, sizeof(set), &set) == 0) return std::max(1, CPU_COUNT(&set));
-  return std::max(1u, std::thread::hardware_concurrency());
-}
-
-// ---------------------------------------------------------------------------------------
-// 64-byte aligned raw storage that oneDNN memory objects wrap.
-struct FreeDeleter {
-  void operator()(void* p) const { std::free(p); }
-};
-using AlignedBytes = std::unique_ptr<std::byte, FreeDeleter>;
-
-std::uint64_t AlignedSize(std::uint64_t bytes) { return (std::max<std::uint64_t>(bytes, 1) + 63) / 64 * 64; }
-
-AlignedBytes AllocateAligned(std::size_t bytes) {
-  const std::size_t rounded = AlignedSize(bytes);
-  void* p = std::aligned_alloc(64, rounded);
-  if (p == nullptr) throw std::bad_alloc();
-  std::memset(p, 0, rounded);
-  return AlignedBytes(static_cast<std::byte*>(p));
-}
-
-// fp32 -> bf16, round to nearest even, NaN kept NaN.
-std::uint16_t ToBf16Scalar(float f) {
-  std::uint32_t u;
-  std::memcpy(&u, &f, sizeof(u));
-  if ((u & 0x7fffffffu) > 0x7f800000u) return static_cast<std::uint16_t>((u >> 16) | 0x40u);
-  u += 0x7fffu + ((u >> 16) & 1u);
-  return static_cast<std::uint16_t>(u >> 16);
-}
-
-__attribute__((target("avx512f,avx512bw,avx512vl,avx512bf16"))) void ToBf16Avx512(const float* src, std::uint16_t* dst,
-                                                                                  std::size_t n) {
-  std::size_t i = 0;
-  for (; i + 16 <= n; i += 16) {
-    const __m256bh packed = _mm512_cvtneps_pbh(_mm512_loadu_ps(src + i));
-    _mm256_storeu_si256(reinterpret_cast<__m256i*>(dst + i), reinterpret_cast<const __m256i&>(packed));
-  }
-  for (; i < n; ++i) dst[i] = ToBf16Scalar(src[i]);
-}
-
-void ToBf16(const float* src, std::uint16_t* dst, std::size_t n, bool avx512bf16) {
-  if (avx512bf16) {
-    ToBf16Avx512(src, dst, n);
-    return;
-  }
-  for (std::size_t i = 0; i < n; ++i) dst[i] = ToBf16Scalar(src[i]);
-}
-
-// The K = 8 input layer, hand-vectorised: out[r] = relu(b + W x[r]) for the stage
-// inputs x [rows][8], written as fp32 or bf16 for the oneDNN layers that follow (fuses
-// the activation and the bf16 conversion; oneDNN's matmul at K = 8 runs far below peak
-// and bf16 would need an extra pass over its output). For each block of 16 outputs the
-// 8 weight columns stay in registers while the rows stream through.
-// wt: [8][width] (W transposed), b: [width]. ReLU as max(0, a) keeps NaN (vmaxps returns
-// its second operand when either is NaN).
-template <bool kBf16Out>
-__attribute__((target("avx512f,avx512bw,avx512vl,avx512bf16"))) void InputLayerAvx512(const float* x, int rows,
-                                                                                      const float* wt, const float* b,
-                                                                                      int width, void* out) {
-  const __m512 zero = _mm512_setzero_ps();
-  for (int o = 0; o < width; o += 16) {
-    const int left = width - o;
-    const auto mask = static_cast<__mmask16>(left >= 16 ? 0xffffu : (1u << left) - 1u);
-    const __m512 bias = _mm512_maskz_loadu_ps(mask, b + o);
-    __m512 w[kIn];
-    for (int c = 0; c < kIn; ++c) w[c] = _mm512_maskz_loadu_ps(mask, wt + static_cast<std::ptrdiff_t>(c) * width + o);
-    for (int r = 0; r < rows; ++r) {
-      const float* xr = x + static_cast<std::ptrdiff_t>(r) * kIn;
-      // Two accumulation chains to hide the FMA latency.
-      __m512 a0 = _mm512_fmadd_ps(_mm512_set1_ps(xr[0]), w[0], bias);
-      __m512 a1 = _mm512_mul_ps(_mm512_set1_ps(xr[1]), w[1]);
-      a0 = _mm512_fmadd_ps(_mm512_set1_ps(xr[2]), w[2], a0);
-      a1 = _mm512_fmadd_ps(_mm512_set1_ps(xr[3]), w[3], a1);
-      a0 = _mm512_fmadd_ps(_mm512_set1_ps(xr[4]), w[4], a0);
-      a1 = _mm512_fmadd_ps(_mm512_set1_ps(xr[5]), w[5], a1);
-      a0 = _mm512_fmadd_ps(_mm512_set1_ps(xr[6]), w[6], a0);
-      a1 = _mm512_fmadd_ps(_mm512_set1_ps(xr[7]), w[7], a1);
-      const __m512 h = _mm512_maskz_max_ps(static_cast<__mmask16>(0xffff), zero, _mm512_add_ps(a0, a1));
-      const std::ptrdiff_t at = static_cast<std::ptrdiff_t>(r) * width + o;
-      if constexpr (kBf16Out) {
-        const __m256bh packed = _mm512_cvtneps_pbh(h);
-        _mm256_mask_storeu_epi16(static_cast<std::uint16_t*>(out) + at, mask, reinterpret_cast<const __m256i&>(packed));
-      } else {
-        _mm512_mask_storeu_ps(static_cast<float*>(out) + at, mask, h);
-      }
-    }
-  }
-}
-
-// Rows of 8 floats -> rows of 32 bf16 [hi(8) lo(8) hi(8) lo(8)], hi = bf16(x),
-// lo = bf16(x − hi): the split input of the AMX input layer (rows must be even-padded:
-// the buffers hold capacity rows rounded up to 2).
-__attribute__((target("avx512f,avx512bw,avx512vl,avx512bf16"))) void SplitBf16Rows(const float* x, int rows,
-                                                                                   std::uint16_t* z) {
-  for (int r = 0; r < rows; r += 2) {
-    const __mmask16 mask = static_cast<__mmask16>(r + 1 < rows ? 0xffffu : 0x00ffu);
-    const __m512 v = _mm512_maskz_loadu_ps(mask, x + static_cast<std::ptrdiff_t>(r) * kIn);
-    const __m256bh hi = _mm512_cvtneps_pbh(v);
-    // The maskz forms (all lanes) avoid GCC's maybe-uninitialized false positive.
-    const __mmask16 all = 0xffffu;
-    const __m512 hi_f = _mm512_castsi512_ps(
-        _mm512_maskz_slli_epi32(all, _mm512_maskz_cvtepu16_epi32(all, reinterpret_cast<const __m256i&>(hi)), 16));
-    const __m256bh lo = _mm512_cvtneps_pbh(_mm512_sub_ps(v, hi_f));
-    const __m256i h = reinterpret_cast<const __m256i&>(hi), l = reinterpret_cast<const __m256i&>(lo);
-    for (int q = 0; q < 2 && r + q < rows; ++q) {
-      const __m128i hq = q == 0 ? _mm256_castsi256_si128(h) : _mm256_extracti128_si256(h, 1);
-      const __m128i lq = q == 0 ? _mm256_castsi256_si128(l) : _mm256_extracti128_si256(l, 1);
-      auto* row = reinterpret_cast<__m128i*>(z + static_cast<std::ptrdiff_t>(r + q) * 32);
-      _mm_storeu_si128(row + 0, hq);
-      _mm_storeu_si128(row + 1, lq);
-      _mm_storeu_si128(row + 2, hq);
-      _mm_storeu_si128(row + 3, lq);
-    }
-  }
-}
-
-// A float rounded to bf16 (nearest even) and back, for the weight split.
-float RoundToBf16(float f) {
-  std::uint32_t u = 0;
-  std::memcpy(&u, &f, sizeof(u));
-  u += 0x7fffu + ((u >> 16) & 1u);
-  u &= 0xffff0000u;
-  float out = 0.0f;
-  std::memcpy(&out, &u, sizeof(out));
-  return out;
-}
 
 dnnl::algorithm EltwiseOf(models::Activation activation, float* alpha) {
   *alpha = 0.0f;
@@ -214,18 +49,6 @@ dnnl::algorithm EltwiseOf(models::Activation activation, float* alpha) {
       return dnnl::algorithm::eltwise_swish;  // x·σ(αx)
   }
   throw std::invalid_argument("NeuralRolloutEngine: unknown activation");
-}
-
-// One model input row [0, 0, 0, vx, vy, wz, v, w] from a state s [6] and a command u [2];
-// returns false when any used value is non-finite.
-inline bool FillModelInput(const float* s, const float* u, float* x) {
-  x[0] = x[1] = x[2] = 0.0f;
-  x[3] = s[3];
-  x[4] = s[4];
-  x[5] = s[5];
-  x[6] = u[0];
-  x[7] = u[1];
-  return std::isfinite(s[3] + s[4] + s[5] + u[0] + u[1]);
 }
 
 }  // namespace
@@ -339,7 +162,7 @@ struct NeuralRolloutEngine::Impl {
   std::vector<std::vector<float>> input_wt;      // [basis]: layer-0 W transposed, [8][width]
   std::vector<Worker> workers;
 
-  std::unique_ptr<ThreadPool> pool;  // num_workers threads with the caller; null for one worker
+  std::shared_ptr<ThreadPool> pool;  // options.thread_pool, or num_workers threads of its own; null for one worker
   const float* active_alpha = nullptr;  // this call's α: `alpha` or `call_alpha`
   std::vector<float> call_alpha;        // [k]: coefficients passed with a Rollout() call
   Job job;
@@ -411,7 +234,7 @@ void NeuralRolloutEngine::Impl::Build() {
   }
 
   // The workers' threads start once; each Rollout() is one fork-join over them.
-  if (num_workers > 1) pool = std::make_unique<ThreadPool>(num_workers);
+  if (num_workers > 1) pool = options.thread_pool != nullptr ? options.thread_pool : std::make_shared<ThreadPool>(num_workers);
 }
 
 namespace {

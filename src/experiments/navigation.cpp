@@ -407,6 +407,8 @@ NavigationRun RunNavigation(const NavigationOptions& options, const std::filesys
   if (learned.is_fe) config["fe_prior"] = std::vector<double>(learned.prior.data(), learned.prior.data() + learned.prior.size());
   WriteFileAtomically(out_dir / "config.json", config.dump(2) + "\n");
   WriteFileAtomically(out_dir / "controller.yaml", control::ToYaml(controller_config));
+  // One set of rollout threads for every trial, shared by the engine and the oracle.
+  const auto pool = std::make_shared<ThreadPool>(options.num_threads);
 
   ProgressBar progress("navigate " + run.label, options.trials);
   for (int trial = 0; trial < options.trials; ++trial) {
@@ -422,13 +424,14 @@ NavigationRun RunNavigation(const NavigationOptions& options, const std::filesys
     // One controller per trial: its MPPI noise stream is seeded from the trial's seed.
     control::ControllerConfig trial_config = controller_config;
     trial_config.mppi.seed = options.mppi.seed ^ (r.seed * 0x9e3779b97f4a7c15ULL);
+    trial_config.engine.thread_pool = pool;
     std::shared_ptr<OracleRollout> oracle;
     std::unique_ptr<control::AdaptiveController> controller;
     if (learned.bases != nullptr) {
       controller = std::make_unique<control::AdaptiveController>(learned.bases, trial_config,
                                                                  learned.is_fe ? learned.prior : Eigen::VectorXd());
     } else if (options.model == "oracle") {
-      oracle = std::make_shared<OracleRollout>(simulator, options.num_threads, options.oracle_physics_dt_s);
+      oracle = std::make_shared<OracleRollout>(simulator, pool, options.oracle_physics_dt_s);
       controller = std::make_unique<control::AdaptiveController>(oracle, trial_config);
     } else {
       controller = std::make_unique<control::AdaptiveController>(std::make_shared<control::UnicycleRollout>(),

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <stdexcept>
+#include <utility>
 
 #include "terrafe/core/se2.h"
 
@@ -13,8 +15,18 @@ OracleRollout::OracleRollout(const sim::Simulator& simulator, int num_threads, d
       world_(simulator.shared_world()),
       physics_dt_(physics_dt_s > 0.0 ? physics_dt_s : simulator.physics_dt()),
       num_threads_(std::max(1, num_threads)),
-      pool_(std::make_unique<ThreadPool>(num_threads_)),
+      pool_(std::make_shared<ThreadPool>(num_threads_)),
       vehicle_state_(simulator.vehicle_state()) {}
+
+OracleRollout::OracleRollout(const sim::Simulator& simulator, std::shared_ptr<ThreadPool> pool, double physics_dt_s)
+    : model_(simulator.model().params()),
+      world_(simulator.shared_world()),
+      physics_dt_(physics_dt_s > 0.0 ? physics_dt_s : simulator.physics_dt()),
+      num_threads_(pool != nullptr ? pool->num_threads() : 0),
+      pool_(std::move(pool)),
+      vehicle_state_(simulator.vehicle_state()) {
+  if (pool_ == nullptr) throw std::invalid_argument("OracleRollout: the shared thread pool is null");
+}
 
 OracleRollout::~OracleRollout() = default;
 

@@ -5,6 +5,8 @@
 
 #include <gtest/gtest.h>
 
+#include "terrafe/core/thread_pool.h"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -290,6 +292,30 @@ TEST(EngineRollout, ThreadingModesAgree) {
   EXPECT_LT(a.max_position, 1e-3);
   EXPECT_LT(b.max_position, 1e-3);
   EXPECT_LT(std::max(a.max_velocity, b.max_velocity), 1e-4);
+}
+
+// Two engines on one shared pool (as the controller's engine and the oracle share one in
+// navigation) roll out exactly what an engine with threads of its own does, and the pool
+// is not consumed: both keep working, in turn.
+TEST(EngineRollout, SharedThreadPoolGivesIdenticalRollouts) {
+  constexpr int K = 24, T = 6;
+  const models::BasisSet bases = test::RandomBasisSet(ModelConfig::PaperFunctionEncoder(), 91);
+  const std::vector<float> u = test::RandomControls(K, T, 92);
+  const auto pool = std::make_shared<ThreadPool>(2);
+  auto run = [&](NeuralRolloutEngine& engine) {
+    engine.SetCoefficients(test::RandomCoefficients(8, 93));
+    std::vector<float> states(K * (T + 1) * 6);
+    engine.Rollout({1, 2, 0.5, 1.0, 0.1, 0.0}, u, K, T, 0.1f, states);
+    return states;
+  };
+  NeuralRolloutEngine own(bases, Options(Precision::kFp32, 32, 2));
+  RolloutEngineOptions shared_options = Options(Precision::kFp32, 32, 2);
+  shared_options.thread_pool = pool;
+  NeuralRolloutEngine first(bases, shared_options), second(bases, shared_options);
+  const std::vector<float> expected = run(own);
+  EXPECT_EQ(run(first), expected);
+  EXPECT_EQ(run(second), expected);
+  EXPECT_EQ(run(first), expected);
 }
 
 TEST(EngineRollout, SampleCountsBelowMaximumAndHorizonZero) {

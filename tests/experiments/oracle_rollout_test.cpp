@@ -1,6 +1,8 @@
 #include "terrafe/experiments/oracle_rollout.h"
 
 #include <cmath>
+#include <memory>
+#include <stdexcept>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -39,6 +41,25 @@ TEST(OracleRollout, MatchesTheSimulator) {
       for (int c = 0; c < 6; ++c) EXPECT_NEAR(states[(s * (t + 1) + i + 1) * 6 + c], x[c], 1e-4 * (1 + std::abs(x[c])));
     }
   }
+}
+
+TEST(OracleRollout, SharedPoolGivesTheSameRolloutsAndNullIsRejected) {
+  sim::Simulator simulator(sim::SimulatorOptions{}, sim::SceneTerrain("scene3"), "s3");
+  simulator.Reset(State{0, 0, 0.0, 0, 0, 0});
+  simulator.Step(Command{1.0, -0.3}, 0.5);
+  Rng rng(5);
+  const int k = 5, t = 6;
+  const auto u = RandomControls(rng, k, t);
+  auto run = [&](OracleRollout& oracle) {
+    oracle.SetVehicleState(simulator.vehicle_state());
+    std::vector<float> states(k * (t + 1) * 6);
+    oracle.Rollout(simulator.state().ToArray(), u, k, t, 0.1f, states);
+    return states;
+  };
+  OracleRollout own(simulator, 2);
+  OracleRollout shared(simulator, std::make_shared<ThreadPool>(2));
+  EXPECT_EQ(run(shared), run(own));
+  EXPECT_THROW(OracleRollout(simulator, std::shared_ptr<ThreadPool>()), std::invalid_argument);
 }
 
 }  // namespace

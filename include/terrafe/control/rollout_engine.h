@@ -13,6 +13,7 @@
 #include <string>
 
 #include "terrafe/control/rollout_model.h"
+#include "terrafe/core/thread_pool.h"
 #include "terrafe/models/basis_set.h"
 
 namespace terrafe::control {
@@ -43,6 +44,11 @@ struct RolloutEngineOptions {
   // layer keeps ~16 mantissa bits (fp32 accumulation) at AMX speed; its output is
   // bf16 like every AMX layer's. Needs avx512_bf16; takes precedence over the fused kernel.
   bool amx_input_layer = false;
+  // A pool to run the workers on, shared with other users (e.g. the simulator oracle or
+  // a second engine), so that one process starts one set of threads; its calls are
+  // serialised (core/thread_pool.h), so sharers never oversubscribe the cores. Null: the
+  // engine starts its own num_threads − 1 threads. Not compared by IsValid.
+  std::shared_ptr<ThreadPool> thread_pool;
   bool IsValid(std::string* error) const;
 };
 

@@ -23,6 +23,9 @@ class OracleRollout final : public control::RolloutModel {
   // and the world; the state rolled out from is set by SetVehicleState. physics_dt_s > 0
   // overrides the simulator's step (coarser is faster; the model is stable to 5 ms).
   OracleRollout(const sim::Simulator& simulator, int num_threads = 2, double physics_dt_s = 0.0);
+  // The same on a pool shared with other users (e.g. the rollout engine), num_threads =
+  // the pool's; throws std::invalid_argument for a null pool.
+  OracleRollout(const sim::Simulator& simulator, std::shared_ptr<ThreadPool> pool, double physics_dt_s = 0.0);
   ~OracleRollout() override;
 
   std::string name() const override { return "oracle"; }
@@ -39,7 +42,7 @@ class OracleRollout final : public control::RolloutModel {
   std::shared_ptr<const sim::World> world_;
   double physics_dt_;
   int num_threads_;
-  std::unique_ptr<ThreadPool> pool_;  // started once, reused by every Rollout()
+  std::shared_ptr<ThreadPool> pool_;  // started once (or shared), reused by every Rollout()
   sim::VehicleState vehicle_state_;
   bool have_state_ = false;
 };
