@@ -38,30 +38,27 @@ struct NavigateArgs {
   CLI::Option* change_detection_flag = nullptr;
   CLI::Option* no_recovery = nullptr;
   std::string adapt_method = "rls";
-  std::string prior_logs = "out/logs15";
+  std::string prior_logs;
   bool change_detection = false;
-  // Issue 12 (D.20, D.22, A.5): which flags were given, so a --mppi file's K and T win
-  // over the defaults, and an explicit --prior-logs must exist.
+  // Which flags were given, so a --mppi file's K and T win over the defaults.
   bool quiet = false;
   const CLI::Option* samples_flag = nullptr;
   const CLI::Option* horizon_flag = nullptr;
-  const CLI::Option* prior_logs_flag = nullptr;
 };
 
-// Issue 12 (D.22): an explicit --prior-logs must hold training-scene logs; the default
-// may be absent, and then the FE prior is uniform, said once before any work.
+// An explicit --prior-logs must hold training-scene logs (checked before any work).
 std::filesystem::path ResolvePriorLogs(const NavigateArgs& args) {
+  if (args.prior_logs.empty()) return {};
   const std::filesystem::path dir = args.prior_logs;
   bool has_logs = false;
   for (const auto& scene : experiments::PaperTrainScenes()) {
     has_logs = has_logs || std::filesystem::exists(dir / scene / "odom.csv");
   }
-  const bool explicit_flag = args.prior_logs_flag != nullptr && args.prior_logs_flag->count() > 0;
-  if (explicit_flag && !args.prior_logs.empty() && !has_logs) {
+  if (!has_logs) {
     ThrowUsageError("--prior-logs " + args.prior_logs + ": no training-scene logs (<dir>/scene*/odom.csv of " +
                     "scene0 scene2 scene3 scene4 scene6 scene7) there");
   }
-  return has_logs ? dir : std::filesystem::path();
+  return dir;
 }
 
 // Issue 12 (A.5): --terrain NAME or FILE.json (a file that defines exactly one terrain).
@@ -115,17 +112,6 @@ void Run(const NavigateArgs& args) {
   base.prior_logs = ResolvePriorLogs(args);
   // Every range before any output or work (OptionsError: exit 2).
   Validate(base);
-  const bool any_learned = std::any_of(args.models.begin(), args.models.end(),
-                                       [](const std::string& m) { return m != "unicycle" && m != "oracle"; });
-  if (any_learned && !args.quiet) {
-    if (base.prior_logs.empty()) {
-      std::fprintf(stderr, "navigate: FE prior = uniform 1/k (no training-scene logs at %s; give --prior-logs DIR)\n",
-                   args.prior_logs.c_str());
-    } else {
-      std::fprintf(stderr, "navigate: FE prior = mean of the per-scene fits on the logs under %s\n",
-                   base.prior_logs.c_str());
-    }
-  }
   const std::filesystem::path root = std::filesystem::path(args.out) / (base.world + "-" + base.terrain);
   std::vector<experiments::NavigationRun> runs;
   for (std::size_t i = 0; i < args.models.size(); ++i) {
@@ -198,11 +184,10 @@ void RegisterNavigate(CLI::App& app) {
       cmd->add_flag("--change-detection", args->change_detection, "FE: re-adapt on detected terrain changes");
   args->no_recovery = cmd->add_flag("--no-recovery{false}", o.recovery.enabled,
                 "disable the contact/stuck back-off (control/recovery.h) that takes over from MPPI");
-  args->prior_logs_flag =
-      cmd->add_option("--prior-logs", args->prior_logs,
-                      "training-scene logs (<dir>/scene*/odom.csv) for the FE prior (mean of per-scene fits); given, "
-                      "it must hold them; the default, when absent, leaves a uniform prior (said on stderr)")
-          ->capture_default_str();
+  cmd->add_option("--prior-logs", args->prior_logs,
+                      "FE prior from these training-scene logs (<dir>/scene*/odom.csv: mean of per-scene fits) "
+                      "instead of the model's own prior (the default: computed by training from its scenes; "
+                      "1/k for a model without one); the source is said on stderr and in config.json");
   cmd->add_option("--plot-rollouts", o.plot_rollouts, "sampled rollouts drawn per snapshot")->capture_default_str();
   cmd->add_option("--plot-every", o.plot_every_steps, "control steps between rollout snapshots")
       ->capture_default_str();

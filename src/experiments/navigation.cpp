@@ -25,6 +25,7 @@
 #include "terrafe/experiments/datasets.h"
 #include "terrafe/experiments/one_step_eval.h"
 #include "terrafe/models/checkpoint.h"
+#include "terrafe/models/runtime_model.h"
 #include "terrafe/sim/simulator.h"
 #include "terrafe/sim/terrain.h"
 #include "terrafe/train/checkpoint_io.h"
@@ -46,34 +47,56 @@ sim::TerrainMap MakeTerrain(const NavigationOptions& o) {
   return map;
 }
 
-// The learned model: its bases, the rollout model and (FE) the adapter.
+// The learned model: its bases and (FE) the prior α the controller starts from.
 struct LearnedModel {
   std::shared_ptr<const models::BasisSet> bases;
   bool is_fe = false;
   Eigen::VectorXd prior;
+  std::string prior_source;  // where the prior came from, for the config and the log
+  std::string loaded_from;   // "runtime model" (no LibTorch) | "LibTorch checkpoint"
 };
 
+// The model as a robot loads it: the runtime model (models::LoadModel) with its prior α,
+// which training computed from its own scenes. A checkpoint folder without a runtime model
+// (older runs) is read through the LibTorch loader. Explicit prior logs replace the
+// model's prior by the mean of per-scene fits on those logs.
 LearnedModel LoadLearned(const NavigationOptions& o) {
-  const auto dir = ResolveCheckpointDir(o.model);
-  auto loaded = train::LoadCheckpoint(dir);
   LearnedModel m;
-  m.is_fe = loaded.manifest.model.kind == models::ModelKind::kFunctionEncoder;
-  m.bases = std::make_shared<const models::BasisSet>(std::move(loaded.bases));
-  if (m.is_fe) {
-    const int k = m.bases->num_bases();
-    m.prior = Eigen::VectorXd::Constant(k, 1.0 / k);
-    if (!o.prior_logs.empty()) {
-      std::vector<std::filesystem::path> runs;
-      for (const auto& scene : PaperTrainScenes()) {
-        if (std::filesystem::exists(o.prior_logs / scene / "odom.csv")) runs.push_back(o.prior_logs / scene);
-      }
-      if (runs.empty()) {
-        std::fprintf(stderr, "navigate: no training-scene logs under %s: FE prior = 1/k\n", o.prior_logs.c_str());
-      } else {
-        const auto sets = LoadRuns(runs, data::PreprocessOptions{}).sets;
-        m.prior = adapt::MeanTerrainCoefficients(*m.bases, sets, m.bases->config().ridge_lambda, 20, 1000);
-      }
+  std::vector<double> model_prior;
+  std::vector<std::string> model_prior_scenes;
+  try {
+    auto runtime = models::LoadModel(o.model);
+    model_prior = runtime.manifest.prior.alpha;
+    model_prior_scenes = runtime.manifest.prior.scenes;
+    m.bases = std::make_shared<const models::BasisSet>(std::move(runtime.bases));
+    m.loaded_from = "runtime model";
+  } catch (const models::RuntimeModelError&) {
+    auto loaded = train::LoadCheckpoint(ResolveCheckpointDir(o.model));
+    m.bases = std::make_shared<const models::BasisSet>(std::move(loaded.bases));
+    m.loaded_from = "LibTorch checkpoint";
+  }
+  m.is_fe = m.bases->config().kind == models::ModelKind::kFunctionEncoder;
+  if (!m.is_fe) return m;
+  const int k = m.bases->num_bases();
+  m.prior = Eigen::VectorXd::Constant(k, 1.0 / k);
+  m.prior_source = "uniform 1/k (the model has no prior and no --prior-logs were given)";
+  if (!o.prior_logs.empty()) {
+    std::vector<std::filesystem::path> runs;
+    for (const auto& scene : PaperTrainScenes()) {
+      if (std::filesystem::exists(o.prior_logs / scene / "odom.csv")) runs.push_back(o.prior_logs / scene);
     }
+    if (runs.empty()) {
+      throw Error("navigate: no training-scene logs (<dir>/scene*/odom.csv) under " + o.prior_logs.string() +
+                  " for the FE prior");
+    }
+    const auto sets = LoadRuns(runs, data::PreprocessOptions{}).sets;
+    m.prior = adapt::MeanTerrainCoefficients(*m.bases, sets, m.bases->config().ridge_lambda, 20, 1000);
+    m.prior_source = "mean of the per-scene fits on the logs under " + o.prior_logs.string();
+  } else if (static_cast<int>(model_prior.size()) == k) {
+    m.prior = Eigen::Map<const Eigen::VectorXd>(model_prior.data(), k);
+    std::string scenes;
+    for (const auto& scene : model_prior_scenes) scenes += (scenes.empty() ? "" : " ") + scene;
+    m.prior_source = "the model's prior (mean of the per-scene fits over its training scenes: " + scenes + ")";
   }
   return m;
 }
@@ -404,7 +427,14 @@ NavigationRun RunNavigation(const NavigationOptions& options, const std::filesys
   nlohmann::json config = ToJson(options);
   config["label"] = run.label;
   config["controller"] = control::ToJson(controller_config);
-  if (learned.is_fe) config["fe_prior"] = std::vector<double>(learned.prior.data(), learned.prior.data() + learned.prior.size());
+  if (learned.bases != nullptr) config["model_loaded_from"] = learned.loaded_from;
+  if (learned.is_fe) {
+    config["fe_prior"] = std::vector<double>(learned.prior.data(), learned.prior.data() + learned.prior.size());
+    config["fe_prior_source"] = learned.prior_source;
+  }
+  if (learned.is_fe && std::getenv("TERRAFE_NO_PROGRESS") == nullptr) {
+    std::fprintf(stderr, "navigate %s: FE prior = %s\n", run.label.c_str(), learned.prior_source.c_str());
+  }
   WriteFileAtomically(out_dir / "config.json", config.dump(2) + "\n");
   WriteFileAtomically(out_dir / "controller.yaml", control::ToYaml(controller_config));
   // One set of rollout threads for every trial, shared by the engine and the oracle.

@@ -8,6 +8,11 @@
 
 #include "terrafe/core/error.h"
 #include "terrafe/experiments/navigation.h"
+#include "terrafe/models/runtime_model.h"
+#include "../control/rollout_engine_test_util.h"
+
+#include <fstream>
+#include <nlohmann/json.hpp>
 
 namespace terrafe::experiments {
 namespace {
@@ -71,6 +76,37 @@ TEST(NavigationOptions, RunNavigationRefusesBeforeWritingAnything) {
   std::filesystem::remove_all(out);
   EXPECT_THROW(RunNavigation(o, out), OptionsError);
   EXPECT_FALSE(std::filesystem::exists(out));
+}
+
+// navigate loads the runtime model the way a robot does and starts the FE from the prior
+// α training stored in it; --prior-logs (when given) must hold logs, and replaces it.
+TEST(Navigation, StartsTheFunctionEncoderFromTheRuntimeModelsPrior) {
+  const auto root = std::filesystem::path(testing::TempDir()) / "terrafe_nav_prior";
+  std::filesystem::remove_all(root);
+  models::ModelConfig config = models::ModelConfig::PaperFunctionEncoder();
+  config.hidden = {16, 16};
+  const models::BasisSet bases = control::test::RandomBasisSet(config, 7);
+  const models::ModelPrior prior{{0.5, -0.25, 0.125, 0.0, 1.0, 2.0, -1.0, 0.75}, {"scene0", "scene2"}};
+  models::WriteRuntimeModel(root / "model", bases, 12, prior);
+
+  NavigationOptions o;
+  o.model = (root / "model").string();
+  o.trials = 1;
+  o.max_time_s = 0.3;
+  o.mppi.num_samples = 16;
+  o.mppi.horizon = 5;
+  o.plot_every_steps = 1000;
+  const NavigationRun run = RunNavigation(o, root / "out");
+  ASSERT_EQ(run.trials.size(), 1u);
+  std::ifstream in(root / "out" / "config.json");
+  const auto written = nlohmann::json::parse(in);
+  EXPECT_EQ(written.at("fe_prior").get<std::vector<double>>(), prior.alpha);
+  EXPECT_NE(written.at("fe_prior_source").get<std::string>().find("the model's prior"), std::string::npos);
+  EXPECT_EQ(written.at("model_loaded_from").get<std::string>(), "runtime model");
+
+  o.prior_logs = root / "no-logs-here";
+  EXPECT_THROW(RunNavigation(o, root / "out2"), Error);
+  std::filesystem::remove_all(root);
 }
 
 }  // namespace
