@@ -190,10 +190,8 @@ void AdaptiveController::Build() {
 }
 
 void AdaptiveController::SetModelCoefficients(const Eigen::VectorXd& alpha) {
+  // Held here and passed with every planning step (Mppi::Step): the model stays const.
   coefficients_.assign(alpha.data(), alpha.data() + alpha.size());
-  const std::span<const double> a(coefficients_.data(), coefficients_.size());
-  if (engine_ != nullptr) engine_->SetCoefficients(a);
-  if (reference_ != nullptr) reference_->SetCoefficients(a);
 }
 
 void AdaptiveController::SetScene(const PlanningScene& scene) {
@@ -262,7 +260,7 @@ const ControllerStepInfo& AdaptiveController::Step(const OdometrySample& odometr
     info_.reason = recovery_->last_reason() == "stuck" ? "recovery: stuck" : "recovery: contact";
   } else {
     mppi_->SetNextWaypoint(next_waypoint_);
-    info_.mppi = mppi_->Step(x);
+    info_.mppi = mppi_->Step(x, coefficients_);
     command = info_.mppi.command;
     info_.mode = info_.mppi.status == MppiStatus::kOk ? ControllerMode::kMppi : ControllerMode::kSafeStop;
     info_.reason = info_.mppi.reason;

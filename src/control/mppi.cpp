@@ -293,7 +293,7 @@ MppiStepInfo Mppi::SafeStop(std::string_view reason, MppiStepInfo info) {
   return info;
 }
 
-MppiStepInfo Mppi::Step(const StateArray& state) {
+MppiStepInfo Mppi::Step(const StateArray& state, std::span<const double> coefficients) {
   const auto t0 = Clock::now();
   MppiStepInfo info;
   state_ = state;
@@ -309,7 +309,7 @@ MppiStepInfo Mppi::Step(const StateArray& state) {
       bool model_failed = false;
       try {
         model_->Rollout(state, controls_, options_.num_samples, options_.horizon,
-                        static_cast<float>(options_.dt_s), states_);
+                        static_cast<float>(options_.dt_s), states_, coefficients);
       } catch (const std::exception& e) {
         // The reason keeps the model's message (truncated to the buffer, no allocation).
         std::snprintf(failure_reason_.data(), failure_reason_.size(), "rollout model failed: %s", e.what());

@@ -9,6 +9,7 @@
 
 #include <gtest/gtest.h>
 
+#include "rollout_engine_test_util.h"
 #include "terrafe/control/rollout_models.h"
 #include "terrafe/core/error.h"
 #include "terrafe/core/memory.h"
@@ -57,6 +58,44 @@ TEST(Mppi, ConvergesToTheGoalOnTheUnicycle) {
     if (best < 0.5) break;
   }
   EXPECT_LT(best, 0.5);
+}
+
+// The caller's α (Step's coefficients) reaches every rollout of the step exactly as if it
+// had been set on the model, and the model's own α is left untouched.
+TEST(Mppi, CoefficientsPassedWithTheStepActLikeCoefficientsSetOnTheModel) {
+  models::ModelConfig config = models::ModelConfig::PaperFunctionEncoder();
+  config.hidden = {16};
+  const models::BasisSet bases = test::RandomBasisSet(config, 11);
+  const std::vector<double> alpha = test::RandomCoefficients(config.num_bases, 12);
+  MppiOptions o = SmallOptions();
+  o.num_samples = 32;
+  o.horizon = 8;
+  PlanningScene scene;
+  scene.waypoints = {{4.0, 1.0, 0.5}};
+  const StateArray x{0, 0, 0, 0.5, 0, 0};
+
+  ReferenceNeuralRollout set_model(bases);
+  set_model.SetCoefficients(alpha);
+  Mppi with_set(o, &set_model, GoalOnly());
+  with_set.SetScene(scene);
+  ReferenceNeuralRollout passed_model(bases);
+  const std::vector<double> own(passed_model.coefficients().begin(), passed_model.coefficients().end());
+  Mppi with_passed(o, &passed_model, GoalOnly());
+  with_passed.SetScene(scene);
+  for (int step = 0; step < 3; ++step) {
+    const MppiStepInfo a = with_set.Step(x);
+    const MppiStepInfo b = with_passed.Step(x, alpha);
+    ASSERT_EQ(a.status, MppiStatus::kOk) << a.reason;
+    EXPECT_EQ(a.command, b.command) << "step " << step;
+  }
+  const std::vector<float> sa(with_set.sampled_states().begin(), with_set.sampled_states().end());
+  const std::vector<float> sb(with_passed.sampled_states().begin(), with_passed.sampled_states().end());
+  EXPECT_EQ(sa, sb);
+  EXPECT_EQ(std::vector<double>(passed_model.coefficients().begin(), passed_model.coefficients().end()), own);
+  // A wrong count is the model's error, carried into the step's reason.
+  const MppiStepInfo bad = with_passed.Step(x, std::vector<double>{1.0});
+  EXPECT_EQ(bad.status, MppiStatus::kSafeStop);
+  EXPECT_NE(std::string(bad.reason).find("coefficients"), std::string::npos) << bad.reason;
 }
 
 TEST(Mppi, ConvergesThroughTheFullCriticSetAvoidingATree) {

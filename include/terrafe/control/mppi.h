@@ -125,8 +125,10 @@ class Mppi {
   // Forgets the plan: U = 0 and the last applied command = `last_command` (clipped).
   void Reset(const CommandArray& last_command = {0.0, 0.0});
 
-  // Plans from `state` and returns the command to apply for the next dt_s.
-  MppiStepInfo Step(const StateArray& state);
+  // Plans from `state` and returns the command to apply for the next dt_s. coefficients:
+  // passed to every rollout of this step (a function encoder's α, held by the caller:
+  // the model itself stays const and shareable); empty: the model's own.
+  MppiStepInfo Step(const StateArray& state, std::span<const double> coefficients = {});
 
   const MppiOptions& options() const { return options_; }
   RolloutModel& model() { return *model_; }
