@@ -11,8 +11,7 @@
 //
 // Properties checked beyond "no crash, no sanitizer report":
 //  - a bad config is rejected with terrafe::Error (OptionsError), never another exception
-//    (with TERRAFE_FUZZ_PENDING_CHECKS; without, nlohmann's type errors are let through:
-//    they do not name the key, see the fuzz report);
+//    (nlohmann's own type errors, which name no key, no longer escape MppiOptions);
 //  - MppiOptions survives to_json -> from_json unchanged, CriticSet::ToJson -> FromJson too;
 //  - Step() emits a finite command within the control bounds and the rate bounds (what
 //    mppi.h promises, whatever the critics return).
@@ -99,11 +98,7 @@ void FuzzMppiOptions(const json& config) {
   try {
     control::from_json(config, options);
   } catch (const Error&) {
-    return;  // a clean rejection
-#ifndef TERRAFE_FUZZ_PENDING_CHECKS
-  } catch (const json::exception&) {
-    return;
-#endif
+    return;  // a clean rejection (a wrong type names its key: control/mppi.cpp ReadField)
   }
   json written;
   control::to_json(written, options);

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
+#include <type_traits>
 #include <cstdio>
 #include <exception>
 #include <limits>
@@ -95,31 +97,68 @@ void to_json(nlohmann::json& j, const MppiOptions& o) {
        {"seed", o.seed}};
 }
 
+namespace {
+
+// One MppiOptions field from JSON, with the key and the expected type in the error
+// (nlohmann's own type errors name neither, and it silently truncates 3.7 to an int).
+template <typename T>
+void ReadField(const nlohmann::json& j, const char* key, T& field) {
+  if (!j.contains(key)) return;
+  const nlohmann::json& v = j.at(key);
+  const auto fail = [&](const char* expected) {
+    throw OptionsError(std::string("MppiOptions: '") + key + "' must be " + expected + ", got " + v.dump());
+  };
+  if constexpr (std::is_same_v<T, double>) {
+    if (!v.is_number()) fail("a number");
+    field = v.get<double>();
+  } else if constexpr (std::is_same_v<T, std::uint64_t>) {
+    if (!v.is_number_integer() || (v.is_number_integer() && !v.is_number_unsigned() && v.get<std::int64_t>() < 0)) {
+      fail("a non-negative integer");
+    }
+    field = v.get<std::uint64_t>();
+  } else if constexpr (std::is_same_v<T, std::array<double, kCommandDim>>) {
+    if (!v.is_array() || v.size() != field.size()) fail("an array of 2 numbers (v: m/s, w: rad/s)");
+    for (std::size_t i = 0; i < field.size(); ++i) {
+      if (!v[i].is_number()) fail("an array of 2 numbers (v: m/s, w: rad/s)");
+      field[i] = v[i].get<double>();
+    }
+  } else {
+    static_assert(std::is_same_v<T, int>);
+    if (!v.is_number_integer()) fail("an integer");
+    const bool fits = v.is_number_unsigned()
+                          ? v.get<std::uint64_t>() <= static_cast<std::uint64_t>(std::numeric_limits<int>::max())
+                          : (v.get<std::int64_t>() >= std::numeric_limits<int>::min() &&
+                             v.get<std::int64_t>() <= std::numeric_limits<int>::max());
+    if (!fits) fail("an integer in the int range");
+    field = static_cast<int>(v.get<std::int64_t>());
+  }
+}
+
+}  // namespace
+
 void from_json(const nlohmann::json& j, MppiOptions& o) {
+  if (!j.is_object()) throw OptionsError(std::string("MppiOptions: expected a JSON object, got ") + j.type_name());
   nlohmann::json defaults;
   to_json(defaults, o);
   for (const auto& [key, value] : j.items()) {
     if (!defaults.contains(key)) throw OptionsError("MppiOptions: unknown key '" + key + "'");
   }
-  const auto get = [&](const char* key, auto& field) {
-    if (j.contains(key)) field = j.at(key).get<std::decay_t<decltype(field)>>();
-  };
-  get("num_samples", o.num_samples);
-  get("horizon", o.horizon);
-  get("dt_s", o.dt_s);
-  get("num_iterations", o.num_iterations);
-  get("temperature", o.temperature);
-  get("control_cost_gamma", o.control_cost_gamma);
-  get("noise_std", o.noise_std);
-  get("zero_mean_fraction", o.zero_mean_fraction);
-  get("savgol_window", o.savgol_window);
-  get("savgol_order", o.savgol_order);
-  get("v_min_mps", o.v_min_mps);
-  get("v_max_mps", o.v_max_mps);
-  get("w_max_radps", o.w_max_radps);
-  get("v_rate_max_mps2", o.v_rate_max_mps2);
-  get("w_rate_max_radps2", o.w_rate_max_radps2);
-  get("seed", o.seed);
+  ReadField(j, "num_samples", o.num_samples);
+  ReadField(j, "horizon", o.horizon);
+  ReadField(j, "dt_s", o.dt_s);
+  ReadField(j, "num_iterations", o.num_iterations);
+  ReadField(j, "temperature", o.temperature);
+  ReadField(j, "control_cost_gamma", o.control_cost_gamma);
+  ReadField(j, "noise_std", o.noise_std);
+  ReadField(j, "zero_mean_fraction", o.zero_mean_fraction);
+  ReadField(j, "savgol_window", o.savgol_window);
+  ReadField(j, "savgol_order", o.savgol_order);
+  ReadField(j, "v_min_mps", o.v_min_mps);
+  ReadField(j, "v_max_mps", o.v_max_mps);
+  ReadField(j, "w_max_radps", o.w_max_radps);
+  ReadField(j, "v_rate_max_mps2", o.v_rate_max_mps2);
+  ReadField(j, "w_rate_max_radps2", o.w_rate_max_radps2);
+  ReadField(j, "seed", o.seed);
 }
 
 std::string MppiStepInfo::BriefReport(int num_samples) const {

@@ -539,3 +539,38 @@ TEST(Mppi, OptionRangesRejectOverflowingAndHangingValues) {
 
 }  // namespace
 }  // namespace terrafe::control
+
+namespace terrafe::control {
+namespace {
+
+// MppiOptions JSON (navigate --mppi FILE): every wrong type is an OptionsError naming the
+// key and the expected type (not nlohmann's type_error), and an int is never truncated.
+TEST(MppiOptionsJson, WrongTypesAreOptionsErrorsNamingTheKey) {
+  const auto error_of = [](const char* text) -> std::string {
+    MppiOptions o;
+    try {
+      from_json(nlohmann::json::parse(text), o);
+    } catch (const OptionsError& e) {
+      return e.what();
+    }
+    return "accepted";
+  };
+  EXPECT_NE(error_of(R"({"num_samples": 3.7})").find("'num_samples' must be an integer"), std::string::npos);
+  EXPECT_NE(error_of(R"({"num_samples": "256"})").find("'num_samples'"), std::string::npos);
+  EXPECT_NE(error_of(R"({"horizon": 1e12})").find("'horizon'"), std::string::npos);
+  EXPECT_NE(error_of(R"({"horizon": 4294967296})").find("int range"), std::string::npos);
+  EXPECT_NE(error_of(R"({"temperature": true})").find("'temperature' must be a number"), std::string::npos);
+  EXPECT_NE(error_of(R"({"noise_std": [0.5]})").find("'noise_std' must be an array of 2"), std::string::npos);
+  EXPECT_NE(error_of(R"({"noise_std": [0.5, "x"]})").find("'noise_std'"), std::string::npos);
+  EXPECT_NE(error_of(R"({"seed": -1})").find("'seed' must be a non-negative integer"), std::string::npos);
+  EXPECT_NE(error_of(R"([1, 2])").find("expected a JSON object, got array"), std::string::npos);
+  EXPECT_EQ(error_of(R"({"num_samples": 64, "noise_std": [0.3, 0.4], "seed": 18446744073709551615})"), "accepted");
+  MppiOptions o;
+  from_json(nlohmann::json::parse(R"({"num_samples": 64, "noise_std": [0.3, 0.4], "dt_s": 0.05})"), o);
+  EXPECT_EQ(o.num_samples, 64);
+  EXPECT_EQ(o.noise_std[1], 0.4);
+  EXPECT_EQ(o.dt_s, 0.05);
+}
+
+}  // namespace
+}  // namespace terrafe::control
