@@ -40,6 +40,7 @@ void RegisterNavigate(CLI::App& app);
 void RegisterBench(CLI::App& app);
 void RegisterPlot(CLI::App& app);
 void RegisterKStep(CLI::App& app);
+void RegisterCompare(CLI::App& app);
 void RegisterReproduce(CLI::App& app);
 void RegisterExport(CLI::App& app);
 

@@ -55,6 +55,7 @@ int main(int argc, char** argv) {
   terrafe::cli::RegisterBench(app);
   terrafe::cli::RegisterPlot(app);
   terrafe::cli::RegisterKStep(app);
+  terrafe::cli::RegisterCompare(app);
   terrafe::cli::RegisterReproduce(app);
   terrafe::cli::RegisterExport(app);
   // Every command documents the exit statuses and takes -q; a command with no progress

@@ -105,19 +105,37 @@ std::vector<train::SceneData> SwitchTrainingFunctions(const std::vector<data::Tr
 
 namespace {
 
-double MeanOver(const SwitchTrace& trace, double from, double to) {
+double MeanOver(const std::vector<double>& time, const std::vector<double>& error, double from, double to) {
   double sum = 0.0;
   long count = 0;
-  for (std::size_t i = 0; i < trace.time.size(); ++i) {
-    if (trace.time[i] >= from && trace.time[i] < to) {
-      sum += trace.error[i];
+  for (std::size_t i = 0; i < time.size(); ++i) {
+    if (time[i] >= from && time[i] < to) {
+      sum += error[i];
       ++count;
     }
   }
   return count > 0 ? sum / static_cast<double>(count) : std::numeric_limits<double>::quiet_NaN();
 }
 
+double MeanOver(const SwitchTrace& trace, double from, double to) { return MeanOver(trace.time, trace.error, from, to); }
+
 }  // namespace
+
+RecoveryLevels MeasureRecovery(const std::vector<double>& time, const std::vector<double>& error, double start,
+                               double end, const SwitchExperimentOptions& options) {
+  RecoveryLevels r;
+  r.settled = MeanOver(time, error, start + options.settle_s, end);
+  r.recovery_s = std::numeric_limits<double>::infinity();
+  for (std::size_t i = 0; i < time.size(); ++i) {
+    const double t = time[i];
+    if (t < start || t >= end) continue;
+    if (t < start + 2.0) r.peak = std::max(r.peak, error[i]);
+    if (std::isinf(r.recovery_s) && MeanOver(time, error, t, t + options.smoothing_s) <= options.recovery_factor * r.settled) {
+      r.recovery_s = t - start;
+    }
+  }
+  return r;
+}
 
 std::vector<SwitchPoint> FindSwitches(const std::vector<data::TransitionSet>& sets,
                                       const SwitchExperimentOptions& options) {
@@ -265,16 +283,14 @@ SwitchExperimentResult RunSwitchExperiment(const std::vector<NamedBases>& bases,
           continue;
         }
         ++ms.measured_switches;
-        r.settled = MeanOver(trace, start + options.settle_s, end);
-        r.recovery_s = std::numeric_limits<double>::infinity();
+        const RecoveryLevels levels = MeasureRecovery(trace.time, trace.error, start, end, options);
+        r.settled = levels.settled;
+        r.peak = levels.peak;
+        r.recovery_s = levels.recovery_s;
         for (std::size_t i = 0; i < trace.time.size(); ++i) {
           const double t = trace.time[i];
           if (t < start || t >= end) continue;
-          if (t < start + 2.0) r.peak = std::max(r.peak, trace.error[i]);
           if (trace.alarm[i] && r.alarm_delay_s < 0.0 && t < start + 3.0) r.alarm_delay_s = t - start;
-          if (std::isinf(r.recovery_s) && MeanOver(trace, t, t + options.smoothing_s) <= options.recovery_factor * r.settled) {
-            r.recovery_s = t - start;
-          }
         }
         if (std::isinf(r.recovery_s)) {
           ++ms.never_recovered;

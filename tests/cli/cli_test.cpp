@@ -161,3 +161,32 @@ TEST(CliAdaptSwitch, LogWithoutASwitchIsRefusedBeforeTraining) {
 
 }  // namespace
 }  // namespace terrafe
+
+namespace terrafe {
+namespace {
+
+TEST(CliCompare, UnknownMethodIsAUsageErrorAndAnEmptyDataFolderARuntimeError) {
+  const fs::path dir = FreshDir("cli-compare");
+  const auto bad = Terrafe({"compare", "--data", dir.string(), "--out", (dir / "out").string(), "--methods",
+                            "zero-change,maml"});
+  EXPECT_EQ(bad.exit_code, 2) << bad.output;
+  EXPECT_NE(bad.output.find("unknown method 'maml'"), std::string::npos) << bad.output;
+  EXPECT_FALSE(fs::exists(dir / "out"));
+  // A method whose models are missing: refused before anything is read or written.
+  const auto no_models = Terrafe({"compare", "--data", dir.string(), "--out", (dir / "out").string(), "--methods",
+                                  "fe-rls"});
+  EXPECT_EQ(no_models.exit_code, 1) << no_models.output;
+  EXPECT_NE(no_models.output.find("method 'fe-rls' needs --fe models"), std::string::npos) << no_models.output;
+  EXPECT_FALSE(fs::exists(dir / "out"));
+  // A folder without runs.
+  const auto empty = Terrafe({"compare", "--data", dir.string(), "--out", (dir / "out").string(), "--methods",
+                              "zero-change"});
+  EXPECT_EQ(empty.exit_code, 1) << empty.output;
+  EXPECT_FALSE(fs::exists(dir / "out" / "compare.csv"));
+  const auto help = Terrafe({"compare", "--help"});
+  EXPECT_EQ(help.exit_code, 0);
+  EXPECT_NE(help.output.find("--bayes-forgetting"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace terrafe

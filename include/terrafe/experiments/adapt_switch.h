@@ -79,6 +79,18 @@ std::vector<SwitchPoint> FindSwitches(const std::vector<data::TransitionSet>& se
 // switch measurable. Called before any training.
 void CheckSwitchLogMeasurable(const std::vector<data::TransitionSet>& sets, const SwitchExperimentOptions& options);
 
+// The figures of one switch [start, end) on an error trace (time order), as defined at the
+// top: settled = mean error over [start + settle_s, end) (NaN with no data there), peak =
+// max error in [start, start + 2 s), recovery_s = first t ≥ start whose error averaged over
+// [t, t + smoothing_s) is ≤ recovery_factor · settled, minus start (+inf if never).
+struct RecoveryLevels {
+  double settled = 0.0;
+  double peak = 0.0;
+  double recovery_s = 0.0;
+};
+RecoveryLevels MeasureRecovery(const std::vector<double>& time, const std::vector<double>& error, double start,
+                               double end, const SwitchExperimentOptions& options);
+
 struct SwitchRecovery {
   std::string bases;
   std::string method;

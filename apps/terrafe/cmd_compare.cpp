@@ -1,0 +1,84 @@
+#include <memory>
+
+#include "commands.h"
+#include "terrafe/core/error.h"
+#include "terrafe/core/options.h"
+#include "terrafe/experiments/compare.h"
+
+namespace terrafe::cli {
+
+void RegisterCompare(CLI::App& app) {
+  struct Args {
+    std::vector<std::string> fe, node, nf, data, prior_data, prior_scenes, methods;
+    std::vector<double> horizons;
+    std::string out, initial_scene;
+    double train_until = -1.0;
+    experiments::CompareOptions options;
+  };
+  auto args = std::make_shared<Args>();
+  auto& o = args->options;
+  auto* cmd = app.add_subcommand(
+      "compare",
+      "Every online-adaptation method on the same logged streams, predict-before-update: one-step MSE, k-step error "
+      "from the current estimate (position, heading, accumulated MSE), recovery after terrain switches, update cost "
+      "and state size; calibration of the predictive distributions (fe-bayes, fe-kalman). Writes compare.md/.csv, "
+      "calibration.csv, trace.csv, figures and config.json");
+  cmd->add_option("--fe", args->fe, "Trained FE folders (train --out), one per seed (fe-* methods)");
+  cmd->add_option("--node", args->node, "Trained NODE folders, one per seed (node)");
+  cmd->add_option("--nf", args->nf,
+                  "FE folders trained with the Euler integrator, one per seed: features linear in the coefficients, "
+                  "per-terrain LS in the loss (Neural-Fly-style, no adversarial term) (nf-rls)");
+  cmd->add_option("--data", args->data, "Run folders or folders of runs: each run is one stream")->required();
+  cmd->add_option("--prior-data", args->prior_data,
+                  "Training runs: the FE prior (mean terrain coefficients) and the noise model of fe-bayes/fe-kalman");
+  cmd->add_option("--prior-scenes", args->prior_scenes, "Only these scenes of --prior-data")->delimiter(',');
+  cmd->add_option("--train-until", args->train_until,
+                  "Also use the segments of --data ending by this time (s) as prior data, and score only after it")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--initial-scene", args->initial_scene,
+                  "Terrain of the rows before the first trigger (default: those rows are dropped)");
+  cmd->add_option("--out", args->out, "Output folder")->required();
+  cmd->add_option("--methods", args->methods,
+                  "Methods (default all): zero-change, unicycle, linear-rls, node, fe-prior, fe-offline (uses the "
+                  "future: the best fixed coefficients), fe-window, fe-rls, fe-rls+cd, fe-kalman, fe-nlms, fe-bayes, "
+                  "nf-rls")
+      ->delimiter(',');
+  cmd->add_option("--horizons", args->horizons, "k-step horizons, s (default 1,5,10)")->delimiter(',');
+  cmd->add_option("--kstep-every", o.kstep_every_s, "Seconds between k-step origins")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  cmd->add_option("--lambda", o.ridge_lambda, "Ridge lambda of every FE fit")->check(CLI::PositiveNumber)->capture_default_str();
+  cmd->add_option("--forgetting", o.rls_forgetting, "RLS forgetting (fe-rls, nf-rls, linear-rls)")->capture_default_str();
+  cmd->add_option("--window", o.window_size, "fe-window size, transitions")->check(CLI::PositiveNumber)->capture_default_str();
+  cmd->add_option("--bayes-forgetting", o.bayes_forgetting, "fe-bayes forgetting rho (1: exact posterior)")
+      ->capture_default_str();
+  cmd->add_option("--kalman-q", o.kalman_process_fraction,
+                  "fe-kalman process noise per transition as a fraction of the prior variance trace(P0)/k")
+      ->capture_default_str();
+  cmd->add_option("--nlms-step", o.nlms_step, "fe-nlms step mu in (0, 2)")->capture_default_str();
+  cmd->callback([args] {
+    auto options = args->options;
+    if (!args->methods.empty()) options.methods = args->methods;
+    if (!args->horizons.empty()) options.horizons_s = args->horizons;
+    try {
+      experiments::CheckCompareMethods(options.methods);
+    } catch (const Error& e) {
+      ThrowUsageError(e.what());
+    }
+    Validate(options);
+    experiments::CompareCommand c;
+    for (const auto& p : args->fe) c.fe.emplace_back(p);
+    for (const auto& p : args->node) c.node.emplace_back(p);
+    for (const auto& p : args->nf) c.nf.emplace_back(p);
+    for (const auto& p : args->data) c.data.emplace_back(p);
+    for (const auto& p : args->prior_data) c.prior_data.emplace_back(p);
+    c.prior_scenes = args->prior_scenes;
+    c.initial_scene = args->initial_scene;
+    c.train_until_s = args->train_until;
+    c.out_dir = args->out;
+    c.options = options;
+    experiments::RunCompareCommand(c);
+  });
+}
+
+}  // namespace terrafe::cli

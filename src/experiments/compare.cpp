@@ -1,0 +1,704 @@
+#include "terrafe/experiments/compare.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <iostream>
+#include <limits>
+#include <map>
+#include <set>
+#include <sstream>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "terrafe/adapt/calibration.h"
+#include "terrafe/core/body_frame.h"
+#include "terrafe/core/error.h"
+#include "terrafe/core/file_io.h"
+#include "terrafe/core/options.h"
+#include "terrafe/core/se2.h"
+#include "terrafe/experiments/datasets.h"
+#include "terrafe/experiments/kstep_eval.h"
+#include "terrafe/experiments/one_step_eval.h"
+#include "terrafe/experiments/plotting.h"
+#include "terrafe/train/checkpoint_io.h"
+
+namespace terrafe::experiments {
+namespace fs = std::filesystem;
+
+namespace {
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return kNaN;
+  std::sort(v.begin(), v.end());
+  const std::size_t n = v.size();
+  return n % 2 == 1 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+double Quantile(std::vector<double> v, double q) {
+  if (v.empty()) return kNaN;
+  std::sort(v.begin(), v.end());
+  const auto i = static_cast<std::size_t>(std::ceil(q * static_cast<double>(v.size()))) - 1;
+  return v[std::min(i, v.size() - 1)];
+}
+
+double MinOf(const std::vector<double>& v) { return v.empty() ? kNaN : *std::min_element(v.begin(), v.end()); }
+double MaxOf(const std::vector<double>& v) { return v.empty() ? kNaN : *std::max_element(v.begin(), v.end()); }
+
+Eigen::Map<const adapt::Vector6d> AsVector(const StateArray& a) { return Eigen::Map<const adapt::Vector6d>(a.data()); }
+
+// A chain of transitions with no gap: x_{i+1} is the state after transition i.
+bool Contiguous(const data::Transition& a, const data::Transition& b) {
+  return std::abs(b.time - (a.time + a.dt)) < 1e-3;
+}
+
+}  // namespace
+
+const std::vector<std::string>& CompareMethodNames() {
+  static const std::vector<std::string> names{"zero-change", "unicycle", "linear-rls", "node",     "fe-prior",
+                                              "fe-offline",  "fe-window", "fe-rls",    "fe-rls+cd", "fe-kalman",
+                                              "fe-nlms",     "fe-bayes",  "nf-rls"};
+  return names;
+}
+
+void CheckCompareMethods(const std::vector<std::string>& methods) {
+  if (methods.empty()) throw Error("compare: no method given");
+  const auto& known = CompareMethodNames();
+  for (const auto& m : methods) {
+    if (std::find(known.begin(), known.end(), m) == known.end()) {
+      throw Error(fmt::format("compare: unknown method '{}' (known: {})", m, fmt::join(known, ", ")));
+    }
+  }
+}
+
+std::string CompareMethodNeeds(const std::string& method) {
+  if (method == "node") return "node";
+  if (method == "nf-rls") return "nf";
+  if (method.rfind("fe-", 0) == 0) return "fe";
+  return "";
+}
+
+bool CompareOptions::IsValid(std::string* error) const {
+  OptionsChecker check("CompareOptions");
+  std::string methods_error;
+  bool methods_ok = true;
+  try {
+    CheckCompareMethods(methods);
+  } catch (const Error& e) {
+    methods_ok = false;
+    methods_error = e.what();
+  }
+  check.Require(methods_ok, "methods", fmt::format("[{}]", fmt::join(methods, ",")), methods_error);
+  check.Require(ridge_lambda > 0.0 && std::isfinite(ridge_lambda), "ridge_lambda", ridge_lambda, "must be > 0");
+  check.Require(!horizons_s.empty(), "horizons_s", "[]", "must not be empty");
+  for (double h : horizons_s) check.Require(h > 0.0 && h <= 600.0, "horizons_s", h, "must be in (0, 600] s");
+  check.Require(kstep_every_s > 0.0, "kstep_every_s", kstep_every_s, "must be > 0");
+  check.Require(window_size >= 1, "window_size", window_size, "must be >= 1");
+  check.Require(rls_forgetting > 0.0 && rls_forgetting <= 1.0, "rls_forgetting", rls_forgetting, "must be in (0, 1]");
+  check.Require(kalman_process_fraction >= 0.0, "kalman_process_fraction", kalman_process_fraction, "must be >= 0");
+  check.Require(nlms_step > 0.0 && nlms_step < 2.0, "nlms_step", nlms_step, "must be in (0, 2)");
+  check.Require(bayes_forgetting > 0.0 && bayes_forgetting <= 1.0, "bayes_forgetting", bayes_forgetting,
+                "must be in (0, 1]");
+  check.Require(bayes_prior_shrink > 0.0, "bayes_prior_shrink", bayes_prior_shrink, "must be > 0");
+  check.Require(after_switch_s > 0.0, "after_switch_s", after_switch_s, "must be > 0");
+  check.Require(recovery.smoothing_s > 0.0, "recovery.smoothing_s", recovery.smoothing_s, "must be > 0");
+  check.Require(recovery.recovery_factor > 1.0, "recovery.recovery_factor", recovery.recovery_factor, "must be > 1");
+  return check.Finish(error);
+}
+
+std::vector<CompareStream> MakeCompareStreams(const std::vector<data::TransitionSet>& sets) {
+  std::vector<CompareStream> streams;
+  std::map<std::string, std::size_t> index;
+  for (const auto& set : sets) {
+    auto [it, inserted] = index.emplace(set.source, streams.size());
+    if (inserted) streams.push_back({set.source, {}});
+    streams[it->second].sets.push_back(set);
+  }
+  for (auto& s : streams) {
+    std::stable_sort(s.sets.begin(), s.sets.end(),
+                     [](const auto& a, const auto& b) { return a.start_time < b.start_time; });
+    std::set<std::string> scenes;
+    for (const auto& set : s.sets) scenes.insert(set.scene);
+    s.name = scenes.size() == 1 && !scenes.begin()->empty() ? *scenes.begin() : fs::path(s.name).filename().string();
+  }
+  return streams;
+}
+
+namespace {
+
+// Ridge toward the prior, so its in-sample error is never above the prior's.
+Eigen::VectorXd OfflineSolve(const models::BasisSet& bases, const CompareStream& stream, const CompareOptions& options,
+                             const Eigen::VectorXd& prior) {
+  std::vector<data::Transition> scored;
+  for (const auto& set : stream.sets) {
+    for (const auto& t : set.transitions) {
+      if (t.time >= options.score_from_s && adapt::IsUsableTransition(t)) scored.push_back(t);
+    }
+  }
+  if (scored.empty()) throw Error("compare: stream '" + stream.name + "' has no scored transition for fe-offline");
+  return adapt::BatchRidge(adapt::MakeSamples(bases, scored), options.ridge_lambda, prior).coefficients;
+}
+
+}  // namespace
+
+std::unique_ptr<adapt::OnlineEstimator> MakeCompareEstimator(const std::string& method, const CompareModels& models,
+                                                             const std::vector<data::TransitionSet>& prior_sets,
+                                                             const CompareStream& stream,
+                                                             const CompareOptions& options) {
+  CheckCompareMethods({method});
+  if (method == "zero-change") return std::make_unique<adapt::ZeroChangeEstimator>();
+  if (method == "unicycle") return std::make_unique<adapt::UnicycleEstimator>();
+  if (method == "linear-rls") {
+    return std::make_unique<adapt::LinearFeatureRls>(method, options.rls_forgetting, options.ridge_lambda);
+  }
+  const std::string needs = CompareMethodNeeds(method);
+  const auto& bases = needs == "node" ? models.node : needs == "nf" ? models.nf : models.fe;
+  if (!bases) {
+    throw Error(fmt::format("compare: method '{}' needs {} bases (--{}) for seed {}", method,
+                            needs == "nf" ? "Euler-integrator FE (Neural-Fly-style)" : needs, needs, models.seed));
+  }
+  const bool want_node = needs == "node";
+  if (want_node != (bases->config().kind == models::ModelKind::kNeuralOde)) {
+    throw Error(fmt::format("compare: method '{}' needs a {} model, the one given for seed {} is a '{}'", method,
+                            want_node ? "node" : "fe", models.seed, models::ToString(bases->config().kind)));
+  }
+  if (method == "node") return std::make_unique<adapt::FixedCoefficientsEstimator>(method, bases, Eigen::VectorXd::Ones(1));
+  if (prior_sets.empty()) throw Error("compare: method '" + method + "' needs prior data (--prior-data or --train-until)");
+  const adapt::BayesPrior prior = adapt::FitBayesPrior(*bases, prior_sets, options.ridge_lambda, options.bayes_prior_shrink);
+  if (method == "fe-prior") return std::make_unique<adapt::FixedCoefficientsEstimator>(method, bases, prior.mean);
+  if (method == "fe-offline") {
+    return std::make_unique<adapt::FixedCoefficientsEstimator>(method, bases, OfflineSolve(*bases, stream, options, prior.mean));
+  }
+  adapt::AdaptationOptions a;
+  a.ridge_lambda = options.ridge_lambda;
+  a.forgetting = options.rls_forgetting;
+  a.window_size = options.window_size;
+  if (method == "fe-window") {
+    a.method = adapt::EstimatorMethod::kSlidingWindow;
+    return std::make_unique<adapt::AdapterEstimator>(method, bases, a, prior.mean);
+  }
+  if (method == "fe-rls" || method == "nf-rls") return std::make_unique<adapt::AdapterEstimator>(method, bases, a, prior.mean);
+  if (method == "fe-rls+cd") {
+    a.change_detection.enabled = true;
+    return std::make_unique<adapt::AdapterEstimator>(method, bases, a, prior.mean);
+  }
+  if (method == "fe-kalman") {
+    adapt::KalmanOptions k;
+    k.process_noise = options.kalman_process_fraction * prior.covariance.trace() / bases->num_bases();
+    return std::make_unique<adapt::KalmanEstimator>(method, bases, k, prior.mean, prior.covariance, prior.noise_variance);
+  }
+  if (method == "fe-nlms") {
+    adapt::NlmsOptions n;
+    n.step = options.nlms_step;
+    return std::make_unique<adapt::NlmsEstimator>(method, bases, n, prior.mean, prior.noise_variance.cwiseSqrt().cwiseInverse());
+  }
+  // fe-bayes
+  return std::make_unique<adapt::BayesEstimator>(method, bases, prior, options.bayes_forgetting);
+}
+
+namespace {
+
+struct StreamData {
+  std::vector<data::Transition> transitions;  // time order
+  std::vector<char> contiguous_next;          // transition i+1 follows i without a gap
+  std::vector<double> switches;
+  std::vector<SwitchPoint> switch_points;
+};
+
+StreamData Flatten(const CompareStream& stream, const CompareOptions& options) {
+  StreamData d;
+  for (const auto& set : stream.sets) d.transitions.insert(d.transitions.end(), set.transitions.begin(), set.transitions.end());
+  d.contiguous_next.assign(d.transitions.size(), 0);
+  for (std::size_t i = 0; i + 1 < d.transitions.size(); ++i) {
+    d.contiguous_next[i] = Contiguous(d.transitions[i], d.transitions[i + 1]);
+  }
+  SwitchExperimentOptions so = options.recovery;
+  so.train_until_s = options.score_from_s;
+  d.switch_points = FindSwitches(stream.sets, so);
+  for (const auto& s : d.switch_points) d.switches.push_back(s.time);
+  return d;
+}
+
+// Steps (1-based) of each horizon, for a nominal dt.
+std::vector<int> HorizonSteps(const CompareOptions& options, double dt) {
+  std::vector<int> steps;
+  for (double h : options.horizons_s) steps.push_back(std::max(1, static_cast<int>(std::lround(h / dt))));
+  return steps;
+}
+
+struct RunOutput {
+  CompareRow row;
+  std::vector<double> time, error;
+  adapt::CalibrationCounter all, after;
+  bool calibrated = false;
+};
+
+RunOutput RunOne(adapt::OnlineEstimator& estimator, const StreamData& d, const CompareOptions& options,
+                 const std::vector<int>& steps) {
+  RunOutput out;
+  const int horizon = *std::max_element(steps.begin(), steps.end());
+  std::vector<std::vector<double>> pos(steps.size()), head(steps.size()), acc(steps.size());
+  std::vector<double> update_us;
+  double next_origin = -std::numeric_limits<double>::infinity();
+  double sum = 0.0;
+  const std::size_t n = d.transitions.size();
+  // The contiguous run ahead of each transition (how many steps can be rolled out).
+  std::vector<long> ahead(n, 1);
+  for (std::size_t i = n; i-- > 0;) ahead[i] = (i + 1 < n && d.contiguous_next[i]) ? ahead[i + 1] + 1 : 1;
+  for (std::size_t i = 0; i < n; ++i) {
+    const auto& t = d.transitions[i];
+    if (t.time >= options.score_from_s && adapt::IsUsableTransition(t)) {
+      const adapt::IncrementPrediction p = estimator.Predict(t.state, t.command, t.dt);
+      const double e = (p.mean - AsVector(t.delta)).squaredNorm() / kStateDim;
+      sum += e;
+      out.time.push_back(t.time);
+      out.error.push_back(e);
+      if (p.has_covariance) {
+        out.calibrated = true;
+        out.all.Add(p, AsVector(t.delta));
+        const bool after = std::any_of(d.switches.begin(), d.switches.end(), [&](double s) {
+          return t.time >= s && t.time < s + options.after_switch_s;
+        });
+        if (after) out.after.Add(p, AsVector(t.delta));
+      }
+      // k-step rollout from the current estimate, frozen.
+      if (t.time >= next_origin && ahead[i] >= horizon) {
+        next_origin = t.time + options.kstep_every_s;
+        ++out.row.origins;
+        StateArray x = t.state;
+        double accumulated = 0.0;
+        bool diverged = false;
+        for (int k = 1; k <= horizon; ++k) {
+          const auto& step = d.transitions[i + static_cast<std::size_t>(k) - 1];
+          const StateArray logged = k < static_cast<int>(ahead[i]) ? d.transitions[i + static_cast<std::size_t>(k)].state
+                                                                   : ApplyBodyFrameDelta(step.state, step.delta);
+          if (!diverged) {
+            try {
+              const auto q = estimator.Predict(x, step.command, step.dt);
+              x = ApplyBodyFrameDelta(x, {q.mean[0], q.mean[1], q.mean[2], q.mean[3], q.mean[4], q.mean[5]});
+            } catch (const std::invalid_argument&) {
+              diverged = true;  // a non-finite predicted state
+            }
+            diverged = diverged || std::abs(x[kVx]) > 1e3 || std::abs(x[kVy]) > 1e3 || std::abs(x[kWz]) > 1e3;
+          }
+          const double e_k = diverged ? std::numeric_limits<double>::infinity() : StateSquaredError(x, logged);
+          accumulated += e_k;
+          for (std::size_t g = 0; g < steps.size(); ++g) {
+            if (steps[g] != k) continue;
+            pos[g].push_back(diverged ? e_k : std::hypot(x[kPx] - logged[kPx], x[kPy] - logged[kPy]));
+            head[g].push_back(diverged ? e_k : std::abs(WrapAngle(x[kPsi] - logged[kPsi])));
+            acc[g].push_back(accumulated);
+          }
+        }
+      }
+    }
+    const auto start = std::chrono::steady_clock::now();
+    estimator.Update(t);
+    const auto stop = std::chrono::steady_clock::now();
+    if (estimator.adapts()) update_us.push_back(std::chrono::duration<double, std::micro>(stop - start).count());
+  }
+  out.row.transitions = static_cast<long>(out.error.size());
+  out.row.one_step_mse = out.error.empty() ? kNaN : sum / static_cast<double>(out.error.size());
+  for (std::size_t h = 0; h < steps.size(); ++h) {
+    out.row.position_m.push_back(Median(pos[h]));
+    out.row.heading_rad.push_back(Median(head[h]));
+    out.row.accumulated.push_back(Median(acc[h]));
+  }
+  out.row.update_us_median = update_us.empty() ? 0.0 : Median(update_us);
+  out.row.update_us_p99 = update_us.empty() ? 0.0 : Quantile(update_us, 0.99);
+  out.row.state_size = estimator.StateSize();
+  // Recovery after each measurable switch.
+  double recovered_sum = 0.0;
+  int recovered = 0;
+  for (const auto& s : d.switch_points) {
+    if (!s.not_measurable.empty()) continue;
+    ++out.row.switches;
+    const RecoveryLevels r = MeasureRecovery(out.time, out.error, s.time, s.end, options.recovery);
+    if (std::isinf(r.recovery_s) || std::isnan(r.recovery_s)) {
+      ++out.row.never_recovered;
+    } else {
+      recovered_sum += r.recovery_s;
+      ++recovered;
+    }
+  }
+  out.row.mean_recovery_s = recovered > 0 ? recovered_sum / recovered : kNaN;
+  return out;
+}
+
+CalibrationRow ToCalibrationRow(const CompareRow& row, const std::string& part, const adapt::CalibrationCounter& c) {
+  return {row.stream, row.method, row.seed, part, c.count(), c.marginal50(), c.marginal90(), c.joint50(), c.joint90(),
+          c.nll()};
+}
+
+}  // namespace
+
+CompareResult RunCompare(const std::vector<CompareModels>& models, const std::vector<CompareStream>& streams,
+                         const std::vector<data::TransitionSet>& prior_sets, const CompareOptions& options) {
+  Validate(options);
+  if (streams.empty()) throw Error("compare: no stream to evaluate (the data gave no transitions)");
+  CompareResult result;
+  result.options = options;
+  // The nominal dt over every stream: the horizons in steps.
+  double dt_sum = 0.0;
+  long dt_count = 0;
+  std::vector<StreamData> flat;
+  for (const auto& stream : streams) {
+    flat.push_back(Flatten(stream, options));
+    long scored = 0;
+    for (const auto& t : flat.back().transitions) {
+      scored += t.time >= options.score_from_s;
+      dt_sum += t.dt;
+      ++dt_count;
+    }
+    if (scored == 0) {
+      throw Error(fmt::format("compare: stream '{}' has no transition at or after the scoring start {:.1f} s",
+                              stream.name, options.score_from_s));
+    }
+  }
+  result.nominal_dt = dt_sum / static_cast<double>(dt_count);
+  const std::vector<int> steps = HorizonSteps(options, result.nominal_dt);
+  const std::vector<CompareModels> no_models{CompareModels{"-", nullptr, nullptr, nullptr}};
+  for (std::size_t s = 0; s < streams.size(); ++s) {
+    result.streams.push_back(streams[s].name);
+    result.switch_times.push_back(flat[s].switches);
+    for (const auto& method : options.methods) {
+      const bool seedless = CompareMethodNeeds(method).empty();
+      const auto& sets = seedless ? no_models : models;
+      if (sets.empty()) throw Error("compare: method '" + method + "' needs trained models and none was given");
+      for (std::size_t m = 0; m < sets.size(); ++m) {
+        auto estimator = MakeCompareEstimator(method, sets[m], prior_sets, streams[s], options);
+        RunOutput out = RunOne(*estimator, flat[s], options, steps);
+        out.row.stream = streams[s].name;
+        out.row.method = method;
+        out.row.seed = sets[m].seed;
+        if (out.calibrated) {
+          result.calibration.push_back(ToCalibrationRow(out.row, "all", out.all));
+          if (out.after.count() > 0) result.calibration.push_back(ToCalibrationRow(out.row, "after-switch", out.after));
+        }
+        if (m == 0) result.traces.push_back({streams[s].name, method, sets[m].seed, out.time, out.error});
+        result.rows.push_back(std::move(out.row));
+      }
+    }
+  }
+  return result;
+}
+
+namespace {
+
+std::string Num(double v, const char* spec = "{:.3g}") {
+  if (std::isnan(v)) return "-";
+  if (std::isinf(v)) return "inf";
+  return fmt::format(fmt::runtime(spec), v);
+}
+
+// "median [min, max]" over the rows' values (one value: just it).
+std::string Spread(const std::vector<double>& values, const char* spec = "{:.3g}") {
+  if (values.size() <= 1) return values.empty() ? "-" : Num(values.front(), spec);
+  return fmt::format("{} [{}, {}]", Num(Median(values), spec), Num(MinOf(values), spec), Num(MaxOf(values), spec));
+}
+
+std::vector<const CompareRow*> RowsOf(const CompareResult& r, const std::string& stream, const std::string& method) {
+  std::vector<const CompareRow*> rows;
+  for (const auto& row : r.rows) {
+    if (row.stream == stream && row.method == method) rows.push_back(&row);
+  }
+  return rows;
+}
+
+template <typename F>
+std::vector<double> Collect(const std::vector<const CompareRow*>& rows, F f) {
+  std::vector<double> v;
+  for (const auto* r : rows) v.push_back(f(*r));
+  return v;
+}
+
+}  // namespace
+
+std::string FormatCompareTables(const CompareResult& result) {
+  std::ostringstream md;
+  const auto& o = result.options;
+  for (std::size_t s = 0; s < result.streams.size(); ++s) {
+    const std::string& stream = result.streams[s];
+    md << fmt::format("### {}\n\n", stream);
+    std::vector<const CompareRow*> any = RowsOf(result, stream, o.methods.front());
+    md << fmt::format("{} scored transitions, {} k-step origins, {} measurable switch(es); median [min, max] over "
+                      "seeds; k-step errors are medians over the origins.\n\n",
+                      any.empty() ? 0 : any.front()->transitions, any.empty() ? 0 : any.front()->origins,
+                      any.empty() ? 0 : any.front()->switches);
+    md << "| method | seeds | one-step MSE |";
+    for (double h : o.horizons_s) md << fmt::format(" pos {:g} s (m) |", h);
+    for (double h : o.horizons_s) md << fmt::format(" head {:g} s (rad) |", h);
+    md << fmt::format(" acc. MSE {:g} s |", o.horizons_s.back());
+    md << " recovery (s) | never | update µs med / p99 | state |\n";
+    md << "|---|---|---|";
+    for (std::size_t i = 0; i < 2 * o.horizons_s.size() + 1; ++i) md << "---|";
+    md << "---|---|---|---|\n";
+    for (const auto& method : o.methods) {
+      const auto rows = RowsOf(result, stream, method);
+      if (rows.empty()) continue;
+      md << fmt::format("| {} | {} | {} |", method, rows.size(),
+                        Spread(Collect(rows, [](const CompareRow& r) { return r.one_step_mse; })));
+      for (std::size_t h = 0; h < o.horizons_s.size(); ++h) {
+        md << fmt::format(" {} |", Spread(Collect(rows, [h](const CompareRow& r) { return r.position_m[h]; }), "{:.2f}"));
+      }
+      for (std::size_t h = 0; h < o.horizons_s.size(); ++h) {
+        md << fmt::format(" {} |", Spread(Collect(rows, [h](const CompareRow& r) { return r.heading_rad[h]; }), "{:.2f}"));
+      }
+      md << fmt::format(" {} |", Spread(Collect(rows, [](const CompareRow& r) { return r.accumulated.back(); })));
+      const auto rec = Collect(rows, [](const CompareRow& r) { return r.mean_recovery_s; });
+      int never = 0, switches = 0;
+      for (const auto* r : rows) {
+        never += r->never_recovered;
+        switches += r->switches;
+      }
+      md << fmt::format(" {} | {} |", switches > 0 ? Spread(rec, "{:.1f}") : std::string("-"),
+                        switches > 0 ? fmt::format("{}/{}", never, switches) : std::string("-"));
+      const auto med = Collect(rows, [](const CompareRow& r) { return r.update_us_median; });
+      const auto p99 = Collect(rows, [](const CompareRow& r) { return r.update_us_p99; });
+      const bool fixed = rows.front()->update_us_median == 0.0 && rows.front()->state_size == 0;
+      md << fmt::format(" {} | {} |\n",
+                        fixed ? std::string("- (fixed)")
+                              : fmt::format("{} / {}", Num(Median(med), "{:.1f}"), Num(Median(p99), "{:.1f}")),
+                        rows.front()->state_size);
+    }
+    md << "\n";
+  }
+  if (!result.calibration.empty()) {
+    md << "### Calibration of the predictive distributions\n\n"
+          "Fraction of true increments inside the central 50 % / 90 % intervals (marginal: per component; joint: "
+          "6-D Mahalanobis against χ²₆), and the mean negative log-likelihood (nats, raw units). Nominal: 0.50 / "
+          "0.90. Median [min, max] over seeds.\n\n";
+    md << "| stream | method | part | n | marginal 50 % | marginal 90 % | joint 50 % | joint 90 % | NLL |\n"
+          "|---|---|---|---|---|---|---|---|---|\n";
+    std::vector<std::tuple<std::string, std::string, std::string>> keys;
+    for (const auto& c : result.calibration) {
+      auto key = std::make_tuple(c.stream, c.method, c.part);
+      if (std::find(keys.begin(), keys.end(), key) == keys.end()) keys.push_back(key);
+    }
+    for (const auto& [stream, method, part] : keys) {
+      std::vector<double> n, m50, m90, j50, j90, nll;
+      for (const auto& c : result.calibration) {
+        if (c.stream != stream || c.method != method || c.part != part) continue;
+        n.push_back(static_cast<double>(c.transitions));
+        m50.push_back(c.marginal50);
+        m90.push_back(c.marginal90);
+        j50.push_back(c.joint50);
+        j90.push_back(c.joint90);
+        nll.push_back(c.nll);
+      }
+      md << fmt::format("| {} | {} | {} | {} | {} | {} | {} | {} | {} |\n", stream, method, part, Num(Median(n), "{:.0f}"),
+                        Spread(m50, "{:.2f}"), Spread(m90, "{:.2f}"), Spread(j50, "{:.2f}"), Spread(j90, "{:.2f}"),
+                        Spread(nll, "{:.1f}"));
+    }
+    md << "\n";
+  }
+  return md.str();
+}
+
+std::string WriteCompareResults(const fs::path& dir, const CompareResult& result) {
+  fs::create_directories(dir);
+  const auto& o = result.options;
+  std::ostringstream csv;
+  csv << "stream,method,seed,transitions,one_step_mse";
+  for (double h : o.horizons_s) csv << fmt::format(",pos_m_{0:g}s,heading_rad_{0:g}s,acc_mse_{0:g}s", h);
+  csv << ",origins,switches,never_recovered,mean_recovery_s,update_us_median,update_us_p99,state_size\n";
+  for (const auto& r : result.rows) {
+    csv << fmt::format("{},{},{},{},{:.9g}", r.stream, r.method, r.seed, r.transitions, r.one_step_mse);
+    for (std::size_t h = 0; h < o.horizons_s.size(); ++h) {
+      csv << fmt::format(",{:.6g},{:.6g},{:.6g}", r.position_m[h], r.heading_rad[h], r.accumulated[h]);
+    }
+    csv << fmt::format(",{},{},{},{:.3f},{:.3f},{:.3f},{}\n", r.origins, r.switches, r.never_recovered,
+                       r.mean_recovery_s, r.update_us_median, r.update_us_p99, r.state_size);
+  }
+  WriteFileAtomically(dir / "compare.csv", csv.str());
+  std::ostringstream cal;
+  cal << "stream,method,seed,part,transitions,marginal50,marginal90,joint50,joint90,nll\n";
+  for (const auto& c : result.calibration) {
+    cal << fmt::format("{},{},{},{},{},{:.4f},{:.4f},{:.4f},{:.4f},{:.6g}\n", c.stream, c.method, c.seed, c.part,
+                       c.transitions, c.marginal50, c.marginal90, c.joint50, c.joint90, c.nll);
+  }
+  WriteFileAtomically(dir / "calibration.csv", cal.str());
+  std::ostringstream tr;
+  tr << "stream,method,seed,time,error\n";
+  for (const auto& t : result.traces) {
+    for (std::size_t i = 0; i < t.time.size(); ++i) {
+      tr << fmt::format("{},{},{},{:.3f},{:.6g}\n", t.stream, t.method, t.seed, t.time[i], t.error[i]);
+    }
+  }
+  WriteFileAtomically(dir / "trace.csv", tr.str());
+  WriteFileAtomically(dir / "compare.md", "# terrafe compare\n\n" + FormatCompareTables(result));
+
+  std::string messages;
+  // Error over time per method (1 s moving mean), switches marked: one figure per stream.
+  for (std::size_t s = 0; s < result.streams.size(); ++s) {
+    const std::string& stream = result.streams[s];
+    std::ostringstream dat;
+    std::vector<std::string> methods;
+    for (const auto& t : result.traces) {
+      if (t.stream != stream) continue;
+      const int window = std::max(1, static_cast<int>(std::lround(1.0 / result.nominal_dt)));
+      dat << "# " << t.method << "\n";
+      for (std::size_t i = 0; i < t.time.size(); ++i) {
+        double sum = 0.0;
+        int count = 0;
+        for (std::size_t j = i >= static_cast<std::size_t>(window) ? i - window + 1 : 0; j <= i; ++j) {
+          sum += t.error[j];
+          ++count;
+        }
+        dat << fmt::format("{:.3f} {:.6g}\n", t.time[i], sum / count);
+      }
+      dat << "\n\n";
+      methods.push_back(t.method);
+    }
+    const std::string stem = "compare-" + stream;
+    WriteFileAtomically(dir / (stem + ".dat"), dat.str());
+    std::ostringstream gp;
+    gp << "# Generated by terrafe compare\nset terminal pngcairo size 1400,800 font 'Sans,10'\n";
+    gp << "set output " << GnuplotQuote((dir / (stem + ".png")).string()) << "\n";
+    gp << "set logscale y\nset grid\nset key outside right font ',9'\nset xlabel 'time (s)'\n"
+          "set ylabel 'one-step MSE (1 s moving mean)'\n";
+    gp << "set title " << GnuplotQuote(stream + ": one-step error of each method, predict-before-update; dotted: terrain switches") << "\n";
+    for (double t : result.switch_times[s]) {
+      gp << fmt::format("set arrow from {0:.3f}, graph 0 to {0:.3f}, graph 1 nohead lw 2 lc rgb '#555555' dt 3\n", t);
+    }
+    gp << "plot ";
+    for (std::size_t m = 0; m < methods.size(); ++m) {
+      gp << (m ? ", \\\n     " : "") << GnuplotQuote((dir / (stem + ".dat")).string()) << " index " << m
+         << " using 1:2 with lines lw 1.5 title " << GnuplotQuote(methods[m]);
+    }
+    gp << "\n";
+    std::string error;
+    if (!WriteAndRenderGnuplot(dir / (stem + ".gp"), gp.str(), &error)) messages += "figure " + stem + ": " + error + "\n";
+  }
+  // Bars per stream: one-step MSE, median and min–max over seeds (the eval plot).
+  OneStepSummary summary;
+  summary.labels = o.methods;
+  for (const auto& method : o.methods) summary.runs.push_back(static_cast<int>(RowsOf(result, result.streams.front(), method).size()));
+  for (const auto& stream : result.streams) {
+    summary.scenes.push_back(stream);
+    summary.roles.push_back("stream");
+    std::vector<double> med, lo, hi;
+    for (const auto& method : o.methods) {
+      const auto v = Collect(RowsOf(result, stream, method), [](const CompareRow& r) { return r.one_step_mse; });
+      med.push_back(Median(v));
+      lo.push_back(MinOf(v));
+      hi.push_back(MaxOf(v));
+    }
+    summary.median.push_back(med);
+    summary.min.push_back(lo);
+    summary.max.push_back(hi);
+  }
+  try {
+    PlotErrorPerScene(summary, dir / "compare-bars.png");
+  } catch (const Error& e) {
+    messages += std::string("figure compare-bars: ") + e.what() + "\n";
+  }
+  return messages;
+}
+
+namespace {
+
+std::vector<std::shared_ptr<const models::BasisSet>> LoadAll(const std::vector<fs::path>& dirs) {
+  std::vector<std::shared_ptr<const models::BasisSet>> out;
+  for (const auto& d : dirs) {
+    out.push_back(std::make_shared<const models::BasisSet>(train::LoadCheckpoint(ResolveCheckpointDir(d)).bases));
+  }
+  return out;
+}
+
+nlohmann::json OptionsJson(const CompareOptions& o) {
+  return {{"methods", o.methods},
+          {"ridge_lambda", o.ridge_lambda},
+          {"score_from_s", o.score_from_s},
+          {"horizons_s", o.horizons_s},
+          {"kstep_every_s", o.kstep_every_s},
+          {"window_size", o.window_size},
+          {"rls_forgetting", o.rls_forgetting},
+          {"kalman_process_fraction", o.kalman_process_fraction},
+          {"nlms_step", o.nlms_step},
+          {"bayes_forgetting", o.bayes_forgetting},
+          {"bayes_prior_shrink", o.bayes_prior_shrink},
+          {"after_switch_s", o.after_switch_s},
+          {"settle_s", o.recovery.settle_s},
+          {"smoothing_s", o.recovery.smoothing_s},
+          {"recovery_factor", o.recovery.recovery_factor}};
+}
+
+std::vector<std::string> Strings(const std::vector<fs::path>& paths) {
+  std::vector<std::string> s;
+  for (const auto& p : paths) s.push_back(p.string());
+  return s;
+}
+
+}  // namespace
+
+CompareResult RunCompareCommand(const CompareCommand& command) {
+  CompareOptions options = command.options;
+  if (command.train_until_s >= 0.0) options.score_from_s = std::max(options.score_from_s, command.train_until_s);
+  Validate(options);
+  const std::size_t seeds = std::max({command.fe.size(), command.node.size(), command.nf.size()});
+  for (const auto* list : {&command.fe, &command.node, &command.nf}) {
+    if (!list->empty() && list->size() != seeds) {
+      throw Error(fmt::format("compare: --fe, --node and --nf must name one folder per seed each ({} given for "
+                              "one, {} for another)",
+                              list->size(), seeds));
+    }
+  }
+  // Each method's models must be given before anything is loaded.
+  for (const auto& m : options.methods) {
+    const std::string needs = CompareMethodNeeds(m);
+    const auto& list = needs == "fe" ? command.fe : needs == "node" ? command.node : command.nf;
+    if (!needs.empty() && list.empty()) throw Error("compare: method '" + m + "' needs --" + needs + " models");
+  }
+  const auto fe = LoadAll(command.fe), node = LoadAll(command.node), nf = LoadAll(command.nf);
+  std::vector<CompareModels> models;
+  for (std::size_t i = 0; i < seeds; ++i) {
+    models.push_back({std::to_string(i), fe.empty() ? nullptr : fe[i], node.empty() ? nullptr : node[i],
+                      nf.empty() ? nullptr : nf[i]});
+  }
+  data::PreprocessOptions preprocess;
+  preprocess.initial_scene = command.initial_scene;
+  const auto runs = LoadRuns(ExpandRunDirs(command.data), preprocess);
+  std::vector<data::TransitionSet> prior_sets;
+  if (!command.prior_data.empty()) {
+    const auto prior_runs = LoadRuns(ExpandRunDirs(command.prior_data), preprocess);
+    for (const auto& set : prior_runs.sets) {
+      if (command.prior_scenes.empty() ||
+          std::find(command.prior_scenes.begin(), command.prior_scenes.end(), set.scene) != command.prior_scenes.end()) {
+        prior_sets.push_back(set);
+      }
+    }
+    if (prior_sets.empty()) throw Error("compare: --prior-data holds none of the --prior-scenes");
+  }
+  if (command.train_until_s >= 0.0) {
+    for (const auto& set : runs.sets) {
+      if (!set.empty() && set.transitions.back().time + set.transitions.back().dt <= command.train_until_s + 1e-6) {
+        prior_sets.push_back(set);
+      }
+    }
+  }
+  const auto streams = MakeCompareStreams(runs.sets);
+  fs::create_directories(command.out_dir);
+  const nlohmann::json config = {{"command", "compare"},
+                                 {"options", OptionsJson(options)},
+                                 {"fe", Strings(command.fe)},
+                                 {"node", Strings(command.node)},
+                                 {"nf", Strings(command.nf)},
+                                 {"data", Strings(command.data)},
+                                 {"prior_data", Strings(command.prior_data)},
+                                 {"prior_scenes", command.prior_scenes},
+                                 {"prior_sets", prior_sets.size()},
+                                 {"initial_scene", command.initial_scene},
+                                 {"train_until_s", command.train_until_s},
+                                 {"update_timing", "steady_clock around each Update, this machine, as loaded"}};
+  WriteFileAtomically(command.out_dir / "config.json", config.dump(2) + "\n");
+  CompareResult result = RunCompare(models, streams, prior_sets, options);
+  const std::string messages = WriteCompareResults(command.out_dir, result);
+  std::cout << FormatCompareTables(result);
+  if (!messages.empty()) std::cerr << messages;
+  return result;
+}
+
+}  // namespace terrafe::experiments

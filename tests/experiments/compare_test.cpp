@@ -1,0 +1,183 @@
+// `terrafe compare` (issue 14) end to end on tiny generated streams with known answers,
+// and its bad inputs.
+#include "terrafe/experiments/compare.h"
+#include "rollout_test_support.h"
+#include "test_support.h"
+
+#include <cmath>
+#include <filesystem>
+#include <memory>
+
+#include <gtest/gtest.h>
+
+#include "terrafe/core/error.h"
+#include "terrafe/core/file_io.h"
+
+namespace terrafe::experiments {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::shared_ptr<const models::BasisSet> Shared(models::BasisSet b) {
+  return std::make_shared<const models::BasisSet>(std::move(b));
+}
+
+// One run: `first` steps of terrain "a" (vehicle gain 2) then `second` of "b" (gain 0.6),
+// one unbroken chain, as a log split at a trigger.
+std::vector<data::TransitionSet> SwitchingRun(int first, int second) {
+  const auto a = testing::GeneratedLog(testing::VehicleNode(2.0f), {first + second}, "a").front();
+  const auto gen_b = testing::VehicleNode(0.6f);
+  data::TransitionSet sa, sb;
+  sa.source = sb.source = "run";
+  sa.scene = "a";
+  sb.scene = "b";
+  StateArray x = a.transitions.front().state;
+  for (int i = 0; i < first + second; ++i) {
+    data::Transition t = a.transitions[static_cast<std::size_t>(i)];
+    t.state = x;
+    const auto& gen = i < first ? testing::VehicleNode(2.0f) : gen_b;
+    const auto dx = gen.Increments(models::ToModelBatch({t}))[0];
+    for (int c = 0; c < kStateDim; ++c) t.delta[c] = dx(0, c);
+    x = ApplyBodyFrameDelta(x, t.delta);
+    (i < first ? sa : sb).transitions.push_back(t);
+  }
+  sa.start_time = sa.transitions.front().time;
+  sa.end_time = sb.start_time = sb.transitions.front().time;
+  sb.end_time = sb.transitions.back().time + sb.transitions.back().dt;
+  return {sa, sb};
+}
+
+CompareOptions SmallOptions() {
+  CompareOptions o;
+  o.ridge_lambda = 1e-9;  // the generators are in the FE's span: no shrinkage wanted
+  o.horizons_s = {1.0, 2.0};
+  o.kstep_every_s = 3.0;
+  o.recovery.settle_s = 3.0;
+  o.after_switch_s = 2.0;
+  return o;
+}
+
+CompareModels Models() {
+  return {"0", Shared(testing::VehicleFe(2.0f)), Shared(testing::VehicleNode(2.0f)), Shared(testing::VehicleFe(2.0f))};
+}
+
+TEST(Compare, TheGeneratingModelHasZeroErrorOneStepAndKStep) {
+  const auto sets = testing::GeneratedLog(testing::VehicleNode(2.0f), {150}, "a");
+  auto options = SmallOptions();
+  options.methods = {"node", "fe-offline", "zero-change"};
+  const auto streams = MakeCompareStreams(sets);
+  ASSERT_EQ(streams.size(), 1u);
+  EXPECT_EQ(streams[0].name, "a");
+  const auto result = RunCompare({Models()}, streams, sets, options);
+  ASSERT_EQ(result.rows.size(), 3u);
+  const auto& node = result.rows[0];
+  EXPECT_EQ(node.method, "node");
+  EXPECT_EQ(node.transitions, 150);
+  EXPECT_EQ(node.one_step_mse, 0.0);  // the same network on the same inputs
+  EXPECT_GT(node.origins, 0);
+  EXPECT_EQ(node.position_m[1], 0.0);
+  EXPECT_EQ(node.heading_rad[1], 0.0);
+  EXPECT_EQ(node.accumulated[1], 0.0);
+  EXPECT_EQ(node.state_size, 0);
+  // The offline solve finds α = (1, 0) (the generator is basis 0).
+  EXPECT_LT(result.rows[1].one_step_mse, 1e-12);
+  // Zero change is wrong while the vehicle accelerates.
+  EXPECT_GT(result.rows[2].one_step_mse, 1e-4);
+  EXPECT_GT(result.rows[2].position_m[1], result.rows[2].position_m[0]);
+}
+
+TEST(Compare, AdaptiveMethodsTrackASwitchAndTheBayesianOnesAreCalibrated) {
+  const auto sets = SwitchingRun(150, 150);
+  auto options = SmallOptions();
+  const auto streams = MakeCompareStreams(sets);
+  ASSERT_EQ(streams.size(), 1u);
+  EXPECT_EQ(streams[0].name, "run");  // two scenes: named by the run
+  CompareModels second = Models();
+  second.seed = "1";
+  const auto result = RunCompare({Models(), second}, streams, sets, options);
+  // 3 seedless methods once, the 10 others once per seed.
+  ASSERT_EQ(result.rows.size(), 3u + 10u * 2u);
+  ASSERT_EQ(result.switch_times.size(), 1u);
+  ASSERT_EQ(result.switch_times[0].size(), 1u);
+  EXPECT_NEAR(result.switch_times[0][0], sets[1].start_time, 1e-12);
+  auto row = [&](const std::string& m) -> const CompareRow& {
+    for (const auto& r : result.rows) {
+      if (r.method == m) return r;
+    }
+    throw std::runtime_error("no row " + m);
+  };
+  // The offline fit is the best fixed α in-sample (ridge toward the prior): never worse.
+  EXPECT_LE(row("fe-offline").one_step_mse, row("fe-prior").one_step_mse);
+  // Adaptation follows the switch: far below the fixed prior, and it recovers.
+  for (const std::string m : {"fe-rls", "fe-window", "fe-bayes", "fe-kalman", "fe-rls+cd", "nf-rls"}) {
+    EXPECT_LT(row(m).one_step_mse, 0.5 * row("fe-prior").one_step_mse) << m;
+    EXPECT_EQ(row(m).switches, 1) << m;
+    EXPECT_EQ(row(m).never_recovered, 0) << m;
+    EXPECT_TRUE(std::isfinite(row(m).mean_recovery_s)) << m;
+    EXPECT_GT(row(m).state_size, 0) << m;
+  }
+  for (const auto& r : result.rows) {
+    for (std::size_t h = 1; h < r.accumulated.size(); ++h) EXPECT_GE(r.accumulated[h], r.accumulated[h - 1]) << r.method;
+  }
+  // Calibration rows: fe-kalman and fe-bayes, per seed, all and after the switch.
+  EXPECT_EQ(result.calibration.size(), 2u * 2u * 2u);
+  for (const auto& c : result.calibration) {
+    EXPECT_TRUE(c.method == "fe-bayes" || c.method == "fe-kalman") << c.method;
+    EXPECT_GT(c.transitions, 0);
+    EXPECT_GE(c.joint90, c.joint50);
+    EXPECT_GE(c.marginal90, c.marginal50);
+  }
+
+  const fs::path dir = terrafe::testing::TempRoot() / "compare-results";
+  fs::remove_all(dir);
+  WriteCompareResults(dir, result);
+  const std::string csv = ReadFile(dir / "compare.csv");
+  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 1 + static_cast<long>(result.rows.size()));
+  EXPECT_EQ(csv.rfind("stream,method,seed,transitions,one_step_mse,pos_m_1s,heading_rad_1s,acc_mse_1s", 0), 0u);
+  const std::string md = ReadFile(dir / "compare.md");
+  EXPECT_NE(md.find("| fe-bayes | 2 |"), std::string::npos) << md;
+  EXPECT_NE(md.find("| zero-change | 1 |"), std::string::npos) << md;
+  EXPECT_TRUE(fs::exists(dir / "calibration.csv"));
+  EXPECT_TRUE(fs::exists(dir / "trace.csv"));
+}
+
+TEST(Compare, BadInputsAreClearErrors) {
+  const auto sets = testing::GeneratedLog(testing::VehicleNode(2.0f), {60}, "a");
+  const auto streams = MakeCompareStreams(sets);
+  auto options = SmallOptions();
+  options.methods = {"fe-rls", "bogus"};
+  try {
+    RunCompare({Models()}, streams, sets, options);
+    FAIL() << "no error";
+  } catch (const OptionsError& e) {
+    EXPECT_NE(std::string(e.what()).find("unknown method 'bogus' (known: zero-change, unicycle"), std::string::npos)
+        << e.what();
+  }
+  options.methods = {"fe-rls"};
+  EXPECT_THROW(RunCompare({Models()}, {}, sets, options), Error);  // no stream
+  // A method without its models names the method and what it needs.
+  CompareModels none{"0", nullptr, nullptr, nullptr};
+  try {
+    RunCompare({none}, streams, sets, options);
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("method 'fe-rls' needs fe bases"), std::string::npos) << e.what();
+  }
+  // A NODE given where an FE is needed.
+  CompareModels swapped = Models();
+  swapped.fe = swapped.node;
+  EXPECT_THROW(RunCompare({swapped}, streams, sets, options), Error);
+  // No prior data for an FE method.
+  EXPECT_THROW(RunCompare({Models()}, streams, {}, options), Error);
+  // Nothing to score.
+  options.score_from_s = 1e6;
+  try {
+    RunCompare({Models()}, streams, sets, options);
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("stream 'a' has no transition at or after"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace terrafe::experiments
