@@ -566,7 +566,7 @@ std::string WriteCompareResults(const fs::path& dir, const CompareResult& result
     gp << "plot ";
     for (std::size_t m = 0; m < methods.size(); ++m) {
       gp << (m ? ", \\\n     " : "") << GnuplotQuote((dir / (stem + ".dat")).string()) << " index " << m
-         << " using 1:2 with lines lw 1.5 title " << GnuplotQuote(methods[m]);
+         << fmt::format(" using 1:2 with lines lw 1.5 lc {} dt {} title ", m % 8 + 1, m / 8 + 1) << GnuplotQuote(methods[m]);
     }
     gp << "\n";
     std::string error;
