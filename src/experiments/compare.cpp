@@ -424,7 +424,9 @@ std::string FormatCompareTables(const CompareResult& result) {
     md << fmt::format("### {}\n\n", stream);
     std::vector<const CompareRow*> any = RowsOf(result, stream, o.methods.front());
     md << fmt::format("{} scored transitions, {} k-step origins, {} measurable switch(es); median [min, max] over "
-                      "seeds; k-step errors are medians over the origins.\n\n",
+                      "seeds; k-step errors are medians over the origins; update µs: wall time of each Update on the machine that "
+                      "ran this (given the bases' evaluation of the prediction, which FE methods share with it), "
+                      "comparable only within one run.\n\n",
                       any.empty() ? 0 : any.front()->transitions, any.empty() ? 0 : any.front()->origins,
                       any.empty() ? 0 : any.front()->switches);
     md << "| method | seeds | one-step MSE |";

@@ -144,6 +144,40 @@ TEST(BayesEstimator, PosteriorIsTheClosedForm) {
   EXPECT_LT((p.mean - s.basis * mean).norm(), 1e-10);
 }
 
+TEST(FitBayesPrior, RecoversTheTerrainSpreadAndTheNoiseOfEachComponent) {
+  // Three terrains of a known FE, each with its own α, Gaussian noise σ_c per component.
+  Rng rng(20);
+  const auto bases = RandomBases(10);
+  const Vector6d sigma = (Vector6d() << 0.01, 0.02, 0.005, 0.03, 0.01, 0.02).finished();
+  std::vector<data::TransitionSet> sets;
+  std::vector<Eigen::VectorXd> alphas;
+  for (int s = 0; s < 3; ++s) {
+    alphas.push_back(RandomVector(rng, kK));
+    FixedCoefficientsEstimator truth("t", bases, alphas.back());
+    data::TransitionSet set;
+    for (int i = 0; i < 1500; ++i) {
+      auto t = RandomTransition(rng);
+      const auto p = truth.Predict(t.state, t.command, t.dt);
+      for (int c = 0; c < kStateDim; ++c) t.delta[c] = p.mean[c] + rng.Normal(0.0, sigma[c]);
+      set.transitions.push_back(t);
+    }
+    sets.push_back(set);
+  }
+  const BayesPrior prior = FitBayesPrior(*bases, sets, 1e-9, 0.1);
+  EXPECT_EQ(prior.sets, 3);
+  EXPECT_EQ(prior.transitions, 4500);
+  const Eigen::VectorXd mean = (alphas[0] + alphas[1] + alphas[2]) / 3.0;
+  EXPECT_LT((prior.mean - mean).norm(), 0.05 * (1.0 + mean.norm()));
+  // In-sample residuals: σ² (1 − k/(6n)) ≈ σ² for n = 1500.
+  for (int c = 0; c < kStateDim; ++c) EXPECT_NEAR(prior.noise_variance[c] / (sigma[c] * sigma[c]), 1.0, 0.1) << c;
+  // P0 = sample covariance of the three fits + 0.1 · (its trace / k) · I.
+  Eigen::MatrixXd scatter = Eigen::MatrixXd::Zero(kK, kK);
+  for (const auto& a : alphas) scatter += (a - mean) * (a - mean).transpose() / 2.0;
+  const Eigen::MatrixXd expected = scatter + 0.1 * scatter.trace() / kK * Eigen::MatrixXd::Identity(kK, kK);
+  EXPECT_LT((prior.covariance - expected).norm(), 0.1 * expected.norm());
+  EXPECT_THROW(FitBayesPrior(*bases, {}, 1e-3), std::invalid_argument);
+}
+
 TEST(BayesEstimator, ForgettingKeepsThePriorWeightAndFollowsAChange) {
   Rng rng(15);
   const auto bases = RandomBases(6);
