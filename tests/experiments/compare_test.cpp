@@ -141,6 +141,25 @@ TEST(Compare, AdaptiveMethodsTrackASwitchAndTheBayesianOnesAreCalibrated) {
   EXPECT_TRUE(fs::exists(dir / "trace.csv"));
 }
 
+TEST(Compare, KalmanWithoutProcessNoiseIsExactlyTheBayesPosteriorWithoutForgetting) {
+  // Same prior (α0, P0) and noise model: the Kalman filter with Q = 0 is the exact posterior.
+  const auto sets = SwitchingRun(80, 80);
+  auto options = SmallOptions();
+  options.ridge_lambda = 1e-3;
+  options.methods = {"fe-bayes", "fe-kalman"};
+  options.bayes_forgetting = 1.0;
+  options.kalman_process_fraction = 0.0;
+  const auto result = RunCompare({Models()}, MakeCompareStreams(sets), sets, options);
+  ASSERT_EQ(result.rows.size(), 2u);
+  const auto& bayes = result.rows[0];
+  const auto& kalman = result.rows[1];
+  EXPECT_NEAR(kalman.one_step_mse, bayes.one_step_mse, 1e-9 * bayes.one_step_mse);
+  EXPECT_NEAR(kalman.position_m.back(), bayes.position_m.back(), 1e-6 * (1.0 + bayes.position_m.back()));
+  ASSERT_EQ(result.calibration.size(), 4u);
+  EXPECT_EQ(result.calibration[0].joint90, result.calibration[2].joint90);
+  EXPECT_NEAR(result.calibration[0].nll, result.calibration[2].nll, 1e-6 * std::abs(result.calibration[0].nll));
+}
+
 TEST(Compare, BadInputsAreClearErrors) {
   const auto sets = testing::GeneratedLog(testing::VehicleNode(2.0f), {60}, "a");
   const auto streams = MakeCompareStreams(sets);
