@@ -290,8 +290,16 @@ BayesPrior FitBayesPrior(const models::BasisSet& bases, const std::vector<data::
     }
     const auto samples = MakeSamples(bases, chosen);
     const Eigen::VectorXd alpha = BatchRidge(samples, lambda).coefficients;
-    for (const auto& s : samples) {
-      const Vector6d e = s.target - s.basis * alpha;
+    // The noise is measured out of sample (2-fold, contiguous halves: each half predicted
+    // with the other's fit), so it includes the drift of α within a terrain.
+    const auto half = static_cast<long>(samples.size() / 2);
+    const std::vector<RegressionSample> first(samples.begin(), samples.begin() + half);
+    const std::vector<RegressionSample> second(samples.begin() + half, samples.end());
+    const Eigen::VectorXd alpha_first = BatchRidge(first, lambda).coefficients;
+    const Eigen::VectorXd alpha_second = BatchRidge(second, lambda).coefficients;
+    for (std::size_t i = 0; i < samples.size(); ++i) {
+      const auto& s = samples[i];
+      const Vector6d e = s.target - s.basis * (static_cast<long>(i) < half ? alpha_second : alpha_first);
       if (!e.allFinite()) continue;
       residual += e.cwiseAbs2();
       ++count;

@@ -168,7 +168,7 @@ TEST(FitBayesPrior, RecoversTheTerrainSpreadAndTheNoiseOfEachComponent) {
   EXPECT_EQ(prior.transitions, 4500);
   const Eigen::VectorXd mean = (alphas[0] + alphas[1] + alphas[2]) / 3.0;
   EXPECT_LT((prior.mean - mean).norm(), 0.05 * (1.0 + mean.norm()));
-  // In-sample residuals: σ² (1 − k/(6n)) ≈ σ² for n = 1500.
+  // Out-of-sample residuals of iid noise: σ² (1 + k/(6 n/2)) ≈ σ² for n = 1500.
   for (int c = 0; c < kStateDim; ++c) EXPECT_NEAR(prior.noise_variance[c] / (sigma[c] * sigma[c]), 1.0, 0.1) << c;
   // P0 = sample covariance of the three fits + 0.1 · (its trace / k) · I.
   Eigen::MatrixXd scatter = Eigen::MatrixXd::Zero(kK, kK);
@@ -176,6 +176,24 @@ TEST(FitBayesPrior, RecoversTheTerrainSpreadAndTheNoiseOfEachComponent) {
   const Eigen::MatrixXd expected = scatter + 0.1 * scatter.trace() / kK * Eigen::MatrixXd::Identity(kK, kK);
   EXPECT_LT((prior.covariance - expected).norm(), 0.1 * expected.norm());
   EXPECT_THROW(FitBayesPrior(*bases, {}, 1e-3), std::invalid_argument);
+
+  // α drifting within a set is noise for a model with one α per terrain: the cross-fitted
+  // residuals see it (an in-sample fit would hide half of it).
+  data::TransitionSet drifting;
+  FixedCoefficientsEstimator a("a", bases, alphas[0]), b("b", bases, alphas[1]);
+  for (int i = 0; i < 1000; ++i) {
+    auto t = RandomTransition(rng);
+    const auto p = (i < 500 ? a : b).Predict(t.state, t.command, t.dt);
+    for (int c = 0; c < kStateDim; ++c) t.delta[c] = p.mean[c] + rng.Normal(0.0, sigma[c]);
+    drifting.transitions.push_back(t);
+  }
+  const BayesPrior drift = FitBayesPrior(*bases, {drifting}, 1e-9, 0.1);
+  Vector6d expected_var = sigma.cwiseAbs2();
+  FixedCoefficientsEstimator diff("d", bases, alphas[1] - alphas[0]);
+  Vector6d mismatch = Vector6d::Zero();
+  for (const auto& t : drifting.transitions) mismatch += diff.Predict(t.state, t.command, t.dt).mean.cwiseAbs2();
+  expected_var += mismatch / 1000.0;
+  for (int c = 0; c < kStateDim; ++c) EXPECT_NEAR(drift.noise_variance[c] / expected_var[c], 1.0, 0.15) << c;
 }
 
 TEST(BayesEstimator, ForgettingKeepsThePriorWeightAndFollowsAChange) {

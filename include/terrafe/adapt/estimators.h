@@ -24,7 +24,7 @@
 //                               Λ = ρΛ + (1 − ρ)Λ0 + Gᵀ Σ⁻¹ G,  η = ρη + (1 − ρ)Λ0 α0 + Gᵀ Σ⁻¹ y,
 //                               α = Λ⁻¹η; Λ0 = P0⁻¹ from the spread of the training terrains' α,
 //                               Σ = diag(σ²) the per-component noise of the training fits
-//                               (FitBayesPrior). ρ = 1 is the exact posterior of all data
+//                               (FitBayesPrior, cross-fitted). ρ = 1 is the exact posterior of all data
 //                               seen; ρ < 1 discounts old data (a power/forgetting posterior,
 //                               the prior's weight held at Λ0) so it follows terrain
 //                               changes. Predictive: mean Gα, covariance G Λ⁻¹ Gᵀ + Σ.
@@ -182,7 +182,9 @@ class NlmsEstimator final : public OnlineEstimator {
 struct BayesPrior {
   Eigen::VectorXd mean;        // α0: the mean of the training terrains' ridge fits (k)
   Eigen::MatrixXd covariance;  // P0 (k × k): their scatter + shrink·(trace/k)·I (+ floor)
-  Vector6d noise_variance = Vector6d::Ones();  // σ_c²: mean squared residual of each set's own fit
+  // σ_c²: mean squared residual of each set, out of sample (each half of the set predicted
+  // with the other half's fit, so the drift of α within a terrain counts as noise).
+  Vector6d noise_variance = Vector6d::Ones();
   int sets = 0;                // training sets used
   long transitions = 0;        // transitions the noise was measured on
 };
