@@ -194,6 +194,24 @@ void AdaptiveController::SetModelCoefficients(const Eigen::VectorXd& alpha) {
   coefficients_.assign(alpha.data(), alpha.data() + alpha.size());
 }
 
+void AdaptiveController::SetEstimator(std::unique_ptr<adapt::OnlineEstimator> estimator) {
+  if (estimator == nullptr) throw OptionsError("AdaptiveController::SetEstimator: the estimator is null");
+  if (bases_ == nullptr || !IsFunctionEncoder(*bases_)) {
+    throw OptionsError("AdaptiveController::SetEstimator: estimator '" + estimator->name() +
+                       "' needs a function encoder; this controller's model has no coefficients");
+  }
+  estimator->Reset();
+  const Eigen::VectorXd alpha = estimator->coefficients();
+  if (alpha.size() != bases_->num_bases()) {
+    throw OptionsError("AdaptiveController::SetEstimator: estimator '" + estimator->name() + "' has " +
+                       std::to_string(alpha.size()) + " coefficients, the model has k = " +
+                       std::to_string(bases_->num_bases()));
+  }
+  estimator_ = std::move(estimator);
+  adapter_.reset();
+  Reset();
+}
+
 void AdaptiveController::SetScene(const PlanningScene& scene) {
   scene_ = scene;
   mppi_->SetScene(scene_);
@@ -209,7 +227,12 @@ void AdaptiveController::SetNextWaypoint(int index) { next_waypoint_ = index; }
 
 void AdaptiveController::Reset() {
   if (adapter_ != nullptr) adapter_->Reset();
-  if (bases_ != nullptr && IsFunctionEncoder(*bases_)) SetModelCoefficients(prior_);
+  if (estimator_ != nullptr) {
+    estimator_->Reset();
+    SetModelCoefficients(estimator_->coefficients());
+  } else if (bases_ != nullptr && IsFunctionEncoder(*bases_)) {
+    SetModelCoefficients(prior_);
+  }
   recovery_->Reset();
   mppi_ = std::make_unique<Mppi>(config_.mppi, model_.get(), CriticSet::FromJson(config_.critics));
   mppi_->SetScene(scene_);
@@ -227,7 +250,7 @@ const ControllerStepInfo& AdaptiveController::Step(const OdometrySample& odometr
   const StateArray& x = odometry.state;
 
   // Learn from the transition since the last sample (not while pressed against a tree).
-  if (adapter_ != nullptr && previous_state_.has_value() && odometry.contact_side == 0) {
+  if ((adapter_ != nullptr || estimator_ != nullptr) && previous_state_.has_value() && odometry.contact_side == 0) {
     double dt = time_s - previous_time_;
     if (std::abs(dt - config_.mppi.dt_s) <= kPeriodTolerance) dt = config_.mppi.dt_s;
     if (dt > 0.0 && std::isfinite(dt)) {
@@ -238,8 +261,13 @@ const ControllerStepInfo& AdaptiveController::Step(const OdometrySample& odometr
         t.command = previous_command_;
         t.dt = dt;
         t.delta = BodyFrameDelta(*previous_state_, x);
-        adapter_->Update(t);
-        SetModelCoefficients(adapter_->coefficients());
+        if (estimator_ != nullptr) {
+          estimator_->Update(t);
+          SetModelCoefficients(estimator_->coefficients());
+        } else {
+          adapter_->Update(t);
+          SetModelCoefficients(adapter_->coefficients());
+        }
         info_.adapted = true;
       } catch (const std::exception& e) {
         // α keeps its last value; the step still plans.

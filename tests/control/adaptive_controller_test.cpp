@@ -11,6 +11,7 @@
 #include <gtest/gtest.h>
 
 #include "rollout_engine_test_util.h"
+#include "terrafe/adapt/estimators.h"
 #include "terrafe/control/rollout_models.h"
 #include "terrafe/core/body_frame.h"
 #include "terrafe/core/error.h"
@@ -218,6 +219,54 @@ TEST(AdaptiveController, AdaptsTowardsTheTerrainItDrivesOn) {
       << controller.adapter()->summary().BriefReport();
   // The plant is the model itself (no noise): the estimate reaches the truth.
   for (int j = 0; j < 3; ++j) EXPECT_NEAR(controller.coefficients()[static_cast<std::size_t>(j)], truth[j], 1e-3) << j;
+}
+
+// Any OnlineEstimator can replace the built-in one: here the Kalman filter of issue 14,
+// which must track the terrain the robot drives on like the RLS does, and whose
+// coefficients are the ones the controller plans with at every step.
+TEST(AdaptiveController, PlansWithTheCoefficientsOfAnEstimatorItIsGiven) {
+  const auto bases = SmallBases(5);
+  const std::vector<double> truth = {1.2, -0.3, 0.4};
+  ControllerConfig config = SmallConfig();
+  config.mppi.noise_std = {1.0, 1.0};
+  AdaptiveController controller(bases, config);
+  adapt::KalmanOptions ko;
+  ko.process_noise = 0.0;
+  const Eigen::Vector3d prior(1.0 / 3, 1.0 / 3, 1.0 / 3);
+  auto kalman = std::make_unique<adapt::KalmanEstimator>("fe-kalman", bases, ko, prior,
+                                                         Eigen::Matrix3d::Identity() * 10.0,
+                                                         adapt::Vector6d::Constant(1e-6));
+  const adapt::KalmanEstimator* view = kalman.get();
+  controller.SetEstimator(std::move(kalman));
+  EXPECT_TRUE(controller.adapts());
+  PlanningScene scene;
+  scene.waypoints = {{20.0, 5.0, 1.0}};
+  controller.SetScene(scene);
+  StateArray x{0, 0, 0, 0, 0, 0};
+  for (int step = 0; step < 60; ++step) {
+    const auto& info = controller.Step({x, 0}, 0.1 * step);
+    const Eigen::VectorXd a = view->coefficients();
+    for (int j = 0; j < 3; ++j) ASSERT_EQ(info.coefficients[static_cast<std::size_t>(j)], a[j]) << "step " << step;
+    EXPECT_EQ(info.adaptation, nullptr);
+    x = PlantStep(*bases, truth, x, info.command, 0.1);
+  }
+  for (int j = 0; j < 3; ++j) EXPECT_NEAR(controller.coefficients()[static_cast<std::size_t>(j)], truth[j], 1e-2) << j;
+  controller.Reset();
+  for (int j = 0; j < 3; ++j) EXPECT_EQ(controller.coefficients()[static_cast<std::size_t>(j)], prior[j]) << j;
+
+  // The wrong count, a null estimator, a model without coefficients: refused, named.
+  const auto four = std::make_shared<const models::BasisSet>(test::RandomBasisSet(SmallFe(4), 9));
+  auto wrong = std::make_unique<adapt::KalmanEstimator>("fe-kalman-4", four, ko, Eigen::Vector4d::Constant(0.25),
+                                                        Eigen::Matrix4d::Identity(), adapt::Vector6d::Constant(1e-6));
+  try {
+    controller.SetEstimator(std::move(wrong));
+    ADD_FAILURE() << "accepted 4 coefficients for k = 3";
+  } catch (const OptionsError& e) {
+    EXPECT_NE(std::string(e.what()).find("has 4 coefficients, the model has k = 3"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(controller.SetEstimator(nullptr), OptionsError);
+  AdaptiveController unicycle(std::make_shared<UnicycleRollout>(), SmallConfig());
+  EXPECT_THROW(unicycle.SetEstimator(std::make_unique<adapt::ZeroChangeEstimator>()), OptionsError);
 }
 
 TEST(AdaptiveController, ResetReplaysTheSameCommands) {

@@ -42,6 +42,7 @@
 #include <nlohmann/json.hpp>
 
 #include "terrafe/adapt/coefficient_estimator.h"
+#include "terrafe/adapt/online_estimator.h"
 #include "terrafe/control/critics.h"
 #include "terrafe/control/mppi.h"
 #include "terrafe/control/recovery.h"
@@ -148,7 +149,14 @@ class AdaptiveController {
   void Reset();
 
   const ControllerConfig& config() const { return config_; }
-  bool adapts() const { return adapter_ != nullptr; }
+  bool adapts() const { return adapter_ != nullptr || estimator_ != nullptr; }
+  // Replaces the built-in estimator (the config's window LS / RLS) by any online estimator
+  // (adapt/online_estimator.h: Kalman, NLMS, FE-Bayes, ...) over the same function
+  // encoder: each odometry step it is updated with the transition and its coefficients()
+  // (k values) are planned with. Throws OptionsError for a model without coefficients, a
+  // null estimator or one with another coefficient count. Its diagnostics are its own
+  // (ControllerStepInfo::adaptation is null then). Resets the estimator and the plan.
+  void SetEstimator(std::unique_ptr<adapt::OnlineEstimator> estimator);
   bool is_learned() const { return bases_ != nullptr; }
   // α the model rolls out with now (FE; empty otherwise).
   std::span<const double> coefficients() const { return {coefficients_.data(), coefficients_.size()}; }
@@ -172,6 +180,7 @@ class AdaptiveController {
   Eigen::VectorXd prior_;
   std::vector<double> coefficients_;
   std::unique_ptr<adapt::OnlineAdapter> adapter_;
+  std::unique_ptr<adapt::OnlineEstimator> estimator_;  // SetEstimator: replaces adapter_
   std::unique_ptr<Mppi> mppi_;
   std::unique_ptr<ContactRecovery> recovery_;
   PlanningScene scene_;
