@@ -99,7 +99,9 @@ std::vector<fs::path> CollectScenes(const CollectRequest& request) {
     if (fs::exists(config_path) && fs::exists(dir / data::kOdomFileName)) {
       try {
         if (nlohmann::json::parse(ReadFile(config_path)) == config) {
-          std::fprintf(stderr, "collect %s: up to date in %s, skipped\n", scene.c_str(), dir.c_str());
+          if (request.show_progress) {
+            std::fprintf(stderr, "collect %s: up to date in %s, skipped\n", scene.c_str(), dir.c_str());
+          }
           written.push_back(dir);
           continue;
         }

@@ -75,6 +75,21 @@ TEST(CliOptions, EveryCommandTakesQuiet) {
   }
 }
 
+// -q silences every status line, including collect's "up to date, skipped" on a rerun.
+TEST(CliOptions, QuietCollectRerunPrintsNothing) {
+  const fs::path dir = FreshDir("cli_quiet_collect");
+  const std::vector<std::string> args = {"collect", "-q", "--scene", "scene3", "--minutes", "0.05", "--out",
+                                         (dir / "c").string()};
+  const auto first = Terrafe(args);
+  ASSERT_EQ(first.exit_code, 0) << first.output;
+  const auto again = Terrafe(args);
+  EXPECT_EQ(again.exit_code, 0) << again.output;
+  EXPECT_EQ(again.output.find("up to date"), std::string::npos) << again.output;
+  auto loud = args;
+  loud.erase(loud.begin() + 1);
+  EXPECT_NE(Terrafe(loud).output.find("up to date"), std::string::npos);
+}
+
 TEST(CliOptions, BadOptionsFailBeforeAnyWorkOrOutput) {
   const fs::path dir = FreshDir("cli-validate");
   auto collect = Terrafe({"collect", "--scene", "scene9", "--out", (dir / "c").string()});
