@@ -321,6 +321,15 @@ std::vector<KStepRollout> ScoreRollouts(const models::BasisSet& model, const std
       if (std::isinf(e) && r.diverged_at == 0) r.diverged_at = k;
       acc += e;
       r.accumulated.push_back(acc);
+      const auto& p = predicted[w][static_cast<std::size_t>(k)];
+      const auto& x = logged[static_cast<std::size_t>(k)];
+      if (std::isinf(e)) {
+        r.position_error.push_back(std::numeric_limits<double>::infinity());
+        r.heading_error.push_back(std::numeric_limits<double>::infinity());
+      } else {
+        r.position_error.push_back(std::hypot(p[kPx] - x[kPx], p[kPy] - x[kPy]));
+        r.heading_error.push_back(std::abs(std::remainder(p[kPsi] - x[kPsi], 2.0 * M_PI)));
+      }
       *dt_sum += windows[w].set->transitions[windows[w].start + static_cast<std::size_t>(k) - 1].dt;
       ++*dt_count;
     }
@@ -379,12 +388,18 @@ KStepResult RunKStepEval(const std::vector<models::BasisSet>& models, const std:
       curve.rollouts = static_cast<long>(pool.size());
       for (const auto* r : pool) curve.diverged += r->diverged_at > 0;
       std::vector<double> values(pool.size());
-      for (int k = 0; k < options.horizon_steps; ++k) {
-        for (std::size_t i = 0; i < pool.size(); ++i) values[i] = pool[i]->accumulated[static_cast<std::size_t>(k)];
+      auto band = [&](int k, std::vector<double> KStepRollout::*of, std::vector<double>* median, std::vector<double>* p10,
+                      std::vector<double>* p90) {
+        for (std::size_t i = 0; i < pool.size(); ++i) values[i] = (pool[i]->*of)[static_cast<std::size_t>(k)];
         std::sort(values.begin(), values.end());
-        curve.median.push_back(Quantile(values, 0.5));
-        curve.p10.push_back(Quantile(values, 0.1));
-        curve.p90.push_back(Quantile(values, 0.9));
+        median->push_back(Quantile(values, 0.5));
+        p10->push_back(Quantile(values, 0.1));
+        p90->push_back(Quantile(values, 0.9));
+      };
+      for (int k = 0; k < options.horizon_steps; ++k) {
+        band(k, &KStepRollout::accumulated, &curve.median, &curve.p10, &curve.p90);
+        band(k, &KStepRollout::position_error, &curve.position.median, &curve.position.p10, &curve.position.p90);
+        band(k, &KStepRollout::heading_error, &curve.heading.median, &curve.heading.p10, &curve.heading.p90);
       }
       result.curves.push_back(std::move(curve));
     }
@@ -468,6 +483,63 @@ std::string FormatKStepTable(const KStepResult& result) {
     }
   }
   return out.str();
+}
+
+std::string FormatKStepMarkdown(const KStepResult& result) {
+  const auto steps = TableSteps(result);
+  auto cell = [](const std::vector<double>& median, const std::vector<double>& p10, const std::vector<double>& p90,
+                 std::size_t i, const char* format) {
+    auto number = [&](double v) { return std::isfinite(v) ? fmt::format(fmt::runtime(format), v) : std::string("inf"); };
+    return number(median[i]) + " [" + number(p10[i]) + ", " + number(p90[i]) + "]";
+  };
+  std::ostringstream out;
+  out << fmt::format(
+      "# k-step error of open-loop rollouts over logged commands\n\n"
+      "{} rollouts per model and scene, {}-step horizon ({:.1f} s at a mean dt of {:.3f} s), FE coefficients from the "
+      "{} {} example transitions, λ = {:g}, seed {}. Each cell: median [10 %, 90 %] over the pooled rollouts; the same "
+      "windows for every label. Position error |p̂ − p| in metres (world frame), heading error |wrap(ψ̂ − ψ)| in "
+      "radians, both at that time; A = accumulated MSE (raw units, mean over the 6 state components, summed over the "
+      "steps so far).\n",
+      result.options.rollouts_per_model, result.options.horizon_steps,
+      result.options.horizon_steps * result.nominal_dt, result.nominal_dt, result.options.example_transitions,
+      result.options.examples == KStepExamples::kPreceding ? "preceding" : "elsewhere-drawn",
+      result.options.ridge_lambda, result.options.seed);
+  for (const auto& scene : result.options.scenes) {
+    out << fmt::format("\n## {} ({})\n\n| label |", scene, PaperSceneRole(scene));
+    for (int k : steps) out << fmt::format(" position at {0:.1f} s (m) | heading at {0:.1f} s (rad) | A at {0:.1f} s |", k * result.nominal_dt);
+    out << " rollouts | diverged |\n|---|";
+    for (std::size_t i = 0; i < steps.size(); ++i) out << "---|---|---|";
+    out << "---|---|\n";
+    for (const auto& c : result.curves) {
+      if (c.scene != scene) continue;
+      out << "| " << c.label << " |";
+      for (int k : steps) {
+        const auto i = static_cast<std::size_t>(k - 1);
+        out << " " << cell(c.position.median, c.position.p10, c.position.p90, i, "{:.3f}") << " | "
+            << cell(c.heading.median, c.heading.p10, c.heading.p90, i, "{:.3f}") << " | "
+            << cell(c.median, c.p10, c.p90, i, "{:.3g}") << " |";
+      }
+      out << fmt::format(" {} | {} |\n", c.rollouts, c.diverged);
+    }
+  }
+  return out.str();
+}
+
+void WriteKStepSummaryCsv(const fs::path& path, const KStepResult& result) {
+  const auto steps = TableSteps(result);
+  std::ostringstream out;
+  out << "label,scene,role,step,time_s,position_m_median,position_m_p10,position_m_p90,heading_rad_median,"
+         "heading_rad_p10,heading_rad_p90,accumulated_median,accumulated_p10,accumulated_p90,rollouts,diverged\n";
+  for (const auto& c : result.curves) {
+    for (int k : steps) {
+      const auto i = static_cast<std::size_t>(k - 1);
+      out << fmt::format("{},{},{},{},{:.4f},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{},{}\n",
+                         c.label, c.scene, c.role, k, k * result.nominal_dt, c.position.median[i], c.position.p10[i],
+                         c.position.p90[i], c.heading.median[i], c.heading.p10[i], c.heading.p90[i], c.median[i],
+                         c.p10[i], c.p90[i], c.rollouts, c.diverged);
+    }
+  }
+  WriteFileAtomically(path, out.str());
 }
 
 bool PlotKStep(const fs::path& png, const KStepResult& result, std::string* error) {
@@ -573,12 +645,16 @@ KStepResult RunKStepCommand(const std::vector<fs::path>& model_dirs, const std::
   WriteFileAtomically(out_dir / "config.json", config.dump(2) + "\n");
   WriteKStepCsv(out_dir / "kstep.csv", result);
   WriteKStepRolloutsCsv(out_dir / "kstep_rollouts.csv", result);
+  WriteKStepSummaryCsv(out_dir / "kstep_summary.csv", result);
+  WriteFileAtomically(out_dir / "kstep.md", FormatKStepMarkdown(result));
   std::cout << fmt::format("accumulated k-step MSE (raw units), median [p10, p90], {} rollouts per model, {} s\n",
                            options.rollouts_per_model, fmt::format("{:.1f}", seconds))
             << FormatKStepTable(result);
   std::string error;
   if (!PlotKStep(out_dir / "kstep.png", result, &error)) std::cerr << "warning: " << error << "\n";
-  std::cout << "wrote " << (out_dir / "kstep.csv").string() << ", kstep_rollouts.csv, kstep.png, config.json\n";
+  std::cout << FormatKStepMarkdown(result);
+  std::cout << "wrote " << (out_dir / "kstep.md").string()
+            << ", kstep_summary.csv, kstep.csv, kstep_rollouts.csv, kstep.png, config.json\n";
   return result;
 }
 

@@ -2,10 +2,12 @@
 #include "rollout_test_support.h"
 #include "test_support.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <limits>
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include "terrafe/core/error.h"
@@ -214,6 +216,88 @@ TEST(KStepEval, WritesCsvTableAndPlot) {
   ASSERT_TRUE(plotted) << error;
   EXPECT_GT(fs::file_size(dir / "kstep.png"), 1000u);
   fs::remove_all(dir);
+}
+
+// A model that predicts no motion at all (a zero field): its position error at step k is
+// the distance the logged robot travelled from the window start, its heading error the
+// logged (wrapped) heading change — known from the log alone.
+BasisSet StandStill() {
+  models::ModelConfig config;
+  config.kind = models::ModelKind::kNeuralOde;
+  config.num_bases = 1;
+  config.hidden = {8};
+  return BasisSet(config, {models::testing::LinearFieldMlp(Eigen::Matrix<float, 6, 6>::Zero(),
+                                                           Eigen::Matrix<float, 6, 2>::Zero())});
+}
+
+TEST(KStepEval, PositionAndHeadingErrorsOfAStandStillModelAreTheLoggedDisplacement) {
+  const auto sets = GeneratedLog(Node(2.0f), {150});
+  const KStepOptions options = SmallOptions();
+  const auto result = RunKStepEval({StandStill(), Node(2.0f)}, {"still", "exact"}, sets, options);
+  const auto draws = DrawKStepRollouts(sets, "sceneA", options, 0);
+  ASSERT_EQ(draws.size(), 12u);
+  std::vector<std::vector<double>> position(20), heading(20);
+  for (std::size_t r = 0; r < 12; ++r) {
+    const auto& rollout = result.rollouts[r];
+    ASSERT_EQ(rollout.label, "still");
+    ASSERT_EQ(rollout.position_error.size(), 20u);
+    ASSERT_EQ(rollout.heading_error.size(), 20u);
+    const auto logged = LoggedStates(draws[r].window, 20);
+    for (std::size_t k = 1; k <= 20; ++k) {
+      const double distance = std::hypot(logged[k][kPx] - logged[0][kPx], logged[k][kPy] - logged[0][kPy]);
+      const double turn = std::abs(std::remainder(logged[k][kPsi] - logged[0][kPsi], 2.0 * M_PI));
+      EXPECT_NEAR(rollout.position_error[k - 1], distance, 1e-9) << "rollout " << r << " step " << k;
+      EXPECT_NEAR(rollout.heading_error[k - 1], turn, 1e-9) << "rollout " << r << " step " << k;
+      position[k - 1].push_back(distance);
+      heading[k - 1].push_back(turn);
+    }
+  }
+  // The bands are the quantiles of those values; the logged robot drives ≈ 1.5-2.5 m/s.
+  const auto* still = result.Find("still", "sceneA");
+  ASSERT_NE(still, nullptr);
+  for (std::size_t k = 0; k < 20; ++k) {
+    auto sorted = position[k];
+    std::sort(sorted.begin(), sorted.end());
+    EXPECT_NEAR(still->position.median[k], 0.5 * (sorted[5] + sorted[6]), 1e-9);
+    EXPECT_GE(still->position.p90[k], still->position.median[k]);
+    EXPECT_LE(still->position.p10[k], still->position.median[k]);
+    auto turns = heading[k];
+    std::sort(turns.begin(), turns.end());
+    EXPECT_NEAR(still->heading.median[k], 0.5 * (turns[5] + turns[6]), 1e-9);
+  }
+  EXPECT_GT(still->position.median[9], 0.5);  // 1 s of driving
+  // The generating model: zero everywhere.
+  const auto* exact = result.Find("exact", "sceneA");
+  EXPECT_EQ(exact->position.p90.back(), 0.0);
+  EXPECT_EQ(exact->heading.p90.back(), 0.0);
+
+  // The report: markdown and CSV at 1 s and the 2 s horizon.
+  const std::string md = FormatKStepMarkdown(result);
+  EXPECT_NE(md.find("## sceneA"), std::string::npos) << md;
+  EXPECT_NE(md.find("position at 1.0 s (m)"), std::string::npos) << md;
+  EXPECT_NE(md.find("heading at 2.0 s (rad)"), std::string::npos) << md;
+  EXPECT_NE(md.find(fmt::format("| still | {:.3f} [", still->position.median[9])), std::string::npos) << md;
+  const fs::path dir = terrafe::testing::TempRoot() / "kstep_summary_test";
+  fs::remove_all(dir);
+  WriteKStepSummaryCsv(dir / "summary.csv", result);
+  const std::string csv = ReadFile(dir / "summary.csv");
+  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 1 + 2 * 2);  // header + 2 labels × (1 s, 2 s)
+  EXPECT_NE(csv.find(fmt::format("still,sceneA,heldout,10,{:.4f},{:.9g},", 10 * result.nominal_dt,
+                                 still->position.median[9])),
+            std::string::npos)
+      << csv;
+  fs::remove_all(dir);
+}
+
+TEST(KStepEval, DivergedRolloutsHaveInfinitePositionAndHeadingErrors) {
+  const auto sets = GeneratedLog(Node(2.0f), {100});
+  const auto result = RunKStepEval({Node(-60.0f)}, {"unstable"}, sets, SmallOptions());
+  for (const auto& r : result.rollouts) {
+    ASSERT_GT(r.diverged_at, 0);
+    EXPECT_TRUE(std::isinf(r.position_error.back()));
+    EXPECT_TRUE(std::isinf(r.heading_error.back()));
+  }
+  EXPECT_NE(FormatKStepMarkdown(result).find("inf [inf, inf]"), std::string::npos);
 }
 
 }  // namespace

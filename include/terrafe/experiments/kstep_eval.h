@@ -30,6 +30,10 @@
 //    position in the world frame (m; the sum of the two is frame-invariant), heading
 //    wrapped to (−π, π] (rad), velocities in each state's own body frame (m/s, rad/s).
 //    The accumulated error A_k = Σ_{i=1..k} e_i is non-decreasing in k.
+//  - Readable errors at step k, beside A_k: the position error |p̂_k − p_k| (m, world
+//    frame) and the heading error |wrap(ψ̂_k − ψ_k)| (rad); the report gives their median
+//    and 10–90 % band at 1, 5 and 10 s (kstep.md, kstep_summary.csv) over the same
+//    windows as A_k.
 //  - A rollout whose predicted state becomes non-finite or absurd (|v| or |wz| > 1e3)
 //    counts as diverged: its error is +inf from that step on (it sorts above every
 //    finite rollout in the percentiles; the curve records how many diverged).
@@ -109,8 +113,15 @@ struct KStepRollout {
   std::string scene;
   std::string source;  // the window's run
   double start_time = 0.0;
-  std::vector<double> accumulated;  // A_1 … A_H
+  std::vector<double> accumulated;     // A_1 … A_H
+  std::vector<double> position_error;  // |p̂_k − p_k|, m, k = 1..H (+inf once diverged)
+  std::vector<double> heading_error;   // |wrap(ψ̂_k − ψ_k)|, rad, k = 1..H (+inf once diverged)
   int diverged_at = 0;              // first step k with e_k = inf, 0 if none
+};
+
+// Median and 10–90 % band of one quantity over the pooled rollouts, k = 1..H.
+struct KStepBand {
+  std::vector<double> median, p10, p90;
 };
 
 struct KStepCurve {
@@ -118,6 +129,8 @@ struct KStepCurve {
   std::string scene;
   std::string role;  // PaperSceneRole
   std::vector<double> median, p10, p90;  // A_k over the pooled rollouts, k = 1..H
+  KStepBand position;                    // position error, m
+  KStepBand heading;                     // heading error, rad
   long rollouts = 0;
   int models = 0;
   long diverged = 0;
@@ -147,12 +160,19 @@ void WriteKStepRolloutsCsv(const std::filesystem::path& path, const KStepResult&
 // Per scene, one row per label: accumulated MSE "median [p10, p90]" at 1 s, 5 s, 10 s
 // (k = round(t / nominal_dt), those within the horizon, and always at k = H).
 std::string FormatKStepTable(const KStepResult& result);
+// The report a person reads: per scene, one row per label with the position error (m),
+// the heading error (rad) and A_k, each "median [p10, p90]", at 1 s, 5 s and 10 s (the
+// steps of FormatKStepTable); markdown.
+std::string FormatKStepMarkdown(const KStepResult& result);
+// The same numbers as CSV: label,scene,role,step,time_s,position_m_{median,p10,p90},
+// heading_rad_{median,p10,p90},accumulated_{median,p10,p90},rollouts,diverged.
+void WriteKStepSummaryCsv(const std::filesystem::path& path, const KStepResult& result);
 // One panel per scene, log y, median line + 10–90 % band per label over the horizon in s.
 // Writes <png>.dat and <png>.gp beside the PNG; false (with the reason) when gnuplot fails.
 bool PlotKStep(const std::filesystem::path& png, const KStepResult& result, std::string* error);
 
 // The whole `terrafe kstep`: loads the checkpoints and runs (LoadRuns, default
-// preprocessing), writes out_dir/kstep.{csv,dat,gp,png}, kstep_rollouts.csv and
+// preprocessing), writes out_dir/kstep.{csv,md,dat,gp,png}, kstep_summary.csv, kstep_rollouts.csv and
 // config.json (effective options, seed, models, data), prints the table.
 KStepResult RunKStepCommand(const std::vector<std::filesystem::path>& model_dirs, const std::vector<std::string>& labels,
                             const std::vector<std::filesystem::path>& data, const std::filesystem::path& out_dir,
