@@ -1,4 +1,4 @@
 # Online coefficient estimation (no LibTorch: only the exported, torch-free model API).
 terrafe_add_library(adapt
-  SOURCES least_squares.cpp change_detector.cpp coefficient_estimator.cpp
+  SOURCES least_squares.cpp change_detector.cpp coefficient_estimator.cpp rollout_fit.cpp
   DEPS terrafe::models terrafe::data terrafe::core Eigen3::Eigen)

@@ -1,3 +1,3 @@
 terrafe_add_test(test_adapt
-  SOURCES least_squares_test.cpp estimator_test.cpp
+  SOURCES least_squares_test.cpp estimator_test.cpp rollout_fit_test.cpp
   DEPS terrafe::adapt)

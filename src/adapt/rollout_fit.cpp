@@ -1,0 +1,261 @@
+#include "terrafe/adapt/rollout_fit.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <string>
+
+#include <Eigen/Cholesky>
+
+#include "terrafe/core/body_frame.h"
+#include "terrafe/core/options.h"
+
+namespace terrafe::adapt {
+
+std::vector<std::size_t> ChainWindowStarts(const std::vector<data::Transition>& transitions, int horizon) {
+  std::vector<std::size_t> starts;
+  if (horizon < 1 || transitions.size() < static_cast<std::size_t>(horizon)) return starts;
+  // run: how many consecutive transitions, j included, end at j as one chain.
+  std::size_t run = 0;
+  for (std::size_t j = 0; j < transitions.size(); ++j) {
+    bool follows = j > 0;
+    if (follows) {
+      const auto& a = transitions[j - 1];
+      const auto& b = transitions[j];
+      follows = std::abs(a.time + a.dt - b.time) <= 1e-6;
+      const StateArray next = ApplyBodyFrameDelta(a.state, a.delta);
+      for (int c = 0; c < kStateDim && follows; ++c) {
+        follows = std::abs(next[c] - b.state[c]) <= 1e-6 * (1.0 + std::abs(b.state[c]));
+      }
+    }
+    run = follows ? run + 1 : 1;
+    if (run >= static_cast<std::size_t>(horizon)) starts.push_back(j + 1 - static_cast<std::size_t>(horizon));
+  }
+  return starts;
+}
+
+bool RolloutFitOptions::IsValid(std::string* error) const {
+  OptionsChecker check("RolloutFitOptions");
+  check.Require(horizon_steps >= 1, "horizon_steps", horizon_steps, "must be >= 1");
+  check.Require(iterations >= 0, "iterations", iterations, "must be >= 0");
+  check.Require(std::isfinite(initial_damping) && initial_damping > 0, "initial_damping", initial_damping, "must be > 0");
+  check.Require(max_rejections >= 0, "max_rejections", max_rejections, "must be >= 0");
+  check.Require(std::isfinite(fd_step) && fd_step > 0 && fd_step < 1, "fd_step", fd_step, "must be in (0, 1)");
+  check.Require(std::isfinite(prior_weight) && prior_weight >= 0, "prior_weight", prior_weight, "must be >= 0");
+  return check.Finish(error);
+}
+
+namespace {
+
+// A piece: transitions [start, start + length) of the window, one chain.
+struct Piece {
+  std::size_t start = 0;
+  std::size_t length = 0;
+};
+
+std::vector<Piece> CutIntoPieces(const std::vector<data::Transition>& window, int horizon) {
+  // Chain boundaries: j starts a new chain unless it follows j − 1.
+  std::vector<Piece> pieces;
+  const auto follows = ChainWindowStarts(window, 2);  // i: i + 1 follows i
+  std::vector<char> continues(window.size(), 0);
+  for (const auto i : follows) continues[i + 1] = 1;
+  std::size_t start = 0;
+  for (std::size_t j = 1; j <= window.size(); ++j) {
+    const bool boundary = j == window.size() || !continues[j] || j - start == static_cast<std::size_t>(horizon);
+    if (boundary) {
+      pieces.push_back({start, j - start});
+      start = j;
+    }
+  }
+  return pieces;
+}
+
+// The logged states x_1 … x_L of a piece (x_k from transition k − 1 and its delta).
+StateArray LoggedNext(const data::Transition& t) { return ApplyBodyFrameDelta(t.state, t.delta); }
+
+class Rollouts {
+ public:
+  Rollouts(const models::BasisSet& bases, const std::vector<data::Transition>& window, int horizon)
+      : bases_(bases), window_(window), pieces_(CutIntoPieces(window, horizon)) {
+    for (const auto& p : pieces_) {
+      steps_ += p.length;
+      longest_ = std::max(longest_, p.length);
+    }
+  }
+
+  std::size_t pieces() const { return pieces_.size(); }
+  std::size_t steps() const { return steps_; }
+  long rollouts = 0;
+  long basis_evaluations = 0;
+
+  // Residuals (6 per covered step, pieces in order) of every candidate α (columns of
+  // `alphas`, [k, C]) in one batch; a diverged rollout gives +inf residuals.
+  std::vector<Eigen::VectorXd> Residuals(const Eigen::MatrixXd& alphas) {
+    const auto k = alphas.rows();
+    const auto candidates = static_cast<std::size_t>(alphas.cols());
+    const std::size_t p = pieces_.size();
+    const auto n = static_cast<Eigen::Index>(candidates * p);
+    std::vector<StateArray> state(static_cast<std::size_t>(n));
+    std::vector<char> bad(static_cast<std::size_t>(n), 0);
+    for (std::size_t c = 0; c < candidates; ++c) {
+      for (std::size_t i = 0; i < p; ++i) state[c * p + i] = window_[pieces_[i].start].state;
+    }
+    std::vector<Eigen::VectorXd> residuals(candidates, Eigen::VectorXd::Zero(static_cast<Eigen::Index>(6 * steps_)));
+    std::vector<std::size_t> offset(p, 0);
+    for (std::size_t i = 1; i < p; ++i) offset[i] = offset[i - 1] + 6 * pieces_[i - 1].length;
+    models::ModelBatch batch;
+    batch.states = models::StateBatch::Zero(n, kStateDim);
+    batch.commands.resize(n, kCommandDim);
+    batch.dt.resize(n);
+    for (std::size_t step = 0; step < longest_; ++step) {
+      for (Eigen::Index r = 0; r < n; ++r) {
+        const auto& piece = pieces_[static_cast<std::size_t>(r) % p];
+        const bool active = step < piece.length && !bad[static_cast<std::size_t>(r)];
+        // Finished or diverged rows keep a harmless input; their outputs are discarded.
+        const auto& t = window_[piece.start + std::min(step, piece.length - 1)];
+        const StateArray s = active ? ModelFrameState(state[static_cast<std::size_t>(r)]) : StateArray{};
+        for (int c = 0; c < kStateDim; ++c) batch.states(r, c) = s[c];
+        batch.commands(r, kVCmd) = t.command[kVCmd];
+        batch.commands(r, kWCmd) = t.command[kWCmd];
+        batch.dt[r] = t.dt;
+      }
+      const auto g = bases_.Increments(batch);
+      basis_evaluations += static_cast<long>(n) * static_cast<long>(k);
+      for (Eigen::Index r = 0; r < n; ++r) {
+        const auto c = static_cast<std::size_t>(r) / p, i = static_cast<std::size_t>(r) % p;
+        const auto& piece = pieces_[i];
+        if (step >= piece.length) continue;
+        auto& out = residuals[c];
+        const auto at = static_cast<Eigen::Index>(offset[i] + 6 * step);
+        if (bad[static_cast<std::size_t>(r)]) {
+          out.segment(at, 6).setConstant(std::numeric_limits<double>::infinity());
+          continue;
+        }
+        StateArray delta{};
+        for (Eigen::Index j = 0; j < k; ++j) {
+          for (int d = 0; d < kStateDim; ++d) delta[d] += alphas(j, static_cast<Eigen::Index>(c)) * g[static_cast<std::size_t>(j)](r, d);
+        }
+        auto& x = state[static_cast<std::size_t>(r)];
+        x = ApplyBodyFrameDelta(x, delta);
+        const StateArray logged = LoggedNext(window_[piece.start + step]);
+        bool finite = true;
+        for (double v : x) finite = finite && std::isfinite(v) && std::abs(v) < 1e6;
+        if (!finite) {
+          bad[static_cast<std::size_t>(r)] = 1;
+          out.segment(at, 6).setConstant(std::numeric_limits<double>::infinity());
+          continue;
+        }
+        out[at + 0] = x[kPx] - logged[kPx];
+        out[at + 1] = x[kPy] - logged[kPy];
+        out[at + 2] = std::remainder(x[kPsi] - logged[kPsi], 2.0 * M_PI);
+        out[at + 3] = x[kVx] - logged[kVx];
+        out[at + 4] = x[kVy] - logged[kVy];
+        out[at + 5] = x[kWz] - logged[kWz];
+      }
+    }
+    rollouts += static_cast<long>(n);
+    return residuals;
+  }
+
+ private:
+  const models::BasisSet& bases_;
+  const std::vector<data::Transition>& window_;
+  std::vector<Piece> pieces_;
+  std::size_t steps_ = 0;
+  std::size_t longest_ = 0;
+};
+
+double Cost(const Eigen::VectorXd& residual, const Eigen::VectorXd& alpha, const Eigen::VectorXd& start,
+            double prior_weight) {
+  if (!residual.allFinite()) return std::numeric_limits<double>::infinity();
+  double cost = residual.squaredNorm() / static_cast<double>(residual.size());
+  if (prior_weight > 0) cost += prior_weight * (alpha - start).squaredNorm() / static_cast<double>(alpha.size());
+  return cost;
+}
+
+void CheckInputs(const models::BasisSet& bases, const std::vector<data::Transition>& window,
+                 const Eigen::VectorXd& coefficients) {
+  if (window.empty()) throw std::invalid_argument("rollout fit: the window has no transitions");
+  if (coefficients.size() != bases.num_bases()) {
+    throw std::invalid_argument("rollout fit: " + std::to_string(coefficients.size()) + " coefficients for a model of " +
+                                std::to_string(bases.num_bases()) + " bases");
+  }
+  if (!coefficients.allFinite()) throw std::invalid_argument("rollout fit: the start coefficients are not finite");
+}
+
+}  // namespace
+
+double RolloutCost(const models::BasisSet& bases, const std::vector<data::Transition>& window,
+                   const Eigen::VectorXd& coefficients, int horizon_steps) {
+  CheckInputs(bases, window, coefficients);
+  if (horizon_steps < 1) throw std::invalid_argument("rollout fit: horizon_steps must be >= 1");
+  Rollouts rollouts(bases, window, horizon_steps);
+  return Cost(rollouts.Residuals(coefficients)[0], coefficients, coefficients, 0.0);
+}
+
+RolloutFitResult FitRolloutCoefficients(const models::BasisSet& bases, const std::vector<data::Transition>& window,
+                                        const Eigen::VectorXd& start, const RolloutFitOptions& options) {
+  Validate(options);
+  CheckInputs(bases, window, start);
+  Rollouts rollouts(bases, window, options.horizon_steps);
+  const Eigen::Index k = start.size();
+  RolloutFitResult result;
+  result.pieces = rollouts.pieces();
+  result.steps = rollouts.steps();
+  Eigen::VectorXd alpha = start;
+  Eigen::VectorXd r = rollouts.Residuals(alpha)[0];
+  double cost = Cost(r, alpha, start, options.prior_weight);
+  result.initial_cost = cost;
+  double damping = options.initial_damping;
+  const double prior = options.prior_weight / static_cast<double>(k);
+  const double scale = 1.0 / static_cast<double>(r.size());
+  for (int it = 0; it < options.iterations && std::isfinite(cost); ++it) {
+    // Forward differences: column j perturbs α_j; the base and the k perturbations in one batch.
+    Eigen::MatrixXd candidates(k, k);
+    Eigen::VectorXd h(k);
+    for (Eigen::Index j = 0; j < k; ++j) {
+      h[j] = options.fd_step * std::max(1.0, std::abs(alpha[j]));
+      candidates.col(j) = alpha;
+      candidates(j, j) += h[j];
+    }
+    const auto perturbed = rollouts.Residuals(candidates);
+    Eigen::MatrixXd jacobian(r.size(), k);
+    for (Eigen::Index j = 0; j < k; ++j) jacobian.col(j) = (perturbed[static_cast<std::size_t>(j)] - r) / h[j];
+    if (!jacobian.allFinite()) break;
+    // Normal equations of C = scale ‖r‖² + prior ‖α − α_0‖².
+    const Eigen::MatrixXd jtj = scale * jacobian.transpose() * jacobian + prior * Eigen::MatrixXd::Identity(k, k);
+    const Eigen::VectorXd gradient = scale * jacobian.transpose() * r + prior * (alpha - start);
+    bool accepted = false;
+    for (int attempt = 0; attempt <= options.max_rejections && !accepted; ++attempt) {
+      Eigen::MatrixXd system = jtj;
+      system.diagonal() += damping * jtj.diagonal().cwiseMax(1e-12 * std::max(1.0, jtj.diagonal().maxCoeff()));
+      const Eigen::VectorXd delta = system.ldlt().solve(-gradient);
+      if (!delta.allFinite()) {
+        damping *= 4.0;
+        continue;
+      }
+      const Eigen::VectorXd trial = alpha + delta;
+      const Eigen::VectorXd trial_r = rollouts.Residuals(trial)[0];
+      const double trial_cost = Cost(trial_r, trial, start, options.prior_weight);
+      if (trial_cost < cost) {
+        alpha = trial;
+        r = trial_r;
+        cost = trial_cost;
+        damping = std::max(damping / 3.0, 1e-12);
+        accepted = true;
+      } else {
+        damping *= 4.0;
+      }
+    }
+    if (!accepted) break;
+    ++result.iterations;
+  }
+  result.coefficients = alpha;
+  result.final_cost = cost;
+  result.rollouts = rollouts.rollouts;
+  result.basis_evaluations = rollouts.basis_evaluations;
+  return result;
+}
+
+}  // namespace terrafe::adapt
