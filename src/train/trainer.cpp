@@ -19,6 +19,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "terrafe/adapt/rollout_fit.h"
 #include "terrafe/core/file_io.h"
 #include "terrafe/core/options.h"
 #include "terrafe/core/progress.h"
@@ -27,11 +28,19 @@
 #include "terrafe/train/checkpoint_io.h"
 #include "terrafe/train/evaluate.h"
 #include "terrafe/train/metrics_csv.h"
+#include "multistep_loss.h"
 #include "torch_networks.h"
 
 namespace terrafe::train {
 namespace fs = std::filesystem;
 using models::torch_impl::BasisNetwork;
+
+bool LossOptions::IsDefault() const { return *this == LossOptions{}; }
+
+int LossOptions::HorizonAt(long done) const {
+  if (horizon_schedule_steps <= 0 || done >= horizon_schedule_steps) return horizon_steps;
+  return 1 + static_cast<int>((static_cast<long>(horizon_steps - 1) * std::max(done, 0L)) / horizon_schedule_steps);
+}
 
 bool TrainerOptions::IsValid(std::string* error) const {
   OptionsChecker check("TrainerOptions");
@@ -48,6 +57,20 @@ bool TrainerOptions::IsValid(std::string* error) const {
   check.Require(eval_examples >= 1, "eval_examples", eval_examples, "must be >= 1");
   check.Require(eval_max_queries >= 0, "eval_max_queries", eval_max_queries, "must be >= 0");
   check.Require(num_threads >= 0, "num_threads", num_threads, "must be >= 0 (0 = all cores)");
+  check.Require(loss.horizon_steps >= 1 && loss.horizon_steps <= 1000, "loss.horizon_steps", loss.horizon_steps,
+                "must be in [1, 1000]");
+  check.Require(loss.horizon_schedule_steps >= 0, "loss.horizon_schedule_steps", loss.horizon_schedule_steps,
+                "must be >= 0 (0 = the full horizon from the first step)");
+  check.Require(loss.backprop_steps >= 0, "loss.backprop_steps", loss.backprop_steps,
+                "must be >= 0 (0 = back-propagate through the whole window)");
+  bool any_weight = false;
+  for (std::size_t c = 0; c < loss.component_weights.size(); ++c) {
+    const double w = loss.component_weights[c];
+    check.Require(std::isfinite(w) && w >= 0.0, "loss.component_weights[" + std::to_string(c) + "]", w,
+                  "must be finite and >= 0");
+    any_weight = any_weight || w > 0.0;
+  }
+  check.Require(any_weight, "loss.component_weights", "[0, ...]", "needs at least one weight > 0");
   return check.Finish(error);
 }
 
@@ -66,7 +89,53 @@ void to_json(nlohmann::json& j, const TrainerOptions& o) {
                      {"seed", o.seed},
                      {"num_threads", o.num_threads},
                      {"bf16_matmuls", o.bf16_matmuls}};
+  // Only when set: configs and stage hashes of one-step trainings stay as they were.
+  if (!o.loss.IsDefault()) {
+    j["loss"] = nlohmann::json{{"horizon_steps", o.loss.horizon_steps},
+                               {"horizon_schedule_steps", o.loss.horizon_schedule_steps},
+                               {"backprop_steps", o.loss.backprop_steps},
+                               {"component_weights", o.loss.component_weights}};
+  }
 }
+
+namespace {
+
+void LossFromJson(const nlohmann::json& j, LossOptions& loss) {
+  if (!j.is_object()) throw std::invalid_argument("trainer option 'loss' must be a JSON object");
+  for (const auto& [key, value] : j.items()) {
+    auto integer = [&](int* out) {
+      if (!value.is_number_integer()) {
+        throw std::invalid_argument("trainer option 'loss." + key + "' = " + value.dump() + ": must be an integer");
+      }
+      const auto v = value.get<std::int64_t>();
+      if (v < 0 || v > 100000000) {
+        throw std::invalid_argument("trainer option 'loss." + key + "' = " + value.dump() + ": out of range");
+      }
+      *out = static_cast<int>(v);
+    };
+    if (key == "horizon_steps") integer(&loss.horizon_steps);
+    else if (key == "horizon_schedule_steps") integer(&loss.horizon_schedule_steps);
+    else if (key == "backprop_steps") integer(&loss.backprop_steps);
+    else if (key == "component_weights") {
+      if (!value.is_array() || value.size() != 6) {
+        throw std::invalid_argument("trainer option 'loss.component_weights' = " + value.dump() +
+                                    ": must be an array of 6 numbers (dx_b, dy_b, dpsi, dvx, dvy, dwz)");
+      }
+      for (std::size_t c = 0; c < 6; ++c) {
+        if (!value[c].is_number()) {
+          throw std::invalid_argument("trainer option 'loss.component_weights[" + std::to_string(c) +
+                                      "]' = " + value[c].dump() + ": must be a number");
+        }
+        loss.component_weights[c] = value[c].get<double>();
+      }
+    } else {
+      throw std::invalid_argument("unknown trainer option 'loss." + key +
+                                  "' (known: horizon_steps, horizon_schedule_steps, backprop_steps, component_weights)");
+    }
+  }
+}
+
+}  // namespace
 
 void from_json(const nlohmann::json& j, TrainerOptions& o) {
   if (!j.is_object()) throw std::invalid_argument("trainer options must be a JSON object");
@@ -85,6 +154,7 @@ void from_json(const nlohmann::json& j, TrainerOptions& o) {
     else if (key == "seed") o.seed = value.get<std::uint64_t>();
     else if (key == "num_threads") o.num_threads = value.get<int>();
     else if (key == "bf16_matmuls") o.bf16_matmuls = value.get<bool>();
+    else if (key == "loss") LossFromJson(value, o.loss);
     else throw std::invalid_argument("unknown trainer option '" + key + "'");
   }
 }
@@ -256,9 +326,20 @@ void CheckSameTraining(const nlohmann::json& recorded, const nlohmann::json& req
   if (!recorded.is_object()) return;
   std::string differences;
   for (const auto& [key, value] : requested.items()) {
-    if (key == "steps" || key == "num_threads" || !recorded.contains(key) || recorded[key] == value) continue;
+    if (key == "steps" || key == "num_threads" || key == "loss" || !recorded.contains(key) || recorded[key] == value) {
+      continue;
+    }
     if (!differences.empty()) differences += "; ";
     differences += key + ": checkpoint " + recorded[key].dump() + ", now " + value.dump();
+  }
+  // "loss" is written only when not the one-step default: absent on either side means the default.
+  const nlohmann::json one_step;  // null
+  const auto recorded_loss = recorded.contains("loss") ? recorded["loss"] : one_step;
+  const auto requested_loss = requested.contains("loss") ? requested["loss"] : one_step;
+  if (recorded_loss != requested_loss) {
+    if (!differences.empty()) differences += "; ";
+    differences += "loss: checkpoint " + (recorded_loss.is_null() ? std::string("one-step (default)") : recorded_loss.dump()) +
+                   ", now " + (requested_loss.is_null() ? std::string("one-step (default)") : requested_loss.dump());
   }
   if (!differences.empty()) {
     throw models::CheckpointError(dir.string() + ": was trained with other options (" + differences +
@@ -345,6 +426,26 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
   }
   for (const auto& set : eval_sets) CheckTrainable("evaluation set '" + set.name + "'", set.transitions);
   const bool is_fe = options.model.kind == models::ModelKind::kFunctionEncoder;
+  // The multi-step loss needs windows of H chained transitions in every training scene.
+  const int horizon = options.loss.horizon_steps;
+  const bool multistep = horizon > 1;
+  std::vector<PackedWindows> windows;
+  if (multistep) {
+    for (const auto& scene : scenes) {
+      windows.push_back(PackWindows(scene.train, horizon));
+      if (windows.back().size() == 0) {
+        std::size_t longest = scene.train.empty() ? 0 : 1;
+        for (std::size_t h = 2; h <= scene.train.size(); ++h) {
+          if (adapt::ChainWindowStarts(scene.train, static_cast<int>(h)).empty()) break;
+          longest = h;
+        }
+        throw TrainingError("training data of scene '" + scene.scene + "': no " + std::to_string(horizon) +
+                            " consecutive transitions for loss.horizon_steps = " + std::to_string(horizon) +
+                            " (its longest chain has " + std::to_string(longest) +
+                            "); a random train/test split breaks chains: split contiguously or shorten the horizon");
+      }
+    }
+  }
   if (options.num_threads > 0) torch::set_num_threads(options.num_threads);
   KeepFreedMemoryInTheHeap();
   const fs::path checkpoint_dir = out_dir / "checkpoint";
@@ -450,6 +551,9 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
   const long num_examples = is_fe ? options.example_points : 0;
   const long points = options.example_points + options.query_points;
   const long b = options.functions_per_batch;
+  // Multi-step: windows per function, about the network evaluations of the one-step queries.
+  const long window_count = multistep ? (points - num_examples + horizon - 1) / horizon : 0;
+  const torch::Tensor loss_weights = ComponentWeights(options.loss);
 
   auto evaluate = [&](std::vector<double>* mse) {
     const models::BasisSet exported = models::torch_impl::Export(network);
@@ -523,6 +627,43 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
       const long done = step + 1;
       // Stateless per-step sampling: a resumed run draws exactly the batches it would have.
       Rng rng = Rng(options.seed).Fork(static_cast<std::uint64_t>(step) + 1);
+      torch::Tensor loss;
+      if (multistep) {
+        const int h = options.loss.HorizonAt(done);
+        std::vector<torch::Tensor> example_parts, v0_parts, step_parts;
+        for (long f = 0; f < b; ++f) {
+          const auto scene = static_cast<std::size_t>(rng.UniformInt(0, static_cast<long>(scenes.size()) - 1));
+          function_scenes[static_cast<std::size_t>(f)] = scene;
+          if (is_fe) {
+            const auto examples = SampleIndices(packed[scene].size(0), num_examples, rng);
+            example_parts.push_back(packed[scene].index_select(0, torch::tensor(examples, torch::kLong)));
+          }
+          const auto chosen = torch::tensor(SampleIndices(windows[scene].size(), window_count, rng), torch::kLong);
+          v0_parts.push_back(windows[scene].start_velocity.index_select(0, chosen));
+          step_parts.push_back(windows[scene].steps.index_select(0, chosen));
+        }
+        torch::Tensor alpha, example_g;
+        if (is_fe) {
+          const auto examples = torch::stack(example_parts);  // [B, n, 15]
+          const auto flat = examples.reshape({b * num_examples, 15});
+          example_g = network->Increments(flat.slice(1, 0, 6), flat.slice(1, 6, 8), flat.slice(1, 8, 9).reshape({-1}))
+                          .reshape({options.model.num_bases, b, num_examples, kStateDim});
+          try {
+            alpha = models::torch_impl::FitCoefficients(example_g, examples.slice(2, 9, 15), options.model.ridge_lambda);
+          } catch (const c10::Error& e) {
+            throw TrainingError(where(done) + ": the ridge solve for the coefficients failed (" + TorchMessage(e) +
+                                "): " + DiagnoseGram(example_g, function_scenes, scenes) + kHint);
+          }
+        }
+        loss = MultiStepLoss(network, alpha, torch::stack(v0_parts), torch::stack(step_parts), h,
+                             options.loss.backprop_steps, loss_weights);
+        loss_value = loss.item<double>();
+        if (!std::isfinite(loss_value)) {
+          throw TrainingError(where(done) + ": the " + std::to_string(h) + "-step training loss is " +
+                              FormatValue(loss_value) + (is_fe ? ": " + DiagnoseGram(example_g, function_scenes, scenes) : "") +
+                              kHint);
+        }
+      } else {
       std::vector<torch::Tensor> parts;
       for (long f = 0; f < b; ++f) {
         const auto scene = static_cast<std::size_t>(rng.UniformInt(0, static_cast<long>(scenes.size()) - 1));
@@ -535,7 +676,6 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
       const auto g = network->Increments(flat.slice(1, 0, 6), flat.slice(1, 6, 8), flat.slice(1, 8, 9).reshape({-1}))
                          .reshape({options.model.num_bases, b, points, kStateDim});
       const auto dx = batch.slice(2, 9, 15);
-      torch::Tensor loss;
       if (is_fe) {
         const auto example_g = g.slice(2, 0, num_examples);
         torch::Tensor alpha;
@@ -547,18 +687,19 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
                               "): " + DiagnoseGram(example_g, function_scenes, scenes) + kHint);
         }
         const auto prediction = models::torch_impl::CombineBases(alpha, g.slice(2, num_examples, points));
-        loss = torch::mse_loss(prediction, dx.slice(1, num_examples, points));
+        loss = OneStepLoss(prediction, dx.slice(1, num_examples, points), options.loss);
         loss_value = loss.item<double>();
         if (!std::isfinite(loss_value)) {
           throw TrainingError(where(done) + ": the training loss is " + FormatValue(loss_value) + ": " +
                               DiagnoseGram(example_g, function_scenes, scenes) + kHint);
         }
       } else {
-        loss = torch::mse_loss(g[0], dx);
+        loss = OneStepLoss(g[0], dx, options.loss);
         loss_value = loss.item<double>();
         if (!std::isfinite(loss_value)) {
           throw TrainingError(where(done) + ": the training loss is " + FormatValue(loss_value) + kHint);
         }
+      }
       }
       optimizer->zero_grad();
       loss.backward();

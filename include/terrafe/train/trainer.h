@@ -5,6 +5,7 @@
 // MSE of the query predictions. Resumable: the checkpoint directory holds the weights,
 // the optimizer state and the step; a rerun with the same options continues from it.
 
+#include <array>
 #include <cstdint>
 #include <filesystem>
 #include <functional>
@@ -18,6 +19,38 @@
 #include "terrafe/models/model_config.h"
 
 namespace terrafe::train {
+
+// The training loss (TrainerOptions::loss, JSON "loss": {...}).
+//  horizon_steps = 1 (default): the paper's one-step loss, the MSE of the predicted
+//    model-frame increments of the query points (weighted by component_weights).
+//  horizon_steps = H > 1: the multi-step loss. A function's queries are windows of H
+//    consecutive train transitions of one chain (x_{t+1} of one is the state of the next:
+//    one segment, unbroken by the split), ceil(query_points / H) windows per function
+//    (a neural ODE: ceil((example_points + query_points) / H)), so a step costs about the
+//    network evaluations of the one-step loss. From the logged start state (pose set to
+//    0) the model is integrated along the logged commands and dt, composing each
+//    predicted increment like the k-step evaluation (ApplyBodyFrameDelta); an FE's α is
+//    still the ridge LS fit on the function's example points. The loss is the mean over
+//    windows and steps k = 1..H of (1/6) Σ_c w_c (D̂_k,c − D_k,c)², D_k =
+//    BodyFrameDelta(x_0, x_k) the displacement from the window start in its body frame
+//    (pose, heading change, velocities rotated into the start frame minus v_0). At k = 1,
+//    D_1 is the increment: H = 1 is the one-step loss.
+//  horizon_schedule_steps: the horizon grows linearly from 1 to H over the first that
+//    many training steps (0: H from the first step).
+//  backprop_steps: truncated back-propagation through the rollout: the state is detached
+//    every that many rollout steps (0: through the whole window).
+//  component_weights: w_c for (dx_b, dy_b, dpsi, dvx, dvy, dwz); all 1 by default.
+struct LossOptions {
+  int horizon_steps = 1;
+  int horizon_schedule_steps = 0;
+  int backprop_steps = 0;
+  std::array<double, 6> component_weights = {1.0, 1.0, 1.0, 1.0, 1.0, 1.0};
+
+  bool IsDefault() const;
+  // The horizon of training step `done` (1-based) under the schedule.
+  int HorizonAt(long done) const;
+  bool operator==(const LossOptions&) const = default;
+};
 
 struct TrainerOptions {
   models::ModelConfig model;
@@ -34,6 +67,7 @@ struct TrainerOptions {
   std::uint64_t seed = 0;
   int num_threads = 0;          // 0: all cores
   bool bf16_matmuls = false;    // bf16 matmuls, fp32 weights, accumulation and integration
+  LossOptions loss;             // written to JSON only when not the default (older configs, hashes unchanged)
 
   bool IsValid(std::string* error) const;
 };
