@@ -1,8 +1,13 @@
+#include <algorithm>
 #include <iostream>
 #include <memory>
 
 #include "commands.h"
+#include "terrafe/experiments/datasets.h"
 #include "terrafe/experiments/kstep_eval.h"
+#include "terrafe/experiments/rollout_diagnosis.h"
+#include "terrafe/models/checkpoint.h"
+#include "terrafe/train/checkpoint_io.h"
 
 namespace terrafe::cli {
 
@@ -11,6 +16,8 @@ void RegisterKStep(CLI::App& app) {
     std::vector<std::string> models, labels, data, scenes;
     std::string out;
     std::string examples_from = "preceding";
+    std::vector<std::string> estimators;
+    bool diagnose = false;
     experiments::KStepOptions options;
   };
   auto args = std::make_shared<Args>();
@@ -19,7 +26,8 @@ void RegisterKStep(CLI::App& app) {
       "kstep",
       "The paper's multi-step error: open-loop rollouts over the logged commands from random logged states, "
       "accumulated MSE against the log over the horizon (median, 10-90 % band), per scene and label; an FE fits its "
-      "coefficients per rollout from example transitions first. Writes kstep.csv/.png, kstep_rollouts.csv, "
+      "coefficients per rollout from example transitions first. Reports position (m) and heading (rad) errors at 1, 5 "
+      "and 10 s beside the accumulated MSE. Writes kstep.md, kstep_summary.csv, kstep.csv/.png, kstep_rollouts.csv, "
       "config.json");
   cmd->add_option("--model", args->models, "Trained model folders (train --out) or checkpoint folders")->required();
   cmd->add_option("--label", args->labels,
@@ -45,13 +53,51 @@ void RegisterKStep(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--lambda", o.ridge_lambda, "Ridge lambda of the FE fit")->check(CLI::PositiveNumber)->capture_default_str();
   cmd->add_option("--seed", o.seed, "Seed of the window draws")->capture_default_str();
+  cmd->add_option("--estimators", args->estimators,
+                  "FE coefficient estimators, each scored on the same windows: ls (the ridge fit, default), rollout "
+                  "(Gauss-Newton on the rollout error of the example transitions, started from the ridge fit; "
+                  "labelled '<label>+rollout')")
+      ->delimiter(',')
+      ->check(CLI::IsMember({"ls", "rollout"}));
+  cmd->add_option("--fit-horizon", o.rollout_fit.horizon_steps,
+                  "Rollout fit: longest piece of the examples rolled out, steps")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  cmd->add_option("--fit-iterations", o.rollout_fit.iterations, "Rollout fit: Gauss-Newton iterations")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  cmd->add_flag("--diagnose", args->diagnose,
+                "Also write diagnosis.md, diagnosis_components.{csv,png}: per-component errors, errors by speed, FE "
+                "coefficient norms and Gram conditioning, single-basis rollouts (one model per label: the first)");
   cmd->callback([args] {
     auto options = args->options;
     if (!args->scenes.empty()) options.scenes = args->scenes;
     options.examples = experiments::ParseKStepExamples(args->examples_from);
+    if (!args->estimators.empty()) {
+      options.estimators.clear();
+      for (const auto& name : args->estimators) options.estimators.push_back(experiments::ParseKStepEstimator(name));
+    }
     std::vector<std::filesystem::path> models(args->models.begin(), args->models.end());
     std::vector<std::filesystem::path> data(args->data.begin(), args->data.end());
-    experiments::RunKStepCommand(models, args->labels, data, args->out, options);
+    if (!args->diagnose) {
+      experiments::RunKStepCommand(models, args->labels, data, args->out, options);
+      return;
+    }
+    const auto runs = experiments::LoadRuns(experiments::ExpandRunDirs(data), data::PreprocessOptions{});
+    experiments::RunKStepCommand(models, args->labels, runs.sets, data, args->out, options);
+    // One model per label: the first of each.
+    std::vector<models::BasisSet> first;
+    std::vector<std::string> labels;
+    for (std::size_t m = 0; m < models.size(); ++m) {
+      const std::string label = args->labels.empty() ? models[m].filename().string() : args->labels[m];
+      if (std::find(labels.begin(), labels.end(), label) != labels.end()) continue;
+      labels.push_back(label);
+      first.push_back(train::LoadCheckpoint(models::ResolveCheckpointDir(models[m])).bases);
+    }
+    const auto diagnosis = experiments::DiagnoseRollouts(first, labels, runs.sets, options);
+    std::string error;
+    if (!experiments::WriteRolloutDiagnosis(args->out, diagnosis, &error)) std::cerr << "warning: " << error << "\n";
+    std::cout << experiments::FormatRolloutDiagnosis(diagnosis);
   });
 }
 

@@ -1,3 +1,4 @@
+#include <algorithm>
 #include <iostream>
 #include <memory>
 
@@ -27,6 +28,10 @@ struct TrainArgs {
   bool bf16 = false;
   bool reset_optimizer = false;
   bool quiet = false;
+  int horizon_steps = 0;
+  int horizon_schedule_steps = -1;
+  int backprop_steps = -1;
+  std::vector<double> component_weights;
   LogLoadingArgs loading;
 };
 
@@ -40,6 +45,16 @@ train::TrainerOptions OptionsFor(const TrainArgs& args) {
   if (args.threads > 0) options.num_threads = args.threads;
   if (args.num_bases > 0 && args.model == "fe") options.model.num_bases = args.num_bases;
   if (args.bf16) options.bf16_matmuls = true;
+  if (args.horizon_steps > 0) options.loss.horizon_steps = args.horizon_steps;
+  if (args.horizon_schedule_steps >= 0) options.loss.horizon_schedule_steps = args.horizon_schedule_steps;
+  if (args.backprop_steps >= 0) options.loss.backprop_steps = args.backprop_steps;
+  if (!args.component_weights.empty()) {
+    if (args.component_weights.size() != 6) {
+      ThrowUsageError("--loss-weights needs 6 numbers (dx_b, dy_b, dpsi, dvx, dvy, dwz), got " +
+                      std::to_string(args.component_weights.size()));
+    }
+    std::copy(args.component_weights.begin(), args.component_weights.end(), options.loss.component_weights.begin());
+  }
   options.seed = args.seed;
   return options;
 }
@@ -70,6 +85,22 @@ void RegisterTrain(CLI::App& app) {
   cmd->add_option("--bases", args->num_bases, "Override k, the number of basis functions (fe)")
       ->check(CLI::PositiveNumber);
   cmd->add_option("--threads", args->threads, "Threads (default: all cores)")->check(CLI::PositiveNumber);
+  cmd->add_option("--horizon-steps", args->horizon_steps,
+                  "Multi-step loss: roll the model out H steps along the logged commands from logged states of "
+                  "chained train transitions, loss on the accumulated states (loss.horizon_steps; 1 = the paper's "
+                  "one-step loss, the default). A random 80/20 split keeps ~0.8^(H-1) of the windows")
+      ->check(CLI::Range(1, 1000));
+  cmd->add_option("--horizon-schedule-steps", args->horizon_schedule_steps,
+                  "Grow the horizon linearly from 1 to --horizon-steps over this many training steps "
+                  "(loss.horizon_schedule_steps; 0 = the full horizon from the start)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--backprop-steps", args->backprop_steps,
+                  "Truncated back-propagation: detach the rolled-out state every this many steps "
+                  "(loss.backprop_steps; 0 = through the whole window)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--loss-weights", args->component_weights,
+                  "Loss weight per component dx_b,dy_b,dpsi,dvx,dvy,dwz (loss.component_weights; default all 1)")
+      ->delimiter(',');
   cmd->add_flag("--bf16", args->bf16, "bf16 matmuls (AMX), fp32 weights and integration");
   cmd->add_flag("--reset-optimizer", args->reset_optimizer,
                 "Resume even when the checkpoint's optimizer state is missing or corrupted, with a fresh Adam state "

@@ -1,3 +1,3 @@
 terrafe_add_library(experiments
-  SOURCES collect.cpp datasets.cpp one_step_eval.cpp plotting.cpp subprocess.cpp adapt_curve.cpp adapt_switch.cpp navigation.cpp training.cpp reproduce.cpp kstep_eval.cpp timelapse.cpp
+  SOURCES collect.cpp datasets.cpp one_step_eval.cpp plotting.cpp subprocess.cpp adapt_curve.cpp adapt_switch.cpp navigation.cpp training.cpp reproduce.cpp kstep_eval.cpp rollout_diagnosis.cpp timelapse.cpp
   DEPS terrafe::adapt terrafe::control terrafe::train terrafe::data terrafe::models terrafe::sim fmt::fmt)

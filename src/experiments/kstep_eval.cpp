@@ -40,6 +40,16 @@ KStepExamples ParseKStepExamples(const std::string& name) {
   throw std::invalid_argument("unknown k-step example source '" + name + "' (expected 'preceding' or 'elsewhere')");
 }
 
+std::string ToString(KStepEstimator estimator) {
+  return estimator == KStepEstimator::kLeastSquares ? "ls" : "rollout";
+}
+
+KStepEstimator ParseKStepEstimator(const std::string& name) {
+  if (name == "ls") return KStepEstimator::kLeastSquares;
+  if (name == "rollout") return KStepEstimator::kRolloutFit;
+  throw std::invalid_argument("unknown coefficient estimator '" + name + "' (expected 'ls' or 'rollout')");
+}
+
 bool KStepOptions::IsValid(std::string* error) const {
   OptionsChecker check("KStepOptions");
   check.Require(!scenes.empty(), "scenes", "[]", "must name at least one scene");
@@ -48,6 +58,9 @@ bool KStepOptions::IsValid(std::string* error) const {
   check.Require(rollouts_per_model >= 1, "rollouts_per_model", rollouts_per_model, "must be >= 1");
   check.Require(example_transitions >= 1, "example_transitions", example_transitions, "must be >= 1");
   check.Require(std::isfinite(ridge_lambda) && ridge_lambda > 0.0, "ridge_lambda", ridge_lambda, "must be finite and > 0");
+  check.Require(!estimators.empty(), "estimators", "[]", "must name at least one coefficient estimator");
+  std::string fit_error;
+  check.Require(rollout_fit.IsValid(&fit_error), "rollout_fit", "{...}", fit_error);
   return check.Finish(error);
 }
 
@@ -299,15 +312,31 @@ double Quantile(const std::vector<double>& sorted, double q) {
   return a + f * (b - a);
 }
 
+struct RolloutFitCost {
+  long updates = 0, rollouts = 0, basis_evaluations = 0;
+  std::vector<double> reductions;
+};
+
 std::vector<KStepRollout> ScoreRollouts(const models::BasisSet& model, const std::vector<KStepDraw>& draws,
-                                        const KStepOptions& options, double* dt_sum, long* dt_count) {
+                                        const KStepOptions& options, KStepEstimator estimator, RolloutFitCost* cost,
+                                        double* dt_sum, long* dt_count) {
   std::vector<LogWindow> windows;
   std::vector<std::vector<data::Transition>> examples;
   for (const auto& d : draws) {
     windows.push_back(d.window);
     examples.push_back(d.examples);
   }
-  const auto alphas = FitWindowCoefficients(model, examples, options.ridge_lambda);
+  auto alphas = FitWindowCoefficients(model, examples, options.ridge_lambda);
+  if (estimator == KStepEstimator::kRolloutFit) {
+    for (std::size_t w = 0; w < alphas.size(); ++w) {
+      const auto fit = adapt::FitRolloutCoefficients(model, examples[w], alphas[w], options.rollout_fit);
+      alphas[w] = fit.coefficients;
+      ++cost->updates;
+      cost->rollouts += fit.rollouts;
+      cost->basis_evaluations += fit.basis_evaluations;
+      if (fit.initial_cost > 0 && std::isfinite(fit.initial_cost)) cost->reductions.push_back(fit.final_cost / fit.initial_cost);
+    }
+  }
   const auto predicted = RolloutOverLog(model, alphas, windows, options.horizon_steps);
   std::vector<KStepRollout> out;
   for (std::size_t w = 0; w < windows.size(); ++w) {
@@ -350,23 +379,39 @@ KStepResult RunKStepEval(const std::vector<models::BasisSet>& models, const std:
   }
   KStepResult result;
   result.options = options;
+  // One entry per model and estimator (a neural ODE: least squares only, i.e. α = 1).
+  struct Entry {
+    std::size_t model;
+    KStepEstimator estimator;
+  };
+  std::vector<Entry> entries;
   std::vector<std::string> model_labels, unique_labels;
-  std::vector<std::uint64_t> replica;  // position of each model within its label
+  std::vector<std::uint64_t> replica;  // position of each entry within its label
   for (std::size_t m = 0; m < models.size(); ++m) {
-    model_labels.push_back(labels.empty() ? "model" + std::to_string(m) : labels[m]);
-    replica.push_back(static_cast<std::uint64_t>(std::count(model_labels.begin(), model_labels.end() - 1, model_labels[m])));
-    if (replica.back() == 0) unique_labels.push_back(model_labels[m]);
+    const std::string base = labels.empty() ? "model" + std::to_string(m) : labels[m];
+    const bool fe = models[m].config().kind == models::ModelKind::kFunctionEncoder;
+    for (const auto estimator : options.estimators) {
+      if (!fe && estimator != options.estimators.front()) continue;
+      const bool plain = !fe || estimator == KStepEstimator::kLeastSquares;
+      entries.push_back({m, fe ? estimator : KStepEstimator::kLeastSquares});
+      model_labels.push_back(plain ? base : base + "+" + ToString(estimator));
+      replica.push_back(static_cast<std::uint64_t>(std::count(model_labels.begin(), model_labels.end() - 1, model_labels.back())));
+      if (replica.back() == 0) unique_labels.push_back(model_labels.back());
+    }
   }
+  RolloutFitCost fit_cost;
   double dt_sum = 0.0;
   long dt_count = 0;
   for (const auto& scene : options.scenes) {
     std::vector<std::vector<KStepDraw>> draws_of_replica;
-    for (std::size_t m = 0; m < models.size(); ++m) {
-      while (draws_of_replica.size() <= replica[m]) {
+    for (std::size_t e = 0; e < entries.size(); ++e) {
+      const std::size_t m = entries[e].model;
+      while (draws_of_replica.size() <= replica[e]) {
         draws_of_replica.push_back(DrawKStepRollouts(sets, scene, options, draws_of_replica.size()));
       }
-      for (auto& r : ScoreRollouts(models[m], draws_of_replica[replica[m]], options, &dt_sum, &dt_count)) {
-        r.label = model_labels[m];
+      for (auto& r : ScoreRollouts(models[m], draws_of_replica[replica[e]], options, entries[e].estimator, &fit_cost,
+                                   &dt_sum, &dt_count)) {
+        r.label = model_labels[e];
         r.model = static_cast<int>(m);
         r.scene = scene;
         result.rollouts.push_back(std::move(r));
@@ -374,6 +419,13 @@ KStepResult RunKStepEval(const std::vector<models::BasisSet>& models, const std:
     }
   }
   if (dt_count > 0) result.nominal_dt = dt_sum / static_cast<double>(dt_count);
+  result.rollout_fit_updates = fit_cost.updates;
+  result.rollout_fit_rollouts = fit_cost.rollouts;
+  result.rollout_fit_basis_evaluations = fit_cost.basis_evaluations;
+  if (!fit_cost.reductions.empty()) {
+    std::sort(fit_cost.reductions.begin(), fit_cost.reductions.end());
+    result.rollout_fit_cost_reduction = Quantile(fit_cost.reductions, 0.5);
+  }
   for (const auto& label : unique_labels) {
     for (const auto& scene : options.scenes) {
       KStepCurve curve;
@@ -504,6 +556,16 @@ std::string FormatKStepMarkdown(const KStepResult& result) {
       result.options.horizon_steps * result.nominal_dt, result.nominal_dt, result.options.example_transitions,
       result.options.examples == KStepExamples::kPreceding ? "preceding" : "elsewhere-drawn",
       result.options.ridge_lambda, result.options.seed);
+  if (result.rollout_fit_updates > 0) {
+    out << fmt::format(
+        "\n'+rollout' labels: α refined by the rollout fit (adapt/rollout_fit.h; pieces of {} steps, {} Gauss–Newton "
+        "iterations) from the LS fit on the same examples: {} updates, {:.0f} piece rollouts and {:.0f} basis "
+        "evaluations (rows × steps × k) per update; median window cost after / before {:.3f}.\n",
+        result.options.rollout_fit.horizon_steps, result.options.rollout_fit.iterations, result.rollout_fit_updates,
+        static_cast<double>(result.rollout_fit_rollouts) / result.rollout_fit_updates,
+        static_cast<double>(result.rollout_fit_basis_evaluations) / result.rollout_fit_updates,
+        result.rollout_fit_cost_reduction);
+  }
   for (const auto& scene : result.options.scenes) {
     out << fmt::format("\n## {} ({})\n\n| label |", scene, PaperSceneRole(scene));
     for (int k : steps) out << fmt::format(" position at {0:.1f} s (m) | heading at {0:.1f} s (rad) | A at {0:.1f} s |", k * result.nominal_dt);
@@ -640,6 +702,21 @@ KStepResult RunKStepCommand(const std::vector<fs::path>& model_dirs, const std::
                            {"error", "e_k = mean over (px, py, wrapped psi, vx, vy, wz) of squared error; A_k = sum e_1..e_k"},
                            {"labels", labels},
                            {"wall_s", seconds}};
+  for (const auto e : options.estimators) config["estimators"].push_back(ToString(e));
+  if (result.rollout_fit_updates > 0) {
+    config["rollout_fit"] = {{"horizon_steps", options.rollout_fit.horizon_steps},
+                             {"iterations", options.rollout_fit.iterations},
+                             {"initial_damping", options.rollout_fit.initial_damping},
+                             {"max_rejections", options.rollout_fit.max_rejections},
+                             {"fd_step", options.rollout_fit.fd_step},
+                             {"prior_weight", options.rollout_fit.prior_weight},
+                             {"updates", result.rollout_fit_updates},
+                             {"piece_rollouts_per_update",
+                              static_cast<double>(result.rollout_fit_rollouts) / result.rollout_fit_updates},
+                             {"basis_evaluations_per_update",
+                              static_cast<double>(result.rollout_fit_basis_evaluations) / result.rollout_fit_updates},
+                             {"median_cost_ratio_final_over_ls", result.rollout_fit_cost_reduction}};
+  }
   for (const auto& m : model_dirs) config["models"].push_back(m.string());
   for (const auto& d : data) config["data"].push_back(d.string());
   WriteFileAtomically(out_dir / "config.json", config.dump(2) + "\n");

@@ -289,6 +289,35 @@ TEST(KStepEval, PositionAndHeadingErrorsOfAStandStillModelAreTheLoggedDisplaceme
   fs::remove_all(dir);
 }
 
+TEST(KStepEval, RolloutFitIsScoredOnTheSameWindowsUnderItsOwnLabel) {
+  const auto sets = GeneratedLog(Node(2.0f), {200});
+  KStepOptions options = SmallOptions();
+  options.estimators = {KStepEstimator::kLeastSquares, KStepEstimator::kRolloutFit};
+  options.rollout_fit.horizon_steps = 5;
+  // Fe(1.0) spans gains 1.0 and 0.3, not the generator's 2.0: the fits differ.
+  const auto result = RunKStepEval({Fe(1.0f), Node(1.0f)}, {"FE", "NODE"}, sets, options);
+  ASSERT_EQ(result.curves.size(), 3u);  // FE, FE+rollout, NODE (a NODE has no coefficients to fit)
+  EXPECT_NE(result.Find("FE", "sceneA"), nullptr);
+  ASSERT_NE(result.Find("FE+rollout", "sceneA"), nullptr);
+  EXPECT_NE(result.Find("NODE", "sceneA"), nullptr);
+  EXPECT_EQ(result.Find("NODE+rollout", "sceneA"), nullptr);
+  std::vector<double> ls_starts, fit_starts;
+  for (const auto& r : result.rollouts) {
+    if (r.label == "FE") ls_starts.push_back(r.start_time);
+    if (r.label == "FE+rollout") fit_starts.push_back(r.start_time);
+  }
+  EXPECT_EQ(ls_starts, fit_starts);  // the same windows
+  EXPECT_EQ(result.rollout_fit_updates, 12);
+  EXPECT_GT(result.rollout_fit_basis_evaluations, 0);
+  // 15 chained examples in pieces of 5: 3 pieces per candidate.
+  EXPECT_EQ(result.rollout_fit_rollouts % 3, 0);
+  EXPECT_LE(result.rollout_fit_cost_reduction, 1.0);
+  EXPECT_NE(result.Find("FE+rollout", "sceneA")->median.back(), result.Find("FE", "sceneA")->median.back());
+  EXPECT_NE(FormatKStepMarkdown(result).find("'+rollout' labels"), std::string::npos);
+  EXPECT_EQ(ParseKStepEstimator("rollout"), KStepEstimator::kRolloutFit);
+  EXPECT_THROW(ParseKStepEstimator("gn"), std::invalid_argument);
+}
+
 TEST(KStepEval, DivergedRolloutsHaveInfinitePositionAndHeadingErrors) {
   const auto sets = GeneratedLog(Node(2.0f), {100});
   const auto result = RunKStepEval({Node(-60.0f)}, {"unstable"}, sets, SmallOptions());

@@ -22,6 +22,11 @@
 //      kElsewhere            n transitions drawn at random (seeded) from the scene's
 //                            transitions outside the window (any segment).
 //    Eligibility is the same for every model, so FE and NODE see the same windows.
+//  - Coefficient estimators (`estimators`): "ls" the ridge fit above; "rollout" the
+//    rollout fit of adapt/rollout_fit.h started from it, on the same examples (their
+//    chains cut into pieces of rollout_fit.horizon_steps). Every FE is scored once per
+//    estimator, under the label "<label>" (ls) and "<label>+rollout"; a neural ODE once.
+//    The cost of the rollout fit (rollouts, basis evaluations per update) is recorded.
 //  - Pairing: the r-th model of every label (e.g. seed r of FE and seed r of NODE) uses
 //    the same windows (draw r of the scene); different r draw different windows. Models
 //    sharing a label are pooled: each contributes rollouts_per_model rollouts.
@@ -48,6 +53,7 @@
 
 #include <Eigen/Core>
 
+#include "terrafe/adapt/rollout_fit.h"
 #include "terrafe/core/types.h"
 #include "terrafe/data/transition.h"
 #include "terrafe/models/basis_set.h"
@@ -55,6 +61,9 @@
 namespace terrafe::experiments {
 
 enum class KStepExamples { kPreceding, kElsewhere };
+enum class KStepEstimator { kLeastSquares, kRolloutFit };
+std::string ToString(KStepEstimator estimator);              // "ls", "rollout"
+KStepEstimator ParseKStepEstimator(const std::string& name);  // throws std::invalid_argument
 std::string ToString(KStepExamples examples);            // "preceding", "elsewhere"
 KStepExamples ParseKStepExamples(const std::string& name);  // throws std::invalid_argument
 
@@ -66,6 +75,8 @@ struct KStepOptions {
   KStepExamples examples = KStepExamples::kPreceding;
   double ridge_lambda = 1e-3;     // λ, the paper's (and `terrafe eval`'s) value
   std::uint64_t seed = 0;
+  std::vector<KStepEstimator> estimators = {KStepEstimator::kLeastSquares};  // per FE
+  adapt::RolloutFitOptions rollout_fit;
 
   bool IsValid(std::string* error) const;
 };
@@ -139,6 +150,11 @@ struct KStepCurve {
 struct KStepResult {
   std::vector<KStepCurve> curves;      // label-major (labels in first-appearance order), then options.scenes
   std::vector<KStepRollout> rollouts;  // every rollout, raw
+  // The rollout fit's cost, summed over its updates (one per FE rollout window).
+  long rollout_fit_updates = 0;
+  long rollout_fit_rollouts = 0;           // piece rollouts
+  long rollout_fit_basis_evaluations = 0;  // rows × steps × k
+  double rollout_fit_cost_reduction = 0.0;  // median of final / initial window cost
   double nominal_dt = 0.1;             // mean logged dt over every window, s (for the time axis)
   KStepOptions options;
 
