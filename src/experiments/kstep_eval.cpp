@@ -40,6 +40,16 @@ KStepExamples ParseKStepExamples(const std::string& name) {
   throw std::invalid_argument("unknown k-step example source '" + name + "' (expected 'preceding' or 'elsewhere')");
 }
 
+std::string ToString(KStepEstimator estimator) {
+  return estimator == KStepEstimator::kLeastSquares ? "ls" : "rollout";
+}
+
+KStepEstimator ParseKStepEstimator(const std::string& name) {
+  if (name == "ls") return KStepEstimator::kLeastSquares;
+  if (name == "rollout") return KStepEstimator::kRolloutFit;
+  throw std::invalid_argument("unknown coefficient estimator '" + name + "' (expected 'ls' or 'rollout')");
+}
+
 bool KStepOptions::IsValid(std::string* error) const {
   OptionsChecker check("KStepOptions");
   check.Require(!scenes.empty(), "scenes", "[]", "must name at least one scene");
@@ -48,6 +58,9 @@ bool KStepOptions::IsValid(std::string* error) const {
   check.Require(rollouts_per_model >= 1, "rollouts_per_model", rollouts_per_model, "must be >= 1");
   check.Require(example_transitions >= 1, "example_transitions", example_transitions, "must be >= 1");
   check.Require(std::isfinite(ridge_lambda) && ridge_lambda > 0.0, "ridge_lambda", ridge_lambda, "must be finite and > 0");
+  check.Require(!estimators.empty(), "estimators", "[]", "must name at least one coefficient estimator");
+  std::string fit_error;
+  check.Require(rollout_fit.IsValid(&fit_error), "rollout_fit", "{...}", fit_error);
   return check.Finish(error);
 }
 
@@ -299,15 +312,31 @@ double Quantile(const std::vector<double>& sorted, double q) {
   return a + f * (b - a);
 }
 
+struct RolloutFitCost {
+  long updates = 0, rollouts = 0, basis_evaluations = 0;
+  std::vector<double> reductions;
+};
+
 std::vector<KStepRollout> ScoreRollouts(const models::BasisSet& model, const std::vector<KStepDraw>& draws,
-                                        const KStepOptions& options, double* dt_sum, long* dt_count) {
+                                        const KStepOptions& options, KStepEstimator estimator, RolloutFitCost* cost,
+                                        double* dt_sum, long* dt_count) {
   std::vector<LogWindow> windows;
   std::vector<std::vector<data::Transition>> examples;
   for (const auto& d : draws) {
     windows.push_back(d.window);
     examples.push_back(d.examples);
   }
-  const auto alphas = FitWindowCoefficients(model, examples, options.ridge_lambda);
+  auto alphas = FitWindowCoefficients(model, examples, options.ridge_lambda);
+  if (estimator == KStepEstimator::kRolloutFit) {
+    for (std::size_t w = 0; w < alphas.size(); ++w) {
+      const auto fit = adapt::FitRolloutCoefficients(model, examples[w], alphas[w], options.rollout_fit);
+      alphas[w] = fit.coefficients;
+      ++cost->updates;
+      cost->rollouts += fit.rollouts;
+      cost->basis_evaluations += fit.basis_evaluations;
+      if (fit.initial_cost > 0 && std::isfinite(fit.initial_cost)) cost->reductions.push_back(fit.final_cost / fit.initial_cost);
+    }
+  }
   const auto predicted = RolloutOverLog(model, alphas, windows, options.horizon_steps);
   std::vector<KStepRollout> out;
   for (std::size_t w = 0; w < windows.size(); ++w) {
@@ -321,6 +350,15 @@ std::vector<KStepRollout> ScoreRollouts(const models::BasisSet& model, const std
       if (std::isinf(e) && r.diverged_at == 0) r.diverged_at = k;
       acc += e;
       r.accumulated.push_back(acc);
+      const auto& p = predicted[w][static_cast<std::size_t>(k)];
+      const auto& x = logged[static_cast<std::size_t>(k)];
+      if (std::isinf(e)) {
+        r.position_error.push_back(std::numeric_limits<double>::infinity());
+        r.heading_error.push_back(std::numeric_limits<double>::infinity());
+      } else {
+        r.position_error.push_back(std::hypot(p[kPx] - x[kPx], p[kPy] - x[kPy]));
+        r.heading_error.push_back(std::abs(std::remainder(p[kPsi] - x[kPsi], 2.0 * M_PI)));
+      }
       *dt_sum += windows[w].set->transitions[windows[w].start + static_cast<std::size_t>(k) - 1].dt;
       ++*dt_count;
     }
@@ -341,23 +379,39 @@ KStepResult RunKStepEval(const std::vector<models::BasisSet>& models, const std:
   }
   KStepResult result;
   result.options = options;
+  // One entry per model and estimator (a neural ODE: least squares only, i.e. α = 1).
+  struct Entry {
+    std::size_t model;
+    KStepEstimator estimator;
+  };
+  std::vector<Entry> entries;
   std::vector<std::string> model_labels, unique_labels;
-  std::vector<std::uint64_t> replica;  // position of each model within its label
+  std::vector<std::uint64_t> replica;  // position of each entry within its label
   for (std::size_t m = 0; m < models.size(); ++m) {
-    model_labels.push_back(labels.empty() ? "model" + std::to_string(m) : labels[m]);
-    replica.push_back(static_cast<std::uint64_t>(std::count(model_labels.begin(), model_labels.end() - 1, model_labels[m])));
-    if (replica.back() == 0) unique_labels.push_back(model_labels[m]);
+    const std::string base = labels.empty() ? "model" + std::to_string(m) : labels[m];
+    const bool fe = models[m].config().kind == models::ModelKind::kFunctionEncoder;
+    for (const auto estimator : options.estimators) {
+      if (!fe && estimator != options.estimators.front()) continue;
+      const bool plain = !fe || estimator == KStepEstimator::kLeastSquares;
+      entries.push_back({m, fe ? estimator : KStepEstimator::kLeastSquares});
+      model_labels.push_back(plain ? base : base + "+" + ToString(estimator));
+      replica.push_back(static_cast<std::uint64_t>(std::count(model_labels.begin(), model_labels.end() - 1, model_labels.back())));
+      if (replica.back() == 0) unique_labels.push_back(model_labels.back());
+    }
   }
+  RolloutFitCost fit_cost;
   double dt_sum = 0.0;
   long dt_count = 0;
   for (const auto& scene : options.scenes) {
     std::vector<std::vector<KStepDraw>> draws_of_replica;
-    for (std::size_t m = 0; m < models.size(); ++m) {
-      while (draws_of_replica.size() <= replica[m]) {
+    for (std::size_t e = 0; e < entries.size(); ++e) {
+      const std::size_t m = entries[e].model;
+      while (draws_of_replica.size() <= replica[e]) {
         draws_of_replica.push_back(DrawKStepRollouts(sets, scene, options, draws_of_replica.size()));
       }
-      for (auto& r : ScoreRollouts(models[m], draws_of_replica[replica[m]], options, &dt_sum, &dt_count)) {
-        r.label = model_labels[m];
+      for (auto& r : ScoreRollouts(models[m], draws_of_replica[replica[e]], options, entries[e].estimator, &fit_cost,
+                                   &dt_sum, &dt_count)) {
+        r.label = model_labels[e];
         r.model = static_cast<int>(m);
         r.scene = scene;
         result.rollouts.push_back(std::move(r));
@@ -365,6 +419,13 @@ KStepResult RunKStepEval(const std::vector<models::BasisSet>& models, const std:
     }
   }
   if (dt_count > 0) result.nominal_dt = dt_sum / static_cast<double>(dt_count);
+  result.rollout_fit_updates = fit_cost.updates;
+  result.rollout_fit_rollouts = fit_cost.rollouts;
+  result.rollout_fit_basis_evaluations = fit_cost.basis_evaluations;
+  if (!fit_cost.reductions.empty()) {
+    std::sort(fit_cost.reductions.begin(), fit_cost.reductions.end());
+    result.rollout_fit_cost_reduction = Quantile(fit_cost.reductions, 0.5);
+  }
   for (const auto& label : unique_labels) {
     for (const auto& scene : options.scenes) {
       KStepCurve curve;
@@ -379,12 +440,18 @@ KStepResult RunKStepEval(const std::vector<models::BasisSet>& models, const std:
       curve.rollouts = static_cast<long>(pool.size());
       for (const auto* r : pool) curve.diverged += r->diverged_at > 0;
       std::vector<double> values(pool.size());
-      for (int k = 0; k < options.horizon_steps; ++k) {
-        for (std::size_t i = 0; i < pool.size(); ++i) values[i] = pool[i]->accumulated[static_cast<std::size_t>(k)];
+      auto band = [&](int k, std::vector<double> KStepRollout::*of, std::vector<double>* median, std::vector<double>* p10,
+                      std::vector<double>* p90) {
+        for (std::size_t i = 0; i < pool.size(); ++i) values[i] = (pool[i]->*of)[static_cast<std::size_t>(k)];
         std::sort(values.begin(), values.end());
-        curve.median.push_back(Quantile(values, 0.5));
-        curve.p10.push_back(Quantile(values, 0.1));
-        curve.p90.push_back(Quantile(values, 0.9));
+        median->push_back(Quantile(values, 0.5));
+        p10->push_back(Quantile(values, 0.1));
+        p90->push_back(Quantile(values, 0.9));
+      };
+      for (int k = 0; k < options.horizon_steps; ++k) {
+        band(k, &KStepRollout::accumulated, &curve.median, &curve.p10, &curve.p90);
+        band(k, &KStepRollout::position_error, &curve.position.median, &curve.position.p10, &curve.position.p90);
+        band(k, &KStepRollout::heading_error, &curve.heading.median, &curve.heading.p10, &curve.heading.p90);
       }
       result.curves.push_back(std::move(curve));
     }
@@ -468,6 +535,73 @@ std::string FormatKStepTable(const KStepResult& result) {
     }
   }
   return out.str();
+}
+
+std::string FormatKStepMarkdown(const KStepResult& result) {
+  const auto steps = TableSteps(result);
+  auto cell = [](const std::vector<double>& median, const std::vector<double>& p10, const std::vector<double>& p90,
+                 std::size_t i, const char* format) {
+    auto number = [&](double v) { return std::isfinite(v) ? fmt::format(fmt::runtime(format), v) : std::string("inf"); };
+    return number(median[i]) + " [" + number(p10[i]) + ", " + number(p90[i]) + "]";
+  };
+  std::ostringstream out;
+  out << fmt::format(
+      "# k-step error of open-loop rollouts over logged commands\n\n"
+      "{} rollouts per model and scene, {}-step horizon ({:.1f} s at a mean dt of {:.3f} s), FE coefficients from the "
+      "{} {} example transitions, λ = {:g}, seed {}. Each cell: median [10 %, 90 %] over the pooled rollouts; the same "
+      "windows for every label. Position error |p̂ − p| in metres (world frame), heading error |wrap(ψ̂ − ψ)| in "
+      "radians, both at that time; A = accumulated MSE (raw units, mean over the 6 state components, summed over the "
+      "steps so far).\n",
+      result.options.rollouts_per_model, result.options.horizon_steps,
+      result.options.horizon_steps * result.nominal_dt, result.nominal_dt, result.options.example_transitions,
+      result.options.examples == KStepExamples::kPreceding ? "preceding" : "elsewhere-drawn",
+      result.options.ridge_lambda, result.options.seed);
+  if (result.rollout_fit_updates > 0) {
+    out << fmt::format(
+        "\n'+rollout' labels: α refined by the rollout fit (adapt/rollout_fit.h; pieces of {} steps, {} Gauss–Newton "
+        "iterations) from the LS fit on the same examples: {} updates, {:.0f} piece rollouts and {:.0f} basis "
+        "evaluations (rows × steps × k) per update; median window cost after / before {:.3f}.\n",
+        result.options.rollout_fit.horizon_steps, result.options.rollout_fit.iterations, result.rollout_fit_updates,
+        static_cast<double>(result.rollout_fit_rollouts) / result.rollout_fit_updates,
+        static_cast<double>(result.rollout_fit_basis_evaluations) / result.rollout_fit_updates,
+        result.rollout_fit_cost_reduction);
+  }
+  for (const auto& scene : result.options.scenes) {
+    out << fmt::format("\n## {} ({})\n\n| label |", scene, PaperSceneRole(scene));
+    for (int k : steps) out << fmt::format(" position at {0:.1f} s (m) | heading at {0:.1f} s (rad) | A at {0:.1f} s |", k * result.nominal_dt);
+    out << " rollouts | diverged |\n|---|";
+    for (std::size_t i = 0; i < steps.size(); ++i) out << "---|---|---|";
+    out << "---|---|\n";
+    for (const auto& c : result.curves) {
+      if (c.scene != scene) continue;
+      out << "| " << c.label << " |";
+      for (int k : steps) {
+        const auto i = static_cast<std::size_t>(k - 1);
+        out << " " << cell(c.position.median, c.position.p10, c.position.p90, i, "{:.3f}") << " | "
+            << cell(c.heading.median, c.heading.p10, c.heading.p90, i, "{:.3f}") << " | "
+            << cell(c.median, c.p10, c.p90, i, "{:.3g}") << " |";
+      }
+      out << fmt::format(" {} | {} |\n", c.rollouts, c.diverged);
+    }
+  }
+  return out.str();
+}
+
+void WriteKStepSummaryCsv(const fs::path& path, const KStepResult& result) {
+  const auto steps = TableSteps(result);
+  std::ostringstream out;
+  out << "label,scene,role,step,time_s,position_m_median,position_m_p10,position_m_p90,heading_rad_median,"
+         "heading_rad_p10,heading_rad_p90,accumulated_median,accumulated_p10,accumulated_p90,rollouts,diverged\n";
+  for (const auto& c : result.curves) {
+    for (int k : steps) {
+      const auto i = static_cast<std::size_t>(k - 1);
+      out << fmt::format("{},{},{},{},{:.4f},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{},{}\n",
+                         c.label, c.scene, c.role, k, k * result.nominal_dt, c.position.median[i], c.position.p10[i],
+                         c.position.p90[i], c.heading.median[i], c.heading.p10[i], c.heading.p90[i], c.median[i],
+                         c.p10[i], c.p90[i], c.rollouts, c.diverged);
+    }
+  }
+  WriteFileAtomically(path, out.str());
 }
 
 bool PlotKStep(const fs::path& png, const KStepResult& result, std::string* error) {
@@ -568,17 +702,36 @@ KStepResult RunKStepCommand(const std::vector<fs::path>& model_dirs, const std::
                            {"error", "e_k = mean over (px, py, wrapped psi, vx, vy, wz) of squared error; A_k = sum e_1..e_k"},
                            {"labels", labels},
                            {"wall_s", seconds}};
+  for (const auto e : options.estimators) config["estimators"].push_back(ToString(e));
+  if (result.rollout_fit_updates > 0) {
+    config["rollout_fit"] = {{"horizon_steps", options.rollout_fit.horizon_steps},
+                             {"iterations", options.rollout_fit.iterations},
+                             {"initial_damping", options.rollout_fit.initial_damping},
+                             {"max_rejections", options.rollout_fit.max_rejections},
+                             {"fd_step", options.rollout_fit.fd_step},
+                             {"prior_weight", options.rollout_fit.prior_weight},
+                             {"updates", result.rollout_fit_updates},
+                             {"piece_rollouts_per_update",
+                              static_cast<double>(result.rollout_fit_rollouts) / result.rollout_fit_updates},
+                             {"basis_evaluations_per_update",
+                              static_cast<double>(result.rollout_fit_basis_evaluations) / result.rollout_fit_updates},
+                             {"median_cost_ratio_final_over_ls", result.rollout_fit_cost_reduction}};
+  }
   for (const auto& m : model_dirs) config["models"].push_back(m.string());
   for (const auto& d : data) config["data"].push_back(d.string());
   WriteFileAtomically(out_dir / "config.json", config.dump(2) + "\n");
   WriteKStepCsv(out_dir / "kstep.csv", result);
   WriteKStepRolloutsCsv(out_dir / "kstep_rollouts.csv", result);
+  WriteKStepSummaryCsv(out_dir / "kstep_summary.csv", result);
+  WriteFileAtomically(out_dir / "kstep.md", FormatKStepMarkdown(result));
   std::cout << fmt::format("accumulated k-step MSE (raw units), median [p10, p90], {} rollouts per model, {} s\n",
                            options.rollouts_per_model, fmt::format("{:.1f}", seconds))
             << FormatKStepTable(result);
   std::string error;
   if (!PlotKStep(out_dir / "kstep.png", result, &error)) std::cerr << "warning: " << error << "\n";
-  std::cout << "wrote " << (out_dir / "kstep.csv").string() << ", kstep_rollouts.csv, kstep.png, config.json\n";
+  std::cout << FormatKStepMarkdown(result);
+  std::cout << "wrote " << (out_dir / "kstep.md").string()
+            << ", kstep_summary.csv, kstep.csv, kstep_rollouts.csv, kstep.png, config.json\n";
   return result;
 }
 
