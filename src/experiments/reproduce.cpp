@@ -1,5 +1,9 @@
 #include "terrafe/experiments/reproduce.h"
 
+#include <signal.h>
+#include <sys/prctl.h>
+#include <unistd.h>
+
 #include <fmt/format.h>
 
 #include <algorithm>
@@ -22,6 +26,7 @@
 #include "terrafe/experiments/adapt_curve.h"
 #include "terrafe/experiments/collect.h"
 #include "terrafe/experiments/datasets.h"
+#include "terrafe/experiments/job_graph.h"
 #include "terrafe/experiments/kstep_eval.h"
 #include "terrafe/experiments/navigation.h"
 #include "terrafe/experiments/one_step_eval.h"
@@ -127,6 +132,48 @@ void to_json(json& j, const ReproduceConfig& c) {
            {"threads", c.threads}};
 }
 
+ReproduceConfig ReproduceConfigFromJson(const json& j, const std::string& source) {
+  ReproduceConfig c;
+  try {
+    for (const auto& [key, value] : j.items()) {
+      if (key == "preset") c.preset = value.get<std::string>();
+      else if (key == "minutes_per_scene") c.minutes_per_scene = value.get<double>();
+      else if (key == "collect_seed") c.collect_seed = value.get<std::uint64_t>();
+      else if (key == "seeds") c.seeds = value.get<std::vector<std::uint64_t>>();
+      else if (key == "trainer_preset") c.trainer_preset = value.get<std::string>();
+      else if (key == "train_steps") c.train_steps = value.get<int>();
+      else if (key == "eval_every") c.eval_every = value.get<int>();
+      else if (key == "train_scenes") c.train_scenes = value.get<std::vector<std::string>>();
+      else if (key == "heldout_scenes") c.heldout_scenes = value.get<std::vector<std::string>>();
+      else if (key == "terrain_file") c.terrain_file = value.get<std::string>();
+      else if (key == "initial_scene") c.initial_scene = value.get<std::string>();
+      else if (key == "eval_examples") c.eval_examples = value.get<int>();
+      else if (key == "adapt_windows") c.adapt_windows = value.get<std::vector<int>>();
+      else if (key == "adapt_max_queries") c.adapt_max_queries = value.get<int>();
+      else if (key == "kstep_scenes") c.kstep_scenes = value.get<std::vector<std::string>>();
+      else if (key == "kstep_horizon_steps") c.kstep_horizon_steps = value.get<int>();
+      else if (key == "kstep_rollouts") c.kstep_rollouts = value.get<int>();
+      else if (key == "timelapse_scene") c.timelapse_scene = value.get<std::string>();
+      else if (key == "nav_trials") c.nav_trials = value.get<int>();
+      else if (key == "nav_seed") c.nav_seed = value.get<std::uint64_t>();
+      else if (key == "nav_samples") c.nav_samples = value.get<int>();
+      else if (key == "nav_horizon") c.nav_horizon = value.get<int>();
+      else if (key == "nav_oracle_samples") c.nav_oracle_samples = value.get<int>();
+      else if (key == "nav_max_time_s") c.nav_max_time_s = value.get<double>();
+      else if (key == "nav_models") c.nav_models = value.get<std::vector<std::string>>();
+      else if (key == "nav_precision") c.nav_precision = value.get<std::string>();
+      else if (key == "threads") c.threads = value.get<int>();
+      else if (key == "out" || key == "data") continue;  // reproduce_config.json records them beside the config
+      else throw InputError(source, 0, key, "unknown key of a reproduce configuration");
+    }
+  } catch (const json::exception& e) {
+    throw InputError(source, 0, "", std::string("not a reproduce configuration: ") + e.what());
+  }
+  std::string error;
+  if (!c.IsValid(&error)) throw InputError(source, 0, "", error);
+  return c;
+}
+
 // ---------------------------------------------------------------- stages
 
 std::string ConfigHash(const json& config) { return HexDigest(Fnv1a64(config.dump())); }
@@ -135,13 +182,15 @@ namespace {
 
 fs::path RecordPath(const fs::path& root, const std::string& name) { return root / "stages" / (name + ".json"); }
 
-void WriteRecord(const fs::path& root, const StageRecord& record) {
+}  // namespace
+
+void WriteStageRecord(const fs::path& root, const StageRecord& record) {
   const json j = {{"stage", record.name},    {"config_hash", record.hash}, {"finished", record.finished},
                   {"wall_s", record.wall_s}, {"config", record.config},    {"results", record.results}};
   WriteFileAtomically(RecordPath(root, record.name), j.dump(2) + "\n");
 }
 
-std::optional<StageRecord> ReadRecord(const fs::path& root, const std::string& name) {
+std::optional<StageRecord> ReadStageRecord(const fs::path& root, const std::string& name) {
   const fs::path path = RecordPath(root, name);
   if (!fs::exists(path)) return std::nullopt;
   json j;
@@ -160,12 +209,17 @@ std::optional<StageRecord> ReadRecord(const fs::path& root, const std::string& n
   return record;
 }
 
-}  // namespace
+bool StageFinished(const fs::path& root, const std::string& name, const json& config,
+                   const std::vector<fs::path>& outputs) {
+  const auto previous = ReadStageRecord(root, name);
+  return previous && previous->finished && previous->hash == ConfigHash(config) &&
+         std::all_of(outputs.begin(), outputs.end(), [](const fs::path& p) { return fs::exists(p); });
+}
 
 StageRecord RunStage(const fs::path& root, const std::string& name, const json& config, const fs::path& stage_dir,
                      const std::vector<fs::path>& outputs, const std::function<json()>& body, bool* skipped) {
   const std::string hash = ConfigHash(config);
-  if (auto previous = ReadRecord(root, name)) {
+  if (auto previous = ReadStageRecord(root, name)) {
     const bool outputs_there =
         std::all_of(outputs.begin(), outputs.end(), [](const fs::path& p) { return fs::exists(p); });
     if (previous->hash == hash && previous->finished && outputs_there) {
@@ -186,12 +240,12 @@ StageRecord RunStage(const fs::path& root, const std::string& name, const json& 
   record.name = name;
   record.hash = hash;
   record.config = config;
-  WriteRecord(root, record);  // unfinished: an interruption from here on reruns the stage
+  WriteStageRecord(root, record);  // unfinished: an interruption from here on reruns the stage
   const auto start = std::chrono::steady_clock::now();
   record.results = body();
   record.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   record.finished = true;
-  WriteRecord(root, record);
+  WriteStageRecord(root, record);
   return record;
 }
 
@@ -531,8 +585,66 @@ bool PlotPathComparison(const std::vector<std::pair<std::string, fs::path>>& run
 
 // The stages of RunReproduce, in order, sharing what the later ones need from the
 // earlier ones (data paths, model folders, configuration hashes, results).
+// A TrialResult as the navigate-<model> job records it, and back (the comparison reads them).
+json TrialToJson(const TrialResult& t) {
+  return json{{"trial", t.trial},
+              {"seed", t.seed},
+              {"waypoints_reached", t.waypoints_reached},
+              {"num_waypoints", t.num_waypoints},
+              {"collisions", t.collisions},
+              {"completed", t.completed},
+              {"time_s", t.time_s},
+              {"path_length_m", t.path_length_m},
+              {"peak_lateral_mps", t.peak_lateral_mps},
+              {"peak_slip_angle_rad", t.peak_slip_angle_rad},
+              {"safe_stops", t.safe_stops},
+              {"recoveries", t.recoveries},
+              {"recovery_time_s", t.recovery_time_s},
+              {"mean_step_ms", t.mean_step_ms},
+              {"max_step_ms", t.max_step_ms},
+              {"mean_ess", t.mean_ess},
+              {"end_reason", t.end_reason},
+              {"plot", t.plot.string()}};
+}
+
+TrialResult TrialFromJson(const json& j) {
+  TrialResult t;
+  t.trial = j.at("trial").get<int>();
+  t.seed = j.at("seed").get<std::uint64_t>();
+  t.waypoints_reached = j.at("waypoints_reached").get<int>();
+  t.num_waypoints = j.at("num_waypoints").get<int>();
+  t.collisions = j.at("collisions").get<int>();
+  t.completed = j.at("completed").get<bool>();
+  t.time_s = j.at("time_s").get<double>();
+  t.path_length_m = j.at("path_length_m").get<double>();
+  t.peak_lateral_mps = j.at("peak_lateral_mps").get<double>();
+  t.peak_slip_angle_rad = j.at("peak_slip_angle_rad").get<double>();
+  t.safe_stops = j.at("safe_stops").get<int>();
+  t.recoveries = j.at("recoveries").get<int>();
+  t.recovery_time_s = j.at("recovery_time_s").get<double>();
+  t.mean_step_ms = j.at("mean_step_ms").get<double>();
+  t.max_step_ms = j.at("max_step_ms").get<double>();
+  t.mean_ess = j.at("mean_ess").get<double>();
+  t.end_reason = j.at("end_reason").get<std::string>();
+  t.plot = j.at("plot").get<std::string>();
+  return t;
+}
+
+// One job of the graph: a stage (or one run of a stage) that one terrafe invocation runs.
+struct PipelineJob {
+  std::string id, kind;
+  std::vector<std::string> needs;
+  json config;                     // its configuration: the record's hash
+  fs::path stage_dir;              // moved aside when the configuration changed (empty: none)
+  std::vector<fs::path> outputs;   // must exist for "done"
+  std::function<json()> body;
+  bool always = false;             // rerun every time (the report)
+};
+
+// The stages of RunReproduce as a graph of jobs, sharing what every job needs to know
+// (data paths, model folders, configuration hashes); each job's results are its record.
 struct ReproducePipeline {
-  explicit ReproducePipeline(const ReproduceRequest& r)
+  ReproducePipeline(const ReproduceRequest& r, int job_threads)
       : request(r),
         config(r.config),
         root(r.out),
@@ -544,39 +656,50 @@ struct ReproducePipeline {
         kstep_dir(root / "kstep"),
         timelapse_png(root / "timelapse" / "timelapse.png"),
         nav_dir(root / "navigate"),
-        threads(r.config.threads),
-        train_scenes(r.config.train_scenes.empty() ? PaperTrainScenes() : r.config.train_scenes) {}
-
-  std::vector<StageOutcome> Run() {
+        threads(job_threads > 0 ? job_threads : r.config.threads),
+        train_scenes(r.config.train_scenes.empty() ? PaperTrainScenes() : r.config.train_scenes) {
     std::string why;
     if (!config.IsValid(&why)) throw OptionsError("reproduce: " + why);
-    fs::create_directories(root);
-    // One run per output folder: a second one would mix its stages into this one's.
-    const FolderLock lock(root);
-    json effective = config;
-    effective["out"] = root.string();
-    for (const auto& d : request.data) effective["data"].push_back(d.string());
-    WriteFileAtomically(root / "reproduce_config.json", effective.dump(2) + "\n");
-    Collect();
-    Train();
-    Eval();
-    Adapt();
-    KStep();
-    Timelapse();
-    Navigate();
-    Report();
-    return outcomes;
+    BuildJobs();
   }
 
-  void Announce(const std::string& name) {
-    std::cout << "\n== reproduce " << outcomes.size() + 1 << "/" << kNumStages << ": " << name << "\n" << std::flush;
+  const PipelineJob& Job(const std::string& id) const {
+    for (const auto& job : jobs) {
+      if (job.id == id) return job;
+    }
+    std::string known;
+    for (const auto& job : jobs) known += (known.empty() ? "" : ", ") + job.id;
+    throw OptionsError("reproduce --job: no job '" + id + "' in this run's graph (jobs: " + known + ")");
   }
-  void Record(const std::string& name, bool skipped, double wall_s, std::string note = {}) {
-    if (skipped && note.empty()) note = "done before with the same configuration (stages/" + name + ".json)";
-    if (!note.empty()) std::cout << "   " << (skipped ? "skipped: " : "") << note << "\n";
-    outcomes.push_back({name, skipped, note, wall_s});
+
+  bool Done(const PipelineJob& job) const { return !job.always && StageFinished(root, job.id, job.config, job.outputs); }
+
+  StageOutcome RunJob(const PipelineJob& job) {
+    std::cout << "\n== reproduce job " << job.id << "\n" << std::flush;
+    StageOutcome outcome{job.id, false, {}, 0.0};
+    if (job.always) {
+      const auto start = std::chrono::steady_clock::now();
+      StageRecord record;
+      record.name = job.id;
+      record.hash = ConfigHash(job.config);
+      record.config = job.config;
+      record.results = job.body();
+      record.finished = true;
+      record.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      WriteStageRecord(root, record);
+      outcome.wall_s = record.wall_s;
+      return outcome;
+    }
+    const auto rec = RunStage(root, job.id, job.config, job.stage_dir, job.outputs, job.body, &outcome.skipped);
+    outcome.wall_s = rec.wall_s;
+    if (outcome.skipped) {
+      outcome.note = "done before with the same configuration (stages/" + job.id + ".json)";
+      std::cout << "   skipped: " << outcome.note << "\n";
+    }
+    return outcome;
   }
-  // The logs, read and preprocessed once, when a stage first needs them.
+
+  // The logs, read and preprocessed once, when a job first needs them.
   const LoadedRuns& Runs() {
     if (!loaded) {
       data::PreprocessOptions preprocess;
@@ -586,57 +709,92 @@ struct ReproducePipeline {
     return *loaded;
   }
 
-  // 1. simulated logs (or the user's)
+  json Results(const std::string& id) const {
+    const auto record = ReadStageRecord(root, id);
+    if (!record || !record->finished) return json();
+    return record->results;
+  }
+
+  void Add(PipelineJob job) { jobs.push_back(std::move(job)); }
+
+  void BuildJobs() {
+    Collect();
+    Train();
+    Eval();
+    Adapt();
+    KStep();
+    Timelapse();
+    Navigate();
+    Report();
+  }
+
+  // 1. simulated logs, one job per scene (or the user's logs: no job)
   void Collect() {
-    Announce("collect");
     json data_config;
     if (own_logs) {
       data_paths = request.data;
       for (const auto& d : request.data) data_config["data"].push_back(fs::absolute(d).string());
       // Only when given, so the hashes of earlier runs stay valid.
       if (!config.initial_scene.empty()) data_config["initial_scene"] = config.initial_scene;
-      Record("collect", true, 0.0, "your logs: " + fmt::format("{}", fmt::join(data_config["data"], " ")));
-    } else {
-      data_paths = {logs_dir};
-      data_config = {{"minutes_per_scene", config.minutes_per_scene}, {"seed", config.collect_seed}, {"scenes", "all"}};
-      // A terrain file adds its terrains (and its parameters decide a rerun).
-      std::vector<std::string> scenes = {"all"};
-      if (!config.terrain_file.empty()) {
-        const auto library = TerrainsWithFile(config.terrain_file);
-        json terrains = json::object();
-        for (const auto& name : TerrainFileNames(config.terrain_file)) {
-          terrains[name] = TerrainParamsToJson(library.Get(name));
-          const auto& paper = sim::PaperSceneNames();
-          if (std::find(paper.begin(), paper.end(), name) == paper.end()) scenes.push_back(name);
-        }
-        data_config["terrains"] = terrains;
+      data_hash = ConfigHash(data_config);
+      return;
+    }
+    data_paths = {logs_dir};
+    data_config = {{"minutes_per_scene", config.minutes_per_scene}, {"seed", config.collect_seed}, {"scenes", "all"}};
+    // A terrain file adds its terrains (and its parameters decide a rerun).
+    std::vector<std::string> scenes = {"all"};
+    if (!config.terrain_file.empty()) {
+      const auto library = TerrainsWithFile(config.terrain_file);
+      json terrains = json::object();
+      for (const auto& name : TerrainFileNames(config.terrain_file)) {
+        terrains[name] = TerrainParamsToJson(library.Get(name));
+        const auto& paper = sim::PaperSceneNames();
+        if (std::find(paper.begin(), paper.end(), name) == paper.end()) scenes.push_back(name);
       }
-      bool skipped = false;
-      const auto rec = RunStage(
-          root, "collect", data_config, {}, {logs_dir},
-          [&] {
-            CollectRequest collect;
-            collect.scenes = scenes;
-            collect.base.terrain_config = config.terrain_file;
-            collect.minutes = config.minutes_per_scene;
-            collect.seed = config.collect_seed;
-            collect.out = logs_dir;
-            collect.show_progress = request.show_progress;
-            json written = json::array();
-            for (const auto& dir : CollectScenes(collect)) written.push_back(dir.string());
-            return json{{"runs", written}};
-          },
-          &skipped);
-      Record("collect", skipped, rec.wall_s);
+      data_config["terrains"] = terrains;
     }
     data_hash = ConfigHash(data_config);
+    CollectRequest all;
+    all.scenes = scenes;
+    all.base.terrain_config = config.terrain_file;
+    std::vector<std::string> collect_ids;
+    // One scene's log depends on the request seed and its name only (SceneSeed): the same
+    // whether the scenes are collected together or one per job.
+    for (const auto& scene : ResolveCollectScenes(all)) {
+      json scene_config = {{"minutes_per_scene", config.minutes_per_scene}, {"seed", config.collect_seed}, {"scene", scene}};
+      if (data_config.contains("terrains")) scene_config["terrains"] = data_config["terrains"];
+      const fs::path dir = logs_dir / scene;
+      const std::string id = "collect-" + scene;
+      collect_ids.push_back(id);
+      Add({id, "collect", {}, scene_config, {}, {dir / data::kOdomFileName}, [this, scene, dir] {
+             CollectRequest collect;
+             collect.scenes = {scene};
+             collect.base.terrain_config = config.terrain_file;
+             collect.minutes = config.minutes_per_scene;
+             collect.seed = config.collect_seed;
+             collect.out = dir;
+             collect.show_progress = request.show_progress;
+             json written = json::array();
+             for (const auto& d : CollectScenes(collect)) written.push_back(d.string());
+             return json{{"runs", written}};
+           }});
+    }
+    // The collect stage: every scene's record, gathered.
+    Add({"collect", "gather", collect_ids, data_config, {}, {logs_dir}, [this, collect_ids] {
+           json written = json::array();
+           for (const auto& id : collect_ids) {
+             for (const auto& run : Results(id).value("runs", json::array())) written.push_back(run);
+           }
+           return json{{"runs", written}};
+         }});
   }
 
-  // 2. FE and NODE, one run per seed
+  // 2. FE and NODE, one job per model × seed
   void Train() {
-    Announce("train");
     json train_config = {{"data", data_hash}, {"train_scenes", train_scenes}, {"runs", json::object()}};
-    std::vector<std::pair<std::string, train::TrainerOptions>> train_runs;
+    std::vector<std::string> train_ids;
+    std::vector<fs::path> manifests;
+    const std::vector<std::string> needs = own_logs ? std::vector<std::string>{} : std::vector<std::string>{"collect"};
     for (const std::string kind : {"fe", "node"}) {
       for (const auto seed : config.seeds) {
         auto options = PresetTrainerOptions(kind, config.trainer_preset);
@@ -645,381 +803,363 @@ struct ReproducePipeline {
         options.checkpoint_every = std::max(options.eval_every, std::min(options.checkpoint_every, config.train_steps));
         options.eval_examples = config.eval_examples;
         options.seed = seed;
-        options.num_threads = threads;
+        options.num_threads = config.threads;  // what the hash sees; the job runs with its own count
         const std::string name = ModelDirName(kind, seed);
         train_config["runs"][name] = options;
-        train_runs.emplace_back(name, options);
         model_dirs.push_back(models_dir / name);
         model_labels.push_back(Label(kind));
+        const fs::path dir = models_dir / name;
+        manifests.push_back(dir / "checkpoint" / "manifest.json");
+        const json run_config = {{"data", data_hash}, {"train_scenes", train_scenes}, {"options", options}};
+        train_ids.push_back("train-" + name);
+        Add({train_ids.back(), "train", needs, run_config, dir, {manifests.back()}, [this, options, dir, name] {
+               std::cout << "-- train " << name << "\n";
+               TrainRunRequest run;
+               run.options = options;
+               run.options.num_threads = threads;
+               run.train_scenes = train_scenes;
+               for (const auto& p : data_paths) run.run_paths.push_back(p.string());
+               run.out = dir;
+               run.show_progress = request.show_progress;
+               const auto summary = TrainOnRuns(run, Runs().sets);
+               std::cout << summary.BriefReport() << "\n";
+               return json{{"steps", summary.steps_done},
+                           {"wall_s", summary.wall_seconds},
+                           {"steps_per_s", summary.steps_per_second},
+                           {"final_train_loss", summary.final_train_loss}};
+             }});
       }
     }
-    {
-      std::vector<fs::path> outputs;
-      for (const auto& d : model_dirs) outputs.push_back(d / "checkpoint" / "manifest.json");
-      bool skipped = false;
-      const auto rec = RunStage(
-          root, "train", train_config, models_dir, outputs,
-          [&] {
-            json results = json::object();
-            for (std::size_t i = 0; i < train_runs.size(); ++i) {
-              std::cout << "-- train " << train_runs[i].first << " (" << i + 1 << "/" << train_runs.size() << ")\n";
-              TrainRunRequest run;
-              run.options = train_runs[i].second;
-              run.train_scenes = train_scenes;
-              for (const auto& p : data_paths) run.run_paths.push_back(p.string());
-              run.out = models_dir / train_runs[i].first;
-              run.show_progress = request.show_progress;
-              const auto summary = TrainOnRuns(run, Runs().sets);
-              std::cout << summary.BriefReport() << "\n";
-              results[train_runs[i].first] = {{"steps", summary.steps_done},
-                                              {"wall_s", summary.wall_seconds},
-                                              {"steps_per_s", summary.steps_per_second},
-                                              {"final_train_loss", summary.final_train_loss}};
-            }
-            return results;
-          },
-          &skipped);
-      Record("train", skipped, rec.wall_s);
-    }
     train_hash = ConfigHash(train_config);
+    Add({"train", "gather", train_ids, train_config, {}, manifests, [this, train_ids] {
+           json results = json::object();
+           for (const auto& id : train_ids) results[id.substr(6)] = Results(id);
+           return results;
+         }});
   }
 
   // 3. one-step MSE per scene, training curves, error per scene
   void Eval() {
-    Announce("eval: one-step MSE per scene, training curves");
-    {
-      json stage_config = {{"train", train_hash}, {"examples", config.eval_examples}, {"seed", 0}};
-      if (!config.heldout_scenes.empty()) stage_config["heldout"] = config.heldout_scenes;
-      bool skipped = false;
-      const auto rec = RunStage(
-          root, "eval", stage_config, eval_dir, {eval_dir / "one_step.csv"},
-          [&] {
-            train::OneStepOptions options;
-            options.num_examples = config.eval_examples;
-            options.seed = 0;
-            const auto table = EvaluateCheckpoints(model_dirs, model_labels, Runs().sets, options, config.heldout_scenes);
-            std::cout << "one-step MSE (raw units, mean over the 6 increment components)\n"
-                      << FormatOneStepTable(table);
-            WriteOneStepCsv(eval_dir / "one_step.csv", table);
-            const auto summary = SummarizeByLabel(table);
-            WriteOneStepSummaryCsv(eval_dir / "one_step.summary.csv", summary);
-            try {
-              PlotErrorPerScene(summary, eval_dir / "error_per_scene.png");
-            } catch (const std::exception& e) {
-              std::cerr << "warning: " << e.what() << "\n";
-            }
-            try {
-              PlotTrainingCurves(model_dirs, model_labels, eval_dir / "training_curves.png");
-            } catch (const std::exception& e) {
-              std::cerr << "warning: " << e.what() << "\n";
-            }
-            return SummaryToJson(summary);
-          },
-          &skipped);
-      eval_results = rec.results;
-      Record("eval", skipped, rec.wall_s);
-    }
+    json stage_config = {{"train", train_hash}, {"examples", config.eval_examples}, {"seed", 0}};
+    if (!config.heldout_scenes.empty()) stage_config["heldout"] = config.heldout_scenes;
+    Add({"eval", "eval", {"train"}, stage_config, eval_dir, {eval_dir / "one_step.csv"}, [this] {
+           train::OneStepOptions options;
+           options.num_examples = config.eval_examples;
+           options.seed = 0;
+           const auto table = EvaluateCheckpoints(model_dirs, model_labels, Runs().sets, options, config.heldout_scenes);
+           std::cout << "one-step MSE (raw units, mean over the 6 increment components)\n" << FormatOneStepTable(table);
+           WriteOneStepCsv(eval_dir / "one_step.csv", table);
+           const auto summary = SummarizeByLabel(table);
+           WriteOneStepSummaryCsv(eval_dir / "one_step.summary.csv", summary);
+           try {
+             PlotErrorPerScene(summary, eval_dir / "error_per_scene.png");
+           } catch (const std::exception& e) {
+             std::cerr << "warning: " << e.what() << "\n";
+           }
+           try {
+             PlotTrainingCurves(model_dirs, model_labels, eval_dir / "training_curves.png");
+           } catch (const std::exception& e) {
+             std::cerr << "warning: " << e.what() << "\n";
+           }
+           return SummaryToJson(summary);
+         }});
   }
 
   // 4. MSE against the number of online points
   void Adapt() {
-    Announce("adapt: one-step MSE against the number of online points");
-    {
-      const fs::path fe_dir = models_dir / ModelDirName("fe", config.seeds.front());
-      const fs::path node_dir = models_dir / ModelDirName("node", config.seeds.front());
-      const json stage_config = {{"train", train_hash},
-                                 {"fe", fe_dir.filename().string()},
-                                 {"node", node_dir.filename().string()},
-                                 {"windows", config.adapt_windows},
-                                 {"max_queries", config.adapt_max_queries}};
-      bool skipped = false;
-      const auto rec = RunStage(
-          root, "adapt", stage_config, adapt_dir, {adapt_dir / "adapt_curve.csv"},
-          [&] {
-            AdaptCurveOptions options;
-            options.window_sizes = config.adapt_windows;
-            options.max_queries_per_scene = config.adapt_max_queries;
-            if (!config.train_scenes.empty()) options.prior_scenes = config.train_scenes;
-            const auto result = RunAdaptCurveCommand(fe_dir, node_dir, Runs().sets, data_paths, adapt_dir, options);
-            json first = json::object(), table = json::array();
-            std::vector<int> windows = config.adapt_windows;
-            std::sort(windows.begin(), windows.end());
-            std::map<std::string, bool> scenes;
-            for (const auto& row : result.rows) {
-              scenes[row.scene] = true;
-              table.push_back(
-                  {{"scene", row.scene}, {"role", row.role}, {"method", row.method}, {"n", row.n}, {"mse", row.mse}});
-            }
-            for (const auto& [scene, unused] : scenes) {
-              if (std::find(config.kstep_scenes.begin(), config.kstep_scenes.end(), scene) == config.kstep_scenes.end())
-                continue;
-              for (const std::string method : {"fe-window", "fe-window-prior", "fe-rls"}) {
-                json value;  // null: never
-                for (int n : windows) {
-                  const double m = result.Mse(scene, method, n), b = result.Mse(scene, "node", n);
-                  if (std::isfinite(m) && std::isfinite(b) && m < b) {
-                    value = n;
-                    break;
-                  }
-                }
-                first[scene][method] = value;
-              }
-            }
-            // The report shows the held-out scenes; the CSV and the figure have every scene.
-            AdaptCurveResult held_out = result;
-            held_out.rows.clear();
-            for (const auto& row : result.rows) {
-              if (row.role != "in_distribution") held_out.rows.push_back(row);
-            }
-            return json{{"first_n_beating_node", first}, {"rows", table}, {"text", FormatAdaptCurveTable(held_out)}};
-          },
-          &skipped);
-      adapt_results = rec.results;
-      Record("adapt", skipped, rec.wall_s);
-    }
+    const fs::path fe_dir = models_dir / ModelDirName("fe", config.seeds.front());
+    const fs::path node_dir = models_dir / ModelDirName("node", config.seeds.front());
+    const json stage_config = {{"train", train_hash},
+                               {"fe", fe_dir.filename().string()},
+                               {"node", node_dir.filename().string()},
+                               {"windows", config.adapt_windows},
+                               {"max_queries", config.adapt_max_queries}};
+    Add({"adapt", "adapt", {"train"}, stage_config, adapt_dir, {adapt_dir / "adapt_curve.csv"}, [this, fe_dir, node_dir] {
+           AdaptCurveOptions options;
+           options.window_sizes = config.adapt_windows;
+           options.max_queries_per_scene = config.adapt_max_queries;
+           if (!config.train_scenes.empty()) options.prior_scenes = config.train_scenes;
+           const auto result = RunAdaptCurveCommand(fe_dir, node_dir, Runs().sets, data_paths, adapt_dir, options);
+           json first = json::object(), table = json::array();
+           std::vector<int> windows = config.adapt_windows;
+           std::sort(windows.begin(), windows.end());
+           std::map<std::string, bool> scenes;
+           for (const auto& row : result.rows) {
+             scenes[row.scene] = true;
+             table.push_back(
+                 {{"scene", row.scene}, {"role", row.role}, {"method", row.method}, {"n", row.n}, {"mse", row.mse}});
+           }
+           for (const auto& [scene, unused] : scenes) {
+             if (std::find(config.kstep_scenes.begin(), config.kstep_scenes.end(), scene) == config.kstep_scenes.end())
+               continue;
+             for (const std::string method : {"fe-window", "fe-window-prior", "fe-rls"}) {
+               json value;  // null: never
+               for (int n : windows) {
+                 const double m = result.Mse(scene, method, n), b = result.Mse(scene, "node", n);
+                 if (std::isfinite(m) && std::isfinite(b) && m < b) {
+                   value = n;
+                   break;
+                 }
+               }
+               first[scene][method] = value;
+             }
+           }
+           // The report shows the held-out scenes; the CSV and the figure have every scene.
+           AdaptCurveResult held_out = result;
+           held_out.rows.clear();
+           for (const auto& row : result.rows) {
+             if (row.role != "in_distribution") held_out.rows.push_back(row);
+           }
+           return json{{"first_n_beating_node", first}, {"rows", table}, {"text", FormatAdaptCurveTable(held_out)}};
+         }});
   }
 
   // 5. accumulated k-step error
   void KStep() {
-    Announce("kstep: accumulated multi-step error");
-    {
-      KStepOptions options;
-      options.scenes = config.kstep_scenes;
-      options.horizon_steps = config.kstep_horizon_steps;
-      options.rollouts_per_model = config.kstep_rollouts;
-      options.example_transitions = config.eval_examples;
-      options.seed = 0;
-      const json stage_config = {{"train", train_hash},
-                                 {"scenes", options.scenes},
-                                 {"horizon_steps", options.horizon_steps},
-                                 {"rollouts_per_model", options.rollouts_per_model},
-                                 {"example_transitions", options.example_transitions},
-                                 {"protocols", {"elsewhere", "preceding"}},
-                                 {"seed", options.seed}};
-      bool skipped = false;
-      const auto rec = RunStage(
-          root, "kstep", stage_config, kstep_dir, {kstep_dir / "kstep.csv"},
-          [&] {
-            auto finals = [](const KStepResult& result) {
-              json values = json::object();
-              for (const auto& curve : result.curves) {
-                if (!curve.median.empty()) values[curve.scene][curve.label] = curve.median.back();
-              }
-              return values;
-            };
-            KStepOptions random_examples = options;
-            random_examples.examples = KStepExamples::kElsewhere;
-            const auto primary =
-                RunKStepCommand(model_dirs, model_labels, Runs().sets, data_paths, kstep_dir, random_examples);
-            KStepOptions preceding = options;
-            preceding.examples = KStepExamples::kPreceding;
-            const auto online =
-                RunKStepCommand(model_dirs, model_labels, Runs().sets, data_paths, kstep_dir / "preceding", preceding);
-            return json{{"final", finals(primary)},
-                        {"final_preceding", finals(online)},
-                        {"examples", options.example_transitions},
-                        {"horizon_s", primary.nominal_dt * options.horizon_steps},
-                        {"text", FormatKStepTable(primary)},
-                        {"text_preceding", FormatKStepTable(online)}};
-          },
-          &skipped);
-      kstep_results = rec.results;
-      Record("kstep", skipped, rec.wall_s);
-    }
+    KStepOptions options;
+    options.scenes = config.kstep_scenes;
+    options.horizon_steps = config.kstep_horizon_steps;
+    options.rollouts_per_model = config.kstep_rollouts;
+    options.example_transitions = config.eval_examples;
+    options.seed = 0;
+    const json stage_config = {{"train", train_hash},
+                               {"scenes", options.scenes},
+                               {"horizon_steps", options.horizon_steps},
+                               {"rollouts_per_model", options.rollouts_per_model},
+                               {"example_transitions", options.example_transitions},
+                               {"protocols", {"elsewhere", "preceding"}},
+                               {"seed", options.seed}};
+    Add({"kstep", "kstep", {"train"}, stage_config, kstep_dir, {kstep_dir / "kstep.csv"}, [this, options] {
+           auto finals = [](const KStepResult& result) {
+             json values = json::object();
+             for (const auto& curve : result.curves) {
+               if (!curve.median.empty()) values[curve.scene][curve.label] = curve.median.back();
+             }
+             return values;
+           };
+           KStepOptions random_examples = options;
+           random_examples.examples = KStepExamples::kElsewhere;
+           const auto primary =
+               RunKStepCommand(model_dirs, model_labels, Runs().sets, data_paths, kstep_dir, random_examples);
+           KStepOptions preceding = options;
+           preceding.examples = KStepExamples::kPreceding;
+           const auto online =
+               RunKStepCommand(model_dirs, model_labels, Runs().sets, data_paths, kstep_dir / "preceding", preceding);
+           return json{{"final", finals(primary)},
+                       {"final_preceding", finals(online)},
+                       {"examples", options.example_transitions},
+                       {"horizon_s", primary.nominal_dt * options.horizon_steps},
+                       {"text", FormatKStepTable(primary)},
+                       {"text_preceding", FormatKStepTable(online)}};
+         }});
   }
 
   // 6. predicted rollouts during a fast turn
   void Timelapse() {
-    Announce("timelapse: predicted rollouts during a fast turn");
-    {
-      TimelapseOptions options;
-      options.scene = config.timelapse_scene;
-      // On the simulator the turn is a scripted one at 4.5 m/s (random driving seldom turns
-      // hard at speed); on the user's logs, the fastest turn of their scene.
-      const std::string source = own_logs ? "logs" : "scripted fast turn";
-      const json stage_config = {{"train", train_hash}, {"scene", options.scene}, {"source", source}};
-      bool skipped = false;
-      const auto rec = RunStage(
-          root, "timelapse", stage_config, timelapse_png.parent_path(), {timelapse_png},
-          [&] {
-            std::vector<fs::path> dirs = {models_dir / ModelDirName("fe", config.seeds.front()),
-                                          models_dir / ModelDirName("node", config.seeds.front())};
-            std::vector<data::TransitionSet> scripted;
-            if (!own_logs) {
-              const auto log = SimulateFastTurnLog(options.scene);
-              data::WriteDrivingLog(timelapse_png.parent_path() / "fast_turn_log", log);
-              data::PreprocessOptions preprocess;
-              preprocess.scene = options.scene;
-              scripted = data::BuildTransitionSets(log, preprocess);
-            }
-            const auto& sets = own_logs ? Runs().sets : scripted;
-            std::string error;
-            if (!PlotRolloutTimelapse(dirs, {"FE", "NODE"}, sets, options, timelapse_png, &error)) {
-              throw Error("timelapse: " + error);
-            }
-            return json::object();
-          },
-          &skipped);
-      Record("timelapse", skipped, rec.wall_s);
-    }
+    TimelapseOptions options;
+    options.scene = config.timelapse_scene;
+    // On the simulator the turn is a scripted one at 4.5 m/s (random driving seldom turns
+    // hard at speed); on the user's logs, the fastest turn of their scene.
+    const std::string source = own_logs ? "logs" : "scripted fast turn";
+    const json stage_config = {{"train", train_hash}, {"scene", options.scene}, {"source", source}};
+    Add({"timelapse", "timelapse", {"train"}, stage_config, timelapse_png.parent_path(), {timelapse_png}, [this, options] {
+           std::vector<fs::path> dirs = {models_dir / ModelDirName("fe", config.seeds.front()),
+                                         models_dir / ModelDirName("node", config.seeds.front())};
+           std::vector<data::TransitionSet> scripted;
+           if (!own_logs) {
+             const auto log = SimulateFastTurnLog(options.scene);
+             data::WriteDrivingLog(timelapse_png.parent_path() / "fast_turn_log", log);
+             data::PreprocessOptions preprocess;
+             preprocess.scene = options.scene;
+             scripted = data::BuildTransitionSets(log, preprocess);
+           }
+           const auto& sets = own_logs ? Runs().sets : scripted;
+           std::string error;
+           if (!PlotRolloutTimelapse(dirs, {"FE", "NODE"}, sets, options, timelapse_png, &error)) {
+             throw Error("timelapse: " + error);
+           }
+           return json::object();
+         }});
   }
 
-  // 7. closed loop on ice (simulator only)
-  void Navigate() {
-    Announce("navigate: closed loop on ice in seeded forests");
-    if (own_logs) {
-      Record("navigate", true, 0.0, "not applicable: the closed loop runs on the simulator, not on your logs");
-    } else if (config.nav_trials == 0) {
-      Record("navigate", true, 0.0, "nav_trials = 0");
+  // The options of one model's closed-loop run.
+  NavigationOptions NavOptions(const std::string& kind, const std::string& precision) const {
+    NavigationOptions options;
+    options.world = "forest";
+    options.terrain = "scene1";
+    options.terrain_file = config.terrain_file;
+    options.trials = config.nav_trials;
+    options.seed = config.nav_seed;
+    options.mppi.num_samples = config.nav_samples;
+    options.mppi.horizon = config.nav_horizon;
+    options.oracle_samples = config.nav_oracle_samples;
+    options.max_time_s = config.nav_max_time_s;
+    options.precision = control::ParsePrecision(precision);
+    if (threads > 0) options.num_threads = threads;
+    options.prior_logs = logs_dir;
+    if (kind == "fe" || kind == "node") {
+      options.model = (models_dir / ModelDirName(kind, config.seeds.front())).string();
     } else {
-      const std::string precision = config.nav_precision == "bf16" && !CpuHasAmxBf16() ? "fp32" : config.nav_precision;
-      json stage_config = {{"train", train_hash},
-                                 {"data", data_hash},
-                                 {"trials", config.nav_trials},
-                                 {"seed", config.nav_seed},
-                                 {"samples", config.nav_samples},
-                                 {"horizon", config.nav_horizon},
-                                 {"oracle_samples", config.nav_oracle_samples},
-                                 {"models", config.nav_models},
-                                 {"max_time_s", config.nav_max_time_s},
-                                 {"precision", precision}};
-      if (!config.terrain_file.empty()) stage_config["terrain_file"] = config.terrain_file;
-      bool skipped = false;
-      const auto rec = RunStage(
-          root, "navigate", stage_config, nav_dir, {nav_dir / "comparison.md"},
-          [&] {
-            std::vector<NavigationRun> nav_runs;
-            json models = json::object();
-            std::vector<std::pair<std::string, fs::path>> paths;
-            for (const auto& kind : config.nav_models) {
-              NavigationOptions options;
-              options.world = "forest";
-              options.terrain = "scene1";
-              options.terrain_file = config.terrain_file;
-              options.trials = config.nav_trials;
-              options.seed = config.nav_seed;
-              options.mppi.num_samples = config.nav_samples;
-              options.mppi.horizon = config.nav_horizon;
-              options.oracle_samples = config.nav_oracle_samples;
-              options.max_time_s = config.nav_max_time_s;
-              options.precision = control::ParsePrecision(precision);
-              if (threads > 0) options.num_threads = threads;
-              options.prior_logs = logs_dir;
-              if (kind == "fe" || kind == "node") {
-                options.model = (models_dir / ModelDirName(kind, config.seeds.front())).string();
-              } else {
-                options.model = kind;
-              }
-              options.label = Label(kind);
-              const fs::path dir = nav_dir / options.label;
-              std::cout << "-- navigate " << options.label << ": " << options.trials << " trial(s)\n" << std::flush;
-              nav_runs.push_back(RunNavigation(options, dir));
-              const auto& run = nav_runs.back();
-              int collisions = 0, collision_free = 0, completed = 0, waypoints = 0, total_waypoints = 0;
-              double time_sum = 0.0;
-              for (const auto& t : run.trials) {
-                collisions += t.collisions;
-                collision_free += t.collisions == 0 ? 1 : 0;
-                completed += t.completed ? 1 : 0;
-                waypoints += t.waypoints_reached;
-                total_waypoints += t.num_waypoints;
-                time_sum += t.time_s;
-              }
-              models[run.label] = {{"trials", static_cast<int>(run.trials.size())},
-                                   {"collisions", collisions},
-                                   {"collision_free", collision_free},
-                                   {"completed", completed},
-                                   {"waypoints", waypoints},
-                                   {"total_waypoints", total_waypoints},
-                                   {"mean_time_s", run.trials.empty() ? 0.0 : time_sum / run.trials.size()}};
-              if (kind == "fe" || kind == "node") paths.emplace_back(run.label, dir);
-            }
-            WriteNavigationComparison(nav_dir / "comparison.md", nav_runs);
-            std::cout << FormatNavigationSummary(nav_runs);
-            std::string error;
-            if (!PlotPathComparison(paths, config.nav_trials, nav_dir / "paths_fe_vs_node.png", &error)) {
-              std::cerr << "warning: " << error << "\n";
-            }
-            return json{{"models", models}, {"table", FormatNavigationSummary(nav_runs)}, {"precision", precision}};
-          },
-          &skipped);
-      nav_results = rec.results;
-      Record("navigate", skipped, rec.wall_s);
+      options.model = kind;
     }
+    options.label = Label(kind);
+    return options;
   }
 
-  // 8. claims + 9. report (always rewritten: cheap, and it reflects every stage's record)
+  // 7. closed loop on ice (simulator only): one job per model, then the comparison
+  void Navigate() {
+    if (own_logs || config.nav_trials == 0) return;
+    const std::string precision = config.nav_precision == "bf16" && !CpuHasAmxBf16() ? "fp32" : config.nav_precision;
+    json stage_config = {{"train", train_hash},
+                         {"data", data_hash},
+                         {"trials", config.nav_trials},
+                         {"seed", config.nav_seed},
+                         {"samples", config.nav_samples},
+                         {"horizon", config.nav_horizon},
+                         {"oracle_samples", config.nav_oracle_samples},
+                         {"models", config.nav_models},
+                         {"max_time_s", config.nav_max_time_s},
+                         {"precision", precision}};
+    if (!config.terrain_file.empty()) stage_config["terrain_file"] = config.terrain_file;
+    std::vector<std::string> nav_ids;
+    for (const auto& kind : config.nav_models) {
+      json model_config = stage_config;
+      model_config["model"] = kind;
+      const std::string label = Label(kind);
+      const fs::path dir = nav_dir / label;
+      nav_ids.push_back("navigate-" + label);
+      const std::vector<std::string> needs =
+          kind == "fe" || kind == "node" ? std::vector<std::string>{"train"} : std::vector<std::string>{"collect"};
+      Add({nav_ids.back(), "navigate", needs, model_config, dir, {dir / "trials.csv"}, [this, kind, precision, dir] {
+             const NavigationOptions options = NavOptions(kind, precision);
+             std::cout << "-- navigate " << options.label << ": " << options.trials << " trial(s)\n" << std::flush;
+             const NavigationRun run = RunNavigation(options, dir);
+             json trials = json::array();
+             for (const auto& t : run.trials) trials.push_back(TrialToJson(t));
+             return json{{"label", run.label}, {"trials", trials}};
+           }});
+    }
+    Add({"navigate", "gather", nav_ids, stage_config, {}, {nav_dir / "comparison.md"}, [this, precision] {
+           std::vector<NavigationRun> nav_runs;
+           json models = json::object();
+           std::vector<std::pair<std::string, fs::path>> paths;
+           for (const auto& kind : config.nav_models) {
+             NavigationRun run;
+             run.options = NavOptions(kind, precision);
+             const json recorded = Results("navigate-" + Label(kind));
+             run.label = recorded.at("label").get<std::string>();
+             for (const auto& t : recorded.at("trials")) run.trials.push_back(TrialFromJson(t));
+             int collisions = 0, collision_free = 0, completed = 0, waypoints = 0, total_waypoints = 0;
+             double time_sum = 0.0;
+             for (const auto& t : run.trials) {
+               collisions += t.collisions;
+               collision_free += t.collisions == 0 ? 1 : 0;
+               completed += t.completed ? 1 : 0;
+               waypoints += t.waypoints_reached;
+               total_waypoints += t.num_waypoints;
+               time_sum += t.time_s;
+             }
+             models[run.label] = {{"trials", static_cast<int>(run.trials.size())},
+                                  {"collisions", collisions},
+                                  {"collision_free", collision_free},
+                                  {"completed", completed},
+                                  {"waypoints", waypoints},
+                                  {"total_waypoints", total_waypoints},
+                                  {"mean_time_s", run.trials.empty() ? 0.0 : time_sum / run.trials.size()}};
+             if (kind == "fe" || kind == "node") paths.emplace_back(run.label, nav_dir / run.label);
+             nav_runs.push_back(std::move(run));
+           }
+           WriteNavigationComparison(nav_dir / "comparison.md", nav_runs);
+           std::cout << FormatNavigationSummary(nav_runs);
+           std::string error;
+           if (!PlotPathComparison(paths, config.nav_trials, nav_dir / "paths_fe_vs_node.png", &error)) {
+             std::cerr << "warning: " << error << "\n";
+           }
+           return json{{"models", models}, {"table", FormatNavigationSummary(nav_runs)}, {"precision", precision}};
+         }});
+  }
+
+  // 8. claims + report (always rewritten: cheap, and it reflects every job's record)
   void Report() {
-    Announce("claims");
+    std::vector<std::string> needs;
+    for (const auto& job : jobs) {
+      if (job.kind != "collect" && job.kind != "train" && job.kind != "navigate") needs.push_back(job.id);
+    }
+    Add({"report", "report", needs, json{{"train", train_hash}}, {}, {root / "report.md"}, [this] {
+           WriteReport();
+           return json::object();
+         },
+         true});
+  }
+
+  void WriteReport() {
+    const json eval_results = Results("eval"), adapt_results = Results("adapt"), kstep_results = Results("kstep"),
+               nav_results = Results("navigate");
     const auto claims = EvaluateClaims(eval_results, adapt_results, kstep_results, nav_results);
     std::cout << FormatClaimsTable(claims);
-    Record("claims", false, 0.0);
-    Announce("report");
-    {
-      std::ostringstream md;
-      md << "# terrafe reproduce — preset " << config.preset << "\n\n"
-         << "Generated by `"
-         << (request.command_line.empty() ? "terrafe reproduce --preset " + config.preset + " --out " + root.string()
-                                          : request.command_line)
-         << "`"
-         << (own_logs ? " on your logs" : " on the built-in simulator") << ". Effective configuration and seeds: "
-         << "[reproduce_config.json](reproduce_config.json); each stage's configuration, hash and wall time: "
-         << "`stages/*.json`.\n\n"
-         << "Models: FE (function encoder, k = 8 neural-ODE bases, coefficients by least squares) and NODE (one neural "
-         << "ODE), trained on " << fmt::format("{}", fmt::join(train_scenes, ", ")) << " for " << config.train_steps
-         << " steps (trainer preset " << config.trainer_preset << "), seeds "
-         << fmt::format("{}", fmt::join(config.seeds, ", ")) << ". " << NeverTrainedSentence(eval_results) << "\n";
-      Section(md, "The paper's claims, measured");
-      md << FormatClaimsTable(claims);
-      Section(md, "One-step error per scene");
-      md << "FE coefficients from " << config.eval_examples << " example transitions of each scene; training scenes "
-         << "scored on their 20 % test split. One-step MSE in raw units (mean over the 6 increment components), median "
-         << "[min, max] over seeds.\n\n"
-         << FormatEvalMarkdown(eval_results) << "\n";
-      Figure(md, eval_dir / "error_per_scene.png", root, "One-step MSE per scene (median, min–max over seeds)");
-      Figure(md, eval_dir / "training_curves.png", root,
-             "Training curves: median and min–max band over seeds, in-distribution, interpolation, extrapolation");
-      Section(md, "Online adaptation: error against the number of online points");
-      md << "```\n" << adapt_results.value("text", std::string("(not run)\n")) << "```\n\n";
-      Figure(md, adapt_dir / "adapt_curve.png", root, "One-step MSE against the number n of online transitions");
-      Section(md, "Accumulated k-step error");
-      md << config.kstep_rollouts << " open-loop rollouts per model over the logged commands, from the logged state; "
-         << "error = mean over (x, y, heading, vx, vy, wz) of the squared error, accumulated over the steps. FE "
-         << "coefficients from " << config.eval_examples << " random transitions of the scene outside the window (as "
-         << "the one-step evaluation):\n\n```\n"
-         << kstep_results.value("text", std::string("(not run)\n")) << "```\n\n";
-      Figure(md, kstep_dir / "kstep.png", root, "Accumulated k-step MSE over the horizon: median and 10–90 % band");
-      md << "The same windows with the FE coefficients fitted on the " << config.eval_examples
-         << " transitions just before each window (what the robot has online):\n\n```\n"
-         << kstep_results.value("text_preceding", std::string("(not run)\n")) << "```\n\n";
-      Figure(md, kstep_dir / "preceding" / "kstep.png", root,
-             "Accumulated k-step MSE, FE coefficients from the preceding transitions");
-      Section(md, "Predicted rollouts during a fast turn on ice");
-      Figure(md, timelapse_png, root, "Timelapse of FE and NODE rollouts predicted from the logged state and commands");
-      Section(md, "Closed loop on ice in a forest");
-      if (nav_results.is_object() && nav_results.contains("table")) {
-        md << "MPPI at 10 Hz, K = " << config.nav_samples << ", T = " << config.nav_horizon
-           << " (oracle K = " << config.nav_oracle_samples << "), " << nav_results.value("precision", std::string())
-           << " rollouts, " << config.nav_trials << " seeded forests (seeds " << config.nav_seed << "…"
-           << config.nav_seed + config.nav_trials - 1 << "); FE coefficients adapted online from the robot's odometry. "
-           << "Per-trial figures and tables: [navigate/comparison.md](navigate/comparison.md).\n\n"
-           << nav_results.value("table", std::string()) << "\n";
-        Figure(md, nav_dir / "paths_fe_vs_node.png", root, "Closed-loop paths, FE vs NODE, on the same forests");
-      } else {
-        md << "Not run" << (own_logs ? " (your logs: the closed loop needs the simulator)" : "") << ".\n";
-      }
-      Section(md, "Stages");
-      md << "| stage | this run | wall time when it ran |\n|---|---|---|\n";
-      for (const auto& o : outcomes) {
-        md << "| " << o.name << " | " << (o.skipped ? "reused" : "ran") << " | " << FormatDuration(o.wall_s) << " |\n";
-      }
-      WriteFileAtomically(root / "report.md", md.str());
-      std::cout << "wrote " << (root / "report.md").string() << "\n";
+    std::ostringstream md;
+    md << "# terrafe reproduce — preset " << config.preset << "\n\n"
+       << "Generated by `"
+       << (request.command_line.empty() ? "terrafe reproduce --preset " + config.preset + " --out " + root.string()
+                                        : request.command_line)
+       << "`" << (own_logs ? " on your logs" : " on the built-in simulator") << ". Effective configuration and seeds: "
+       << "[reproduce_config.json](reproduce_config.json); each job's configuration, hash and wall time: "
+       << "`stages/*.json`.\n\n"
+       << "Models: FE (function encoder, k = 8 neural-ODE bases, coefficients by least squares) and NODE (one neural "
+       << "ODE), trained on " << fmt::format("{}", fmt::join(train_scenes, ", ")) << " for " << config.train_steps
+       << " steps (trainer preset " << config.trainer_preset << "), seeds "
+       << fmt::format("{}", fmt::join(config.seeds, ", ")) << ". " << NeverTrainedSentence(eval_results) << "\n";
+    Section(md, "The paper's claims, measured");
+    md << FormatClaimsTable(claims);
+    Section(md, "One-step error per scene");
+    md << "FE coefficients from " << config.eval_examples << " example transitions of each scene; training scenes "
+       << "scored on their 20 % test split. One-step MSE in raw units (mean over the 6 increment components), median "
+       << "[min, max] over seeds.\n\n"
+       << FormatEvalMarkdown(eval_results) << "\n";
+    Figure(md, eval_dir / "error_per_scene.png", root, "One-step MSE per scene (median, min–max over seeds)");
+    Figure(md, eval_dir / "training_curves.png", root,
+           "Training curves: median and min–max band over seeds, in-distribution, interpolation, extrapolation");
+    Section(md, "Online adaptation: error against the number of online points");
+    md << "```\n" << adapt_results.value("text", std::string("(not run)\n")) << "```\n\n";
+    Figure(md, adapt_dir / "adapt_curve.png", root, "One-step MSE against the number n of online transitions");
+    Section(md, "Accumulated k-step error");
+    md << config.kstep_rollouts << " open-loop rollouts per model over the logged commands, from the logged state; "
+       << "error = mean over (x, y, heading, vx, vy, wz) of the squared error, accumulated over the steps. FE "
+       << "coefficients from " << config.eval_examples << " random transitions of the scene outside the window (as "
+       << "the one-step evaluation):\n\n```\n"
+       << kstep_results.value("text", std::string("(not run)\n")) << "```\n\n";
+    Figure(md, kstep_dir / "kstep.png", root, "Accumulated k-step MSE over the horizon: median and 10–90 % band");
+    md << "The same windows with the FE coefficients fitted on the " << config.eval_examples
+       << " transitions just before each window (what the robot has online):\n\n```\n"
+       << kstep_results.value("text_preceding", std::string("(not run)\n")) << "```\n\n";
+    Figure(md, kstep_dir / "preceding" / "kstep.png", root,
+           "Accumulated k-step MSE, FE coefficients from the preceding transitions");
+    Section(md, "Predicted rollouts during a fast turn on ice");
+    Figure(md, timelapse_png, root, "Timelapse of FE and NODE rollouts predicted from the logged state and commands");
+    Section(md, "Closed loop on ice in a forest");
+    if (nav_results.is_object() && nav_results.contains("table")) {
+      md << "MPPI at 10 Hz, K = " << config.nav_samples << ", T = " << config.nav_horizon
+         << " (oracle K = " << config.nav_oracle_samples << "), " << nav_results.value("precision", std::string())
+         << " rollouts, " << config.nav_trials << " seeded forests (seeds " << config.nav_seed << "…"
+         << config.nav_seed + config.nav_trials - 1 << "); FE coefficients adapted online from the robot's odometry. "
+         << "Per-trial figures and tables: [navigate/comparison.md](navigate/comparison.md).\n\n"
+         << nav_results.value("table", std::string()) << "\n";
+      Figure(md, nav_dir / "paths_fe_vs_node.png", root, "Closed-loop paths, FE vs NODE, on the same forests");
+    } else {
+      md << "Not run" << (own_logs ? " (your logs: the closed loop needs the simulator)" : "") << ".\n";
     }
-    Record("report", false, 0.0);
+    Section(md, "Jobs");
+    md << "| job | kind | wall time when it ran |\n|---|---|---|\n";
+    for (const auto& job : jobs) {
+      if (job.always) continue;
+      const auto record = ReadStageRecord(root, job.id);
+      md << "| " << job.id << " | " << job.kind << " | "
+         << (record && record->finished ? FormatDuration(record->wall_s) : std::string("not run")) << " |\n";
+    }
+    WriteFileAtomically(root / "report.md", md.str());
+    std::cout << "wrote " << (root / "report.md").string() << "\n";
   }
 
-  static constexpr int kNumStages = 9;
   const ReproduceRequest& request;
   const ReproduceConfig& config;
   const fs::path root;
@@ -1027,17 +1167,124 @@ struct ReproducePipeline {
   const fs::path logs_dir, models_dir, eval_dir, adapt_dir, kstep_dir, timelapse_png, nav_dir;
   const int threads;
   const std::vector<std::string> train_scenes;
-  std::vector<StageOutcome> outcomes;
+  std::vector<PipelineJob> jobs;
   std::vector<fs::path> data_paths;
   std::optional<LoadedRuns> loaded;
   std::string data_hash, train_hash;
   std::vector<fs::path> model_dirs;
   std::vector<std::string> model_labels;
-  json eval_results, adapt_results, kstep_results, nav_results;
 };
+
+std::vector<std::string> Split(const std::string& text, char sep) {
+  std::vector<std::string> parts;
+  std::string part;
+  std::istringstream in(text);
+  while (std::getline(in, part, sep)) {
+    if (!part.empty()) parts.push_back(part);
+  }
+  return parts;
+}
+
+json RequestToJson(const ReproduceRequest& request) {
+  json data = json::array();
+  for (const auto& d : request.data) data.push_back(fs::absolute(d).string());
+  return json{{"config", request.config}, {"data", data}, {"command_line", request.command_line}};
+}
+
+void WriteEffectiveConfig(const ReproduceRequest& request) {
+  json effective = request.config;
+  effective["out"] = request.out.string();
+  for (const auto& d : request.data) effective["data"].push_back(d.string());
+  WriteFileAtomically(request.out / "reproduce_config.json", effective.dump(2) + "\n");
+}
 
 }  // namespace
 
-std::vector<StageOutcome> RunReproduce(const ReproduceRequest& request) { return ReproducePipeline(request).Run(); }
+std::vector<StageOutcome> RunReproduce(const ReproduceRequest& request) {
+  ReproducePipeline pipeline(request, 0);
+  fs::create_directories(request.out);
+  // One run per output folder: a second one would mix its stages into this one's.
+  const FolderLock lock(request.out);
+  WriteEffectiveConfig(request);
+  std::vector<StageOutcome> outcomes;
+  for (const auto& job : pipeline.jobs) outcomes.push_back(pipeline.RunJob(job));
+  return outcomes;
+}
+
+JobGraph ReproduceJobGraph(const ReproduceRequest& request, const fs::path& terrafe_binary) {
+  ReproducePipeline pipeline(request, 0);
+  JobGraph graph;
+  const fs::path out = fs::absolute(request.out);
+  for (const auto& job : pipeline.jobs) {
+    GraphJob g;
+    g.id = job.id;
+    g.kind = job.kind;
+    g.needs = job.needs;
+    g.done = pipeline.Done(job);
+    g.argv = {terrafe_binary.string(), "reproduce", "--out", out.string(), "--job", job.id};
+    g.log = out / "jobs" / job.id / "log.txt";
+    graph.jobs.push_back(std::move(g));
+  }
+  return graph;
+}
+
+std::vector<StageOutcome> RunReproduceGraph(const ReproduceRequest& request, const fs::path& terrafe_binary,
+                                            const ExecutorOptions& executor, ExecutorReport* report) {
+  fs::create_directories(request.out);
+  const JobGraph graph = ReproduceJobGraph(request, terrafe_binary);
+  std::optional<FolderLock> lock;
+  if (!executor.dry_run) {
+    // The driver holds the folder's lock for the whole run; the jobs lock their own folders.
+    lock.emplace(request.out);
+    WriteEffectiveConfig(request);
+    WriteFileAtomically(request.out / "jobs" / "request.json", RequestToJson(request).dump(2) + "\n");
+  }
+  const ExecutorReport r = RunJobGraph(graph, request.out, executor);
+  if (report) *report = r;
+  std::vector<StageOutcome> outcomes;
+  if (executor.dry_run) return outcomes;
+  for (const auto& job : graph.jobs) {
+    const auto record = ReadStageRecord(request.out, job.id);
+    outcomes.push_back({job.id, job.done, job.done ? "done before with the same configuration" : "",
+                        record ? record->wall_s : 0.0});
+  }
+  return outcomes;
+}
+
+void RunReproduceJob(const fs::path& out, const std::string& id, int threads) {
+  const fs::path request_path = out / "jobs" / "request.json";
+  ReproduceRequest request;
+  try {
+    const json j = json::parse(ReadFile(request_path));
+    request.config = ReproduceConfigFromJson(j.at("config"), request_path.string());
+    for (const auto& d : j.at("data")) request.data.push_back(d.get<std::string>());
+    request.command_line = j.at("command_line").get<std::string>();
+  } catch (const json::exception& e) {
+    throw InputError(request_path.string(), 0, "", std::string("not a reproduce request (") + e.what() + ")");
+  }
+  request.out = out;
+  request.show_progress = false;
+  // Started by a local driver: die with it (a rerun then finds no job of ours still running).
+  if (const char* parent = std::getenv("TERRAFE_DIE_WITH")) {
+    ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+    if (std::to_string(::getppid()) != parent) throw Error("reproduce --job: its driver (pid " + std::string(parent) + ") is gone");
+  }
+  ReproducePipeline pipeline(request, threads);
+  const PipelineJob& job = pipeline.Job(id);
+  const fs::path job_dir = out / "jobs" / id;
+  // One process per job at a time (the driver holds <out>'s own lock).
+  const FolderLock lock(job_dir);
+  fs::remove(job_dir / "finished");
+  char host[256] = {};
+  ::gethostname(host, sizeof host - 1);
+  // The token: the driver checks it sees what the job writes (a shared file system).
+  const std::string who = fmt::format("host {}\npid {}\nslurm_job {}\n", host, ::getpid(),
+                                      std::getenv("SLURM_JOB_ID") ? std::getenv("SLURM_JOB_ID") : "-");
+  WriteFileAtomically(job_dir / "token", who);
+  // Every start of the job, one line (host, pid, Slurm job): duplicates show here.
+  std::ofstream(job_dir / "starts", std::ios::app) << fmt::format("{}", fmt::join(Split(who, '\n'), " ")) << "\n";
+  pipeline.RunJob(job);
+  WriteFileAtomically(job_dir / "finished", ConfigHash(job.config) + "\n");
+}
 
 }  // namespace terrafe::experiments

@@ -18,6 +18,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -74,6 +75,9 @@ struct ReproduceConfig {
 // 10 seeds, 10k training steps, 1000 rollouts, K = 1000 and T = 100 in closed loop).
 ReproduceConfig ReproducePreset(const std::string& name);
 void to_json(nlohmann::json& j, const ReproduceConfig& config);
+// The inverse (reproduce_config.json, reproduce --config): every key optional, unknown keys
+// and wrong types are InputError naming `source` and the key; the result is validated.
+ReproduceConfig ReproduceConfigFromJson(const nlohmann::json& j, const std::string& source);
 
 struct ReproduceRequest {
   ReproduceConfig config;
@@ -92,9 +96,37 @@ struct StageOutcome {
   double wall_s = 0.0;
 };
 
-// Runs the stages in order; returns what each did. Throws (after recording the stages
-// that finished) when a stage fails; rerunning resumes.
+// Runs the jobs of the graph (below) in order, in this process; returns what each did.
+// Throws (after recording the jobs that finished) when a job fails; rerunning resumes.
 std::vector<StageOutcome> RunReproduce(const ReproduceRequest& request);
+
+// The stages as a graph of jobs (experiments/job_graph.h), each run by one invocation
+//   terrafe reproduce --out OUT --job ID --job-threads N
+//   collect-<scene>            one per scene (simulated logs only)        kind collect
+//   collect                    the scenes' records gathered               kind gather
+//   train-<fe|node>-seed<s>    one per model × seed                       kind train
+//   train                      the runs' records gathered                 kind gather
+//   eval, adapt, kstep, timelapse                                         kind = id
+//   navigate-<FE|NODE|unicycle|oracle>  one per closed-loop model         kind navigate
+//   navigate                   the comparison of the models' records      kind gather
+//   report                     claims + report.md from the records        kind report (always rerun)
+// Each job's record is <out>/stages/<id>.json with its configuration hash (the scheme of
+// RunStage; the gathering stages keep the hashes of the single-process pipeline), so the
+// executors and RunReproduce write the same files and a rerun skips what finished.
+// `done` of each job is read from its record. argv[0] of every job: terrafe_binary.
+struct JobGraph;
+struct ExecutorOptions;
+struct ExecutorReport;
+JobGraph ReproduceJobGraph(const ReproduceRequest& request, const std::filesystem::path& terrafe_binary);
+// Writes <out>/reproduce_config.json and <out>/jobs/request.json (what a job reads), holds
+// <out>'s lock and runs the graph with the executor (nothing is written on a dry run).
+std::vector<StageOutcome> RunReproduceGraph(const ReproduceRequest& request, const std::filesystem::path& terrafe_binary,
+                                            const ExecutorOptions& executor, ExecutorReport* report = nullptr);
+// One job of the graph written by RunReproduceGraph into `out` (`terrafe reproduce --job`):
+// takes the lock of <out>/jobs/<id>/ (never <out>'s: its driver holds that), writes
+// <out>/jobs/<id>/token (host, pid, Slurm job), runs the job, then writes .../finished.
+// threads: the job's thread count (0: the configuration's).
+void RunReproduceJob(const std::filesystem::path& out, const std::string& id, int threads);
 
 // ---- stage bookkeeping (public for tests) ----
 
@@ -115,6 +147,15 @@ struct StageRecord {
 // another hash recorded, `stage_dir` (if it exists) is first renamed to
 // <stage_dir>.stale-<old hash>. The record is written (atomically) before body() runs,
 // unfinished, and again when it returns.
+// The record as written (atomically) and read back; nullopt when there is none; a
+// corrupt record is an InputError naming the file.
+void WriteStageRecord(const std::filesystem::path& root, const StageRecord& record);
+std::optional<StageRecord> ReadStageRecord(const std::filesystem::path& root, const std::string& name);
+// True when <root>/stages/<name>.json finished with ConfigHash(config) and every output exists
+// (the condition under which RunStage skips).
+bool StageFinished(const std::filesystem::path& root, const std::string& name, const nlohmann::json& config,
+                   const std::vector<std::filesystem::path>& outputs);
+
 StageRecord RunStage(const std::filesystem::path& root, const std::string& name, const nlohmann::json& config,
                      const std::filesystem::path& stage_dir, const std::vector<std::filesystem::path>& outputs,
                      const std::function<nlohmann::json()>& body, bool* skipped);

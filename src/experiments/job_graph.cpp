@@ -1,0 +1,608 @@
+#include "terrafe/experiments/job_graph.h"
+
+#include <fcntl.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <fmt/format.h>
+#include <yaml-cpp/yaml.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <chrono>
+#include <cstring>
+#include <iostream>
+#include <set>
+#include <sstream>
+#include <thread>
+
+#include <nlohmann/json.hpp>
+
+#include "terrafe/core/error.h"
+#include "terrafe/core/file_io.h"
+#include "terrafe/core/progress.h"
+#include "terrafe/experiments/subprocess.h"
+
+extern char** environ;
+
+namespace terrafe::experiments {
+namespace fs = std::filesystem;
+using nlohmann::json;
+using Clock = std::chrono::steady_clock;
+
+// ---------------------------------------------------------------- graph
+
+std::map<std::string, int> JobGraph::CountByKind() const {
+  std::map<std::string, int> counts;
+  for (const auto& job : jobs) ++counts[job.kind];
+  return counts;
+}
+
+void JobGraph::Check() const {
+  std::set<std::string> seen;
+  for (const auto& job : jobs) {
+    for (const auto& need : job.needs) {
+      if (!seen.count(need)) throw Error("job graph: '" + job.id + "' needs '" + need + "', which is not before it");
+    }
+    if (!seen.insert(job.id).second) throw Error("job graph: two jobs named '" + job.id + "'");
+  }
+}
+
+int ThreadsPerJob(int jobs, int requested) {
+  const int cores = std::max(1u, std::thread::hardware_concurrency());
+  const int fair = std::max(1, cores / std::max(1, jobs));
+  return requested > 0 ? std::min(requested, fair) : fair;
+}
+
+namespace {
+
+std::string Elapsed(Clock::time_point start) {
+  return FormatDuration(std::chrono::duration<double>(Clock::now() - start).count());
+}
+
+// The last `lines` lines of a log, for a failure message.
+std::string Tail(const fs::path& log, int lines) {
+  std::string text;
+  try {
+    text = ReadFile(log);
+  } catch (const std::exception&) {
+    return "";
+  }
+  std::size_t pos = text.size();
+  if (pos > 0 && text[pos - 1] == '\n') --pos;
+  for (int i = 0; i < lines && pos != std::string::npos && pos > 0; ++i) pos = text.rfind('\n', pos - 1);
+  return text.substr(pos == std::string::npos ? 0 : pos + 1);
+}
+
+// ---------------------------------------------------------------- local executor
+
+pid_t Spawn(const std::vector<std::string>& argv, const fs::path& log) {
+  fs::create_directories(log.parent_path());
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  posix_spawn_file_actions_adddup2(&actions, STDOUT_FILENO, STDERR_FILENO);
+  posix_spawn_file_actions_addopen(&actions, STDIN_FILENO, "/dev/null", O_RDONLY, 0);
+  std::vector<char*> args;
+  for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+  args.push_back(nullptr);
+  // The job dies with its driver (RunReproduceJob sets PR_SET_PDEATHSIG), so a killed
+  // driver leaves no job running behind it that a rerun would collide with.
+  std::vector<std::string> env_strings;
+  for (char** e = environ; *e; ++e) {
+    if (std::strncmp(*e, "TERRAFE_DIE_WITH=", 17) != 0) env_strings.emplace_back(*e);
+  }
+  env_strings.push_back("TERRAFE_DIE_WITH=" + std::to_string(::getpid()));
+  std::vector<char*> env;
+  for (auto& e : env_strings) env.push_back(e.data());
+  env.push_back(nullptr);
+  pid_t pid = 0;
+  const int error = ::posix_spawn(&pid, args[0], &actions, nullptr, args.data(), env.data());
+  posix_spawn_file_actions_destroy(&actions);
+  if (error != 0) throw Error("cannot run " + argv[0] + ": " + std::strerror(error));
+  return pid;
+}
+
+ExecutorReport RunLocal(const JobGraph& graph, const ExecutorOptions& options) {
+  ExecutorReport report;
+  const int threads = ThreadsPerJob(options.jobs, options.threads);
+  std::set<std::string> done;
+  std::vector<const GraphJob*> waiting;
+  for (const auto& job : graph.jobs) {
+    if (job.done) {
+      done.insert(job.id);
+      ++report.skipped;
+    } else {
+      waiting.push_back(&job);
+    }
+  }
+  const int total = static_cast<int>(waiting.size());
+  if (options.show_progress && report.skipped > 0) {
+    std::cerr << "jobs: " << report.skipped << " done before with the same configuration, " << total << " to run\n";
+  }
+  struct Running {
+    const GraphJob* job;
+    Clock::time_point start;
+  };
+  std::map<pid_t, Running> running;
+  std::string failure;
+  int finished = 0;
+  while (!waiting.empty() || !running.empty()) {
+    // Start what is ready, up to --jobs at once (none after a failure).
+    for (auto it = waiting.begin(); failure.empty() && it != waiting.end() && static_cast<int>(running.size()) < options.jobs;) {
+      const GraphJob* job = *it;
+      const bool ready = std::all_of(job->needs.begin(), job->needs.end(), [&](const auto& n) { return done.count(n) > 0; });
+      if (!ready) {
+        ++it;
+        continue;
+      }
+      auto argv = job->argv;
+      argv.push_back("--job-threads");
+      argv.push_back(std::to_string(threads));
+      const pid_t pid = Spawn(argv, job->log);
+      running[pid] = {job, Clock::now()};
+      if (options.show_progress) {
+        std::cerr << fmt::format("[{}/{}] start  {} ({} thread{}; log {})\n", finished + running.size(), total, job->id,
+                                 threads, threads == 1 ? "" : "s", job->log.string());
+      }
+      it = waiting.erase(it);
+    }
+    if (running.empty()) {
+      if (!failure.empty()) break;
+      if (!waiting.empty()) throw Error("job graph: '" + waiting.front()->id + "' can never start (a need is missing)");
+      break;
+    }
+    int status = 0;
+    const pid_t pid = ::waitpid(-1, &status, 0);
+    if (pid < 0) {
+      if (errno == EINTR) continue;
+      throw Error(std::string("waitpid: ") + std::strerror(errno));
+    }
+    const auto found = running.find(pid);
+    if (found == running.end()) continue;  // not one of ours
+    const Running r = found->second;
+    running.erase(found);
+    ++finished;
+    const int code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    if (code == 0) {
+      done.insert(r.job->id);
+      ++report.ran;
+      if (options.show_progress) {
+        std::cerr << fmt::format("[{}/{}] done   {} ({})\n", finished, total, r.job->id, Elapsed(r.start));
+      }
+    } else if (failure.empty()) {
+      failure = fmt::format("job '{}' failed ({}); its log: {}\n{}", r.job->id,
+                            WIFEXITED(status) ? "exit status " + std::to_string(code)
+                                              : "killed by signal " + std::to_string(WTERMSIG(status)),
+                            r.job->log.string(), Tail(r.job->log, 8));
+      if (options.show_progress) std::cerr << "[" << finished << "/" << total << "] FAILED " << r.job->id << "\n";
+    }
+  }
+  if (!failure.empty()) throw Error(failure + "\n(the jobs that finished are kept: rerun to resume)");
+  return report;
+}
+
+// ---------------------------------------------------------------- slurm executor
+
+std::string ShellQuote(const std::string& arg) {
+  if (!arg.empty() && arg.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-+=/.,:@%") ==
+                          std::string::npos) {
+    return arg;
+  }
+  std::string quoted = "'";
+  for (const char c : arg) quoted += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return quoted + "'";
+}
+
+std::vector<std::string> SplitLines(const std::string& text) {
+  std::vector<std::string> lines;
+  std::istringstream in(text);
+  std::string line;
+  while (std::getline(in, line)) {
+    if (!line.empty()) lines.push_back(line);
+  }
+  return lines;
+}
+
+std::vector<std::string> Split(const std::string& text, char sep) {
+  std::vector<std::string> parts;
+  std::string part;
+  std::istringstream in(text);
+  while (std::getline(in, part, sep)) parts.push_back(part);
+  return parts;
+}
+
+// What the driver knows of one job's current Slurm submission.
+struct Submission {
+  std::string slurm_id;  // "1234_0" (array job 1234, task 0)
+  int attempt = 0;       // 1 for the first submission
+};
+
+fs::path StatePath(const fs::path& out) { return out / "jobs" / "slurm.json"; }
+
+std::map<std::string, Submission> ReadState(const fs::path& out) {
+  std::map<std::string, Submission> state;
+  const fs::path path = StatePath(out);
+  if (!fs::exists(path)) return state;
+  json j;
+  try {
+    j = json::parse(ReadFile(path));
+    for (const auto& [id, s] : j.at("jobs").items()) state[id] = {s.at("slurm_id").get<std::string>(), s.at("attempt").get<int>()};
+  } catch (const json::exception& e) {
+    throw InputError(path.string(), 0, "jobs", std::string("not a Slurm submission record (") + e.what() + ")");
+  }
+  return state;
+}
+
+void WriteState(const fs::path& out, const std::map<std::string, Submission>& state) {
+  json jobs = json::object();
+  for (const auto& [id, s] : state) jobs[id] = {{"slurm_id", s.slurm_id}, {"attempt", s.attempt}};
+  WriteFileAtomically(StatePath(out), json{{"jobs", jobs}}.dump(2) + "\n");
+}
+
+// State of a job no longer (or never) seen by squeue: sacct, else scontrol (kept MinJobAge).
+struct FinalState {
+  std::string state;   // COMPLETED, FAILED, TIMEOUT, CANCELLED, OUT_OF_MEMORY, NODE_FAIL, ... or "" (unknown)
+  std::string reason;  // exit code, Slurm's reason
+};
+
+FinalState QueryFinal(const SlurmOptions& options, const std::string& slurm_id) {
+  FinalState final_state;
+  const auto sacct = RunProcess({options.sacct, "-n", "-P", "-X", "-j", slurm_id, "-o", "JobID,State,ExitCode,Reason"});
+  if (sacct.started && sacct.exit_code == 0) {
+    for (const auto& line : SplitLines(sacct.output)) {
+      const auto f = Split(line, '|');
+      if (f.size() >= 3 && f[0] == slurm_id) {
+        final_state.state = Split(f[1], ' ').front();
+        final_state.reason = "exit code " + f[2] + (f.size() > 3 && f[3] != "None" ? ", " + f[3] : "");
+      }
+    }
+    if (!final_state.state.empty()) return final_state;
+  }
+  const auto show = RunProcess({options.scontrol, "-o", "show", "job", slurm_id});
+  if (show.started && show.exit_code == 0) {
+    for (const auto& field : Split(show.output, ' ')) {
+      if (field.rfind("JobState=", 0) == 0) final_state.state = field.substr(9);
+      if (field.rfind("ExitCode=", 0) == 0) final_state.reason = "exit code " + field.substr(9) + final_state.reason;
+      if (field.rfind("Reason=", 0) == 0 && field != "Reason=None") final_state.reason += ", " + field.substr(7);
+    }
+  }
+  return final_state;
+}
+
+// Jobs squeue still holds: slurm id -> "STATE reason".
+std::map<std::string, std::string> QueryQueue(const SlurmOptions& options, const std::set<std::string>& array_ids) {
+  std::map<std::string, std::string> queued;
+  if (array_ids.empty()) return queued;
+  std::string list;
+  for (const auto& id : array_ids) list += (list.empty() ? "" : ",") + id;
+  const auto result = RunProcess({options.squeue, "-h", "-r", "-j", list, "-o", "%i|%T|%r"});
+  if (!result.started) throw Error(options.squeue + ": " + result.start_error + " (is Slurm installed here?)");
+  // squeue fails with "Invalid job id" once every listed job left the queue: nothing queued.
+  for (const auto& line : SplitLines(result.output)) {
+    const auto f = Split(line, '|');
+    if (f.size() >= 2 && f[0].find('_') != std::string::npos) queued[f[0]] = f[1] + (f.size() > 2 ? " " + f[2] : "");
+  }
+  return queued;
+}
+
+std::string ArrayId(const std::string& slurm_id) { return slurm_id.substr(0, slurm_id.find('_')); }
+
+}  // namespace
+
+const SlurmResources& SlurmOptions::For(const std::string& kind) const {
+  const auto it = kinds.find(kind);
+  return it == kinds.end() ? fallback : it->second;
+}
+
+std::string SlurmScript(const std::string& kind, const std::vector<const GraphJob*>& jobs, const fs::path& out,
+                        const SlurmOptions& options, int threads) {
+  const SlurmResources& r = options.For(kind);
+  std::ostringstream s;
+  s << "#!/bin/bash\n"
+    << "# terrafe: " << jobs.size() << " " << kind << " job(s), one per array task\n"
+    << "#SBATCH --job-name=terrafe-" << kind << "\n"
+    << "#SBATCH --array=0-" << jobs.size() - 1 << "\n"
+    << "#SBATCH --cpus-per-task=" << r.cpus << "\n"
+    << "#SBATCH --mem=" << r.mem << "\n"
+    << "#SBATCH --time=" << r.time << "\n"
+    << "#SBATCH --output=" << (fs::absolute(out) / "jobs" / "slurm-%A_%a.out").string() << "\n"
+    << "#SBATCH --kill-on-invalid-dep=yes\n";
+  if (!options.partition.empty()) s << "#SBATCH --partition=" << options.partition << "\n";
+  if (!options.account.empty()) s << "#SBATCH --account=" << options.account << "\n";
+  if (!options.qos.empty()) s << "#SBATCH --qos=" << options.qos << "\n";
+  for (const auto& e : options.extra) s << "#SBATCH " << e << "\n";
+  s << "set -euo pipefail\n"
+    << "ids=(";
+  for (const auto* job : jobs) s << " " << job->id;
+  s << " )\nid=${ids[$SLURM_ARRAY_TASK_ID]}\n"
+    << "case $id in\n";
+  for (const auto* job : jobs) {
+    s << "  " << job->id << ") log=" << ShellQuote(fs::absolute(job->log).string()) << "; cmd=(";
+    for (const auto& a : job->argv) s << " " << ShellQuote(a);
+    s << " ) ;;\n";
+  }
+  s << "esac\n"
+    << "mkdir -p \"$(dirname \"$log\")\"\n"
+    << "exec \"${cmd[@]}\" --job-threads " << (threads > 0 ? std::to_string(threads) : "\"${SLURM_CPUS_PER_TASK:-1}\"")
+    << " >\"$log\" 2>&1\n";
+  return s.str();
+}
+
+namespace {
+
+ExecutorReport RunSlurm(const JobGraph& graph, const fs::path& out, const ExecutorOptions& options) {
+  ExecutorReport report;
+  const SlurmOptions& slurm = options.slurm;
+  std::map<std::string, const GraphJob*> by_id;
+  std::set<std::string> done;
+  for (const auto& job : graph.jobs) {
+    by_id[job.id] = &job;
+    if (job.done) done.insert(job.id);
+  }
+  report.skipped = static_cast<int>(done.size());
+  auto state = options.dry_run ? std::map<std::string, Submission>{} : ReadState(out);
+  std::set<std::string> alive;  // submitted, queued or running
+  // Adopt what a previous driver submitted and Slurm still holds.
+  {
+    std::set<std::string> arrays;
+    for (const auto& [id, s] : state) {
+      if (!done.count(id) && by_id.count(id)) arrays.insert(ArrayId(s.slurm_id));
+    }
+    const auto queued = QueryQueue(slurm, arrays);
+    for (const auto& [id, s] : state) {
+      if (done.count(id) || !by_id.count(id)) continue;
+      if (queued.count(s.slurm_id)) {
+        alive.insert(id);
+        ++report.adopted;
+        if (options.show_progress) std::cerr << "adopted " << id << " (Slurm job " << s.slurm_id << ", " << queued.at(s.slurm_id) << ")\n";
+      }
+    }
+  }
+  const auto start = Clock::now();
+  int announced_done = -1;
+  std::map<std::string, Clock::time_point> missing_since;  // left the queue, record not seen yet
+  while (done.size() < graph.jobs.size()) {
+    // Submit, one array per kind, every job whose needs are done or on their way.
+    std::map<std::string, std::vector<const GraphJob*>> batches;
+    for (const auto& job : graph.jobs) {
+      if (done.count(job.id) || alive.count(job.id)) continue;
+      const bool ready = std::all_of(job.needs.begin(), job.needs.end(),
+                                     [&](const auto& n) { return done.count(n) || alive.count(n) || options.dry_run; });
+      if (ready) batches[job.kind].push_back(&job);
+    }
+    // Kinds in graph order, so a dry run prints them in the order they would be submitted.
+    std::vector<std::string> kinds;
+    for (const auto& job : graph.jobs) {
+      if (batches.count(job.kind) && std::find(kinds.begin(), kinds.end(), job.kind) == kinds.end()) kinds.push_back(job.kind);
+    }
+    for (const auto& kind : kinds) {
+      const auto& jobs = batches[kind];
+      std::set<std::string> after;
+      for (const auto* job : jobs) {
+        for (const auto& need : job->needs) {
+          if (alive.count(need)) after.insert(state[need].slurm_id);
+          if (options.dry_run && !done.count(need)) after.insert("<" + by_id[need]->kind + ">");
+        }
+      }
+      const std::string script = SlurmScript(kind, jobs, out, slurm, options.threads);
+      std::vector<std::string> argv = {slurm.sbatch, "--parsable"};
+      std::string dependency;
+      if (!after.empty()) {
+        for (const auto& a : after) dependency += (dependency.empty() ? "afterok:" : ":") + a;
+        argv.push_back("--dependency=" + dependency);
+      }
+      const fs::path script_path = out / "jobs" / "sbatch" / (kind + ".sbatch");
+      if (options.dry_run) {
+        std::cout << "# sbatch --parsable" << (dependency.empty() ? "" : " --dependency=" + dependency) << " "
+                  << script_path.string() << "\n"
+                  << script << "\n";
+        for (const auto* job : jobs) done.insert(job->id);
+        continue;
+      }
+      WriteFileAtomically(script_path, script);
+      // A marker left by an earlier configuration must not pass for this submission's.
+      for (const auto* job : jobs) fs::remove(out / "jobs" / job->id / "finished");
+      argv.push_back(script_path.string());
+      const auto result = RunProcess(argv);
+      if (!result.started || result.exit_code != 0) {
+        throw Error("sbatch of the " + kind + " jobs failed" +
+                    (result.started ? " (exit " + std::to_string(result.exit_code) + "): " + result.output
+                                    : ": " + result.start_error) +
+                    "script: " + script_path.string());
+      }
+      const std::string array = Split(SplitLines(result.output).back(), ';').front();
+      for (std::size_t i = 0; i < jobs.size(); ++i) {
+        auto& s = state[jobs[i]->id];
+        s.slurm_id = array + "_" + std::to_string(i);
+        ++s.attempt;
+        alive.insert(jobs[i]->id);
+      }
+      WriteState(out, state);  // before anything else: a killed driver's successor adopts these
+      report.submitted += static_cast<int>(jobs.size());
+      if (options.show_progress) {
+        std::cerr << "submitted " << jobs.size() << " " << kind << " job(s) as Slurm array " << array
+                  << (dependency.empty() ? "" : " (" + dependency + ")") << "\n";
+      }
+    }
+    if (options.dry_run) {
+      if (batches.empty()) break;
+      continue;
+    }
+    // Poll.
+    std::set<std::string> arrays;
+    for (const auto& id : alive) arrays.insert(ArrayId(state[id].slurm_id));
+    const auto queued = QueryQueue(slurm, arrays);
+    int running = 0, pending = 0;
+    for (auto it = alive.begin(); it != alive.end();) {
+      const std::string id = *it;
+      const auto& s = state[id];
+      const GraphJob& job = *by_id[id];
+      if (queued.count(s.slurm_id)) {
+        (queued.at(s.slurm_id).rfind("RUNNING", 0) == 0 ? running : pending) += 1;
+        missing_since.erase(id);
+        ++it;
+        continue;
+      }
+      // Gone from the queue: its marker says whether it finished.
+      if (job.done || fs::exists(out / "jobs" / id / "finished")) {
+        done.insert(id);
+        missing_since.erase(id);
+        it = alive.erase(it);
+        continue;
+      }
+      const FinalState final_state = QueryFinal(slurm, s.slurm_id);
+      if (final_state.state == "COMPLETED" || final_state.state.empty()) {
+        // Finished for Slurm but not visible here (yet): a shared file system may lag a little.
+        auto [since, inserted] = missing_since.emplace(id, Clock::now());
+        const double waited = std::chrono::duration<double>(Clock::now() - since->second).count();
+        if (waited < slurm.shared_fs_grace_s) {
+          ++it;
+          continue;
+        }
+        const bool token = fs::exists(out / "jobs" / id / "token");
+        throw Error(fmt::format(
+            "Slurm job {} ({}) left the queue ({}) but {} not visible here after {:.0f} s: the output folder {} must be "
+            "on a file system every node shares (and the job must see the same path); its log: {}",
+            s.slurm_id, id, final_state.state.empty() ? "state unknown" : final_state.state,
+            token ? "its record is" : "neither its token nor its record is", waited, fs::absolute(out).string(),
+            job.log.string()));
+      }
+      it = alive.erase(it);
+      missing_since.erase(id);
+      const bool needs_done =
+          std::all_of(job.needs.begin(), job.needs.end(), [&](const auto& n) { return done.count(n) > 0; });
+      if (!needs_done) continue;  // cancelled because a need failed: resubmitted with it
+      if (s.attempt > slurm.max_retries) {
+        throw Error(fmt::format("job '{}' failed on Slurm {} time(s), last as {} ({}, {}); its log: {}\n{}", id,
+                                s.attempt, s.slurm_id, final_state.state, final_state.reason, job.log.string(),
+                                Tail(job.log, 8)));
+      }
+      ++report.resubmitted;
+      std::cerr << "resubmitting " << id << ": Slurm job " << s.slurm_id << " ended " << final_state.state << " ("
+                << final_state.reason << "), attempt " << s.attempt << " of " << slurm.max_retries + 1 << "; log "
+                << job.log.string() << "\n";
+    }
+    if (options.show_progress && static_cast<int>(done.size()) != announced_done) {
+      announced_done = static_cast<int>(done.size());
+      std::cerr << fmt::format("slurm: {}/{} done, {} running, {} pending ({})\n", done.size(), graph.jobs.size(),
+                               running, pending, Elapsed(start));
+    }
+    if (done.size() < graph.jobs.size()) {
+      std::this_thread::sleep_for(std::chrono::duration<double>(slurm.poll_s));
+    }
+  }
+  report.ran = static_cast<int>(graph.jobs.size()) - report.skipped;
+  return report;
+}
+
+}  // namespace
+
+ExecutorReport RunJobGraph(const JobGraph& graph, const fs::path& out, const ExecutorOptions& options) {
+  graph.Check();
+  if (options.executor == "local") {
+    if (options.jobs < 1) throw OptionsError("jobs: must be >= 1");
+    return RunLocal(graph, options);
+  }
+  if (options.executor == "slurm") return RunSlurm(graph, out, options);
+  throw OptionsError("executor: '" + options.executor + "' is not local or slurm");
+}
+
+// ---------------------------------------------------------------- configs/slurm.yaml
+
+namespace {
+
+std::string Where(const fs::path& file, const YAML::Node& node) {
+  return fmt::format("{}:{}", file.string(), node.Mark().line + 1);
+}
+
+template <typename T>
+T Scalar(const fs::path& file, const YAML::Node& node, const std::string& key) {
+  try {
+    return node.as<T>();
+  } catch (const YAML::Exception&) {
+    throw InputError(file.string(), node.Mark().line + 1, key, "wrong type");
+  }
+}
+
+void ReadResources(const fs::path& file, const YAML::Node& node, const std::string& path, SlurmResources* r) {
+  if (!node.IsMap()) throw InputError(file.string(), node.Mark().line + 1, path, "must be a map (cpus, mem, time)");
+  for (const auto& kv : node) {
+    const std::string key = kv.first.as<std::string>();
+    const std::string field = path + "." + key;
+    if (key == "cpus") {
+      r->cpus = Scalar<int>(file, kv.second, field);
+      if (r->cpus < 1) throw InputError(file.string(), kv.second.Mark().line + 1, field, "must be >= 1");
+    } else if (key == "mem") {
+      r->mem = Scalar<std::string>(file, kv.second, field);
+    } else if (key == "time") {
+      r->time = Scalar<std::string>(file, kv.second, field);
+    } else {
+      throw InputError(file.string(), kv.first.Mark().line + 1, field, "unknown key (known: cpus, mem, time)");
+    }
+  }
+}
+
+}  // namespace
+
+SlurmOptions LoadSlurmOptions(const fs::path& file) {
+  SlurmOptions o;
+  // Defaults sized for the paper preset on a typical node (see docs/slurm.md).
+  o.fallback = {1, "2G", "00:30:00"};
+  o.kinds["collect"] = {1, "2G", "00:30:00"};
+  o.kinds["train"] = {4, "8G", "12:00:00"};
+  o.kinds["eval"] = {4, "8G", "02:00:00"};
+  o.kinds["adapt"] = {2, "4G", "01:00:00"};
+  o.kinds["kstep"] = {4, "8G", "02:00:00"};
+  o.kinds["timelapse"] = {1, "2G", "00:30:00"};
+  o.kinds["navigate"] = {8, "8G", "24:00:00"};
+  if (file.empty()) return o;
+  YAML::Node root;
+  try {
+    root = YAML::LoadFile(file.string());
+  } catch (const YAML::BadFile&) {
+    throw IoError(file.string() + ": cannot read the Slurm configuration");
+  } catch (const YAML::Exception& e) {
+    throw InputError(file.string(), e.mark.line + 1, "", e.msg);
+  }
+  if (root.IsNull()) return o;
+  if (!root.IsMap()) throw InputError(file.string(), 1, "", "must be a map of keys");
+  for (const auto& kv : root) {
+    const std::string key = kv.first.as<std::string>();
+    const YAML::Node& v = kv.second;
+    if (key == "partition") {
+      o.partition = Scalar<std::string>(file, v, key);
+    } else if (key == "account") {
+      o.account = Scalar<std::string>(file, v, key);
+    } else if (key == "qos") {
+      o.qos = Scalar<std::string>(file, v, key);
+    } else if (key == "extra") {
+      if (!v.IsSequence()) throw InputError(file.string(), v.Mark().line + 1, key, "must be a list of sbatch options");
+      for (const auto& e : v) o.extra.push_back(Scalar<std::string>(file, e, key));
+    } else if (key == "max_retries") {
+      o.max_retries = Scalar<int>(file, v, key);
+      if (o.max_retries < 0) throw InputError(file.string(), v.Mark().line + 1, key, "must be >= 0");
+    } else if (key == "poll_s") {
+      o.poll_s = Scalar<double>(file, v, key);
+      if (!(o.poll_s > 0)) throw InputError(file.string(), v.Mark().line + 1, key, "must be > 0");
+    } else if (key == "defaults") {
+      ReadResources(file, v, key, &o.fallback);
+      for (auto& [kind, r] : o.kinds) ReadResources(file, v, key, &r);
+    } else if (key == "kinds") {
+      if (!v.IsMap()) throw InputError(file.string(), v.Mark().line + 1, key, "must be a map kind -> resources");
+      for (const auto& k : v) {
+        const std::string kind = k.first.as<std::string>();
+        SlurmResources r = o.For(kind);
+        ReadResources(file, k.second, key + "." + kind, &r);
+        o.kinds[kind] = r;
+      }
+    } else {
+      throw InputError(file.string(), kv.first.Mark().line + 1, key,
+                       "unknown key (known: partition, account, qos, extra, max_retries, poll_s, defaults, kinds)");
+    }
+  }
+  return o;
+}
+
+}  // namespace terrafe::experiments

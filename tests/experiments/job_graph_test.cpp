@@ -1,0 +1,225 @@
+// The job graph and its executors (experiments/job_graph.h): the local executor's order,
+// concurrency and failure report, the Slurm configuration file and scripts, and the graph
+// of the paper preset. The Slurm executor against a real Slurm: slurm_integration_test.sh.
+#include "terrafe/experiments/job_graph.h"
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <thread>
+
+#include <gtest/gtest.h>
+
+#include "terrafe/core/error.h"
+#include "terrafe/core/file_io.h"
+#include "terrafe/experiments/reproduce.h"
+
+namespace terrafe::experiments {
+namespace {
+
+namespace fs = std::filesystem;
+
+fs::path FreshDir(const std::string& name) {
+  const fs::path dir = fs::path(testing::TempDir()) / ("terrafe_job_graph_" + name);
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir;
+}
+
+// A job that appends "<id> start" and "<id> end" to `trace` (sleeping in between) and exits `code`.
+GraphJob ShellJob(const std::string& id, std::vector<std::string> needs, const fs::path& dir, int code = 0) {
+  GraphJob job;
+  job.id = id;
+  job.kind = "k";
+  job.needs = std::move(needs);
+  const std::string trace = (dir / "trace").string();
+  job.argv = {"/bin/sh", "-c",
+              "echo " + id + " start >> " + trace + "; sleep 0.2; echo " + id + " end >> " + trace +
+                  "; echo threads $2; exit " + std::to_string(code),
+              "sh"};
+  job.log = dir / "logs" / (id + ".log");
+  return job;
+}
+
+std::vector<std::string> Lines(const fs::path& file) {
+  std::vector<std::string> lines;
+  std::ifstream in(file);
+  for (std::string line; std::getline(in, line);) lines.push_back(line);
+  return lines;
+}
+
+TEST(JobGraph, ThreadsPerJobNeverExceedTheCoresInTotal) {
+  const int cores = std::max(1u, std::thread::hardware_concurrency());
+  for (int jobs : {1, 2, 3, 8, 64}) {
+    const int threads = ThreadsPerJob(jobs, 0);
+    EXPECT_GE(threads, 1);
+    if (jobs <= cores) EXPECT_LE(jobs * threads, cores) << jobs;
+  }
+  EXPECT_EQ(ThreadsPerJob(1, 0), cores);
+  EXPECT_EQ(ThreadsPerJob(1, 1), 1);
+  EXPECT_EQ(ThreadsPerJob(1, 1000), cores);  // asking for more than the cores gets the cores
+}
+
+TEST(JobGraph, CheckRejectsUnknownNeedsAndDuplicateIds) {
+  const fs::path dir = FreshDir("check");
+  JobGraph graph;
+  graph.jobs = {ShellJob("a", {}, dir), ShellJob("b", {"c"}, dir)};
+  EXPECT_THROW(graph.Check(), Error);
+  graph.jobs = {ShellJob("a", {}, dir), ShellJob("a", {}, dir)};
+  EXPECT_THROW(graph.Check(), Error);
+  graph.jobs = {ShellJob("a", {}, dir), ShellJob("b", {"a"}, dir)};
+  EXPECT_NO_THROW(graph.Check());
+  EXPECT_EQ(graph.CountByKind().at("k"), 2);
+}
+
+TEST(LocalExecutor, RunsEveryJobAfterItsNeedsAndSkipsDoneOnes) {
+  const fs::path dir = FreshDir("order");
+  JobGraph graph;
+  graph.jobs = {ShellJob("a", {}, dir), ShellJob("b", {}, dir), ShellJob("c", {"a", "b"}, dir),
+                ShellJob("d", {"c"}, dir)};
+  graph.jobs[1].done = true;  // finished before: not run
+  ExecutorOptions options;
+  options.jobs = 2;
+  options.threads = 1;
+  options.show_progress = false;
+  const auto report = RunJobGraph(graph, dir, options);
+  EXPECT_EQ(report.ran, 3);
+  EXPECT_EQ(report.skipped, 1);
+  EXPECT_EQ(Lines(dir / "trace"), (std::vector<std::string>{"a start", "a end", "c start", "c end", "d start", "d end"}));
+  // Each job got its thread count and its own log.
+  EXPECT_EQ(Lines(dir / "logs" / "d.log"), std::vector<std::string>{"threads 1"});
+  EXPECT_FALSE(fs::exists(dir / "logs" / "b.log"));
+}
+
+TEST(LocalExecutor, RunsIndependentJobsTogetherUpToJobs) {
+  const fs::path dir = FreshDir("parallel");
+  JobGraph graph;
+  graph.jobs = {ShellJob("a", {}, dir), ShellJob("b", {}, dir)};
+  ExecutorOptions options;
+  options.jobs = 2;
+  options.show_progress = false;
+  RunJobGraph(graph, dir, options);
+  const auto trace = Lines(dir / "trace");
+  ASSERT_EQ(trace.size(), 4u);
+  // Both started before either ended (each sleeps 0.2 s after its start line).
+  EXPECT_EQ(trace[0].substr(2), "start");
+  EXPECT_EQ(trace[1].substr(2), "start");
+
+  fs::remove(dir / "trace");
+  options.jobs = 1;
+  RunJobGraph(graph, dir, options);
+  EXPECT_EQ(Lines(dir / "trace"), (std::vector<std::string>{"a start", "a end", "b start", "b end"}));
+}
+
+TEST(LocalExecutor, AFailedJobIsReportedWithItsLogAndItsDependentsDoNotRun) {
+  const fs::path dir = FreshDir("failure");
+  JobGraph graph;
+  graph.jobs = {ShellJob("a", {}, dir, 3), ShellJob("b", {"a"}, dir)};
+  ExecutorOptions options;
+  options.show_progress = false;
+  try {
+    RunJobGraph(graph, dir, options);
+    FAIL() << "a failing job went unreported";
+  } catch (const Error& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("job 'a' failed (exit status 3)"), std::string::npos) << what;
+    EXPECT_NE(what.find((dir / "logs" / "a.log").string()), std::string::npos) << what;
+  }
+  EXPECT_EQ(Lines(dir / "trace"), (std::vector<std::string>{"a start", "a end"}));
+}
+
+TEST(SlurmOptions, FileOverridesDefaultsAndUnknownKeysNameFileAndLine) {
+  const fs::path dir = FreshDir("yaml");
+  const SlurmOptions defaults = LoadSlurmOptions("");
+  EXPECT_EQ(defaults.For("train").cpus, 4);
+  EXPECT_EQ(defaults.For("no-such-kind").cpus, 1);
+  WriteFileAtomically(dir / "slurm.yaml",
+                      "partition: short\naccount: lab\nextra: [\"--constraint=avx512\"]\nmax_retries: 5\n"
+                      "kinds:\n  train: {cpus: 8, time: \"04:00:00\"}\n");
+  const SlurmOptions o = LoadSlurmOptions(dir / "slurm.yaml");
+  EXPECT_EQ(o.partition, "short");
+  EXPECT_EQ(o.account, "lab");
+  EXPECT_EQ(o.extra, std::vector<std::string>{"--constraint=avx512"});
+  EXPECT_EQ(o.max_retries, 5);
+  EXPECT_EQ(o.For("train").cpus, 8);
+  EXPECT_EQ(o.For("train").time, "04:00:00");
+  EXPECT_EQ(o.For("train").mem, defaults.For("train").mem);  // not given: the default kept
+
+  WriteFileAtomically(dir / "bad.yaml", "partition: short\nkinds:\n  train: {cpu: 8}\n");
+  try {
+    LoadSlurmOptions(dir / "bad.yaml");
+    FAIL() << "an unknown key was accepted";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.line(), 3u);
+    EXPECT_EQ(e.field(), "kinds.train.cpu");
+    EXPECT_NE(std::string(e.what()).find("bad.yaml"), std::string::npos);
+  }
+  WriteFileAtomically(dir / "type.yaml", "max_retries: many\n");
+  EXPECT_THROW(LoadSlurmOptions(dir / "type.yaml"), InputError);
+}
+
+TEST(SlurmScript, OneArrayTaskPerJobWithTheKindsResources) {
+  const fs::path dir = FreshDir("script");
+  SlurmOptions options = LoadSlurmOptions("");
+  options.partition = "gpu";
+  options.qos = "long";
+  options.extra = {"--exclusive"};
+  const GraphJob a = ShellJob("train-fe-seed0", {}, dir), b = ShellJob("train-fe-seed1", {}, dir);
+  const std::string script = SlurmScript("train", {&a, &b}, dir, options, 0);
+  for (const char* line : {"#SBATCH --array=0-1\n", "#SBATCH --cpus-per-task=4\n", "#SBATCH --mem=8G\n",
+                           "#SBATCH --time=12:00:00\n", "#SBATCH --partition=gpu\n", "#SBATCH --qos=long\n",
+                           "#SBATCH --exclusive\n", "ids=( train-fe-seed0 train-fe-seed1 )\n",
+                           "--job-threads \"${SLURM_CPUS_PER_TASK:-1}\""}) {
+    EXPECT_NE(script.find(line), std::string::npos) << line << "\n" << script;
+  }
+  EXPECT_EQ(script.find("--account"), std::string::npos);
+}
+
+TEST(ReproduceGraph, PaperPresetHasOneJobPerSceneModelSeedAndClosedLoopModel) {
+  ReproduceRequest request;
+  request.config = ReproducePreset("paper");
+  request.out = FreshDir("paper");
+  const JobGraph graph = ReproduceJobGraph(request, "/usr/bin/terrafe");
+  EXPECT_NO_THROW(graph.Check());
+  const auto counts = graph.CountByKind();
+  EXPECT_EQ(counts.at("collect"), 8);
+  EXPECT_EQ(counts.at("train"), 20);  // (FE, NODE) × 10 seeds
+  EXPECT_EQ(counts.at("navigate"), 4);
+  EXPECT_EQ(counts.at("gather"), 3);  // collect, train, navigate
+  for (const char* kind : {"eval", "adapt", "kstep", "timelapse", "report"}) EXPECT_EQ(counts.at(kind), 1) << kind;
+  EXPECT_EQ(graph.jobs.size(), 8u + 20u + 4u + 3u + 5u);
+  for (const auto& job : graph.jobs) {
+    EXPECT_FALSE(job.done) << job.id;
+    ASSERT_GE(job.argv.size(), 6u);
+    EXPECT_EQ(job.argv[0], "/usr/bin/terrafe");
+    EXPECT_EQ(job.argv[4], "--job");
+    EXPECT_EQ(job.argv[5], job.id);
+  }
+  // Your logs: no collect jobs, no closed loop.
+  request.data = {"/no/such/logs"};
+  const auto own = ReproduceJobGraph(request, "/usr/bin/terrafe").CountByKind();
+  EXPECT_EQ(own.count("collect"), 0u);
+  EXPECT_EQ(own.count("navigate"), 0u);
+  EXPECT_EQ(own.at("train"), 20);
+}
+
+TEST(ReproduceConfigJson, ReadsBackWhatItWritesAndNamesUnknownKeys) {
+  const ReproduceConfig paper = ReproducePreset("paper");
+  const nlohmann::json j = paper;
+  EXPECT_EQ(nlohmann::json(ReproduceConfigFromJson(j, "x.json")), j);
+  nlohmann::json bad = j;
+  bad["nav_trails"] = 3;
+  try {
+    ReproduceConfigFromJson(bad, "x.json");
+    FAIL() << "an unknown key was accepted";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.field(), "nav_trails");
+    EXPECT_EQ(e.file(), "x.json");
+  }
+  bad = j;
+  bad["train_steps"] = "many";
+  EXPECT_THROW(ReproduceConfigFromJson(bad, "x.json"), InputError);
+}
+
+}  // namespace
+}  // namespace terrafe::experiments
