@@ -361,7 +361,7 @@ ExecutorReport RunSlurm(const JobGraph& graph, const fs::path& out, const Execut
     }
   }
   const auto start = Clock::now();
-  int announced_done = -1;
+  int announced_done = -1, submissions = 0;
   std::map<std::string, Clock::time_point> missing_since;  // left the queue, record not seen yet
   while (done.size() < graph.jobs.size()) {
     // Submit, one array per kind, every job whose needs are done or on their way.
@@ -369,7 +369,7 @@ ExecutorReport RunSlurm(const JobGraph& graph, const fs::path& out, const Execut
     for (const auto& job : graph.jobs) {
       if (done.count(job.id) || alive.count(job.id)) continue;
       const bool ready = std::all_of(job.needs.begin(), job.needs.end(),
-                                     [&](const auto& n) { return done.count(n) || alive.count(n) || options.dry_run; });
+                                     [&](const auto& n) { return done.count(n) || alive.count(n); });
       if (ready) batches[job.kind].push_back(&job);
     }
     // Kinds in graph order, so a dry run prints them in the order they would be submitted.
@@ -383,7 +383,6 @@ ExecutorReport RunSlurm(const JobGraph& graph, const fs::path& out, const Execut
       for (const auto* job : jobs) {
         for (const auto& need : job->needs) {
           if (alive.count(need)) after.insert(state[need].slurm_id);
-          if (options.dry_run && !done.count(need)) after.insert("<" + by_id[need]->kind + ">");
         }
       }
       const std::string script = SlurmScript(kind, jobs, out, slurm, options.threads);
@@ -393,12 +392,15 @@ ExecutorReport RunSlurm(const JobGraph& graph, const fs::path& out, const Execut
         for (const auto& a : after) dependency += (dependency.empty() ? "afterok:" : ":") + a;
         argv.push_back("--dependency=" + dependency);
       }
-      const fs::path script_path = out / "jobs" / "sbatch" / (kind + ".sbatch");
+      const fs::path script_path = out / "jobs" / "sbatch" / fmt::format("{:02d}-{}.sbatch", ++submissions, kind);
       if (options.dry_run) {
         std::cout << "# sbatch --parsable" << (dependency.empty() ? "" : " --dependency=" + dependency) << " "
                   << script_path.string() << "\n"
                   << script << "\n";
-        for (const auto* job : jobs) done.insert(job->id);
+        for (const auto* job : jobs) {
+          state[job->id].slurm_id = "$" + kind + std::to_string(submissions);  // the id sbatch would print
+          alive.insert(job->id);
+        }
         continue;
       }
       WriteFileAtomically(script_path, script);

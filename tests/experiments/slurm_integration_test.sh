@@ -2,9 +2,10 @@
 # Integration test of the Slurm executor on a real single-node Slurm (scripts/slurm-local):
 #  1. a tiny reproduce (every job kind: collect per scene, train per model x seed, eval, adapt,
 #     kstep, timelapse, navigate per model, gathers, report) with --executor local --jobs 2
-#  2. the same through Slurm: the result files must be byte-identical (SHA-256)
-#  3. the same through Slurm again, the driver killed (SIGKILL) once jobs are queued; a rerun
-#     must adopt the queued jobs, finish, give the same results, and no job may have started twice
+#  2. the same through Slurm (job arrays, afterok dependencies), the driver killed (SIGKILL)
+#     once the train array is queued; a rerun must adopt the jobs still queued or running,
+#     finish, and give byte-identical result files (SHA-256) to the local executor's; no job
+#     may have started twice (one run through Slurm to keep the test short)
 # Exit 77 (ctest: skipped) only where Slurm cannot start here: not root, munge/slurm missing.
 # Usage: slurm_integration_test.sh TERRAFE_BINARY SOURCE_DIR
 set -euo pipefail
@@ -67,14 +68,6 @@ echo "== local executor, 2 jobs"
 hashes "$work/local" >"$work/local.sha"
 [[ $(wc -l <"$work/local.sha") -ge 20 ]] || { cat "$work/local.sha"; echo "FAIL: too few result files"; exit 1; }
 
-echo "== slurm executor"
-"$terrafe" reproduce --config "$work/tiny.json" --out "$work/slurm-run" --executor slurm --slurm-config "$work/slurm.yaml" \
-  --poll 1 >"$work/slurm.log" 2>&1 || { tail -30 "$work/slurm.log"; echo "FAIL: slurm run"; exit 1; }
-hashes "$work/slurm-run" >"$work/slurm.sha"
-diff "$work/local.sha" "$work/slurm.sha" || { echo "FAIL: Slurm results differ from the local executor's"; exit 1; }
-grep -q "submitted .* train job(s) as Slurm array" "$work/slurm.log" || { cat "$work/slurm.log"; echo "FAIL: no train array"; exit 1; }
-echo "   $(wc -l <"$work/local.sha") result files identical"
-
 echo "== slurm executor, driver killed mid-run"
 "$terrafe" reproduce --config "$work/tiny.json" --out "$work/kill" --executor slurm --slurm-config "$work/slurm.yaml" \
   --poll 1 >"$work/kill1.log" 2>&1 &
@@ -94,7 +87,8 @@ echo "   driver killed with $queued Slurm job(s) still queued or running"
 "$terrafe" reproduce --config "$work/tiny.json" --out "$work/kill" --executor slurm --slurm-config "$work/slurm.yaml" \
   --poll 1 >"$work/kill2.log" 2>&1 || { tail -30 "$work/kill2.log"; echo "FAIL: rerun after the kill"; exit 1; }
 hashes "$work/kill" >"$work/kill.sha"
-diff "$work/local.sha" "$work/kill.sha" || { echo "FAIL: results after the kill differ"; exit 1; }
+diff "$work/local.sha" "$work/kill.sha" || { echo "FAIL: Slurm results (after the kill) differ from the local executor's"; exit 1; }
+echo "   $(wc -l <"$work/local.sha") result files identical to the local executor's"
 if [[ $queued -gt 0 ]]; then
   grep -q "^adopted " "$work/kill2.log" || { cat "$work/kill2.log"; echo "FAIL: the rerun adopted nothing"; exit 1; }
 fi
