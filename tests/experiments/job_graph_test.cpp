@@ -158,6 +158,19 @@ TEST(SlurmOptions, FileOverridesDefaultsAndUnknownKeysNameFileAndLine) {
   EXPECT_THROW(LoadSlurmOptions(dir / "type.yaml"), InputError);
 }
 
+TEST(SlurmOptions, TheExampleConfigHoldsTheDefaults) {
+  const SlurmOptions example = LoadSlurmOptions(fs::path(TERRAFE_SOURCE_DIR) / "configs" / "slurm.yaml");
+  const SlurmOptions defaults = LoadSlurmOptions("");
+  EXPECT_EQ(example.max_retries, defaults.max_retries);
+  EXPECT_EQ(example.poll_s, defaults.poll_s);
+  ASSERT_EQ(example.kinds.size(), defaults.kinds.size());
+  for (const auto& [kind, r] : defaults.kinds) {
+    EXPECT_EQ(example.For(kind).cpus, r.cpus) << kind;
+    EXPECT_EQ(example.For(kind).mem, r.mem) << kind;
+    EXPECT_EQ(example.For(kind).time, r.time) << kind;
+  }
+}
+
 TEST(SlurmScript, OneArrayTaskPerJobWithTheKindsResources) {
   const fs::path dir = FreshDir("script");
   SlurmOptions options = LoadSlurmOptions("");
