@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "commands.h"
+#include "executor_options.h"
 #include "terrafe/core/error.h"
 #include "terrafe/core/file_io.h"
 #include "terrafe/core/progress.h"
@@ -35,19 +36,7 @@ void RegisterReproduce(CLI::App& app) {
     bool quiet = false;
     bool print_config = false;
     std::string config_file;
-    // executors
-    std::string executor = "local";
-    int jobs = 1;
-    std::string slurm_config;
-    std::string partition, account, qos;
-    std::vector<std::string> sbatch_options;
-    int max_retries = -1;
-    double poll_s = 0.0;
-    bool dry_run = false;
-    bool print_graph = false;
-    // one job (what the executors run)
-    std::string job;
-    int job_threads = 0;
+    ExecutorArgs exec;
   };
   auto args = std::make_shared<Args>();
   auto* cmd = app.add_subcommand(
@@ -96,39 +85,11 @@ void RegisterReproduce(CLI::App& app) {
                   "A configuration as JSON (the format of reproduce_config.json / --print-config; every key optional, "
                   "on top of --preset); flags given override it")
       ->check(CLI::ExistingFile);
-  cmd->add_option("--executor", args->executor,
-                  "How the jobs run (collect per scene, train per model x seed, eval, adapt, kstep, timelapse, "
-                  "navigate per model, report; see --print-graph): local = --jobs processes on this machine; slurm = "
-                  "sbatch job arrays with dependencies (docs/slurm.md)")
-      ->check(CLI::IsMember({"local", "slurm"}))
-      ->capture_default_str();
-  cmd->add_option("--jobs,-j", args->jobs,
-                  "local: jobs at once; each gets cores/jobs threads (or --threads, whichever is smaller)")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  cmd->add_option("--slurm-config", args->slurm_config,
-                  "slurm: resources per job kind (cpus, mem, time) and partition/account/qos/extra sbatch options, "
-                  "YAML (example: configs/slurm.yaml); default: built-in resources")
-      ->check(CLI::ExistingFile);
-  cmd->add_option("--partition", args->partition, "slurm: sbatch --partition (overrides the config file)");
-  cmd->add_option("--account", args->account, "slurm: sbatch --account (overrides the config file)");
-  cmd->add_option("--qos", args->qos, "slurm: sbatch --qos (overrides the config file)");
-  cmd->add_option("--sbatch-option", args->sbatch_options,
-                  "slurm: one more sbatch option for every job, as it is, e.g. --sbatch-option=--constraint=avx512 "
-                  "(repeatable)");
-  cmd->add_option("--max-retries", args->max_retries, "slurm: resubmissions of a failed job (default 2)")
-      ->check(CLI::NonNegativeNumber);
-  cmd->add_option("--poll", args->poll_s, "slurm: seconds between two squeue polls (default 5)")
-      ->check(CLI::PositiveNumber);
-  cmd->add_flag("--dry-run", args->dry_run, "slurm: print the sbatch scripts it would submit and exit");
-  cmd->add_flag("--print-graph", args->print_graph,
-                "Print the job graph (jobs per kind, each job and what it needs, done or not) and exit");
-  cmd->add_option("--job", args->job, "Run one job of the graph in --out (what the executors invoke)")->group("");
-  cmd->add_option("--job-threads", args->job_threads, "Threads of that job")->group("");
+  AddExecutorOptions(cmd, args->exec);
   AddQuietFlag(cmd, args->quiet, "No progress bars");
   cmd->callback([args] {
-    if (!args->job.empty()) {
-      experiments::RunReproduceJob(args->out, args->job, args->job_threads);
+    if (!args->exec.job.empty()) {
+      experiments::RunReproduceJob(args->out, args->exec.job, args->exec.job_threads);
       return;
     }
     if (!args->terrain.empty() && !args->data.empty()) {
@@ -179,37 +140,14 @@ void RegisterReproduce(CLI::App& app) {
       std::cout << nlohmann::json(c).dump(2) << "\n";
       return;
     }
-    experiments::ExecutorOptions executor;
-    executor.executor = args->executor;
-    executor.jobs = args->jobs;
-    executor.threads = args->threads;
-    executor.dry_run = args->dry_run;
-    executor.show_progress = !args->quiet;
-    if (args->dry_run && args->executor != "slurm") ThrowUsageError("--dry-run prints sbatch scripts: it needs --executor slurm");
-    if (args->executor == "slurm") {
-      executor.slurm = experiments::LoadSlurmOptions(args->slurm_config);
-      if (!args->partition.empty()) executor.slurm.partition = args->partition;
-      if (!args->account.empty()) executor.slurm.account = args->account;
-      if (!args->qos.empty()) executor.slurm.qos = args->qos;
-      for (const auto& o : args->sbatch_options) executor.slurm.extra.push_back(o);
-      if (args->max_retries >= 0) executor.slurm.max_retries = args->max_retries;
-      if (args->poll_s > 0) executor.slurm.poll_s = args->poll_s;
-    }
-    const std::filesystem::path binary = std::filesystem::read_symlink("/proc/self/exe");
-    if (args->print_graph) {
-      const auto graph = experiments::ReproduceJobGraph(request, binary);
-      std::cout << "jobs per kind:";
-      for (const auto& [kind, count] : graph.CountByKind()) std::cout << " " << kind << " " << count;
-      std::cout << " (" << graph.jobs.size() << " in all)\n";
-      for (const auto& job : graph.jobs) {
-        std::cout << "  " << job.id << " [" << job.kind << "]" << (job.done ? " done" : "");
-        if (!job.needs.empty()) std::cout << " <- " << fmt::format("{}", fmt::join(job.needs, " "));
-        std::cout << "\n";
-      }
+    const auto executor = MakeExecutorOptions(args->exec, args->threads, args->quiet);
+    const std::filesystem::path binary = ThisBinary();
+    if (args->exec.print_graph) {
+      PrintJobGraph(experiments::ReproduceJobGraph(request, binary), std::cout);
       return;
     }
     const auto outcomes = experiments::RunReproduceGraph(request, binary, executor);
-    if (args->dry_run) return;
+    if (args->exec.dry_run) return;
     std::cout << "\nstages:\n";
     for (const auto& o : outcomes) {
       const bool reused = o.skipped && o.note.rfind("done before", 0) == 0;

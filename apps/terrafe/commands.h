@@ -42,5 +42,6 @@ void RegisterPlot(CLI::App& app);
 void RegisterKStep(CLI::App& app);
 void RegisterReproduce(CLI::App& app);
 void RegisterExport(CLI::App& app);
+void RegisterSweep(CLI::App& app);
 
 }  // namespace terrafe::cli

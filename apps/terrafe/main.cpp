@@ -57,6 +57,7 @@ int main(int argc, char** argv) {
   terrafe::cli::RegisterKStep(app);
   terrafe::cli::RegisterReproduce(app);
   terrafe::cli::RegisterExport(app);
+  terrafe::cli::RegisterSweep(app);
   // Every command documents the exit statuses and takes -q; a command with no progress
   // or status output of its own accepts -q as a no-op, so scripts can pass it everywhere.
   const auto finish = [](CLI::App* cmd) {

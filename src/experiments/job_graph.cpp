@@ -1,6 +1,8 @@
 #include "terrafe/experiments/job_graph.h"
 
 #include <fcntl.h>
+#include <signal.h>
+#include <sys/prctl.h>
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -12,6 +14,7 @@
 #include <cerrno>
 #include <chrono>
 #include <cstring>
+#include <fstream>
 #include <iostream>
 #include <set>
 #include <sstream>
@@ -21,6 +24,7 @@
 
 #include "terrafe/core/error.h"
 #include "terrafe/core/file_io.h"
+#include "terrafe/core/folder_lock.h"
 #include "terrafe/core/progress.h"
 #include "terrafe/experiments/subprocess.h"
 
@@ -509,6 +513,30 @@ ExecutorReport RunJobGraph(const JobGraph& graph, const fs::path& out, const Exe
   }
   if (options.executor == "slurm") return RunSlurm(graph, out, options);
   throw OptionsError("executor: '" + options.executor + "' is not local or slurm");
+}
+
+void RunAsGraphJob(const fs::path& out, const std::string& id, const std::string& hash,
+                   const std::function<void()>& run) {
+  // Started by a local driver: die with it (a rerun then finds no job of ours still running).
+  if (const char* parent = std::getenv("TERRAFE_DIE_WITH")) {
+    ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+    if (std::to_string(::getppid()) != parent) throw Error("job " + id + ": its driver (pid " + parent + ") is gone");
+  }
+  const fs::path job_dir = out / "jobs" / id;
+  // One process per job at a time (the driver holds <out>'s own lock).
+  const FolderLock lock(job_dir);
+  fs::remove(job_dir / "finished");
+  char host[256] = {};
+  ::gethostname(host, sizeof host - 1);
+  const char* slurm_job = std::getenv("SLURM_JOB_ID");
+  // The token: the driver checks it sees what the job writes (a shared file system).
+  WriteFileAtomically(job_dir / "token", fmt::format("host {}\npid {}\nslurm_job {}\n", host, ::getpid(),
+                                                     slurm_job ? slurm_job : "-"));
+  // Every start of the job, one line: a job started twice shows here.
+  std::ofstream(job_dir / "starts", std::ios::app)
+      << fmt::format("host {} pid {} slurm_job {}\n", host, ::getpid(), slurm_job ? slurm_job : "-");
+  run();
+  WriteFileAtomically(job_dir / "finished", hash + "\n");
 }
 
 // ---------------------------------------------------------------- configs/slurm.yaml

@@ -1175,16 +1175,6 @@ struct ReproducePipeline {
   std::vector<std::string> model_labels;
 };
 
-std::vector<std::string> Split(const std::string& text, char sep) {
-  std::vector<std::string> parts;
-  std::string part;
-  std::istringstream in(text);
-  while (std::getline(in, part, sep)) {
-    if (!part.empty()) parts.push_back(part);
-  }
-  return parts;
-}
-
 json RequestToJson(const ReproduceRequest& request) {
   json data = json::array();
   for (const auto& d : request.data) data.push_back(fs::absolute(d).string());
@@ -1264,27 +1254,9 @@ void RunReproduceJob(const fs::path& out, const std::string& id, int threads) {
   }
   request.out = out;
   request.show_progress = false;
-  // Started by a local driver: die with it (a rerun then finds no job of ours still running).
-  if (const char* parent = std::getenv("TERRAFE_DIE_WITH")) {
-    ::prctl(PR_SET_PDEATHSIG, SIGKILL);
-    if (std::to_string(::getppid()) != parent) throw Error("reproduce --job: its driver (pid " + std::string(parent) + ") is gone");
-  }
   ReproducePipeline pipeline(request, threads);
   const PipelineJob& job = pipeline.Job(id);
-  const fs::path job_dir = out / "jobs" / id;
-  // One process per job at a time (the driver holds <out>'s own lock).
-  const FolderLock lock(job_dir);
-  fs::remove(job_dir / "finished");
-  char host[256] = {};
-  ::gethostname(host, sizeof host - 1);
-  // The token: the driver checks it sees what the job writes (a shared file system).
-  const std::string who = fmt::format("host {}\npid {}\nslurm_job {}\n", host, ::getpid(),
-                                      std::getenv("SLURM_JOB_ID") ? std::getenv("SLURM_JOB_ID") : "-");
-  WriteFileAtomically(job_dir / "token", who);
-  // Every start of the job, one line (host, pid, Slurm job): duplicates show here.
-  std::ofstream(job_dir / "starts", std::ios::app) << fmt::format("{}", fmt::join(Split(who, '\n'), " ")) << "\n";
-  pipeline.RunJob(job);
-  WriteFileAtomically(job_dir / "finished", ConfigHash(job.config) + "\n");
+  RunAsGraphJob(out, id, ConfigHash(job.config), [&] { pipeline.RunJob(job); });
 }
 
 }  // namespace terrafe::experiments

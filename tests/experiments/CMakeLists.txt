@@ -4,7 +4,7 @@ terrafe_add_test(test_experiments
 target_sources(test_experiments PRIVATE folder_lock_use_test.cpp navigation_options_test.cpp)
 add_test(NAME cli.NavigateRangesExitTwoBeforeAnyOutput
          COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/cli_navigate_ranges_test.sh $<TARGET_FILE:terrafe>)
-target_sources(test_experiments PRIVATE job_graph_test.cpp)
+target_sources(test_experiments PRIVATE job_graph_test.cpp sweep_test.cpp)
 # The Slurm executor on a real single-node Slurm (scripts/slurm-local); skipped (77) only where
 # Slurm cannot start (not root, packages missing). One instance at a time within a ctest run.
 add_test(NAME experiments.SlurmExecutorMatchesLocalAndSurvivesADriverKill

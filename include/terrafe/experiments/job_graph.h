@@ -17,6 +17,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <string>
 #include <vector>
@@ -86,6 +87,14 @@ ExecutorReport RunJobGraph(const JobGraph& graph, const std::filesystem::path& o
 // The sbatch script of one submission (one kind; several ids form a job array), as submitted.
 std::string SlurmScript(const std::string& kind, const std::vector<const GraphJob*>& jobs,
                         const std::filesystem::path& out, const SlurmOptions& options, int threads);
+
+// What a job's process does around its work (`reproduce --job`, `sweep --job`): with
+// TERRAFE_DIE_WITH=<pid> (the local executor) it dies with that driver; takes the lock of
+// <out>/jobs/<id>/ (never <out>'s, which its driver holds); writes <out>/jobs/<id>/token (host,
+// pid, Slurm job: the driver's shared-file-system check) and appends that line to .../starts;
+// runs `run`; then writes .../finished (`hash`), which the Slurm driver reads.
+void RunAsGraphJob(const std::filesystem::path& out, const std::string& id, const std::string& hash,
+                   const std::function<void()>& run);
 
 // Threads per job so that jobs × threads <= cores (at least 1).
 int ThreadsPerJob(int jobs, int requested);
