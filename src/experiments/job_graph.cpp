@@ -18,6 +18,7 @@
 #include <iostream>
 #include <set>
 #include <sstream>
+#include <random>
 #include <thread>
 
 #include <nlohmann/json.hpp>
@@ -73,10 +74,16 @@ std::string Tail(const fs::path& log, int lines) {
   } catch (const std::exception&) {
     return "";
   }
-  std::size_t pos = text.size();
-  if (pos > 0 && text[pos - 1] == '\n') --pos;
-  for (int i = 0; i < lines && pos != std::string::npos && pos > 0; ++i) pos = text.rfind('\n', pos - 1);
-  return text.substr(pos == std::string::npos ? 0 : pos + 1);
+  // Start after the `lines`-th newline from the end (a trailing newline not counted).
+  std::size_t end = text.size();
+  if (end > 0 && text[end - 1] == '\n') --end;
+  std::size_t start = end;
+  for (int i = 0; i < lines && start > 0; ++i) {
+    const std::size_t nl = text.rfind('\n', start - 1);
+    start = nl == std::string::npos ? 0 : nl;
+    if (nl == std::string::npos) break;
+  }
+  return text.substr(start < text.size() && text[start] == '\n' ? start + 1 : start);
 }
 
 // ---------------------------------------------------------------- local executor
@@ -221,6 +228,11 @@ std::vector<std::string> Split(const std::string& text, char sep) {
 struct Submission {
   std::string slurm_id;  // "1234_0" (array job 1234, task 0)
   int attempt = 0;       // 1 for the first submission
+  // Written before sbatch runs: the submission's unique job name and this job's array task,
+  // so a driver killed between sbatch and recording its id leaves a successor what it needs
+  // to find the job in the queue (squeue -n) instead of submitting it twice.
+  std::string pending_name;
+  int task = 0;
 };
 
 fs::path StatePath(const fs::path& out) { return out / "jobs" / "slurm.json"; }
@@ -232,7 +244,10 @@ std::map<std::string, Submission> ReadState(const fs::path& out) {
   json j;
   try {
     j = json::parse(ReadFile(path));
-    for (const auto& [id, s] : j.at("jobs").items()) state[id] = {s.at("slurm_id").get<std::string>(), s.at("attempt").get<int>()};
+    for (const auto& [id, s] : j.at("jobs").items()) {
+      state[id] = {s.at("slurm_id").get<std::string>(), s.at("attempt").get<int>(), s.value("pending_name", std::string()),
+                   s.value("task", 0)};
+    }
   } catch (const json::exception& e) {
     throw InputError(path.string(), 0, "jobs", std::string("not a Slurm submission record (") + e.what() + ")");
   }
@@ -241,7 +256,13 @@ std::map<std::string, Submission> ReadState(const fs::path& out) {
 
 void WriteState(const fs::path& out, const std::map<std::string, Submission>& state) {
   json jobs = json::object();
-  for (const auto& [id, s] : state) jobs[id] = {{"slurm_id", s.slurm_id}, {"attempt", s.attempt}};
+  for (const auto& [id, s] : state) {
+    jobs[id] = {{"slurm_id", s.slurm_id}, {"attempt", s.attempt}};
+    if (!s.pending_name.empty()) {
+      jobs[id]["pending_name"] = s.pending_name;
+      jobs[id]["task"] = s.task;
+    }
+  }
   WriteFileAtomically(StatePath(out), json{{"jobs", jobs}}.dump(2) + "\n");
 }
 
@@ -266,7 +287,9 @@ FinalState QueryFinal(const SlurmOptions& options, const std::string& slurm_id) 
   }
   const auto show = RunProcess({options.scontrol, "-o", "show", "job", slurm_id});
   if (show.started && show.exit_code == 0) {
-    for (const auto& field : Split(show.output, ' ')) {
+    std::string fields = show.output;
+    std::replace(fields.begin(), fields.end(), '\n', ' ');
+    for (const auto& field : Split(fields, ' ')) {
       if (field.rfind("JobState=", 0) == 0) final_state.state = field.substr(9);
       if (field.rfind("ExitCode=", 0) == 0) final_state.reason = "exit code " + field.substr(9) + final_state.reason;
       if (field.rfind("Reason=", 0) == 0 && field != "Reason=None") final_state.reason += ", " + field.substr(7);
@@ -301,12 +324,12 @@ const SlurmResources& SlurmOptions::For(const std::string& kind) const {
 }
 
 std::string SlurmScript(const std::string& kind, const std::vector<const GraphJob*>& jobs, const fs::path& out,
-                        const SlurmOptions& options, int threads) {
+                        const SlurmOptions& options, int threads, const std::string& job_name) {
   const SlurmResources& r = options.For(kind);
   std::ostringstream s;
   s << "#!/bin/bash\n"
     << "# terrafe: " << jobs.size() << " " << kind << " job(s), one per array task\n"
-    << "#SBATCH --job-name=terrafe-" << kind << "\n"
+    << "#SBATCH --job-name=" << (job_name.empty() ? "terrafe-" + kind : job_name) << "\n"
     << "#SBATCH --array=0-" << jobs.size() - 1 << "\n"
     << "#SBATCH --cpus-per-task=" << r.cpus << "\n"
     << "#SBATCH --mem=" << r.mem << "\n"
@@ -350,6 +373,18 @@ ExecutorReport RunSlurm(const JobGraph& graph, const fs::path& out, const Execut
   std::set<std::string> alive;  // submitted, queued or running
   // Adopt what a previous driver submitted and Slurm still holds.
   {
+    // Submissions a killed driver had started but not recorded: found by their unique name.
+    for (auto& [id, s] : state) {
+      if (s.pending_name.empty() || !s.slurm_id.empty() || done.count(id) || !by_id.count(id)) continue;
+      const auto found = RunProcess({slurm.squeue, "-h", "-r", "-n", s.pending_name, "-o", "%i"});
+      for (const auto& line : SplitLines(found.output)) {
+        if (line.size() > 1 && line.substr(line.find('_') + 1) == std::to_string(s.task)) {
+          s.slurm_id = line;
+          ++s.attempt;
+        }
+      }
+      s.pending_name.clear();
+    }
     std::set<std::string> arrays;
     for (const auto& [id, s] : state) {
       if (!done.count(id) && by_id.count(id)) arrays.insert(ArrayId(s.slurm_id));
@@ -360,7 +395,7 @@ ExecutorReport RunSlurm(const JobGraph& graph, const fs::path& out, const Execut
       if (queued.count(s.slurm_id)) {
         alive.insert(id);
         ++report.adopted;
-        if (options.show_progress) std::cerr << "adopted " << id << " (Slurm job " << s.slurm_id << ", " << queued.at(s.slurm_id) << ")\n";
+        std::cerr << "adopted " << id << " (Slurm job " << s.slurm_id << ", " << queued.at(s.slurm_id) << ")\n";
       }
     }
   }
@@ -389,7 +424,8 @@ ExecutorReport RunSlurm(const JobGraph& graph, const fs::path& out, const Execut
           if (alive.count(need)) after.insert(state[need].slurm_id);
         }
       }
-      const std::string script = SlurmScript(kind, jobs, out, slurm, options.threads);
+      const std::string name = fmt::format("terrafe-{}-{:08x}", kind, static_cast<std::uint32_t>(std::random_device{}()));
+      const std::string script = SlurmScript(kind, jobs, out, slurm, options.threads, name);
       std::vector<std::string> argv = {slurm.sbatch, "--parsable"};
       std::string dependency;
       if (!after.empty()) {
@@ -408,6 +444,13 @@ ExecutorReport RunSlurm(const JobGraph& graph, const fs::path& out, const Execut
         continue;
       }
       WriteFileAtomically(script_path, script);
+      for (std::size_t i = 0; i < jobs.size(); ++i) {
+        auto& s = state[jobs[i]->id];
+        s.slurm_id.clear();
+        s.pending_name = name;
+        s.task = static_cast<int>(i);
+      }
+      WriteState(out, state);
       // A marker left by an earlier configuration must not pass for this submission's.
       for (const auto* job : jobs) fs::remove(out / "jobs" / job->id / "finished");
       argv.push_back(script_path.string());
@@ -422,6 +465,7 @@ ExecutorReport RunSlurm(const JobGraph& graph, const fs::path& out, const Execut
       for (std::size_t i = 0; i < jobs.size(); ++i) {
         auto& s = state[jobs[i]->id];
         s.slurm_id = array + "_" + std::to_string(i);
+        s.pending_name.clear();
         ++s.attempt;
         alive.insert(jobs[i]->id);
       }

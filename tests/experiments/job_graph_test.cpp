@@ -188,6 +188,107 @@ TEST(SlurmScript, OneArrayTaskPerJobWithTheKindsResources) {
   EXPECT_EQ(script.find("--account"), std::string::npos);
 }
 
+// The Slurm executor against stand-ins for sbatch/squeue/scontrol/sacct (tests/experiments/
+// fake_slurm: every array task runs at submission; afterok on a failed task cancels).
+struct FakeSlurm {
+  explicit FakeSlurm(const std::string& name) : dir(FreshDir(name)), state(dir / "slurm-state") {
+    fs::create_directories(state);
+    ::setenv("FAKE_SLURM_DIR", state.c_str(), 1);
+    const fs::path bin = fs::path(TERRAFE_SOURCE_DIR) / "tests" / "experiments" / "fake_slurm";
+    options.executor = "slurm";
+    options.show_progress = false;
+    options.slurm = LoadSlurmOptions("");
+    options.slurm.sbatch = (bin / "sbatch").string();
+    options.slurm.squeue = (bin / "squeue").string();
+    options.slurm.scontrol = (bin / "scontrol").string();
+    options.slurm.sacct = (bin / "sacct").string();
+    options.slurm.poll_s = 0.01;
+    options.slurm.shared_fs_grace_s = 0.5;
+  }
+  // A job that fails its first `fails` attempts, then writes its finished marker.
+  GraphJob Job(const std::string& id, std::vector<std::string> needs, int fails = 0) const {
+    GraphJob job;
+    job.id = id;
+    job.kind = "k" + id;
+    job.needs = std::move(needs);
+    const std::string d = (dir / "jobs" / id).string();
+    job.argv = {"/bin/sh", "-c",
+                "mkdir -p " + d + "; c=$(cat " + d + "/attempts 2>/dev/null || echo 0); c=$((c+1)); echo $c > " + d +
+                    "/attempts; [ $c -gt " + std::to_string(fails) + " ] || exit 1; echo h > " + d + "/finished",
+                "sh"};
+    job.log = dir / "jobs" / id / "log.txt";
+    return job;
+  }
+  int Attempts(const std::string& id) const { return std::stoi(ReadFile(dir / "jobs" / id / "attempts")); }
+  fs::path dir, state;
+  ExecutorOptions options;
+};
+
+TEST(SlurmExecutor, AFailedJobIsResubmittedAndItsDependentsWaitForIt) {
+  FakeSlurm slurm("slurm-retry");
+  JobGraph graph;
+  graph.jobs = {slurm.Job("a", {}, 1), slurm.Job("b", {"a"})};
+  slurm.options.slurm.max_retries = 1;
+  const auto report = RunJobGraph(graph, slurm.dir, slurm.options);
+  EXPECT_EQ(report.resubmitted, 1);
+  EXPECT_EQ(slurm.Attempts("a"), 2);
+  EXPECT_EQ(slurm.Attempts("b"), 1);
+  // The stand-in runs a job at submission: a (fails), a again, then b once a is done.
+  EXPECT_EQ(Lines(slurm.state / "submissions"), (std::vector<std::string>{"100 ", "101 ", "102 "}));
+  EXPECT_TRUE(fs::exists(slurm.dir / "jobs" / "slurm.json"));
+}
+
+TEST(SlurmExecutor, AJobFailingBeyondItsRetriesStopsTheRunWithItsStateAndLog) {
+  FakeSlurm slurm("slurm-fail");
+  JobGraph graph;
+  graph.jobs = {slurm.Job("a", {}, 99)};
+  slurm.options.slurm.max_retries = 2;
+  try {
+    RunJobGraph(graph, slurm.dir, slurm.options);
+    FAIL() << "a job that always fails went unreported";
+  } catch (const Error& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("job 'a' failed on Slurm 3 time(s), last as 102_0 (FAILED, exit code 1:0)"), std::string::npos)
+        << what;
+    EXPECT_NE(what.find((slurm.dir / "jobs" / "a" / "log.txt").string()), std::string::npos) << what;
+  }
+  EXPECT_EQ(slurm.Attempts("a"), 3);
+}
+
+TEST(SlurmExecutor, ARerunAdoptsAJobStillQueuedInsteadOfSubmittingItAgain) {
+  FakeSlurm slurm("slurm-adopt");
+  JobGraph graph;
+  graph.jobs = {slurm.Job("a", {}), slurm.Job("b", {"a"})};
+  // A killed driver had submitted a as 555_0; Slurm still runs it for two polls, then it finishes.
+  WriteFileAtomically(slurm.dir / "jobs" / "slurm.json", R"({"jobs": {"a": {"slurm_id": "555_0", "attempt": 1}}})");
+  WriteFileAtomically(slurm.state / "queue", "555_0|RUNNING|None\n");
+  WriteFileAtomically(slurm.state / "queue_polls", "3\n");
+  // (The stand-in runs b at once, so its afterok on 555_0 must already hold.)
+  WriteFileAtomically(slurm.state / "555_0", "JobId=555_0 JobState=COMPLETED Reason=None ExitCode=0:0\n");
+  WriteFileAtomically(slurm.state / "on_dequeue",
+                      "mkdir -p " + (slurm.dir / "jobs" / "a").string() + "; echo 1 > " +
+                          (slurm.dir / "jobs" / "a" / "attempts").string() + "; echo h > " +
+                          (slurm.dir / "jobs" / "a" / "finished").string() + "\n");
+  const auto report = RunJobGraph(graph, slurm.dir, slurm.options);
+  EXPECT_EQ(report.adopted, 1);
+  EXPECT_EQ(report.submitted, 1);  // b only
+  EXPECT_EQ(slurm.Attempts("a"), 1);
+  EXPECT_EQ(Lines(slurm.state / "submissions"), (std::vector<std::string>{"100 555_0"}));
+}
+
+TEST(SlurmExecutor, AFinishedJobWhoseFilesNeverAppearIsASharedFileSystemError) {
+  FakeSlurm slurm("slurm-shared");
+  JobGraph graph;
+  graph.jobs = {slurm.Job("a", {})};
+  graph.jobs[0].argv = {"/bin/true"};  // completes, writes nothing where the driver looks
+  try {
+    RunJobGraph(graph, slurm.dir, slurm.options);
+    FAIL() << "a job whose files never appeared passed";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("must be on a file system every node shares"), std::string::npos) << e.what();
+  }
+}
+
 TEST(ReproduceGraph, PaperPresetHasOneJobPerSceneModelSeedAndClosedLoopModel) {
   ReproduceRequest request;
   request.config = ReproducePreset("paper");

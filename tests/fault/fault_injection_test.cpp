@@ -312,8 +312,9 @@ TEST(FaultInjection, ReproduceKilledAtRandomMomentsResumesToTheSameResults) {
   // A rerun skips the stages that finished, so it is shorter: draw within 60 % of the reference.
   const int killed = RunWithKills(args(root / "interrupted"), 0.6 * reference.seconds, 3, /*seed=*/26, log);
   EXPECT_GE(killed, 1) << "no run was killed mid-way; the test proved nothing";
-  // The figures (PNG via gnuplot) and the report's prose carry no result of their own.
-  ExpectSameResults(root / "reference", root / "interrupted", {".png", "report.md", ".stale-"});
+  // The figures (PNG via gnuplot) and the report's prose carry no result of their own, nor
+  // does the executor's bookkeeping (jobs/: each job's log, token with its pid, start lines).
+  ExpectSameResults(root / "reference", root / "interrupted", {".png", "report.md", ".stale-", "jobs/"});
 }
 
 }  // namespace

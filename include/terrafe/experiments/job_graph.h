@@ -86,7 +86,8 @@ ExecutorReport RunJobGraph(const JobGraph& graph, const std::filesystem::path& o
 
 // The sbatch script of one submission (one kind; several ids form a job array), as submitted.
 std::string SlurmScript(const std::string& kind, const std::vector<const GraphJob*>& jobs,
-                        const std::filesystem::path& out, const SlurmOptions& options, int threads);
+                        const std::filesystem::path& out, const SlurmOptions& options, int threads,
+                        const std::string& job_name = "");
 
 // What a job's process does around its work (`reproduce --job`, `sweep --job`): with
 // TERRAFE_DIE_WITH=<pid> (the local executor) it dies with that driver; takes the lock of
