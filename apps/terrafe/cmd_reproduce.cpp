@@ -3,8 +3,15 @@
 #include <iostream>
 #include <memory>
 
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
 #include "commands.h"
+#include "executor_options.h"
+#include "terrafe/core/error.h"
+#include "terrafe/core/file_io.h"
 #include "terrafe/core/progress.h"
+#include "terrafe/experiments/job_graph.h"
 #include "terrafe/experiments/reproduce.h"
 
 namespace terrafe::cli {
@@ -28,6 +35,8 @@ void RegisterReproduce(CLI::App& app) {
     int threads = 0;
     bool quiet = false;
     bool print_config = false;
+    std::string config_file;
+    ExecutorArgs exec;
   };
   auto args = std::make_shared<Args>();
   auto* cmd = app.add_subcommand(
@@ -72,13 +81,35 @@ void RegisterReproduce(CLI::App& app) {
   cmd->add_option("--rollouts", args->rollouts, "Override the k-step rollouts per model")->check(CLI::PositiveNumber);
   cmd->add_option("--threads", args->threads, "Threads (default: all cores)")->check(CLI::PositiveNumber);
   cmd->add_flag("--print-config", args->print_config, "Print the effective configuration as JSON and exit");
+  cmd->add_option("--config", args->config_file,
+                  "A configuration as JSON (the format of reproduce_config.json / --print-config; every key optional, "
+                  "on top of --preset); flags given override it")
+      ->check(CLI::ExistingFile);
+  AddExecutorOptions(cmd, args->exec);
   AddQuietFlag(cmd, args->quiet, "No progress bars");
   cmd->callback([args] {
+    if (!args->exec.job.empty()) {
+      experiments::RunReproduceJob(args->out, args->exec.job, args->exec.job_threads);
+      return;
+    }
     if (!args->terrain.empty() && !args->data.empty()) {
       ThrowUsageError("--terrain makes simulated logs; with --data (your logs) nothing is simulated");
     }
     experiments::ReproduceRequest request;
     request.config = experiments::ReproducePreset(args->preset);
+    if (!args->config_file.empty()) {
+      nlohmann::json base = request.config;
+      const nlohmann::json file = [&] {
+        try {
+          return nlohmann::json::parse(ReadFile(args->config_file));
+        } catch (const nlohmann::json::exception& e) {
+          throw InputError(args->config_file, 0, "", std::string("not JSON: ") + e.what());
+        }
+      }();
+      if (!file.is_object()) throw InputError(args->config_file, 0, "", "must be a JSON object");
+      base.update(file);
+      request.config = experiments::ReproduceConfigFromJson(base, args->config_file);
+    }
     auto& c = request.config;
     if (!args->train_scenes.empty()) c.train_scenes = args->train_scenes;
     if (!args->kstep_scenes.empty()) c.kstep_scenes = args->kstep_scenes;
@@ -109,7 +140,14 @@ void RegisterReproduce(CLI::App& app) {
       std::cout << nlohmann::json(c).dump(2) << "\n";
       return;
     }
-    const auto outcomes = experiments::RunReproduce(request);
+    const auto executor = MakeExecutorOptions(args->exec, args->threads, args->quiet);
+    const std::filesystem::path binary = ThisBinary();
+    if (args->exec.print_graph) {
+      PrintJobGraph(experiments::ReproduceJobGraph(request, binary), std::cout);
+      return;
+    }
+    const auto outcomes = experiments::RunReproduceGraph(request, binary, executor);
+    if (args->exec.dry_run) return;
     std::cout << "\nstages:\n";
     for (const auto& o : outcomes) {
       const bool reused = o.skipped && o.note.rfind("done before", 0) == 0;

@@ -43,5 +43,6 @@ void RegisterKStep(CLI::App& app);
 void RegisterCompare(CLI::App& app);
 void RegisterReproduce(CLI::App& app);
 void RegisterExport(CLI::App& app);
+void RegisterSweep(CLI::App& app);
 
 }  // namespace terrafe::cli
