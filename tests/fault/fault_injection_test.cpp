@@ -309,8 +309,15 @@ TEST(FaultInjection, ReproduceKilledAtRandomMomentsResumesToTheSameResults) {
   const RunOutcome reference = RunCli(args(root / "reference"), -1.0, log);
   ASSERT_EQ(reference.exit_code, 0) << ReadFile(log);
 
-  // A rerun skips the stages that finished, so it is shorter: draw within 60 % of the reference.
-  const int killed = RunWithKills(args(root / "interrupted"), 0.6 * reference.seconds, 3, /*seed=*/26, log);
+  // A rerun skips the stages that finished, so it is shorter: draw within 60 % of the
+  // reference. On shared cores a run can be much faster than the reference was; when every
+  // kill of a round came after its run had ended, start afresh with half the window.
+  int killed = 0;
+  double window_s = 0.6 * reference.seconds;
+  for (int attempt = 0; attempt < 4 && killed == 0; ++attempt, window_s *= 0.5) {
+    fs::remove_all(root / "interrupted");
+    killed = RunWithKills(args(root / "interrupted"), window_s, 3, /*seed=*/26 + attempt, log);
+  }
   EXPECT_GE(killed, 1) << "no run was killed mid-way; the test proved nothing";
   // The figures (PNG via gnuplot) and the report's prose carry no result of their own, nor
   // does the executor's bookkeeping (jobs/: each job's log, token with its pid, start lines).
