@@ -7,6 +7,7 @@
 
 #include "commands.h"
 #include "terrafe/core/error.h"
+#include "terrafe/experiments/subprocess.h"
 
 namespace terrafe::cli {
 namespace {
@@ -16,16 +17,6 @@ std::string& StoredCommandLine() {
   return line;
 }
 
-// One argument as a POSIX shell would need it to reproduce the same argv.
-std::string ShellQuote(const std::string& arg) {
-  if (!arg.empty() && arg.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-+=/.,:@%") ==
-                          std::string::npos) {
-    return arg;
-  }
-  std::string quoted = "'";
-  for (const char c : arg) quoted += c == '\'' ? std::string("'\\''") : std::string(1, c);
-  return quoted + "'";
-}
 
 }  // namespace
 
@@ -38,7 +29,7 @@ void ThrowUsageError(const std::string& message) { throw CLI::ValidationError(me
 int main(int argc, char** argv) {
   std::string& line = terrafe::cli::StoredCommandLine();
   line = "terrafe";
-  for (int i = 1; i < argc; ++i) line += " " + terrafe::cli::ShellQuote(argv[i]);
+  for (int i = 1; i < argc; ++i) line += " " + terrafe::experiments::ShellQuote(argv[i]);
 
   CLI::App app{
       "terrafe: learn terrain-spanning dynamics from driving logs, adapt them online by least squares, "

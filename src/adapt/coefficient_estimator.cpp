@@ -296,18 +296,22 @@ const AdaptSummary& OnlineAdapter::Update(const StateArray& x, const CommandArra
   return Update(t);
 }
 
+std::vector<data::Transition> EvenlySpaced(const std::vector<data::Transition>& transitions, std::size_t max_count) {
+  const std::size_t n = transitions.size();
+  if (max_count == 0 || n <= max_count) return transitions;
+  std::vector<data::Transition> chosen;
+  chosen.reserve(max_count);
+  for (std::size_t i = 0; i < max_count; ++i) chosen.push_back(transitions[i * n / max_count]);
+  return chosen;
+}
+
 Eigen::VectorXd MeanTerrainCoefficients(const models::BasisSet& bases, const std::vector<data::TransitionSet>& sets,
                                         double lambda, std::size_t min_transitions, std::size_t max_per_set) {
   Eigen::VectorXd sum = Eigen::VectorXd::Zero(bases.num_bases());
   int used = 0;
   for (const auto& set : sets) {
     if (set.size() < std::max<std::size_t>(min_transitions, 1)) continue;
-    std::vector<data::Transition> chosen;
-    if (max_per_set > 0 && set.size() > max_per_set) {
-      for (std::size_t i = 0; i < max_per_set; ++i) chosen.push_back(set.transitions[i * set.size() / max_per_set]);
-    } else {
-      chosen = set.transitions;
-    }
+    const std::vector<data::Transition> chosen = EvenlySpaced(set.transitions, max_per_set);
     sum += BatchRidge(MakeSamples(bases, chosen), lambda).coefficients;
     ++used;
   }

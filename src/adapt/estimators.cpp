@@ -282,12 +282,7 @@ BayesPrior FitBayesPrior(const models::BasisSet& bases, const std::vector<data::
   long count = 0;
   for (const auto& set : sets) {
     if (set.size() < std::max<std::size_t>(min_transitions, 1)) continue;
-    std::vector<data::Transition> chosen;
-    if (max_per_set > 0 && set.size() > max_per_set) {
-      for (std::size_t i = 0; i < max_per_set; ++i) chosen.push_back(set.transitions[i * set.size() / max_per_set]);
-    } else {
-      chosen = set.transitions;
-    }
+    const std::vector<data::Transition> chosen = EvenlySpaced(set.transitions, max_per_set);
     const auto samples = MakeSamples(bases, chosen);
     const Eigen::VectorXd alpha = BatchRidge(samples, lambda).coefficients;
     // The noise is measured out of sample (2-fold, contiguous halves: each half predicted

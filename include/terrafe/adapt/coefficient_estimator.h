@@ -181,6 +181,10 @@ class OnlineAdapter {
   CoefficientEstimator estimator_;
 };
 
+// At most max_count transitions spread evenly over the set (index i·n/max_count); all of
+// them when max_count is 0 or the set is not larger. Used by the per-terrain fits.
+std::vector<data::Transition> EvenlySpaced(const std::vector<data::Transition>& transitions, std::size_t max_count);
+
 // The mean of per-terrain batch fits (one per set, ridge λ): the usual prior.
 // Sets with fewer than min_transitions transitions are skipped; throws
 // std::invalid_argument when none is left. max_per_set > 0 subsamples evenly.

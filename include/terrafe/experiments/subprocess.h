@@ -19,4 +19,9 @@ struct ProcessResult {
 // the pipes cannot be created.
 ProcessResult RunProcess(const std::vector<std::string>& argv, const std::string& input = {});
 
+// One argument as a POSIX shell would need it to reproduce the same argv (for logs,
+// printed command lines and generated job scripts): safe characters as they are, anything
+// else in single quotes.
+std::string ShellQuote(const std::string& arg);
+
 }  // namespace terrafe::experiments
