@@ -154,6 +154,9 @@ void RegisterNavigate(CLI::App& app) {
   cmd->add_option("--trials", o.trials, "seeded trials (forest layouts) per model")
       ->capture_default_str();
   cmd->add_option("--seed", o.seed, "seed of trial 0 (trial i uses seed + i)")->capture_default_str();
+  cmd->add_option("--first-trial", o.first_trial,
+                  "index of the first trial: run trials first..first+trials-1 (a block of a longer run)")
+      ->capture_default_str();
   cmd->add_option("--out", args->out, "output root")->capture_default_str();
   args->samples_flag = args->samples =
       cmd->add_option("--samples", o.mppi.num_samples, "MPPI samples K (batch_size; default: --mppi's, else this)")

@@ -31,6 +31,7 @@ void RegisterReproduce(CLI::App& app) {
     int steps = 0;
     double minutes = 0.0;
     int trials = -1;
+    int trials_per_job = -1;
     int rollouts = 0;
     int threads = 0;
     bool quiet = false;
@@ -77,6 +78,10 @@ void RegisterReproduce(CLI::App& app) {
   cmd->add_option("--steps", args->steps, "Override the training steps")->check(CLI::PositiveNumber);
   cmd->add_option("--minutes", args->minutes, "Override the simulated minutes per scene")->check(CLI::PositiveNumber);
   cmd->add_option("--trials", args->trials, "Override the closed-loop trials per model (0: skip)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--trials-per-job", args->trials_per_job,
+                  "Closed-loop trials per job: a model's trials run as blocks of this many, one job each (parallel "
+                  "with --jobs or on Slurm; 0: one job per model; default: the preset's)")
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--rollouts", args->rollouts, "Override the k-step rollouts per model")->check(CLI::PositiveNumber);
   cmd->add_option("--threads", args->threads, "Threads (default: all cores)")->check(CLI::PositiveNumber);
@@ -128,6 +133,7 @@ void RegisterReproduce(CLI::App& app) {
     if (args->steps > 0) c.train_steps = args->steps;
     if (args->minutes > 0) c.minutes_per_scene = args->minutes;
     if (args->trials >= 0) c.nav_trials = args->trials;
+    if (args->trials_per_job >= 0) c.nav_trials_per_job = args->trials_per_job;
     if (args->rollouts > 0) c.kstep_rollouts = args->rollouts;
     if (args->threads > 0) c.threads = args->threads;
     request.out = args->out;

@@ -8,6 +8,7 @@
 #include <unistd.h>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
@@ -137,11 +138,33 @@ ExecutorReport RunLocal(const JobGraph& graph, const ExecutorOptions& options) {
     Clock::time_point start;
   };
   std::map<pid_t, Running> running;
-  std::string failure;
+  std::string failure;                 // the first failed job's message
+  std::set<std::string> failed;        // failed jobs and the dependents cancelled with them
+  std::vector<std::string> cancelled;  // dependents never started because a need failed
   int finished = 0;
   while (!waiting.empty() || !running.empty()) {
-    // Start what is ready, up to --jobs at once (none after a failure).
-    for (auto it = waiting.begin(); failure.empty() && it != waiting.end() && static_cast<int>(running.size()) < options.jobs;) {
+    // A job that needs a failed one never starts; everything else goes on (a sweep keeps
+    // its independent runs), and the run reports the failure at the end.
+    for (bool more = true; more;) {
+      more = false;
+      for (auto it = waiting.begin(); it != waiting.end();) {
+        const auto& needs = (*it)->needs;
+        if (std::any_of(needs.begin(), needs.end(), [&](const auto& n) { return failed.count(n) > 0; })) {
+          failed.insert((*it)->id);
+          cancelled.push_back((*it)->id);
+          ++finished;
+          if (options.show_progress) {
+            std::cerr << "[" << finished << "/" << total << "] cancel " << (*it)->id << " (a job it needs failed)\n";
+          }
+          it = waiting.erase(it);
+          more = true;
+        } else {
+          ++it;
+        }
+      }
+    }
+    // Start what is ready, up to --jobs at once.
+    for (auto it = waiting.begin(); it != waiting.end() && static_cast<int>(running.size()) < options.jobs;) {
       const GraphJob* job = *it;
       const bool ready = std::all_of(job->needs.begin(), job->needs.end(), [&](const auto& n) { return done.count(n) > 0; });
       if (!ready) {
@@ -160,7 +183,6 @@ ExecutorReport RunLocal(const JobGraph& graph, const ExecutorOptions& options) {
       it = waiting.erase(it);
     }
     if (running.empty()) {
-      if (!failure.empty()) break;
       if (!waiting.empty()) throw Error("job graph: '" + waiting.front()->id + "' can never start (a need is missing)");
       break;
     }
@@ -182,15 +204,28 @@ ExecutorReport RunLocal(const JobGraph& graph, const ExecutorOptions& options) {
       if (options.show_progress) {
         std::cerr << fmt::format("[{}/{}] done   {} ({})\n", finished, total, r.job->id, Elapsed(r.start));
       }
-    } else if (failure.empty()) {
+    } else {
+      failed.insert(r.job->id);
+      if (options.show_progress) std::cerr << "[" << finished << "/" << total << "] FAILED " << r.job->id << "\n";
+      if (!failure.empty()) {
+        failure += fmt::format("\njob '{}' failed too ({}); its log: {}", r.job->id,
+                               WIFEXITED(status) ? "exit status " + std::to_string(code)
+                                                 : "killed by signal " + std::to_string(WTERMSIG(status)),
+                               r.job->log.string());
+        continue;
+      }
       failure = fmt::format("job '{}' failed ({}); its log: {}\n{}", r.job->id,
                             WIFEXITED(status) ? "exit status " + std::to_string(code)
                                               : "killed by signal " + std::to_string(WTERMSIG(status)),
                             r.job->log.string(), Tail(r.job->log, 8));
-      if (options.show_progress) std::cerr << "[" << finished << "/" << total << "] FAILED " << r.job->id << "\n";
     }
   }
-  if (!failure.empty()) throw Error(failure + "\n(the jobs that finished are kept: rerun to resume)");
+  if (!failure.empty()) {
+    if (!cancelled.empty()) {
+      failure += fmt::format("\nnot started because a job they need failed: {}", fmt::join(cancelled, ", "));
+    }
+    throw Error(failure + "\n(the jobs that finished are kept: rerun to resume)");
+  }
   return report;
 }
 

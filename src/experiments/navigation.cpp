@@ -281,6 +281,8 @@ bool NavigationOptions::IsValid(std::string* error) const {
                 terrain_file.empty() ? "must be a known terrain" : "must be built in or defined in " + terrain_file.string());
   check.Require(trials >= 1 && trials <= kMaxTrials, "trials", trials,
                 "must be in [1, " + std::to_string(kMaxTrials) + "]");
+  check.Require(first_trial >= 0 && first_trial <= kMaxTrials - std::clamp(trials, 1, kMaxTrials), "first_trial",
+                first_trial, "must be in [0, " + std::to_string(kMaxTrials) + " - trials]");
   check.Require(oracle_samples >= 0 && oracle_samples <= control::MppiOptions::kMaxSamples, "oracle_samples",
                 oracle_samples, "must be in [0, " + std::to_string(control::MppiOptions::kMaxSamples) + "]");
   check.Require(oracle_physics_dt_s >= 0 && oracle_physics_dt_s <= 0.005, "oracle_physics_dt_s", oracle_physics_dt_s,
@@ -317,7 +319,9 @@ nlohmann::json ToJson(const NavigationOptions& o) {
           {"label", o.label},
           {"trials", o.trials},
           {"seed", o.seed},
-          {"trial_seeds", fmt::format("seed + trial index ({}..{})", o.seed, o.seed + o.trials - 1)},
+          {"first_trial", o.first_trial},
+          {"trial_seeds", fmt::format("seed + trial index ({}..{})", o.seed + o.first_trial,
+                                      o.seed + o.first_trial + o.trials - 1)},
           {"mppi", o.mppi},
           {"oracle_samples", o.oracle_samples},
           {"oracle_physics_dt_s", o.oracle_physics_dt_s},
@@ -441,7 +445,7 @@ NavigationRun RunNavigation(const NavigationOptions& options, const std::filesys
   const auto pool = std::make_shared<ThreadPool>(options.num_threads);
 
   ProgressBar progress("navigate " + run.label, options.trials);
-  for (int trial = 0; trial < options.trials; ++trial) {
+  for (int trial = options.first_trial; trial < options.first_trial + options.trials; ++trial) {
     TrialResult r;
     r.trial = trial;
     r.seed = options.seed + static_cast<std::uint64_t>(trial);

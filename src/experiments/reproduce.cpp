@@ -63,6 +63,7 @@ bool ReproduceConfig::IsValid(std::string* error) const {
   if (kstep_horizon_steps < 1) return fail("kstep_horizon_steps must be >= 1");
   if (kstep_rollouts < 1) return fail("kstep_rollouts must be >= 1");
   if (nav_trials < 0) return fail("nav_trials must be >= 0");
+  if (nav_trials_per_job < 0) return fail("nav_trials_per_job must be >= 0 (0: all trials in one job)");
   if (nav_samples < 1 || nav_horizon < 2 || nav_oracle_samples < 1) return fail("nav_samples/nav_horizon: too small");
   if (!(nav_max_time_s > 0.0)) return fail("nav_max_time_s must be > 0");
   for (const auto& m : nav_models) {
@@ -96,6 +97,7 @@ ReproduceConfig ReproducePreset(const std::string& name) {
   config.adapt_max_queries = 2000;
   config.kstep_rollouts = 1000;
   config.nav_trials = 20;
+  config.nav_trials_per_job = 5;
   config.nav_samples = 1000;
   config.nav_horizon = 100;
   config.nav_oracle_samples = 200;
@@ -123,6 +125,7 @@ void to_json(json& j, const ReproduceConfig& c) {
            {"timelapse_scene", c.timelapse_scene},
            {"nav_trials", c.nav_trials},
            {"nav_seed", c.nav_seed},
+           {"nav_trials_per_job", c.nav_trials_per_job},
            {"nav_samples", c.nav_samples},
            {"nav_horizon", c.nav_horizon},
            {"nav_oracle_samples", c.nav_oracle_samples},
@@ -156,6 +159,7 @@ ReproduceConfig ReproduceConfigFromJson(const json& j, const std::string& source
       else if (key == "timelapse_scene") c.timelapse_scene = value.get<std::string>();
       else if (key == "nav_trials") c.nav_trials = value.get<int>();
       else if (key == "nav_seed") c.nav_seed = value.get<std::uint64_t>();
+      else if (key == "nav_trials_per_job") c.nav_trials_per_job = value.get<int>();
       else if (key == "nav_samples") c.nav_samples = value.get<int>();
       else if (key == "nav_horizon") c.nav_horizon = value.get<int>();
       else if (key == "nav_oracle_samples") c.nav_oracle_samples = value.get<int>();
@@ -542,10 +546,19 @@ void Figure(std::ostream& out, const fs::path& png, const fs::path& root, const 
   }
 }
 
+// The per-trial data file `name` in the first of a run's folders (one per block of trials)
+// that has it (the first folder's path when none has).
+fs::path TrialPlotData(const std::vector<fs::path>& dirs, const std::string& name) {
+  for (const auto& dir : dirs) {
+    if (fs::exists(dir / "plots" / name)) return dir / "plots" / name;
+  }
+  return dirs.empty() ? fs::path(name) : dirs.front() / "plots" / name;
+}
+
 // The closed-loop paths of two runs on the same seeded forests, one panel per trial. It
 // reads the per-trial data files RunNavigation writes (plots/trial_XX.dat: index 0 trees,
 // 1 waypoints, 4 path, 5 collisions).
-bool PlotPathComparison(const std::vector<std::pair<std::string, fs::path>>& runs, int trials, const fs::path& png,
+bool PlotPathComparison(const std::vector<std::pair<std::string, std::vector<fs::path>>>& runs, int trials, const fs::path& png,
                         std::string* error) {
   const int panels = std::min(trials, 4);
   if (panels <= 0 || runs.empty()) {
@@ -562,12 +575,12 @@ bool PlotPathComparison(const std::vector<std::pair<std::string, fs::path>>& run
      << "set key top left opaque box font 'Sans,9'\nset grid lc rgb '#dddddd'\n";
   for (int t = 0; t < panels; ++t) {
     const std::string name = fmt::format("trial_{:02d}.dat", t);
-    const fs::path first = runs.front().second / "plots" / name;
+    const fs::path first = TrialPlotData(runs.front().second, name);
     gp << "set title 'trial " << t << "' noenhanced\n";
     gp << "plot " << GnuplotQuote(first) << " index 0 using 1:2:3 with circles fs solid 1.0 lc rgb '#81c784' notitle, \\\n"
        << "     " << GnuplotQuote(first) << " index 1 using 1:2:3 with circles lw 2 lc rgb '#7b1fa2' title 'waypoints'";
     for (std::size_t r = 0; r < runs.size(); ++r) {
-      const fs::path dat = runs[r].second / "plots" / name;
+      const fs::path dat = TrialPlotData(runs[r].second, name);
       if (!fs::exists(dat)) continue;
       const char* colour = kColours[r % 4];
       gp << ", \\\n     " << GnuplotQuote(dat) << " index 4 using 1:2 with lines lw 2.5 lc rgb '" << colour << "' title '"
@@ -982,13 +995,14 @@ struct ReproducePipeline {
          }});
   }
 
-  // The options of one model's closed-loop run.
-  NavigationOptions NavOptions(const std::string& kind, const std::string& precision) const {
+  // The options of one model's closed-loop run (trials first .. first + count - 1).
+  NavigationOptions NavOptions(const std::string& kind, const std::string& precision, int first, int count) const {
     NavigationOptions options;
     options.world = "forest";
     options.terrain = "scene1";
     options.terrain_file = config.terrain_file;
-    options.trials = config.nav_trials;
+    options.trials = count;
+    options.first_trial = first;
     options.seed = config.nav_seed;
     options.mppi.num_samples = config.nav_samples;
     options.mppi.horizon = config.nav_horizon;
@@ -1006,7 +1020,28 @@ struct ReproducePipeline {
     return options;
   }
 
-  // 7. closed loop on ice (simulator only): one job per model, then the comparison
+  // One job's share of a model's closed-loop trials.
+  struct NavBlock {
+    std::string id;
+    int first = 0, count = 0;
+    fs::path dir;
+  };
+  // A model's trials as jobs: one job (navigate-<label>, the layout of runs before blocks
+  // existed, so their records stay valid) or blocks of nav_trials_per_job trials.
+  std::vector<NavBlock> NavBlocks(const std::string& label) const {
+    const int n = config.nav_trials_per_job;
+    if (n <= 0 || n >= config.nav_trials) return {{"navigate-" + label, 0, config.nav_trials, nav_dir / label}};
+    std::vector<NavBlock> blocks;
+    for (int first = 0; first < config.nav_trials; first += n) {
+      const int count = std::min(n, config.nav_trials - first);
+      const std::string range = fmt::format("trials{:02d}-{:02d}", first, first + count - 1);
+      blocks.push_back({"navigate-" + label + "-" + range, first, count, nav_dir / label / range});
+    }
+    return blocks;
+  }
+
+  // 7. closed loop on ice (simulator only): one job per model (or per block of its trials),
+  // then the comparison
   void Navigate() {
     if (own_logs || config.nav_trials == 0) return;
     const std::string precision = config.nav_precision == "bf16" && !CpuHasAmxBf16() ? "fp32" : config.nav_precision;
@@ -1026,29 +1061,48 @@ struct ReproducePipeline {
       json model_config = stage_config;
       model_config["model"] = kind;
       const std::string label = Label(kind);
-      const fs::path dir = nav_dir / label;
-      nav_ids.push_back("navigate-" + label);
       const std::vector<std::string> needs =
           kind == "fe" || kind == "node" ? std::vector<std::string>{"train"} : std::vector<std::string>{"collect"};
-      Add({nav_ids.back(), "navigate", needs, model_config, dir, {dir / "trials.csv"}, [this, kind, precision, dir] {
-             const NavigationOptions options = NavOptions(kind, precision);
-             std::cout << "-- navigate " << options.label << ": " << options.trials << " trial(s)\n" << std::flush;
-             const NavigationRun run = RunNavigation(options, dir);
-             json trials = json::array();
-             for (const auto& t : run.trials) trials.push_back(TrialToJson(t));
-             return json{{"label", run.label}, {"trials", trials}};
-           }});
+      const auto blocks = NavBlocks(label);
+      for (const auto& block : blocks) {
+        json block_config = model_config;
+        if (blocks.size() > 1) {
+          block_config["first_trial"] = block.first;
+          block_config["block_trials"] = block.count;
+        }
+        nav_ids.push_back(block.id);
+        Add({block.id, "navigate", needs, block_config, block.dir, {block.dir / "trials.csv"},
+             [this, kind, precision, block] {
+               const NavigationOptions options = NavOptions(kind, precision, block.first, block.count);
+               std::cout << "-- navigate " << options.label << ": trial(s) " << block.first << ".."
+                         << block.first + block.count - 1 << "\n"
+                         << std::flush;
+               const NavigationRun run = RunNavigation(options, block.dir);
+               json trials = json::array();
+               for (const auto& t : run.trials) trials.push_back(TrialToJson(t));
+               return json{{"label", run.label}, {"trials", trials}};
+             }});
+      }
+    }
+    // The gathered comparison is the same whichever blocks ran it (trial i keeps seed + i).
+    if (config.nav_trials_per_job > 0 && config.nav_trials_per_job < config.nav_trials) {
+      stage_config["trials_per_job"] = config.nav_trials_per_job;
     }
     Add({"navigate", "gather", nav_ids, stage_config, {}, {nav_dir / "comparison.md"}, [this, precision] {
            std::vector<NavigationRun> nav_runs;
            json models = json::object();
-           std::vector<std::pair<std::string, fs::path>> paths;
+           std::vector<std::pair<std::string, std::vector<fs::path>>> paths;
            for (const auto& kind : config.nav_models) {
              NavigationRun run;
-             run.options = NavOptions(kind, precision);
-             const json recorded = Results("navigate-" + Label(kind));
-             run.label = recorded.at("label").get<std::string>();
-             for (const auto& t : recorded.at("trials")) run.trials.push_back(TrialFromJson(t));
+             run.options = NavOptions(kind, precision, 0, config.nav_trials);
+             std::vector<fs::path> dirs;
+             for (const auto& block : NavBlocks(Label(kind))) {
+               const json recorded = Results(block.id);
+               if (recorded.is_null()) throw Error("reproduce navigate: job " + block.id + " has no finished record");
+               run.label = recorded.at("label").get<std::string>();
+               for (const auto& t : recorded.at("trials")) run.trials.push_back(TrialFromJson(t));
+               dirs.push_back(block.dir);
+             }
              int collisions = 0, collision_free = 0, completed = 0, waypoints = 0, total_waypoints = 0;
              double time_sum = 0.0;
              for (const auto& t : run.trials) {
@@ -1066,7 +1120,7 @@ struct ReproducePipeline {
                                   {"waypoints", waypoints},
                                   {"total_waypoints", total_waypoints},
                                   {"mean_time_s", run.trials.empty() ? 0.0 : time_sum / run.trials.size()}};
-             if (kind == "fe" || kind == "node") paths.emplace_back(run.label, nav_dir / run.label);
+             if (kind == "fe" || kind == "node") paths.emplace_back(run.label, dirs);
              nav_runs.push_back(std::move(run));
            }
            WriteNavigationComparison(nav_dir / "comparison.md", nav_runs);

@@ -3,6 +3,7 @@
 // of the paper preset. The Slurm executor against a real Slurm: slurm_integration_test.sh.
 #include "terrafe/experiments/job_graph.h"
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -126,6 +127,33 @@ TEST(LocalExecutor, AFailedJobIsReportedWithItsLogAndItsDependentsDoNotRun) {
     EXPECT_NE(what.find((dir / "logs" / "a.log").string()), std::string::npos) << what;
   }
   EXPECT_EQ(Lines(dir / "trace"), (std::vector<std::string>{"a start", "a end"}));
+}
+
+// A failure cancels what depends on it (transitively) and nothing else: the independent
+// jobs of a sweep still run, and the run reports the failure and the cancelled jobs at the end.
+TEST(LocalExecutor, AFailedJobCancelsItsDependentsAndTheIndependentJobsStillRun) {
+  const fs::path dir = FreshDir("cancel");
+  JobGraph graph;
+  graph.jobs = {ShellJob("a", {}, dir, 3), ShellJob("b", {"a"}, dir), ShellJob("c", {"b"}, dir),
+                ShellJob("d", {}, dir),    ShellJob("e", {"d"}, dir), ShellJob("f", {"a", "e"}, dir)};
+  for (int jobs : {1, 2}) {
+    fs::remove(dir / "trace");
+    ExecutorOptions options;
+    options.jobs = jobs;
+    options.show_progress = false;
+    try {
+      RunJobGraph(graph, dir, options);
+      FAIL() << "a failing job went unreported";
+    } catch (const Error& e) {
+      const std::string what = e.what();
+      EXPECT_NE(what.find("job 'a' failed (exit status 3)"), std::string::npos) << what;
+      EXPECT_NE(what.find("not started because a job they need failed: b, c, f"), std::string::npos) << what;
+    }
+    auto trace = Lines(dir / "trace");
+    std::sort(trace.begin(), trace.end());
+    EXPECT_EQ(trace, (std::vector<std::string>{"a end", "a start", "d end", "d start", "e end", "e start"}))
+        << "jobs " << jobs;
+  }
 }
 
 TEST(SlurmOptions, FileOverridesDefaultsAndUnknownKeysNameFileAndLine) {
@@ -255,6 +283,26 @@ TEST(SlurmExecutor, AJobFailingBeyondItsRetriesStopsTheRunWithItsStateAndLog) {
   EXPECT_EQ(slurm.Attempts("a"), 3);
 }
 
+// Slurm cancels the dependents of a job that failed (--kill-on-invalid-dep=yes): the driver
+// neither resubmits them nor counts them as failures of their own; it names the failed job.
+TEST(SlurmExecutor, TheDependentsOfAJobFailingBeyondItsRetriesAreCancelledNotRun) {
+  FakeSlurm slurm("slurm-cancel");
+  JobGraph graph;
+  graph.jobs = {slurm.Job("a", {}, 99), slurm.Job("b", {"a"}), slurm.Job("c", {"b"})};
+  slurm.options.slurm.max_retries = 1;
+  try {
+    RunJobGraph(graph, slurm.dir, slurm.options);
+    FAIL() << "a job that always fails went unreported";
+  } catch (const Error& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("job 'a' failed on Slurm 2 time(s)"), std::string::npos) << what;
+    EXPECT_EQ(what.find("job 'b'"), std::string::npos) << what;
+  }
+  EXPECT_EQ(slurm.Attempts("a"), 2);
+  EXPECT_FALSE(fs::exists(slurm.dir / "jobs" / "b" / "attempts"));
+  EXPECT_FALSE(fs::exists(slurm.dir / "jobs" / "c" / "attempts"));
+}
+
 TEST(SlurmExecutor, ARerunAdoptsAJobStillQueuedInsteadOfSubmittingItAgain) {
   FakeSlurm slurm("slurm-adopt");
   JobGraph graph;
@@ -298,10 +346,10 @@ TEST(ReproduceGraph, PaperPresetHasOneJobPerSceneModelSeedAndClosedLoopModel) {
   const auto counts = graph.CountByKind();
   EXPECT_EQ(counts.at("collect"), 8);
   EXPECT_EQ(counts.at("train"), 20);  // (FE, NODE) × 10 seeds
-  EXPECT_EQ(counts.at("navigate"), 4);
+  EXPECT_EQ(counts.at("navigate"), 16);  // 4 models × 20 trials in blocks of 5
   EXPECT_EQ(counts.at("gather"), 3);  // collect, train, navigate
   for (const char* kind : {"eval", "adapt", "kstep", "timelapse", "report"}) EXPECT_EQ(counts.at(kind), 1) << kind;
-  EXPECT_EQ(graph.jobs.size(), 8u + 20u + 4u + 3u + 5u);
+  EXPECT_EQ(graph.jobs.size(), 8u + 20u + 16u + 3u + 5u);
   for (const auto& job : graph.jobs) {
     EXPECT_FALSE(job.done) << job.id;
     ASSERT_GE(job.argv.size(), 6u);
@@ -315,6 +363,44 @@ TEST(ReproduceGraph, PaperPresetHasOneJobPerSceneModelSeedAndClosedLoopModel) {
   EXPECT_EQ(own.count("collect"), 0u);
   EXPECT_EQ(own.count("navigate"), 0u);
   EXPECT_EQ(own.at("train"), 20);
+}
+
+const GraphJob& FindJob(const JobGraph& graph, const std::string& id) {
+  for (const auto& job : graph.jobs) {
+    if (job.id == id) return job;
+  }
+  throw std::runtime_error("no job " + id);
+}
+
+TEST(ReproduceGraph, ClosedLoopTrialsRunInBlocksThatTheComparisonGathers) {
+  ReproduceRequest request;
+  request.config.nav_trials = 5;
+  request.config.nav_trials_per_job = 2;
+  request.config.nav_models = {"fe", "unicycle"};
+  request.out = FreshDir("nav-blocks");
+  const JobGraph graph = ReproduceJobGraph(request, "/usr/bin/terrafe");
+  EXPECT_NO_THROW(graph.Check());
+  std::vector<std::string> nav;
+  for (const auto& job : graph.jobs) {
+    if (job.kind == "navigate") nav.push_back(job.id);
+  }
+  EXPECT_EQ(nav, (std::vector<std::string>{"navigate-FE-trials00-01", "navigate-FE-trials02-03", "navigate-FE-trials04-04",
+                                           "navigate-unicycle-trials00-01", "navigate-unicycle-trials02-03",
+                                           "navigate-unicycle-trials04-04"}));
+  EXPECT_EQ(FindJob(graph, "navigate").needs, nav);
+  EXPECT_EQ(FindJob(graph, "navigate-FE-trials02-03").needs, (std::vector<std::string>{"train"}));
+  EXPECT_EQ(FindJob(graph, "navigate-unicycle-trials04-04").needs, (std::vector<std::string>{"collect"}));
+
+  // One block per model (0, or at least the trials): the single job of runs before blocks,
+  // so their records stay valid.
+  for (int per_job : {0, 5, 9}) {
+    request.config.nav_trials_per_job = per_job;
+    const auto counts = ReproduceJobGraph(request, "/usr/bin/terrafe");
+    EXPECT_NO_THROW(FindJob(counts, "navigate-FE")) << per_job;
+    EXPECT_EQ(counts.CountByKind().at("navigate"), 2) << per_job;
+  }
+  request.config.nav_trials_per_job = -1;
+  EXPECT_THROW(ReproduceJobGraph(request, "/usr/bin/terrafe"), Error);
 }
 
 TEST(ReproduceConfigJson, ReadsBackWhatItWritesAndNamesUnknownKeys) {

@@ -1,6 +1,7 @@
 // NavigationOptions range validation (issue 12 C.16): values that used to overflow the
 // step count (and count a trial that never drove as collision-free) or hang are refused.
 #include <cmath>
+#include <filesystem>
 #include <limits>
 #include <string>
 
@@ -16,6 +17,13 @@
 
 namespace terrafe::experiments {
 namespace {
+
+namespace fs = std::filesystem;
+
+nlohmann::json ReadJson(const fs::path& file) {
+  std::ifstream in(file);
+  return nlohmann::json::parse(in);
+}
 
 template <typename Change>
 std::string ErrorFor(Change change) {
@@ -67,6 +75,60 @@ TEST(NavigationOptions, TrialsSamplesAndIterationsAreBounded) {
             std::string::npos);
   EXPECT_NE(ErrorFor([](NavigationOptions& o) { o.oracle_samples = 20'000'000; }).find("oracle_samples = 20000000"),
             std::string::npos);
+}
+
+TEST(NavigationOptions, FirstTrialIsBounded) {
+  EXPECT_NE(ErrorFor([](NavigationOptions& o) { o.first_trial = -1; }).find("NavigationOptions.first_trial = -1"),
+            std::string::npos);
+  EXPECT_NE(ErrorFor([](NavigationOptions& o) {
+              o.trials = 10;
+              o.first_trial = NavigationOptions::kMaxTrials - 9;
+            }).find("first_trial = 99991: must be in [0, 100000 - trials]"),
+            std::string::npos);
+  NavigationOptions last;
+  last.trials = 10;
+  last.first_trial = NavigationOptions::kMaxTrials - 10;
+  EXPECT_TRUE(last.IsValid(nullptr));
+}
+
+// A block of trials run on its own (one reproduce job) gives exactly the trials of the whole
+// run: trial i keeps seed + i, its world, its MPPI noise and its file names.
+TEST(NavigationBlocks, ABlockOfTrialsRunAloneMatchesThoseTrialsOfTheWholeRun) {
+  NavigationOptions o;
+  o.model = "unicycle";
+  o.trials = 3;
+  o.seed = 100;
+  o.mppi.num_samples = 16;
+  o.mppi.horizon = 8;
+  o.max_time_s = 1.5;
+  o.num_threads = 1;
+  o.plot_rollouts = 0;
+  const fs::path root = fs::path(testing::TempDir()) / "terrafe_navigation_blocks";
+  fs::remove_all(root);
+  const NavigationRun whole = RunNavigation(o, root / "whole");
+  o.first_trial = 1;
+  o.trials = 2;
+  const NavigationRun block = RunNavigation(o, root / "block");
+  ASSERT_EQ(whole.trials.size(), 3u);
+  ASSERT_EQ(block.trials.size(), 2u);
+  for (int i = 0; i < 2; ++i) {
+    const TrialResult& a = whole.trials[i + 1];
+    const TrialResult& b = block.trials[i];
+    EXPECT_EQ(b.trial, i + 1);
+    EXPECT_EQ(b.seed, 101u + i);
+    EXPECT_EQ(a.seed, b.seed);
+    EXPECT_EQ(a.waypoints_reached, b.waypoints_reached);
+    EXPECT_EQ(a.collisions, b.collisions);
+    EXPECT_DOUBLE_EQ(a.time_s, b.time_s);
+    EXPECT_DOUBLE_EQ(a.path_length_m, b.path_length_m);
+    EXPECT_DOUBLE_EQ(a.peak_lateral_mps, b.peak_lateral_mps);
+    EXPECT_GT(b.path_length_m, 0.2);  // it drove (from rest, 1.5 s)
+  }
+  // The block's files carry the trials' own numbers (no trial_00 of its own).
+  EXPECT_TRUE(fs::exists(root / "block" / "plots" / "trial_01.dat"));
+  EXPECT_TRUE(fs::exists(root / "block" / "plots" / "trial_02.dat"));
+  EXPECT_FALSE(fs::exists(root / "block" / "plots" / "trial_00.dat"));
+  EXPECT_EQ(ReadJson(root / "block" / "config.json").at("first_trial"), 1);
 }
 
 TEST(NavigationOptions, RunNavigationRefusesBeforeWritingAnything) {

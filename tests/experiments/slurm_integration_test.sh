@@ -42,7 +42,7 @@ eval "$up"
 cat >"$work/tiny.json" <<'EOF'
 {"minutes_per_scene": 0.5, "seeds": [0, 1], "trainer_preset": "smoke", "train_steps": 6, "eval_every": 3,
  "eval_examples": 20, "adapt_windows": [2, 5], "adapt_max_queries": 50, "kstep_horizon_steps": 10,
- "kstep_rollouts": 4, "nav_trials": 1, "nav_samples": 16, "nav_horizon": 8, "nav_max_time_s": 2.0,
+ "kstep_rollouts": 4, "nav_trials": 2, "nav_trials_per_job": 1, "nav_samples": 16, "nav_horizon": 8, "nav_max_time_s": 2.0,
  "nav_models": ["fe", "unicycle"], "nav_precision": "fp32", "threads": 1}
 EOF
 cat >"$work/slurm.yaml" <<'EOF'
@@ -57,7 +57,7 @@ hashes() {
      \( -name odom.csv -o -name cmd_vel.csv -o -name 'weights-*.bin' -o -name one_step.csv -o -name one_step.summary.csv \
         -o -name adapt_curve.csv -o -name kstep.csv \) -print0 | sort -z | xargs -0 sha256sum
    # closed-loop trials without the MPPI step times (columns 18-19), training curves without wall_s
-   for f in navigate/*/trials.csv; do echo "$(cut -d, -f1-17,20- "$f" | sha256sum | cut -c1-64)  $f (no step times)"; done
+   for f in $(find navigate -name trials.csv | sort); do echo "$(cut -d, -f1-17,20- "$f" | sha256sum | cut -c1-64)  $f (no step times)"; done
    for f in models/*/metrics.csv; do echo "$(cut -d, -f1,3- "$f" | sha256sum | cut -c1-64)  $f (no wall_s)"; done)
 }
 

@@ -44,6 +44,10 @@ struct NavigationOptions {
   std::string label;               // name in tables; default: model or checkpoint folder name
   int trials = 20;                 // in [1, kMaxTrials]
   std::uint64_t seed = 0;          // trial i uses seed + i
+  // Index of the first trial: a run of trials first_trial .. first_trial + trials - 1 (one
+  // block of a longer run, e.g. one reproduce job); trial i keeps seed + i and its file names,
+  // so blocks run apart give the trials of one run. first_trial + trials <= kMaxTrials.
+  int first_trial = 0;
   // K, T, noise, bounds ... (dt_s is the control period). Defaults: the closed-loop
   // settings that worked best within 10 Hz on the 2 cores (K = 256, T = 60, λ = 1).
   control::MppiOptions mppi = DefaultNavigationMppi();

@@ -60,6 +60,9 @@ struct ReproduceConfig {
   // navigate
   int nav_trials = 4;
   std::uint64_t nav_seed = 100;
+  // Trials per closed-loop job: each model's trials run as blocks of this many, one job each
+  // (parallel on a cluster). 0: all of a model's trials in one job.
+  int nav_trials_per_job = 0;
   int nav_samples = 256;   // navigate's defaults (DefaultNavigationMppi)
   int nav_horizon = 60;
   int nav_oracle_samples = 64;
@@ -108,6 +111,7 @@ std::vector<StageOutcome> RunReproduce(const ReproduceRequest& request);
 //   train                      the runs' records gathered                 kind gather
 //   eval, adapt, kstep, timelapse                                         kind = id
 //   navigate-<FE|NODE|unicycle|oracle>  one per closed-loop model         kind navigate
+//     (with nav_trials_per_job > 0: navigate-<model>-trials<first>-<last>, one per block)
 //   navigate                   the comparison of the models' records      kind gather
 //   report                     claims + report.md from the records        kind report (always rerun)
 // Each job's record is <out>/stages/<id>.json with its configuration hash (the scheme of
