@@ -26,4 +26,5 @@ kinds:
   adapt:     {cpus: 2, mem: 4G, time: "01:00:00"}
   kstep:     {cpus: 4, mem: 8G, time: "02:00:00"}
   timelapse: {cpus: 1, mem: 2G, time: "00:30:00"}
-  navigate:  {cpus: 8, mem: 8G, time: "24:00:00"}   # one per closed-loop model
+  compare:   {cpus: 2, mem: 4G, time: "02:00:00"}
+  navigate:  {cpus: 8, mem: 8G, time: "06:00:00"}   # one per closed-loop model x block of trials

@@ -636,6 +636,8 @@ std::vector<std::string> Strings(const std::vector<fs::path>& paths) {
 
 }  // namespace
 
+nlohmann::json CompareOptionsJson(const CompareOptions& options) { return OptionsJson(options); }
+
 CompareResult RunCompareCommand(const CompareCommand& command) {
   CompareOptions options = command.options;
   if (command.train_until_s >= 0.0) options.score_from_s = std::max(options.score_from_s, command.train_until_s);

@@ -656,7 +656,8 @@ SlurmOptions LoadSlurmOptions(const fs::path& file) {
   o.kinds["adapt"] = {2, "4G", "01:00:00"};
   o.kinds["kstep"] = {4, "8G", "02:00:00"};
   o.kinds["timelapse"] = {1, "2G", "00:30:00"};
-  o.kinds["navigate"] = {8, "8G", "24:00:00"};
+  o.kinds["compare"] = {2, "4G", "02:00:00"};
+  o.kinds["navigate"] = {8, "8G", "06:00:00"};
   if (file.empty()) return o;
   YAML::Node root;
   try {

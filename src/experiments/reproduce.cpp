@@ -25,6 +25,7 @@
 #include "terrafe/data/preprocess.h"
 #include "terrafe/experiments/adapt_curve.h"
 #include "terrafe/experiments/collect.h"
+#include "terrafe/experiments/compare.h"
 #include "terrafe/experiments/datasets.h"
 #include "terrafe/experiments/job_graph.h"
 #include "terrafe/experiments/kstep_eval.h"
@@ -62,6 +63,17 @@ bool ReproduceConfig::IsValid(std::string* error) const {
   if (adapt_max_queries < 0) return fail("adapt_max_queries must be >= 0");
   if (kstep_horizon_steps < 1) return fail("kstep_horizon_steps must be >= 1");
   if (kstep_rollouts < 1) return fail("kstep_rollouts must be >= 1");
+  if (!(compare_cross_minutes >= 0.0) || compare_cross_minutes > 600.0) {
+    return fail("compare_cross_minutes must be in [0, 600] (0: no crossing stream)");
+  }
+  for (const auto& m : compare_methods) {
+    const auto& known = CompareMethodNames();
+    if (std::find(known.begin(), known.end(), m) == known.end()) return fail("compare_methods: unknown method '" + m + "'");
+    const std::string needs = CompareMethodNeeds(m);
+    if (!needs.empty() && needs != "fe" && needs != "node") {
+      return fail("compare_methods: '" + m + "' needs " + needs + " models, which reproduce does not train");
+    }
+  }
   if (nav_trials < 0) return fail("nav_trials must be >= 0");
   if (nav_trials_per_job < 0) return fail("nav_trials_per_job must be >= 0 (0: all trials in one job)");
   if (nav_samples < 1 || nav_horizon < 2 || nav_oracle_samples < 1) return fail("nav_samples/nav_horizon: too small");
@@ -96,6 +108,7 @@ ReproduceConfig ReproducePreset(const std::string& name) {
   config.seeds = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9};
   config.adapt_max_queries = 2000;
   config.kstep_rollouts = 1000;
+  config.compare_cross_minutes = 5.0;
   config.nav_trials = 20;
   config.nav_trials_per_job = 5;
   config.nav_samples = 1000;
@@ -122,6 +135,8 @@ void to_json(json& j, const ReproduceConfig& c) {
            {"kstep_scenes", c.kstep_scenes},
            {"kstep_horizon_steps", c.kstep_horizon_steps},
            {"kstep_rollouts", c.kstep_rollouts},
+           {"compare_methods", c.compare_methods},
+           {"compare_cross_minutes", c.compare_cross_minutes},
            {"timelapse_scene", c.timelapse_scene},
            {"nav_trials", c.nav_trials},
            {"nav_seed", c.nav_seed},
@@ -157,6 +172,8 @@ ReproduceConfig ReproduceConfigFromJson(const json& j, const std::string& source
       else if (key == "kstep_horizon_steps") c.kstep_horizon_steps = value.get<int>();
       else if (key == "kstep_rollouts") c.kstep_rollouts = value.get<int>();
       else if (key == "timelapse_scene") c.timelapse_scene = value.get<std::string>();
+      else if (key == "compare_methods") c.compare_methods = value.get<std::vector<std::string>>();
+      else if (key == "compare_cross_minutes") c.compare_cross_minutes = value.get<double>();
       else if (key == "nav_trials") c.nav_trials = value.get<int>();
       else if (key == "nav_seed") c.nav_seed = value.get<std::uint64_t>();
       else if (key == "nav_trials_per_job") c.nav_trials_per_job = value.get<int>();
@@ -667,6 +684,7 @@ struct ReproducePipeline {
         eval_dir(root / "eval"),
         adapt_dir(root / "adapt"),
         kstep_dir(root / "kstep"),
+        compare_dir(root / "compare"),
         timelapse_png(root / "timelapse" / "timelapse.png"),
         nav_dir(root / "navigate"),
         threads(job_threads > 0 ? job_threads : r.config.threads),
@@ -736,6 +754,7 @@ struct ReproducePipeline {
     Eval();
     Adapt();
     KStep();
+    Compare();
     Timelapse();
     Navigate();
     Report();
@@ -967,6 +986,92 @@ struct ReproducePipeline {
          }});
   }
 
+  // 5b. every online-adaptation method streamed predict-before-update (`terrafe compare`)
+  // over the held-out scenes and, on the simulator, a pavement -> ice crossing
+  std::vector<std::string> CompareMethods() const {
+    if (!config.compare_methods.empty()) return config.compare_methods;
+    std::vector<std::string> methods;
+    for (const auto& m : CompareMethodNames()) {
+      const std::string needs = CompareMethodNeeds(m);
+      if (needs.empty() || needs == "fe" || needs == "node") methods.push_back(m);
+    }
+    return methods;
+  }
+
+  void Compare() {
+    const auto methods = CompareMethods();
+    const bool cross = !own_logs && config.compare_cross_minutes > 0.0;
+    json stage_config = {{"train", train_hash},
+                         {"data", data_hash},
+                         {"methods", methods},
+                         {"streams", config.kstep_scenes},
+                         {"prior_scenes", train_scenes},
+                         {"options", CompareOptionsJson(CompareOptions{})}};
+    if (cross) {
+      stage_config["cross"] = {{"scene", "scene0"}, {"cross", "scene1"}, {"minutes", config.compare_cross_minutes},
+                               {"seed", config.collect_seed + 1}};
+    }
+    Add({"compare", "compare", {"train"}, stage_config, compare_dir, {compare_dir / "compare.md"}, [this, methods, cross] {
+           CompareCommand command;
+           command.options.methods = methods;
+           command.out_dir = compare_dir;
+           command.prior_scenes = train_scenes;
+           for (const auto seed : config.seeds) {
+             command.fe.push_back(models_dir / ModelDirName("fe", seed));
+             command.node.push_back(models_dir / ModelDirName("node", seed));
+           }
+           const auto& heldout = config.kstep_scenes;
+           auto is_heldout = [&](const std::string& scene) {
+             return std::find(heldout.begin(), heldout.end(), scene) != heldout.end();
+           };
+           if (own_logs) {
+             command.prior_data = data_paths;
+             command.initial_scene = config.initial_scene;
+             // The runs holding a held-out scene (all runs when none is named by its folder).
+             for (const auto& dir : ExpandRunDirs(data_paths)) {
+               for (const auto& set : Runs().sets) {
+                 if (set.source == dir.filename().string() && is_heldout(set.scene)) {
+                   command.data.push_back(dir);
+                   break;
+                 }
+               }
+             }
+             if (command.data.empty()) command.data = data_paths;
+           } else {
+             command.prior_data = {logs_dir};
+             for (const auto& scene : heldout) {
+               if (fs::exists(logs_dir / scene)) command.data.push_back(logs_dir / scene);
+             }
+             if (cross) {
+               CollectRequest collect;
+               collect.scenes = {"scene0"};
+               collect.cross_scene = "scene1";
+               collect.minutes = config.compare_cross_minutes;
+               collect.seed = config.collect_seed + 1;
+               collect.base.terrain_config = config.terrain_file;
+               collect.out = compare_dir / "pavement-ice-crossing";
+               collect.show_progress = false;
+               CollectScenes(collect);
+               command.data.push_back(collect.out);
+             }
+           }
+           if (command.data.empty()) throw Error("reproduce compare: no held-out scene among the logs");
+           const CompareResult result = RunCompareCommand(command);
+           // Per stream and method: the median over seeds of the one-step MSE and the 10 s error.
+           json summary = json::object();
+           for (const auto& row : result.rows) {
+             auto& entry = summary[row.stream][row.method];
+             entry["one_step_mse"].push_back(row.one_step_mse);
+             if (!row.position_m.empty()) entry["position_m_last"].push_back(row.position_m.back());
+           }
+           return json{{"table", FormatCompareTables(result)},
+                       {"streams", result.streams},
+                       {"methods", methods},
+                       {"horizons_s", result.options.horizons_s},
+                       {"per_seed", summary}};
+         }});
+  }
+
   // 6. predicted rollouts during a fast turn
   void Timelapse() {
     TimelapseOptions options;
@@ -1188,6 +1293,20 @@ struct ReproducePipeline {
        << kstep_results.value("text_preceding", std::string("(not run)\n")) << "```\n\n";
     Figure(md, kstep_dir / "preceding" / "kstep.png", root,
            "Accumulated k-step MSE, FE coefficients from the preceding transitions");
+    Section(md, "Online adaptation methods, streamed");
+    const json compare_results = Results("compare");
+    if (compare_results.is_object() && compare_results.contains("table")) {
+      md << "`terrafe compare` over the held-out scenes"
+         << (own_logs || config.compare_cross_minutes <= 0.0
+                 ? std::string()
+                 : fmt::format(" and a {:g}-minute pavement (scene0) → ice (scene1) crossing", config.compare_cross_minutes))
+         << ": every method predicts each transition before it updates on it; the FE methods use the bases of every "
+         << "training seed. Protocol, CSVs and figures: [compare/compare.md](compare/compare.md).\n\n"
+         << compare_results.value("table", std::string()) << "\n";
+      Figure(md, compare_dir / "compare-bars.png", root, "One-step MSE per stream and method (median, min–max over seeds)");
+    } else {
+      md << "Not run.\n\n";
+    }
     Section(md, "Predicted rollouts during a fast turn on ice");
     Figure(md, timelapse_png, root, "Timelapse of FE and NODE rollouts predicted from the logged state and commands");
     Section(md, "Closed loop on ice in a forest");
@@ -1218,7 +1337,7 @@ struct ReproducePipeline {
   const ReproduceConfig& config;
   const fs::path root;
   const bool own_logs;
-  const fs::path logs_dir, models_dir, eval_dir, adapt_dir, kstep_dir, timelapse_png, nav_dir;
+  const fs::path logs_dir, models_dir, eval_dir, adapt_dir, kstep_dir, compare_dir, timelapse_png, nav_dir;
   const int threads;
   const std::vector<std::string> train_scenes;
   std::vector<PipelineJob> jobs;

@@ -195,6 +195,7 @@ TEST(ReproducePipeline, TinyRunWritesTheReportAndResumes) {
   c.nav_max_time_s = 2.0;
   c.nav_models = {"fe", "unicycle"};
   c.nav_precision = "fp32";
+  c.compare_cross_minutes = 1.2;  // long enough to cross onto the ice once (at ~65 s)
   c.threads = 1;
   request.out = out;
   request.show_progress = false;
@@ -205,13 +206,23 @@ TEST(ReproducePipeline, TinyRunWritesTheReportAndResumes) {
     }
   }
   for (const char* path : {"report.md", "reproduce_config.json", "eval/one_step.csv", "adapt/adapt_curve.csv",
-                           "kstep/kstep.csv", "navigate/comparison.md", "models/fe-seed0/checkpoint/manifest.json",
+                           "kstep/kstep.csv", "navigate/comparison.md", "compare/compare.md", "compare/compare.csv",
+                           "compare/pavement-ice-crossing/odom.csv", "models/fe-seed0/checkpoint/manifest.json",
                            "models/node-seed0/checkpoint/manifest.json", "stages/train.json"}) {
     EXPECT_TRUE(fs::exists(out / path)) << path;
   }
   const std::string report = ReadFile(out / "report.md");
   EXPECT_NE(report.find("The paper's claims, measured"), std::string::npos);
   EXPECT_NE(report.find("| scene1 | extrapolation |"), std::string::npos) << report;
+  // The compare stage: every method the FE and NODE feed, on the held-out scenes and the crossing.
+  const std::string compare_csv = ReadFile(out / "compare" / "compare.csv");
+  for (const char* method : {"zero-change", "node", "fe-rls", "fe-bayes", "fe-kalman"}) {
+    EXPECT_NE(compare_csv.find(std::string(",") + method + ","), std::string::npos) << method;
+  }
+  EXPECT_EQ(compare_csv.find("nf-rls"), std::string::npos);  // reproduce trains no Neural-Fly features
+  EXPECT_NE(compare_csv.find("pavement-ice-crossing"), std::string::npos) << compare_csv.substr(0, 400);
+  EXPECT_NE(report.find("Online adaptation methods, streamed"), std::string::npos);
+  EXPECT_NE(report.find("fe-bayes"), std::string::npos);
 
   const auto second = RunReproduce(request);
   for (const auto& stage : second) {

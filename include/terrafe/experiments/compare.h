@@ -35,6 +35,8 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "terrafe/adapt/estimators.h"
 #include "terrafe/data/transition.h"
 #include "terrafe/experiments/adapt_switch.h"
@@ -67,6 +69,9 @@ struct CompareOptions {
 
   bool IsValid(std::string* error) const;
 };
+
+// Every option, as config.json records it.
+nlohmann::json CompareOptionsJson(const CompareOptions& options);
 
 // One training seed's models; any may be null when no method needs it.
 struct CompareModels {

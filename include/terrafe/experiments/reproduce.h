@@ -55,6 +55,10 @@ struct ReproduceConfig {
   std::vector<std::string> kstep_scenes = {"scene5", "scene1"};
   int kstep_horizon_steps = 100;
   int kstep_rollouts = 100;  // per model (seed)
+  // compare: the online-adaptation methods streamed over the k-step scenes (held out) and,
+  // on the simulator, a pavement -> ice crossing of this many minutes (0: none)
+  std::vector<std::string> compare_methods;  // empty: every method the FE and NODE models feed
+  double compare_cross_minutes = 2.0;
   // timelapse
   std::string timelapse_scene = "scene1";
   // navigate
@@ -109,7 +113,7 @@ std::vector<StageOutcome> RunReproduce(const ReproduceRequest& request);
 //   collect                    the scenes' records gathered               kind gather
 //   train-<fe|node>-seed<s>    one per model × seed                       kind train
 //   train                      the runs' records gathered                 kind gather
-//   eval, adapt, kstep, timelapse                                         kind = id
+//   eval, adapt, kstep, compare, timelapse                                kind = id
 //   navigate-<FE|NODE|unicycle|oracle>  one per closed-loop model         kind navigate
 //     (with nav_trials_per_job > 0: navigate-<model>-trials<first>-<last>, one per block)
 //   navigate                   the comparison of the models' records      kind gather
