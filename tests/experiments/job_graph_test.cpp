@@ -348,8 +348,10 @@ TEST(ReproduceGraph, PaperPresetHasOneJobPerSceneModelSeedAndClosedLoopModel) {
   EXPECT_EQ(counts.at("train"), 20);  // (FE, NODE) × 10 seeds
   EXPECT_EQ(counts.at("navigate"), 16);  // 4 models × 20 trials in blocks of 5
   EXPECT_EQ(counts.at("gather"), 3);  // collect, train, navigate
-  for (const char* kind : {"eval", "adapt", "kstep", "timelapse", "report"}) EXPECT_EQ(counts.at(kind), 1) << kind;
-  EXPECT_EQ(graph.jobs.size(), 8u + 20u + 16u + 3u + 5u);
+  for (const char* kind : {"eval", "adapt", "kstep", "compare", "timelapse", "report"}) {
+    EXPECT_EQ(counts.at(kind), 1) << kind;
+  }
+  EXPECT_EQ(graph.jobs.size(), 8u + 20u + 16u + 3u + 6u);
   for (const auto& job : graph.jobs) {
     EXPECT_FALSE(job.done) << job.id;
     ASSERT_GE(job.argv.size(), 6u);
