@@ -66,6 +66,17 @@ inline std::vector<float> RandomControls(int samples, int horizon, std::uint64_t
   return u;
 }
 
+// [K][T][2] commands drawn independently every step from rng: v in [-0.5, 3] m/s (some
+// reversing), w in [-1, 1] rad/s.
+inline std::vector<float> StepwiseRandomControls(Rng& rng, int samples, int horizon) {
+  std::vector<float> u(static_cast<std::size_t>(samples) * horizon * 2);
+  for (std::size_t i = 0; i < u.size(); i += 2) {
+    u[i] = static_cast<float>(rng.Uniform(-0.5, 3.0));
+    u[i + 1] = static_cast<float>(rng.Uniform(-1.0, 1.0));
+  }
+  return u;
+}
+
 // The rollout of DESIGN.md from the exported model: dx = Σ α_j G_j (BasisSet::Increments),
 // x_{t+1} = ApplyBodyFrameDelta(x_t, dx), in double. Returns [K][T+1][6].
 inline std::vector<double> ReferenceRollout(const models::BasisSet& bases, const std::vector<double>& alpha,

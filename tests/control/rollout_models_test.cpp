@@ -5,6 +5,8 @@
 
 #include <gtest/gtest.h>
 
+#include "rollout_engine_test_util.h"
+
 #include "../models/test_networks.h"
 #include "terrafe/core/body_frame.h"
 #include "terrafe/models/function_encoder.h"
@@ -12,15 +14,6 @@
 
 namespace terrafe::control {
 namespace {
-
-std::vector<float> RandomControls(Rng& rng, int k, int t) {
-  std::vector<float> u(static_cast<std::size_t>(k) * t * 2);
-  for (std::size_t i = 0; i < u.size(); i += 2) {
-    u[i] = static_cast<float>(rng.Uniform(-0.5, 3.0));
-    u[i + 1] = static_cast<float>(rng.Uniform(-1.0, 1.0));
-  }
-  return u;
-}
 
 // Steps a DynamicsModel one transition at a time in double: the reference composition.
 template <typename Model>
@@ -42,7 +35,7 @@ StateArray StepModel(const Model& model, const StateArray& x, float v, float w, 
 TEST(RolloutModels, UnicycleMatchesTheModelsUnicycle) {
   Rng rng(1);
   const int k = 5, t = 30;
-  const auto u = RandomControls(rng, k, t);
+  const auto u = test::StepwiseRandomControls(rng, k, t);
   std::vector<float> states(k * (t + 1) * 6);
   UnicycleRollout rollout;
   const StateArray x0{1.0, -2.0, 0.7, 0.5, 0.1, 0.2};
@@ -87,7 +80,7 @@ TEST(RolloutModels, ReferenceNeuralMatchesTheFunctionEncoderStepByStep) {
   rollout.SetCoefficients(std::vector<double>{0.5, -0.2, 0.9});
   Rng rng(2);
   const int k = 4, t = 10;
-  const auto u = RandomControls(rng, k, t);
+  const auto u = test::StepwiseRandomControls(rng, k, t);
   std::vector<float> states(k * (t + 1) * 6);
   const StateArray x0{3.0, 1.0, -0.4, 1.0, 0.0, 0.1};
   rollout.Rollout(x0, u, k, t, 0.1f, states);

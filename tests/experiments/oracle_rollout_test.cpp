@@ -7,20 +7,13 @@
 
 #include <gtest/gtest.h>
 
+#include "../control/rollout_engine_test_util.h"
+
 #include "terrafe/core/rng.h"
 #include "terrafe/sim/terrain.h"
 
 namespace terrafe::experiments {
 namespace {
-
-std::vector<float> RandomControls(Rng& rng, int k, int t) {
-  std::vector<float> u(static_cast<std::size_t>(k) * t * 2);
-  for (std::size_t i = 0; i < u.size(); i += 2) {
-    u[i] = static_cast<float>(rng.Uniform(-0.5, 3.0));
-    u[i + 1] = static_cast<float>(rng.Uniform(-1.0, 1.0));
-  }
-  return u;
-}
 
 TEST(OracleRollout, MatchesTheSimulator) {
   sim::Simulator simulator(sim::SimulatorOptions{}, sim::SceneTerrain("scene1"), "ice");
@@ -30,7 +23,7 @@ TEST(OracleRollout, MatchesTheSimulator) {
   oracle.SetVehicleState(simulator.vehicle_state());
   Rng rng(3);
   const int k = 3, t = 10;
-  const auto u = RandomControls(rng, k, t);
+  const auto u = control::test::StepwiseRandomControls(rng, k, t);
   std::vector<float> states(k * (t + 1) * 6);
   oracle.Rollout(simulator.state().ToArray(), u, k, t, 0.1f, states);
   for (int s = 0; s < k; ++s) {
@@ -49,7 +42,7 @@ TEST(OracleRollout, SharedPoolGivesTheSameRolloutsAndNullIsRejected) {
   simulator.Step(Command{1.0, -0.3}, 0.5);
   Rng rng(5);
   const int k = 5, t = 6;
-  const auto u = RandomControls(rng, k, t);
+  const auto u = control::test::StepwiseRandomControls(rng, k, t);
   auto run = [&](OracleRollout& oracle) {
     oracle.SetVehicleState(simulator.vehicle_state());
     std::vector<float> states(k * (t + 1) * 6);
