@@ -27,6 +27,7 @@ struct TrainArgs {
   int num_bases = 0;
   bool bf16 = false;
   bool reset_optimizer = false;
+  bool contiguous_split = false;
   bool quiet = false;
   int horizon_steps = 0;
   int horizon_schedule_steps = -1;
@@ -88,7 +89,8 @@ void RegisterTrain(CLI::App& app) {
   cmd->add_option("--horizon-steps", args->horizon_steps,
                   "Multi-step loss: roll the model out H steps along the logged commands from logged states of "
                   "chained train transitions, loss on the accumulated states (loss.horizon_steps; 1 = the paper's "
-                  "one-step loss, the default). A random 80/20 split keeps ~0.8^(H-1) of the windows")
+                  "one-step loss, the default). A random 80/20 split keeps ~0.8^(H-1) of the windows; "
+                  "--contiguous-split keeps nearly all")
       ->check(CLI::Range(1, 1000));
   cmd->add_option("--horizon-schedule-steps", args->horizon_schedule_steps,
                   "Grow the horizon linearly from 1 to --horizon-steps over this many training steps "
@@ -101,6 +103,10 @@ void RegisterTrain(CLI::App& app) {
   cmd->add_option("--loss-weights", args->component_weights,
                   "Loss weight per component dx_b,dy_b,dpsi,dvx,dvy,dwz (loss.component_weights; default all 1)")
       ->delimiter(',');
+  cmd->add_flag("--contiguous-split", args->contiguous_split,
+                "Split each scene's sets 80/20 in time (first part trains, the tail tests) instead of at random, so "
+                "chains of consecutive transitions stay whole: nearly every window of --horizon-steps H is kept "
+                "(recorded in data.json)");
   cmd->add_flag("--bf16", args->bf16, "bf16 matmuls (AMX), fp32 weights and integration");
   cmd->add_flag("--reset-optimizer", args->reset_optimizer,
                 "Resume even when the checkpoint's optimizer state is missing or corrupted, with a fresh Adam state "
@@ -122,6 +128,7 @@ void RegisterTrain(CLI::App& app) {
     request.out = args->out;
     request.show_progress = !args->quiet;
     request.reset_optimizer = args->reset_optimizer;
+    request.contiguous_split = args->contiguous_split;
     request.verbose = !args->quiet;
     const auto summary = experiments::TrainOnRuns(request, runs.sets);
     std::cout << summary.BriefReport() << "\n";

@@ -53,6 +53,7 @@ train::TrainSummary TrainOnRuns(const TrainRunRequest& request, const std::vecto
   const auto scenes = request.train_scenes.empty() ? PaperTrainScenes() : request.train_scenes;
   data::SplitOptions split;
   split.seed = options.seed;
+  split.contiguous = request.contiguous_split;
   auto learning = BuildLearningData(sets, scenes, split);
   for (const auto& warning : DropEvalSetsTooSmall(&learning.eval_sets, options.eval_examples)) {
     std::cerr << "warning: " << warning << "\n";

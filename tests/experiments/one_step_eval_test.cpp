@@ -5,6 +5,7 @@
 #include <filesystem>
 
 #include "data/synthetic_log.h"
+#include "terrafe/core/file_io.h"
 #include "terrafe/data/preprocess.h"
 #include "terrafe/experiments/datasets.h"
 #include "terrafe/experiments/training.h"
@@ -81,6 +82,43 @@ TEST(OneStepEval, ScenesTooSmallAreSkippedByTrainingAndNamedByEval) {
   table = EvaluateCheckpoints({out}, {"fe"}, sets, options);
   EXPECT_EQ(table.scenes, (std::vector<std::string>{"big", "small"}));
   EXPECT_TRUE(table.dropped.empty());
+  fs::remove_all(out);
+}
+
+// A multi-step loss needs chains of H consecutive train transitions: a random 80/20 split
+// breaks them (the error says how to keep them), the contiguous split keeps them.
+TEST(TrainOnRuns, TheContiguousSplitKeepsTheChainsOfAMultiStepLoss) {
+  namespace fs = std::filesystem;
+  const fs::path out = fs::temp_directory_path() / ("terrafe_contiguous_split_" + std::to_string(::getpid()));
+  fs::remove_all(out);
+  const auto sets = SyntheticScene("big", 30.0);  // ~300 transitions in one chain
+  TrainRunRequest request;
+  request.options = PresetTrainerOptions("fe", "smoke");
+  request.options.model.num_bases = 2;
+  request.options.model.hidden = {8};
+  request.options.steps = 2;
+  request.options.functions_per_batch = 2;
+  request.options.example_points = 5;
+  request.options.query_points = 10;
+  request.options.eval_every = 1;
+  request.options.checkpoint_every = 2;
+  request.options.eval_examples = 10;
+  request.options.num_threads = 1;
+  request.options.loss.horizon_steps = 40;  // 0.8^39: no random-split chain is this long
+  request.train_scenes = {"big"};
+  request.out = out;
+  request.show_progress = false;
+  request.verbose = false;
+  try {
+    TrainOnRuns(request, sets);
+    FAIL() << "a random split left 40-step chains";
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("split contiguously"), std::string::npos) << e.what();
+  }
+  fs::remove_all(out);
+  request.contiguous_split = true;
+  ASSERT_NO_THROW(TrainOnRuns(request, sets));
+  EXPECT_NE(ReadFile(out / "data.json").find("\"contiguous\": true"), std::string::npos) << ReadFile(out / "data.json");
   fs::remove_all(out);
 }
 

@@ -35,6 +35,10 @@ struct TrainRunRequest {
   bool show_progress = true;
   bool verbose = true;                      // print what is trained on what
   bool reset_optimizer = false;             // see train::TrainRunOptions
+  // The 80/20 split of each scene: false, a seeded random subset (the paper's); true, the
+  // first 80 % of each set trains and its tail tests, so chains of consecutive transitions
+  // stay whole (the windows of a multi-step loss). Recorded in data.json.
+  bool contiguous_split = false;
 };
 
 // Splits the training scenes (seeded), writes out/data.json, then trains (resuming a
