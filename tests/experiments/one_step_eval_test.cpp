@@ -36,15 +36,8 @@ std::vector<data::TransitionSet> SyntheticScene(const std::string& scene, double
   return data::BuildTransitionSets(data::testing::MakeSyntheticLog({.duration_s = seconds}), options);
 }
 
-// Issue 12 A.1 and A.6: a scene too small for the requested examples neither aborts a
-// training run (its in-training evaluation is skipped with a warning naming it) nor
-// disappears silently from `eval` (it is listed with the counts).
-TEST(OneStepEval, ScenesTooSmallAreSkippedByTrainingAndNamedByEval) {
-  namespace fs = std::filesystem;
-  const fs::path out = fs::temp_directory_path() / ("terrafe_small_eval_" + std::to_string(::getpid()));
-  fs::remove_all(out);
-  std::vector<data::TransitionSet> sets = SyntheticScene("big", 30.0);  // ~300 transitions
-  for (auto& s : SyntheticScene("small", 3.0)) sets.push_back(s);      // ~30
+// Two tiny FE steps on scene "big", one thread, quiet.
+TrainRunRequest TinyTrainRequest(const std::filesystem::path& out) {
   TrainRunRequest request;
   request.options = PresetTrainerOptions("fe", "quick");
   request.options.model.num_bases = 2;
@@ -55,12 +48,25 @@ TEST(OneStepEval, ScenesTooSmallAreSkippedByTrainingAndNamedByEval) {
   request.options.query_points = 10;
   request.options.eval_every = 1;
   request.options.checkpoint_every = 2;
-  request.options.eval_examples = 100;  // big's 20 % test split (~60) and small (~30) are too small
   request.options.num_threads = 1;
   request.train_scenes = {"big"};
   request.out = out;
   request.show_progress = false;
   request.verbose = false;
+  return request;
+}
+
+// Issue 12 A.1 and A.6: a scene too small for the requested examples neither aborts a
+// training run (its in-training evaluation is skipped with a warning naming it) nor
+// disappears silently from `eval` (it is listed with the counts).
+TEST(OneStepEval, ScenesTooSmallAreSkippedByTrainingAndNamedByEval) {
+  namespace fs = std::filesystem;
+  const fs::path out = fs::temp_directory_path() / ("terrafe_small_eval_" + std::to_string(::getpid()));
+  fs::remove_all(out);
+  std::vector<data::TransitionSet> sets = SyntheticScene("big", 30.0);  // ~300 transitions
+  for (auto& s : SyntheticScene("small", 3.0)) sets.push_back(s);      // ~30
+  TrainRunRequest request = TinyTrainRequest(out);
+  request.options.eval_examples = 100;  // big's 20 % test split (~60) and small (~30) are too small
   ASSERT_NO_THROW(TrainOnRuns(request, sets));
 
   std::vector<train::EvalSet> eval_sets = {{"big", "in_distribution", sets.front().transitions},
@@ -92,23 +98,9 @@ TEST(TrainOnRuns, TheContiguousSplitKeepsTheChainsOfAMultiStepLoss) {
   const fs::path out = fs::temp_directory_path() / ("terrafe_contiguous_split_" + std::to_string(::getpid()));
   fs::remove_all(out);
   const auto sets = SyntheticScene("big", 30.0);  // ~300 transitions in one chain
-  TrainRunRequest request;
-  request.options = PresetTrainerOptions("fe", "smoke");
-  request.options.model.num_bases = 2;
-  request.options.model.hidden = {8};
-  request.options.steps = 2;
-  request.options.functions_per_batch = 2;
-  request.options.example_points = 5;
-  request.options.query_points = 10;
-  request.options.eval_every = 1;
-  request.options.checkpoint_every = 2;
+  TrainRunRequest request = TinyTrainRequest(out);
   request.options.eval_examples = 10;
-  request.options.num_threads = 1;
   request.options.loss.horizon_steps = 40;  // 0.8^39: no random-split chain is this long
-  request.train_scenes = {"big"};
-  request.out = out;
-  request.show_progress = false;
-  request.verbose = false;
   try {
     TrainOnRuns(request, sets);
     FAIL() << "a random split left 40-step chains";
