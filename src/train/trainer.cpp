@@ -16,6 +16,7 @@
 #include <regex>
 #include <set>
 #include <sstream>
+#include <cstring>
 
 #include <nlohmann/json.hpp>
 
@@ -28,7 +29,9 @@
 #include "terrafe/train/checkpoint_io.h"
 #include "terrafe/train/evaluate.h"
 #include "terrafe/train/metrics_csv.h"
+#include "terrafe/train/native_engine.h"
 #include "multistep_loss.h"
+#include "native/torch_bridge.h"
 #include "torch_networks.h"
 
 namespace terrafe::train {
@@ -40,6 +43,14 @@ bool LossOptions::IsDefault() const { return *this == LossOptions{}; }
 int LossOptions::HorizonAt(long done) const {
   if (horizon_schedule_steps <= 0 || done >= horizon_schedule_steps) return horizon_steps;
   return 1 + static_cast<int>((static_cast<long>(horizon_steps - 1) * std::max(done, 0L)) / horizon_schedule_steps);
+}
+
+std::string ToString(TrainEngine engine) { return engine == TrainEngine::kNative ? "native" : "libtorch"; }
+
+TrainEngine ParseTrainEngine(const std::string& name) {
+  if (name == "libtorch") return TrainEngine::kLibTorch;
+  if (name == "native") return TrainEngine::kNative;
+  throw std::invalid_argument("training engine '" + name + "': must be libtorch or native");
 }
 
 bool TrainerOptions::IsValid(std::string* error) const {
@@ -71,6 +82,12 @@ bool TrainerOptions::IsValid(std::string* error) const {
     any_weight = any_weight || w > 0.0;
   }
   check.Require(any_weight, "loss.component_weights", "[0, ...]", "needs at least one weight > 0");
+  if (engine == TrainEngine::kNative) {
+    check.Require(loss.horizon_steps == 1, "loss.horizon_steps", loss.horizon_steps,
+                  "the native engine (engine: native) has only the one-step loss (1); use engine: libtorch");
+    check.Require(!bf16_matmuls, "bf16_matmuls", bf16_matmuls,
+                  "the native engine (engine: native) trains in fp32; use engine: libtorch for bf16");
+  }
   return check.Finish(error);
 }
 
@@ -96,6 +113,7 @@ void to_json(nlohmann::json& j, const TrainerOptions& o) {
                                {"backprop_steps", o.loss.backprop_steps},
                                {"component_weights", o.loss.component_weights}};
   }
+  if (o.engine != TrainEngine::kLibTorch) j["engine"] = ToString(o.engine);
 }
 
 namespace {
@@ -155,6 +173,10 @@ void from_json(const nlohmann::json& j, TrainerOptions& o) {
     else if (key == "num_threads") o.num_threads = value.get<int>();
     else if (key == "bf16_matmuls") o.bf16_matmuls = value.get<bool>();
     else if (key == "loss") LossFromJson(value, o.loss);
+    else if (key == "engine") {
+      if (!value.is_string()) throw std::invalid_argument("trainer option 'engine' = " + value.dump() + ": must be a string");
+      o.engine = ParseTrainEngine(value.get<std::string>());
+    }
     else throw std::invalid_argument("unknown trainer option '" + key + "'");
   }
 }
@@ -326,7 +348,9 @@ void CheckSameTraining(const nlohmann::json& recorded, const nlohmann::json& req
   if (!recorded.is_object()) return;
   std::string differences;
   for (const auto& [key, value] : requested.items()) {
-    if (key == "steps" || key == "num_threads" || key == "loss" || !recorded.contains(key) || recorded[key] == value) {
+    // The engine may change: both train the same model from the same checkpoint.
+    if (key == "steps" || key == "num_threads" || key == "loss" || key == "engine" || !recorded.contains(key) ||
+        recorded[key] == value) {
       continue;
     }
     if (!differences.empty()) differences += "; ";
@@ -554,9 +578,20 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
   // Multi-step: windows per function, about the network evaluations of the one-step queries.
   const long window_count = multistep ? (points - num_examples + horizon - 1) / horizon : 0;
   const torch::Tensor loss_weights = ComponentWeights(options.loss);
+  // The native engine: the same batches, its own steps; the LibTorch network and Adam
+  // state are synchronised with it only to save (the checkpoint format is theirs).
+  std::unique_ptr<NativeEngine> native;
+  std::vector<std::vector<float>> native_rows;
+  std::vector<float> native_batch;
+  if (options.engine == TrainEngine::kNative) {
+    native = std::make_unique<NativeEngine>(options);
+    CopyFromTorch(network, optimizer.get(), *native);
+    for (const auto& scene : scenes) native_rows.push_back(PackTransitionRows(scene.train));
+    native_batch.resize(static_cast<std::size_t>(b * points * kPackedColumns));
+  }
 
   auto evaluate = [&](std::vector<double>* mse) {
-    const models::BasisSet exported = models::torch_impl::Export(network);
+    const models::BasisSet exported = native ? native->Export() : models::torch_impl::Export(network);
     for (std::size_t i = 0; i < eval_sets.size(); ++i) {
       OneStepOptions eval_options;
       eval_options.num_examples = options.eval_examples;
@@ -569,6 +604,7 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
   // then the files the new manifest no longer names; every file atomically, so a
   // failure (disk full) anywhere leaves the previous checkpoint complete.
   auto save = [&](long step, const std::vector<double>& last_mse, double last_loss) {
+    if (native) CopyToTorch(*native, network, *optimizer);
     models::CheckpointManifest manifest;
     manifest.step = step;
     manifest.training = options_json;
@@ -663,6 +699,23 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
                               FormatValue(loss_value) + (is_fe ? ": " + DiagnoseGram(example_g, function_scenes, scenes) : "") +
                               kHint);
         }
+      } else if (native) {
+        // The draws of the LibTorch branch below, gathered without LibTorch.
+        for (long f = 0; f < b; ++f) {
+          const auto scene = static_cast<std::size_t>(rng.UniformInt(0, static_cast<long>(scenes.size()) - 1));
+          function_scenes[static_cast<std::size_t>(f)] = scene;
+          const auto indices = SampleIndices(packed[scene].size(0), points, rng);
+          for (long i = 0; i < points; ++i) {
+            std::memcpy(native_batch.data() + (f * points + i) * kPackedColumns,
+                        native_rows[scene].data() + indices[static_cast<std::size_t>(i)] * kPackedColumns,
+                        sizeof(float) * kPackedColumns);
+          }
+        }
+        try {
+          loss_value = native->LossAndGradients(native_batch.data(), static_cast<int>(b), static_cast<int>(points));
+        } catch (const TrainingError& e) {
+          throw TrainingError(where(done) + ": " + e.what() + kHint);
+        }
       } else {
       std::vector<torch::Tensor> parts;
       for (long f = 0; f < b; ++f) {
@@ -701,14 +754,21 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
         }
       }
       }
-      optimizer->zero_grad();
-      loss.backward();
-      const double gradient_norm = torch::nn::utils::clip_grad_norm_(network->parameters(), options.grad_clip_norm);
+      if (!native) {
+        optimizer->zero_grad();
+        loss.backward();
+      }
+      const double gradient_norm = native ? native->ClipGradients(options.grad_clip_norm)
+                                          : torch::nn::utils::clip_grad_norm_(network->parameters(), options.grad_clip_norm);
       if (!std::isfinite(gradient_norm)) {
         throw TrainingError(where(done) + ": the gradient norm is " + FormatValue(gradient_norm) +
                             " (the loss was " + FormatValue(loss_value) + ")" + kHint);
       }
-      optimizer->step();
+      if (native) {
+        native->AdamStep();
+      } else {
+        optimizer->step();
+      }
       loss_sum += loss_value;
       ++loss_count;
       if (done % options.eval_every == 0 || done == options.steps) {

@@ -4,3 +4,8 @@ terrafe_add_test(test_train
   DEPS terrafe::train torch)
 # torch_models_test reaches the internal LibTorch model (src/train/torch_networks.h).
 target_include_directories(test_train PRIVATE ${TERRAFE_TRAIN_INTERNAL_DIR})
+# The native training engine against LibTorch autograd and the LibTorch trainer.
+terrafe_add_test(test_native_engine
+  SOURCES native_engine_test.cpp
+  DEPS terrafe::train torch)
+target_include_directories(test_native_engine PRIVATE ${TERRAFE_TRAIN_INTERNAL_DIR})

@@ -52,6 +52,16 @@ struct LossOptions {
   bool operator==(const LossOptions&) const = default;
 };
 
+// Which implementation runs the training steps (TrainerOptions::engine, JSON "engine").
+//  kLibTorch: the reference trainer (LibTorch autograd and torch::optim::Adam).
+//  kNative: terrafe's own engine (train/native_engine.h: oneDNN matmuls, hand-written
+//    backward, the same batches, clipping, Adam, checkpoints and metrics); fp32 and the
+//    one-step loss only (other options are refused naming them). Checkpoints move freely
+//    between the two: a run may resume with the other engine.
+enum class TrainEngine { kLibTorch, kNative };
+std::string ToString(TrainEngine engine);
+TrainEngine ParseTrainEngine(const std::string& name);  // "libtorch" | "native"; throws std::invalid_argument
+
 struct TrainerOptions {
   models::ModelConfig model;
   int steps = 10000;
@@ -68,6 +78,7 @@ struct TrainerOptions {
   int num_threads = 0;          // 0: all cores
   bool bf16_matmuls = false;    // bf16 matmuls, fp32 weights, accumulation and integration
   LossOptions loss;             // written to JSON only when not the default (older configs, hashes unchanged)
+  TrainEngine engine = TrainEngine::kLibTorch;  // written to JSON only when native (hashes unchanged)
 
   bool IsValid(std::string* error) const;
 };

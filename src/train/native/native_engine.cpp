@@ -1,0 +1,743 @@
+// The native training engine (terrafe/train/native_engine.h): oneDNN matmuls, a
+// hand-written backward pass, no LibTorch.
+//
+// One step of an FE batch (B functions × P points, k bases, S integrator stages):
+//  pass 1  for every (basis, tile of points): the forward pass through the S stages,
+//          keeping only the increments G [k, B·P, 6];
+//  solve   per function: α = (G_eᵀG_e/n + λI)⁻¹ G_eᵀy_e/n over its n example points,
+//          the query predictions, the loss and dL/dG for every point (queries: α_j ·
+//          dL/dpred; examples through the solve: (v_j r − α_j Σ_l v_l G_l)/n with
+//          v = A⁻¹ dL/dα and r the example residual);
+//  pass 2  for every (basis, tile): the forward pass again, now keeping the tile's
+//          activations (recomputing costs one forward, ~1/3 of the step; keeping them for
+//          the whole batch costs ~1 GB of memory traffic), then the backward pass.
+// A neural ODE has no solve: one pass, forward then backward per tile.
+// Tiles are padded to full size with dt = 0 rows whose dL/dG is 0, so one set of
+// primitives serves every tile. Work items are split statically over the workers and
+// each worker accumulates its own gradients, summed in worker order: deterministic.
+#include "terrafe/train/native_engine.h"
+
+#include <dlfcn.h>
+#include <sched.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <sstream>
+#include <stdexcept>
+#include <thread>
+
+#include <Eigen/Dense>
+#include <oneapi/dnnl/dnnl.hpp>
+
+#include "terrafe/core/thread_pool.h"
+
+namespace terrafe::train {
+
+std::vector<float> PackTransitionRows(const std::vector<data::Transition>& transitions) {
+  std::vector<float> rows(transitions.size() * kPackedColumns);
+  for (std::size_t i = 0; i < transitions.size(); ++i) {
+    const auto& t = transitions[i];
+    float* r = rows.data() + i * kPackedColumns;
+    for (int c = 0; c < 3; ++c) r[c] = 0.0f;
+    for (int c = 3; c < 6; ++c) r[c] = static_cast<float>(t.state[c]);
+    r[6] = static_cast<float>(t.command[0]);
+    r[7] = static_cast<float>(t.command[1]);
+    r[8] = static_cast<float>(t.dt);
+    for (int c = 0; c < 6; ++c) r[9 + c] = static_cast<float>(t.delta[c]);
+  }
+  return rows;
+}
+
+namespace {
+
+using dnnl::memory;
+using Tag = memory::format_tag;
+using DataType = memory::data_type;
+
+constexpr int kIn = models::ModelConfig::kInputDim;    // 8
+constexpr int kOut = models::ModelConfig::kOutputDim;  // 6
+constexpr int kDefaultTileRows = 256;
+
+// OpenMP thread count of the calling thread: oneDNN (Debian: OpenMP runtime) splits a
+// primitive over omp_get_max_threads() of the thread that runs it; each worker runs its
+// primitives on one thread. libgomp is already loaded with oneDNN.
+class ScopedOneOmpThread {
+ public:
+  ScopedOneOmpThread() {
+#if DNNL_CPU_THREADING_RUNTIME == DNNL_RUNTIME_OMP
+    static auto* set = reinterpret_cast<void (*)(int)>(dlsym(RTLD_DEFAULT, "omp_set_num_threads"));
+    static auto* get = reinterpret_cast<int (*)()>(dlsym(RTLD_DEFAULT, "omp_get_max_threads"));
+    set_ = set;
+    if (set != nullptr && get != nullptr) {
+      saved_ = get();
+      if (saved_ != 1) set(1);
+    }
+#endif
+  }
+  ~ScopedOneOmpThread() {
+    if (set_ != nullptr && saved_ != 1 && saved_ > 0) set_(saved_);
+  }
+  ScopedOneOmpThread(const ScopedOneOmpThread&) = delete;
+  ScopedOneOmpThread& operator=(const ScopedOneOmpThread&) = delete;
+
+ private:
+  void (*set_)(int) = nullptr;
+  int saved_ = 0;
+};
+
+int AvailableCores() {
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  if (sched_getaffinity(0, sizeof(set), &set) == 0) return std::max(1, CPU_COUNT(&set));
+  return std::max(1u, std::thread::hardware_concurrency());
+}
+
+void Execute(const dnnl::primitive& primitive, const dnnl::stream& stream, std::initializer_list<dnnl_exec_arg_t> args) {
+  // The C entry point: the C++ execute() builds an unordered_map per call.
+  const dnnl_status_t status =
+      dnnl_primitive_execute(primitive.get(), stream.get(), static_cast<int>(args.size()), args.begin());
+  if (status != dnnl_success) {
+    throw TrainingError("native engine: oneDNN matmul failed with status " + std::to_string(status));
+  }
+}
+
+float Sigmoid(float a) { return 1.0f / (1.0f + std::exp(-a)); }
+
+}  // namespace
+
+struct NativeEngine::Impl {
+  TrainerOptions options;
+  models::ModelConfig config;
+  int k = 1;
+  int layers = 0;               // L: weight matrices per basis
+  std::vector<int> widths;      // L + 1: 8, hidden..., 6
+  int stages = 4;
+  std::array<float, 4> input_coef{0.0f, 0.5f, 0.5f, 1.0f};  // stage input x0 + c·dt·k_{s−1}
+  std::array<float, 4> combine{1.0f, 2.0f, 2.0f, 1.0f};     // G = dt/6 Σ c_s k_s (RK4); dt·k (Euler)
+  float combine_scale = 1.0f / 6.0f;
+  bool silu = false;
+  int tile = kDefaultTileRows;
+  std::array<double, 6> weights{};
+
+  std::vector<std::vector<float>> params, grads, m1, m2;
+  long adam_step = 0;
+
+  dnnl::engine engine{dnnl::engine::kind::cpu, 0};
+  std::vector<dnnl::matmul> forward, backward_data, backward_weights;
+  std::vector<std::string> impl_info;
+  std::size_t scratch_bytes = 1;
+  // Shared read-only views of the weights: per basis and layer, W [in, out], Wᵀ and b.
+  std::vector<std::vector<memory>> w_mem, wt_mem, b_mem;
+
+  struct Worker {
+    dnnl::stream stream;
+    std::vector<float> scratch_buffer;
+    memory scratch;
+    std::vector<std::vector<float>> grads;
+    double loss = 0.0;
+    // Per stage: the input z [T, 8] and the hidden outputs H_l [T, w_{l+1}] (SiLU: also the
+    // pre-activations A_l); per layer: the gradients of its output (dA) and input (dH).
+    std::vector<std::vector<float>> z;
+    std::vector<std::vector<std::vector<float>>> h, a;
+    std::vector<float> kout, gsum, dt, y, dg;
+    std::vector<std::vector<float>> dk;  // per stage [T, 6]
+    std::vector<std::vector<float>> da, dh;
+    std::vector<memory> z_mem, zt_mem, dk_mem, da_mem, dh_mem;
+    std::vector<std::vector<memory>> h_mem, ht_mem, a_mem;
+    std::vector<std::vector<memory>> dw_mem;  // [basis][layer] over grads
+    memory kout_mem;
+  };
+  std::vector<Worker> workers;
+  std::unique_ptr<ThreadPool> pool;
+
+  // The batch of the current step, padded to whole tiles.
+  long total_points = 0, padded_points = 0;
+  std::vector<float> x0, dt, y;  // [P, 8], [P], [P, 6]
+  std::vector<float> g, dg;      // [k, P, 6]
+
+  explicit Impl(const TrainerOptions& o, int tile_rows);
+  void BuildPrimitives();
+  void BuildWorker(Worker& w);
+  void LoadTile(Worker& w, long first);
+  void Forward(Worker& w, int basis, bool keep);
+  void Backward(Worker& w, int basis);
+  void Activate(Worker& w, int stage, int l);
+  template <typename Body>
+  void ForEachItem(int num_items, Body&& body);
+  void SolveAndLossGradients(int functions, int points);
+};
+
+NativeEngine::Impl::Impl(const TrainerOptions& o, int tile_rows) : options(o), config(o.model) {
+  k = config.num_bases;
+  widths.push_back(kIn);
+  widths.insert(widths.end(), config.hidden.begin(), config.hidden.end());
+  widths.push_back(kOut);
+  layers = static_cast<int>(widths.size()) - 1;
+  if (config.integrator == models::Integrator::kEuler) {
+    stages = 1;
+    combine = {1.0f, 0.0f, 0.0f, 0.0f};
+    combine_scale = 1.0f;
+  }
+  silu = config.activation == models::Activation::kSilu;
+  tile = tile_rows > 0 ? tile_rows : kDefaultTileRows;
+  for (int c = 0; c < 6; ++c) weights[static_cast<std::size_t>(c)] = o.loss.component_weights[static_cast<std::size_t>(c)];
+  for (int l = 0; l < layers; ++l) {
+    const auto size_w = static_cast<std::size_t>(k) * widths[l] * widths[l + 1];
+    const auto size_b = static_cast<std::size_t>(k) * widths[l + 1];
+    for (const auto size : {size_w, size_b}) {
+      params.emplace_back(size, 0.0f);
+      grads.emplace_back(size, 0.0f);
+      m1.emplace_back(size, 0.0f);
+      m2.emplace_back(size, 0.0f);
+    }
+  }
+  const int threads = o.num_threads > 0 ? o.num_threads : AvailableCores();
+  pool = std::make_unique<ThreadPool>(threads);
+  BuildPrimitives();
+  workers.resize(static_cast<std::size_t>(threads));
+  for (auto& w : workers) BuildWorker(w);
+}
+
+void NativeEngine::Impl::BuildPrimitives() {
+  ScopedOneOmpThread one_thread;
+  const memory::dim T = tile;
+  auto make = [&](const memory::desc& src, const memory::desc& wei, const memory::desc* bias, const memory::desc& dst,
+                  const dnnl::post_ops& post, const std::string& what) {
+    dnnl::primitive_attr attr;
+    attr.set_post_ops(post);
+    attr.set_scratchpad_mode(dnnl::scratchpad_mode::user);
+    const auto desc = bias != nullptr ? dnnl::matmul::desc(src, wei, *bias, dst) : dnnl::matmul::desc(src, wei, dst);
+    dnnl::matmul::primitive_desc pd(desc, attr, engine);
+    const std::string impl = pd.impl_info_str();
+    if (impl.find("ref") != std::string::npos) {
+      throw TrainingError("native engine: oneDNN offers only a reference implementation ('" + impl + "') for " + what);
+    }
+    impl_info.push_back(what + ": " + impl);
+    scratch_bytes = std::max(scratch_bytes, pd.scratchpad_desc().get_size());
+    return dnnl::matmul(pd);
+  };
+  for (int l = 0; l < layers; ++l) {
+    const memory::dim in = widths[l], out = widths[l + 1];
+    const bool hidden = l + 1 < layers;
+    const std::string shape = "layer " + std::to_string(l) + " [" + std::to_string(in) + "->" + std::to_string(out) + "]";
+    dnnl::post_ops act;
+    if (hidden && !silu) {
+      act.append_eltwise(1.0f,
+                         config.activation == models::Activation::kRelu ? dnnl::algorithm::eltwise_relu
+                                                                        : dnnl::algorithm::eltwise_tanh,
+                         0.0f, 0.0f);
+    }
+    const memory::desc bias({1, out}, DataType::f32, Tag::ab);
+    forward.push_back(make(memory::desc({T, in}, DataType::f32, Tag::ab), memory::desc({in, out}, DataType::f32, Tag::ab),
+                           &bias, memory::desc({T, out}, DataType::f32, Tag::ab), act, "forward " + shape));
+    // dH = dA Wᵀ: the weights [in, out] read as [out, in].
+    backward_data.push_back(make(memory::desc({T, out}, DataType::f32, Tag::ab),
+                                 memory::desc({out, in}, DataType::f32, Tag::ba), nullptr,
+                                 memory::desc({T, in}, DataType::f32, Tag::ab), dnnl::post_ops(), "backward data " + shape));
+    // dW += Hᵀ dA: the inputs [T, in] read as [in, T], accumulated (sum post-op).
+    dnnl::post_ops sum;
+    sum.append_sum(1.0f);
+    backward_weights.push_back(make(memory::desc({in, T}, DataType::f32, Tag::ba),
+                                    memory::desc({T, out}, DataType::f32, Tag::ab), nullptr,
+                                    memory::desc({in, out}, DataType::f32, Tag::ab), sum, "backward weights " + shape));
+  }
+  w_mem.assign(static_cast<std::size_t>(k), {});
+  wt_mem.assign(static_cast<std::size_t>(k), {});
+  b_mem.assign(static_cast<std::size_t>(k), {});
+  for (int j = 0; j < k; ++j) {
+    for (int l = 0; l < layers; ++l) {
+      const memory::dim in = widths[l], out = widths[l + 1];
+      float* w = params[static_cast<std::size_t>(2 * l)].data() + static_cast<std::ptrdiff_t>(j) * in * out;
+      float* b = params[static_cast<std::size_t>(2 * l + 1)].data() + static_cast<std::ptrdiff_t>(j) * out;
+      w_mem[j].emplace_back(memory::desc({in, out}, DataType::f32, Tag::ab), engine, w);
+      wt_mem[j].emplace_back(memory::desc({out, in}, DataType::f32, Tag::ba), engine, w);
+      b_mem[j].emplace_back(memory::desc({1, out}, DataType::f32, Tag::ab), engine, b);
+    }
+  }
+}
+
+void NativeEngine::Impl::BuildWorker(Worker& w) {
+  const memory::dim T = tile;
+  const auto rows = static_cast<std::size_t>(tile);
+  auto view = [&](std::vector<float>& buffer, memory::dim r, memory::dim c, Tag tag) {
+    return memory(memory::desc({r, c}, DataType::f32, tag), engine, buffer.data());
+  };
+  w.stream = dnnl::stream(engine);
+  w.scratch_buffer.assign(scratch_bytes / sizeof(float) + 16, 0.0f);
+  w.scratch = memory(memory::desc({static_cast<memory::dim>(scratch_bytes)}, DataType::u8, Tag::a), engine,
+                     w.scratch_buffer.data());
+  for (const auto& p : params) w.grads.emplace_back(p.size(), 0.0f);
+  w.z.assign(static_cast<std::size_t>(stages), std::vector<float>(rows * kIn, 0.0f));
+  w.h.assign(static_cast<std::size_t>(stages), {});
+  w.a.assign(static_cast<std::size_t>(stages), {});
+  w.h_mem.assign(static_cast<std::size_t>(stages), {});
+  w.ht_mem.assign(static_cast<std::size_t>(stages), {});
+  w.a_mem.assign(static_cast<std::size_t>(stages), {});
+  for (int s = 0; s < stages; ++s) {
+    w.z_mem.push_back(view(w.z[s], T, kIn, Tag::ab));
+    w.zt_mem.push_back(view(w.z[s], kIn, T, Tag::ba));
+    for (int l = 0; l + 1 < layers; ++l) {
+      const memory::dim width = widths[l + 1];
+      w.h[s].emplace_back(rows * width, 0.0f);
+      w.h_mem[s].push_back(view(w.h[s].back(), T, width, Tag::ab));
+      w.ht_mem[s].push_back(view(w.h[s].back(), width, T, Tag::ba));
+      if (silu) {
+        w.a[s].emplace_back(rows * width, 0.0f);
+        w.a_mem[s].push_back(view(w.a[s].back(), T, width, Tag::ab));
+      }
+    }
+  }
+  w.kout.assign(rows * kOut, 0.0f);
+  w.kout_mem = view(w.kout, T, kOut, Tag::ab);
+  w.gsum.assign(rows * kOut, 0.0f);
+  w.dt.assign(rows, 0.0f);
+  w.y.assign(rows * kOut, 0.0f);
+  w.dg.assign(rows * kOut, 0.0f);
+  w.dk.assign(static_cast<std::size_t>(stages), std::vector<float>(rows * kOut, 0.0f));
+  for (int s = 0; s < stages; ++s) w.dk_mem.push_back(view(w.dk[s], T, kOut, Tag::ab));
+  for (int l = 0; l < layers; ++l) {
+    w.da.emplace_back(rows * widths[l + 1], 0.0f);
+    w.dh.emplace_back(rows * widths[l], 0.0f);
+    w.da_mem.push_back(view(w.da.back(), T, widths[l + 1], Tag::ab));
+    w.dh_mem.push_back(view(w.dh.back(), T, widths[l], Tag::ab));
+  }
+  w.dw_mem.assign(static_cast<std::size_t>(k), {});
+  for (int j = 0; j < k; ++j) {
+    for (int l = 0; l < layers; ++l) {
+      const memory::dim in = widths[l], out = widths[l + 1];
+      float* dw = w.grads[static_cast<std::size_t>(2 * l)].data() + static_cast<std::ptrdiff_t>(j) * in * out;
+      w.dw_mem[j].emplace_back(memory::desc({in, out}, DataType::f32, Tag::ab), engine, dw);
+    }
+  }
+}
+
+// The tile's stage-0 inputs, dt and targets (rows past the batch: zeros, dt = 0).
+void NativeEngine::Impl::LoadTile(Worker& w, long first) {
+  std::memcpy(w.z[0].data(), x0.data() + first * kIn, sizeof(float) * static_cast<std::size_t>(tile) * kIn);
+  std::memcpy(w.dt.data(), dt.data() + first, sizeof(float) * static_cast<std::size_t>(tile));
+  std::memcpy(w.y.data(), y.data() + first * kOut, sizeof(float) * static_cast<std::size_t>(tile) * kOut);
+}
+
+void NativeEngine::Impl::Activate(Worker& w, int s, int l) {
+  if (!silu) return;
+  const float* a = w.a[s][l].data();
+  float* h = w.h[s][l].data();
+  const std::size_t n = static_cast<std::size_t>(tile) * widths[l + 1];
+  for (std::size_t i = 0; i < n; ++i) h[i] = a[i] * Sigmoid(a[i]);
+}
+
+// The forward pass of basis j over the loaded tile: w.gsum = G [T, 6]. Every stage has
+// its own activation buffers, so after it they hold what the backward pass needs.
+void NativeEngine::Impl::Forward(Worker& w, int j, bool /*keep*/) {
+  const int T = tile;
+  std::fill(w.gsum.begin(), w.gsum.end(), 0.0f);
+  for (int s = 0; s < stages; ++s) {
+    if (s > 0) {
+      // z_s = z_0 + c dt k_{s−1} on the state columns; the command columns stay.
+      const float c = input_coef[static_cast<std::size_t>(s)];
+      const float* z0 = w.z[0].data();
+      float* z = w.z[s].data();
+      for (int r = 0; r < T; ++r) {
+        const float step = c * w.dt[r];
+        for (int m = 0; m < kOut; ++m) z[r * kIn + m] = z0[r * kIn + m] + step * w.kout[r * kOut + m];
+        z[r * kIn + 6] = z0[r * kIn + 6];
+        z[r * kIn + 7] = z0[r * kIn + 7];
+      }
+    }
+    for (int l = 0; l < layers; ++l) {
+      const bool last = l + 1 == layers;
+      const memory& src = l == 0 ? w.z_mem[s] : w.h_mem[s][l - 1];
+      const memory& dst = last ? w.kout_mem : (silu ? w.a_mem[s][l] : w.h_mem[s][l]);
+      Execute(forward[l], w.stream,
+              {{DNNL_ARG_SRC, src.get()},
+               {DNNL_ARG_WEIGHTS, w_mem[j][l].get()},
+               {DNNL_ARG_BIAS, b_mem[j][l].get()},
+               {DNNL_ARG_DST, dst.get()},
+               {DNNL_ARG_SCRATCHPAD, w.scratch.get()}});
+      if (!last) Activate(w, s, l);
+    }
+    const float c = combine[static_cast<std::size_t>(s)];
+    for (int i = 0; i < T * kOut; ++i) w.gsum[i] += c * w.kout[i];
+  }
+  for (int r = 0; r < T; ++r) {
+    const float step = combine_scale * w.dt[r];
+    for (int m = 0; m < kOut; ++m) w.gsum[r * kOut + m] *= step;
+  }
+}
+
+// The backward pass of basis j over the tile Forward just ran, from w.dg = dL/dG [T, 6]:
+// adds dL/dW and dL/db to the worker's gradients.
+void NativeEngine::Impl::Backward(Worker& w, int j) {
+  const int T = tile;
+  for (int s = 0; s < stages; ++s) {
+    const float c = combine[static_cast<std::size_t>(s)] * combine_scale;
+    float* dk = w.dk[s].data();
+    for (int r = 0; r < T; ++r) {
+      const float step = c * w.dt[r];
+      for (int m = 0; m < kOut; ++m) dk[r * kOut + m] = step * w.dg[r * kOut + m];
+    }
+  }
+  for (int s = stages - 1; s >= 0; --s) {
+    for (int l = layers - 1; l >= 0; --l) {
+      const int out = widths[l + 1], in = widths[l];
+      const bool last = l + 1 == layers;
+      const memory& da = last ? w.dk_mem[s] : w.da_mem[l];
+      const float* da_ptr = last ? w.dk[s].data() : w.da[l].data();
+      const memory& input_t = l == 0 ? w.zt_mem[s] : w.ht_mem[s][l - 1];
+      Execute(backward_weights[l], w.stream,
+              {{DNNL_ARG_SRC, input_t.get()},
+               {DNNL_ARG_WEIGHTS, da.get()},
+               {DNNL_ARG_DST, w.dw_mem[j][l].get()},
+               {DNNL_ARG_SCRATCHPAD, w.scratch.get()}});
+      float* db = w.grads[static_cast<std::size_t>(2 * l + 1)].data() + static_cast<std::ptrdiff_t>(j) * out;
+      for (int r = 0; r < T; ++r) {
+        const float* row = da_ptr + static_cast<std::ptrdiff_t>(r) * out;
+        for (int o = 0; o < out; ++o) db[o] += row[o];
+      }
+      if (l == 0 && s == 0) break;  // the data do not need a gradient
+      Execute(backward_data[l], w.stream,
+              {{DNNL_ARG_SRC, da.get()},
+               {DNNL_ARG_WEIGHTS, wt_mem[j][l].get()},
+               {DNNL_ARG_DST, w.dh_mem[l].get()},
+               {DNNL_ARG_SCRATCHPAD, w.scratch.get()}});
+      if (l > 0) {
+        // dA_{l−1} = dH_l ⊙ act'(A_{l−1}).
+        const std::size_t n = static_cast<std::size_t>(T) * in;
+        const float* dh = w.dh[l].data();
+        const float* h = w.h[s][l - 1].data();
+        float* prev = w.da[l - 1].data();
+        switch (config.activation) {
+          case models::Activation::kRelu:
+            for (std::size_t i = 0; i < n; ++i) prev[i] = h[i] > 0.0f ? dh[i] : 0.0f;
+            break;
+          case models::Activation::kTanh:
+            for (std::size_t i = 0; i < n; ++i) prev[i] = dh[i] * (1.0f - h[i] * h[i]);
+            break;
+          case models::Activation::kSilu: {
+            const float* a = w.a[s][l - 1].data();
+            for (std::size_t i = 0; i < n; ++i) {
+              const float sg = Sigmoid(a[i]);
+              prev[i] = dh[i] * (sg + a[i] * sg * (1.0f - sg));
+            }
+            break;
+          }
+        }
+      }
+    }
+    if (s > 0) {
+      // z_s = z_0 + c dt k_{s−1}: dk_{s−1} += c dt dz_s (state columns).
+      const float c = input_coef[static_cast<std::size_t>(s)];
+      const float* dz = w.dh[0].data();
+      float* dk = w.dk[s - 1].data();
+      for (int r = 0; r < T; ++r) {
+        const float step = c * w.dt[r];
+        for (int m = 0; m < kOut; ++m) dk[r * kOut + m] += step * dz[r * kIn + m];
+      }
+    }
+  }
+}
+
+// body(worker, item) for items 0..n−1, split into one contiguous range per worker.
+template <typename Body>
+void NativeEngine::Impl::ForEachItem(int num_items, Body&& body) {
+  const int n_workers = static_cast<int>(workers.size());
+  pool->ParallelFor(n_workers, [&](int wi) {
+    ScopedOneOmpThread one_thread;
+    const int begin = static_cast<int>(static_cast<long>(num_items) * wi / n_workers);
+    const int end = static_cast<int>(static_cast<long>(num_items) * (wi + 1) / n_workers);
+    for (int item = begin; item < end; ++item) body(workers[static_cast<std::size_t>(wi)], item);
+  });
+}
+
+// The ridge solve of every function, the loss and dL/dG (see the top of this file).
+void NativeEngine::Impl::SolveAndLossGradients(int functions, int points) {
+  const int n = options.example_points;
+  const int m = points - n;
+  const double scale = 2.0 / (static_cast<double>(functions) * m * kOut);
+  const auto P = static_cast<std::size_t>(padded_points);
+  std::fill(dg.begin(), dg.end(), 0.0f);
+  double loss = 0.0;
+  auto gat = [&](int j, std::size_t p, int c) { return static_cast<double>(g[j * P * kOut + p * kOut + c]); };
+  for (int b = 0; b < functions; ++b) {
+    const std::size_t first = static_cast<std::size_t>(b) * points;
+    Eigen::MatrixXd a = Eigen::MatrixXd::Zero(k, k);
+    Eigen::VectorXd f = Eigen::VectorXd::Zero(k);
+    for (int i = 0; i < n; ++i) {
+      const std::size_t p = first + i;
+      for (int c = 0; c < kOut; ++c) {
+        for (int j = 0; j < k; ++j) {
+          const double gj = gat(j, p, c);
+          f(j) += gj * y[p * kOut + c];
+          for (int l = 0; l <= j; ++l) a(j, l) += gj * gat(l, p, c);
+        }
+      }
+    }
+    for (int j = 0; j < k; ++j) {
+      for (int l = 0; l < j; ++l) a(l, j) = a(j, l);
+    }
+    a /= n;
+    f /= n;
+    a.diagonal().array() += options.model.ridge_lambda;
+    const Eigen::PartialPivLU<Eigen::MatrixXd> lu(a);
+    const Eigen::VectorXd alpha = lu.solve(f);
+    if (!alpha.allFinite()) {
+      throw TrainingError("native engine: the ridge solve of function " + std::to_string(b) +
+                          " of the batch gave non-finite coefficients (basis increments or Gram matrix not finite)");
+    }
+    Eigen::VectorXd dalpha = Eigen::VectorXd::Zero(k);
+    for (int q = n; q < points; ++q) {
+      const std::size_t p = first + q;
+      for (int c = 0; c < kOut; ++c) {
+        double pred = 0.0;
+        for (int j = 0; j < k; ++j) pred += alpha(j) * gat(j, p, c);
+        const double e = pred - y[p * kOut + c];
+        const double wc = weights[static_cast<std::size_t>(c)];
+        loss += wc * e * e;
+        const double dpred = scale * wc * e;
+        for (int j = 0; j < k; ++j) {
+          dg[j * P * kOut + p * kOut + c] = static_cast<float>(alpha(j) * dpred);
+          dalpha(j) += dpred * gat(j, p, c);
+        }
+      }
+    }
+    const Eigen::VectorXd v = lu.solve(dalpha);
+    for (int i = 0; i < n; ++i) {
+      const std::size_t p = first + i;
+      for (int c = 0; c < kOut; ++c) {
+        double pred = 0.0, vg = 0.0;
+        for (int j = 0; j < k; ++j) {
+          pred += alpha(j) * gat(j, p, c);
+          vg += v(j) * gat(j, p, c);
+        }
+        const double r = y[p * kOut + c] - pred;
+        for (int j = 0; j < k; ++j) dg[j * P * kOut + p * kOut + c] = static_cast<float>((v(j) * r - alpha(j) * vg) / n);
+      }
+    }
+  }
+  workers[0].loss = loss / (static_cast<double>(functions) * m * kOut);
+}
+
+NativeEngine::NativeEngine(const TrainerOptions& options, int tile_rows) {
+  std::string error;
+  if (!options.IsValid(&error)) throw std::invalid_argument(error);
+  if (options.loss.horizon_steps > 1) {
+    throw TrainingError("the native training engine supports only the one-step loss: loss.horizon_steps = " +
+                        std::to_string(options.loss.horizon_steps) + " needs engine: libtorch");
+  }
+  if (options.bf16_matmuls) {
+    throw TrainingError("the native training engine trains in fp32 only: bf16_matmuls = true needs engine: libtorch");
+  }
+  impl_ = std::make_unique<Impl>(options, tile_rows);
+}
+
+NativeEngine::~NativeEngine() = default;
+
+int NativeEngine::num_tensors() const { return static_cast<int>(impl_->params.size()); }
+
+std::vector<long> NativeEngine::TensorSizes(int tensor) const {
+  const int l = tensor / 2;
+  const long in = impl_->widths[l], out = impl_->widths[l + 1];
+  return tensor % 2 == 0 ? std::vector<long>{impl_->k, in, out} : std::vector<long>{impl_->k, 1, out};
+}
+std::vector<float>& NativeEngine::parameter(int tensor) { return impl_->params.at(static_cast<std::size_t>(tensor)); }
+const std::vector<float>& NativeEngine::parameter(int tensor) const {
+  return impl_->params.at(static_cast<std::size_t>(tensor));
+}
+const std::vector<float>& NativeEngine::gradient(int tensor) const {
+  return impl_->grads.at(static_cast<std::size_t>(tensor));
+}
+long NativeEngine::adam_step() const { return impl_->adam_step; }
+void NativeEngine::set_adam_step(long step) { impl_->adam_step = step; }
+std::vector<float>& NativeEngine::exp_avg(int tensor) { return impl_->m1.at(static_cast<std::size_t>(tensor)); }
+std::vector<float>& NativeEngine::exp_avg_sq(int tensor) { return impl_->m2.at(static_cast<std::size_t>(tensor)); }
+int NativeEngine::num_threads() const { return static_cast<int>(impl_->workers.size()); }
+int NativeEngine::tile_rows() const { return impl_->tile; }
+std::vector<std::string> NativeEngine::MatmulImplementations() const { return impl_->impl_info; }
+
+double NativeEngine::LossAndGradients(const float* batch, int functions, int points) {
+  Impl& e = *impl_;
+  const bool fe = e.config.kind == models::ModelKind::kFunctionEncoder;
+  if (functions < 1 || points < 1 || (fe && points <= e.options.example_points)) {
+    throw std::invalid_argument("NativeEngine::LossAndGradients: " + std::to_string(functions) + " functions x " +
+                                std::to_string(points) + " points (FE needs more than example_points = " +
+                                std::to_string(e.options.example_points) + " per function)");
+  }
+  const long P = static_cast<long>(functions) * points;
+  const long tiles = (P + e.tile - 1) / e.tile;
+  const long padded = tiles * e.tile;
+  e.total_points = P;
+  if (padded != e.padded_points) {
+    e.padded_points = padded;
+    e.x0.assign(static_cast<std::size_t>(padded) * kIn, 0.0f);
+    e.dt.assign(static_cast<std::size_t>(padded), 0.0f);
+    e.y.assign(static_cast<std::size_t>(padded) * kOut, 0.0f);
+    e.g.assign(static_cast<std::size_t>(e.k) * padded * kOut, 0.0f);
+    e.dg.assign(static_cast<std::size_t>(e.k) * padded * kOut, 0.0f);
+  }
+  for (long p = 0; p < P; ++p) {
+    const float* row = batch + p * kPackedColumns;
+    float* x = e.x0.data() + p * kIn;
+    x[0] = x[1] = x[2] = 0.0f;  // pose invariance: the networks see [0, 0, 0, vx, vy, wz]
+    for (int c = 3; c < 8; ++c) x[c] = row[c];
+    e.dt[static_cast<std::size_t>(p)] = row[8];
+    for (int c = 0; c < kOut; ++c) e.y[static_cast<std::size_t>(p) * kOut + c] = row[9 + c];
+  }
+  for (auto& w : e.workers) {
+    for (auto& grad : w.grads) std::fill(grad.begin(), grad.end(), 0.0f);
+    w.loss = 0.0;
+  }
+  const int items = static_cast<int>(tiles) * e.k;
+  const auto Pp = static_cast<std::size_t>(padded);
+  if (fe) {
+    e.ForEachItem(items, [&](Impl::Worker& w, int item) {
+      const int j = item / static_cast<int>(tiles);
+      const long first = static_cast<long>(item % tiles) * e.tile;
+      e.LoadTile(w, first);
+      e.Forward(w, j, false);
+      std::memcpy(e.g.data() + (j * Pp + static_cast<std::size_t>(first)) * kOut, w.gsum.data(),
+                  sizeof(float) * static_cast<std::size_t>(e.tile) * kOut);
+    });
+    e.SolveAndLossGradients(functions, points);
+    e.ForEachItem(items, [&](Impl::Worker& w, int item) {
+      const int j = item / static_cast<int>(tiles);
+      const long first = static_cast<long>(item % tiles) * e.tile;
+      e.LoadTile(w, first);
+      e.Forward(w, j, true);
+      std::memcpy(w.dg.data(), e.dg.data() + (j * Pp + static_cast<std::size_t>(first)) * kOut,
+                  sizeof(float) * static_cast<std::size_t>(e.tile) * kOut);
+      e.Backward(w, j);
+    });
+  } else {
+    // A neural ODE scores every point by itself: one pass, the loss gradient per tile.
+    const double scale = 2.0 / (static_cast<double>(P) * kOut);
+    e.ForEachItem(items, [&](Impl::Worker& w, int item) {
+      const int j = item / static_cast<int>(tiles);
+      const long first = static_cast<long>(item % tiles) * e.tile;
+      e.LoadTile(w, first);
+      e.Forward(w, j, true);
+      const long valid = std::min<long>(e.tile, P - first);
+      std::fill(w.dg.begin(), w.dg.end(), 0.0f);
+      for (long r = 0; r < valid; ++r) {
+        for (int c = 0; c < kOut; ++c) {
+          const auto i = static_cast<std::size_t>(r * kOut + c);
+          const double err = static_cast<double>(w.gsum[i]) - w.y[i];
+          const double wc = e.weights[static_cast<std::size_t>(c)];
+          w.loss += wc * err * err;
+          w.dg[i] = static_cast<float>(scale * wc * err);
+        }
+      }
+      e.Backward(w, j);
+    });
+  }
+  double loss = 0.0;
+  for (std::size_t t = 0; t < e.params.size(); ++t) {
+    auto& total = e.grads[t];
+    std::copy(e.workers[0].grads[t].begin(), e.workers[0].grads[t].end(), total.begin());
+    for (std::size_t wi = 1; wi < e.workers.size(); ++wi) {
+      const auto& part = e.workers[wi].grads[t];
+      for (std::size_t i = 0; i < total.size(); ++i) total[i] += part[i];
+    }
+  }
+  for (const auto& w : e.workers) loss += w.loss;
+  if (!fe) loss /= static_cast<double>(P) * kOut;
+  if (!std::isfinite(loss)) {
+    std::ostringstream message;
+    message << "native engine: the training loss is " << (std::isnan(loss) ? std::string("NaN") : std::to_string(loss));
+    throw TrainingError(message.str());
+  }
+  return loss;
+}
+
+double NativeEngine::ClipGradients(double max_norm) {
+  // As clip_grad_norm_: the 2-norm of the per-tensor 2-norms, one float coefficient for all.
+  double sum = 0.0;
+  for (const auto& grad : impl_->grads) {
+    double s = 0.0;
+    for (const float v : grad) s += static_cast<double>(v) * v;
+    const auto norm = static_cast<float>(std::sqrt(s));
+    sum += static_cast<double>(norm) * norm;
+  }
+  const auto total = static_cast<float>(std::sqrt(sum));
+  const float coef = std::min(1.0f, static_cast<float>(max_norm / (static_cast<double>(total) + 1e-6)));
+  if (coef < 1.0f) {
+    for (auto& grad : impl_->grads) {
+      for (float& v : grad) v *= coef;
+    }
+  }
+  return total;
+}
+
+void NativeEngine::AdamStep() {
+  Impl& e = *impl_;
+  constexpr double kBeta1 = 0.9, kBeta2 = 0.999, kEps = 1e-8;
+  ++e.adam_step;
+  const double bias1 = 1.0 - std::pow(kBeta1, static_cast<double>(e.adam_step));
+  const double bias2 = 1.0 - std::pow(kBeta2, static_cast<double>(e.adam_step));
+  const auto step_size = static_cast<float>(e.options.learning_rate / bias1);
+  const auto sqrt_bias2 = static_cast<float>(std::sqrt(bias2));
+  const auto b1 = static_cast<float>(kBeta1), b2 = static_cast<float>(kBeta2);
+  const auto one_minus_b1 = static_cast<float>(1.0 - kBeta1), one_minus_b2 = static_cast<float>(1.0 - kBeta2);
+  const auto eps = static_cast<float>(kEps);
+  for (std::size_t t = 0; t < e.params.size(); ++t) {
+    float* p = e.params[t].data();
+    const float* g = e.grads[t].data();
+    float* m = e.m1[t].data();
+    float* v = e.m2[t].data();
+    const std::size_t n = e.params[t].size();
+    for (std::size_t i = 0; i < n; ++i) {
+      m[i] = m[i] * b1 + one_minus_b1 * g[i];
+      v[i] = v[i] * b2 + one_minus_b2 * (g[i] * g[i]);
+      const float denom = std::sqrt(v[i]) / sqrt_bias2 + eps;
+      p[i] = p[i] - step_size * (m[i] / denom);
+    }
+  }
+}
+
+models::BasisSet NativeEngine::Export() const {
+  const Impl& e = *impl_;
+  std::vector<models::MlpWeights> bases(static_cast<std::size_t>(e.k));
+  for (int j = 0; j < e.k; ++j) {
+    auto& mlp = bases[static_cast<std::size_t>(j)];
+    mlp.activation = e.config.activation;
+    for (int l = 0; l < e.layers; ++l) {
+      const int in = e.widths[l], out = e.widths[l + 1];
+      const float* w = e.params[static_cast<std::size_t>(2 * l)].data() + static_cast<std::ptrdiff_t>(j) * in * out;
+      const float* b = e.params[static_cast<std::size_t>(2 * l + 1)].data() + static_cast<std::ptrdiff_t>(j) * out;
+      models::DenseLayer layer;
+      layer.weight.resize(out, in);  // [out, in]
+      for (int o = 0; o < out; ++o) {
+        for (int i = 0; i < in; ++i) layer.weight(o, i) = w[i * out + o];
+      }
+      layer.bias = Eigen::Map<const Eigen::VectorXf>(b, out);
+      mlp.layers.push_back(std::move(layer));
+    }
+  }
+  return models::BasisSet(e.config, std::move(bases));
+}
+
+double NativeEngine::MinimalFlopsPerStep(int functions, int points) const {
+  const Impl& e = *impl_;
+  double per_eval = 0.0;  // multiply-adds of one MLP forward
+  for (int l = 0; l < e.layers; ++l) per_eval += static_cast<double>(e.widths[l]) * e.widths[l + 1];
+  const double evals = static_cast<double>(functions) * points * e.k * e.stages;
+  // forward + backward weights + backward data (no input gradient at the first layer of stage 0)
+  const double first = static_cast<double>(e.widths[0]) * e.widths[1];
+  return 2.0 * (3.0 * per_eval * evals - first * static_cast<double>(functions) * points * e.k);
+}
+
+double NativeEngine::FlopsPerStep(int functions, int points) const {
+  const Impl& e = *impl_;
+  const long P = static_cast<long>(functions) * points;
+  const long padded = (P + e.tile - 1) / e.tile * e.tile;
+  double per_eval = 0.0;
+  for (int l = 0; l < e.layers; ++l) per_eval += static_cast<double>(e.widths[l]) * e.widths[l + 1];
+  const double recompute = e.config.kind == models::ModelKind::kFunctionEncoder ? 1.0 : 0.0;
+  const double evals = static_cast<double>(padded) * e.k * e.stages;
+  const double first = static_cast<double>(e.widths[0]) * e.widths[1];
+  return 2.0 * ((3.0 + recompute) * per_eval * evals - first * static_cast<double>(padded) * e.k);
+}
+
+}  // namespace terrafe::train

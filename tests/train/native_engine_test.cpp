@@ -1,0 +1,317 @@
+// Parity of the native training engine with the LibTorch trainer: gradients against
+// autograd, one step of clipping + Adam, 100-step loss curves, checkpoints both ways.
+#include "terrafe/train/native_engine.h"
+#include "test_support.h"
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <string>
+#include <tuple>
+
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include "multistep_loss.h"
+#include "native/torch_bridge.h"
+#include "terrafe/core/body_frame.h"
+#include "terrafe/core/rng.h"
+#include "terrafe/models/checkpoint.h"
+#include "terrafe/train/checkpoint_io.h"
+#include "terrafe/train/evaluate.h"
+#include "terrafe/train/metrics_csv.h"
+#include "torch_networks.h"
+
+namespace terrafe::train {
+namespace {
+
+namespace fs = std::filesystem;
+using models::Activation;
+using models::Integrator;
+using models::ModelKind;
+
+// Transitions of a smooth synthetic vehicle (a first-order lag toward the command with a
+// per-terrain gain), one Euler-free exact-enough step in double.
+std::vector<data::Transition> Terrain(double a, int n, std::uint64_t seed) {
+  Rng rng(seed);
+  std::vector<data::Transition> out;
+  for (int i = 0; i < n; ++i) {
+    data::Transition t;
+    t.state = {rng.Uniform(-1, 1), rng.Uniform(-1, 1), rng.Uniform(-3, 3), rng.Uniform(0, 3), rng.Uniform(-0.4, 0.4),
+               rng.Uniform(-1, 1)};
+    t.command = {rng.Uniform(0, 4), rng.Uniform(-1, 1)};
+    t.dt = rng.Uniform(0.08, 0.12);
+    const double vx = t.state[kVx], vy = t.state[kVy], wz = t.state[kWz];
+    t.delta = {vx * t.dt, vy * t.dt, wz * t.dt, a * (t.command[0] - vx) * t.dt, -a * vy * t.dt + 0.1 * vx * wz * t.dt,
+               a * (t.command[1] - wz) * t.dt};
+    out.push_back(t);
+  }
+  return out;
+}
+
+TrainerOptions Tiny(ModelKind kind, Activation activation, Integrator integrator) {
+  TrainerOptions options;
+  options.model.kind = kind;
+  options.model.num_bases = kind == ModelKind::kFunctionEncoder ? 3 : 1;
+  options.model.hidden = kind == ModelKind::kFunctionEncoder ? std::vector<int>{16, 12} : std::vector<int>{20, 16};
+  options.model.activation = activation;
+  options.model.integrator = integrator;
+  options.functions_per_batch = 3;
+  options.example_points = 5;
+  options.query_points = 9;
+  options.num_threads = 2;
+  options.seed = 7;
+  return options;
+}
+
+// A batch [B, points, 15] of packed transitions, function f from terrain a = 0.5 + f.
+std::vector<float> Batch(const TrainerOptions& options) {
+  const int points = options.example_points + options.query_points;
+  std::vector<float> batch;
+  for (int f = 0; f < options.functions_per_batch; ++f) {
+    const auto rows = PackTransitionRows(Terrain(0.5 + f, points, 100 + static_cast<std::uint64_t>(f)));
+    batch.insert(batch.end(), rows.begin(), rows.end());
+  }
+  return batch;
+}
+
+// The LibTorch trainer's one-step loss of `batch` (trainer.cpp, one-step branch).
+torch::Tensor TorchLoss(const models::torch_impl::BasisNetwork& network, const TrainerOptions& options,
+                        const std::vector<float>& batch_rows) {
+  const long b = options.functions_per_batch;
+  const long points = options.example_points + options.query_points;
+  const auto batch =
+      torch::from_blob(const_cast<float*>(batch_rows.data()), {b, points, kPackedColumns}, torch::kFloat32).clone();
+  const auto flat = batch.reshape({b * points, kPackedColumns});
+  const auto g = network->Increments(flat.slice(1, 0, 6), flat.slice(1, 6, 8), flat.slice(1, 8, 9).reshape({-1}))
+                     .reshape({options.model.num_bases, b, points, kStateDim});
+  const auto dx = batch.slice(2, 9, 15);
+  if (options.model.kind == ModelKind::kNeuralOde) return OneStepLoss(g[0], dx, options.loss);
+  const long n = options.example_points;
+  const auto alpha =
+      models::torch_impl::FitCoefficients(g.slice(2, 0, n), dx.slice(1, 0, n), options.model.ridge_lambda);
+  const auto prediction = models::torch_impl::CombineBases(alpha, g.slice(2, n, points));
+  return OneStepLoss(prediction, dx.slice(1, n, points), options.loss);
+}
+
+// max |a − b| / max |b| over one tensor.
+double RelativeError(const std::vector<float>& a, const torch::Tensor& reference) {
+  const auto ref = reference.contiguous();
+  const float* r = ref.data_ptr<float>();
+  double diff = 0.0, scale = 0.0;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    diff = std::max(diff, std::abs(static_cast<double>(a[i]) - r[i]));
+    scale = std::max(scale, std::abs(static_cast<double>(r[i])));
+  }
+  return scale > 0 ? diff / scale : diff;
+}
+
+using GradientCase = std::tuple<ModelKind, Activation, Integrator>;
+
+class NativeGradients : public ::testing::TestWithParam<GradientCase> {};
+
+// dL/dθ of the native engine equals LibTorch autograd within 1e-4 (max-abs error over a
+// tensor relative to its largest entry), for every parameter tensor; the loss within 1e-5.
+TEST_P(NativeGradients, EqualLibTorchAutogradWithin1e4Relative) {
+  const auto [kind, activation, integrator] = GetParam();
+  TrainerOptions options = Tiny(kind, activation, integrator);
+  options.loss.component_weights = {1.0, 0.5, 2.0, 1.0, 1.5, 1.0};  // the weighted loss path too
+  torch::manual_seed(3);
+  models::torch_impl::BasisNetwork network(options.model);
+  // Larger weights than nn.Linear's default: the activations leave their linear range.
+  {
+    torch::NoGradGuard no_grad;
+    for (auto& p : network->parameters()) p.mul_(2.5);
+  }
+  const auto batch = Batch(options);
+  const auto loss = TorchLoss(network, options, batch);
+  loss.backward();
+
+  // Tiles of 16 rows: several tiles per basis, the last one padded.
+  NativeEngine engine(options, 16);
+  CopyFromTorch(network, nullptr, engine);
+  const double native_loss = engine.LossAndGradients(batch.data(), options.functions_per_batch,
+                                                     options.example_points + options.query_points);
+  EXPECT_NEAR(native_loss, loss.item<double>(), 1e-5 * std::abs(loss.item<double>()));
+  const auto params = network->parameters();
+  ASSERT_EQ(static_cast<int>(params.size()), engine.num_tensors());
+  for (int i = 0; i < engine.num_tensors(); ++i) {
+    const auto& grad = params[static_cast<std::size_t>(i)].grad();
+    EXPECT_GT(grad.abs().max().item<double>(), 0.0) << "tensor " << i;
+    EXPECT_LT(RelativeError(engine.gradient(i), grad), 1e-4) << "tensor " << i << " (weight_/bias_ " << i / 2 << ")";
+  }
+}
+
+std::string CaseName(const ::testing::TestParamInfo<GradientCase>& info) {
+  const auto [kind, activation, integrator] = info.param;
+  return std::string(kind == ModelKind::kFunctionEncoder ? "Fe" : "Node") + "_" + models::ToString(activation) + "_" +
+         models::ToString(integrator);
+}
+
+INSTANTIATE_TEST_SUITE_P(AllModels, NativeGradients,
+                         ::testing::Combine(::testing::Values(ModelKind::kFunctionEncoder, ModelKind::kNeuralOde),
+                                            ::testing::Values(Activation::kRelu, Activation::kTanh, Activation::kSilu),
+                                            ::testing::Values(Integrator::kRk4, Integrator::kEuler)),
+                         CaseName);
+
+// One training step with clipping active: the parameters and Adam moments after
+// LossAndGradients + ClipGradients + AdamStep equal LibTorch's (zero_grad, backward,
+// clip_grad_norm_, Adam::step) within 1e-5 relative; the returned norms agree.
+TEST(NativeEngine, ClippedAdamStepsEqualLibTorch) {
+  TrainerOptions options = Tiny(ModelKind::kFunctionEncoder, Activation::kRelu, Integrator::kRk4);
+  options.grad_clip_norm = 1e-3;  // far below the gradient norm: clipping scales every step
+  torch::manual_seed(5);
+  models::torch_impl::BasisNetwork network(options.model);
+  torch::optim::Adam adam(network->parameters(), torch::optim::AdamOptions(options.learning_rate));
+  NativeEngine engine(options, 32);
+  CopyFromTorch(network, &adam, engine);
+  const auto batch = Batch(options);
+  const int points = options.example_points + options.query_points;
+  for (int step = 0; step < 3; ++step) {
+    adam.zero_grad();
+    TorchLoss(network, options, batch).backward();
+    const double torch_norm = torch::nn::utils::clip_grad_norm_(network->parameters(), options.grad_clip_norm);
+    adam.step();
+    engine.LossAndGradients(batch.data(), options.functions_per_batch, points);
+    const double native_norm = engine.ClipGradients(options.grad_clip_norm);
+    engine.AdamStep();
+    EXPECT_NEAR(native_norm, torch_norm, 1e-5 * torch_norm) << "step " << step;
+    ASSERT_GT(torch_norm, 10 * options.grad_clip_norm);
+  }
+  EXPECT_EQ(engine.adam_step(), 3);
+  const auto params = network->parameters();
+  for (int i = 0; i < engine.num_tensors(); ++i) {
+    EXPECT_LT(RelativeError(engine.parameter(i), params[static_cast<std::size_t>(i)].detach()), 1e-5) << "tensor " << i;
+  }
+}
+
+// Training runs through Train(): the same batches, seeds, checkpoints and metrics.
+class NativeTraining : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    out_ = terrafe::testing::TempRoot() /
+           ("terrafe_native_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
+    fs::remove_all(out_);
+    int seed = 0;
+    for (double a : {0.6, 1.4, 2.6}) {
+      SceneData scene;
+      scene.scene = "a" + std::to_string(a);
+      scene.train = Terrain(a, 300, ++seed);
+      scene.test = Terrain(a, 100, ++seed);
+      scenes_.push_back(scene);
+    }
+    eval_.push_back({"heldout", "interpolation", Terrain(2.0, 200, 99)});
+  }
+  void TearDown() override { fs::remove_all(out_); }
+
+  static TrainerOptions Options(ModelKind kind, TrainEngine engine) {
+    TrainerOptions options = Tiny(kind, Activation::kRelu, Integrator::kRk4);
+    options.model.hidden = {24, 24};
+    options.functions_per_batch = 4;
+    options.example_points = 20;
+    options.query_points = 40;
+    options.steps = 100;
+    options.learning_rate = 3e-3;
+    options.eval_every = 1;  // every step's loss in metrics.csv
+    options.checkpoint_every = 50;
+    options.eval_examples = 20;
+    options.eval_max_queries = 50;
+    options.num_threads = 2;
+    options.engine = engine;
+    return options;
+  }
+
+  std::vector<double> LossCurve(const fs::path& dir) {
+    std::vector<double> curve;
+    for (const auto& row : ReadMetricsCsv(dir / "metrics.csv").rows) curve.push_back(row.at(2));
+    return curve;
+  }
+
+  void ExpectSameCurve(const std::vector<double>& native, const std::vector<double>& reference, double tolerance) {
+    ASSERT_EQ(native.size(), reference.size());
+    double worst = 0.0;
+    for (std::size_t i = 0; i < native.size(); ++i) {
+      worst = std::max(worst, std::abs(native[i] - reference[i]) / std::abs(reference[i]));
+    }
+    EXPECT_LT(worst, tolerance);
+    EXPECT_LT(reference.back(), 0.5 * reference.front());  // it trained
+  }
+
+  fs::path out_;
+  std::vector<SceneData> scenes_;
+  std::vector<EvalSet> eval_;
+};
+
+// 100 steps from the same initialisation: every step's loss within 1e-3 relative.
+TEST_F(NativeTraining, FunctionEncoderLossCurveEqualsLibTorchOver100Steps) {
+  Train(Options(ModelKind::kFunctionEncoder, TrainEngine::kLibTorch), scenes_, eval_, out_ / "torch", false);
+  Train(Options(ModelKind::kFunctionEncoder, TrainEngine::kNative), scenes_, eval_, out_ / "native", false);
+  ExpectSameCurve(LossCurve(out_ / "native"), LossCurve(out_ / "torch"), 1e-3);
+}
+
+TEST_F(NativeTraining, NeuralOdeLossCurveEqualsLibTorchOver100Steps) {
+  Train(Options(ModelKind::kNeuralOde, TrainEngine::kLibTorch), scenes_, eval_, out_ / "torch", false);
+  Train(Options(ModelKind::kNeuralOde, TrainEngine::kNative), scenes_, eval_, out_ / "native", false);
+  ExpectSameCurve(LossCurve(out_ / "native"), LossCurve(out_ / "torch"), 1e-3);
+}
+
+// The checkpoint a native run writes loads through the LibTorch loader, evaluates to
+// the very MSE the run recorded (computed from the engine's own weights), and a
+// LibTorch run resumes it (weights and Adam state) on the native curve.
+TEST_F(NativeTraining, CheckpointLoadsThroughLibTorchAndResumesWithEitherEngine) {
+  auto native = Options(ModelKind::kFunctionEncoder, TrainEngine::kNative);
+  const auto summary = Train(native, scenes_, eval_, out_ / "native", false);
+  const auto loaded = LoadCheckpoint(out_ / "native");
+  OneStepOptions eval_options;
+  eval_options.num_examples = native.eval_examples;
+  eval_options.max_queries = native.eval_max_queries;
+  eval_options.seed = native.seed * 1000003ULL;
+  EXPECT_EQ(EvaluateOneStep(loaded.bases, eval_[0].transitions, eval_options).mse, summary.final_mse.at(0).second);
+  EXPECT_EQ(loaded.manifest.training.value("engine", std::string()), "native");
+
+  // Half natively, the rest in LibTorch from the native checkpoint.
+  auto half = native;
+  half.steps = 50;
+  Train(half, scenes_, eval_, out_ / "mixed", false);
+  auto rest = native;
+  rest.engine = TrainEngine::kLibTorch;
+  Train(rest, scenes_, eval_, out_ / "mixed", false);
+  ExpectSameCurve(LossCurve(out_ / "mixed"), LossCurve(out_ / "native"), 1e-3);
+}
+
+TEST(NativeEngine, UnsupportedOptionsAreRefusedNamingThem) {
+  TrainerOptions options = Tiny(ModelKind::kFunctionEncoder, Activation::kRelu, Integrator::kRk4);
+  options.engine = TrainEngine::kNative;
+  options.loss.horizon_steps = 4;
+  std::string error;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("loss.horizon_steps"), std::string::npos) << error;
+  EXPECT_NE(error.find("engine"), std::string::npos) << error;
+  options.loss.horizon_steps = 1;
+  options.bf16_matmuls = true;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("bf16_matmuls"), std::string::npos) << error;
+  options.engine = TrainEngine::kLibTorch;
+  options.loss.horizon_steps = 4;
+  options.bf16_matmuls = false;
+  EXPECT_THROW(NativeEngine{options}, TrainingError);
+
+  // "engine" round-trips through JSON and is written only when native (hashes unchanged).
+  TrainerOptions defaults;
+  EXPECT_FALSE(nlohmann::json(defaults).contains("engine"));
+  defaults.engine = TrainEngine::kNative;
+  const nlohmann::json json = defaults;
+  EXPECT_EQ(json.at("engine"), "native");
+  EXPECT_EQ(json.get<TrainerOptions>().engine, TrainEngine::kNative);
+  EXPECT_THROW(ParseTrainEngine("tensorflow"), std::invalid_argument);
+}
+
+TEST(NativeEngine, MatmulsUseOptimisedOneDnnKernels) {
+  NativeEngine engine(TrainerOptions{});
+  const auto impls = engine.MatmulImplementations();
+  ASSERT_EQ(impls.size(), 9u);  // 3 layers × forward, backward data, backward weights
+  for (const auto& impl : impls) EXPECT_EQ(impl.find("ref"), std::string::npos) << impl;
+}
+
+}  // namespace
+}  // namespace terrafe::train
