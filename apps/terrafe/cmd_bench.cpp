@@ -230,6 +230,7 @@ void RegisterBench(CLI::App& app) {
   RegisterBenchRollout(*bench);
   RegisterBenchMppi(*bench);
   RegisterBenchController(*bench);
+  RegisterBenchTrain(*bench);
 }
 
 }  // namespace terrafe::cli

@@ -38,6 +38,7 @@ void RegisterEval(CLI::App& app);
 void RegisterAdapt(CLI::App& app);
 void RegisterNavigate(CLI::App& app);
 void RegisterBench(CLI::App& app);
+void RegisterBenchTrain(CLI::App& bench);  // `terrafe bench train` (cmd_bench_train.cpp)
 void RegisterPlot(CLI::App& app);
 void RegisterKStep(CLI::App& app);
 void RegisterCompare(CLI::App& app);

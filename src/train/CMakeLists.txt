@@ -4,6 +4,7 @@ terrafe_add_library(train
   SOURCES evaluate.cpp metrics_csv.cpp multistep_loss.cpp runtime_export.cpp torch_networks.cpp trainer.cpp
     native/native_engine.cpp
     native/torch_bridge.cpp
+    step_timing.cpp
   DEPS terrafe::models terrafe::data terrafe::adapt nlohmann_json::nlohmann_json
   PRIVATE_DEPS torch DNNL::dnnl Threads::Threads)
 # torch_networks.h is internal: train/ and the LibTorch parity tests reach it through this path.

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <iostream>
 #include <string>
 #include <tuple>
 
@@ -135,11 +136,15 @@ TEST_P(NativeGradients, EqualLibTorchAutogradWithin1e4Relative) {
   EXPECT_NEAR(native_loss, loss.item<double>(), 1e-5 * std::abs(loss.item<double>()));
   const auto params = network->parameters();
   ASSERT_EQ(static_cast<int>(params.size()), engine.num_tensors());
+  double worst = 0.0;
   for (int i = 0; i < engine.num_tensors(); ++i) {
     const auto& grad = params[static_cast<std::size_t>(i)].grad();
     EXPECT_GT(grad.abs().max().item<double>(), 0.0) << "tensor " << i;
-    EXPECT_LT(RelativeError(engine.gradient(i), grad), 1e-4) << "tensor " << i << " (weight_/bias_ " << i / 2 << ")";
+    const double error = RelativeError(engine.gradient(i), grad);
+    worst = std::max(worst, error);
+    EXPECT_LT(error, 1e-4) << "tensor " << i << " (weight_/bias_ " << i / 2 << ")";
   }
+  std::cout << "worst relative gradient error " << worst << "\n";
 }
 
 std::string CaseName(const ::testing::TestParamInfo<GradientCase>& info) {
@@ -235,6 +240,8 @@ class NativeTraining : public ::testing::Test {
     }
     EXPECT_LT(worst, tolerance);
     EXPECT_LT(reference.back(), 0.5 * reference.front());  // it trained
+    std::cout << "worst relative loss difference over " << native.size() << " steps " << worst << " (loss "
+              << reference.front() << " -> " << reference.back() << ")\n";
   }
 
   fs::path out_;

@@ -106,6 +106,34 @@ void Execute(const dnnl::primitive& primitive, const dnnl::stream& stream, std::
 
 float Sigmoid(float a) { return 1.0f / (1.0f + std::exp(-a)); }
 
+// Element-wise kernels of the backward pass, branch-free and vectorised (one clone per
+// ISA, picked at load time): a branch per element costs more than the matmuls around it
+// (the ReLU mask is a coin flip for the branch predictor).
+#define TERRAFE_VECTOR_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
+
+TERRAFE_VECTOR_CLONES void ReluBackward(const float* __restrict dh, const float* __restrict h, float* __restrict out,
+                                        std::size_t n) {
+  for (std::size_t i = 0; i < n; ++i) out[i] = h[i] > 0.0f ? dh[i] : 0.0f;
+}
+
+TERRAFE_VECTOR_CLONES void TanhBackward(const float* __restrict dh, const float* __restrict h, float* __restrict out,
+                                        std::size_t n) {
+  for (std::size_t i = 0; i < n; ++i) out[i] = dh[i] * (1.0f - h[i] * h[i]);
+}
+
+// sums[c] += Σ_r x[r][c] over rows × cols.
+TERRAFE_VECTOR_CLONES void AddColumnSums(const float* __restrict x, int rows, int cols, float* __restrict sums) {
+  for (int r = 0; r < rows; ++r) {
+    const float* __restrict row = x + static_cast<std::ptrdiff_t>(r) * cols;
+    for (int c = 0; c < cols; ++c) sums[c] += row[c];
+  }
+}
+
+// y += a x.
+TERRAFE_VECTOR_CLONES void Axpy(float a, const float* __restrict x, float* __restrict y, std::size_t n) {
+  for (std::size_t i = 0; i < n; ++i) y[i] += a * x[i];
+}
+
 }  // namespace
 
 struct NativeEngine::Impl {
@@ -132,42 +160,61 @@ struct NativeEngine::Impl {
   // Shared read-only views of the weights: per basis and layer, W [in, out], Wᵀ and b.
   std::vector<std::vector<memory>> w_mem, wt_mem, b_mem;
 
+  // Points of one role (FE: the example points, the query points; NODE: all in queries),
+  // padded to whole tiles with dt = 0 rows.
+  struct PointSet {
+    long count = 0, padded = 0;
+    std::vector<float> x0, dt, y;  // [padded, 8], [padded], [padded, 6]
+    std::vector<int> function;     // [padded]: the function of each row (−1: padding)
+    long tiles(int tile) const { return padded / tile; }
+  };
+
   struct Worker {
     dnnl::stream stream;
     std::vector<float> scratch_buffer;
     memory scratch;
     std::vector<std::vector<float>> grads;
     double loss = 0.0;
-    // Per stage: the input z [T, 8] and the hidden outputs H_l [T, w_{l+1}] (SiLU: also the
-    // pre-activations A_l); per layer: the gradients of its output (dA) and input (dH).
-    std::vector<std::vector<float>> z;
-    std::vector<std::vector<std::vector<float>>> h, a;
-    std::vector<float> kout, gsum, dt, y, dg;
-    std::vector<std::vector<float>> dk;  // per stage [T, 6]
+    std::vector<double> dalpha;  // [B, k]: this worker's part of dL/dα
+    // Per activation slot (one per basis: the query pass keeps every basis' activations of
+    // a tile) and stage: the input z [T, 8] and the hidden outputs H_l [T, w_{l+1}] (SiLU:
+    // also the pre-activations A_l); per layer: the gradients of its output (dA) and
+    // input (dH).
+    std::vector<std::vector<std::vector<float>>> z;                   // [slot][stage]
+    std::vector<std::vector<std::vector<std::vector<float>>>> h, a;   // [slot][stage][l]
+    std::vector<float> x0, kout, gsum, dt, y, dg;
+    std::vector<int> function;
+    std::vector<std::vector<float>> gtile, dgtile;  // [basis][T, 6]
+    std::vector<std::vector<float>> dk;             // per stage [T, 6]
     std::vector<std::vector<float>> da, dh;
-    std::vector<memory> z_mem, zt_mem, dk_mem, da_mem, dh_mem;
-    std::vector<std::vector<memory>> h_mem, ht_mem, a_mem;
+    std::vector<std::vector<memory>> z_mem, zt_mem;                   // [slot][stage]
+    std::vector<std::vector<std::vector<memory>>> h_mem, ht_mem, a_mem;  // [slot][stage][l]
+    std::vector<memory> dk_mem, da_mem, dh_mem;
     std::vector<std::vector<memory>> dw_mem;  // [basis][layer] over grads
     memory kout_mem;
   };
   std::vector<Worker> workers;
   std::unique_ptr<ThreadPool> pool;
 
-  // The batch of the current step, padded to whole tiles.
-  long total_points = 0, padded_points = 0;
-  std::vector<float> x0, dt, y;  // [P, 8], [P], [P, 6]
-  std::vector<float> g, dg;      // [k, P, 6]
+  // The batch of the current step.
+  PointSet examples, queries;
+  int functions = 0;
+  std::vector<float> g_examples, dg_examples;  // [k, examples.padded, 6]
+  std::vector<double> alpha;                   // [B, k]
+  std::vector<Eigen::PartialPivLU<Eigen::MatrixXd>> gram_lu;
 
   explicit Impl(const TrainerOptions& o, int tile_rows);
   void BuildPrimitives();
   void BuildWorker(Worker& w);
-  void LoadTile(Worker& w, long first);
-  void Forward(Worker& w, int basis, bool keep);
-  void Backward(Worker& w, int basis);
-  void Activate(Worker& w, int stage, int l);
+  void LoadTile(Worker& w, const PointSet& set, long first);
+  void Forward(Worker& w, int basis, int slot);
+  void Backward(Worker& w, int basis, int slot);
+  void Activate(Worker& w, int slot, int stage, int l);
   template <typename Body>
   void ForEachItem(int num_items, Body&& body);
-  void SolveAndLossGradients(int functions, int points);
+  void Solve();
+  void QueryLoss(Worker& w, long first);
+  void ExampleGradients();
 };
 
 NativeEngine::Impl::Impl(const TrainerOptions& o, int tile_rows) : options(o), config(o.model) {
@@ -270,32 +317,41 @@ void NativeEngine::Impl::BuildWorker(Worker& w) {
   w.scratch = memory(memory::desc({static_cast<memory::dim>(scratch_bytes)}, DataType::u8, Tag::a), engine,
                      w.scratch_buffer.data());
   for (const auto& p : params) w.grads.emplace_back(p.size(), 0.0f);
-  w.z.assign(static_cast<std::size_t>(stages), std::vector<float>(rows * kIn, 0.0f));
-  w.h.assign(static_cast<std::size_t>(stages), {});
-  w.a.assign(static_cast<std::size_t>(stages), {});
-  w.h_mem.assign(static_cast<std::size_t>(stages), {});
-  w.ht_mem.assign(static_cast<std::size_t>(stages), {});
-  w.a_mem.assign(static_cast<std::size_t>(stages), {});
-  for (int s = 0; s < stages; ++s) {
-    w.z_mem.push_back(view(w.z[s], T, kIn, Tag::ab));
-    w.zt_mem.push_back(view(w.z[s], kIn, T, Tag::ba));
-    for (int l = 0; l + 1 < layers; ++l) {
-      const memory::dim width = widths[l + 1];
-      w.h[s].emplace_back(rows * width, 0.0f);
-      w.h_mem[s].push_back(view(w.h[s].back(), T, width, Tag::ab));
-      w.ht_mem[s].push_back(view(w.h[s].back(), width, T, Tag::ba));
-      if (silu) {
-        w.a[s].emplace_back(rows * width, 0.0f);
-        w.a_mem[s].push_back(view(w.a[s].back(), T, width, Tag::ab));
+  const auto slots = static_cast<std::size_t>(k);
+  w.z.assign(slots, std::vector<std::vector<float>>(static_cast<std::size_t>(stages), std::vector<float>(rows * kIn, 0.0f)));
+  w.h.assign(slots, std::vector<std::vector<std::vector<float>>>(static_cast<std::size_t>(stages)));
+  w.a = w.h;
+  w.z_mem.assign(slots, {});
+  w.zt_mem.assign(slots, {});
+  w.h_mem.assign(slots, std::vector<std::vector<memory>>(static_cast<std::size_t>(stages)));
+  w.ht_mem = w.h_mem;
+  w.a_mem = w.h_mem;
+  for (std::size_t slot = 0; slot < slots; ++slot) {
+    for (int s = 0; s < stages; ++s) {
+      w.z_mem[slot].push_back(view(w.z[slot][s], T, kIn, Tag::ab));
+      w.zt_mem[slot].push_back(view(w.z[slot][s], kIn, T, Tag::ba));
+      for (int l = 0; l + 1 < layers; ++l) {
+        const memory::dim width = widths[l + 1];
+        w.h[slot][s].emplace_back(rows * width, 0.0f);
+        w.h_mem[slot][s].push_back(view(w.h[slot][s].back(), T, width, Tag::ab));
+        w.ht_mem[slot][s].push_back(view(w.h[slot][s].back(), width, T, Tag::ba));
+        if (silu) {
+          w.a[slot][s].emplace_back(rows * width, 0.0f);
+          w.a_mem[slot][s].push_back(view(w.a[slot][s].back(), T, width, Tag::ab));
+        }
       }
     }
   }
+  w.x0.assign(rows * kIn, 0.0f);
   w.kout.assign(rows * kOut, 0.0f);
   w.kout_mem = view(w.kout, T, kOut, Tag::ab);
   w.gsum.assign(rows * kOut, 0.0f);
   w.dt.assign(rows, 0.0f);
   w.y.assign(rows * kOut, 0.0f);
   w.dg.assign(rows * kOut, 0.0f);
+  w.function.assign(rows, -1);
+  w.gtile.assign(slots, std::vector<float>(rows * kOut, 0.0f));
+  w.dgtile = w.gtile;
   w.dk.assign(static_cast<std::size_t>(stages), std::vector<float>(rows * kOut, 0.0f));
   for (int s = 0; s < stages; ++s) w.dk_mem.push_back(view(w.dk[s], T, kOut, Tag::ab));
   for (int l = 0; l < layers; ++l) {
@@ -314,32 +370,35 @@ void NativeEngine::Impl::BuildWorker(Worker& w) {
   }
 }
 
-// The tile's stage-0 inputs, dt and targets (rows past the batch: zeros, dt = 0).
-void NativeEngine::Impl::LoadTile(Worker& w, long first) {
-  std::memcpy(w.z[0].data(), x0.data() + first * kIn, sizeof(float) * static_cast<std::size_t>(tile) * kIn);
-  std::memcpy(w.dt.data(), dt.data() + first, sizeof(float) * static_cast<std::size_t>(tile));
-  std::memcpy(w.y.data(), y.data() + first * kOut, sizeof(float) * static_cast<std::size_t>(tile) * kOut);
+// The tile's stage-0 inputs, dt, targets and functions (padding rows: zeros, dt = 0, −1).
+void NativeEngine::Impl::LoadTile(Worker& w, const PointSet& set, long first) {
+  const auto rows = static_cast<std::size_t>(tile);
+  std::memcpy(w.x0.data(), set.x0.data() + first * kIn, sizeof(float) * rows * kIn);
+  std::memcpy(w.dt.data(), set.dt.data() + first, sizeof(float) * rows);
+  std::memcpy(w.y.data(), set.y.data() + first * kOut, sizeof(float) * rows * kOut);
+  std::memcpy(w.function.data(), set.function.data() + first, sizeof(int) * rows);
 }
 
-void NativeEngine::Impl::Activate(Worker& w, int s, int l) {
+void NativeEngine::Impl::Activate(Worker& w, int slot, int s, int l) {
   if (!silu) return;
-  const float* a = w.a[s][l].data();
-  float* h = w.h[s][l].data();
+  const float* a = w.a[slot][s][l].data();
+  float* h = w.h[slot][s][l].data();
   const std::size_t n = static_cast<std::size_t>(tile) * widths[l + 1];
   for (std::size_t i = 0; i < n; ++i) h[i] = a[i] * Sigmoid(a[i]);
 }
 
-// The forward pass of basis j over the loaded tile: w.gsum = G [T, 6]. Every stage has
-// its own activation buffers, so after it they hold what the backward pass needs.
-void NativeEngine::Impl::Forward(Worker& w, int j, bool /*keep*/) {
+// The forward pass of basis j over the loaded tile: w.gsum = G [T, 6]. The activations
+// go to `slot`, one buffer per stage, so that they hold what the backward pass needs.
+void NativeEngine::Impl::Forward(Worker& w, int j, int slot) {
   const int T = tile;
   std::fill(w.gsum.begin(), w.gsum.end(), 0.0f);
+  std::memcpy(w.z[slot][0].data(), w.x0.data(), sizeof(float) * static_cast<std::size_t>(T) * kIn);
   for (int s = 0; s < stages; ++s) {
     if (s > 0) {
       // z_s = z_0 + c dt k_{s−1} on the state columns; the command columns stay.
       const float c = input_coef[static_cast<std::size_t>(s)];
-      const float* z0 = w.z[0].data();
-      float* z = w.z[s].data();
+      const float* z0 = w.x0.data();
+      float* z = w.z[slot][s].data();
       for (int r = 0; r < T; ++r) {
         const float step = c * w.dt[r];
         for (int m = 0; m < kOut; ++m) z[r * kIn + m] = z0[r * kIn + m] + step * w.kout[r * kOut + m];
@@ -349,18 +408,17 @@ void NativeEngine::Impl::Forward(Worker& w, int j, bool /*keep*/) {
     }
     for (int l = 0; l < layers; ++l) {
       const bool last = l + 1 == layers;
-      const memory& src = l == 0 ? w.z_mem[s] : w.h_mem[s][l - 1];
-      const memory& dst = last ? w.kout_mem : (silu ? w.a_mem[s][l] : w.h_mem[s][l]);
+      const memory& src = l == 0 ? w.z_mem[slot][s] : w.h_mem[slot][s][l - 1];
+      const memory& dst = last ? w.kout_mem : (silu ? w.a_mem[slot][s][l] : w.h_mem[slot][s][l]);
       Execute(forward[l], w.stream,
               {{DNNL_ARG_SRC, src.get()},
                {DNNL_ARG_WEIGHTS, w_mem[j][l].get()},
                {DNNL_ARG_BIAS, b_mem[j][l].get()},
                {DNNL_ARG_DST, dst.get()},
                {DNNL_ARG_SCRATCHPAD, w.scratch.get()}});
-      if (!last) Activate(w, s, l);
+      if (!last) Activate(w, slot, s, l);
     }
-    const float c = combine[static_cast<std::size_t>(s)];
-    for (int i = 0; i < T * kOut; ++i) w.gsum[i] += c * w.kout[i];
+    Axpy(combine[static_cast<std::size_t>(s)], w.kout.data(), w.gsum.data(), static_cast<std::size_t>(T) * kOut);
   }
   for (int r = 0; r < T; ++r) {
     const float step = combine_scale * w.dt[r];
@@ -368,9 +426,9 @@ void NativeEngine::Impl::Forward(Worker& w, int j, bool /*keep*/) {
   }
 }
 
-// The backward pass of basis j over the tile Forward just ran, from w.dg = dL/dG [T, 6]:
-// adds dL/dW and dL/db to the worker's gradients.
-void NativeEngine::Impl::Backward(Worker& w, int j) {
+// The backward pass of basis j over the tile whose forward pass left its activations in
+// `slot`, from w.dg = dL/dG [T, 6]: adds dL/dW and dL/db to the worker's gradients.
+void NativeEngine::Impl::Backward(Worker& w, int j, int slot) {
   const int T = tile;
   for (int s = 0; s < stages; ++s) {
     const float c = combine[static_cast<std::size_t>(s)] * combine_scale;
@@ -386,17 +444,14 @@ void NativeEngine::Impl::Backward(Worker& w, int j) {
       const bool last = l + 1 == layers;
       const memory& da = last ? w.dk_mem[s] : w.da_mem[l];
       const float* da_ptr = last ? w.dk[s].data() : w.da[l].data();
-      const memory& input_t = l == 0 ? w.zt_mem[s] : w.ht_mem[s][l - 1];
+      const memory& input_t = l == 0 ? w.zt_mem[slot][s] : w.ht_mem[slot][s][l - 1];
       Execute(backward_weights[l], w.stream,
               {{DNNL_ARG_SRC, input_t.get()},
                {DNNL_ARG_WEIGHTS, da.get()},
                {DNNL_ARG_DST, w.dw_mem[j][l].get()},
                {DNNL_ARG_SCRATCHPAD, w.scratch.get()}});
       float* db = w.grads[static_cast<std::size_t>(2 * l + 1)].data() + static_cast<std::ptrdiff_t>(j) * out;
-      for (int r = 0; r < T; ++r) {
-        const float* row = da_ptr + static_cast<std::ptrdiff_t>(r) * out;
-        for (int o = 0; o < out; ++o) db[o] += row[o];
-      }
+      AddColumnSums(da_ptr, T, out, db);
       if (l == 0 && s == 0) break;  // the data do not need a gradient
       Execute(backward_data[l], w.stream,
               {{DNNL_ARG_SRC, da.get()},
@@ -407,17 +462,17 @@ void NativeEngine::Impl::Backward(Worker& w, int j) {
         // dA_{l−1} = dH_l ⊙ act'(A_{l−1}).
         const std::size_t n = static_cast<std::size_t>(T) * in;
         const float* dh = w.dh[l].data();
-        const float* h = w.h[s][l - 1].data();
+        const float* h = w.h[slot][s][l - 1].data();
         float* prev = w.da[l - 1].data();
         switch (config.activation) {
           case models::Activation::kRelu:
-            for (std::size_t i = 0; i < n; ++i) prev[i] = h[i] > 0.0f ? dh[i] : 0.0f;
+            ReluBackward(dh, h, prev, n);
             break;
           case models::Activation::kTanh:
-            for (std::size_t i = 0; i < n; ++i) prev[i] = dh[i] * (1.0f - h[i] * h[i]);
+            TanhBackward(dh, h, prev, n);
             break;
           case models::Activation::kSilu: {
-            const float* a = w.a[s][l - 1].data();
+            const float* a = w.a[slot][s][l - 1].data();
             for (std::size_t i = 0; i < n; ++i) {
               const float sg = Sigmoid(a[i]);
               prev[i] = dh[i] * (sg + a[i] * sg * (1.0f - sg));
@@ -452,25 +507,22 @@ void NativeEngine::Impl::ForEachItem(int num_items, Body&& body) {
   });
 }
 
-// The ridge solve of every function, the loss and dL/dG (see the top of this file).
-void NativeEngine::Impl::SolveAndLossGradients(int functions, int points) {
-  const int n = options.example_points;
-  const int m = points - n;
-  const double scale = 2.0 / (static_cast<double>(functions) * m * kOut);
-  const auto P = static_cast<std::size_t>(padded_points);
-  std::fill(dg.begin(), dg.end(), 0.0f);
-  double loss = 0.0;
-  auto gat = [&](int j, std::size_t p, int c) { return static_cast<double>(g[j * P * kOut + p * kOut + c]); };
+// α of every function: the ridge solve on its example increments (in double).
+void NativeEngine::Impl::Solve() {
+  const long n = options.example_points;
+  const auto P = static_cast<std::size_t>(examples.padded);
+  auto gat = [&](int j, std::size_t p, int c) { return static_cast<double>(g_examples[(j * P + p) * kOut + c]); };
+  alpha.assign(static_cast<std::size_t>(functions) * k, 0.0);
+  gram_lu.clear();
   for (int b = 0; b < functions; ++b) {
-    const std::size_t first = static_cast<std::size_t>(b) * points;
     Eigen::MatrixXd a = Eigen::MatrixXd::Zero(k, k);
     Eigen::VectorXd f = Eigen::VectorXd::Zero(k);
-    for (int i = 0; i < n; ++i) {
-      const std::size_t p = first + i;
+    for (long i = 0; i < n; ++i) {
+      const std::size_t p = static_cast<std::size_t>(b * n + i);
       for (int c = 0; c < kOut; ++c) {
         for (int j = 0; j < k; ++j) {
           const double gj = gat(j, p, c);
-          f(j) += gj * y[p * kOut + c];
+          f(j) += gj * examples.y[p * kOut + c];
           for (int l = 0; l <= j; ++l) a(j, l) += gj * gat(l, p, c);
         }
       }
@@ -478,46 +530,75 @@ void NativeEngine::Impl::SolveAndLossGradients(int functions, int points) {
     for (int j = 0; j < k; ++j) {
       for (int l = 0; l < j; ++l) a(l, j) = a(j, l);
     }
-    a /= n;
-    f /= n;
+    a /= static_cast<double>(n);
+    f /= static_cast<double>(n);
     a.diagonal().array() += options.model.ridge_lambda;
-    const Eigen::PartialPivLU<Eigen::MatrixXd> lu(a);
-    const Eigen::VectorXd alpha = lu.solve(f);
-    if (!alpha.allFinite()) {
+    gram_lu.emplace_back(a);
+    const Eigen::VectorXd solution = gram_lu.back().solve(f);
+    if (!solution.allFinite()) {
       throw TrainingError("native engine: the ridge solve of function " + std::to_string(b) +
                           " of the batch gave non-finite coefficients (basis increments or Gram matrix not finite)");
     }
-    Eigen::VectorXd dalpha = Eigen::VectorXd::Zero(k);
-    for (int q = n; q < points; ++q) {
-      const std::size_t p = first + q;
-      for (int c = 0; c < kOut; ++c) {
-        double pred = 0.0;
-        for (int j = 0; j < k; ++j) pred += alpha(j) * gat(j, p, c);
-        const double e = pred - y[p * kOut + c];
-        const double wc = weights[static_cast<std::size_t>(c)];
-        loss += wc * e * e;
-        const double dpred = scale * wc * e;
-        for (int j = 0; j < k; ++j) {
-          dg[j * P * kOut + p * kOut + c] = static_cast<float>(alpha(j) * dpred);
-          dalpha(j) += dpred * gat(j, p, c);
-        }
-      }
-    }
-    const Eigen::VectorXd v = lu.solve(dalpha);
-    for (int i = 0; i < n; ++i) {
-      const std::size_t p = first + i;
-      for (int c = 0; c < kOut; ++c) {
-        double pred = 0.0, vg = 0.0;
-        for (int j = 0; j < k; ++j) {
-          pred += alpha(j) * gat(j, p, c);
-          vg += v(j) * gat(j, p, c);
-        }
-        const double r = y[p * kOut + c] - pred;
-        for (int j = 0; j < k; ++j) dg[j * P * kOut + p * kOut + c] = static_cast<float>((v(j) * r - alpha(j) * vg) / n);
+    for (int j = 0; j < k; ++j) alpha[static_cast<std::size_t>(b) * k + j] = solution(j);
+  }
+}
+
+// The loaded query tile after the forward pass of every basis (w.gtile): the loss, the
+// dL/dG of each basis (w.dgtile: α_j dL/dpred) and this worker's part of dL/dα.
+// A neural ODE: the prediction is G itself.
+void NativeEngine::Impl::QueryLoss(Worker& w, long /*first*/) {
+  const bool fe = config.kind == models::ModelKind::kFunctionEncoder;
+  const double scale = 2.0 / (static_cast<double>(queries.count) * kOut);
+  for (auto& d : w.dgtile) std::fill(d.begin(), d.end(), 0.0f);
+  for (int r = 0; r < tile; ++r) {
+    const int b = w.function[static_cast<std::size_t>(r)];
+    if (b < 0) continue;  // padding
+    const double* a = fe ? alpha.data() + static_cast<std::size_t>(b) * k : nullptr;
+    for (int c = 0; c < kOut; ++c) {
+      const std::size_t i = static_cast<std::size_t>(r) * kOut + c;
+      double pred = 0.0;
+      for (int j = 0; j < k; ++j) pred += (fe ? a[j] : 1.0) * w.gtile[j][i];
+      const double e = pred - w.y[i];
+      const double wc = weights[static_cast<std::size_t>(c)];
+      w.loss += wc * e * e;
+      const double dpred = scale * wc * e;
+      for (int j = 0; j < k; ++j) {
+        w.dgtile[j][i] = static_cast<float>((fe ? a[j] : 1.0) * dpred);
+        if (fe) w.dalpha[static_cast<std::size_t>(b) * k + j] += dpred * w.gtile[j][i];
       }
     }
   }
-  workers[0].loss = loss / (static_cast<double>(functions) * m * kOut);
+}
+
+// dL/dG of the example points through the solve: v = A⁻¹ dL/dα, then
+// (v_j r − α_j Σ_l v_l G_l)/n with r the residual of the example fit.
+void NativeEngine::Impl::ExampleGradients() {
+  const long n = options.example_points;
+  const auto P = static_cast<std::size_t>(examples.padded);
+  std::fill(dg_examples.begin(), dg_examples.end(), 0.0f);
+  for (int b = 0; b < functions; ++b) {
+    Eigen::VectorXd dalpha = Eigen::VectorXd::Zero(k);
+    for (const auto& w : workers) {
+      for (int j = 0; j < k; ++j) dalpha(j) += w.dalpha[static_cast<std::size_t>(b) * k + j];
+    }
+    const Eigen::VectorXd v = gram_lu[static_cast<std::size_t>(b)].solve(dalpha);
+    const double* a = alpha.data() + static_cast<std::size_t>(b) * k;
+    for (long i = 0; i < n; ++i) {
+      const std::size_t p = static_cast<std::size_t>(b * n + i);
+      for (int c = 0; c < kOut; ++c) {
+        double pred = 0.0, vg = 0.0;
+        for (int j = 0; j < k; ++j) {
+          const double g = g_examples[(j * P + p) * kOut + c];
+          pred += a[j] * g;
+          vg += v(j) * g;
+        }
+        const double r = examples.y[p * kOut + c] - pred;
+        for (int j = 0; j < k; ++j) {
+          dg_examples[(j * P + p) * kOut + c] = static_cast<float>((v(j) * r - a[j] * vg) / static_cast<double>(n));
+        }
+      }
+    }
+  }
 }
 
 NativeEngine::NativeEngine(const TrainerOptions& options, int tile_rows) {
@@ -565,74 +646,81 @@ double NativeEngine::LossAndGradients(const float* batch, int functions, int poi
                                 std::to_string(points) + " points (FE needs more than example_points = " +
                                 std::to_string(e.options.example_points) + " per function)");
   }
-  const long P = static_cast<long>(functions) * points;
-  const long tiles = (P + e.tile - 1) / e.tile;
-  const long padded = tiles * e.tile;
-  e.total_points = P;
-  if (padded != e.padded_points) {
-    e.padded_points = padded;
-    e.x0.assign(static_cast<std::size_t>(padded) * kIn, 0.0f);
-    e.dt.assign(static_cast<std::size_t>(padded), 0.0f);
-    e.y.assign(static_cast<std::size_t>(padded) * kOut, 0.0f);
-    e.g.assign(static_cast<std::size_t>(e.k) * padded * kOut, 0.0f);
-    e.dg.assign(static_cast<std::size_t>(e.k) * padded * kOut, 0.0f);
-  }
-  for (long p = 0; p < P; ++p) {
-    const float* row = batch + p * kPackedColumns;
-    float* x = e.x0.data() + p * kIn;
-    x[0] = x[1] = x[2] = 0.0f;  // pose invariance: the networks see [0, 0, 0, vx, vy, wz]
-    for (int c = 3; c < 8; ++c) x[c] = row[c];
-    e.dt[static_cast<std::size_t>(p)] = row[8];
-    for (int c = 0; c < kOut; ++c) e.y[static_cast<std::size_t>(p) * kOut + c] = row[9 + c];
-  }
+  const int n = fe ? e.options.example_points : 0;
+  e.functions = functions;
+  // Split the rows into example and query sets, each padded to whole tiles.
+  auto fill = [&](Impl::PointSet& set, int first_row, int rows_per_function) {
+    set.count = static_cast<long>(functions) * rows_per_function;
+    set.padded = (set.count + e.tile - 1) / e.tile * e.tile;
+    set.x0.assign(static_cast<std::size_t>(set.padded) * kIn, 0.0f);
+    set.dt.assign(static_cast<std::size_t>(set.padded), 0.0f);
+    set.y.assign(static_cast<std::size_t>(set.padded) * kOut, 0.0f);
+    set.function.assign(static_cast<std::size_t>(set.padded), -1);
+    long p = 0;
+    for (int b = 0; b < functions; ++b) {
+      for (int i = 0; i < rows_per_function; ++i, ++p) {
+        const float* row = batch + (static_cast<long>(b) * points + first_row + i) * kPackedColumns;
+        float* x = set.x0.data() + p * kIn;
+        // pose invariance: the networks see [0, 0, 0, vx, vy, wz]
+        for (int c = 3; c < 8; ++c) x[c] = row[c];
+        set.dt[static_cast<std::size_t>(p)] = row[8];
+        for (int c = 0; c < kOut; ++c) set.y[static_cast<std::size_t>(p) * kOut + c] = row[9 + c];
+        set.function[static_cast<std::size_t>(p)] = b;
+      }
+    }
+  };
+  fill(e.examples, 0, n);
+  fill(e.queries, n, points - n);
   for (auto& w : e.workers) {
     for (auto& grad : w.grads) std::fill(grad.begin(), grad.end(), 0.0f);
     w.loss = 0.0;
+    w.dalpha.assign(static_cast<std::size_t>(functions) * e.k, 0.0);
   }
-  const int items = static_cast<int>(tiles) * e.k;
-  const auto Pp = static_cast<std::size_t>(padded);
+  const int example_tiles = static_cast<int>(e.examples.tiles(e.tile));
+  const auto Pe = static_cast<std::size_t>(e.examples.padded);
+  const auto tile_values = static_cast<std::size_t>(e.tile) * kOut;
   if (fe) {
-    e.ForEachItem(items, [&](Impl::Worker& w, int item) {
-      const int j = item / static_cast<int>(tiles);
-      const long first = static_cast<long>(item % tiles) * e.tile;
-      e.LoadTile(w, first);
-      e.Forward(w, j, false);
-      std::memcpy(e.g.data() + (j * Pp + static_cast<std::size_t>(first)) * kOut, w.gsum.data(),
-                  sizeof(float) * static_cast<std::size_t>(e.tile) * kOut);
+    // Pass 1: the example increments, for the solve.
+    e.g_examples.assign(static_cast<std::size_t>(e.k) * Pe * kOut, 0.0f);
+    e.dg_examples.assign(e.g_examples.size(), 0.0f);
+    e.ForEachItem(example_tiles * e.k, [&](Impl::Worker& w, int item) {
+      const int j = item / example_tiles;
+      const long first = static_cast<long>(item % example_tiles) * e.tile;
+      e.LoadTile(w, e.examples, first);
+      e.Forward(w, j, 0);
+      std::memcpy(e.g_examples.data() + (j * Pe + static_cast<std::size_t>(first)) * kOut, w.gsum.data(),
+                  sizeof(float) * tile_values);
     });
-    e.SolveAndLossGradients(functions, points);
-    e.ForEachItem(items, [&](Impl::Worker& w, int item) {
-      const int j = item / static_cast<int>(tiles);
-      const long first = static_cast<long>(item % tiles) * e.tile;
-      e.LoadTile(w, first);
-      e.Forward(w, j, true);
-      std::memcpy(w.dg.data(), e.dg.data() + (j * Pp + static_cast<std::size_t>(first)) * kOut,
-                  sizeof(float) * static_cast<std::size_t>(e.tile) * kOut);
-      e.Backward(w, j);
-    });
-  } else {
-    // A neural ODE scores every point by itself: one pass, the loss gradient per tile.
-    const double scale = 2.0 / (static_cast<double>(P) * kOut);
-    e.ForEachItem(items, [&](Impl::Worker& w, int item) {
-      const int j = item / static_cast<int>(tiles);
-      const long first = static_cast<long>(item % tiles) * e.tile;
-      e.LoadTile(w, first);
-      e.Forward(w, j, true);
-      const long valid = std::min<long>(e.tile, P - first);
-      std::fill(w.dg.begin(), w.dg.end(), 0.0f);
-      for (long r = 0; r < valid; ++r) {
-        for (int c = 0; c < kOut; ++c) {
-          const auto i = static_cast<std::size_t>(r * kOut + c);
-          const double err = static_cast<double>(w.gsum[i]) - w.y[i];
-          const double wc = e.weights[static_cast<std::size_t>(c)];
-          w.loss += wc * err * err;
-          w.dg[i] = static_cast<float>(scale * wc * err);
-        }
-      }
-      e.Backward(w, j);
+    e.Solve();
+  }
+  // Pass 2: per query tile, every basis forward (activations kept), the loss, backward.
+  e.ForEachItem(static_cast<int>(e.queries.tiles(e.tile)), [&](Impl::Worker& w, int item) {
+    const long first = static_cast<long>(item) * e.tile;
+    e.LoadTile(w, e.queries, first);
+    for (int j = 0; j < e.k; ++j) {
+      e.Forward(w, j, j);
+      std::copy(w.gsum.begin(), w.gsum.end(), w.gtile[static_cast<std::size_t>(j)].begin());
+    }
+    e.QueryLoss(w, first);
+    for (int j = 0; j < e.k; ++j) {
+      std::copy(w.dgtile[static_cast<std::size_t>(j)].begin(), w.dgtile[static_cast<std::size_t>(j)].end(), w.dg.begin());
+      e.Backward(w, j, j);
+    }
+  });
+  if (fe) {
+    // Pass 3: the example points again (forward recomputed: they are ~1/11 of the
+    // points), backward from their gradient through the solve.
+    e.ExampleGradients();
+    e.ForEachItem(example_tiles * e.k, [&](Impl::Worker& w, int item) {
+      const int j = item / example_tiles;
+      const long first = static_cast<long>(item % example_tiles) * e.tile;
+      e.LoadTile(w, e.examples, first);
+      e.Forward(w, j, 0);
+      std::memcpy(w.dg.data(), e.dg_examples.data() + (j * Pe + static_cast<std::size_t>(first)) * kOut,
+                  sizeof(float) * tile_values);
+      e.Backward(w, j, 0);
     });
   }
-  double loss = 0.0;
   for (std::size_t t = 0; t < e.params.size(); ++t) {
     auto& total = e.grads[t];
     std::copy(e.workers[0].grads[t].begin(), e.workers[0].grads[t].end(), total.begin());
@@ -641,8 +729,9 @@ double NativeEngine::LossAndGradients(const float* batch, int functions, int poi
       for (std::size_t i = 0; i < total.size(); ++i) total[i] += part[i];
     }
   }
+  double loss = 0.0;
   for (const auto& w : e.workers) loss += w.loss;
-  if (!fe) loss /= static_cast<double>(P) * kOut;
+  loss /= static_cast<double>(e.queries.count) * kOut;
   if (!std::isfinite(loss)) {
     std::ostringstream message;
     message << "native engine: the training loss is " << (std::isnan(loss) ? std::string("NaN") : std::to_string(loss));
@@ -730,14 +819,15 @@ double NativeEngine::MinimalFlopsPerStep(int functions, int points) const {
 
 double NativeEngine::FlopsPerStep(int functions, int points) const {
   const Impl& e = *impl_;
-  const long P = static_cast<long>(functions) * points;
-  const long padded = (P + e.tile - 1) / e.tile * e.tile;
+  const long n = e.config.kind == models::ModelKind::kFunctionEncoder ? e.options.example_points : 0;
+  auto padded = [&](long rows) { return static_cast<double>((rows + e.tile - 1) / e.tile * e.tile); };
+  const double pe = padded(static_cast<long>(functions) * n), pq = padded(static_cast<long>(functions) * (points - n));
   double per_eval = 0.0;
   for (int l = 0; l < e.layers; ++l) per_eval += static_cast<double>(e.widths[l]) * e.widths[l + 1];
-  const double recompute = e.config.kind == models::ModelKind::kFunctionEncoder ? 1.0 : 0.0;
-  const double evals = static_cast<double>(padded) * e.k * e.stages;
   const double first = static_cast<double>(e.widths[0]) * e.widths[1];
-  return 2.0 * ((3.0 + recompute) * per_eval * evals - first * static_cast<double>(padded) * e.k);
+  // Examples: forward twice (the solve, then again for the backward pass); queries: once.
+  const double rows_fwd = (2.0 * pe + pq) * e.k * e.stages, rows_bwd = (pe + pq) * e.k * e.stages;
+  return 2.0 * (per_eval * rows_fwd + 2.0 * per_eval * rows_bwd - first * (pe + pq) * e.k);
 }
 
 }  // namespace terrafe::train

@@ -1,0 +1,59 @@
+// `terrafe bench train`: seconds per training step, native engine vs the LibTorch trainer.
+#include <iostream>
+#include <memory>
+
+#include "commands.h"
+#include "terrafe/bench/train_benchmark.h"
+
+namespace terrafe::cli {
+
+void RegisterBenchTrain(CLI::App& bench) {
+  struct Args {
+    std::string model = "both";
+    train::TrainBenchOptions options;
+    bool no_libtorch = false;
+    bool libtorch_bf16 = false;
+  };
+  auto args = std::make_shared<Args>();
+  auto* cmd = bench.add_subcommand(
+      "train",
+      "Median seconds per training step (forward, backward, clipping, Adam; no sampling or evaluation) at the paper's "
+      "batch for the native engine (fp32) and the LibTorch trainer, with GFLOP/s (forward + backward matmuls, counted "
+      "analytically) and the fraction of the fp32 peak");
+  cmd->add_option("--model", args->model, "fe, node or both")
+      ->check(CLI::IsMember({"fe", "node", "both"}))
+      ->capture_default_str();
+  cmd->add_option("--functions", args->options.functions, "Functions per batch")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  cmd->add_option("--example-points", args->options.example_points, "Example points per function")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  cmd->add_option("--query-points", args->options.query_points, "Query points per function")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  cmd->add_option("--repetitions", args->options.repetitions, "Timed steps per engine (after one warm-up step)")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  cmd->add_option("--threads", args->options.threads, "Threads (0: all cores)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  cmd->add_flag("--no-libtorch", args->no_libtorch, "Time the native engine only");
+  cmd->add_flag("--libtorch-bf16", args->libtorch_bf16, "Also time the LibTorch trainer's bf16 mode");
+  cmd->callback([args] {
+    auto options = args->options;
+    if (args->model != "both") options.models = {args->model};
+    options.libtorch = !args->no_libtorch;
+    options.libtorch_bf16 = args->libtorch_bf16;
+    std::string how;
+    const double peak = train::Fp32PeakGflops(options.threads, &how);
+    const auto rows = train::BenchmarkTraining(options);
+    std::cout << "batch " << options.functions << " functions x (" << options.example_points << " + "
+              << options.query_points << ") points, RK4, median of " << options.repetitions
+              << " steps; native bf16: not implemented\n"
+              << "fp32 peak: " << how << "\n"
+              << train::FormatTrainBench(rows, peak);
+  });
+}
+
+}  // namespace terrafe::cli

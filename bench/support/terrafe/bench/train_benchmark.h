@@ -1,0 +1,41 @@
+#pragma once
+// Seconds per training step at the paper's batch for the native engine and the LibTorch
+// trainer, with achieved GFLOP/s and the fraction of this machine's fp32 peak
+// (`terrafe bench train`).
+
+#include <string>
+#include <vector>
+
+namespace terrafe::train {
+
+struct TrainBenchOptions {
+  std::vector<std::string> models = {"fe", "node"};  // the paper's FE [8,128,128,6] × 8, NODE [8,362,362,6]
+  int functions = 32;
+  int example_points = 100;
+  int query_points = 1000;
+  int repetitions = 5;
+  int threads = 0;               // 0: all cores
+  bool libtorch = true;          // time the LibTorch trainer too
+  bool libtorch_bf16 = false;    // and its bf16 mode
+};
+
+struct TrainBenchRow {
+  std::string model;
+  std::string engine;            // "native fp32", "libtorch fp32", "libtorch bf16"
+  std::vector<double> seconds;   // per timed step, wall
+  std::vector<double> cpu_seconds;  // per timed step, CPU time of the process
+  double median_s = 0.0;
+  double median_cpu_s = 0.0;
+  double gflop = 0.0;            // the step's forward + backward matmuls, counted analytically
+  double gflop_per_s = 0.0;      // gflop / median_s
+};
+
+std::vector<TrainBenchRow> BenchmarkTraining(const TrainBenchOptions& options);
+
+// fp32 peak of the cores this process may use: cores × clock × FLOPs per cycle (two FMA
+// pipes of the widest vector unit); `how` receives the formula with its numbers.
+double Fp32PeakGflops(int threads, std::string* how);
+
+std::string FormatTrainBench(const std::vector<TrainBenchRow>& rows, double peak_gflops);
+
+}  // namespace terrafe::train
