@@ -38,6 +38,9 @@ void RegisterBenchTrain(CLI::App& bench) {
   cmd->add_option("--threads", args->options.threads, "Threads (0: all cores)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
+  cmd->add_option("--tile-rows", args->options.tile_rows, "Native engine: points per tile (0: its default)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   cmd->add_flag("--no-libtorch", args->no_libtorch, "Time the native engine only");
   cmd->add_flag("--libtorch-bf16", args->libtorch_bf16, "Also time the LibTorch trainer's bf16 mode");
   cmd->callback([args] {
@@ -52,7 +55,7 @@ void RegisterBenchTrain(CLI::App& bench) {
               << options.query_points << ") points, RK4, median of " << options.repetitions
               << " steps; native bf16: not implemented\n"
               << "fp32 peak: " << how << "\n"
-              << train::FormatTrainBench(rows, peak);
+              << train::FormatTrainBench(rows, peak, train::BenchCores(options.threads));
   });
 }
 

@@ -26,6 +26,7 @@ struct TrainArgs {
   int threads = 0;
   int num_bases = 0;
   bool bf16 = false;
+  std::string engine;
   bool reset_optimizer = false;
   bool quiet = false;
   int horizon_steps = 0;
@@ -45,6 +46,7 @@ train::TrainerOptions OptionsFor(const TrainArgs& args) {
   if (args.threads > 0) options.num_threads = args.threads;
   if (args.num_bases > 0 && args.model == "fe") options.model.num_bases = args.num_bases;
   if (args.bf16) options.bf16_matmuls = true;
+  if (!args.engine.empty()) options.engine = train::ParseTrainEngine(args.engine);
   if (args.horizon_steps > 0) options.loss.horizon_steps = args.horizon_steps;
   if (args.horizon_schedule_steps >= 0) options.loss.horizon_schedule_steps = args.horizon_schedule_steps;
   if (args.backprop_steps >= 0) options.loss.backprop_steps = args.backprop_steps;
@@ -102,6 +104,10 @@ void RegisterTrain(CLI::App& app) {
                   "Loss weight per component dx_b,dy_b,dpsi,dvx,dvy,dwz (loss.component_weights; default all 1)")
       ->delimiter(',');
   cmd->add_flag("--bf16", args->bf16, "bf16 matmuls (AMX), fp32 weights and integration");
+  cmd->add_option("--engine", args->engine,
+                  "Training engine (engine): libtorch (the reference, default) or native (oneDNN, hand-written "
+                  "backward; fp32, one-step loss); a run may resume with either")
+      ->check(CLI::IsMember({"libtorch", "native"}));
   cmd->add_flag("--reset-optimizer", args->reset_optimizer,
                 "Resume even when the checkpoint's optimizer state is missing or corrupted, with a fresh Adam state "
                 "(recorded in the manifest; results differ from an uninterrupted run)");

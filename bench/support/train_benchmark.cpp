@@ -3,7 +3,9 @@
 #include <sched.h>
 
 #include <algorithm>
+#include <cstdint>
 #include <cstdio>
+#include <ctime>
 #include <fstream>
 #include <sstream>
 #include <thread>
@@ -25,6 +27,40 @@ int UsableCores() {
   CPU_ZERO(&set);
   if (sched_getaffinity(0, sizeof(set), &set) == 0) return std::max(1, CPU_COUNT(&set));
   return std::max(1u, std::thread::hardware_concurrency());
+}
+
+double ThreadCpuSeconds() {
+  timespec t{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+}
+
+// The core clock while this thread runs, in GHz: a chain of dependent 64-bit multiplies
+// (3 cycles each on current x86 cores) over thread CPU time, so time the thread spends
+// descheduled on a loaded machine does not count. 0 off x86-64.
+double MeasuredClockGhz() {
+#if defined(__x86_64__)
+  constexpr long kIterations = 2000000;
+  constexpr int kMultipliesPerIteration = 20;
+  std::uint64_t x = 3;
+  double best = 0.0;
+  for (int trial = 0; trial < 3; ++trial) {
+    const double start = ThreadCpuSeconds();
+    for (long i = 0; i < kIterations; ++i) {
+      asm volatile(
+          "imul %0, %0\n\timul %0, %0\n\timul %0, %0\n\timul %0, %0\n\timul %0, %0\n\t"
+          "imul %0, %0\n\timul %0, %0\n\timul %0, %0\n\timul %0, %0\n\timul %0, %0\n\t"
+          "imul %0, %0\n\timul %0, %0\n\timul %0, %0\n\timul %0, %0\n\timul %0, %0\n\t"
+          "imul %0, %0\n\timul %0, %0\n\timul %0, %0\n\timul %0, %0\n\timul %0, %0"
+          : "+r"(x));
+    }
+    const double seconds = ThreadCpuSeconds() - start;
+    if (seconds > 0) best = std::max(best, 3.0 * kMultipliesPerIteration * kIterations / seconds * 1e-9);
+  }
+  return best;
+#else
+  return 0.0;
+#endif
 }
 
 }  // namespace
@@ -53,7 +89,7 @@ std::vector<TrainBenchRow> BenchmarkTraining(const TrainBenchOptions& bench) {
       TrainBenchRow row;
       row.model = model;
       row.engine = variant.name;
-      const auto times = TimeTrainingSteps(options, bench.repetitions);
+      const auto times = TimeTrainingSteps(options, bench.repetitions, bench.tile_rows);
       row.seconds = times.wall_s;
       row.cpu_seconds = times.cpu_s;
       row.median_s = Median(row.seconds);
@@ -66,8 +102,10 @@ std::vector<TrainBenchRow> BenchmarkTraining(const TrainBenchOptions& bench) {
   return rows;
 }
 
+int BenchCores(int threads) { return threads > 0 ? std::min(threads, UsableCores()) : UsableCores(); }
+
 double Fp32PeakGflops(int threads, std::string* how) {
-  const int cores = threads > 0 ? std::min(threads, UsableCores()) : UsableCores();
+  const int cores = BenchCores(threads);
   double mhz = 0.0;
   bool avx512 = false, avx2 = false;
   std::ifstream cpuinfo("/proc/cpuinfo");
@@ -81,35 +119,47 @@ double Fp32PeakGflops(int threads, std::string* how) {
   // Two FMA pipes: 2 × (16 | 8 | 1 lanes) × 2 FLOPs per FMA.
   const int lanes = avx512 ? 16 : (avx2 ? 8 : 1);
   const double per_cycle = 2.0 * lanes * 2.0;
-  const double peak = cores * mhz * 1e-3 * per_cycle;
+  // The clock a core actually runs at (boost) when it can be measured, else the nominal one.
+  const double measured = MeasuredClockGhz();
+  const double ghz = measured > 0 ? measured : mhz * 1e-3;
+  const double peak = cores * ghz * per_cycle;
   if (how != nullptr) {
     std::ostringstream out;
-    out << cores << " cores x " << mhz * 1e-3 << " GHz (/proc/cpuinfo) x " << per_cycle
-        << " FLOP/cycle (2 FMA pipes x " << lanes << " fp32 lanes" << (avx512 ? ", AVX-512" : "") << " x 2) = " << peak
-        << " GFLOP/s";
+    out.precision(3);
+    out << cores << " cores x " << ghz << " GHz (measured: dependent imul chain; /proc/cpuinfo says " << mhz * 1e-3
+        << ") x " << per_cycle << " FLOP/cycle (2 FMA pipes x " << lanes << " fp32 lanes" << (avx512 ? ", AVX-512" : "")
+        << " x 2) = " << peak << " GFLOP/s";
     *how = out.str();
   }
   return peak;
 }
 
-std::string FormatTrainBench(const std::vector<TrainBenchRow>& rows, double peak_gflops) {
+std::string FormatTrainBench(const std::vector<TrainBenchRow>& rows, double peak_gflops, int cores) {
   std::ostringstream out;
-  char line[256];
-  std::snprintf(line, sizeof(line), "%-5s %-14s %10s %10s %8s %9s %9s %9s\n", "model", "engine", "wall s", "CPU s",
-                "GFLOP", "GFLOP/s", "of peak", "vs torch");
+  char line[320];
+  std::snprintf(line, sizeof(line), "%-5s %-14s %8s %8s %7s %8s %8s %9s %8s %9s %9s\n", "model", "engine", "wall s",
+                "CPU s", "GFLOP", "GFLOP/s", "of peak", "GFLOP/cs", "of core", "vs torch", "(CPU)");
   out << line;
   for (const auto& row : rows) {
-    double torch_s = 0.0;
+    double torch_s = 0.0, torch_cpu = 0.0;
     for (const auto& other : rows) {
-      if (other.model == row.model && other.engine == "libtorch fp32") torch_s = other.median_s;
+      if (other.model == row.model && other.engine == "libtorch fp32") {
+        torch_s = other.median_s;
+        torch_cpu = other.median_cpu_s;
+      }
     }
-    char speedup[32] = "-";
+    char speedup[32] = "-", speedup_cpu[32] = "-";
     if (torch_s > 0.0) std::snprintf(speedup, sizeof(speedup), "%.2fx", torch_s / row.median_s);
-    std::snprintf(line, sizeof(line), "%-5s %-14s %10.4f %10.4f %8.1f %9.1f %8.1f%% %9s\n", row.model.c_str(),
-                  row.engine.c_str(), row.median_s, row.median_cpu_s, row.gflop, row.gflop_per_s,
-                  100.0 * row.gflop_per_s / peak_gflops, speedup);
+    if (torch_cpu > 0.0) std::snprintf(speedup_cpu, sizeof(speedup_cpu), "%.2fx", torch_cpu / row.median_cpu_s);
+    const double per_cpu_s = row.gflop / row.median_cpu_s;
+    std::snprintf(line, sizeof(line), "%-5s %-14s %8.3f %8.3f %7.1f %8.1f %7.1f%% %9.1f %7.1f%% %9s %9s\n",
+                  row.model.c_str(), row.engine.c_str(), row.median_s, row.median_cpu_s, row.gflop, row.gflop_per_s,
+                  100.0 * row.gflop_per_s / peak_gflops, per_cpu_s, 100.0 * per_cpu_s / (peak_gflops / cores), speedup,
+                  speedup_cpu);
     out << line;
   }
+  out << "GFLOP/s, of peak: per wall second, of the " << cores << "-core peak; GFLOP/cs, of core: per CPU second "
+      << "(all threads), of one core's peak (the efficiency of the cycles the process got, steadier under load)\n";
   return out.str();
 }
 

@@ -68,7 +68,7 @@ double TrainingStepFlops(const TrainerOptions& options) {
   return 2.0 * (3.0 * per_eval * evals - static_cast<double>(widths[0]) * widths[1] * points * options.model.num_bases);
 }
 
-StepTimes TimeTrainingSteps(const TrainerOptions& options, int repetitions) {
+StepTimes TimeTrainingSteps(const TrainerOptions& options, int repetitions, int tile_rows) {
   std::string error;
   if (!options.IsValid(&error)) throw std::invalid_argument(error);
   if (repetitions < 1) throw std::invalid_argument("TimeTrainingSteps: repetitions must be >= 1");
@@ -79,7 +79,7 @@ StepTimes TimeTrainingSteps(const TrainerOptions& options, int repetitions) {
   models::torch_impl::BasisNetwork network(options.model);
   StepTimes times;
   if (options.engine == TrainEngine::kNative) {
-    NativeEngine engine(options);
+    NativeEngine engine(options, tile_rows);
     CopyFromTorch(network, nullptr, engine);
     for (int r = 0; r <= repetitions; ++r) {
       Timed(r > 0, times, [&] {

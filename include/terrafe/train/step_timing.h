@@ -20,7 +20,8 @@ struct StepTimes {
 // `repetitions` steps (after one warm-up step) on one fixed batch of
 // options.functions_per_batch × (example_points + query_points) synthetic transitions
 // (seeded by options.seed), with options.num_threads threads (0: all cores).
-StepTimes TimeTrainingSteps(const TrainerOptions& options, int repetitions);
+// tile_rows: the native engine's points per tile (0: its default).
+StepTimes TimeTrainingSteps(const TrainerOptions& options, int repetitions, int tile_rows = 0);
 
 // FLOPs (2 × multiply-adds) of the matmuls of one step's forward and backward passes at
 // options' batch, counted analytically, without recomputation: the work any engine must

@@ -15,6 +15,7 @@ struct TrainBenchOptions {
   int query_points = 1000;
   int repetitions = 5;
   int threads = 0;               // 0: all cores
+  int tile_rows = 0;             // native engine points per tile (0: its default)
   bool libtorch = true;          // time the LibTorch trainer too
   bool libtorch_bf16 = false;    // and its bf16 mode
 };
@@ -36,6 +37,9 @@ std::vector<TrainBenchRow> BenchmarkTraining(const TrainBenchOptions& options);
 // pipes of the widest vector unit); `how` receives the formula with its numbers.
 double Fp32PeakGflops(int threads, std::string* how);
 
-std::string FormatTrainBench(const std::vector<TrainBenchRow>& rows, double peak_gflops);
+// Cores the benchmark runs on (threads, capped by the process's affinity; 0: all).
+int BenchCores(int threads);
+
+std::string FormatTrainBench(const std::vector<TrainBenchRow>& rows, double peak_gflops, int cores);
 
 }  // namespace terrafe::train
