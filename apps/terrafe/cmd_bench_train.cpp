@@ -13,6 +13,7 @@ void RegisterBenchTrain(CLI::App& bench) {
     train::TrainBenchOptions options;
     bool no_libtorch = false;
     bool libtorch_bf16 = false;
+    bool quiet = false;
   };
   auto args = std::make_shared<Args>();
   auto* cmd = bench.add_subcommand(
@@ -43,6 +44,7 @@ void RegisterBenchTrain(CLI::App& bench) {
       ->capture_default_str();
   cmd->add_flag("--no-libtorch", args->no_libtorch, "Time the native engine only");
   cmd->add_flag("--libtorch-bf16", args->libtorch_bf16, "Also time the LibTorch trainer's bf16 mode");
+  AddQuietFlag(cmd, args->quiet, "Only the table (no batch and peak lines)");
   cmd->callback([args] {
     auto options = args->options;
     if (args->model != "both") options.models = {args->model};
@@ -51,11 +53,13 @@ void RegisterBenchTrain(CLI::App& bench) {
     std::string how;
     const double peak = train::Fp32PeakGflops(options.threads, &how);
     const auto rows = train::BenchmarkTraining(options);
-    std::cout << "batch " << options.functions << " functions x (" << options.example_points << " + "
+    if (!args->quiet) {
+      std::cout << "batch " << options.functions << " functions x (" << options.example_points << " + "
               << options.query_points << ") points, RK4, median of " << options.repetitions
               << " steps; native bf16: not implemented\n"
-              << "fp32 peak: " << how << "\n"
-              << train::FormatTrainBench(rows, peak, train::BenchCores(options.threads));
+                << "fp32 peak: " << how << "\n";
+    }
+    std::cout << train::FormatTrainBench(rows, peak, train::BenchCores(options.threads));
   });
 }
 

@@ -64,7 +64,7 @@ TEST(CliExitStatus, RuntimeErrorsAreOne) {
 TEST(CliOptions, EveryCommandTakesQuiet) {
   for (const std::vector<std::string>& cmd : std::vector<std::vector<std::string>>{
            {"collect"}, {"data", "stats"}, {"train"}, {"eval"}, {"adapt-curve"}, {"adapt-switch"}, {"navigate"},
-           {"bench", "rollout"}, {"bench", "mppi"}, {"plot", "training"}, {"plot", "timelapse"},
+           {"bench", "rollout"}, {"bench", "mppi"}, {"bench", "train"}, {"plot", "training"}, {"plot", "timelapse"},
            {"plot", "error-per-scene"}, {"kstep"}, {"reproduce"}}) {
     auto args = cmd;
     args.push_back("-q");
@@ -72,6 +72,16 @@ TEST(CliOptions, EveryCommandTakesQuiet) {
     const auto run = Terrafe(args);
     EXPECT_EQ(run.exit_code, 0) << cmd.back() << ": " << run.output;
     EXPECT_NE(run.output.find("--quiet"), std::string::npos) << cmd.back();
+  }
+}
+
+// `bench train` times both engines; tiny batch: seconds.
+TEST(CliBenchTrain, TimesTheNativeEngineAndLibTorchPerModel) {
+  const auto run = Terrafe({"bench", "train", "-q", "--functions", "2", "--example-points", "10", "--query-points",
+                            "20", "--repetitions", "1", "--threads", "1"});
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  for (const char* row : {"fe    native fp32", "fe    libtorch fp32", "node  native fp32", "node  libtorch fp32"}) {
+    EXPECT_NE(run.output.find(row), std::string::npos) << row << " missing: " << run.output;
   }
 }
 

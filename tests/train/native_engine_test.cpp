@@ -264,7 +264,7 @@ TEST_F(NativeTraining, NeuralOdeLossCurveEqualsLibTorchOver100Steps) {
 
 // The checkpoint a native run writes loads through the LibTorch loader, evaluates to
 // the very MSE the run recorded (computed from the engine's own weights), and a
-// LibTorch run resumes it (weights and Adam state) on the native curve.
+// LibTorch run resumes it (weights and Adam state) on the native curve, and the reverse.
 TEST_F(NativeTraining, CheckpointLoadsThroughLibTorchAndResumesWithEitherEngine) {
   auto native = Options(ModelKind::kFunctionEncoder, TrainEngine::kNative);
   const auto summary = Train(native, scenes_, eval_, out_ / "native", false);
@@ -284,6 +284,13 @@ TEST_F(NativeTraining, CheckpointLoadsThroughLibTorchAndResumesWithEitherEngine)
   rest.engine = TrainEngine::kLibTorch;
   Train(rest, scenes_, eval_, out_ / "mixed", false);
   ExpectSameCurve(LossCurve(out_ / "mixed"), LossCurve(out_ / "native"), 1e-3);
+
+  // And the other way: half in LibTorch, the rest natively from its weights and Adam state.
+  auto torch_half = half;
+  torch_half.engine = TrainEngine::kLibTorch;
+  Train(torch_half, scenes_, eval_, out_ / "mixed2", false);
+  Train(native, scenes_, eval_, out_ / "mixed2", false);
+  ExpectSameCurve(LossCurve(out_ / "mixed2"), LossCurve(out_ / "native"), 1e-3);
 }
 
 TEST(NativeEngine, UnsupportedOptionsAreRefusedNamingThem) {
