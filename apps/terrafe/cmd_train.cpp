@@ -26,6 +26,7 @@ struct TrainArgs {
   int threads = 0;
   int num_bases = 0;
   bool bf16 = false;
+  std::string engine;
   bool reset_optimizer = false;
   bool contiguous_split = false;
   bool quiet = false;
@@ -46,6 +47,7 @@ train::TrainerOptions OptionsFor(const TrainArgs& args) {
   if (args.threads > 0) options.num_threads = args.threads;
   if (args.num_bases > 0 && args.model == "fe") options.model.num_bases = args.num_bases;
   if (args.bf16) options.bf16_matmuls = true;
+  if (!args.engine.empty()) options.engine = train::ParseTrainEngine(args.engine);
   if (args.horizon_steps > 0) options.loss.horizon_steps = args.horizon_steps;
   if (args.horizon_schedule_steps >= 0) options.loss.horizon_schedule_steps = args.horizon_schedule_steps;
   if (args.backprop_steps >= 0) options.loss.backprop_steps = args.backprop_steps;
@@ -108,6 +110,10 @@ void RegisterTrain(CLI::App& app) {
                 "chains of consecutive transitions stay whole: nearly every window of --horizon-steps H is kept "
                 "(recorded in data.json)");
   cmd->add_flag("--bf16", args->bf16, "bf16 matmuls (AMX), fp32 weights and integration");
+  cmd->add_option("--engine", args->engine,
+                  "Training engine (engine): libtorch (the reference, default) or native (oneDNN, hand-written "
+                  "backward; fp32, one-step loss); a run may resume with either")
+      ->check(CLI::IsMember({"libtorch", "native"}));
   cmd->add_flag("--reset-optimizer", args->reset_optimizer,
                 "Resume even when the checkpoint's optimizer state is missing or corrupted, with a fresh Adam state "
                 "(recorded in the manifest; results differ from an uninterrupted run)");
