@@ -9,7 +9,7 @@ namespace terrafe::cli {
 
 void RegisterCompare(CLI::App& app) {
   struct Args {
-    std::vector<std::string> fe, node, nf, data, prior_data, prior_scenes, methods;
+    std::vector<std::string> fe, node, nf, alpaca, maml, data, prior_data, prior_scenes, methods;
     std::vector<double> horizons;
     std::string out, initial_scene;
     double train_until = -1.0;
@@ -21,13 +21,19 @@ void RegisterCompare(CLI::App& app) {
       "compare",
       "Every online-adaptation method on the same logged streams, predict-before-update: one-step MSE, k-step error "
       "from the current estimate (position, heading, accumulated MSE), recovery after terrain switches, update cost "
-      "and state size; calibration of the predictive distributions (fe-bayes, fe-kalman). Writes compare.md/.csv, "
+      "and state size; calibration of the predictive distributions (fe-bayes, fe-kalman, alpaca). Writes compare.md/.csv, "
       "calibration.csv, trace.csv, figures and config.json");
   cmd->add_option("--fe", args->fe, "Trained FE folders (train --out), one per seed (fe-* methods)");
   cmd->add_option("--node", args->node, "Trained NODE folders, one per seed (node)");
   cmd->add_option("--nf", args->nf,
                   "FE folders trained with the Euler integrator, one per seed: features linear in the coefficients, "
                   "per-terrain LS in the loss (Neural-Fly-style, no adversarial term) (nf-rls)");
+  cmd->add_option("--alpaca", args->alpaca,
+                  "ALPaCA models (train --model alpaca), one per seed: Bayesian last layer over learned features, "
+                  "closed-form posterior online (alpaca)");
+  cmd->add_option("--maml", args->maml,
+                  "MAML NODE initialisations (train --model maml), one per seed: a few gradient steps on the recent "
+                  "window at every update (maml)");
   cmd->add_option("--data", args->data, "Run folders or folders of runs: each run is one stream")->required();
   cmd->add_option("--prior-data", args->prior_data,
                   "Training runs: the FE prior (mean terrain coefficients) and the noise model of fe-bayes/fe-kalman");
@@ -39,7 +45,7 @@ void RegisterCompare(CLI::App& app) {
                   "Terrain of the rows before the first trigger (default: those rows are dropped)");
   cmd->add_option("--out", args->out, "Output folder")->required();
   cmd->add_option("--methods", args->methods,
-                  "Methods (default all): zero-change, unicycle, linear-rls, node, fe-prior, fe-offline (uses the "
+                  "Methods (default all, alpaca and maml when --alpaca / --maml are given): zero-change, unicycle, linear-rls, node, fe-prior, fe-offline (uses the "
                   "future: the best fixed coefficients), fe-window, fe-rls, fe-rls+cd, fe-kalman, fe-nlms, fe-bayes, "
                   "nf-rls")
       ->delimiter(',');
@@ -56,9 +62,22 @@ void RegisterCompare(CLI::App& app) {
                   "fe-kalman process noise per transition as a fraction of the prior variance trace(P0)/k")
       ->capture_default_str();
   cmd->add_option("--nlms-step", o.nlms_step, "fe-nlms step mu in (0, 2)")->capture_default_str();
+  cmd->add_option("--alpaca-forgetting", o.alpaca_forgetting, "alpaca forgetting rho (1: the exact posterior)")
+      ->capture_default_str();
+  cmd->add_option("--maml-steps", o.maml_inner_steps, "maml inner gradient steps per update (0: as meta-trained)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--maml-lr", o.maml_inner_lr, "maml inner step size (0: as meta-trained)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--maml-window", o.maml_window, "maml window, transitions (0: as meta-trained)")
+      ->check(CLI::NonNegativeNumber);
   cmd->callback([args] {
     auto options = args->options;
-    if (!args->methods.empty()) options.methods = args->methods;
+    if (!args->methods.empty()) {
+      options.methods = args->methods;
+    } else {
+      if (!args->alpaca.empty()) options.methods.push_back("alpaca");
+      if (!args->maml.empty()) options.methods.push_back("maml");
+    }
     if (!args->horizons.empty()) options.horizons_s = args->horizons;
     try {
       experiments::CheckCompareMethods(options.methods);
@@ -70,6 +89,8 @@ void RegisterCompare(CLI::App& app) {
     for (const auto& p : args->fe) c.fe.emplace_back(p);
     for (const auto& p : args->node) c.node.emplace_back(p);
     for (const auto& p : args->nf) c.nf.emplace_back(p);
+    for (const auto& p : args->alpaca) c.alpaca.emplace_back(p);
+    for (const auto& p : args->maml) c.maml.emplace_back(p);
     for (const auto& p : args->data) c.data.emplace_back(p);
     for (const auto& p : args->prior_data) c.prior_data.emplace_back(p);
     c.prior_scenes = args->prior_scenes;

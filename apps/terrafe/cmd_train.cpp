@@ -8,6 +8,7 @@
 #include "log_options.h"
 #include "terrafe/core/file_io.h"
 #include "terrafe/experiments/datasets.h"
+#include "terrafe/experiments/meta_training.h"
 #include "terrafe/experiments/training.h"
 #include "terrafe/train/trainer.h"
 
@@ -34,6 +35,27 @@ struct TrainArgs {
   std::vector<double> component_weights;
   LogLoadingArgs loading;
 };
+
+// --model alpaca|maml: their own option structs (meta_trainer.h), from --config and the
+// flags that apply to them (--steps, --threads, --seed).
+template <typename Options>
+Options MetaOptionsFor(const TrainArgs& args) {
+  Options options;
+  if (!args.config.empty()) {
+    const auto json = nlohmann::json::parse(ReadFile(args.config));
+    try {
+      from_json(json, options);
+    } catch (const std::invalid_argument& e) {
+      ThrowUsageError(args.config + ": " + e.what());
+    }
+  }
+  if (args.steps > 0) options.steps = args.steps;
+  if (args.threads > 0) options.num_threads = args.threads;
+  options.seed = args.seed;
+  std::string error;
+  if (!options.IsValid(&error)) ThrowUsageError(error);
+  return options;
+}
 
 train::TrainerOptions OptionsFor(const TrainArgs& args) {
   train::TrainerOptions options = experiments::PresetTrainerOptions(args.model, args.preset);
@@ -64,8 +86,11 @@ train::TrainerOptions OptionsFor(const TrainArgs& args) {
 void RegisterTrain(CLI::App& app) {
   auto args = std::make_shared<TrainArgs>();
   auto* cmd = app.add_subcommand("train", "Train a function encoder (fe) or the neural-ODE baseline (node) from "
-                                          "driving logs; resumes when --out already holds a checkpoint");
-  cmd->add_option("--model", args->model, "Model kind")->check(CLI::IsMember({"fe", "node"}))->capture_default_str();
+                                          "driving logs; resumes when --out already holds a checkpoint. --model "
+                                          "alpaca|maml meta-trains the Bayesian-last-layer (ALPaCA) or the MAML "
+                                          "NODE initialisation for `terrafe compare` (--config: their options as "
+                                          "JSON, see configs/compare/)");
+  cmd->add_option("--model", args->model, "Model kind")->check(CLI::IsMember({"fe", "node", "alpaca", "maml"}))->capture_default_str();
   cmd->add_option("--data", args->data, "Run folders or folders of runs")->required();
   cmd->add_option("--train-scenes", args->train_scenes,
                   "Scenes to train on (default: the paper's scene0 scene2 scene3 scene4 scene6 scene7)")
@@ -108,6 +133,26 @@ void RegisterTrain(CLI::App& app) {
   AddQuietFlag(cmd, args->quiet);
   args->loading.AddTo(cmd);
   cmd->callback([args] {
+    if (args->model == "alpaca" || args->model == "maml") {
+      if (args->bf16 || args->num_bases > 0 || args->horizon_steps > 0 || args->horizon_schedule_steps >= 0 ||
+          args->backprop_steps >= 0 || !args->component_weights.empty() || args->preset != "quick") {
+        ThrowUsageError("--model " + args->model + " takes --config, --steps, --threads and --seed only");
+      }
+      experiments::MetaTrainRequest request;
+      request.model = args->model;
+      if (args->model == "alpaca") request.alpaca = MetaOptionsFor<train::AlpacaTrainerOptions>(*args);
+      else request.maml = MetaOptionsFor<train::MamlTrainerOptions>(*args);
+      std::vector<std::filesystem::path> paths(args->data.begin(), args->data.end());
+      request.loading = args->loading.Options();
+      const auto runs = experiments::LoadRuns(experiments::ExpandRunDirs(paths), request.loading);
+      request.train_scenes = args->train_scenes;
+      request.run_paths = args->data;
+      request.out = args->out;
+      request.show_progress = !args->quiet;
+      request.verbose = !args->quiet;
+      std::cout << experiments::TrainMetaOnRuns(request, runs.sets).BriefReport() << "\n";
+      return;
+    }
     const auto options = OptionsFor(*args);
     std::string error;
     if (!options.IsValid(&error)) ThrowUsageError(error);

@@ -13,6 +13,7 @@
 #include <nlohmann/json.hpp>
 
 #include "terrafe/adapt/calibration.h"
+#include "terrafe/adapt/meta_estimators.h"
 #include "terrafe/core/body_frame.h"
 #include "terrafe/core/error.h"
 #include "terrafe/core/file_io.h"
@@ -59,7 +60,18 @@ bool Contiguous(const data::Transition& a, const data::Transition& b) {
 const std::vector<std::string>& CompareMethodNames() {
   static const std::vector<std::string> names{"zero-change", "unicycle", "linear-rls", "node",     "fe-prior",
                                               "fe-offline",  "fe-window", "fe-rls",    "fe-rls+cd", "fe-kalman",
-                                              "fe-nlms",     "fe-bayes",  "nf-rls"};
+                                              "fe-nlms",     "fe-bayes",  "nf-rls",    "alpaca",    "maml"};
+  return names;
+}
+
+const std::vector<std::string>& DefaultCompareMethods() {
+  static const std::vector<std::string> names = [] {
+    std::vector<std::string> v;
+    for (const auto& m : CompareMethodNames()) {
+      if (m != "alpaca" && m != "maml") v.push_back(m);
+    }
+    return v;
+  }();
   return names;
 }
 
@@ -76,6 +88,7 @@ void CheckCompareMethods(const std::vector<std::string>& methods) {
 std::string CompareMethodNeeds(const std::string& method) {
   if (method == "node") return "node";
   if (method == "nf-rls") return "nf";
+  if (method == "alpaca" || method == "maml") return method;
   if (method.rfind("fe-", 0) == 0) return "fe";
   return "";
 }
@@ -102,6 +115,13 @@ bool CompareOptions::IsValid(std::string* error) const {
   check.Require(bayes_forgetting > 0.0 && bayes_forgetting <= 1.0, "bayes_forgetting", bayes_forgetting,
                 "must be in (0, 1]");
   check.Require(bayes_prior_shrink > 0.0, "bayes_prior_shrink", bayes_prior_shrink, "must be > 0");
+  check.Require(alpaca_forgetting > 0.0 && alpaca_forgetting <= 1.0, "alpaca_forgetting", alpaca_forgetting,
+                "must be in (0, 1]");
+  check.Require(maml_inner_steps >= 0 && maml_inner_steps <= 1000, "maml_inner_steps", maml_inner_steps,
+                "must be in [0, 1000] (0: as meta-trained)");
+  check.Require(maml_inner_lr >= 0.0 && std::isfinite(maml_inner_lr), "maml_inner_lr", maml_inner_lr,
+                "must be >= 0 (0: as meta-trained)");
+  check.Require(maml_window >= 0, "maml_window", maml_window, "must be >= 0 (0: as meta-trained)");
   check.Require(after_switch_s > 0.0, "after_switch_s", after_switch_s, "must be > 0");
   check.Require(recovery.smoothing_s > 0.0, "recovery.smoothing_s", recovery.smoothing_s, "must be > 0");
   check.Require(recovery.recovery_factor > 1.0, "recovery.recovery_factor", recovery.recovery_factor, "must be > 1");
@@ -154,6 +174,20 @@ std::unique_ptr<adapt::OnlineEstimator> MakeCompareEstimator(const std::string& 
     return std::make_unique<adapt::LinearFeatureRls>(method, options.rls_forgetting, options.ridge_lambda);
   }
   const std::string needs = CompareMethodNeeds(method);
+  if (method == "alpaca") {
+    if (!models.alpaca) throw Error("compare: method 'alpaca' needs an ALPaCA model (--alpaca) for seed " + models.seed);
+    return std::make_unique<adapt::AlpacaEstimator>(method, models.alpaca, options.alpaca_forgetting);
+  }
+  if (method == "maml") {
+    if (!models.maml) throw Error("compare: method 'maml' needs a MAML model (--maml) for seed " + models.seed);
+    const auto& trained = models.maml->settings;
+    adapt::MamlRunOptions run;
+    run.inner_steps = options.maml_inner_steps > 0 ? options.maml_inner_steps : trained.inner_steps;
+    run.inner_lr = options.maml_inner_lr > 0.0 ? options.maml_inner_lr : trained.inner_lr;
+    run.window = options.maml_window > 0 ? options.maml_window : trained.window;
+    auto node = std::shared_ptr<const models::BasisSet>(models.maml, &models.maml->node.bases);
+    return std::make_unique<adapt::MamlEstimator>(method, node, run, trained.loss_weights);
+  }
   const auto& bases = needs == "node" ? models.node : needs == "nf" ? models.nf : models.fe;
   if (!bases) {
     throw Error(fmt::format("compare: method '{}' needs {} bases (--{}) for seed {}", method,
@@ -622,6 +656,10 @@ nlohmann::json OptionsJson(const CompareOptions& o) {
           {"nlms_step", o.nlms_step},
           {"bayes_forgetting", o.bayes_forgetting},
           {"bayes_prior_shrink", o.bayes_prior_shrink},
+          {"alpaca_forgetting", o.alpaca_forgetting},
+          {"maml_inner_steps", o.maml_inner_steps},
+          {"maml_inner_lr", o.maml_inner_lr},
+          {"maml_window", o.maml_window},
           {"after_switch_s", o.after_switch_s},
           {"settle_s", o.recovery.settle_s},
           {"smoothing_s", o.recovery.smoothing_s},
@@ -640,10 +678,11 @@ CompareResult RunCompareCommand(const CompareCommand& command) {
   CompareOptions options = command.options;
   if (command.train_until_s >= 0.0) options.score_from_s = std::max(options.score_from_s, command.train_until_s);
   Validate(options);
-  const std::size_t seeds = std::max({command.fe.size(), command.node.size(), command.nf.size()});
-  for (const auto* list : {&command.fe, &command.node, &command.nf}) {
+  const std::size_t seeds = std::max(
+      {command.fe.size(), command.node.size(), command.nf.size(), command.alpaca.size(), command.maml.size()});
+  for (const auto* list : {&command.fe, &command.node, &command.nf, &command.alpaca, &command.maml}) {
     if (!list->empty() && list->size() != seeds) {
-      throw Error(fmt::format("compare: --fe, --node and --nf must name one folder per seed each ({} given for "
+      throw Error(fmt::format("compare: --fe, --node, --nf, --alpaca and --maml must name one folder per seed each ({} given for "
                               "one, {} for another)",
                               list->size(), seeds));
     }
@@ -651,14 +690,23 @@ CompareResult RunCompareCommand(const CompareCommand& command) {
   // Each method's models must be given before anything is loaded.
   for (const auto& m : options.methods) {
     const std::string needs = CompareMethodNeeds(m);
-    const auto& list = needs == "fe" ? command.fe : needs == "node" ? command.node : command.nf;
+    const auto& list = needs == "fe"       ? command.fe
+                       : needs == "node"   ? command.node
+                       : needs == "alpaca" ? command.alpaca
+                       : needs == "maml"   ? command.maml
+                                           : command.nf;
     if (!needs.empty() && list.empty()) throw Error("compare: method '" + m + "' needs --" + needs + " models");
   }
   const auto fe = LoadAll(command.fe), node = LoadAll(command.node), nf = LoadAll(command.nf);
+  std::vector<std::shared_ptr<const models::AlpacaModel>> alpaca;
+  for (const auto& d : command.alpaca) alpaca.push_back(std::make_shared<const models::AlpacaModel>(models::LoadAlpacaModel(d)));
+  std::vector<std::shared_ptr<const models::MamlModel>> maml;
+  for (const auto& d : command.maml) maml.push_back(std::make_shared<const models::MamlModel>(models::LoadMamlModel(d)));
   std::vector<CompareModels> models;
   for (std::size_t i = 0; i < seeds; ++i) {
     models.push_back({std::to_string(i), fe.empty() ? nullptr : fe[i], node.empty() ? nullptr : node[i],
-                      nf.empty() ? nullptr : nf[i]});
+                      nf.empty() ? nullptr : nf[i], alpaca.empty() ? nullptr : alpaca[i],
+                      maml.empty() ? nullptr : maml[i]});
   }
   data::PreprocessOptions preprocess;
   preprocess.initial_scene = command.initial_scene;
@@ -688,6 +736,8 @@ CompareResult RunCompareCommand(const CompareCommand& command) {
                                  {"fe", Strings(command.fe)},
                                  {"node", Strings(command.node)},
                                  {"nf", Strings(command.nf)},
+                                 {"alpaca", Strings(command.alpaca)},
+                                 {"maml", Strings(command.maml)},
                                  {"data", Strings(command.data)},
                                  {"prior_data", Strings(command.prior_data)},
                                  {"prior_scenes", command.prior_scenes},

@@ -4,4 +4,7 @@
 terrafe_add_library(models
   SOURCES basis_set.cpp checkpoint.cpp dynamics_model.cpp function_encoder.cpp model_config.cpp prior.cpp
           runtime_model.cpp transition_batch.cpp
+          alpaca_model.cpp
+          node_gradient.cpp
+          maml_model.cpp
   DEPS terrafe::core Eigen3::Eigen nlohmann_json::nlohmann_json)

@@ -1,6 +1,9 @@
 find_package(Torch REQUIRED)
 terrafe_add_library(train
   SOURCES evaluate.cpp metrics_csv.cpp multistep_loss.cpp runtime_export.cpp torch_networks.cpp trainer.cpp
+          alpaca_trainer.cpp
+          maml_trainer.cpp
+          meta_options.cpp
   DEPS terrafe::models terrafe::data terrafe::adapt nlohmann_json::nlohmann_json
   PRIVATE_DEPS torch)
 # torch_networks.h is internal: train/ and the LibTorch parity tests reach it through this path.

@@ -22,11 +22,12 @@
 //    consecutive sets, at or after score_from_s; triggers.csv for logs, the collector's
 //    triggers for simulated crossings): MeasureRecovery (adapt_switch.h) on the one-step
 //    error trace, with settle_s / smoothing_s / recovery_factor;
-//  - calibration (methods with a predictive covariance: fe-bayes, fe-kalman):
+//  - calibration (methods with a predictive covariance: fe-bayes, fe-kalman, alpaca):
 //    adapt::CalibrationCounter over the scored transitions and, separately, over those
 //    within after_switch_s after a switch;
 //  - state size: OnlineEstimator::StateSize.
-// Methods that need bases take them from a CompareModels entry (one per training seed);
+// Methods that need trained models take them from a CompareModels entry (one per training
+// seed: FE / NODE / Euler-FE bases, an ALPaCA model, a MAML NODE initialisation);
 // methods without trained parts (zero-change, unicycle, linear-rls) run once per stream
 // (seed "-").
 
@@ -38,20 +39,25 @@
 #include "terrafe/adapt/estimators.h"
 #include "terrafe/data/transition.h"
 #include "terrafe/experiments/adapt_switch.h"
+#include "terrafe/models/alpaca_model.h"
 #include "terrafe/models/basis_set.h"
+#include "terrafe/models/maml_model.h"
 
 namespace terrafe::experiments {
 
 // Every method name `compare` knows, in table order.
 const std::vector<std::string>& CompareMethodNames();
+// The default methods: all but the meta-learned ones (alpaca, maml), which need models of
+// their own (`terrafe compare` adds them when --alpaca / --maml are given).
+const std::vector<std::string>& DefaultCompareMethods();
 // Throws terrafe::Error for an unknown name, listing the known ones.
 void CheckCompareMethods(const std::vector<std::string>& methods);
 // What a method needs: "fe" (FE bases), "node", "nf" (Euler-integrator FE bases, the
-// Neural-Fly-style features) or "" (nothing trained).
+// Neural-Fly-style features), "alpaca", "maml" or "" (nothing trained).
 std::string CompareMethodNeeds(const std::string& method);
 
 struct CompareOptions {
-  std::vector<std::string> methods = CompareMethodNames();
+  std::vector<std::string> methods = DefaultCompareMethods();
   double ridge_lambda = 1e-3;         // λ of every FE ridge / RLS / window fit
   double score_from_s = -1e300;       // transitions before are used, not scored
   std::vector<double> horizons_s = {1.0, 5.0, 10.0};
@@ -62,6 +68,11 @@ struct CompareOptions {
   double nlms_step = 0.5;             // fe-nlms μ (component weights 1/σ_c of the noise model)
   double bayes_forgetting = 0.98;     // fe-bayes ρ (1: the exact posterior of all data)
   double bayes_prior_shrink = 0.1;    // FitBayesPrior shrink
+  double alpaca_forgetting = 0.98;    // alpaca ρ (1: the exact posterior, as published)
+  // maml: the run-time inner loop; <= 0: as meta-trained (the model's maml.json).
+  int maml_inner_steps = 0;
+  double maml_inner_lr = 0.0;
+  int maml_window = 0;
   double after_switch_s = 5.0;        // calibration "after switches" window
   SwitchExperimentOptions recovery;   // settle_s, smoothing_s, recovery_factor (methods unused)
 
@@ -72,6 +83,8 @@ struct CompareOptions {
 struct CompareModels {
   std::string seed;  // label, e.g. "0"
   std::shared_ptr<const models::BasisSet> fe, node, nf;
+  std::shared_ptr<const models::AlpacaModel> alpaca;
+  std::shared_ptr<const models::MamlModel> maml;
 };
 
 struct CompareRow {
@@ -142,6 +155,7 @@ std::string FormatCompareTables(const CompareResult& result);
 // train_until_s when it is set), writes everything and config.json under out_dir.
 struct CompareCommand {
   std::vector<std::filesystem::path> fe, node, nf;  // one per seed; equal counts where given
+  std::vector<std::filesystem::path> alpaca, maml;  // likewise
   std::vector<std::filesystem::path> data, prior_data;
   std::vector<std::string> prior_scenes;
   std::string initial_scene;
