@@ -4,6 +4,7 @@
 #include "rollout_test_support.h"
 #include "test_support.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <memory>
@@ -12,6 +13,8 @@
 
 #include "terrafe/core/error.h"
 #include "terrafe/core/file_io.h"
+#include "terrafe/core/rng.h"
+#include "terrafe/models/node_gradient.h"
 
 namespace terrafe::experiments {
 namespace {
@@ -158,6 +161,84 @@ TEST(Compare, KalmanWithoutProcessNoiseIsExactlyTheBayesPosteriorWithoutForgetti
   ASSERT_EQ(result.calibration.size(), 4u);
   EXPECT_EQ(result.calibration[0].joint90, result.calibration[2].joint90);
   EXPECT_NEAR(result.calibration[0].nll, result.calibration[2].nll, 1e-6 * std::abs(result.calibration[0].nll));
+}
+
+// A small ALPaCA model (random features, m = 4) for the plumbing tests.
+std::shared_ptr<const models::AlpacaModel> SmallAlpaca() {
+  Rng rng(5);
+  models::AlpacaModel m;
+  m.hidden = {8};
+  m.feature_dim = 4;
+  m.features.activation = m.activation;
+  int in = 8;
+  for (int width : {8, 4}) {
+    models::DenseLayer layer;
+    layer.weight = models::RowMatrixXf::Zero(width, in);
+    layer.bias = Eigen::VectorXf::Zero(width);
+    for (int r = 0; r < width; ++r) {
+      for (int c = 0; c < in; ++c) layer.weight(r, c) = static_cast<float>(rng.Normal(0.0, 0.5));
+    }
+    m.features.layers.push_back(layer);
+    in = width;
+  }
+  m.prior_mean = Eigen::MatrixXd::Zero(4, 6);
+  m.prior_precision = Eigen::MatrixXd::Identity(4, 4);
+  m.noise_variance = adapt::Vector6d::Constant(1e-4);
+  return std::make_shared<const models::AlpacaModel>(m);
+}
+
+TEST(Compare, AlpacaIsCalibratedAndMamlReportsItsUpdateCostAndState) {
+  const auto sets = SwitchingRun(120, 120);
+  auto options = SmallOptions();
+  options.methods = {"zero-change", "alpaca", "maml"};
+  options.alpaca_forgetting = 1.0;
+  CompareModels models = Models();
+  models.alpaca = SmallAlpaca();
+  models::MamlSettings settings;
+  settings.inner_steps = 2;
+  settings.inner_lr = 1e-3;
+  settings.window = 10;
+  models.maml = std::make_shared<const models::MamlModel>(
+      models::MamlModel{models::RuntimeModel{{}, {}, testing::VehicleNode(2.0f)}, settings});
+  const auto streams = MakeCompareStreams(sets);
+  const auto result = RunCompare({models}, streams, sets, options);
+  ASSERT_EQ(result.rows.size(), 3u);
+  const auto& alpaca = result.rows[1];
+  const auto& maml = result.rows[2];
+  EXPECT_EQ(alpaca.method, "alpaca");
+  EXPECT_EQ(alpaca.state_size, 4 * 5 / 2 + 6 * 4);
+  EXPECT_TRUE(std::isfinite(alpaca.one_step_mse));
+  EXPECT_EQ(maml.method, "maml");
+  EXPECT_GT(maml.update_us_median, 0.0);
+  EXPECT_GE(maml.update_us_p99, maml.update_us_median);
+  const long params = models::FlattenMlp(testing::VehicleNode(2.0f).bases()[0]).size();
+  EXPECT_EQ(maml.state_size, params + 10 * 15);
+  // Calibration rows for alpaca only (all, after the switch), none for maml.
+  int alpaca_rows = 0;
+  for (const auto& c : result.calibration) {
+    EXPECT_EQ(c.method, "alpaca");
+    ++alpaca_rows;
+    EXPECT_GT(c.transitions, 0);
+    EXPECT_GE(c.marginal90, c.marginal50);
+  }
+  EXPECT_EQ(alpaca_rows, 2);
+  // --maml-steps / --maml-window override what the model was trained with.
+  options.methods = {"maml"};
+  options.maml_window = 3;
+  const auto small = RunCompare({models}, streams, sets, options);
+  EXPECT_EQ(small.rows[0].state_size, params + 3 * 15);
+  // Without the models: a clear error naming the flag.
+  CompareModels none = Models();
+  for (const std::string m : {"alpaca", "maml"}) {
+    try {
+      MakeCompareEstimator(m, none, sets, streams[0], options);
+      ADD_FAILURE() << m << " ran without its model";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("--" + m), std::string::npos) << e.what();
+    }
+  }
+  // The default methods leave the meta-learned ones out (they need models of their own).
+  EXPECT_EQ(std::count(DefaultCompareMethods().begin(), DefaultCompareMethods().end(), "alpaca"), 0);
 }
 
 TEST(Compare, BadInputsAreClearErrors) {
