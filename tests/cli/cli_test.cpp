@@ -183,9 +183,9 @@ namespace {
 TEST(CliCompare, UnknownMethodIsAUsageErrorAndAnEmptyDataFolderARuntimeError) {
   const fs::path dir = FreshDir("cli-compare");
   const auto bad = Terrafe({"compare", "--data", dir.string(), "--out", (dir / "out").string(), "--methods",
-                            "zero-change,maml"});
+                            "zero-change,reptile"});
   EXPECT_EQ(bad.exit_code, 2) << bad.output;
-  EXPECT_NE(bad.output.find("unknown method 'maml'"), std::string::npos) << bad.output;
+  EXPECT_NE(bad.output.find("unknown method 'reptile'"), std::string::npos) << bad.output;
   EXPECT_FALSE(fs::exists(dir / "out"));
   // A method whose models are missing: refused before anything is read or written.
   const auto no_models = Terrafe({"compare", "--data", dir.string(), "--out", (dir / "out").string(), "--methods",
@@ -193,6 +193,27 @@ TEST(CliCompare, UnknownMethodIsAUsageErrorAndAnEmptyDataFolderARuntimeError) {
   EXPECT_EQ(no_models.exit_code, 1) << no_models.output;
   EXPECT_NE(no_models.output.find("method 'fe-rls' needs --fe models"), std::string::npos) << no_models.output;
   EXPECT_FALSE(fs::exists(dir / "out"));
+  for (const std::string m : {"alpaca", "maml"}) {
+    const auto meta = Terrafe({"compare", "--data", dir.string(), "--out", (dir / "out").string(), "--methods", m});
+    EXPECT_EQ(meta.exit_code, 1) << meta.output;
+    EXPECT_NE(meta.output.find("method '" + m + "' needs --" + m + " models"), std::string::npos) << meta.output;
+  }
+  // A model folder of another kind given as --alpaca: a clear runtime error.
+  fs::create_directories(dir / "fe" / "checkpoint");
+  WriteFileAtomically(dir / "fe" / "checkpoint" / "model.json", "{}");
+  const auto wrong = Terrafe({"compare", "--data", dir.string(), "--out", (dir / "out").string(), "--alpaca",
+                              (dir / "fe").string(), "--methods", "alpaca"});
+  EXPECT_EQ(wrong.exit_code, 1) << wrong.output;
+  EXPECT_NE(wrong.output.find("not an ALPaCA one"), std::string::npos) << wrong.output;
+  // train --model alpaca|maml: flags of the FE/NODE trainer and unknown config keys are usage errors.
+  const auto bases = Terrafe({"train", "--model", "alpaca", "--data", dir.string(), "--out", (dir / "a").string(),
+                              "--bases", "4"});
+  EXPECT_EQ(bases.exit_code, 2) << bases.output;
+  WriteFileAtomically(dir / "maml.json", R"({"inner_steps": 2, "outer_steps": 5})");
+  const auto config = Terrafe({"train", "--model", "maml", "--data", dir.string(), "--out", (dir / "m").string(),
+                               "--config", (dir / "maml.json").string()});
+  EXPECT_EQ(config.exit_code, 2) << config.output;
+  EXPECT_NE(config.output.find("unknown MAML trainer option 'outer_steps'"), std::string::npos) << config.output;
   // A folder without runs.
   const auto empty = Terrafe({"compare", "--data", dir.string(), "--out", (dir / "out").string(), "--methods",
                               "zero-change"});

@@ -15,7 +15,7 @@
 // Implementations (terrafe/adapt/estimators.h): FE + window LS / RLS (the existing
 // OnlineAdapter, unchanged), FE + Kalman filter, FE + NLMS, FE-Bayes, FE / NODE with fixed
 // coefficients (static NODE, FE prior, offline solve), linear RLS on hand-made features,
-// the zero-change baseline and the unicycle.
+// the zero-change baseline and the unicycle; ALPaCA and MAML (terrafe/adapt/meta_estimators.h).
 
 #include <string>
 
