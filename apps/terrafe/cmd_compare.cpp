@@ -64,7 +64,8 @@ void RegisterCompare(CLI::App& app) {
   cmd->add_option("--nlms-step", o.nlms_step, "fe-nlms step mu in (0, 2)")->capture_default_str();
   cmd->add_option("--alpaca-forgetting", o.alpaca_forgetting, "alpaca forgetting rho (1: the exact posterior)")
       ->capture_default_str();
-  cmd->add_option("--maml-steps", o.maml_inner_steps, "maml inner gradient steps per update (0: as meta-trained)")
+  cmd->add_option("--maml-steps", o.maml_inner_steps, "maml inner gradient steps per update (default: as meta-trained; 0: the meta-learned "
+                  "initialisation, not adapted)")
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--maml-lr", o.maml_inner_lr, "maml inner step size (0: as meta-trained)")
       ->check(CLI::NonNegativeNumber);

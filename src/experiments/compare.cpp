@@ -117,8 +117,8 @@ bool CompareOptions::IsValid(std::string* error) const {
   check.Require(bayes_prior_shrink > 0.0, "bayes_prior_shrink", bayes_prior_shrink, "must be > 0");
   check.Require(alpaca_forgetting > 0.0 && alpaca_forgetting <= 1.0, "alpaca_forgetting", alpaca_forgetting,
                 "must be in (0, 1]");
-  check.Require(maml_inner_steps >= 0 && maml_inner_steps <= 1000, "maml_inner_steps", maml_inner_steps,
-                "must be in [0, 1000] (0: as meta-trained)");
+  check.Require(maml_inner_steps >= -1 && maml_inner_steps <= 1000, "maml_inner_steps", maml_inner_steps,
+                "must be in [0, 1000] (-1: as meta-trained)");
   check.Require(maml_inner_lr >= 0.0 && std::isfinite(maml_inner_lr), "maml_inner_lr", maml_inner_lr,
                 "must be >= 0 (0: as meta-trained)");
   check.Require(maml_window >= 0, "maml_window", maml_window, "must be >= 0 (0: as meta-trained)");
@@ -182,7 +182,7 @@ std::unique_ptr<adapt::OnlineEstimator> MakeCompareEstimator(const std::string& 
     if (!models.maml) throw Error("compare: method 'maml' needs a MAML model (--maml) for seed " + models.seed);
     const auto& trained = models.maml->settings;
     adapt::MamlRunOptions run;
-    run.inner_steps = options.maml_inner_steps > 0 ? options.maml_inner_steps : trained.inner_steps;
+    run.inner_steps = options.maml_inner_steps >= 0 ? options.maml_inner_steps : trained.inner_steps;
     run.inner_lr = options.maml_inner_lr > 0.0 ? options.maml_inner_lr : trained.inner_lr;
     run.window = options.maml_window > 0 ? options.maml_window : trained.window;
     auto node = std::shared_ptr<const models::BasisSet>(models.maml, &models.maml->node.bases);

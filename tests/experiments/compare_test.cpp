@@ -227,6 +227,16 @@ TEST(Compare, AlpacaIsCalibratedAndMamlReportsItsUpdateCostAndState) {
   options.maml_window = 3;
   const auto small = RunCompare({models}, streams, sets, options);
   EXPECT_EQ(small.rows[0].state_size, params + 3 * 15);
+  // --maml-steps 0: the initialisation itself, here the generator of the first terrain.
+  options.maml_inner_steps = 0;
+  options.score_from_s = sets[1].start_time;  // score the second terrain only
+  CompareOptions node_options = options;
+  node_options.methods = {"node"};
+  // (MAML evaluates θ0 in double, the static NODE in float.)
+  const double maml0 = RunCompare({models}, streams, sets, options).rows[0].one_step_mse;
+  const double node = RunCompare({models}, streams, sets, node_options).rows[0].one_step_mse;
+  EXPECT_GT(node, 0.0);
+  EXPECT_NEAR(maml0, node, 1e-4 * node);
   // Without the models: a clear error naming the flag.
   CompareModels none = Models();
   for (const std::string m : {"alpaca", "maml"}) {

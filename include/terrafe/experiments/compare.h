@@ -69,8 +69,9 @@ struct CompareOptions {
   double bayes_forgetting = 0.98;     // fe-bayes ρ (1: the exact posterior of all data)
   double bayes_prior_shrink = 0.1;    // FitBayesPrior shrink
   double alpaca_forgetting = 0.98;    // alpaca ρ (1: the exact posterior, as published)
-  // maml: the run-time inner loop; <= 0: as meta-trained (the model's maml.json).
-  int maml_inner_steps = 0;
+  // maml: the run-time inner loop; steps < 0, lr 0, window 0: as meta-trained (the model's
+  // maml.json). Steps 0: the meta-learned θ0 with no adaptation (an ablation).
+  int maml_inner_steps = -1;
   double maml_inner_lr = 0.0;
   int maml_window = 0;
   double after_switch_s = 5.0;        // calibration "after switches" window
