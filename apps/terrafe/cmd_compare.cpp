@@ -69,6 +69,9 @@ void RegisterCompare(CLI::App& app) {
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--maml-lr", o.maml_inner_lr, "maml inner step size (0: as meta-trained)")
       ->check(CLI::NonNegativeNumber);
+  cmd->add_flag("--maml-safeguard", o.maml_safeguard,
+                "maml: keep the initialisation when the adapted parameters do not lower the window loss (not part of "
+                "MAML; one more forward pass per update)");
   cmd->add_option("--maml-window", o.maml_window, "maml window, transitions (0: as meta-trained)")
       ->check(CLI::NonNegativeNumber);
   cmd->callback([args] {

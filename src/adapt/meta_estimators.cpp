@@ -1,6 +1,7 @@
 #include "terrafe/adapt/meta_estimators.h"
 
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 #include "terrafe/core/options.h"
@@ -103,6 +104,7 @@ MamlEstimator::MamlEstimator(std::string name, std::shared_ptr<const models::Bas
 void MamlEstimator::Reset() {
   theta_ = theta0_;
   window_.clear();
+  rejected_ = 0;
 }
 
 IncrementPrediction MamlEstimator::Predict(const StateArray& state, const CommandArray& command, double dt) const {
@@ -142,9 +144,20 @@ void MamlEstimator::Update(const data::Transition& t) {
   while (static_cast<int>(window_.size()) > options_.window) window_.pop_front();
   const models::NodeBatch batch = WindowBatch();
   Eigen::VectorXd theta = theta0_, gradient;
+  double initial_loss = 0.0;
   for (int s = 0; s < options_.inner_steps; ++s) {
-    models::NodeOneStepLoss(shape_, theta, integrator_, batch, weights_, &gradient);
+    const double loss = models::NodeOneStepLoss(shape_, theta, integrator_, batch, weights_, &gradient);
+    if (s == 0) initial_loss = loss;
     theta -= options_.inner_lr * gradient;
+  }
+  if (options_.safeguard && options_.inner_steps > 0) {
+    const double adapted = theta.allFinite() ? models::NodeOneStepLoss(shape_, theta, integrator_, batch, weights_, nullptr)
+                                             : std::numeric_limits<double>::infinity();
+    if (!(adapted < initial_loss)) {
+      ++rejected_;
+      theta_ = theta0_;
+      return;
+    }
   }
   // A step that diverged keeps the last finite parameters.
   if (theta.allFinite()) theta_ = std::move(theta);

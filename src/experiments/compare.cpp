@@ -185,6 +185,7 @@ std::unique_ptr<adapt::OnlineEstimator> MakeCompareEstimator(const std::string& 
     run.inner_steps = options.maml_inner_steps >= 0 ? options.maml_inner_steps : trained.inner_steps;
     run.inner_lr = options.maml_inner_lr > 0.0 ? options.maml_inner_lr : trained.inner_lr;
     run.window = options.maml_window > 0 ? options.maml_window : trained.window;
+    run.safeguard = options.maml_safeguard;
     auto node = std::shared_ptr<const models::BasisSet>(models.maml, &models.maml->node.bases);
     return std::make_unique<adapt::MamlEstimator>(method, node, run, trained.loss_weights);
   }
@@ -660,6 +661,7 @@ nlohmann::json OptionsJson(const CompareOptions& o) {
           {"maml_inner_steps", o.maml_inner_steps},
           {"maml_inner_lr", o.maml_inner_lr},
           {"maml_window", o.maml_window},
+          {"maml_safeguard", o.maml_safeguard},
           {"after_switch_s", o.after_switch_s},
           {"settle_s", o.recovery.settle_s},
           {"smoothing_s", o.recovery.smoothing_s},

@@ -311,5 +311,31 @@ TEST(MamlEstimator, AnInnerStepLowersTheWindowLossAndResetRestoresTheInitialisat
   EXPECT_THROW(MamlEstimator("maml", node, o, Vector6d::Ones()), std::invalid_argument);
 }
 
+TEST(MamlEstimator, SafeguardKeepsTheInitialisationWhenTheInnerLoopDiverges) {
+  const auto node = RandomNode(14, models::Integrator::kRk4);
+  MamlRunOptions o;
+  o.inner_steps = 3;
+  o.inner_lr = 1e4;  // far too large: the inner loop overshoots
+  o.window = 10;
+  MamlEstimator plain("maml", node, o, Vector6d::Ones());
+  o.safeguard = true;
+  MamlEstimator guarded("maml", node, o, Vector6d::Ones());
+  Rng rng(15);
+  for (int i = 0; i < 12; ++i) {
+    const auto t = RandomTransition(rng);
+    plain.Update(t);
+    guarded.Update(t);
+  }
+  EXPECT_GT(plain.WindowLoss(plain.parameters()), plain.WindowLoss(plain.initial_parameters()));
+  EXPECT_EQ(guarded.parameters(), guarded.initial_parameters());
+  EXPECT_EQ(guarded.rejected_updates(), 12);
+  // A sensible step is kept.
+  o.inner_lr = 1e-3;
+  MamlEstimator sensible("maml", node, o, Vector6d::Ones());
+  for (int i = 0; i < 12; ++i) sensible.Update(RandomTransition(rng));
+  EXPECT_EQ(sensible.rejected_updates(), 0);
+  EXPECT_LT(sensible.WindowLoss(sensible.parameters()), sensible.WindowLoss(sensible.initial_parameters()));
+}
+
 }  // namespace
 }  // namespace terrafe::adapt

@@ -16,6 +16,9 @@
 //                    (models/node_gradient.h, torch-free), exactly the inner loop it was
 //                    meta-trained with. Predict: the NODE increment with θ.
 //                    State: θ (the NODE's parameters) and the window (15 values each).
+//                    safeguard (not part of MAML, off by default): keep θ0 when the adapted
+//                    θ's window loss is not below θ0's (a diverged inner loop), at the cost of
+//                    one more forward pass per update.
 
 #include <deque>
 #include <memory>
@@ -61,6 +64,7 @@ struct MamlRunOptions {
   int inner_steps = 3;
   double inner_lr = 0.1;
   int window = 40;
+  bool safeguard = false;
   bool IsValid(std::string* error) const;
 };
 
@@ -80,6 +84,8 @@ class MamlEstimator final : public OnlineEstimator {
   const Eigen::VectorXd& initial_parameters() const { return theta0_; }
   // The window loss at the current parameters (and at θ0).
   double WindowLoss(const Eigen::VectorXd& theta) const;
+  // Updates whose adapted θ the safeguard rejected (θ0 kept instead).
+  long rejected_updates() const { return rejected_; }
 
  private:
   models::NodeBatch WindowBatch() const;
@@ -90,6 +96,7 @@ class MamlEstimator final : public OnlineEstimator {
   Vector6d weights_;
   Eigen::VectorXd theta0_, theta_;
   std::deque<data::Transition> window_;
+  long rejected_ = 0;
 };
 
 }  // namespace terrafe::adapt

@@ -74,6 +74,7 @@ struct CompareOptions {
   int maml_inner_steps = -1;
   double maml_inner_lr = 0.0;
   int maml_window = 0;
+  bool maml_safeguard = false;        // MamlRunOptions::safeguard (not part of MAML)
   double after_switch_s = 5.0;        // calibration "after switches" window
   SwitchExperimentOptions recovery;   // settle_s, smoothing_s, recovery_factor (methods unused)
 
