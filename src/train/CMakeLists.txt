@@ -5,6 +5,9 @@ terrafe_add_library(train
     native/native_engine.cpp
     native/torch_bridge.cpp
     step_timing.cpp
+          alpaca_trainer.cpp
+          maml_trainer.cpp
+          meta_options.cpp
   DEPS terrafe::models terrafe::data terrafe::adapt nlohmann_json::nlohmann_json
   PRIVATE_DEPS torch DNNL::dnnl Threads::Threads)
 # torch_networks.h is internal: train/ and the LibTorch parity tests reach it through this path.
