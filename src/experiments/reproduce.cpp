@@ -1064,8 +1064,9 @@ struct ReproducePipeline {
              entry["one_step_mse"].push_back(row.one_step_mse);
              if (!row.position_m.empty()) entry["position_m_last"].push_back(row.position_m.back());
            }
-           return json{{"table", FormatCompareTables(result)},
-                       {"streams", result.streams},
+           // The tables (compare/compare.md) carry the update µs of this machine: the record
+           // keeps only what a rerun reproduces exactly.
+           return json{{"streams", result.streams},
                        {"methods", methods},
                        {"horizons_s", result.options.horizons_s},
                        {"per_seed", summary}};
@@ -1295,14 +1296,17 @@ struct ReproducePipeline {
            "Accumulated k-step MSE, FE coefficients from the preceding transitions");
     Section(md, "Online adaptation methods, streamed");
     const json compare_results = Results("compare");
-    if (compare_results.is_object() && compare_results.contains("table")) {
+    const fs::path compare_md = compare_dir / "compare.md";
+    if (compare_results.is_object() && fs::exists(compare_md)) {
+      std::string tables = ReadFile(compare_md);
+      if (tables.rfind("# terrafe compare\n\n", 0) == 0) tables.erase(0, std::string("# terrafe compare\n\n").size());
       md << "`terrafe compare` over the held-out scenes"
          << (own_logs || config.compare_cross_minutes <= 0.0
                  ? std::string()
                  : fmt::format(" and a {:g}-minute pavement (scene0) → ice (scene1) crossing", config.compare_cross_minutes))
          << ": every method predicts each transition before it updates on it; the FE methods use the bases of every "
          << "training seed. Protocol, CSVs and figures: [compare/compare.md](compare/compare.md).\n\n"
-         << compare_results.value("table", std::string()) << "\n";
+         << tables << "\n";
       Figure(md, compare_dir / "compare-bars.png", root, "One-step MSE per stream and method (median, min–max over seeds)");
     } else {
       md << "Not run.\n\n";

@@ -42,6 +42,11 @@ train::TrainerOptions PresetTrainerOptions(const std::string& model, const std::
     options.eval_every = 20;
     options.checkpoint_every = 20;
     options.eval_examples = 50;
+  } else {
+    // The paper's sizes train through terrafe's own engine (2.5-3.8x LibTorch per step here,
+    // the same loss curve within 1e-5: train/native_engine.h); quick and smoke keep LibTorch so
+    // the records of earlier runs stay valid.
+    options.engine = train::TrainEngine::kNative;
   }
   return options;
 }

@@ -17,6 +17,7 @@
 #include <filesystem>
 #include <functional>
 #include <map>
+#include <set>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -130,22 +131,22 @@ json WithoutTimes(json value) {
   return value;
 }
 
-// A CSV file without its "wall_s" column.
+// A CSV file without its timing columns: "wall_s", and the update µs of `compare`.
 std::string CsvWithoutWallTime(const std::string& text) {
   std::istringstream in(text);
   std::string line, out;
-  int wall_column = -1;
+  std::set<std::size_t> timing_columns;
   for (bool header = true; std::getline(in, line); header = false) {
     std::vector<std::string> fields;
     std::stringstream ss(line);
     for (std::string f; std::getline(ss, f, ',');) fields.push_back(f);
     if (header) {
       for (std::size_t i = 0; i < fields.size(); ++i) {
-        if (fields[i] == "wall_s") wall_column = static_cast<int>(i);
+        if (fields[i] == "wall_s" || fields[i].rfind("update_us", 0) == 0) timing_columns.insert(i);
       }
     }
     for (std::size_t i = 0; i < fields.size(); ++i) {
-      if (static_cast<int>(i) == wall_column) continue;
+      if (timing_columns.count(i) > 0) continue;
       out += fields[i] + ",";
     }
     out += "\n";
@@ -320,8 +321,10 @@ TEST(FaultInjection, ReproduceKilledAtRandomMomentsResumesToTheSameResults) {
   }
   EXPECT_GE(killed, 1) << "no run was killed mid-way; the test proved nothing";
   // The figures (PNG via gnuplot) and the report's prose carry no result of their own, nor
-  // does the executor's bookkeeping (jobs/: each job's log, token with its pid, start lines).
-  ExpectSameResults(root / "reference", root / "interrupted", {".png", "report.md", ".stale-", "jobs/"});
+  // does the executor's bookkeeping (jobs/: each job's log, token with its pid, start lines);
+  // compare.md is compare.csv's numbers as tables plus this machine's update µs.
+  ExpectSameResults(root / "reference", root / "interrupted",
+                    {".png", "report.md", ".stale-", "jobs/", "compare/compare.md"});
 }
 
 }  // namespace
