@@ -76,6 +76,12 @@ adaptation:                # function encoders: online coefficients from odometr
     warmup_samples: 10
     min_variance: 1.0e-12
 
+uncertainty:               # control/uncertainty.h: tree clearance grown by c·σ_t, the
+                           # position spread the coefficient covariance predicts at step t
+  clearance_sigmas: 0.0    # c (0: off, the mean-only planner; > 0 needs fe-bayes / fe-kalman)
+  perturbation: 1.0        # h: finite-difference step, posterior standard deviations
+  max_inflation_m: 1.5     # cap of c·σ_t
+
 recovery:                  # back off when touching a tree or stuck
   enabled: true
   backoff_speed_mps: 0.6

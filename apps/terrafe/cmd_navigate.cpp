@@ -37,6 +37,8 @@ struct NavigateArgs {
   CLI::Option* adapt_method_flag = nullptr;
   CLI::Option* change_detection_flag = nullptr;
   CLI::Option* no_recovery = nullptr;
+  CLI::Option* uncertainty_sigmas = nullptr;
+  CLI::Option* uncertainty_perturbation = nullptr;
   std::string adapt_method = "rls";
   std::string prior_logs;
   bool change_detection = false;
@@ -88,6 +90,8 @@ void Run(const NavigateArgs& args) {
     if (args.reference->count() > 0) base.reference_rollout = cli.reference_rollout;
     if (args.threads->count() > 0) base.num_threads = cli.num_threads;
     if (args.no_recovery->count() > 0) base.recovery.enabled = cli.recovery.enabled;
+    if (args.uncertainty_sigmas->count() > 0) base.uncertainty.clearance_sigmas = cli.uncertainty.clearance_sigmas;
+    if (args.uncertainty_perturbation->count() > 0) base.uncertainty.perturbation = cli.uncertainty.perturbation;
   }
   if (!args.mppi_file.empty()) {
     // File values first, then the explicit flags below override them again.
@@ -182,6 +186,20 @@ void RegisterNavigate(CLI::App& app) {
       ->capture_default_str();
   args->change_detection_flag =
       cmd->add_flag("--change-detection", args->change_detection, "FE: re-adapt on detected terrain changes");
+  cmd->add_option("--estimator", o.estimator,
+                  "FE online estimator instead of --adapt-method's: fe-bayes (Gaussian posterior over the "
+                  "coefficients) | fe-kalman; its prior is fitted on --prior-logs (required)")
+      ->check(CLI::IsMember({"fe-bayes", "fe-kalman"}));
+  cmd->add_option("--bayes-forgetting", o.bayes_forgetting, "fe-bayes forgetting ρ in (0, 1]")->capture_default_str();
+  args->uncertainty_sigmas =
+      cmd->add_option("--uncertainty-sigmas", o.uncertainty.clearance_sigmas,
+                      "c: tree clearance grown by c·σ_t, the position spread the estimator's coefficient covariance "
+                      "predicts along the plan (control/uncertainty.h; needs --estimator; 0: the mean-only planner)")
+          ->capture_default_str();
+  args->uncertainty_perturbation =
+      cmd->add_option("--uncertainty-perturbation", o.uncertainty.perturbation,
+                      "h: the sensitivity rollouts' step, in posterior standard deviations")
+          ->capture_default_str();
   args->no_recovery = cmd->add_flag("--no-recovery{false}", o.recovery.enabled,
                 "disable the contact/stuck back-off (control/recovery.h) that takes over from MPPI");
   cmd->add_option("--prior-logs", args->prior_logs,

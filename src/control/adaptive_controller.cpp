@@ -54,6 +54,7 @@ bool ControllerConfig::IsValid(std::string* error) const {
                     " (the engine's workspaces hold max_samples rollouts; 0 sizes them for num_samples)");
   check.Require(recovery.IsValid(&sub), "recovery", sub, "must be valid");
   check.Require(adaptation.IsValid(&sub), "adaptation", sub, "must be valid");
+  check.Require(uncertainty.IsValid(&sub), "uncertainty", sub, "must be valid");
   try {
     (void)CriticSet::FromJson(critics);
   } catch (const std::exception& e) {
@@ -88,6 +89,7 @@ nlohmann::json ToJson(const ControllerConfig& c) {
             {"stuck_time_s", c.recovery.stuck_time_s},
             {"stuck_distance_m", c.recovery.stuck_distance_m},
             {"rate_limit_mps2", c.recovery.rate_limit_mps2}}},
+          {"uncertainty", c.uncertainty},
           {"adapt_online", c.adapt_online},
           {"adaptation",
            {{"method", adapt::ToString(a.method)},
@@ -184,9 +186,32 @@ void AdaptiveController::Build() {
     }
     if (IsFunctionEncoder(*bases_)) SetModelCoefficients(prior_);
   }
+  if (config_.uncertainty.enabled() && (bases_ == nullptr || !IsFunctionEncoder(*bases_))) {
+    throw OptionsError("AdaptiveController: uncertainty.clearance_sigmas = " +
+                       std::to_string(config_.uncertainty.clearance_sigmas) + " needs a function encoder (model '" +
+                       model_->name() + "' has no coefficients to be uncertain about); set it to 0");
+  }
   recovery_ = std::make_unique<ContactRecovery>(config_.recovery, config_.mppi.dt_s);
-  mppi_ = std::make_unique<Mppi>(config_.mppi, model_.get(), CriticSet::FromJson(config_.critics));
-  mppi_->SetScene(scene_);
+  mppi_ = MakeMppi();
+}
+
+std::unique_ptr<Mppi> AdaptiveController::MakeMppi() const {
+  auto mppi = std::make_unique<Mppi>(config_.mppi, model_.get(), CriticSet::FromJson(config_.critics));
+  mppi->SetUncertainty(config_.uncertainty);
+  mppi->SetScene(scene_);
+  return mppi;
+}
+
+void AdaptiveController::SetModelCovariance() {
+  covariance_.clear();
+  if (!config_.uncertainty.enabled() || estimator_ == nullptr) return;
+  const Eigen::MatrixXd p = estimator_->coefficient_covariance();
+  const Eigen::Index k = p.rows();
+  covariance_.resize(static_cast<std::size_t>(k * p.cols()));
+  if (p.rows() != p.cols()) return;  // Mppi::Step refuses the size
+  for (Eigen::Index i = 0; i < k; ++i) {
+    for (Eigen::Index j = 0; j < k; ++j) covariance_[static_cast<std::size_t>(i * k + j)] = 0.5 * (p(i, j) + p(j, i));
+  }
 }
 
 void AdaptiveController::SetModelCoefficients(const Eigen::VectorXd& alpha) {
@@ -206,6 +231,16 @@ void AdaptiveController::SetEstimator(std::unique_ptr<adapt::OnlineEstimator> es
     throw OptionsError("AdaptiveController::SetEstimator: estimator '" + estimator->name() + "' has " +
                        std::to_string(alpha.size()) + " coefficients, the model has k = " +
                        std::to_string(bases_->num_bases()));
+  }
+  if (config_.uncertainty.enabled()) {
+    const Eigen::MatrixXd p = estimator->coefficient_covariance();
+    if (p.rows() != alpha.size() || p.cols() != alpha.size()) {
+      throw OptionsError("AdaptiveController::SetEstimator: uncertainty.clearance_sigmas = " +
+                         std::to_string(config_.uncertainty.clearance_sigmas) + " needs a coefficient covariance " +
+                         std::to_string(alpha.size()) + " × " + std::to_string(alpha.size()) + "; estimator '" +
+                         estimator->name() + "' gives " + std::to_string(p.rows()) + " × " + std::to_string(p.cols()) +
+                         " (use fe-bayes or fe-kalman, or clearance_sigmas = 0)");
+    }
   }
   estimator_ = std::move(estimator);
   adapter_.reset();
@@ -230,12 +265,12 @@ void AdaptiveController::Reset() {
   if (estimator_ != nullptr) {
     estimator_->Reset();
     SetModelCoefficients(estimator_->coefficients());
+    SetModelCovariance();
   } else if (bases_ != nullptr && IsFunctionEncoder(*bases_)) {
     SetModelCoefficients(prior_);
   }
   recovery_->Reset();
-  mppi_ = std::make_unique<Mppi>(config_.mppi, model_.get(), CriticSet::FromJson(config_.critics));
-  mppi_->SetScene(scene_);
+  mppi_ = MakeMppi();
   next_waypoint_ = 0;
   previous_state_.reset();
   previous_time_ = 0.0;
@@ -264,6 +299,7 @@ const ControllerStepInfo& AdaptiveController::Step(const OdometrySample& odometr
         if (estimator_ != nullptr) {
           estimator_->Update(t);
           SetModelCoefficients(estimator_->coefficients());
+          SetModelCovariance();
         } else {
           adapter_->Update(t);
           SetModelCoefficients(adapter_->coefficients());
@@ -277,6 +313,12 @@ const ControllerStepInfo& AdaptiveController::Step(const OdometrySample& odometr
     }
   }
   const auto t1 = Clock::now();
+  if (config_.uncertainty.enabled() && estimator_ == nullptr) {
+    throw OptionsError("AdaptiveController::Step: uncertainty.clearance_sigmas = " +
+                       std::to_string(config_.uncertainty.clearance_sigmas) +
+                       " needs an estimator with a coefficient covariance (SetEstimator: fe-bayes, fe-kalman); the "
+                       "built-in window LS / RLS has none");
+  }
 
   CommandArray command{0.0, 0.0};
   const bool recovering = recovery_->Update(x, odometry.contact_side, previous_command_, &command);
@@ -288,7 +330,7 @@ const ControllerStepInfo& AdaptiveController::Step(const OdometrySample& odometr
     info_.reason = recovery_->last_reason() == "stuck" ? "recovery: stuck" : "recovery: contact";
   } else {
     mppi_->SetNextWaypoint(next_waypoint_);
-    info_.mppi = mppi_->Step(x, coefficients_);
+    info_.mppi = mppi_->Step(x, coefficients_, covariance_);
     command = info_.mppi.command;
     info_.mode = info_.mppi.status == MppiStatus::kOk ? ControllerMode::kMppi : ControllerMode::kSafeStop;
     info_.reason = info_.mppi.reason;

@@ -253,6 +253,14 @@ ControllerConfig ParseControllerConfig(const std::string& yaml, const std::strin
     s.Finish();
   }
   {
+    Section s(top.Child("uncertainty"), "uncertainty", source);
+    UncertaintyOptions& u = c.uncertainty;
+    s.Read("clearance_sigmas", &u.clearance_sigmas);
+    s.Read("perturbation", &u.perturbation);
+    s.Read("max_inflation_m", &u.max_inflation_m);
+    s.Finish();
+  }
+  {
     Section s(top.Child("recovery"), "recovery", source);
     RecoveryOptions& r = c.recovery;
     s.Read("enabled", &r.enabled);
@@ -336,6 +344,11 @@ std::string ToYaml(const ControllerConfig& c) {
       << "    variance_forgetting: " << Number(cd.variance_forgetting) << "\n"
       << "    warmup_samples: " << cd.warmup_samples << "\n"
       << "    min_variance: " << Number(cd.min_variance) << "\n";
+  const UncertaintyOptions& u = c.uncertainty;
+  out << "uncertainty:\n"
+      << "  clearance_sigmas: " << Number(u.clearance_sigmas) << "\n"
+      << "  perturbation: " << Number(u.perturbation) << "\n"
+      << "  max_inflation_m: " << Number(u.max_inflation_m) << "\n";
   const RecoveryOptions& r = c.recovery;
   out << "recovery:\n"
       << "  enabled: " << Bool(r.enabled) << "\n"

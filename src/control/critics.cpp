@@ -5,6 +5,8 @@
 #include <functional>
 #include <limits>
 #include <queue>
+#include <stdexcept>
+#include <string>
 #include <utility>
 
 #include "terrafe/core/error.h"
@@ -263,6 +265,17 @@ class TreeClearanceCritic final : public Critic {
     half_length_ = 0.5 * scene.footprint_length_m;
     half_width_ = 0.5 * scene.footprint_width_m;
     circumradius_ = std::hypot(half_length_, half_width_);
+    BuildField();
+  }
+  void SetMaxClearanceInflation(double meters) override {
+    const double m = std::isfinite(meters) ? std::max(meters, 0.0) : 0.0;
+    if (m == max_inflation_) return;
+    max_inflation_ = m;
+    BuildField();
+  }
+
+ private:
+  void BuildField() {
     // A distance field to the nearest tree surface from the robot's centre, with the two
     // nearest trees per cell, over the trees' bounding box grown by the largest distance
     // that still costs anything.
@@ -270,7 +283,8 @@ class TreeClearanceCritic final : public Critic {
     nearest_.clear();
     nx_ = ny_ = 0;
     if (trees_.empty()) return;
-    const double reach = circumradius_ + margin_ + margin_per_speed_ * kMaxSpeedMps + 2.0 * resolution_;
+    const double reach =
+        circumradius_ + margin_ + margin_per_speed_ * kMaxSpeedMps + max_inflation_ + 2.0 * resolution_;
     const auto [x0, x1, y0, y1] = BoundsOfTrees(trees_);
     x0_ = x0 - reach;
     y0_ = y0 - reach;
@@ -335,7 +349,8 @@ class TreeClearanceCritic final : public Critic {
         if (gx < 0.0 || gy < 0.0 || gx >= nx_ - 1 || gy >= ny_ - 1) continue;
         const std::size_t c = static_cast<std::size_t>(gy) * nx_ + static_cast<std::size_t>(gx);
         const double speed = std::hypot(static_cast<double>(s[kVx]), static_cast<double>(s[kVy]));
-        const double margin = margin_ + margin_per_speed_ * std::min(speed, kMaxSpeedMps);
+        double margin = margin_ + margin_per_speed_ * std::min(speed, kMaxSpeedMps);
+        if (!d.clearance_inflation.empty()) margin += std::min(d.clearance_inflation[t], max_inflation_);
         // Quick reject: the footprint reaches at most the circumradius from its centre,
         // and the centre is within 1.5 cells of the cell's corner.
         if (nearest_[2 * c] < 0 || field_[c] - circumradius_ - 1.5 * resolution_ > margin) continue;
@@ -370,6 +385,7 @@ class TreeClearanceCritic final : public Critic {
   double margin_ = 0.5;
   double margin_per_speed_ = 0.3;
   double resolution_ = 0.1;
+  double max_inflation_ = 0.0;  // SetMaxClearanceInflation: the field's extra reach, m
   std::vector<Tree> trees_;
   double half_length_ = 0.76, half_width_ = 0.69, circumradius_ = 1.03;
   double x0_ = 0.0, y0_ = 0.0;
@@ -564,7 +580,17 @@ void CriticSet::SetScene(const PlanningScene& scene) {
   for (auto& critic : critics_) critic->SetScene(scene);
 }
 
+void CriticSet::SetMaxClearanceInflation(double meters) {
+  for (auto& critic : critics_) critic->SetMaxClearanceInflation(meters);
+}
+
 void CriticSet::Score(const CriticData& data, bool record_contributions) {
+  if (!data.clearance_inflation.empty() &&
+      data.clearance_inflation.size() != static_cast<std::size_t>(data.horizon) + 1) {
+    throw std::invalid_argument("CriticSet::Score: clearance_inflation has " +
+                                std::to_string(data.clearance_inflation.size()) + " values, expected T + 1 = " +
+                                std::to_string(data.horizon + 1));
+  }
   if (record_contributions && before_.size() < static_cast<std::size_t>(data.num_samples)) {
     before_.resize(static_cast<std::size_t>(data.num_samples));
   }

@@ -193,6 +193,35 @@ Mppi::Mppi(const MppiOptions& options, RolloutModel* model, CriticSet critics)
 
 void Mppi::SetScene(const PlanningScene& scene) { critics_.SetScene(scene); }
 
+void Mppi::SetUncertainty(const UncertaintyOptions& options) {
+  Validate(options);
+  uncertainty_ = options;
+  critics_.SetMaxClearanceInflation(options.enabled() ? options.max_inflation_m : 0.0);
+}
+
+void Mppi::ComputeInflation(std::span<const double> coefficients, std::span<const double> covariance) {
+  const int k = model_->num_coefficients();
+  if (static_cast<int>(coefficients.size()) != k || k < 1) {
+    throw OptionsError("Mppi::Step: a coefficient covariance needs the " + std::to_string(k) +
+                       " coefficients of model '" + model_->name() + "'; " + std::to_string(coefficients.size()) +
+                       " given");
+  }
+  const std::size_t seq = static_cast<std::size_t>(options_.horizon) * kCommandDim;
+  nominal_.resize(seq);
+  nominal_controls_.resize(seq);
+  inflation_.resize(static_cast<std::size_t>(options_.horizon) + 1);
+  std::copy(mean_.begin(), mean_.end(), nominal_.begin());
+  ClipSequence(nominal_);
+  for (std::size_t i = 0; i < seq; ++i) nominal_controls_[i] = static_cast<float>(nominal_[i]);
+  const std::span<const double> sigma =
+      spread_.Compute(*model_, state_, nominal_controls_, options_.horizon, static_cast<float>(options_.dt_s),
+                      coefficients, covariance, uncertainty_.perturbation);
+  for (std::size_t t = 0; t < inflation_.size(); ++t) {
+    inflation_[t] = std::min(uncertainty_.clearance_sigmas * sigma[t], uncertainty_.max_inflation_m);
+  }
+  inflation_active_ = true;
+}
+
 void Mppi::Reset(const CommandArray& last_command) {
   std::fill(mean_.begin(), mean_.end(), 0.0);
   last_command_ = {std::clamp(last_command[kVCmd], options_.v_min_mps, options_.v_max_mps),
@@ -255,6 +284,7 @@ bool Mppi::Evaluate() {
   data.dt = static_cast<float>(options_.dt_s);
   data.previous_command = last_command_;
   data.next_waypoint = next_waypoint_;
+  if (inflation_active_) data.clearance_inflation = inflation_;
   critics_.Score(data);
   const std::size_t seq = static_cast<std::size_t>(t_total) * kCommandDim;
   const std::size_t traj = static_cast<std::size_t>(t_total + 1) * kStateDim;
@@ -332,15 +362,44 @@ MppiStepInfo Mppi::SafeStop(std::string_view reason, MppiStepInfo info) {
   return info;
 }
 
-MppiStepInfo Mppi::Step(const StateArray& state, std::span<const double> coefficients) {
+MppiStepInfo Mppi::Step(const StateArray& state, std::span<const double> coefficients,
+                        std::span<const double> coefficient_covariance) {
   const auto t0 = Clock::now();
   MppiStepInfo info;
   state_ = state;
+  inflation_active_ = false;
+  const bool uncertain = uncertainty_.enabled() && !coefficient_covariance.empty();
+  if (uncertain) {
+    // A wrong-sized or malformed P is the caller's bug: refused before anything is planned.
+    CheckCoefficientCovariance("Mppi::Step", coefficient_covariance, static_cast<int>(coefficients.size()));
+  }
   bool finite_state = true;
   for (double x : state) finite_state = finite_state && std::isfinite(x);
   if (!finite_state) {
     info = SafeStop("state is not finite", info);
   } else {
+    if (uncertain) {
+      const auto u0 = Clock::now();
+      bool model_failed = false;
+      try {
+        ComputeInflation(coefficients, coefficient_covariance);
+      } catch (const OptionsError&) {
+        throw;
+      } catch (const std::exception& e) {
+        std::snprintf(failure_reason_.data(), failure_reason_.size(), "rollout model failed: %s", e.what());
+        model_failed = true;
+      }
+      info.timings.uncertainty_ms = Ms(u0, Clock::now());
+      if (model_failed) {
+        inflation_active_ = false;
+        info = SafeStop(std::string_view(failure_reason_.data()), info);
+      } else {
+        info.position_sigma_end_m = spread_.sigma().back();
+        info.max_clearance_inflation_m = *std::max_element(inflation_.begin(), inflation_.end());
+      }
+    }
+  }
+  if (finite_state && info.status == MppiStatus::kOk) {
     for (int iteration = 0; iteration < options_.num_iterations; ++iteration) {
       const auto a = Clock::now();
       Sample();

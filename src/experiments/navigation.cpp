@@ -11,6 +11,7 @@
 
 #include <fmt/format.h>
 
+#include "terrafe/adapt/estimators.h"
 #include "terrafe/control/adaptive_controller.h"
 #include "terrafe/control/controller_config.h"
 #include "terrafe/control/recovery.h"
@@ -54,6 +55,7 @@ struct LearnedModel {
   Eigen::VectorXd prior;
   std::string prior_source;  // where the prior came from, for the config and the log
   std::string loaded_from;   // "runtime model" (no LibTorch) | "LibTorch checkpoint"
+  std::vector<data::TransitionSet> prior_sets;  // the --prior-logs transitions (FE, when given)
 };
 
 // The model as a robot loads it: the runtime model (models::LoadModel) with its prior α,
@@ -89,8 +91,8 @@ LearnedModel LoadLearned(const NavigationOptions& o) {
       throw Error("navigate: no training-scene logs (<dir>/scene*/odom.csv) under " + o.prior_logs.string() +
                   " for the FE prior");
     }
-    const auto sets = LoadRuns(runs, data::PreprocessOptions{}).sets;
-    m.prior = adapt::MeanTerrainCoefficients(*m.bases, sets, m.bases->config().ridge_lambda, 20, 1000);
+    m.prior_sets = LoadRuns(runs, data::PreprocessOptions{}).sets;
+    m.prior = adapt::MeanTerrainCoefficients(*m.bases, m.prior_sets, m.bases->config().ridge_lambda, 20, 1000);
     m.prior_source = "mean of the per-scene fits on the logs under " + o.prior_logs.string();
   } else if (static_cast<int>(model_prior.size()) == k) {
     m.prior = Eigen::Map<const Eigen::VectorXd>(model_prior.data(), k);
@@ -99,6 +101,20 @@ LearnedModel LoadLearned(const NavigationOptions& o) {
     m.prior_source = "the model's prior (mean of the per-scene fits over its training scenes: " + scenes + ")";
   }
   return m;
+}
+
+// The online estimator options.estimator names ("" : none, the controller's own), with
+// its prior fitted on the --prior-logs transitions (as terrafe compare does).
+std::unique_ptr<adapt::OnlineEstimator> MakeNavigationEstimator(const NavigationOptions& o, const LearnedModel& m,
+                                                                const adapt::BayesPrior& prior) {
+  if (o.estimator.empty()) return nullptr;
+  if (o.estimator == "fe-bayes") {
+    return std::make_unique<adapt::BayesEstimator>(o.estimator, m.bases, prior, o.bayes_forgetting);
+  }
+  adapt::KalmanOptions k;
+  k.process_noise = o.kalman_process_fraction * prior.covariance.trace() / m.bases->num_bases();
+  return std::make_unique<adapt::KalmanEstimator>(o.estimator, m.bases, k, prior.mean, prior.covariance,
+                                                  prior.noise_variance);
 }
 
 struct Snapshot {
@@ -206,6 +222,16 @@ void WritePlot(const std::filesystem::path& out_dir, const NavigationOptions& o,
   }
 }
 
+// The uncertainty-aware planner's per-trial figures (beside trials.csv, whose columns stay).
+void WriteUncertaintyCsv(const std::filesystem::path& path, const NavigationRun& run) {
+  std::string out = "trial,seed,clearance_sigmas,mean_sigma_end_m,mean_uncertainty_ms\n";
+  for (const auto& r : run.trials) {
+    out += fmt::format("{},{},{},{:.6g},{:.6g}\n", r.trial, r.seed, run.options.uncertainty.clearance_sigmas,
+                       r.mean_sigma_end_m, r.mean_uncertainty_ms);
+  }
+  WriteFileAtomically(path, out);
+}
+
 void WriteTrialsCsv(const std::filesystem::path& path, const NavigationRun& run) {
   std::ostringstream out;
   out << "model,world,terrain,trial,seed,waypoints_reached,num_waypoints,collisions,collision_free,completed,time_s,"
@@ -302,6 +328,20 @@ bool NavigationOptions::IsValid(std::string* error) const {
   check.Require(plot_every_steps >= 1, "plot_every_steps", plot_every_steps, "must be >= 1");
   check.Require(plot_rollouts >= 0, "plot_rollouts", plot_rollouts, "must be >= 0");
   std::string sub;
+  check.Require(estimator.empty() || estimator == "fe-bayes" || estimator == "fe-kalman", "estimator", estimator,
+                "must be empty (the controller's window LS / RLS), fe-bayes or fe-kalman");
+  check.Require(estimator.empty() || !prior_logs.empty(), "estimator", estimator,
+                "needs prior_logs (--prior-logs: the training-scene logs its prior and noise are fitted on)");
+  check.Require(std::isfinite(bayes_forgetting) && bayes_forgetting > 0 && bayes_forgetting <= 1, "bayes_forgetting",
+                bayes_forgetting, "must be in (0, 1]");
+  check.Require(std::isfinite(bayes_prior_shrink) && bayes_prior_shrink > 0, "bayes_prior_shrink", bayes_prior_shrink,
+                "must be > 0");
+  check.Require(std::isfinite(kalman_process_fraction) && kalman_process_fraction >= 0, "kalman_process_fraction",
+                kalman_process_fraction, "must be >= 0");
+  check.Require(uncertainty.IsValid(&sub), "uncertainty", sub, "must be valid");
+  check.Require(!uncertainty.enabled() || !estimator.empty(), "uncertainty.clearance_sigmas",
+                uncertainty.clearance_sigmas,
+                "> 0 needs an estimator with a coefficient covariance (estimator fe-bayes or fe-kalman)");
   check.Require(mppi.IsValid(&sub), "mppi", sub, "must be valid");
   check.Require(recovery.IsValid(&sub), "recovery", sub, "must be valid");
   check.Require(forest.IsValid(&sub), "forest", sub, "must be valid");
@@ -340,6 +380,11 @@ nlohmann::json ToJson(const NavigationOptions& o) {
             {"low_excitation", adapt::ToString(o.adaptation.low_excitation)},
             {"change_detection", o.adaptation.change_detection.enabled}}},
           {"adapt_online", o.adapt_online},
+          {"estimator", o.estimator.empty() ? "controller (adaptation.method)" : o.estimator},
+          {"bayes_forgetting", o.bayes_forgetting},
+          {"bayes_prior_shrink", o.bayes_prior_shrink},
+          {"kalman_process_fraction", o.kalman_process_fraction},
+          {"uncertainty", o.uncertainty},
           {"prior_logs", o.prior_logs.string()},
           {"max_time_s", o.max_time_s},
           {"waypoint_spread_m", o.waypoint_spread_m},
@@ -399,6 +444,7 @@ control::ControllerConfig MakeControllerConfig(const NavigationOptions& o) {
   c.recovery = o.recovery;
   c.adaptation = o.adaptation;
   c.adapt_online = o.adapt_online;
+  c.uncertainty = o.uncertainty;
   return c;
 }
 
@@ -412,6 +458,7 @@ void ApplyControllerConfig(const control::ControllerConfig& c, NavigationOptions
   o->recovery = c.recovery;
   o->adaptation = c.adaptation;
   o->adapt_online = c.adapt_online;
+  o->uncertainty = c.uncertainty;
 }
 
 NavigationRun RunNavigation(const NavigationOptions& options, const std::filesystem::path& out_dir) {
@@ -431,6 +478,21 @@ NavigationRun RunNavigation(const NavigationOptions& options, const std::filesys
   if (learned.is_fe) {
     config["fe_prior"] = std::vector<double>(learned.prior.data(), learned.prior.data() + learned.prior.size());
     config["fe_prior_source"] = learned.prior_source;
+  }
+  adapt::BayesPrior estimator_prior;
+  if (!options.estimator.empty()) {
+    if (!learned.is_fe) throw Error("navigate: estimator " + options.estimator + " needs a function encoder model");
+    estimator_prior = adapt::FitBayesPrior(*learned.bases, learned.prior_sets, learned.bases->config().ridge_lambda,
+                                           options.bayes_prior_shrink);
+    const auto& p = estimator_prior;
+    config["estimator_prior"] = {
+        {"mean", std::vector<double>(p.mean.data(), p.mean.data() + p.mean.size())},
+        {"covariance_diagonal", std::vector<double>(p.covariance.diagonal().data(),
+                                                    p.covariance.diagonal().data() + p.covariance.rows())},
+        {"noise_variance", std::vector<double>(p.noise_variance.data(), p.noise_variance.data() + kStateDim)},
+        {"sets", p.sets},
+        {"transitions", p.transitions},
+        {"source", "FitBayesPrior on the logs under " + options.prior_logs.string()}};
   }
   if (learned.is_fe && std::getenv("TERRAFE_NO_PROGRESS") == nullptr) {
     std::fprintf(stderr, "navigate %s: FE prior = %s\n", run.label.c_str(), learned.prior_source.c_str());
@@ -467,6 +529,7 @@ NavigationRun RunNavigation(const NavigationOptions& options, const std::filesys
       controller = std::make_unique<control::AdaptiveController>(std::make_shared<control::UnicycleRollout>(),
                                                                  trial_config);
     }
+    if (!options.estimator.empty()) controller->SetEstimator(MakeNavigationEstimator(options, learned, estimator_prior));
     control::PlanningScene scene;
     scene.waypoints = world->waypoints();
     scene.trees = world->trees();
@@ -480,6 +543,7 @@ NavigationRun RunNavigation(const NavigationOptions& options, const std::filesys
     const int max_steps = static_cast<int>(std::ceil(options.max_time_s / dt));
     StateArray previous = simulator.state().ToArray();
     double ess_sum = 0.0;
+    double sigma_sum = 0.0, uncertainty_ms_sum = 0.0;
     double step_ms_sum = 0.0;
     int recovery_steps = 0;
     int steps = 0;
@@ -518,6 +582,8 @@ NavigationRun RunNavigation(const NavigationOptions& options, const std::filesys
         step_ms_sum += info.mppi.timings.total_ms;
         r.max_step_ms = std::max(r.max_step_ms, info.mppi.timings.total_ms);
         ess_sum += info.mppi.effective_sample_size;
+        sigma_sum += info.mppi.position_sigma_end_m;
+        uncertainty_ms_sum += info.mppi.timings.uncertainty_ms;
         if (info.mode == control::ControllerMode::kSafeStop) ++r.safe_stops;
         if (debug && step % 10 == 0) {
           std::fprintf(stderr, "t %.1f x %.2f %.2f psi %.2f v %.2f %.2f %.2f wp %d | %s\n", simulator.time(), x[0], x[1],
@@ -538,9 +604,12 @@ NavigationRun RunNavigation(const NavigationOptions& options, const std::filesys
     r.recovery_time_s = recovery_steps * dt;
     r.mean_step_ms = steps > 0 ? step_ms_sum / steps : 0.0;
     r.mean_ess = steps > 0 ? ess_sum / steps : 0.0;
+    r.mean_sigma_end_m = steps > 0 ? sigma_sum / steps : 0.0;
+    r.mean_uncertainty_ms = steps > 0 ? uncertainty_ms_sum / steps : 0.0;
     WritePlot(out_dir, options, run.label, *world, r, path, snapshots, simulator.collisions(), &r);
     run.trials.push_back(r);
     WriteTrialsCsv(out_dir / "trials.csv", run);
+    if (options.uncertainty.enabled()) WriteUncertaintyCsv(out_dir / "uncertainty.csv", run);
     progress.Advance();
   }
   progress.Finish();

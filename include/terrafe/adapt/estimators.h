@@ -133,6 +133,7 @@ class KalmanEstimator final : public OnlineEstimator {
   long StateSize() const override { return k_ + k_ * (k_ + 1) / 2; }
   Eigen::VectorXd coefficients() const override { return alpha_; }
   const Eigen::MatrixXd& covariance() const { return p_; }
+  Eigen::MatrixXd coefficient_covariance() const override { return PredictedCovariance(); }
 
   // The filter on a regression sample (what Update does after evaluating the bases).
   void UpdateSample(const BasisRef& g, const TargetRef& y);
@@ -213,6 +214,7 @@ class BayesEstimator final : public OnlineEstimator {
   IncrementPrediction PredictSample(const BasisRef& g) const;
   const Eigen::MatrixXd& information() const { return lambda_; }
   Eigen::MatrixXd PosteriorCovariance() const;
+  Eigen::MatrixXd coefficient_covariance() const override { return PosteriorCovariance(); }
 
  private:
   std::string name_;

@@ -55,6 +55,11 @@ class OnlineEstimator {
   virtual long StateSize() const = 0;
   // The coefficients in force (FE-based methods); empty when the method has none.
   virtual Eigen::VectorXd coefficients() const { return {}; }
+  // The covariance (k × k, raw coefficient units²) of the belief over coefficients() for
+  // the next prediction, for methods that keep one (FE-Bayes: the posterior Λ⁻¹; the
+  // Kalman filter: P + Q); empty otherwise. The planner's uncertainty-aware clearance
+  // (control/uncertainty.h) reads it.
+  virtual Eigen::MatrixXd coefficient_covariance() const { return {}; }
   // False for methods that never change (Update is a no-op).
   virtual bool adapts() const { return true; }
 };

@@ -48,6 +48,7 @@
 #include "terrafe/control/recovery.h"
 #include "terrafe/control/rollout_engine.h"
 #include "terrafe/control/rollout_model.h"
+#include "terrafe/control/uncertainty.h"
 #include "terrafe/models/basis_set.h"
 
 namespace terrafe::control {
@@ -70,6 +71,10 @@ struct ControllerConfig {
   RecoveryOptions recovery;
   bool adapt_online = true;            // function encoders: adapt α from odometry
   adapt::AdaptationOptions adaptation;  // function encoders only
+  // The uncertainty-aware tree clearance (control/uncertainty.h). clearance_sigmas > 0
+  // needs a function encoder whose estimator (SetEstimator) keeps a coefficient
+  // covariance (FE-Bayes, FE-Kalman); 0 (the default): the mean-only planner.
+  UncertaintyOptions uncertainty;
 
   // Engine defaults of the controller: fp32, 2 threads, sized from mppi.num_samples.
   static RolloutEngineOptions DefaultControllerEngine();
@@ -156,7 +161,10 @@ class AdaptiveController {
   // (k values) are planned with. Throws OptionsError for a model without coefficients, a
   // null estimator or one with another coefficient count. Its diagnostics are its own
   // (ControllerStepInfo::adaptation is null then). Resets the estimator and the plan.
+  // With config().uncertainty enabled, the estimator's coefficient_covariance() (k × k)
+  // goes with α to each plan; an estimator without one is refused (OptionsError).
   void SetEstimator(std::unique_ptr<adapt::OnlineEstimator> estimator);
+  const adapt::OnlineEstimator* estimator() const { return estimator_.get(); }
   bool is_learned() const { return bases_ != nullptr; }
   // α the model rolls out with now (FE; empty otherwise).
   std::span<const double> coefficients() const { return {coefficients_.data(), coefficients_.size()}; }
@@ -171,6 +179,9 @@ class AdaptiveController {
  private:
   void Build();
   void SetModelCoefficients(const Eigen::VectorXd& alpha);
+  // The estimator's covariance into covariance_ (row-major, symmetrised).
+  void SetModelCovariance();
+  std::unique_ptr<Mppi> MakeMppi() const;
 
   ControllerConfig config_;
   std::shared_ptr<const models::BasisSet> bases_;  // learned models only
@@ -179,6 +190,7 @@ class AdaptiveController {
   ReferenceNeuralRollout* reference_ = nullptr;       // == model_ for the reference rollout
   Eigen::VectorXd prior_;
   std::vector<double> coefficients_;
+  std::vector<double> covariance_;  // [k][k] of coefficients_ (uncertainty on), else empty
   std::unique_ptr<adapt::OnlineAdapter> adapter_;
   std::unique_ptr<adapt::OnlineEstimator> estimator_;  // SetEstimator: replaces adapter_
   std::unique_ptr<Mppi> mppi_;

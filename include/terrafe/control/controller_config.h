@@ -29,6 +29,8 @@
 //     alarm_retain, max_onset_samples, alarm_refractory_samples,
 //     change_detection: {enabled, drift, threshold, clip, variance_forgetting,
 //                        warmup_samples, min_variance}
+//   uncertainty:                   # control/uncertainty.h (needs FE-Bayes / FE-Kalman)
+//     clearance_sigmas (c, 0: off), perturbation (h, posterior σ), max_inflation_m
 //   recovery:                      # control/recovery.h
 //     enabled, backoff_speed_mps, backoff_time_s, stuck_time_s, stuck_distance_m,
 //     rate_limit_mps2

@@ -33,6 +33,10 @@
 //                     and when it already touches a tree, leaving contact sooner costs less.
 //                     Keys: collision_cost (1e4), margin_m (0.5), margin_per_speed_s (0.3),
 //                     resolution_m (0.1).
+//                     Uncertainty (uncertainty.h): with CriticData::clearance_inflation,
+//                     margin(t) also gains clearance_inflation[t] (c·σ_t, the predicted
+//                     position spread; capped at SetMaxClearanceInflation's value, which
+//                     also grows the distance field's reach). Contact stays geometric.
 //   speed             weight · mean_t (vx − target_speed_mps)². Keys: target_speed_mps (2.0).
 //   limits            weight · mean_t [max(0,|vy|−max_lateral_mps)² + max(0,−vx)² +
 //                     max(0,|wz|−max_yaw_rate_radps)²]. Keys: max_lateral_mps (0.3),
@@ -76,6 +80,9 @@ struct CriticData {
   float dt = 0.1f;                  // s
   CommandArray previous_command{};  // applied before controls[k][0]
   int next_waypoint = 0;            // index of the waypoint the robot is heading for
+  // [T+1], m: how much more room step t wants from obstacles because the predicted
+  // position is uncertain (uncertainty.h: c·σ_t); empty: none (the mean-only planner).
+  std::span<const double> clearance_inflation;
 };
 
 class Critic {
@@ -87,6 +94,9 @@ class Critic {
   // unknown key or invalid value.
   void Initialize(const nlohmann::json& config);
   virtual void SetScene(const PlanningScene& /*scene*/) {}
+  // The largest CriticData::clearance_inflation a critic will be given (m, >= 0; 0: none),
+  // for critics that size a field by their margins. May allocate.
+  virtual void SetMaxClearanceInflation(double /*meters*/) {}
   // Adds weight · term into data.costs; does nothing when disabled. Must not allocate.
   void Score(const CriticData& data) const {
     if (enabled_ && weight_ != 0.0f) DoScore(data);
@@ -123,6 +133,7 @@ class CriticSet {
 
   void Add(std::unique_ptr<Critic> critic);
   void SetScene(const PlanningScene& scene);
+  void SetMaxClearanceInflation(double meters);
   // Scores every enabled critic. With record_contributions, also stores each critic's
   // mean added cost over the samples whose cost stays finite (contributions()); the
   // first recording Score for K samples allocates a [K] scratch, later calls nothing.

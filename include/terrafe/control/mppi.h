@@ -26,6 +26,12 @@
 // and nothing else. The emitted command is always finite and within the control and
 // rate bounds.
 //
+// Uncertainty (uncertainty.h, SetUncertainty): with clearance_sigmas c > 0 and a
+// coefficient covariance P passed to Step(), once per Step (before the first iteration)
+// the nominal sequence clip(U) is rolled out k + 1 times (PositionSpread) and the critics
+// see clearance_inflation[t] = min(c·σ_t, max_inflation_m). Without P, or with c = 0,
+// nothing of this runs and Step() is the mean-only planner, bit for bit.
+//
 // Real-time: after the first Step() (which sizes the workspaces) Step() does not allocate
 // (proved by a test with the unicycle model). Not thread-safe; one instance per robot.
 
@@ -40,6 +46,7 @@
 
 #include "terrafe/control/critics.h"
 #include "terrafe/control/rollout_model.h"
+#include "terrafe/control/uncertainty.h"
 #include "terrafe/core/rng.h"
 #include "terrafe/core/types.h"
 
@@ -92,6 +99,7 @@ enum class MppiStatus {
 };
 
 struct MppiTimings {  // wall time of the last Step(), ms
+  double uncertainty_ms = 0.0;  // the sensitivity rollouts (PositionSpread), 0 when off
   double sample_ms = 0.0;
   double rollout_ms = 0.0;
   double cost_ms = 0.0;
@@ -107,6 +115,10 @@ struct MppiStepInfo {
   double cost_mean = 0.0;  // over finite samples
   int num_finite = 0;      // samples with a finite cost
   double effective_sample_size = 0.0;  // 1/Σw², in [1, K]
+  // Uncertainty on: σ_T, the predicted position spread at the horizon's end (m), and the
+  // largest clearance inflation of this step's plan (m); 0 when off.
+  double position_sigma_end_m = 0.0;
+  double max_clearance_inflation_m = 0.0;
   MppiTimings timings;
 
   // One line, e.g. "ok: cost min 12.3 mean 40.1, ESS 35.2/1000, 18.4 ms (rollout 15.0)".
@@ -125,10 +137,20 @@ class Mppi {
   // Forgets the plan: U = 0 and the last applied command = `last_command` (clipped).
   void Reset(const CommandArray& last_command = {0.0, 0.0});
 
+  // The uncertainty-aware clearance (uncertainty.h); throws OptionsError when invalid.
+  // Tells the critics the largest inflation (they may rebuild their fields). May allocate.
+  void SetUncertainty(const UncertaintyOptions& options);
+  const UncertaintyOptions& uncertainty() const { return uncertainty_; }
+
   // Plans from `state` and returns the command to apply for the next dt_s. coefficients:
   // passed to every rollout of this step (a function encoder's α, held by the caller:
   // the model itself stays const and shareable); empty: the model's own.
-  MppiStepInfo Step(const StateArray& state, std::span<const double> coefficients = {});
+  // coefficient_covariance: P of those coefficients (row-major k × k), used only when
+  // uncertainty().enabled(); then it needs k = coefficients.size() = the model's
+  // num_coefficients() and a symmetric PSD P, else OptionsError (a caller's bug, thrown
+  // before anything is planned). Empty: the mean-only plan.
+  MppiStepInfo Step(const StateArray& state, std::span<const double> coefficients = {},
+                    std::span<const double> coefficient_covariance = {});
 
   const MppiOptions& options() const { return options_; }
   RolloutModel& model() { return *model_; }
@@ -142,10 +164,20 @@ class Mppi {
   std::span<const double> weights() const { return weights_; }
   // The current mean sequence U [T][2] (after the warm-start shift).
   std::span<const double> mean_controls() const { return mean_; }
+  // Of the last Step with uncertainty on: the clearance inflation [T+1] (m) the critics
+  // saw, and σ_t [T+1] (m); empty when it was off.
+  std::span<const double> clearance_inflation() const {
+    return inflation_active_ ? std::span<const double>(inflation_) : std::span<const double>();
+  }
+  std::span<const double> position_sigma() const {
+    return inflation_active_ ? spread_.sigma() : std::span<const double>();
+  }
   const std::vector<double>& savgol_coefficients() const { return savgol_; }
 
  private:
   void Sample();
+  // clip(U) rolled out with the perturbed coefficients: inflation_.
+  void ComputeInflation(std::span<const double> coefficients, std::span<const double> covariance);
   void ClipSequence(std::span<double> sequence) const;
   bool Evaluate();  // rollout + costs; false when no sample is finite
   void UpdateMean();
@@ -168,6 +200,12 @@ class Mppi {
   std::vector<double> weights_;  // [K]
   std::vector<double> savgol_;   // 2m+1 coefficients
   std::array<double, kCommandDim> inv_variance_{};
+  UncertaintyOptions uncertainty_;
+  PositionSpread spread_;
+  std::vector<double> nominal_;           // [T][2] clip(U)
+  std::vector<float> nominal_controls_;   // [T][2]
+  std::vector<double> inflation_;         // [T+1] the critics' clearance inflation
+  bool inflation_active_ = false;         // this Step's critics saw inflation_
   StateArray state_{};
   std::array<char, 512> failure_reason_{};  // MppiStepInfo::reason of a failed rollout
 };

@@ -9,6 +9,8 @@
 //               starting from the mean of the per-scene fits on the training logs.
 // Worlds: "forest" — the whole plane is `terrain`; "mixed" — pavement with bands of
 // `terrain` across the course (x in [12, 24] and [34, 46] m).
+// With an estimator keeping a coefficient covariance (FE-Bayes, FE-Kalman) the planner can
+// grow its tree clearance by the predicted position spread (control/uncertainty.h).
 // Every trial keeps its seed (forest layout, waypoints, MPPI noise), so any run replays.
 
 #include <cstdint>
@@ -60,6 +62,18 @@ struct NavigationOptions {
   adapt::AdaptationOptions adaptation;   // FE only
   bool adapt_online = true;              // FE: adapt α online (false: the prior throughout)
   std::filesystem::path prior_logs;      // training-scene logs for the FE prior (empty: uniform 1/k)
+  // FE online estimator (adapt/estimators.h, set by AdaptiveController::SetEstimator):
+  // "" the controller's own (adaptation: window LS / RLS); "fe-bayes" the Gaussian
+  // posterior over α (ρ = bayes_forgetting); "fe-kalman" the random-walk Kalman filter
+  // (Q = kalman_process_fraction · trace(P0)/k · I). Both fit their prior (mean, P0,
+  // noise) on prior_logs with FitBayesPrior (λ = the model's ridge_lambda), as compare does.
+  std::string estimator;
+  double bayes_forgetting = 0.98;        // (0, 1]
+  double bayes_prior_shrink = 0.1;       // > 0
+  double kalman_process_fraction = 0.01; // >= 0
+  // The uncertainty-aware tree clearance (control/uncertainty.h); clearance_sigmas > 0
+  // needs estimator fe-bayes or fe-kalman.
+  control::UncertaintyOptions uncertainty;
   double max_time_s = 80.0;        // in (0, kMaxTimeS], and max_time_s / mppi.dt_s <= kMaxSteps
   // Course: start at (0, 0) facing +x, three waypoints at x = 15, 30, 45 m with y drawn
   // in [-waypoint_spread_m, waypoint_spread_m] (the last at y = 0), trees in between.
@@ -91,6 +105,11 @@ struct TrialResult {
   double mean_step_ms = 0.0;     // MPPI wall time per control step
   double max_step_ms = 0.0;
   double mean_ess = 0.0;
+  // Uncertainty on (options.uncertainty): means over the MPPI steps of σ_T (m, the
+  // predicted position spread at the horizon's end) and of the sensitivity rollouts'
+  // wall time (ms); 0 when off.
+  double mean_sigma_end_m = 0.0;
+  double mean_uncertainty_ms = 0.0;
   std::string end_reason;        // "completed" | "time limit"
   std::filesystem::path plot;    // PNG (empty if gnuplot failed)
 };
