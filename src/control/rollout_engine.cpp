@@ -125,6 +125,7 @@ struct NeuralRolloutEngine::Impl {
     int samples = 0;
     int horizon = 0;
     float dt = 0.0f;
+    const float* sample_alpha = nullptr;  // [K][k]: each row's α (else active_alpha for all)
   };
 
   Impl(const models::BasisSet& b, const RolloutEngineOptions& o) : bases(b), options(o) {}
@@ -137,7 +138,8 @@ struct NeuralRolloutEngine::Impl {
   void Run(const Job& job);
   void RunChunk(int w, const Job& job);
   void Forward(Worker& worker, PrimitiveSet& set, int basis, const float* k_prev, float coef);
-  void Step(Worker& worker, PrimitiveSet& set, float dt);
+  // begin: the first row's sample index (for job.sample_alpha).
+  void Step(Worker& worker, PrimitiveSet& set, float dt, int begin = 0);
   void PoisonNonFinite(Worker& worker, int rows);
   std::pair<int, int> Chunk(int w, int samples) const;
 
@@ -165,6 +167,7 @@ struct NeuralRolloutEngine::Impl {
   std::shared_ptr<ThreadPool> pool;  // options.thread_pool, or num_workers threads of its own; null for one worker
   const float* active_alpha = nullptr;  // this call's α: `alpha` or `call_alpha`
   std::vector<float> call_alpha;        // [k]: coefficients passed with a Rollout() call
+  std::vector<float> sample_alpha;      // [max_samples][k]: RolloutPerSampleCoefficients
   Job job;
 };
 
@@ -183,6 +186,7 @@ void NeuralRolloutEngine::Impl::Build() {
   // so a forgotten call never rolls out a zero model. A neural ODE's one basis has weight 1.
   alpha.assign(static_cast<std::size_t>(k), 1.0f / static_cast<float>(k));
   call_alpha.assign(static_cast<std::size_t>(k), 0.0f);
+  sample_alpha.assign(static_cast<std::size_t>(k) * static_cast<std::size_t>(std::max(options.max_samples, 1)), 0.0f);
   active_alpha = alpha.data();
 
   int in = kIn;
@@ -476,19 +480,36 @@ void NeuralRolloutEngine::Impl::Forward(Worker& worker, PrimitiveSet& set, int b
 }
 
 // acc = Σ_j α_j G_j for the model-frame inputs already in in0 (one integrator step).
-void NeuralRolloutEngine::Impl::Step(Worker& worker, PrimitiveSet& set, float dt) {
+void NeuralRolloutEngine::Impl::Step(Worker& worker, PrimitiveSet& set, float dt, int begin) {
   const int n = set.rows * kOut;
   float* kout = reinterpret_cast<float*>(worker.kout.get());
   float* ksum = reinterpret_cast<float*>(worker.ksum.get());
   float* acc = reinterpret_cast<float*>(worker.acc.get());
   std::fill(acc, acc + n, 0.0f);
   const float half = 0.5f * dt;
+  // acc += w · v (v2: + v2) with w = α_j dt (Euler) or α_j dt / 6 (RK4): one α for every
+  // row, or each row's own (job.sample_alpha, rows from `begin`).
+  const float* rows_alpha = job.sample_alpha;
+  const auto weight = [&](float a) { return num_stages == 1 ? a * dt : a * dt / 6.0f; };
+  const auto accumulate = [&](int j, const float* v, const float* v2) {
+    if (rows_alpha == nullptr) {
+      const float w = weight(active_alpha[j]);
+      if (v2 == nullptr) {
+        for (int i = 0; i < n; ++i) acc[i] += w * v[i];
+      } else {
+        for (int i = 0; i < n; ++i) acc[i] += w * (v[i] + v2[i]);
+      }
+      return;
+    }
+    for (int r = 0; r < set.rows; ++r) {
+      const float w = weight(rows_alpha[static_cast<std::ptrdiff_t>(begin + r) * k + j]);
+      for (int m = r * kOut; m < (r + 1) * kOut; ++m) acc[m] += w * (v2 == nullptr ? v[m] : v[m] + v2[m]);
+    }
+  };
   for (int j = 0; j < k; ++j) {
-    const float a = active_alpha[j];
     if (num_stages == 1) {
       Forward(worker, set, j, nullptr, 0.0f);
-      const float w = a * dt;
-      for (int i = 0; i < n; ++i) acc[i] += w * kout[i];
+      accumulate(j, kout, nullptr);
       continue;
     }
     // RK4 with u held: k1 = f(x), k2 = f(x + dt/2 k1), k3 = f(x + dt/2 k2), k4 = f(x + dt k3),
@@ -502,8 +523,7 @@ void NeuralRolloutEngine::Impl::Step(Worker& worker, PrimitiveSet& set, float dt
         for (int i = 0; i < n; ++i) ksum[i] += 2.0f * kout[i];
       }
     }
-    const float w = a * dt / 6.0f;
-    for (int i = 0; i < n; ++i) acc[i] += w * (ksum[i] + kout[i]);
+    accumulate(j, ksum, kout);
   }
 }
 
@@ -547,7 +567,7 @@ void NeuralRolloutEngine::Impl::RunChunk(int w, const Job& task) {
         const float* u = task.controls + (static_cast<std::ptrdiff_t>(begin + r) * T + t) * 2;
         worker.bad[static_cast<std::size_t>(r)] = !FillModelInput(s, u, in0 + r * kIn);
       }
-      Step(worker, set, task.dt);
+      Step(worker, set, task.dt, begin);
       PoisonNonFinite(worker, rows);
       // Compose the model-frame increment onto the world-frame state (DESIGN.md):
       // pose_{t+1} = pose_t ⊕ (dx_b, dy_b, dpsi); v_{t+1} = R(dpsi)^T (v_t + dv); wz += dwz.
@@ -650,6 +670,22 @@ void NeuralRolloutEngine::DoRollout(const StateArray& /*x0*/, std::span<const fl
   task.samples = num_samples;
   task.horizon = horizon;
   task.dt = dt;
+  impl_->Run(task);
+}
+
+void NeuralRolloutEngine::DoRolloutPerSampleCoefficients(const StateArray& /*x0*/, std::span<const float> controls,
+                                                         int num_samples, int horizon, float dt,
+                                                         std::span<float> states,
+                                                         std::span<const double> coefficients) {
+  // RolloutModel checked the arguments (K*k finite values, K <= max_samples) and wrote x0.
+  for (std::size_t i = 0; i < coefficients.size(); ++i) impl_->sample_alpha[i] = static_cast<float>(coefficients[i]);
+  Impl::Job task;
+  task.controls = controls.data();
+  task.states = states.data();
+  task.samples = num_samples;
+  task.horizon = horizon;
+  task.dt = dt;
+  task.sample_alpha = impl_->sample_alpha.data();
   impl_->Run(task);
 }
 

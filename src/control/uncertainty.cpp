@@ -96,9 +96,6 @@ std::span<const double> PositionSpread::Compute(RolloutModel& model, const State
   const std::size_t n = static_cast<std::size_t>(k);
   const std::size_t steps = static_cast<std::size_t>(horizon) + 1;
   chol_.resize(n * n);
-  alpha_.resize(n);
-  nominal_.resize(steps * kStateDim);
-  perturbed_.resize(steps * kStateDim);
   spread_.resize(steps * 3);
   sigma_.resize(steps);
 
@@ -124,29 +121,54 @@ std::span<const double> PositionSpread::Compute(RolloutModel& model, const State
     }
   }
 
+  // The nominal α and one perturbed α per non-zero column of L, rolled out in one batch
+  // (RolloutPerSampleCoefficients; chunks of the model's max_samples).
   std::fill(spread_.begin(), spread_.end(), 0.0);
-  rollouts_ = 0;
-  bool nominal_done = false;
+  columns_.reserve(n);
+  columns_.clear();
   for (std::size_t j = 0; j < n; ++j) {
     bool zero = true;
     for (std::size_t i = j; i < n; ++i) zero = zero && chol_[i * n + j] == 0.0;
-    if (zero) continue;
-    if (!nominal_done) {
-      model.Rollout(x0, controls, 1, horizon, dt, nominal_, alpha);
-      ++rollouts_;
-      nominal_done = true;
+    if (!zero) columns_.push_back(static_cast<int>(j));
+  }
+  rollouts_ = columns_.empty() ? 0 : static_cast<int>(columns_.size()) + 1;
+  calls_ = 0;
+  if (rollouts_ > 0) {
+    const std::size_t m = static_cast<std::size_t>(rollouts_);
+    const std::size_t seq = static_cast<std::size_t>(horizon) * kCommandDim;
+    const std::size_t traj = steps * kStateDim;
+    batch_controls_.resize(m * seq);
+    batch_alpha_.resize(m * n);
+    batch_states_.resize(m * traj);
+    for (std::size_t r = 0; r < m; ++r) {
+      std::copy(controls.begin(), controls.end(), batch_controls_.begin() + static_cast<std::ptrdiff_t>(r * seq));
+      for (std::size_t i = 0; i < n; ++i) {
+        batch_alpha_[r * n + i] =
+            r == 0 ? alpha[i]
+                   : alpha[i] + perturbation * chol_[i * n + static_cast<std::size_t>(columns_[r - 1])];
+      }
     }
-    for (std::size_t i = 0; i < n; ++i) alpha_[i] = alpha[i] + perturbation * chol_[i * n + j];
-    model.Rollout(x0, controls, 1, horizon, dt, perturbed_, alpha_);
-    ++rollouts_;
-    for (std::size_t t = 1; t < steps; ++t) {
-      const double dx = (static_cast<double>(perturbed_[t * kStateDim + kPx]) - nominal_[t * kStateDim + kPx]) /
-                        perturbation;
-      const double dy = (static_cast<double>(perturbed_[t * kStateDim + kPy]) - nominal_[t * kStateDim + kPy]) /
-                        perturbation;
-      spread_[3 * t] += dx * dx;
-      spread_[3 * t + 1] += dx * dy;
-      spread_[3 * t + 2] += dy * dy;
+    const std::size_t chunk = static_cast<std::size_t>(std::max(1, model.max_samples()));
+    for (std::size_t first = 0; first < m; first += chunk) {
+      const std::size_t count = std::min(chunk, m - first);
+      model.RolloutPerSampleCoefficients(x0, std::span<const float>(batch_controls_).subspan(first * seq, count * seq),
+                                         static_cast<int>(count), horizon, dt,
+                                         std::span<float>(batch_states_).subspan(first * traj, count * traj),
+                                         std::span<const double>(batch_alpha_).subspan(first * n, count * n));
+      ++calls_;
+    }
+    const float* nominal = batch_states_.data();
+    for (std::size_t r = 1; r < m; ++r) {
+      const float* perturbed = batch_states_.data() + r * traj;
+      for (std::size_t t = 1; t < steps; ++t) {
+        const double dx =
+            (static_cast<double>(perturbed[t * kStateDim + kPx]) - nominal[t * kStateDim + kPx]) / perturbation;
+        const double dy =
+            (static_cast<double>(perturbed[t * kStateDim + kPy]) - nominal[t * kStateDim + kPy]) / perturbation;
+        spread_[3 * t] += dx * dx;
+        spread_[3 * t + 1] += dx * dy;
+        spread_[3 * t + 2] += dy * dy;
+      }
     }
   }
   sigma_[0] = 0.0;

@@ -21,6 +21,7 @@
 #include "terrafe/control/adaptive_controller.h"
 #include "terrafe/control/controller_config.h"
 #include "terrafe/control/mppi.h"
+#include "terrafe/control/rollout_engine.h"
 #include "terrafe/control/rollout_models.h"
 #include "terrafe/core/error.h"
 
@@ -122,6 +123,7 @@ TEST(PositionSpread, EqualsTheClosedFormForAModelLinearInTheCoefficientsAtAnySte
       const auto sigma = spread.Compute(model, x0, u, horizon, dt, alpha, RowMajor(p), h);
       ASSERT_EQ(sigma.size(), static_cast<std::size_t>(horizon + 1));
       EXPECT_EQ(spread.rollouts(), 4);  // nominal + k = 3
+      EXPECT_EQ(spread.calls(), 1);     // in one batch
       EXPECT_EQ(sigma[0], 0.0);
       for (int t = 1; t <= horizon; ++t) {
         const double jt = kind == LinearModel::kPosition ? t * dt : dt * dt * t * (t + 1) / 2.0;
@@ -162,6 +164,47 @@ TEST(PositionSpread, GrowsAlongTheHorizonWhereTheUncertaintyIntegrates) {
   EXPECT_GT(sigma[1], 0.0);
   EXPECT_GT(sigma[60], 10.0 * sigma[1]);
   EXPECT_TRUE(std::isfinite(sigma[60]));
+}
+
+// The engine's batched per-sample path equals one engine rollout per sample with that α,
+// and the reference rollout's default path (K calls of one sample).
+TEST(PositionSpread, PerSampleCoefficientsInOneEngineCallMatchOneCallPerSample) {
+  models::ModelConfig c;
+  c.kind = models::ModelKind::kFunctionEncoder;
+  c.num_bases = 3;
+  c.hidden = {16, 16};
+  const models::BasisSet bases = test::RandomBasisSet(c, 11);
+  RolloutEngineOptions eo;
+  eo.max_samples = 8;
+  eo.num_threads = 2;
+  NeuralRolloutEngine engine(bases, eo);
+  ReferenceNeuralRollout reference(bases);
+  const int samples = 5, horizon = 30;
+  std::vector<float> u(static_cast<std::size_t>(samples) * horizon * 2);
+  for (std::size_t i = 0; i < u.size(); ++i) u[i] = static_cast<float>(0.8 * std::sin(0.37 * i));
+  std::vector<double> alpha(static_cast<std::size_t>(samples) * 3);
+  for (std::size_t i = 0; i < alpha.size(); ++i) alpha[i] = 0.3 + 0.1 * std::cos(1.3 * i);
+  const StateArray x0{1.0, -2.0, 0.3, 0.5, 0.0, 0.1};
+  const std::size_t traj = static_cast<std::size_t>(horizon + 1) * 6, seq = static_cast<std::size_t>(horizon) * 2;
+  std::vector<float> batched(samples * traj), via_reference(samples * traj), one(traj);
+  engine.RolloutPerSampleCoefficients(x0, u, samples, horizon, 0.1f, batched, alpha);
+  reference.RolloutPerSampleCoefficients(x0, u, samples, horizon, 0.1f, via_reference, alpha);
+  for (int s = 0; s < samples; ++s) {
+    const auto i = static_cast<std::size_t>(s);
+    engine.Rollout(x0, std::span<const float>(u).subspan(i * seq, seq), 1, horizon, 0.1f, one,
+                   std::span<const double>(alpha).subspan(i * 3, 3));
+    for (std::size_t m = 0; m < traj; ++m) {
+      ASSERT_NEAR(batched[i * traj + m], one[m], 1e-5 * (1.0 + std::abs(one[m]))) << "sample " << s << " value " << m;
+      ASSERT_NEAR(via_reference[i * traj + m], one[m], 1e-3 * (1.0 + std::abs(one[m]))) << "sample " << s;
+    }
+  }
+  // Sizes are checked.
+  EXPECT_THROW(engine.RolloutPerSampleCoefficients(x0, u, samples, horizon, 0.1f, batched,
+                                                   std::span<const double>(alpha).subspan(0, 3)),
+               std::invalid_argument);
+  UnicycleRollout unicycle;
+  EXPECT_THROW(unicycle.RolloutPerSampleCoefficients(x0, u, samples, horizon, 0.1f, batched, alpha),
+               std::invalid_argument);
 }
 
 TEST(PositionSpread, ZeroOrSingularCovarianceSkipsTheDirectionsWithoutSpread) {

@@ -95,6 +95,10 @@ class NeuralRolloutEngine final : public RolloutModel {
   double MatmulFlops(int num_samples, int horizon) const;
 
  private:
+  // One batched rollout, each row with its own α (the per-sample path of Rollout()).
+  void DoRolloutPerSampleCoefficients(const StateArray& x0, std::span<const float> controls, int num_samples,
+                                      int horizon, float dt, std::span<float> states,
+                                      std::span<const double> coefficients) override;
   // Coefficients passed with the call override the set ones for that call only.
   void DoRollout(const StateArray& x0, std::span<const float> controls, int num_samples, int horizon, float dt,
                  std::span<float> states, std::span<const double> coefficients) override;

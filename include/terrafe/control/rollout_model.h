@@ -40,8 +40,19 @@ class RolloutModel {
   // finite values used for this call only. Writes states[k][0] = x0 for every k.
   void Rollout(const StateArray& x0, std::span<const float> controls, int num_samples, int horizon, float dt,
                std::span<float> states, std::span<const double> coefficients = {});
+  // As Rollout, each sample k with its own coefficients: row-major [K][num_coefficients()]
+  // finite values (num_coefficients() >= 1). One batched call where the model supports it
+  // (the oneDNN engine); otherwise K calls of one sample. For the planner's sensitivity
+  // rollouts (uncertainty.h).
+  void RolloutPerSampleCoefficients(const StateArray& x0, std::span<const float> controls, int num_samples,
+                                    int horizon, float dt, std::span<float> states,
+                                    std::span<const double> coefficients);
 
  private:
+  // Default: one DoRollout per sample (arguments checked; states[k][0] hold x0).
+  virtual void DoRolloutPerSampleCoefficients(const StateArray& x0, std::span<const float> controls, int num_samples,
+                                              int horizon, float dt, std::span<float> states,
+                                              std::span<const double> coefficients);
   // Arguments already checked; states[k][0] already holds x0; horizon >= 1.
   virtual void DoRollout(const StateArray& x0, std::span<const float> controls, int num_samples, int horizon,
                          float dt, std::span<float> states, std::span<const double> coefficients) = 0;

@@ -8,8 +8,8 @@
 // coefficient_covariance), gives each planned position p_t a spread. With the Jacobian
 // J_t = ∂p_t/∂α (2 × k) of the rollout of the nominal control sequence,
 //     Σ_t = J_t P J_tᵀ,   σ_t = √λ_max(Σ_t)   (m; the semi-major axis of the 1-σ ellipse).
-// PositionSpread computes it with k + 1 rollouts of one sample through the planner's own
-// RolloutModel: the nominal one with ᾱ and one per column l_j of a Cholesky factor
+// PositionSpread computes it with k + 1 rollouts through the planner's own RolloutModel,
+// in one batched call (RolloutModel::RolloutPerSampleCoefficients): the nominal one with ᾱ and one per column l_j of a Cholesky factor
 // P = L Lᵀ with α = ᾱ + h·l_j, so that d_j = (p_t(ᾱ + h l_j) − p_t(ᾱ)) / h ≈ J_t l_j and
 // Σ_t = Σ_j d_j d_jᵀ (exact for a model whose positions are linear in α, for any h).
 // h is in posterior standard deviations: h = 1 perturbs by one σ along each direction of
@@ -71,17 +71,21 @@ class PositionSpread {
   std::span<const double> sigma() const { return sigma_; }
   // L of the last Compute (row-major k × k, lower triangular).
   std::span<const double> cholesky() const { return chol_; }
-  // Rollouts the last Compute made (1 + the non-zero columns of L).
+  // Sampled trajectories of the last Compute (1 + the non-zero columns of L; 0 when P = 0)
+  // and the model calls they took (1 unless they exceed the model's max_samples).
   int rollouts() const { return rollouts_; }
+  int calls() const { return calls_; }
 
  private:
-  std::vector<double> chol_;      // [k][k]
-  std::vector<double> alpha_;     // [k] perturbed coefficients
-  std::vector<float> nominal_;    // [T+1][6]
-  std::vector<float> perturbed_;  // [T+1][6]
-  std::vector<double> spread_;    // [T+1][3]: Σ_t's (xx, xy, yy)
-  std::vector<double> sigma_;     // [T+1]
+  std::vector<double> chol_;            // [k][k]
+  std::vector<int> columns_;            // the non-zero columns of L
+  std::vector<float> batch_controls_;   // [m][T][2]: the nominal sequence m times
+  std::vector<double> batch_alpha_;     // [m][k]: ᾱ, then ᾱ + h·l_j
+  std::vector<float> batch_states_;     // [m][T+1][6]
+  std::vector<double> spread_;          // [T+1][3]: Σ_t's (xx, xy, yy)
+  std::vector<double> sigma_;           // [T+1]
   int rollouts_ = 0;
+  int calls_ = 0;
 };
 
 }  // namespace terrafe::control
