@@ -167,7 +167,7 @@ struct NeuralRolloutEngine::Impl {
   std::shared_ptr<ThreadPool> pool;  // options.thread_pool, or num_workers threads of its own; null for one worker
   const float* active_alpha = nullptr;  // this call's α: `alpha` or `call_alpha`
   std::vector<float> call_alpha;        // [k]: coefficients passed with a Rollout() call
-  std::vector<float> sample_alpha;      // [max_samples][k]: RolloutPerSampleCoefficients
+  std::vector<float> sample_alpha;      // [K][k]: RolloutPerSampleCoefficients (grown on first use)
   Job job;
 };
 
@@ -186,7 +186,6 @@ void NeuralRolloutEngine::Impl::Build() {
   // so a forgotten call never rolls out a zero model. A neural ODE's one basis has weight 1.
   alpha.assign(static_cast<std::size_t>(k), 1.0f / static_cast<float>(k));
   call_alpha.assign(static_cast<std::size_t>(k), 0.0f);
-  sample_alpha.assign(static_cast<std::size_t>(k) * static_cast<std::size_t>(std::max(options.max_samples, 1)), 0.0f);
   active_alpha = alpha.data();
 
   int in = kIn;
@@ -678,6 +677,9 @@ void NeuralRolloutEngine::DoRolloutPerSampleCoefficients(const StateArray& /*x0*
                                                          std::span<float> states,
                                                          std::span<const double> coefficients) {
   // RolloutModel checked the arguments (K*k finite values, K <= max_samples) and wrote x0.
+  // Sized by the first call for this many samples (warm-up), not at construction: the
+  // engine's memory check (WorkspaceBytes) comes first.
+  if (impl_->sample_alpha.size() < coefficients.size()) impl_->sample_alpha.resize(coefficients.size());
   for (std::size_t i = 0; i < coefficients.size(); ++i) impl_->sample_alpha[i] = static_cast<float>(coefficients[i]);
   Impl::Job task;
   task.controls = controls.data();
