@@ -69,6 +69,37 @@ TEST(NavigationOptions, TrialsSamplesAndIterationsAreBounded) {
             std::string::npos);
 }
 
+// Issue 14.4: the estimator and the uncertainty-aware clearance are checked by name.
+TEST(NavigationOptions, EstimatorAndUncertaintyAreCheckedByName) {
+  EXPECT_NE(ErrorFor([](NavigationOptions& o) { o.estimator = "fe-magic"; })
+                .find("NavigationOptions.estimator = fe-magic: must be empty (the controller's window LS / RLS), "
+                      "fe-bayes or fe-kalman"),
+            std::string::npos);
+  EXPECT_NE(ErrorFor([](NavigationOptions& o) { o.estimator = "fe-bayes"; }).find("needs prior_logs"),
+            std::string::npos);
+  EXPECT_NE(ErrorFor([](NavigationOptions& o) { o.uncertainty.clearance_sigmas = 2.0; })
+                .find("NavigationOptions.uncertainty.clearance_sigmas = 2: > 0 needs an estimator with a coefficient "
+                      "covariance"),
+            std::string::npos);
+  EXPECT_NE(ErrorFor([](NavigationOptions& o) { o.uncertainty.perturbation = -1.0; })
+                .find("UncertaintyOptions.perturbation = -1"),
+            std::string::npos);
+  EXPECT_NE(ErrorFor([](NavigationOptions& o) { o.bayes_forgetting = 1.5; }).find("bayes_forgetting = 1.5"),
+            std::string::npos);
+  NavigationOptions ok;
+  ok.estimator = "fe-bayes";
+  ok.prior_logs = "logs";
+  ok.uncertainty.clearance_sigmas = 2.0;
+  std::string error;
+  EXPECT_TRUE(ok.IsValid(&error)) << error;
+  // The controller config carries it, and back.
+  const control::ControllerConfig c = MakeControllerConfig(ok);
+  EXPECT_EQ(c.uncertainty.clearance_sigmas, 2.0);
+  NavigationOptions back;
+  ApplyControllerConfig(c, &back);
+  EXPECT_EQ(back.uncertainty.clearance_sigmas, 2.0);
+}
+
 TEST(NavigationOptions, RunNavigationRefusesBeforeWritingAnything) {
   NavigationOptions o;
   o.max_time_s = 1e10;
