@@ -129,6 +129,7 @@ TEST(NavigationBlocks, ABlockOfTrialsRunAloneMatchesThoseTrialsOfTheWholeRun) {
   EXPECT_TRUE(fs::exists(root / "block" / "plots" / "trial_02.dat"));
   EXPECT_FALSE(fs::exists(root / "block" / "plots" / "trial_00.dat"));
   EXPECT_EQ(ReadJson(root / "block" / "config.json").at("first_trial"), 1);
+}
 
 // Issue 14.4: the estimator and the uncertainty-aware clearance are checked by name.
 TEST(NavigationOptions, EstimatorAndUncertaintyAreCheckedByName) {
