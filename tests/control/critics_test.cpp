@@ -6,26 +6,13 @@
 
 #include <gtest/gtest.h>
 
+#include "critic_test_util.h"
 #include "terrafe/core/error.h"
 
 namespace terrafe::control {
 namespace {
 
-// One sample of T steps at constant states (the same state at every step).
-struct OneSample {
-  explicit OneSample(int horizon, StateArray s) : states(static_cast<std::size_t>(horizon + 1) * 6), controls(horizon * 2, 0.0f), costs(1, 0.0f) {
-    for (int t = 0; t <= horizon; ++t) {
-      for (int i = 0; i < 6; ++i) states[t * 6 + i] = static_cast<float>(s[i]);
-    }
-    data.states = states;
-    data.controls = controls;
-    data.costs = costs;
-    data.num_samples = 1;
-    data.horizon = horizon;
-  }
-  std::vector<float> states, controls, costs;
-  CriticData data;
-};
+using test::OneSample;
 
 PlanningScene Scene() {
   PlanningScene scene;

@@ -16,6 +16,7 @@
 #include <nlohmann/json.hpp>
 
 #include "allocation_counter.h"
+#include "critic_test_util.h"
 #include "rollout_engine_test_util.h"
 #include "terrafe/adapt/estimators.h"
 #include "terrafe/control/adaptive_controller.h"
@@ -255,20 +256,7 @@ TEST(PositionSpread, RefusesAWrongSizedOrInvalidCovarianceNamingIt) {
 
 // --- the tree_clearance critic --------------------------------------------------------
 
-struct OneSample {
-  OneSample(int horizon, StateArray s) : states(static_cast<std::size_t>(horizon + 1) * 6), controls(horizon * 2), costs(1) {
-    for (int t = 0; t <= horizon; ++t) {
-      for (int i = 0; i < 6; ++i) states[t * 6 + i] = static_cast<float>(s[i]);
-    }
-    data.states = states;
-    data.controls = controls;
-    data.costs = costs;
-    data.num_samples = 1;
-    data.horizon = horizon;
-  }
-  std::vector<float> states, controls, costs;
-  CriticData data;
-};
+using test::OneSample;
 
 TEST(TreeClearanceUncertainty, TheInflationAddsToTheMarginUpToItsCap) {
   PlanningScene scene;
