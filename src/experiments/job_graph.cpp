@@ -144,23 +144,21 @@ ExecutorReport RunLocal(const JobGraph& graph, const ExecutorOptions& options) {
   int finished = 0;
   while (!waiting.empty() || !running.empty()) {
     // A job that needs a failed one never starts; everything else goes on (a sweep keeps
-    // its independent runs), and the run reports the failure at the end.
-    for (bool more = true; more;) {
-      more = false;
-      for (auto it = waiting.begin(); it != waiting.end();) {
-        const auto& needs = (*it)->needs;
-        if (std::any_of(needs.begin(), needs.end(), [&](const auto& n) { return failed.count(n) > 0; })) {
-          failed.insert((*it)->id);
-          cancelled.push_back((*it)->id);
-          ++finished;
-          if (options.show_progress) {
-            std::cerr << "[" << finished << "/" << total << "] cancel " << (*it)->id << " (a job it needs failed)\n";
-          }
-          it = waiting.erase(it);
-          more = true;
-        } else {
-          ++it;
+    // its independent runs), and the run reports the failure at the end. `waiting` keeps the
+    // graph's order (every job after those it needs), so one pass cancels the dependents of
+    // the dependents too.
+    for (auto it = waiting.begin(); it != waiting.end();) {
+      const auto& needs = (*it)->needs;
+      if (std::any_of(needs.begin(), needs.end(), [&](const auto& n) { return failed.count(n) > 0; })) {
+        failed.insert((*it)->id);
+        cancelled.push_back((*it)->id);
+        ++finished;
+        if (options.show_progress) {
+          std::cerr << "[" << finished << "/" << total << "] cancel " << (*it)->id << " (a job it needs failed)\n";
         }
+        it = waiting.erase(it);
+      } else {
+        ++it;
       }
     }
     // Start what is ready, up to --jobs at once.
