@@ -243,11 +243,13 @@ TEST(FaultInjection, TrainKilledAtRandomMomentsResumesToTheSameResults) {
                 .exit_code,
             0)
       << ReadFile(log);
-  // A checkpoint every third step: a kill between two makes the rerun redo steps.
-  WriteFileAtomically(root / "trainer.json", json{{"model", {{"kind", "fe"}, {"num_bases", 2}, {"hidden", {16, 16}}}},
+  // A checkpoint every third step: a kill between two makes the rerun redo steps. Enough
+  // points that the 40 steps last about a second: a loop of a few tens of milliseconds ends
+  // before a test process descheduled on loaded cores gets round to its kill (seen on CI).
+  WriteFileAtomically(root / "trainer.json", json{{"model", {{"kind", "fe"}, {"num_bases", 4}, {"hidden", {64, 64}}}},
                                         {"functions_per_batch", 2},
-                                        {"example_points", 10},
-                                        {"query_points", 20},
+                                        {"example_points", 100},
+                                        {"query_points", 400},
                                         {"eval_every", 1},
                                         {"checkpoint_every", 3},
                                         {"eval_examples", 10},
@@ -274,18 +276,21 @@ TEST(FaultInjection, TrainKilledAtRandomMomentsResumesToTheSameResults) {
 
   // The step of the checkpoint each kill left behind: the next run resumes from it. The
   // kill times come from the reference run's duration; on a loaded machine they may all
-  // miss the training loop, so a few seeded attempts, each in a fresh folder.
+  // miss the training loop, so a few seeded attempts, each in a fresh folder; a round in
+  // which every run ended before its kill (runs faster than the reference was) draws the
+  // next within half the window.
   std::vector<long> left_at;
   int killed = 0;
   fs::path interrupted;
   const auto part_way = [&] {
     return std::any_of(left_at.begin(), left_at.end(), [](long step) { return step > 0 && step < 40; });
   };
-  for (int attempt = 0; attempt < 4; ++attempt) {
+  double window_s = training_s;
+  for (int attempt = 0; attempt < 4; ++attempt, window_s *= (killed == 0 ? 0.5 : 1.0)) {
     interrupted = root / ("interrupted-" + std::to_string(attempt));
     const fs::path manifest = interrupted / "checkpoint" / "manifest.json";
     left_at.clear();
-    killed = RunWithKills(args(interrupted), training_s, 4, /*seed=*/12 + attempt, log,
+    killed = RunWithKills(args(interrupted), window_s, 4, /*seed=*/12 + attempt, log,
                           interrupted / "train_config.json", [&] {
                             left_at.push_back(fs::exists(manifest)
                                                   ? json::parse(ReadFile(manifest)).at("step").get<long>()
