@@ -1,11 +1,12 @@
 // ALPaCA meta-training with LibTorch (see terrafe/train/meta_trainer.h).
+#include <torch/torch.h>
+
 #include <chrono>
 #include <cmath>
 #include <iostream>
 
-#include <torch/torch.h>
-
 #include "meta_common.h"
+#include "meta_torch.h"
 #include "terrafe/core/file_io.h"
 #include "terrafe/core/options.h"
 #include "terrafe/core/progress.h"
@@ -18,37 +19,12 @@ namespace fs = std::filesystem;
 
 namespace {
 
-torch::Tensor Activate(const torch::Tensor& x, models::Activation a) {
-  switch (a) {
-    case models::Activation::kRelu: return torch::relu(x);
-    case models::Activation::kTanh: return torch::tanh(x);
-    case models::Activation::kSilu: return x * torch::sigmoid(x);
-  }
-  return x;
-}
-
-// Rows [s (6, pose zeroed), u (2), dt, dx (6)].
-torch::Tensor Pack(const std::vector<data::Transition>& ts) {
-  auto out = torch::empty({static_cast<long>(ts.size()), 15}, torch::kFloat32);
-  auto a = out.accessor<float, 2>();
-  for (std::size_t i = 0; i < ts.size(); ++i) {
-    const auto& t = ts[i];
-    const long r = static_cast<long>(i);
-    for (int c = 0; c < 6; ++c) a[r][c] = c < 3 ? 0.0f : static_cast<float>(t.state[c]);
-    a[r][6] = static_cast<float>(t.command[0]);
-    a[r][7] = static_cast<float>(t.command[1]);
-    a[r][8] = static_cast<float>(t.dt);
-    for (int c = 0; c < 6; ++c) a[r][9 + c] = static_cast<float>(t.delta[c]);
-  }
-  return out;
-}
-
 struct AlpacaParams {
   std::vector<torch::Tensor> weights, biases;  // weight [out, in]
-  torch::Tensor prior_mean;   // [m, 6] float64
-  torch::Tensor chol_lower;   // [m, m] float64 (strictly lower part used)
-  torch::Tensor log_diag;     // [m] float64
-  torch::Tensor log_noise;    // [6] float64
+  torch::Tensor prior_mean;                    // [m, 6] float64
+  torch::Tensor chol_lower;                    // [m, m] float64 (strictly lower part used)
+  torch::Tensor log_diag;                      // [m] float64
+  torch::Tensor log_noise;                     // [6] float64
 
   std::vector<torch::Tensor> All() const {
     std::vector<torch::Tensor> all = weights;
@@ -70,7 +46,7 @@ torch::Tensor Features(const AlpacaParams& p, models::Activation act, const torc
   torch::Tensor h = rows.slice(-1, 0, 8);
   for (std::size_t l = 0; l < p.weights.size(); ++l) {
     h = torch::matmul(h, p.weights[l].t()) + p.biases[l];
-    if (l + 1 < p.weights.size()) h = Activate(h, act);
+    if (l + 1 < p.weights.size()) h = meta::Activate(h, act);
   }
   return (h * rows.slice(-1, 8, 9)).to(torch::kFloat64);
 }
@@ -93,7 +69,7 @@ torch::Tensor NegativeLogLikelihood(const AlpacaParams& p, models::Activation ac
   const auto pq = psi.slice(1, n, psi.size(1)), yq = y.slice(1, n, y.size(1));
   const auto mean = torch::matmul(pq, kn);
   const auto solved = torch::cholesky_solve(pq.transpose(1, 2), chol);  // [B, m, q]
-  const auto v = 1.0 + (pq.transpose(1, 2) * solved).sum(1);           // [B, q]
+  const auto v = 1.0 + (pq.transpose(1, 2) * solved).sum(1);            // [B, q]
   const auto var = v.unsqueeze(2) * torch::exp(p.log_noise).reshape({1, 1, 6});
   const auto nll = 0.5 * (std::log(2.0 * M_PI) + torch::log(var) + (yq - mean).pow(2) / var).sum(2);
   return nll.mean();
@@ -134,33 +110,23 @@ MetaTrainSummary TrainAlpaca(const AlpacaTrainerOptions& options, const std::vec
   Validate(options);
   const long n_max = options.max_context, q = options.query_points;
   const auto usable = meta::UsableScenes(scenes, 2, "ALPaCA training");
-  const fs::path checkpoint_dir = out_dir / "checkpoint";
   const nlohmann::json options_json = options;
   const std::string fingerprint = FingerprintData(scenes);
-  MetaTrainSummary summary;
-  summary.model = "alpaca";
-  summary.checkpoint_dir = checkpoint_dir.string();
-  if (meta::AlreadyTrained(checkpoint_dir, models::kAlpacaManifestName, options_json, fingerprint)) {
-    summary.already_complete = true;
-    summary.steps_done = options.steps;
-    return summary;
-  }
-  fs::create_directories(out_dir);
-  WriteFileAtomically(out_dir / "train_config.json", options_json.dump(2) + "\n");
-  if (options.num_threads > 0) torch::set_num_threads(options.num_threads);
-  torch::manual_seed(options.seed);
-  std::vector<torch::Tensor> packed;
-  for (const auto* s : usable) packed.push_back(Pack(s->train));
-  const auto var = meta::IncrementVariance(usable);
+  auto start_run = meta::StartRun("alpaca", models::kAlpacaManifestName, options_json, options.steps,
+                                  options.num_threads, options.seed, usable, fingerprint, out_dir);
+  MetaTrainSummary summary = start_run.summary;
+  if (summary.already_complete) return summary;
+  const fs::path checkpoint_dir = summary.checkpoint_dir;
+  const auto& packed = start_run.packed;
+  const auto& var = start_run.variance;
 
   AlpacaParams p;
   std::vector<int> widths{models::ModelConfig::kInputDim};
   widths.insert(widths.end(), options.hidden.begin(), options.hidden.end());
   widths.push_back(options.feature_dim);
-  for (std::size_t l = 0; l + 1 < widths.size(); ++l) {
-    const double bound = 1.0 / std::sqrt(static_cast<double>(widths[l]));
-    p.weights.push_back(torch::empty({widths[l + 1], widths[l]}).uniform_(-bound, bound).requires_grad_());
-    p.biases.push_back(torch::empty({widths[l + 1]}).uniform_(-bound, bound).requires_grad_());
+  for (auto& [weight, bias] : meta::UniformLayers(widths)) {
+    p.weights.push_back(weight);
+    p.biases.push_back(bias);
   }
   const auto f64 = torch::TensorOptions().dtype(torch::kFloat64);
   const long m = options.feature_dim;

@@ -1,10 +1,11 @@
 // MAML meta-training of a neural ODE with LibTorch (see terrafe/train/meta_trainer.h).
+#include <torch/torch.h>
+
 #include <chrono>
 #include <cmath>
 
-#include <torch/torch.h>
-
 #include "meta_common.h"
+#include "meta_torch.h"
 #include "terrafe/core/file_io.h"
 #include "terrafe/core/options.h"
 #include "terrafe/core/progress.h"
@@ -18,15 +19,6 @@ namespace fs = std::filesystem;
 
 namespace {
 
-torch::Tensor Activate(const torch::Tensor& x, models::Activation a) {
-  switch (a) {
-    case models::Activation::kRelu: return torch::relu(x);
-    case models::Activation::kTanh: return torch::tanh(x);
-    case models::Activation::kSilu: return x * torch::sigmoid(x);
-  }
-  return x;
-}
-
 // params: [W0 [out, in], b0, W1, b1, ...]; x [N, 6], u [N, 2] -> [N, 6].
 torch::Tensor Field(const std::vector<torch::Tensor>& p, models::Activation act, const torch::Tensor& x,
                     const torch::Tensor& u) {
@@ -34,7 +26,7 @@ torch::Tensor Field(const std::vector<torch::Tensor>& p, models::Activation act,
   const std::size_t layers = p.size() / 2;
   for (std::size_t l = 0; l < layers; ++l) {
     h = torch::matmul(h, p[2 * l].t()) + p[2 * l + 1];
-    if (l + 1 < layers) h = Activate(h, act);
+    if (l + 1 < layers) h = meta::Activate(h, act);
   }
   return h;
 }
@@ -58,21 +50,6 @@ torch::Tensor Loss(const std::vector<torch::Tensor>& p, const MamlTrainerOptions
   return ((g - y).pow(2) * weights).sum() / (6.0 * static_cast<double>(rows.size(0)));
 }
 
-torch::Tensor Pack(const std::vector<data::Transition>& ts) {
-  auto out = torch::empty({static_cast<long>(ts.size()), 15}, torch::kFloat32);
-  auto a = out.accessor<float, 2>();
-  for (std::size_t i = 0; i < ts.size(); ++i) {
-    const auto& t = ts[i];
-    const long r = static_cast<long>(i);
-    for (int c = 0; c < 6; ++c) a[r][c] = c < 3 ? 0.0f : static_cast<float>(t.state[c]);
-    a[r][6] = static_cast<float>(t.command[0]);
-    a[r][7] = static_cast<float>(t.command[1]);
-    a[r][8] = static_cast<float>(t.dt);
-    for (int c = 0; c < 6; ++c) a[r][9 + c] = static_cast<float>(t.delta[c]);
-  }
-  return out;
-}
-
 }  // namespace
 
 MetaTrainSummary TrainMaml(const MamlTrainerOptions& options, const std::vector<SceneData>& scenes,
@@ -80,24 +57,15 @@ MetaTrainSummary TrainMaml(const MamlTrainerOptions& options, const std::vector<
   Validate(options);
   const long w = options.window, q = options.query_points;
   const auto usable = meta::UsableScenes(scenes, static_cast<std::size_t>(w + q), "MAML training");
-  const fs::path checkpoint_dir = out_dir / "checkpoint";
   const nlohmann::json options_json = options;
   const std::string fingerprint = FingerprintData(scenes);
-  MetaTrainSummary summary;
-  summary.model = "maml";
-  summary.checkpoint_dir = checkpoint_dir.string();
-  if (meta::AlreadyTrained(checkpoint_dir, models::kMamlManifestName, options_json, fingerprint)) {
-    summary.already_complete = true;
-    summary.steps_done = options.steps;
-    return summary;
-  }
-  fs::create_directories(out_dir);
-  WriteFileAtomically(out_dir / "train_config.json", options_json.dump(2) + "\n");
-  if (options.num_threads > 0) torch::set_num_threads(options.num_threads);
-  torch::manual_seed(options.seed);
-  std::vector<torch::Tensor> packed;
-  for (const auto* s : usable) packed.push_back(Pack(s->train));
-  const auto var = meta::IncrementVariance(usable);
+  auto start_run = meta::StartRun("maml", models::kMamlManifestName, options_json, options.steps, options.num_threads,
+                                  options.seed, usable, fingerprint, out_dir);
+  MetaTrainSummary summary = start_run.summary;
+  if (summary.already_complete) return summary;
+  const fs::path checkpoint_dir = summary.checkpoint_dir;
+  const auto& packed = start_run.packed;
+  const auto& var = start_run.variance;
   models::Vector6d loss_weights;
   for (int c = 0; c < 6; ++c) loss_weights(c) = 1.0 / var[static_cast<std::size_t>(c)];
   const auto weights = torch::tensor(std::vector<float>(loss_weights.data(), loss_weights.data() + 6)).reshape({1, 6});
@@ -106,10 +74,9 @@ MetaTrainSummary TrainMaml(const MamlTrainerOptions& options, const std::vector<
   widths.insert(widths.end(), options.hidden.begin(), options.hidden.end());
   widths.push_back(models::ModelConfig::kOutputDim);
   std::vector<torch::Tensor> theta;
-  for (std::size_t l = 0; l + 1 < widths.size(); ++l) {
-    const double bound = 1.0 / std::sqrt(static_cast<double>(widths[l]));
-    theta.push_back(torch::empty({widths[l + 1], widths[l]}).uniform_(-bound, bound).requires_grad_());
-    theta.push_back(torch::empty({widths[l + 1]}).uniform_(-bound, bound).requires_grad_());
+  for (auto& [weight, bias] : meta::UniformLayers(widths)) {
+    theta.push_back(weight);
+    theta.push_back(bias);
   }
   torch::optim::Adam adam(theta, torch::optim::AdamOptions(options.learning_rate));
   std::vector<meta::LossRow> rows;
@@ -140,7 +107,8 @@ MetaTrainSummary TrainMaml(const MamlTrainerOptions& options, const std::vector<
     outer = outer / static_cast<double>(options.functions_per_batch);
     const double value = outer.item<double>();
     if (!std::isfinite(value)) {
-      throw TrainingError("MAML training step " + std::to_string(step + 1) + ": the loss is not finite; lower "
+      throw TrainingError("MAML training step " + std::to_string(step + 1) +
+                          ": the loss is not finite; lower "
                           "inner_lr or learning_rate");
     }
     adam.zero_grad();
