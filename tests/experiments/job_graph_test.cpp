@@ -3,13 +3,13 @@
 // of the paper preset. The Slurm executor against a real Slurm: slurm_integration_test.sh.
 #include "terrafe/experiments/job_graph.h"
 
+#include <gtest/gtest.h>
+
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <string>
 #include <thread>
-
-#include <gtest/gtest.h>
 
 #include "terrafe/core/error.h"
 #include "terrafe/core/file_io.h"
@@ -49,6 +49,19 @@ std::vector<std::string> Lines(const fs::path& file) {
   return lines;
 }
 
+// The message of the Error that running the graph throws; a test failure (naming `expected`)
+// when it runs through.
+std::string GraphError(const JobGraph& graph, const fs::path& out, const ExecutorOptions& options,
+                       const std::string& expected) {
+  try {
+    RunJobGraph(graph, out, options);
+  } catch (const Error& e) {
+    return e.what();
+  }
+  ADD_FAILURE() << expected << " went unreported";
+  return {};
+}
+
 TEST(JobGraph, ThreadsPerJobNeverExceedTheCoresInTotal) {
   const int cores = std::max(1u, std::thread::hardware_concurrency());
   for (int jobs : {1, 2, 3, 8, 64}) {
@@ -86,7 +99,8 @@ TEST(LocalExecutor, RunsEveryJobAfterItsNeedsAndSkipsDoneOnes) {
   const auto report = RunJobGraph(graph, dir, options);
   EXPECT_EQ(report.ran, 3);
   EXPECT_EQ(report.skipped, 1);
-  EXPECT_EQ(Lines(dir / "trace"), (std::vector<std::string>{"a start", "a end", "c start", "c end", "d start", "d end"}));
+  EXPECT_EQ(Lines(dir / "trace"),
+            (std::vector<std::string>{"a start", "a end", "c start", "c end", "d start", "d end"}));
   // Each job got its thread count and its own log.
   EXPECT_EQ(Lines(dir / "logs" / "d.log"), std::vector<std::string>{"threads 1"});
   EXPECT_FALSE(fs::exists(dir / "logs" / "b.log"));
@@ -118,14 +132,9 @@ TEST(LocalExecutor, AFailedJobIsReportedWithItsLogAndItsDependentsDoNotRun) {
   graph.jobs = {ShellJob("a", {}, dir, 3), ShellJob("b", {"a"}, dir)};
   ExecutorOptions options;
   options.show_progress = false;
-  try {
-    RunJobGraph(graph, dir, options);
-    FAIL() << "a failing job went unreported";
-  } catch (const Error& e) {
-    const std::string what = e.what();
-    EXPECT_NE(what.find("job 'a' failed (exit status 3)"), std::string::npos) << what;
-    EXPECT_NE(what.find((dir / "logs" / "a.log").string()), std::string::npos) << what;
-  }
+  const std::string what = GraphError(graph, dir, options, "a failing job");
+  EXPECT_NE(what.find("job 'a' failed (exit status 3)"), std::string::npos) << what;
+  EXPECT_NE(what.find((dir / "logs" / "a.log").string()), std::string::npos) << what;
   EXPECT_EQ(Lines(dir / "trace"), (std::vector<std::string>{"a start", "a end"}));
 }
 
@@ -141,14 +150,9 @@ TEST(LocalExecutor, AFailedJobCancelsItsDependentsAndTheIndependentJobsStillRun)
     ExecutorOptions options;
     options.jobs = jobs;
     options.show_progress = false;
-    try {
-      RunJobGraph(graph, dir, options);
-      FAIL() << "a failing job went unreported";
-    } catch (const Error& e) {
-      const std::string what = e.what();
-      EXPECT_NE(what.find("job 'a' failed (exit status 3)"), std::string::npos) << what;
-      EXPECT_NE(what.find("not started because a job they need failed: b, c, f"), std::string::npos) << what;
-    }
+    const std::string what = GraphError(graph, dir, options, "a failing job");
+    EXPECT_NE(what.find("job 'a' failed (exit status 3)"), std::string::npos) << what;
+    EXPECT_NE(what.find("not started because a job they need failed: b, c, f"), std::string::npos) << what;
     auto trace = Lines(dir / "trace");
     std::sort(trace.begin(), trace.end());
     EXPECT_EQ(trace, (std::vector<std::string>{"a end", "a start", "d end", "d start", "e end", "e start"}))
@@ -207,10 +211,10 @@ TEST(SlurmScript, OneArrayTaskPerJobWithTheKindsResources) {
   options.extra = {"--exclusive"};
   const GraphJob a = ShellJob("train-fe-seed0", {}, dir), b = ShellJob("train-fe-seed1", {}, dir);
   const std::string script = SlurmScript("train", {&a, &b}, dir, options, 0);
-  for (const char* line : {"#SBATCH --array=0-1\n", "#SBATCH --cpus-per-task=4\n", "#SBATCH --mem=8G\n",
-                           "#SBATCH --time=12:00:00\n", "#SBATCH --partition=gpu\n", "#SBATCH --qos=long\n",
-                           "#SBATCH --exclusive\n", "ids=( train-fe-seed0 train-fe-seed1 )\n",
-                           "--job-threads \"${SLURM_CPUS_PER_TASK:-1}\""}) {
+  for (const char* line :
+       {"#SBATCH --array=0-1\n", "#SBATCH --cpus-per-task=4\n", "#SBATCH --mem=8G\n", "#SBATCH --time=12:00:00\n",
+        "#SBATCH --partition=gpu\n", "#SBATCH --qos=long\n", "#SBATCH --exclusive\n",
+        "ids=( train-fe-seed0 train-fe-seed1 )\n", "--job-threads \"${SLURM_CPUS_PER_TASK:-1}\""}) {
     EXPECT_NE(script.find(line), std::string::npos) << line << "\n" << script;
   }
   EXPECT_EQ(script.find("--account"), std::string::npos);
@@ -271,15 +275,10 @@ TEST(SlurmExecutor, AJobFailingBeyondItsRetriesStopsTheRunWithItsStateAndLog) {
   JobGraph graph;
   graph.jobs = {slurm.Job("a", {}, 99)};
   slurm.options.slurm.max_retries = 2;
-  try {
-    RunJobGraph(graph, slurm.dir, slurm.options);
-    FAIL() << "a job that always fails went unreported";
-  } catch (const Error& e) {
-    const std::string what = e.what();
-    EXPECT_NE(what.find("job 'a' failed on Slurm 3 time(s), last as 102_0 (FAILED, exit code 1:0)"), std::string::npos)
-        << what;
-    EXPECT_NE(what.find((slurm.dir / "jobs" / "a" / "log.txt").string()), std::string::npos) << what;
-  }
+  const std::string what = GraphError(graph, slurm.dir, slurm.options, "a job that always fails");
+  EXPECT_NE(what.find("job 'a' failed on Slurm 3 time(s), last as 102_0 (FAILED, exit code 1:0)"), std::string::npos)
+      << what;
+  EXPECT_NE(what.find((slurm.dir / "jobs" / "a" / "log.txt").string()), std::string::npos) << what;
   EXPECT_EQ(slurm.Attempts("a"), 3);
 }
 
@@ -290,14 +289,9 @@ TEST(SlurmExecutor, TheDependentsOfAJobFailingBeyondItsRetriesAreCancelledNotRun
   JobGraph graph;
   graph.jobs = {slurm.Job("a", {}, 99), slurm.Job("b", {"a"}), slurm.Job("c", {"b"})};
   slurm.options.slurm.max_retries = 1;
-  try {
-    RunJobGraph(graph, slurm.dir, slurm.options);
-    FAIL() << "a job that always fails went unreported";
-  } catch (const Error& e) {
-    const std::string what = e.what();
-    EXPECT_NE(what.find("job 'a' failed on Slurm 2 time(s)"), std::string::npos) << what;
-    EXPECT_EQ(what.find("job 'b'"), std::string::npos) << what;
-  }
+  const std::string what = GraphError(graph, slurm.dir, slurm.options, "a job that always fails");
+  EXPECT_NE(what.find("job 'a' failed on Slurm 2 time(s)"), std::string::npos) << what;
+  EXPECT_EQ(what.find("job 'b'"), std::string::npos) << what;
   EXPECT_EQ(slurm.Attempts("a"), 2);
   EXPECT_FALSE(fs::exists(slurm.dir / "jobs" / "b" / "attempts"));
   EXPECT_FALSE(fs::exists(slurm.dir / "jobs" / "c" / "attempts"));
@@ -313,10 +307,9 @@ TEST(SlurmExecutor, ARerunAdoptsAJobStillQueuedInsteadOfSubmittingItAgain) {
   WriteFileAtomically(slurm.state / "queue_polls", "3\n");
   // (The stand-in runs b at once, so its afterok on 555_0 must already hold.)
   WriteFileAtomically(slurm.state / "555_0", "JobId=555_0 JobState=COMPLETED Reason=None ExitCode=0:0\n");
-  WriteFileAtomically(slurm.state / "on_dequeue",
-                      "mkdir -p " + (slurm.dir / "jobs" / "a").string() + "; echo 1 > " +
-                          (slurm.dir / "jobs" / "a" / "attempts").string() + "; echo h > " +
-                          (slurm.dir / "jobs" / "a" / "finished").string() + "\n");
+  WriteFileAtomically(slurm.state / "on_dequeue", "mkdir -p " + (slurm.dir / "jobs" / "a").string() + "; echo 1 > " +
+                                                      (slurm.dir / "jobs" / "a" / "attempts").string() + "; echo h > " +
+                                                      (slurm.dir / "jobs" / "a" / "finished").string() + "\n");
   const auto report = RunJobGraph(graph, slurm.dir, slurm.options);
   EXPECT_EQ(report.adopted, 1);
   EXPECT_EQ(report.submitted, 1);  // b only
@@ -329,12 +322,8 @@ TEST(SlurmExecutor, AFinishedJobWhoseFilesNeverAppearIsASharedFileSystemError) {
   JobGraph graph;
   graph.jobs = {slurm.Job("a", {})};
   graph.jobs[0].argv = {"/bin/true"};  // completes, writes nothing where the driver looks
-  try {
-    RunJobGraph(graph, slurm.dir, slurm.options);
-    FAIL() << "a job whose files never appeared passed";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("must be on a file system every node shares"), std::string::npos) << e.what();
-  }
+  const std::string what = GraphError(graph, slurm.dir, slurm.options, "a job whose files never appeared");
+  EXPECT_NE(what.find("must be on a file system every node shares"), std::string::npos) << what;
 }
 
 TEST(ReproduceGraph, PaperPresetHasOneJobPerSceneModelSeedAndClosedLoopModel) {
@@ -345,9 +334,9 @@ TEST(ReproduceGraph, PaperPresetHasOneJobPerSceneModelSeedAndClosedLoopModel) {
   EXPECT_NO_THROW(graph.Check());
   const auto counts = graph.CountByKind();
   EXPECT_EQ(counts.at("collect"), 8);
-  EXPECT_EQ(counts.at("train"), 20);  // (FE, NODE) × 10 seeds
+  EXPECT_EQ(counts.at("train"), 20);     // (FE, NODE) × 10 seeds
   EXPECT_EQ(counts.at("navigate"), 16);  // 4 models × 20 trials in blocks of 5
-  EXPECT_EQ(counts.at("gather"), 3);  // collect, train, navigate
+  EXPECT_EQ(counts.at("gather"), 3);     // collect, train, navigate
   for (const char* kind : {"eval", "adapt", "kstep", "compare", "timelapse", "report"}) {
     EXPECT_EQ(counts.at(kind), 1) << kind;
   }
@@ -386,9 +375,9 @@ TEST(ReproduceGraph, ClosedLoopTrialsRunInBlocksThatTheComparisonGathers) {
   for (const auto& job : graph.jobs) {
     if (job.kind == "navigate") nav.push_back(job.id);
   }
-  EXPECT_EQ(nav, (std::vector<std::string>{"navigate-FE-trials00-01", "navigate-FE-trials02-03", "navigate-FE-trials04-04",
-                                           "navigate-unicycle-trials00-01", "navigate-unicycle-trials02-03",
-                                           "navigate-unicycle-trials04-04"}));
+  EXPECT_EQ(nav, (std::vector<std::string>{"navigate-FE-trials00-01", "navigate-FE-trials02-03",
+                                           "navigate-FE-trials04-04", "navigate-unicycle-trials00-01",
+                                           "navigate-unicycle-trials02-03", "navigate-unicycle-trials04-04"}));
   EXPECT_EQ(FindJob(graph, "navigate").needs, nav);
   EXPECT_EQ(FindJob(graph, "navigate-FE-trials02-03").needs, (std::vector<std::string>{"train"}));
   EXPECT_EQ(FindJob(graph, "navigate-unicycle-trials04-04").needs, (std::vector<std::string>{"collect"}));
