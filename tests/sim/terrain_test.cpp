@@ -3,6 +3,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 
@@ -147,6 +149,80 @@ TEST_F(TerrainFile, RejectsBadFilesNamingTheFile) {
     }
   }
   EXPECT_THROW(LoadTerrainLibrary("/nonexistent/terrains.json"), IoError);
+}
+
+
+// The off-line user terrain of issue 13 (configs/terrains/wide_slip.json): mid-range grip
+// on wider slip curves, off the pavement–ice line that the 8 scenes lie on.
+struct CurveShape {
+  double peak = 0.0;          // largest coefficient over slip
+  double slip_at_peak = 0.0;  // where it is reached
+};
+
+CurveShape ShapeOf(const FrictionCurve& curve) {
+  CurveShape shape;
+  for (int i = 1; i <= 3000; ++i) {  // slip 0.001 .. 3 (κ ≤ 2, slip angle ≤ π/2)
+    const double s = 1e-3 * i;
+    const double value = curve.Evaluate(s);
+    if (value > shape.peak) shape = {value, s};
+  }
+  return shape;
+}
+
+// Largest |a(s) − b(s)| over slip 0 .. 1.5.
+double SupDistance(const FrictionCurve& a, const FrictionCurve& b) {
+  double d = 0.0;
+  for (int i = 0; i <= 1500; ++i) d = std::max(d, std::abs(a.Evaluate(1e-3 * i) - b.Evaluate(1e-3 * i)));
+  return d;
+}
+
+TEST(Terrain, OffLineTerrainFileLiesOutsideTheScenesFamily) {
+  const TerrainLibrary library =
+      LoadTerrainLibrary(std::filesystem::path(TERRAFE_SOURCE_DIR) / "configs" / "terrains" / "wide_slip.json");
+  ASSERT_TRUE(library.Contains("wide_slip"));
+  EXPECT_EQ(library.size(), TerrainLibrary::BuiltIn().size() + 1);
+  const TerrainParams wide = library.Get("wide_slip");
+  const CurveShape wide_forward = ShapeOf(wide.forward);
+  const CurveShape wide_sideways = ShapeOf(wide.sideways);
+  // The file's values: peak at the extremum knot.
+  EXPECT_NEAR(wide_forward.peak, 0.5, 1e-9);
+  EXPECT_NEAR(wide_forward.slip_at_peak, 0.8, 1e-9);
+  EXPECT_NEAR(wide_sideways.peak, 0.45, 1e-9);
+  EXPECT_NEAR(wide_sideways.slip_at_peak, 0.6, 1e-9);
+
+  for (const auto& name : PaperSceneNames()) {
+    SCOPED_TRACE(name);
+    const TerrainParams scene = SceneTerrain(name);
+    const CurveShape forward = ShapeOf(scene.forward);
+    const CurveShape sideways = ShapeOf(scene.sideways);
+    // Wider: the grip peaks at 1.6× (forward) and 2× (sideways) the slip of every scene.
+    EXPECT_GE(wide_forward.slip_at_peak, 1.6 * forward.slip_at_peak - 1e-9);
+    EXPECT_GE(wide_sideways.slip_at_peak, 2.0 * sideways.slip_at_peak - 1e-9);
+    // Softer: the initial slope (3·peak/slip at peak) is below that of every scene of at
+    // least as much grip.
+    if (forward.peak >= wide_forward.peak) {
+      EXPECT_LT(wide_forward.peak / wide_forward.slip_at_peak, 0.6 * forward.peak / forward.slip_at_peak);
+    }
+    if (sideways.peak >= wide_sideways.peak) {
+      EXPECT_LT(wide_sideways.peak / wide_sideways.slip_at_peak, 0.5 * sideways.peak / sideways.slip_at_peak);
+    }
+  }
+  // Mid-range grip: between scene2 (θ = .75) and scene7 (θ = .5), both curves.
+  EXPECT_GT(wide_forward.peak, ShapeOf(SceneTerrain("scene2").forward).peak);
+  EXPECT_LT(wide_forward.peak, ShapeOf(SceneTerrain("scene7").forward).peak);
+  EXPECT_GT(wide_sideways.peak, ShapeOf(SceneTerrain("scene2").sideways).peak);
+  EXPECT_LT(wide_sideways.peak, ShapeOf(SceneTerrain("scene7").sideways).peak);
+  // Off the whole pavement–ice line, not only off its 8 points: no blend θ ∈ [0, 1] comes
+  // within 0.1 of either curve (the grip coefficient, sup over slip 0 .. 1.5; the closest are
+  // 0.20 forward, 0.14 sideways).
+  double closest_forward = 1e9, closest_sideways = 1e9;
+  for (int i = 0; i <= 1000; ++i) {
+    const TerrainParams blend = Blend(Pavement(), Ice(), 1e-3 * i);
+    closest_forward = std::min(closest_forward, SupDistance(wide.forward, blend.forward));
+    closest_sideways = std::min(closest_sideways, SupDistance(wide.sideways, blend.sideways));
+  }
+  EXPECT_GT(closest_forward, 0.1);
+  EXPECT_GT(closest_sideways, 0.1);
 }
 
 }  // namespace
