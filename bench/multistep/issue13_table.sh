@@ -26,6 +26,9 @@
 #   --jobs N             processes at once (default 2); each runs with --threads 1 under nice -n 10
 #   --windows N          kstep rollouts per model and scene (default 100)
 #   --table-only         only rebuild table.md from what is finished
+#   --slots DIR          share DIR's lock files (DIR/slot*) with other scripts (issue13_navigate.sh):
+#                        a job runs only while it holds one (flock), so all of them together run
+#                        at most as many processes as DIR has slot files
 # Every job writes OUT/jobs/<name>.log and, when it succeeded, OUT/jobs/<name>.done; a rerun skips
 # finished jobs (training also resumes from its checkpoint). OUT/run_config.txt records the
 # effective options and seeds. Needs bash, xargs and python3 (standard library only).
@@ -38,7 +41,7 @@ OUT="$1"; shift
 TERRAFE="$root/build/apps/terrafe/terrafe"
 JACKAL="$root/../shared/data/jackal-bluebonnet"
 SETS="sim jackal"; SEEDS="0 1 2"; STEPS=100; MINUTES=4; HORIZON=10; SPLIT="--contiguous-split"
-JOBS=2; WINDOWS=100; TABLE_ONLY=0
+JOBS=2; WINDOWS=100; TABLE_ONLY=0; SLOTS=""
 EXTRA=()
 while [[ $# -gt 0 ]]; do
   case "$1" in
@@ -54,9 +57,11 @@ while [[ $# -gt 0 ]]; do
     --jobs) JOBS="$2"; shift 2 ;;
     --windows) WINDOWS="$2"; shift 2 ;;
     --table-only) TABLE_ONLY=1; shift ;;
+    --slots) SLOTS="$2"; shift 2 ;;
     *) echo "unknown option '$1'" >&2; exit 2 ;;
   esac
 done
+if [[ -n "$SLOTS" ]]; then SLOTS="$(cd "$SLOTS" && pwd)"; fi
 [[ -x "$TERRAFE" ]] || { echo "no terrafe binary at $TERRAFE (build it, or --terrafe)" >&2; exit 1; }
 mkdir -p "$OUT/jobs"
 OUT="$(cd "$OUT" && pwd)"
@@ -82,20 +87,41 @@ done
   for i in "${!LABELS[@]}"; do echo "model ${LABELS[$i]}: --model ${KINDS[$i]} ${FLAGS[$i]}"; done
 } > "$OUT/run_config.txt"
 
+# Holds one of $SLOTS/slot* on fd 9 (released when the job's shell exits); no-op without --slots.
+acquire_slot() {
+  [[ -n "$SLOTS" ]] || return 0
+  local f
+  while true; do
+    for f in "$SLOTS"/slot*; do
+      [[ -e "$f" ]] || continue
+      exec 9>>"$f"
+      flock -n 9 && return 0
+      exec 9>&-
+    done
+    sleep 5
+  done
+}
 # One job: name, then the command. Skips a finished job; the log keeps stdout and stderr.
 run_job() {
   local name="$1"; shift
   local done="$OUT/jobs/$name.done" log="$OUT/jobs/$name.log"
   [[ -e "$done" ]] && return 0
+  acquire_slot
+  [[ -e "$done" ]] && return 0   # finished by another instance while this one waited
   echo "[$(date -u +%T)] start $name"
-  if nice -n 10 "$@" >"$log" 2>&1; then
-    touch "$done"; echo "[$(date -u +%T)] done  $name"
+  local rc=0
+  nice -n 10 "$@" >"$log" 2>&1 || rc=$?
+  [[ $rc -eq 0 ]] && touch "$done"
+  # Free the slot, then give the other scripts' waiters (they poll every 5 s) a turn at it.
+  if [[ -n "$SLOTS" ]]; then exec 9>&-; sleep 6; fi
+  if [[ $rc -eq 0 ]]; then
+    echo "[$(date -u +%T)] done  $name"
   else
     echo "[$(date -u +%T)] FAILED $name (see $log)"; return 1
   fi
 }
-export -f run_job
-export OUT
+export -f run_job acquire_slot
+export OUT SLOTS
 
 # Runs the jobs of a file (one per line: name, then the command, shell-quoted) JOBS at a time.
 run_stage() {
