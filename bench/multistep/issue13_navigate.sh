@@ -40,11 +40,13 @@ done
 mkdir -p "$OUT/jobs"
 OUT="$(cd "$OUT" && pwd)"
 if [[ -n "$SLOTS" ]]; then SLOTS="$(cd "$SLOTS" && pwd)"; fi
-{
-  echo "date: $(date -u +%FT%TZ)"; echo "terrafe: $TERRAFE"; echo "git: $(git -C "$root" rev-parse HEAD 2>/dev/null || echo unknown)"
-  echo "worlds: $WORLDS, terrain: $TERRAIN, seeds: $SEEDS"; echo "navigate: --samples $K --horizon $T --threads 1 --trials 1 (defaults otherwise)"
-  for i in "${!LABELS[@]}"; do echo "model ${LABELS[$i]}: ${MODELS[$i]}"; done
-} > "$OUT/run_config.txt"
+if [[ $TABLE_ONLY -eq 0 ]]; then   # the running instance's record stays as it is
+  {
+    echo "date: $(date -u +%FT%TZ)"; echo "terrafe: $TERRAFE"; echo "git: $(git -C "$root" rev-parse HEAD 2>/dev/null || echo unknown)"
+    echo "worlds: $WORLDS, terrain: $TERRAIN, seeds: $SEEDS"; echo "navigate: --samples $K --horizon $T --threads 1 --trials 1 (defaults otherwise)"
+    for i in "${!LABELS[@]}"; do echo "model ${LABELS[$i]}: ${MODELS[$i]}"; done
+  } > "$OUT/run_config.txt"
+fi
 
 acquire_slot() {
   [[ -n "$SLOTS" ]] || return 0

@@ -79,13 +79,15 @@ for spec in "${EXTRA[@]}"; do
   LABELS+=("$label"); KINDS+=("$kind"); FLAGS+=("${flags:-}")
 done
 
-{
-  echo "date: $(date -u +%FT%TZ)"; echo "terrafe: $TERRAFE"; echo "git: $(git -C "$root" rev-parse HEAD 2>/dev/null || echo unknown)"
-  echo "sets: $SETS"; echo "seeds: $SEEDS"; echo "collect seed: 0, minutes per scene: $MINUTES"
-  echo "train: --preset quick --steps $STEPS --threads 1"; echo "kstep: --rollouts $WINDOWS --seed 0 (defaults otherwise)"
-  echo "eval: --seed 0 (defaults otherwise)"; echo "jackal: $JACKAL"; echo "off-line terrain: $TERRAIN"
-  for i in "${!LABELS[@]}"; do echo "model ${LABELS[$i]}: --model ${KINDS[$i]} ${FLAGS[$i]}"; done
-} > "$OUT/run_config.txt"
+if [[ $TABLE_ONLY -eq 0 ]]; then   # the running instance's record stays as it is
+  {
+    echo "date: $(date -u +%FT%TZ)"; echo "terrafe: $TERRAFE"; echo "git: $(git -C "$root" rev-parse HEAD 2>/dev/null || echo unknown)"
+    echo "sets: $SETS"; echo "seeds: $SEEDS"; echo "collect seed: 0, minutes per scene: $MINUTES"
+    echo "train: --preset quick --steps $STEPS --threads 1"; echo "kstep: --rollouts $WINDOWS --seed 0 (defaults otherwise)"
+    echo "eval: --seed 0 (defaults otherwise)"; echo "jackal: $JACKAL"; echo "off-line terrain: $TERRAIN"
+    for i in "${!LABELS[@]}"; do echo "model ${LABELS[$i]}: --model ${KINDS[$i]} ${FLAGS[$i]}"; done
+  } > "$OUT/run_config.txt"
+fi
 
 # Holds one of $SLOTS/slot* on fd 9 (released when the job's shell exits); no-op without --slots.
 acquire_slot() {
@@ -105,6 +107,8 @@ acquire_slot() {
 run_job() {
   local name="$1"; shift
   local done="$OUT/jobs/$name.done" log="$OUT/jobs/$name.log"
+  [[ -e "$done" ]] && return 0
+  exec 8>>"$OUT/jobs/$name.lock"; flock 8   # another instance running this job: wait for it
   [[ -e "$done" ]] && return 0
   acquire_slot
   [[ -e "$done" ]] && return 0   # finished by another instance while this one waited
@@ -146,23 +150,22 @@ if [[ $TABLE_ONLY -eq 0 ]]; then
   fi
   run_stage "$OUT/jobs/stage1"
 
-  # 2. Train.
-  : > "$OUT/jobs/stage2"
+  # Then per set (the simulator's results come out before the Jackal's are trained):
   for set in $SETS; do
+    # 2. Train.
+    : > "$OUT/jobs/stage2-$set"
     for seed in $SEEDS; do
       for i in "${!LABELS[@]}"; do
         dir="$(model_dir "$set" "${LABELS[$i]}" "$seed")"
         if [[ $set == sim ]]; then data=(--data "$SIM"); else data=(--data "$JACKAL" --train-scenes grass gravel mulch); fi
         # shellcheck disable=SC2086
-        echo "train-$set-${LABELS[$i]}-seed$seed $(q "$TERRAFE" train --model "${KINDS[$i]}" "${data[@]}" --out "$dir" --preset quick --steps "$STEPS" --seed "$seed" --threads 1 --quiet ${FLAGS[$i]})" >> "$OUT/jobs/stage2"
+        echo "train-$set-${LABELS[$i]}-seed$seed $(q "$TERRAFE" train --model "${KINDS[$i]}" "${data[@]}" --out "$dir" --preset quick --steps "$STEPS" --seed "$seed" --threads 1 --quiet ${FLAGS[$i]})" >> "$OUT/jobs/stage2-$set"
       done
     done
-  done
-  run_stage "$OUT/jobs/stage2" || true   # a failed training leaves its label out; the rest goes on
+    run_stage "$OUT/jobs/stage2-$set" || true   # a failed training leaves its label out; the rest goes on
 
-  # 3. One-step eval and k-step, per set (models that trained).
-  : > "$OUT/jobs/stage3"
-  for set in $SETS; do
+    # 3. One-step eval and k-step of the models that trained.
+    : > "$OUT/jobs/stage3-$set"
     read -r -a data <<<"$(set_data "$set")"
     read -r -a scenes <<<"$(set_scenes "$set")"
     models=(); labels=()
@@ -174,7 +177,7 @@ if [[ $TABLE_ONLY -eq 0 ]]; then
     done
     [[ ${#models[@]} -gt 0 ]] || continue
     mkdir -p "$OUT/eval"
-    echo "eval-$set $(q "$TERRAFE" eval --model "${models[@]}" --label "${labels[@]}" --data "${data[@]}" --seed 0 --out "$OUT/eval/$set.csv" --quiet)" >> "$OUT/jobs/stage3"
+    echo "eval-$set-n${#models[@]} $(q "$TERRAFE" eval --model "${models[@]}" --label "${labels[@]}" --data "${data[@]}" --seed 0 --out "$OUT/eval/$set.csv" --quiet)" >> "$OUT/jobs/stage3-$set"
     for protocol in preceding elsewhere; do
       for i in "${!LABELS[@]}"; do
         m=()
@@ -184,11 +187,11 @@ if [[ $TABLE_ONLY -eq 0 ]]; then
         [[ ${#m[@]} -gt 0 ]] || continue
         l=(); for _ in "${m[@]}"; do l+=("${LABELS[$i]}"); done
         est=(); [[ ${KINDS[$i]} != node ]] && est=(--estimators ls rollout)
-        echo "kstep-$set-$protocol-${LABELS[$i]}-n${#m[@]} $(q "$TERRAFE" kstep --model "${m[@]}" --label "${l[@]}" --data "${data[@]}" --scenes "${scenes[@]}" --examples-from "$protocol" --rollouts "$WINDOWS" --seed 0 "${est[@]}" --out "$OUT/kstep/$set-$protocol/${LABELS[$i]}-n${#m[@]}" --quiet)" >> "$OUT/jobs/stage3"
+        echo "kstep-$set-$protocol-${LABELS[$i]}-n${#m[@]} $(q "$TERRAFE" kstep --model "${m[@]}" --label "${l[@]}" --data "${data[@]}" --scenes "${scenes[@]}" --examples-from "$protocol" --rollouts "$WINDOWS" --seed 0 "${est[@]}" --out "$OUT/kstep/$set-$protocol/${LABELS[$i]}-n${#m[@]}" --quiet)" >> "$OUT/jobs/stage3-$set"
       done
     done
+    run_stage "$OUT/jobs/stage3-$set" || true
   done
-  run_stage "$OUT/jobs/stage3" || true
 fi
 
 # 4. The table.
