@@ -65,6 +65,8 @@ run_job() {
   local name="$1"; shift
   local done="$OUT/jobs/$name.done" log="$OUT/jobs/$name.log"
   [[ -e "$done" ]] && return 0
+  exec 8>>"$OUT/jobs/$name.lock"; flock 8   # another instance running this job: wait for it
+  [[ -e "$done" ]] && return 0
   acquire_slot
   [[ -e "$done" ]] && return 0   # finished by another instance while this one waited
   echo "[$(date -u +%T)] start $name"
