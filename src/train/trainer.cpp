@@ -85,8 +85,6 @@ bool TrainerOptions::IsValid(std::string* error) const {
   if (engine == TrainEngine::kNative) {
     check.Require(loss.horizon_steps == 1, "loss.horizon_steps", loss.horizon_steps,
                   "the native engine (engine: native) has only the one-step loss (1); use engine: libtorch");
-    check.Require(!bf16_matmuls, "bf16_matmuls", bf16_matmuls,
-                  "the native engine (engine: native) trains in fp32; use engine: libtorch for bf16");
   }
   return check.Finish(error);
 }

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <string>
 #include <tuple>
@@ -159,6 +160,77 @@ INSTANTIATE_TEST_SUITE_P(AllModels, NativeGradients,
                                             ::testing::Values(Integrator::kRk4, Integrator::kEuler)),
                          CaseName);
 
+// bf16 matmuls (bf16 inputs, fp32 accumulation, fp32 master weights): every gradient
+// tensor equals fp32 LibTorch autograd within kBf16GradientTolerance (max-abs error over
+// the tensor relative to its largest entry; bf16 keeps 8 significant bits, 2^-9 = 0.2 %
+// relative rounding per input, and a gradient passes through ~2 × layers × stages
+// rounded matmuls), the loss within 1 %; and it is not the fp32 result (the matmuls did
+// run in bf16).
+constexpr double kBf16GradientTolerance = 3e-2;
+
+// oneDNN has bf16 matmul kernels on this CPU (AVX-512 or newer); without them the engine
+// refuses the bf16 mode (it never runs oneDNN's reference kernels) and the bf16 tests skip.
+bool Bf16KernelsAvailable() {
+  TrainerOptions options;
+  options.bf16_matmuls = true;
+  try {
+    NativeEngine engine(options);
+    return true;
+  } catch (const TrainingError& error) {
+    std::cout << "no bf16 matmul kernels: " << error.what() << "\n";
+    return false;
+  }
+}
+#define TERRAFE_SKIP_WITHOUT_BF16() \
+  if (!Bf16KernelsAvailable()) GTEST_SKIP() << "oneDNN has no optimised bf16 matmul on this CPU"
+
+class NativeBf16Gradients : public ::testing::TestWithParam<GradientCase> {};
+
+TEST_P(NativeBf16Gradients, EqualLibTorchFp32AutogradWithinBf16Tolerance) {
+  TERRAFE_SKIP_WITHOUT_BF16();
+  const auto [kind, activation, integrator] = GetParam();
+  TrainerOptions options = Tiny(kind, activation, integrator);
+  torch::manual_seed(3);
+  models::torch_impl::BasisNetwork network(options.model);
+  {
+    torch::NoGradGuard no_grad;
+    for (auto& p : network->parameters()) p.mul_(2.5);
+  }
+  const auto batch = Batch(options);
+  const auto loss = TorchLoss(network, options, batch);
+  loss.backward();
+  const int points = options.example_points + options.query_points;
+
+  NativeEngine fp32(options, 16);
+  CopyFromTorch(network, nullptr, fp32);
+  fp32.LossAndGradients(batch.data(), options.functions_per_batch, points);
+  options.bf16_matmuls = true;
+  NativeEngine engine(options, 16);
+  CopyFromTorch(network, nullptr, engine);
+  const double bf16_loss = engine.LossAndGradients(batch.data(), options.functions_per_batch, points);
+  EXPECT_NEAR(bf16_loss, loss.item<double>(), 1e-2 * std::abs(loss.item<double>()));
+  const auto params = network->parameters();
+  double worst = 0.0, worst_vs_fp32 = 0.0;
+  for (int i = 0; i < engine.num_tensors(); ++i) {
+    const auto& grad = params[static_cast<std::size_t>(i)].grad();
+    const double error = RelativeError(engine.gradient(i), grad);
+    worst = std::max(worst, error);
+    EXPECT_LT(error, kBf16GradientTolerance) << "tensor " << i << " (weight_/bias_ " << i / 2 << ")";
+    const auto fp32_grad = torch::from_blob(const_cast<float*>(fp32.gradient(i).data()),
+                                            {static_cast<long>(fp32.gradient(i).size())}, torch::kFloat32);
+    worst_vs_fp32 = std::max(worst_vs_fp32, RelativeError(engine.gradient(i), fp32_grad));
+  }
+  EXPECT_GT(worst_vs_fp32, 1e-5) << "the bf16 gradients equal the fp32 engine's: no bf16 matmul ran";
+  std::cout << "worst relative gradient error (bf16 vs fp32 autograd) " << worst << ", vs the fp32 engine "
+            << worst_vs_fp32 << "\n";
+}
+
+INSTANTIATE_TEST_SUITE_P(AllModels, NativeBf16Gradients,
+                         ::testing::Combine(::testing::Values(ModelKind::kFunctionEncoder, ModelKind::kNeuralOde),
+                                            ::testing::Values(Activation::kRelu, Activation::kTanh, Activation::kSilu),
+                                            ::testing::Values(Integrator::kRk4, Integrator::kEuler)),
+                         CaseName);
+
 // One training step with clipping active: the parameters and Adam moments after
 // LossAndGradients + ClipGradients + AdamStep equal LibTorch's (zero_grad, backward,
 // clip_grad_norm_, Adam::step) within 1e-5 relative; the returned norms agree.
@@ -262,6 +334,26 @@ TEST_F(NativeTraining, NeuralOdeLossCurveEqualsLibTorchOver100Steps) {
   ExpectSameCurve(LossCurve(out_ / "native"), LossCurve(out_ / "torch"), 1e-3);
 }
 
+// bf16 matmuls: 100 steps from the same initialisation, every step's loss within 2 %
+// relative of the fp32 LibTorch trainer's (the bf16 tolerance).
+TEST_F(NativeTraining, FunctionEncoderBf16LossCurveWithin2PercentOfFp32Over100Steps) {
+  TERRAFE_SKIP_WITHOUT_BF16();
+  Train(Options(ModelKind::kFunctionEncoder, TrainEngine::kLibTorch), scenes_, eval_, out_ / "torch", false);
+  auto bf16 = Options(ModelKind::kFunctionEncoder, TrainEngine::kNative);
+  bf16.bf16_matmuls = true;
+  Train(bf16, scenes_, eval_, out_ / "native", false);
+  ExpectSameCurve(LossCurve(out_ / "native"), LossCurve(out_ / "torch"), 2e-2);
+}
+
+TEST_F(NativeTraining, NeuralOdeBf16LossCurveWithin2PercentOfFp32Over100Steps) {
+  TERRAFE_SKIP_WITHOUT_BF16();
+  Train(Options(ModelKind::kNeuralOde, TrainEngine::kLibTorch), scenes_, eval_, out_ / "torch", false);
+  auto bf16 = Options(ModelKind::kNeuralOde, TrainEngine::kNative);
+  bf16.bf16_matmuls = true;
+  Train(bf16, scenes_, eval_, out_ / "native", false);
+  ExpectSameCurve(LossCurve(out_ / "native"), LossCurve(out_ / "torch"), 2e-2);
+}
+
 // The checkpoint a native run writes loads through the LibTorch loader, evaluates to
 // the very MSE the run recorded (computed from the engine's own weights), and a
 // LibTorch run resumes it (weights and Adam state) on the native curve, and the reverse.
@@ -302,9 +394,8 @@ TEST(NativeEngine, UnsupportedOptionsAreRefusedNamingThem) {
   EXPECT_NE(error.find("loss.horizon_steps"), std::string::npos) << error;
   EXPECT_NE(error.find("engine"), std::string::npos) << error;
   options.loss.horizon_steps = 1;
-  options.bf16_matmuls = true;
-  EXPECT_FALSE(options.IsValid(&error));
-  EXPECT_NE(error.find("bf16_matmuls"), std::string::npos) << error;
+  options.bf16_matmuls = true;  // the native engine has a bf16 mode
+  EXPECT_TRUE(options.IsValid(&error)) << error;
   options.engine = TrainEngine::kLibTorch;
   options.loss.horizon_steps = 4;
   options.bf16_matmuls = false;
@@ -325,6 +416,32 @@ TEST(NativeEngine, MatmulsUseOptimisedOneDnnKernels) {
   const auto impls = engine.MatmulImplementations();
   ASSERT_EQ(impls.size(), 9u);  // 3 layers × forward, backward data, backward weights
   for (const auto& impl : impls) EXPECT_EQ(impl.find("ref"), std::string::npos) << impl;
+}
+
+// bf16 mode at the paper's FE size: every matmul has a non-reference kernel (on this
+// machine's avx512_bf16 CPU: brg:avx512_core_bf16 for layers 1 and 2, brg:avx512_core
+// for the fp32 first layer), and the hidden and last layers do run in bf16.
+TEST(NativeEngine, Bf16MatmulsUseOptimisedOneDnnKernels) {
+  TERRAFE_SKIP_WITHOUT_BF16();
+  TrainerOptions options;
+  options.bf16_matmuls = true;
+  NativeEngine engine(options);
+  const auto impls = engine.MatmulImplementations();
+  ASSERT_EQ(impls.size(), 9u);
+  for (const auto& impl : impls) {
+    EXPECT_EQ(impl.find("ref"), std::string::npos) << impl;
+    std::cout << impl << "\n";
+  }
+  const bool cpu_bf16 = [] {
+    std::ifstream cpuinfo("/proc/cpuinfo");
+    for (std::string line; std::getline(cpuinfo, line);) {
+      if (line.rfind("flags", 0) == 0) return line.find(" avx512_bf16") != std::string::npos;
+    }
+    return false;
+  }();
+  if (cpu_bf16) {
+    for (std::size_t i = 3; i < impls.size(); ++i) EXPECT_NE(impls[i].find("bf16"), std::string::npos) << impls[i];
+  }
 }
 
 }  // namespace

@@ -3,7 +3,8 @@
 // function encoder (k MLP vector fields through one RK4 or Euler step, the ridge LS
 // (G + λI)α = F per function, the MSE of the query predictions) and of the neural ODE,
 // with a hand-written backward pass, gradient clipping and Adam as the LibTorch trainer
-// does them, and no LibTorch anywhere. Matmuls run in oneDNN (fp32), tiled over points
+// does them, and no LibTorch anywhere. Matmuls run in oneDNN (fp32, or bf16 inputs with
+// fp32 accumulation when options.bf16_matmuls; fp32 master weights), tiled over points
 // so that a tile's activations stay in cache; the points are split over one thread pool
 // (each worker runs its oneDNN primitives on one thread, so cores are never
 // oversubscribed). Results are deterministic for a given thread count.
@@ -31,7 +32,7 @@ std::vector<float> PackTransitionRows(const std::vector<data::Transition>& trans
 class NativeEngine {
  public:
   // Throws TrainingError naming the option when `options` asks for what the engine does
-  // not do (loss.horizon_steps > 1, bf16_matmuls); weights start at zero (SetParameters).
+  // not do (loss.horizon_steps > 1); weights start at zero (SetParameters).
   // tile_rows: points per tile (0: the default).
   explicit NativeEngine(const TrainerOptions& options, int tile_rows = 0);
   ~NativeEngine();

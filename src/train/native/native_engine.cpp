@@ -23,6 +23,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdint>
 #include <cstring>
 #include <limits>
 #include <sstream>
@@ -134,6 +135,46 @@ TERRAFE_VECTOR_CLONES void Axpy(float a, const float* __restrict x, float* __res
   for (std::size_t i = 0; i < n; ++i) y[i] += a * x[i];
 }
 
+// bf16 <-> fp32. Rounding to nearest even, as oneDNN's conversions and torch's .to(kBFloat16)
+// do (a NaN may come out as an infinity: the loss check reports either).
+inline std::uint16_t ToBf16(float f) {
+  std::uint32_t u;
+  std::memcpy(&u, &f, sizeof(u));
+  u += 0x7fffu + ((u >> 16) & 1u);
+  return static_cast<std::uint16_t>(u >> 16);
+}
+inline float FromBf16(std::uint16_t b) {
+  const std::uint32_t u = static_cast<std::uint32_t>(b) << 16;
+  float f;
+  std::memcpy(&f, &u, sizeof(f));
+  return f;
+}
+
+TERRAFE_VECTOR_CLONES void ConvertToBf16(const float* __restrict x, std::uint16_t* __restrict out, std::size_t n) {
+  for (std::size_t i = 0; i < n; ++i) out[i] = ToBf16(x[i]);
+}
+
+// The activation derivatives with the hidden outputs stored in bf16 (the bf16 mode); the
+// gradient goes out in fp32 (for the bias gradients) and in bf16 (the next matmuls' input).
+TERRAFE_VECTOR_CLONES void ReluBackwardBf16(const float* __restrict dh, const std::uint16_t* __restrict h,
+                                            float* __restrict out, std::uint16_t* __restrict out_bf16, std::size_t n) {
+  for (std::size_t i = 0; i < n; ++i) {
+    const float v = FromBf16(h[i]) > 0.0f ? dh[i] : 0.0f;
+    out[i] = v;
+    out_bf16[i] = ToBf16(v);
+  }
+}
+
+TERRAFE_VECTOR_CLONES void TanhBackwardBf16(const float* __restrict dh, const std::uint16_t* __restrict h,
+                                            float* __restrict out, std::uint16_t* __restrict out_bf16, std::size_t n) {
+  for (std::size_t i = 0; i < n; ++i) {
+    const float hv = FromBf16(h[i]);
+    const float v = dh[i] * (1.0f - hv * hv);
+    out[i] = v;
+    out_bf16[i] = ToBf16(v);
+  }
+}
+
 }  // namespace
 
 struct NativeEngine::Impl {
@@ -147,6 +188,15 @@ struct NativeEngine::Impl {
   std::array<float, 4> combine{1.0f, 2.0f, 2.0f, 1.0f};     // G = dt/6 Σ c_s k_s (RK4); dt·k (Euler)
   float combine_scale = 1.0f / 6.0f;
   bool silu = false;
+  // bf16_matmuls: every matmul reads bf16 inputs (activations, weights, activation
+  // gradients) and accumulates in fp32 into an fp32 output (the last layer's k, dW, dH) or,
+  // for the hidden layers' forward, a bf16 output rounded after the fp32 bias and
+  // activation. The weights are rounded from the fp32 master copy at every step.
+  bool bf16 = false;
+  // The inputs of layer l's matmuls: bf16 in the bf16 mode except the first layer, which
+  // stays fp32 (its K = 8 inputs are the RK4 stage states z0 + c dt k, whose increments a
+  // bf16 rounding of z would mostly erase; it is 1/18 of the FE's multiply-adds).
+  DataType LayerType(int l) const { return bf16 && l > 0 ? DataType::bf16 : DataType::f32; }
   int tile = kDefaultTileRows;
   std::array<double, 6> weights{};
 
@@ -159,6 +209,7 @@ struct NativeEngine::Impl {
   std::size_t scratch_bytes = 1;
   // Shared read-only views of the weights: per basis and layer, W [in, out], Wᵀ and b.
   std::vector<std::vector<memory>> w_mem, wt_mem, b_mem;
+  std::vector<std::vector<std::uint16_t>> weights_bf16;  // bf16 mode: per layer, all bases [k, in, out]
 
   // Points of one role (FE: the example points, the query points; NODE: all in queries),
   // padded to whole tiles with dt = 0 rows.
@@ -182,6 +233,11 @@ struct NativeEngine::Impl {
     // input (dH).
     std::vector<std::vector<std::vector<float>>> z;                   // [slot][stage]
     std::vector<std::vector<std::vector<std::vector<float>>>> h, a;   // [slot][stage][l]
+    // bf16 mode: the bf16 matmul inputs (H, dk, dA of layers > 0); h is then unused.
+    std::vector<std::vector<std::vector<std::vector<std::uint16_t>>>> hb;  // [slot][stage][l]
+    std::vector<std::vector<std::uint16_t>> dkb, dab;                    // [stage], [l]
+    std::vector<float> h0;  // the fp32 first layer's output, before its rounding to bf16
+    memory h0_mem;
     std::vector<float> x0, kout, gsum, dt, y, dg;
     std::vector<int> function;
     std::vector<std::vector<float>> gtile, dgtile;  // [basis][T, 6]
@@ -205,6 +261,7 @@ struct NativeEngine::Impl {
 
   explicit Impl(const TrainerOptions& o, int tile_rows);
   void BuildPrimitives();
+  void RoundWeights();
   void BuildWorker(Worker& w);
   void LoadTile(Worker& w, const PointSet& set, long first);
   void Forward(Worker& w, int basis, int slot);
@@ -229,6 +286,7 @@ NativeEngine::Impl::Impl(const TrainerOptions& o, int tile_rows) : options(o), c
     combine_scale = 1.0f;
   }
   silu = config.activation == models::Activation::kSilu;
+  bf16 = o.bf16_matmuls;
   tile = tile_rows > 0 ? tile_rows : kDefaultTileRows;
   for (int c = 0; c < 6; ++c) weights[static_cast<std::size_t>(c)] = o.loss.component_weights[static_cast<std::size_t>(c)];
   for (int l = 0; l < layers; ++l) {
@@ -278,31 +336,49 @@ void NativeEngine::Impl::BuildPrimitives() {
                          0.0f, 0.0f);
     }
     const memory::desc bias({1, out}, DataType::f32, Tag::ab);
-    forward.push_back(make(memory::desc({T, in}, DataType::f32, Tag::ab), memory::desc({in, out}, DataType::f32, Tag::ab),
-                           &bias, memory::desc({T, out}, DataType::f32, Tag::ab), act, "forward " + shape));
+    const DataType mt = LayerType(l);
+    // bf16 mode: a hidden layer's output is the next matmul's input, in bf16 (SiLU: its
+    // pre-activation stays fp32, the backward pass needs it; the fp32 first layer: oneDNN
+    // 2.6 has no f32 -> bf16 matmul, its output is rounded by Forward); the last layer's k
+    // is fp32 (the RK4 combination runs in fp32).
+    const DataType forward_dst = hidden && !silu ? mt : DataType::f32;
+    forward.push_back(make(memory::desc({T, in}, mt, Tag::ab), memory::desc({in, out}, mt, Tag::ab), &bias,
+                           memory::desc({T, out}, forward_dst, Tag::ab), act, "forward " + shape));
     // dH = dA Wᵀ: the weights [in, out] read as [out, in].
-    backward_data.push_back(make(memory::desc({T, out}, DataType::f32, Tag::ab),
-                                 memory::desc({out, in}, DataType::f32, Tag::ba), nullptr,
+    backward_data.push_back(make(memory::desc({T, out}, mt, Tag::ab), memory::desc({out, in}, mt, Tag::ba), nullptr,
                                  memory::desc({T, in}, DataType::f32, Tag::ab), dnnl::post_ops(), "backward data " + shape));
-    // dW += Hᵀ dA: the inputs [T, in] read as [in, T], accumulated (sum post-op).
+    // dW += Hᵀ dA: the inputs [T, in] read as [in, T], accumulated in fp32 (sum post-op).
     dnnl::post_ops sum;
     sum.append_sum(1.0f);
-    backward_weights.push_back(make(memory::desc({in, T}, DataType::f32, Tag::ba),
-                                    memory::desc({T, out}, DataType::f32, Tag::ab), nullptr,
+    backward_weights.push_back(make(memory::desc({in, T}, mt, Tag::ba), memory::desc({T, out}, mt, Tag::ab), nullptr,
                                     memory::desc({in, out}, DataType::f32, Tag::ab), sum, "backward weights " + shape));
   }
   w_mem.assign(static_cast<std::size_t>(k), {});
   wt_mem.assign(static_cast<std::size_t>(k), {});
   b_mem.assign(static_cast<std::size_t>(k), {});
+  if (bf16) {
+    for (int l = 0; l < layers; ++l) weights_bf16.emplace_back(params[static_cast<std::size_t>(2 * l)].size(), 0);
+  }
   for (int j = 0; j < k; ++j) {
     for (int l = 0; l < layers; ++l) {
       const memory::dim in = widths[l], out = widths[l + 1];
-      float* w = params[static_cast<std::size_t>(2 * l)].data() + static_cast<std::ptrdiff_t>(j) * in * out;
+      const std::ptrdiff_t offset = static_cast<std::ptrdiff_t>(j) * in * out;
+      void* w = LayerType(l) == DataType::bf16 ? static_cast<void*>(weights_bf16[static_cast<std::size_t>(l)].data() + offset)
+                     : static_cast<void*>(params[static_cast<std::size_t>(2 * l)].data() + offset);
       float* b = params[static_cast<std::size_t>(2 * l + 1)].data() + static_cast<std::ptrdiff_t>(j) * out;
-      w_mem[j].emplace_back(memory::desc({in, out}, DataType::f32, Tag::ab), engine, w);
-      wt_mem[j].emplace_back(memory::desc({out, in}, DataType::f32, Tag::ba), engine, w);
+      w_mem[j].emplace_back(memory::desc({in, out}, LayerType(l), Tag::ab), engine, w);
+      wt_mem[j].emplace_back(memory::desc({out, in}, LayerType(l), Tag::ba), engine, w);
       b_mem[j].emplace_back(memory::desc({1, out}, DataType::f32, Tag::ab), engine, b);
     }
+  }
+}
+
+// bf16 mode: the matmuls' weights, rounded from the fp32 master weights.
+void NativeEngine::Impl::RoundWeights() {
+  if (!bf16) return;
+  for (int l = 1; l < layers; ++l) {
+    const auto& w = params[static_cast<std::size_t>(2 * l)];
+    ConvertToBf16(w.data(), weights_bf16[static_cast<std::size_t>(l)].data(), w.size());
   }
 }
 
@@ -311,6 +387,9 @@ void NativeEngine::Impl::BuildWorker(Worker& w) {
   const auto rows = static_cast<std::size_t>(tile);
   auto view = [&](std::vector<float>& buffer, memory::dim r, memory::dim c, Tag tag) {
     return memory(memory::desc({r, c}, DataType::f32, tag), engine, buffer.data());
+  };
+  auto view_bf16 = [&](std::vector<std::uint16_t>& buffer, memory::dim r, memory::dim c, Tag tag) {
+    return memory(memory::desc({r, c}, DataType::bf16, tag), engine, buffer.data());
   };
   w.stream = dnnl::stream(engine);
   w.scratch_buffer.assign(scratch_bytes / sizeof(float) + 16, 0.0f);
@@ -321,6 +400,9 @@ void NativeEngine::Impl::BuildWorker(Worker& w) {
   w.z.assign(slots, std::vector<std::vector<float>>(static_cast<std::size_t>(stages), std::vector<float>(rows * kIn, 0.0f)));
   w.h.assign(slots, std::vector<std::vector<std::vector<float>>>(static_cast<std::size_t>(stages)));
   w.a = w.h;
+  if (bf16) {
+    w.hb.assign(slots, std::vector<std::vector<std::vector<std::uint16_t>>>(static_cast<std::size_t>(stages)));
+  }
   w.z_mem.assign(slots, {});
   w.zt_mem.assign(slots, {});
   w.h_mem.assign(slots, std::vector<std::vector<memory>>(static_cast<std::size_t>(stages)));
@@ -332,15 +414,25 @@ void NativeEngine::Impl::BuildWorker(Worker& w) {
       w.zt_mem[slot].push_back(view(w.z[slot][s], kIn, T, Tag::ba));
       for (int l = 0; l + 1 < layers; ++l) {
         const memory::dim width = widths[l + 1];
-        w.h[slot][s].emplace_back(rows * width, 0.0f);
-        w.h_mem[slot][s].push_back(view(w.h[slot][s].back(), T, width, Tag::ab));
-        w.ht_mem[slot][s].push_back(view(w.h[slot][s].back(), width, T, Tag::ba));
+        if (bf16) {
+          w.hb[slot][s].emplace_back(rows * width, 0);
+          w.h_mem[slot][s].push_back(view_bf16(w.hb[slot][s].back(), T, width, Tag::ab));
+          w.ht_mem[slot][s].push_back(view_bf16(w.hb[slot][s].back(), width, T, Tag::ba));
+        } else {
+          w.h[slot][s].emplace_back(rows * width, 0.0f);
+          w.h_mem[slot][s].push_back(view(w.h[slot][s].back(), T, width, Tag::ab));
+          w.ht_mem[slot][s].push_back(view(w.h[slot][s].back(), width, T, Tag::ba));
+        }
         if (silu) {
           w.a[slot][s].emplace_back(rows * width, 0.0f);
           w.a_mem[slot][s].push_back(view(w.a[slot][s].back(), T, width, Tag::ab));
         }
       }
     }
+  }
+  if (bf16) {
+    w.h0.assign(rows * widths[1], 0.0f);
+    w.h0_mem = view(w.h0, T, widths[1], Tag::ab);
   }
   w.x0.assign(rows * kIn, 0.0f);
   w.kout.assign(rows * kOut, 0.0f);
@@ -353,11 +445,19 @@ void NativeEngine::Impl::BuildWorker(Worker& w) {
   w.gtile.assign(slots, std::vector<float>(rows * kOut, 0.0f));
   w.dgtile = w.gtile;
   w.dk.assign(static_cast<std::size_t>(stages), std::vector<float>(rows * kOut, 0.0f));
-  for (int s = 0; s < stages; ++s) w.dk_mem.push_back(view(w.dk[s], T, kOut, Tag::ab));
+  if (bf16) w.dkb.assign(static_cast<std::size_t>(stages), std::vector<std::uint16_t>(rows * kOut, 0));
+  for (int s = 0; s < stages; ++s) {
+    w.dk_mem.push_back(bf16 ? view_bf16(w.dkb[s], T, kOut, Tag::ab) : view(w.dk[s], T, kOut, Tag::ab));
+  }
   for (int l = 0; l < layers; ++l) {
     w.da.emplace_back(rows * widths[l + 1], 0.0f);
     w.dh.emplace_back(rows * widths[l], 0.0f);
-    w.da_mem.push_back(view(w.da.back(), T, widths[l + 1], Tag::ab));
+    if (bf16) w.dab.emplace_back(rows * widths[l + 1], 0);
+    if (LayerType(l) == DataType::bf16) {
+      w.da_mem.push_back(view_bf16(w.dab.back(), T, widths[l + 1], Tag::ab));
+    } else {
+      w.da_mem.push_back(view(w.da.back(), T, widths[l + 1], Tag::ab));
+    }
     w.dh_mem.push_back(view(w.dh.back(), T, widths[l], Tag::ab));
   }
   w.dw_mem.assign(static_cast<std::size_t>(k), {});
@@ -382,8 +482,13 @@ void NativeEngine::Impl::LoadTile(Worker& w, const PointSet& set, long first) {
 void NativeEngine::Impl::Activate(Worker& w, int slot, int s, int l) {
   if (!silu) return;
   const float* a = w.a[slot][s][l].data();
-  float* h = w.h[slot][s][l].data();
   const std::size_t n = static_cast<std::size_t>(tile) * widths[l + 1];
+  if (bf16) {
+    std::uint16_t* h = w.hb[slot][s][l].data();
+    for (std::size_t i = 0; i < n; ++i) h[i] = ToBf16(a[i] * Sigmoid(a[i]));
+    return;
+  }
+  float* h = w.h[slot][s][l].data();
   for (std::size_t i = 0; i < n; ++i) h[i] = a[i] * Sigmoid(a[i]);
 }
 
@@ -409,13 +514,16 @@ void NativeEngine::Impl::Forward(Worker& w, int j, int slot) {
     for (int l = 0; l < layers; ++l) {
       const bool last = l + 1 == layers;
       const memory& src = l == 0 ? w.z_mem[slot][s] : w.h_mem[slot][s][l - 1];
-      const memory& dst = last ? w.kout_mem : (silu ? w.a_mem[slot][s][l] : w.h_mem[slot][s][l]);
+      const bool round_output = bf16 && l == 0 && !last && !silu;  // fp32 first layer, bf16 H_0
+      const memory& dst =
+          last ? w.kout_mem : (silu ? w.a_mem[slot][s][l] : (round_output ? w.h0_mem : w.h_mem[slot][s][l]));
       Execute(forward[l], w.stream,
               {{DNNL_ARG_SRC, src.get()},
                {DNNL_ARG_WEIGHTS, w_mem[j][l].get()},
                {DNNL_ARG_BIAS, b_mem[j][l].get()},
                {DNNL_ARG_DST, dst.get()},
                {DNNL_ARG_SCRATCHPAD, w.scratch.get()}});
+      if (round_output) ConvertToBf16(w.h0.data(), w.hb[slot][s][0].data(), w.h0.size());
       if (!last) Activate(w, slot, s, l);
     }
     Axpy(combine[static_cast<std::size_t>(s)], w.kout.data(), w.gsum.data(), static_cast<std::size_t>(T) * kOut);
@@ -439,6 +547,8 @@ void NativeEngine::Impl::Backward(Worker& w, int j, int slot) {
     }
   }
   for (int s = stages - 1; s >= 0; --s) {
+    // dk_s is complete here (stage s + 1 has added its part).
+    if (bf16) ConvertToBf16(w.dk[s].data(), w.dkb[s].data(), static_cast<std::size_t>(T) * kOut);
     for (int l = layers - 1; l >= 0; --l) {
       const int out = widths[l + 1], in = widths[l];
       const bool last = l + 1 == layers;
@@ -462,8 +572,18 @@ void NativeEngine::Impl::Backward(Worker& w, int j, int slot) {
         // dA_{l−1} = dH_l ⊙ act'(A_{l−1}).
         const std::size_t n = static_cast<std::size_t>(T) * in;
         const float* dh = w.dh[l].data();
-        const float* h = w.h[slot][s][l - 1].data();
         float* prev = w.da[l - 1].data();
+        if (bf16 && !silu) {
+          const std::uint16_t* h = w.hb[slot][s][l - 1].data();
+          std::uint16_t* prev_bf16 = w.dab[l - 1].data();
+          if (config.activation == models::Activation::kRelu) {
+            ReluBackwardBf16(dh, h, prev, prev_bf16, n);
+          } else {
+            TanhBackwardBf16(dh, h, prev, prev_bf16, n);
+          }
+          continue;
+        }
+        const float* h = bf16 ? nullptr : w.h[slot][s][l - 1].data();
         switch (config.activation) {
           case models::Activation::kRelu:
             ReluBackward(dh, h, prev, n);
@@ -480,6 +600,7 @@ void NativeEngine::Impl::Backward(Worker& w, int j, int slot) {
             break;
           }
         }
+        if (bf16) ConvertToBf16(prev, w.dab[l - 1].data(), n);
       }
     }
     if (s > 0) {
@@ -608,9 +729,6 @@ NativeEngine::NativeEngine(const TrainerOptions& options, int tile_rows) {
     throw TrainingError("the native training engine supports only the one-step loss: loss.horizon_steps = " +
                         std::to_string(options.loss.horizon_steps) + " needs engine: libtorch");
   }
-  if (options.bf16_matmuls) {
-    throw TrainingError("the native training engine trains in fp32 only: bf16_matmuls = true needs engine: libtorch");
-  }
   impl_ = std::make_unique<Impl>(options, tile_rows);
 }
 
@@ -648,6 +766,7 @@ double NativeEngine::LossAndGradients(const float* batch, int functions, int poi
   }
   const int n = fe ? e.options.example_points : 0;
   e.functions = functions;
+  e.RoundWeights();
   // Split the rows into example and query sets, each padded to whole tiles.
   auto fill = [&](Impl::PointSet& set, int first_row, int rows_per_function) {
     set.count = static_cast<long>(functions) * rows_per_function;
