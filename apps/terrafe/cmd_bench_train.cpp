@@ -12,6 +12,7 @@ void RegisterBenchTrain(CLI::App& bench) {
     std::string model = "both";
     train::TrainBenchOptions options;
     bool no_libtorch = false;
+    bool no_native_bf16 = false;
     bool libtorch_bf16 = false;
     bool quiet = false;
   };
@@ -19,8 +20,8 @@ void RegisterBenchTrain(CLI::App& bench) {
   auto* cmd = bench.add_subcommand(
       "train",
       "Median seconds per training step (forward, backward, clipping, Adam; no sampling or evaluation) at the paper's "
-      "batch for the native engine (fp32) and the LibTorch trainer, with GFLOP/s (forward + backward matmuls, counted "
-      "analytically) and the fraction of the fp32 peak");
+      "batch for the native engine (fp32 and bf16) and the LibTorch trainer, with GFLOP/s (forward + backward matmuls, "
+      "counted analytically) and the fraction of the fp32 peak (bf16 rows: of the bf16 peak)");
   cmd->add_option("--model", args->model, "fe, node or both")
       ->check(CLI::IsMember({"fe", "node", "both"}))
       ->capture_default_str();
@@ -43,23 +44,28 @@ void RegisterBenchTrain(CLI::App& bench) {
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   cmd->add_flag("--no-libtorch", args->no_libtorch, "Time the native engine only");
+  cmd->add_flag("--no-native-bf16", args->no_native_bf16, "Do not time the native engine's bf16 mode");
   cmd->add_flag("--libtorch-bf16", args->libtorch_bf16, "Also time the LibTorch trainer's bf16 mode");
   AddQuietFlag(cmd, args->quiet, "Only the table (no batch and peak lines)");
   cmd->callback([args] {
     auto options = args->options;
     if (args->model != "both") options.models = {args->model};
     options.libtorch = !args->no_libtorch;
+    options.native_bf16 = !args->no_native_bf16;
     options.libtorch_bf16 = args->libtorch_bf16;
     std::string how;
     const double peak = train::Fp32PeakGflops(options.threads, &how);
+    std::string bf16_how;
+    const double bf16_peak = train::Bf16PeakGflops(peak, &bf16_how);
     const auto rows = train::BenchmarkTraining(options);
     if (!args->quiet) {
       std::cout << "batch " << options.functions << " functions x (" << options.example_points << " + "
               << options.query_points << ") points, RK4, median of " << options.repetitions
-              << " steps; native bf16: not implemented\n"
-                << "fp32 peak: " << how << "\n";
+              << " steps\n"
+                << "fp32 peak: " << how << "\n"
+                << "bf16 peak: " << bf16_how << "\n";
     }
-    std::cout << train::FormatTrainBench(rows, peak, train::BenchCores(options.threads));
+    std::cout << train::FormatTrainBench(rows, peak, bf16_peak, train::BenchCores(options.threads));
   });
 }
 

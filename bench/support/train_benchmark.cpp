@@ -81,6 +81,7 @@ std::vector<TrainBenchRow> BenchmarkTraining(const TrainBenchOptions& bench) {
       bool bf16;
     };
     std::vector<Variant> variants{{"native fp32", TrainEngine::kNative, false}};
+    if (bench.native_bf16) variants.push_back({"native bf16", TrainEngine::kNative, true});
     if (bench.libtorch) variants.push_back({"libtorch fp32", TrainEngine::kLibTorch, false});
     if (bench.libtorch && bench.libtorch_bf16) variants.push_back({"libtorch bf16", TrainEngine::kLibTorch, true});
     for (const auto& variant : variants) {
@@ -89,7 +90,15 @@ std::vector<TrainBenchRow> BenchmarkTraining(const TrainBenchOptions& bench) {
       TrainBenchRow row;
       row.model = model;
       row.engine = variant.name;
-      const auto times = TimeTrainingSteps(options, bench.repetitions, bench.tile_rows);
+      StepTimes times;
+      try {
+        times = TimeTrainingSteps(options, bench.repetitions, bench.tile_rows);
+      } catch (const TrainingError& error) {
+        // The native bf16 mode on a CPU where oneDNN has only reference bf16 kernels.
+        if (!(variant.engine == TrainEngine::kNative && variant.bf16)) throw;
+        std::fprintf(stderr, "%s %s: skipped (%s)\n", model.c_str(), variant.name, error.what());
+        continue;
+      }
       row.seconds = times.wall_s;
       row.cpu_seconds = times.cpu_s;
       row.median_s = Median(row.seconds);
@@ -134,7 +143,34 @@ double Fp32PeakGflops(int threads, std::string* how) {
   return peak;
 }
 
-std::string FormatTrainBench(const std::vector<TrainBenchRow>& rows, double peak_gflops, int cores) {
+double Bf16PeakGflops(double fp32_peak_gflops, std::string* how) {
+  bool avx512_bf16 = false, amx = false;
+  std::ifstream cpuinfo("/proc/cpuinfo");
+  for (std::string line; std::getline(cpuinfo, line);) {
+    if (line.rfind("flags", 0) == 0) {
+      avx512_bf16 = line.find(" avx512_bf16") != std::string::npos;
+      amx = line.find(" amx_bf16") != std::string::npos;
+      break;
+    }
+  }
+  std::ostringstream out;
+  out.precision(3);
+  double peak = 0.0;
+  if (amx) {
+    out << "AMX: the tile units' bf16 rate is not modelled (no bf16 fraction of peak)";
+  } else if (avx512_bf16) {
+    peak = 2.0 * fp32_peak_gflops;
+    out << "no AMX; avx512_bf16 vdpbf16ps: 2 bf16 multiply-adds per fp32 lane at the FMA rate = 2 x fp32 peak = "
+        << peak << " GFLOP/s";
+  } else {
+    out << "no avx512_bf16 (no bf16 fraction of peak)";
+  }
+  if (how != nullptr) *how = out.str();
+  return peak;
+}
+
+std::string FormatTrainBench(const std::vector<TrainBenchRow>& rows, double peak_gflops, double bf16_peak_gflops,
+                             int cores) {
   std::ostringstream out;
   char line[320];
   std::snprintf(line, sizeof(line), "%-5s %-14s %8s %8s %7s %8s %8s %9s %8s %9s %9s\n", "model", "engine", "wall s",
@@ -152,13 +188,18 @@ std::string FormatTrainBench(const std::vector<TrainBenchRow>& rows, double peak
     if (torch_s > 0.0) std::snprintf(speedup, sizeof(speedup), "%.2fx", torch_s / row.median_s);
     if (torch_cpu > 0.0) std::snprintf(speedup_cpu, sizeof(speedup_cpu), "%.2fx", torch_cpu / row.median_cpu_s);
     const double per_cpu_s = row.gflop / row.median_cpu_s;
-    std::snprintf(line, sizeof(line), "%-5s %-14s %8.3f %8.3f %7.1f %8.1f %7.1f%% %9.1f %7.1f%% %9s %9s\n",
+    const double peak = row.engine.find("bf16") != std::string::npos ? bf16_peak_gflops : peak_gflops;
+    char of_peak[32] = "-", of_core[32] = "-";
+    if (peak > 0.0) {
+      std::snprintf(of_peak, sizeof(of_peak), "%.1f%%", 100.0 * row.gflop_per_s / peak);
+      std::snprintf(of_core, sizeof(of_core), "%.1f%%", 100.0 * per_cpu_s / (peak / cores));
+    }
+    std::snprintf(line, sizeof(line), "%-5s %-14s %8.3f %8.3f %7.1f %8.1f %8s %9.1f %8s %9s %9s\n",
                   row.model.c_str(), row.engine.c_str(), row.median_s, row.median_cpu_s, row.gflop, row.gflop_per_s,
-                  100.0 * row.gflop_per_s / peak_gflops, per_cpu_s, 100.0 * per_cpu_s / (peak_gflops / cores), speedup,
-                  speedup_cpu);
+                  of_peak, per_cpu_s, of_core, speedup, speedup_cpu);
     out << line;
   }
-  out << "GFLOP/s, of peak: per wall second, of the " << cores << "-core peak; GFLOP/cs, of core: per CPU second "
+  out << "GFLOP/s, of peak: per wall second, of the " << cores << "-core peak (bf16 rows: the bf16 peak); GFLOP/cs, of core: per CPU second "
       << "(all threads), of one core's peak (the efficiency of the cycles the process got, steadier under load)\n";
   return out.str();
 }

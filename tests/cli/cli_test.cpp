@@ -80,7 +80,8 @@ TEST(CliBenchTrain, TimesTheNativeEngineAndLibTorchPerModel) {
   const auto run = Terrafe({"bench", "train", "-q", "--functions", "2", "--example-points", "10", "--query-points",
                             "20", "--repetitions", "1", "--threads", "1"});
   ASSERT_EQ(run.exit_code, 0) << run.output;
-  for (const char* row : {"fe    native fp32", "fe    libtorch fp32", "node  native fp32", "node  libtorch fp32"}) {
+  for (const char* row : {"fe    native fp32", "fe    native bf16", "fe    libtorch fp32", "node  native fp32",
+                          "node  native bf16", "node  libtorch fp32"}) {
     EXPECT_NE(run.output.find(row), std::string::npos) << row << " missing: " << run.output;
   }
 }
