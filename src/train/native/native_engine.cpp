@@ -32,9 +32,6 @@
 
 #include <Eigen/Dense>
 #include <oneapi/dnnl/dnnl.hpp>
-#if defined(__x86_64__)
-#include <immintrin.h>
-#endif
 
 #include "terrafe/core/thread_pool.h"
 
@@ -178,106 +175,6 @@ TERRAFE_VECTOR_CLONES void TanhBackwardBf16(const float* __restrict dh, const st
   }
 }
 
-#if defined(__x86_64__)
-// GCC 12's AVX-512 headers build their pass-through operands from _mm512_undefined_*,
-// which -Wmaybe-uninitialized reports inside every inlined intrinsic: a false positive.
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#define TERRAFE_NATIVE_AVX512 1
-#define TERRAFE_AVX512_KERNEL __attribute__((target("avx512f,avx512bw,avx512vl")))
-
-// The last layer (N = 6 outputs) of the bf16 mode by hand, in fp32 from the bf16 hidden
-// outputs H [rows, width] (exact in fp32): oneDNN's brgemm runs these shapes far below
-// peak (N = 6 pads to a full vector; dW = Hᵀ dk with K = rows). The weights stay fp32
-// (wt: W transposed, [6][width]) and dk is not rounded, so this layer is also more exact.
-TERRAFE_AVX512_KERNEL inline __m512 LoadBf16(__mmask16 mask, const std::uint16_t* p) {
-  return _mm512_castsi512_ps(_mm512_slli_epi32(_mm512_cvtepu16_epi32(_mm256_maskz_loadu_epi16(mask, p)), 16));
-}
-
-TERRAFE_AVX512_KERNEL inline __mmask16 ChunkMask(int width, int chunk) {
-  const int left = width - 16 * chunk;
-  return static_cast<__mmask16>(left >= 16 ? 0xffffu : (left <= 0 ? 0u : (1u << left) - 1u));
-}
-
-// out[r][o] = b[o] + Σ_i h[r][i] wt[o][i].
-TERRAFE_AVX512_KERNEL void LastLayerForward(const std::uint16_t* h, int rows, int width, const float* wt,
-                                            const float* bias, float* out) {
-  const int chunks = (width + 15) / 16;
-  for (int r = 0; r < rows; ++r) {
-    const std::uint16_t* hr = h + static_cast<std::ptrdiff_t>(r) * width;
-    __m512 acc[kOut];
-    for (auto& a : acc) a = _mm512_setzero_ps();
-    for (int c = 0; c < chunks; ++c) {
-      const __mmask16 m = ChunkMask(width, c);
-      const __m512 x = LoadBf16(m, hr + 16 * c);
-      for (int o = 0; o < kOut; ++o) {
-        acc[o] = _mm512_fmadd_ps(x, _mm512_maskz_loadu_ps(m, wt + static_cast<std::ptrdiff_t>(o) * width + 16 * c), acc[o]);
-      }
-    }
-    for (int o = 0; o < kOut; ++o) out[r * kOut + o] = bias[o] + _mm512_reduce_add_ps(acc[o]);
-  }
-}
-
-// dh[r][i] = Σ_o dk[r][o] wt[o][i].
-TERRAFE_AVX512_KERNEL void LastLayerBackwardData(const float* dk, int rows, int width, const float* wt, float* dh) {
-  const int chunks = (width + 15) / 16;
-  for (int r = 0; r < rows; ++r) {
-    __m512 d[kOut];
-    for (int o = 0; o < kOut; ++o) d[o] = _mm512_set1_ps(dk[r * kOut + o]);
-    float* out = dh + static_cast<std::ptrdiff_t>(r) * width;
-    for (int c = 0; c < chunks; ++c) {
-      const __mmask16 m = ChunkMask(width, c);
-      __m512 acc = _mm512_mul_ps(d[0], _mm512_maskz_loadu_ps(m, wt + 16 * c));
-      for (int o = 1; o < kOut; ++o) {
-        acc = _mm512_fmadd_ps(d[o], _mm512_maskz_loadu_ps(m, wt + static_cast<std::ptrdiff_t>(o) * width + 16 * c), acc);
-      }
-      _mm512_mask_storeu_ps(out + 16 * c, m, acc);
-    }
-  }
-}
-
-// dw[i][o] += Σ_r h[r][i] dk[r][o] (dw: [width, 6] row-major), 64 columns at a time in
-// 24 accumulators.
-TERRAFE_AVX512_KERNEL void LastLayerBackwardWeights(const std::uint16_t* h, const float* dk, int rows, int width,
-                                                    float* dw) {
-  constexpr int kGroup = 4;
-  const int chunks = (width + 15) / 16;
-  for (int g = 0; g < chunks; g += kGroup) {
-    __mmask16 m[kGroup];
-    for (int q = 0; q < kGroup; ++q) m[q] = ChunkMask(width, g + q);
-    __m512 acc[kOut][kGroup];
-    for (auto& row : acc) {
-      for (auto& a : row) a = _mm512_setzero_ps();
-    }
-    for (int r = 0; r < rows; ++r) {
-      const std::uint16_t* hr = h + static_cast<std::ptrdiff_t>(r) * width + 16 * g;
-      __m512 x[kGroup];
-      for (int q = 0; q < kGroup; ++q) x[q] = LoadBf16(m[q], hr + 16 * q);
-      for (int o = 0; o < kOut; ++o) {
-        const __m512 d = _mm512_set1_ps(dk[r * kOut + o]);
-        for (int q = 0; q < kGroup; ++q) acc[o][q] = _mm512_fmadd_ps(x[q], d, acc[o][q]);
-      }
-    }
-    alignas(64) float lanes[16];
-    for (int o = 0; o < kOut; ++o) {
-      for (int q = 0; q < kGroup; ++q) {
-        _mm512_store_ps(lanes, acc[o][q]);
-        const int first = 16 * (g + q);
-        for (int i = first; i < std::min(width, first + 16); ++i) dw[i * kOut + o] += lanes[i - first];
-      }
-    }
-  }
-}
-
-bool HandKernelsAvailable() {
-  return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
-         __builtin_cpu_supports("avx512vl");
-}
-#pragma GCC diagnostic pop
-#else
-bool HandKernelsAvailable() { return false; }
-#endif
-
 }  // namespace
 
 struct NativeEngine::Impl {
@@ -300,10 +197,6 @@ struct NativeEngine::Impl {
   // stays fp32 (its K = 8 inputs are the RK4 stage states z0 + c dt k, whose increments a
   // bf16 rounding of z would mostly erase; it is 1/18 of the FE's multiply-adds).
   DataType LayerType(int l) const { return bf16 && l > 0 ? DataType::bf16 : DataType::f32; }
-  // bf16 mode on AVX-512: the last layer runs in the hand-written fp32 kernels above
-  // (weights transposed per basis in last_wt [k][6][width]).
-  bool hand_last = false;
-  std::vector<float> last_wt;
   int tile = kDefaultTileRows;
   std::array<double, 6> weights{};
 
@@ -394,7 +287,6 @@ NativeEngine::Impl::Impl(const TrainerOptions& o, int tile_rows) : options(o), c
   }
   silu = config.activation == models::Activation::kSilu;
   bf16 = o.bf16_matmuls;
-  hand_last = bf16 && HandKernelsAvailable();
   tile = tile_rows > 0 ? tile_rows : kDefaultTileRows;
   for (int c = 0; c < 6; ++c) weights[static_cast<std::size_t>(c)] = o.loss.component_weights[static_cast<std::size_t>(c)];
   for (int l = 0; l < layers; ++l) {
@@ -461,15 +353,6 @@ void NativeEngine::Impl::BuildPrimitives() {
     backward_weights.push_back(make(memory::desc({in, T}, mt, Tag::ba), memory::desc({T, out}, mt, Tag::ab), nullptr,
                                     memory::desc({in, out}, DataType::f32, Tag::ab), sum, "backward weights " + shape));
   }
-  if (hand_last) {
-    // The last layer's three entries: Forward and Backward call the hand-written kernels.
-    const std::string shape = "layer " + std::to_string(layers - 1) + " [" + std::to_string(widths[layers - 1]) + "->" +
-                              std::to_string(kOut) + "]";
-    const std::size_t first = impl_info.size() - 3;
-    impl_info[first] = "forward " + shape + ": hand-written avx512 fp32 (bf16 inputs)";
-    impl_info[first + 1] = "backward data " + shape + ": hand-written avx512 fp32";
-    impl_info[first + 2] = "backward weights " + shape + ": hand-written avx512 fp32 (bf16 inputs)";
-  }
   w_mem.assign(static_cast<std::size_t>(k), {});
   wt_mem.assign(static_cast<std::size_t>(k), {});
   b_mem.assign(static_cast<std::size_t>(k), {});
@@ -496,18 +379,6 @@ void NativeEngine::Impl::RoundWeights() {
   for (int l = 1; l < layers; ++l) {
     const auto& w = params[static_cast<std::size_t>(2 * l)];
     ConvertToBf16(w.data(), weights_bf16[static_cast<std::size_t>(l)].data(), w.size());
-  }
-  if (hand_last) {
-    const int in = widths[layers - 1];
-    const auto& w = params[static_cast<std::size_t>(2 * (layers - 1))];
-    last_wt.resize(w.size());
-    for (int j = 0; j < k; ++j) {
-      const float* src = w.data() + static_cast<std::ptrdiff_t>(j) * in * kOut;
-      float* dst = last_wt.data() + static_cast<std::ptrdiff_t>(j) * in * kOut;
-      for (int i = 0; i < in; ++i) {
-        for (int o = 0; o < kOut; ++o) dst[o * in + i] = src[i * kOut + o];
-      }
-    }
   }
 }
 
@@ -643,15 +514,6 @@ void NativeEngine::Impl::Forward(Worker& w, int j, int slot) {
     for (int l = 0; l < layers; ++l) {
       const bool last = l + 1 == layers;
       const memory& src = l == 0 ? w.z_mem[slot][s] : w.h_mem[slot][s][l - 1];
-      if (last && hand_last) {
-#if TERRAFE_NATIVE_AVX512
-        const int in = widths[l];
-        LastLayerForward(w.hb[slot][s][l - 1].data(), T, in, last_wt.data() + static_cast<std::ptrdiff_t>(j) * in * kOut,
-                         params[static_cast<std::size_t>(2 * l + 1)].data() + static_cast<std::ptrdiff_t>(j) * kOut,
-                         w.kout.data());
-#endif
-        continue;
-      }
       const bool round_output = bf16 && l == 0 && !last && !silu;  // fp32 first layer, bf16 H_0
       const memory& dst =
           last ? w.kout_mem : (silu ? w.a_mem[slot][s][l] : (round_output ? w.h0_mem : w.h_mem[slot][s][l]));
@@ -686,40 +548,26 @@ void NativeEngine::Impl::Backward(Worker& w, int j, int slot) {
   }
   for (int s = stages - 1; s >= 0; --s) {
     // dk_s is complete here (stage s + 1 has added its part).
-    if (bf16 && !hand_last) ConvertToBf16(w.dk[s].data(), w.dkb[s].data(), static_cast<std::size_t>(T) * kOut);
+    if (bf16) ConvertToBf16(w.dk[s].data(), w.dkb[s].data(), static_cast<std::size_t>(T) * kOut);
     for (int l = layers - 1; l >= 0; --l) {
       const int out = widths[l + 1], in = widths[l];
       const bool last = l + 1 == layers;
       const memory& da = last ? w.dk_mem[s] : w.da_mem[l];
       const float* da_ptr = last ? w.dk[s].data() : w.da[l].data();
       const memory& input_t = l == 0 ? w.zt_mem[slot][s] : w.ht_mem[slot][s][l - 1];
-      const bool hand = last && hand_last;  // l > 0: the model has a hidden layer
-      if (hand) {
-#if TERRAFE_NATIVE_AVX512
-        float* dw = w.grads[static_cast<std::size_t>(2 * l)].data() + static_cast<std::ptrdiff_t>(j) * in * out;
-        LastLayerBackwardWeights(w.hb[slot][s][l - 1].data(), da_ptr, T, in, dw);
-#endif
-      } else {
-        Execute(backward_weights[l], w.stream,
-                {{DNNL_ARG_SRC, input_t.get()},
-                 {DNNL_ARG_WEIGHTS, da.get()},
-                 {DNNL_ARG_DST, w.dw_mem[j][l].get()},
-                 {DNNL_ARG_SCRATCHPAD, w.scratch.get()}});
-      }
+      Execute(backward_weights[l], w.stream,
+              {{DNNL_ARG_SRC, input_t.get()},
+               {DNNL_ARG_WEIGHTS, da.get()},
+               {DNNL_ARG_DST, w.dw_mem[j][l].get()},
+               {DNNL_ARG_SCRATCHPAD, w.scratch.get()}});
       float* db = w.grads[static_cast<std::size_t>(2 * l + 1)].data() + static_cast<std::ptrdiff_t>(j) * out;
       AddColumnSums(da_ptr, T, out, db);
       if (l == 0 && s == 0) break;  // the data do not need a gradient
-      if (hand) {
-#if TERRAFE_NATIVE_AVX512
-        LastLayerBackwardData(da_ptr, T, in, last_wt.data() + static_cast<std::ptrdiff_t>(j) * in * kOut, w.dh[l].data());
-#endif
-      } else {
-        Execute(backward_data[l], w.stream,
-                {{DNNL_ARG_SRC, da.get()},
-                 {DNNL_ARG_WEIGHTS, wt_mem[j][l].get()},
-                 {DNNL_ARG_DST, w.dh_mem[l].get()},
-                 {DNNL_ARG_SCRATCHPAD, w.scratch.get()}});
-      }
+      Execute(backward_data[l], w.stream,
+              {{DNNL_ARG_SRC, da.get()},
+               {DNNL_ARG_WEIGHTS, wt_mem[j][l].get()},
+               {DNNL_ARG_DST, w.dh_mem[l].get()},
+               {DNNL_ARG_SCRATCHPAD, w.scratch.get()}});
       if (l > 0) {
         // dA_{l−1} = dH_l ⊙ act'(A_{l−1}).
         const std::size_t n = static_cast<std::size_t>(T) * in;
