@@ -15,7 +15,7 @@ import re
 import statistics
 
 PROTOCOLS = ("preceding", "elsewhere")
-TIMES = ("1.0000", "5.0000", "10.0000")
+TIMES = ("1", "5", "10")  # seconds, the times kstep reports (time_s is the mean dt x steps: 0.9999 on the Jackal)
 
 
 def latest_kstep(out, set_name, protocol, label):
@@ -40,7 +40,7 @@ def read_kstep(out, set_name, labels):
                 for r in csv.DictReader(f):
                     if r["scene"] not in scenes:
                         scenes.append(r["scene"])
-                    rows.setdefault((r["scene"], r["label"], protocol), {})[r["time_s"]] = r
+                    rows.setdefault((r["scene"], r["label"], protocol), {})[str(round(float(r["time_s"])))] = r
     return rows, seeds, scenes
 
 
@@ -73,13 +73,13 @@ def kstep_tables(out, set_name, labels, lines):
     lines.append("|---|" + "---|" * len(cols) + "---|")
     best = {}
     for c in cols:
-        vals = [float(rows[(c[0], name, c[1])]["10.0000"]["accumulated_median"])
-                for _, name in variants if (c[0], name, c[1]) in rows and "10.0000" in rows[(c[0], name, c[1])]]
+        vals = [float(rows[(c[0], name, c[1])]["10"]["accumulated_median"])
+                for _, name in variants if (c[0], name, c[1]) in rows and "10" in rows[(c[0], name, c[1])]]
         best[c] = min(vals) if vals else None
     for label, name in variants:
         cells = []
         for c in cols:
-            r = rows.get((c[0], name, c[1]), {}).get("10.0000")
+            r = rows.get((c[0], name, c[1]), {}).get("10")
             if r is None:
                 cells.append("–")
                 continue
@@ -100,7 +100,7 @@ def kstep_tables(out, set_name, labels, lines):
                 if not r or any(t not in r for t in TIMES):
                     continue
                 cells = [band(r[t], "position_m", f3) for t in TIMES] + [band(r[t], "heading_rad", f3) for t in TIMES]
-                cells.append(band(r["10.0000"], "accumulated", fa))
+                cells.append(band(r["10"], "accumulated", fa))
                 lines.append(f"| {name} | {protocol} | " + " | ".join(cells) + " |")
         lines.append("")
 
