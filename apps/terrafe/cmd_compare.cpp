@@ -10,6 +10,7 @@ namespace terrafe::cli {
 void RegisterCompare(CLI::App& app) {
   struct Args {
     std::vector<std::string> fe, node, nf, alpaca, maml, data, prior_data, prior_scenes, methods;
+    std::vector<std::string> fe_res;
     std::vector<double> horizons;
     std::string out, initial_scene;
     double train_until = -1.0;
@@ -24,6 +25,9 @@ void RegisterCompare(CLI::App& app) {
       "and state size; calibration of the predictive distributions (fe-bayes, fe-kalman, alpaca). Writes compare.md/.csv, "
       "calibration.csv, trace.csv, figures and config.json");
   cmd->add_option("--fe", args->fe, "Trained FE folders (train --out), one per seed (fe-* methods)");
+  cmd->add_option("--fe-res", args->fe_res,
+                  "Trained FE + Res folders (train --model fe-res), one per seed (method fe-res-rls, added to the "
+                  "default methods when given)");
   cmd->add_option("--node", args->node, "Trained NODE folders, one per seed (node)");
   cmd->add_option("--nf", args->nf,
                   "FE folders trained with the Euler integrator, one per seed: features linear in the coefficients, "
@@ -81,6 +85,7 @@ void RegisterCompare(CLI::App& app) {
     } else {
       if (!args->alpaca.empty()) options.methods.push_back("alpaca");
       if (!args->maml.empty()) options.methods.push_back("maml");
+      if (!args->fe_res.empty()) options.methods.push_back("fe-res-rls");
     }
     if (!args->horizons.empty()) options.horizons_s = args->horizons;
     try {
@@ -95,6 +100,7 @@ void RegisterCompare(CLI::App& app) {
     for (const auto& p : args->nf) c.nf.emplace_back(p);
     for (const auto& p : args->alpaca) c.alpaca.emplace_back(p);
     for (const auto& p : args->maml) c.maml.emplace_back(p);
+    for (const auto& p : args->fe_res) c.fe_res.emplace_back(p);
     for (const auto& p : args->data) c.data.emplace_back(p);
     for (const auto& p : args->prior_data) c.prior_data.emplace_back(p);
     c.prior_scenes = args->prior_scenes;

@@ -67,7 +67,7 @@ train::TrainerOptions OptionsFor(const TrainArgs& args) {
   }
   if (args.steps > 0) options.steps = args.steps;
   if (args.threads > 0) options.num_threads = args.threads;
-  if (args.num_bases > 0 && args.model == "fe") options.model.num_bases = args.num_bases;
+  if (args.num_bases > 0 && args.model != "node") options.model.num_bases = args.num_bases;
   if (args.bf16) options.bf16_matmuls = true;
   if (!args.engine.empty()) options.engine = train::ParseTrainEngine(args.engine);
   if (args.horizon_steps > 0) options.loss.horizon_steps = args.horizon_steps;
@@ -93,7 +93,7 @@ void RegisterTrain(CLI::App& app) {
                                           "alpaca|maml meta-trains the Bayesian-last-layer (ALPaCA) or the MAML "
                                           "NODE initialisation for `terrafe compare` (--config: their options as "
                                           "JSON, see configs/compare/)");
-  cmd->add_option("--model", args->model, "Model kind")->check(CLI::IsMember({"fe", "node", "alpaca", "maml"}))->capture_default_str();
+  cmd->add_option("--model", args->model, "Model kind")->check(CLI::IsMember({"fe", "fe-res", "node", "alpaca", "maml"}))->capture_default_str();
   cmd->add_option("--data", args->data, "Run folders or folders of runs")->required();
   cmd->add_option("--train-scenes", args->train_scenes,
                   "Scenes to train on (default: the paper's scene0 scene2 scene3 scene4 scene6 scene7)")

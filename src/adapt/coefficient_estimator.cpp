@@ -257,12 +257,14 @@ std::vector<RegressionSample> MakeSamples(const models::BasisSet& bases, const s
   const models::ModelBatch batch = models::ToModelBatch(transitions);
   const auto increments = bases.Increments(batch);
   const int k = bases.num_bases();
+  // FE + Res: α is fitted on dx − g_res.
+  const models::StateBatch residual = bases.ResidualIncrement(batch);
   samples.resize(transitions.size());
   for (Eigen::Index i = 0; i < n; ++i) {
     auto& s = samples[static_cast<std::size_t>(i)];
     s.basis.resize(kStateDim, k);
     for (int j = 0; j < k; ++j) s.basis.col(j) = increments[static_cast<std::size_t>(j)].row(i).transpose();
-    for (int c = 0; c < kStateDim; ++c) s.target[c] = transitions[static_cast<std::size_t>(i)].delta[c];
+    for (int c = 0; c < kStateDim; ++c) s.target[c] = transitions[static_cast<std::size_t>(i)].delta[c] - residual(i, c);
   }
   return samples;
 }

@@ -52,7 +52,7 @@ bool IsUsableTransition(const data::Transition& t) {
 }
 
 BasisMatrix EvaluateBases(const models::BasisSet& bases, const StateArray& state, const CommandArray& command,
-                          double dt) {
+                          double dt, Vector6d* residual) {
   models::ModelBatch batch;
   batch.states.resize(1, kStateDim);
   batch.commands.resize(1, kCommandDim);
@@ -65,6 +65,9 @@ BasisMatrix EvaluateBases(const models::BasisSet& bases, const StateArray& state
   const auto increments = bases.Increments(batch);
   BasisMatrix g(kStateDim, bases.num_bases());
   for (int j = 0; j < bases.num_bases(); ++j) g.col(j) = increments[static_cast<std::size_t>(j)].row(0).transpose();
+  if (residual != nullptr) {
+    *residual = bases.has_residual() ? Vector6d(bases.ResidualIncrement(batch).row(0).transpose()) : Vector6d::Zero();
+  }
   return g;
 }
 
@@ -77,13 +80,18 @@ const BasisMatrix& BasisCache::Get(const StateArray& state, const CommandArray& 
   const bool same = valid_ && dt == dt_ && command == command_ && state[kVx] == state_[kVx] &&
                     state[kVy] == state_[kVy] && state[kWz] == state_[kWz];
   if (!same) {
-    g_ = EvaluateBases(*bases_, state, command, dt);
+    g_ = EvaluateBases(*bases_, state, command, dt, &r_);
     state_ = state;
     command_ = command;
     dt_ = dt;
     valid_ = true;
   }
   return g_;
+}
+
+const Vector6d& BasisCache::Residual(const StateArray& state, const CommandArray& command, double dt) const {
+  Get(state, command, dt);
+  return r_;
 }
 
 // ---------------------------------------------------------------- fixed coefficients
@@ -98,7 +106,7 @@ IncrementPrediction FixedCoefficientsEstimator::Predict(const StateArray& state,
                                                         double dt) const {
   CheckPredictInputs("FixedCoefficientsEstimator::Predict", state, command, dt);
   IncrementPrediction p;
-  p.mean = cache_.Get(state, command, dt) * alpha_;
+  p.mean = cache_.Get(state, command, dt) * alpha_ + cache_.Residual(state, command, dt);
   return p;
 }
 
@@ -113,13 +121,14 @@ AdapterEstimator::AdapterEstimator(std::string name, std::shared_ptr<const model
 IncrementPrediction AdapterEstimator::Predict(const StateArray& state, const CommandArray& command, double dt) const {
   CheckPredictInputs("AdapterEstimator::Predict", state, command, dt);
   IncrementPrediction p;
-  p.mean = estimator_.Predict(cache_.Get(state, command, dt));
+  p.mean = estimator_.Predict(cache_.Get(state, command, dt)) + cache_.Residual(state, command, dt);
   return p;
 }
 
 void AdapterEstimator::Update(const data::Transition& t) {
   if (!IsUsableTransition(t)) return;
-  estimator_.Update(cache_.Get(t.state, t.command, t.dt), ToVector(t.delta));
+  estimator_.Update(cache_.Get(t.state, t.command, t.dt),
+                    ToVector(t.delta) - cache_.Residual(t.state, t.command, t.dt));
 }
 
 long AdapterEstimator::StateSize() const {
@@ -185,7 +194,7 @@ IncrementPrediction KalmanEstimator::Predict(const StateArray& state, const Comm
   CheckPredictInputs("KalmanEstimator::Predict", state, command, dt);
   const BasisMatrix& g = cache_.Get(state, command, dt);
   IncrementPrediction p;
-  p.mean = g * alpha_;
+  p.mean = g * alpha_ + cache_.Residual(state, command, dt);
   p.has_covariance = true;
   p.covariance = g * PredictedCovariance() * g.transpose();
   p.covariance.diagonal() += r_;
@@ -223,7 +232,8 @@ void KalmanEstimator::UpdateSample(const BasisRef& g, const TargetRef& y) {
 
 void KalmanEstimator::Update(const data::Transition& t) {
   if (!IsUsableTransition(t)) return;
-  UpdateSample(cache_.Get(t.state, t.command, t.dt), ToVector(t.delta));
+  UpdateSample(cache_.Get(t.state, t.command, t.dt),
+                    ToVector(t.delta) - cache_.Residual(t.state, t.command, t.dt));
 }
 
 // ---------------------------------------------------------------- NLMS
@@ -254,7 +264,7 @@ NlmsEstimator::NlmsEstimator(std::string name, std::shared_ptr<const models::Bas
 IncrementPrediction NlmsEstimator::Predict(const StateArray& state, const CommandArray& command, double dt) const {
   CheckPredictInputs("NlmsEstimator::Predict", state, command, dt);
   IncrementPrediction p;
-  p.mean = cache_.Get(state, command, dt) * alpha_;
+  p.mean = cache_.Get(state, command, dt) * alpha_ + cache_.Residual(state, command, dt);
   return p;
 }
 
@@ -269,7 +279,8 @@ void NlmsEstimator::UpdateSample(const BasisRef& g, const TargetRef& y) {
 
 void NlmsEstimator::Update(const data::Transition& t) {
   if (!IsUsableTransition(t)) return;
-  UpdateSample(cache_.Get(t.state, t.command, t.dt), ToVector(t.delta));
+  UpdateSample(cache_.Get(t.state, t.command, t.dt),
+                    ToVector(t.delta) - cache_.Residual(t.state, t.command, t.dt));
 }
 
 // ---------------------------------------------------------------- FE-Bayes
@@ -369,7 +380,9 @@ IncrementPrediction BayesEstimator::PredictSample(const BasisRef& g) const {
 
 IncrementPrediction BayesEstimator::Predict(const StateArray& state, const CommandArray& command, double dt) const {
   CheckPredictInputs("BayesEstimator::Predict", state, command, dt);
-  return PredictSample(cache_.Get(state, command, dt));
+  IncrementPrediction p = PredictSample(cache_.Get(state, command, dt));
+  p.mean += cache_.Residual(state, command, dt);
+  return p;
 }
 
 void BayesEstimator::UpdateSample(const BasisRef& g, const TargetRef& y) {
@@ -393,7 +406,8 @@ void BayesEstimator::UpdateSample(const BasisRef& g, const TargetRef& y) {
 
 void BayesEstimator::Update(const data::Transition& t) {
   if (!IsUsableTransition(t)) return;
-  UpdateSample(cache_.Get(t.state, t.command, t.dt), ToVector(t.delta));
+  UpdateSample(cache_.Get(t.state, t.command, t.dt),
+                    ToVector(t.delta) - cache_.Residual(t.state, t.command, t.dt));
 }
 
 // ---------------------------------------------------------------- linear RLS, hand features

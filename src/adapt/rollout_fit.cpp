@@ -122,6 +122,8 @@ class Rollouts {
       }
       const auto g = bases_.Increments(batch);
       basis_evaluations += static_cast<long>(n) * static_cast<long>(k);
+      // FE + Res: the residual is added with coefficient 1 (one more network evaluation per row).
+      const models::StateBatch g_res = bases_.has_residual() ? bases_.ResidualIncrement(batch) : models::StateBatch();
       for (Eigen::Index r = 0; r < n; ++r) {
         const auto c = static_cast<std::size_t>(r) / p, i = static_cast<std::size_t>(r) % p;
         const auto& piece = pieces_[i];
@@ -133,6 +135,9 @@ class Rollouts {
           continue;
         }
         StateArray delta{};
+        if (g_res.rows() > 0) {
+          for (int d = 0; d < kStateDim; ++d) delta[d] = g_res(r, d);
+        }
         for (Eigen::Index j = 0; j < k; ++j) {
           for (int d = 0; d < kStateDim; ++d) delta[d] += alphas(j, static_cast<Eigen::Index>(c)) * g[static_cast<std::size_t>(j)](r, d);
         }

@@ -128,7 +128,10 @@ struct NeuralRolloutEngine::Impl {
     const float* sample_alpha = nullptr;  // [K][k]: each row's α (else active_alpha for all)
   };
 
-  Impl(const models::BasisSet& b, const RolloutEngineOptions& o) : bases(b), options(o) {}
+  // An FE + Res runs as a plain FE of k + 1 bases, the residual first with coefficient 1
+  // (models::ResidualAsBasis): the kernels never see the difference.
+  Impl(const models::BasisSet& b, const RolloutEngineOptions& o)
+      : bases(models::ResidualAsBasis(b)), options(o), fixed(b.has_residual() ? 1 : 0), residual(b.has_residual()) {}
 
   void Build();
   void BuildWorkers();
@@ -145,6 +148,8 @@ struct NeuralRolloutEngine::Impl {
 
   models::BasisSet bases;
   RolloutEngineOptions options;
+  int fixed = 0;          // leading networks of coefficient 1 (the FE + Res residual), not the caller's α
+  bool residual = false;  // the model is an FE + Res
   OmpControl omp;
   bool bf16 = false;
   bool avx512bf16 = false;
@@ -184,8 +189,9 @@ void NeuralRolloutEngine::Impl::Build() {
   num_stages = config.integrator == models::Integrator::kEuler ? 1 : 4;
   // Until SetCoefficients: 1/k each (the mean of the bases, as ReferenceNeuralRollout),
   // so a forgotten call never rolls out a zero model. A neural ODE's one basis has weight 1.
-  alpha.assign(static_cast<std::size_t>(k), 1.0f / static_cast<float>(k));
+  alpha.assign(static_cast<std::size_t>(k), 1.0f / static_cast<float>(k - fixed));
   call_alpha.assign(static_cast<std::size_t>(k), 0.0f);
+  for (int j = 0; j < fixed; ++j) alpha[static_cast<std::size_t>(j)] = call_alpha[static_cast<std::size_t>(j)] = 1.0f;
   active_alpha = alpha.data();
 
   int in = kIn;
@@ -626,14 +632,16 @@ NeuralRolloutEngine::~NeuralRolloutEngine() = default;
 
 std::string NeuralRolloutEngine::name() const {
   const auto& config = impl_->bases.config();
-  return (config.kind == models::ModelKind::kNeuralOde ? "node" : "fe") + std::string("-engine(k=") +
-         std::to_string(impl_->k) + ", " + ToString(impl_->options.precision) + ")";
+  return (config.kind == models::ModelKind::kNeuralOde ? "node" : impl_->residual ? "fe-res" : "fe") +
+         std::string("-engine(k=") + std::to_string(impl_->k - impl_->fixed) + ", " +
+         ToString(impl_->options.precision) + ")";
 }
 
 void NeuralRolloutEngine::SetCoefficients(std::span<const double> coefficients) {
   if (impl_->bases.config().kind == models::ModelKind::kNeuralOde) return;
-  if (static_cast<int>(coefficients.size()) != impl_->k) {
-    throw std::invalid_argument("NeuralRolloutEngine::SetCoefficients: expected " + std::to_string(impl_->k) +
+  if (static_cast<int>(coefficients.size()) != impl_->k - impl_->fixed) {
+    throw std::invalid_argument("NeuralRolloutEngine::SetCoefficients: expected " +
+                                std::to_string(impl_->k - impl_->fixed) +
                                 " coefficients, got " + std::to_string(coefficients.size()));
   }
   for (std::size_t j = 0; j < coefficients.size(); ++j) {
@@ -642,13 +650,15 @@ void NeuralRolloutEngine::SetCoefficients(std::span<const double> coefficients) 
                                   " is not finite");
     }
   }
-  for (std::size_t j = 0; j < coefficients.size(); ++j) impl_->alpha[j] = static_cast<float>(coefficients[j]);
+  for (std::size_t j = 0; j < coefficients.size(); ++j) {
+    impl_->alpha[j + static_cast<std::size_t>(impl_->fixed)] = static_cast<float>(coefficients[j]);
+  }
 }
 
 int NeuralRolloutEngine::max_samples() const { return impl_->options.max_samples; }
 
 int NeuralRolloutEngine::num_coefficients() const {
-  return impl_->bases.config().kind == models::ModelKind::kNeuralOde ? 0 : impl_->k;
+  return impl_->bases.config().kind == models::ModelKind::kNeuralOde ? 0 : impl_->k - impl_->fixed;
 }
 
 void NeuralRolloutEngine::DoRollout(const StateArray& /*x0*/, std::span<const float> controls, int num_samples,
@@ -660,7 +670,9 @@ void NeuralRolloutEngine::DoRollout(const StateArray& /*x0*/, std::span<const fl
     ~UseCoefficients() { impl.active_alpha = impl.alpha.data(); }
   } use{*impl_};
   if (!coefficients.empty()) {
-    for (std::size_t j = 0; j < coefficients.size(); ++j) impl_->call_alpha[j] = static_cast<float>(coefficients[j]);
+    for (std::size_t j = 0; j < coefficients.size(); ++j) {
+      impl_->call_alpha[j + static_cast<std::size_t>(impl_->fixed)] = static_cast<float>(coefficients[j]);
+    }
     impl_->active_alpha = impl_->call_alpha.data();
   }
   Impl::Job task;
@@ -679,8 +691,16 @@ void NeuralRolloutEngine::DoRolloutPerSampleCoefficients(const StateArray& /*x0*
   // RolloutModel checked the arguments (K*k finite values, K <= max_samples) and wrote x0.
   // Sized by the first call for this many samples (warm-up), not at construction: the
   // engine's memory check (WorkspaceBytes) comes first.
-  if (impl_->sample_alpha.size() < coefficients.size()) impl_->sample_alpha.resize(coefficients.size());
-  for (std::size_t i = 0; i < coefficients.size(); ++i) impl_->sample_alpha[i] = static_cast<float>(coefficients[i]);
+  // FE + Res: each row [1, α_1..k] (the residual first).
+  const auto k = static_cast<std::size_t>(impl_->k), fixed = static_cast<std::size_t>(impl_->fixed);
+  const std::size_t rows = coefficients.size() / (k - fixed);
+  if (impl_->sample_alpha.size() < rows * k) impl_->sample_alpha.resize(rows * k);
+  for (std::size_t r = 0; r < rows; ++r) {
+    for (std::size_t j = 0; j < fixed; ++j) impl_->sample_alpha[r * k + j] = 1.0f;
+    for (std::size_t j = fixed; j < k; ++j) {
+      impl_->sample_alpha[r * k + j] = static_cast<float>(coefficients[r * (k - fixed) + j - fixed]);
+    }
+  }
   Impl::Job task;
   task.controls = controls.data();
   task.states = states.data();
@@ -741,7 +761,7 @@ std::string NeuralRolloutEngine::implementation_info() const {
   return info;
 }
 
-int NeuralRolloutEngine::num_bases() const { return impl_->k; }
+int NeuralRolloutEngine::num_bases() const { return impl_->k - impl_->fixed; }
 const RolloutEngineOptions& NeuralRolloutEngine::options() const { return impl_->options; }
 int NeuralRolloutEngine::num_threads() const { return impl_->threads; }
 

@@ -98,8 +98,13 @@ void ReferenceNeuralRollout::DoRollout(const StateArray& x0, std::span<const flo
     }
     (void)all_finite;
     const std::vector<models::StateBatch> g = bases_.Increments(batch);
+    // FE + Res: g_res + Σ α_j G_j.
+    const models::StateBatch g_res = bases_.has_residual() ? bases_.ResidualIncrement(batch) : models::StateBatch();
     for (int k = 0; k < num_samples; ++k) {
       StateArray delta{};
+      if (g_res.rows() > 0) {
+        for (int i = 0; i < kStateDim; ++i) delta[i] = g_res(k, i);
+      }
       for (std::size_t j = 0; j < g.size(); ++j) {
         for (int i = 0; i < kStateDim; ++i) delta[i] += alpha[j] * g[j](k, i);
       }

@@ -60,7 +60,8 @@ bool Contiguous(const data::Transition& a, const data::Transition& b) {
 const std::vector<std::string>& CompareMethodNames() {
   static const std::vector<std::string> names{"zero-change", "unicycle", "linear-rls", "node",     "fe-prior",
                                               "fe-offline",  "fe-window", "fe-rls",    "fe-rls+cd", "fe-kalman",
-                                              "fe-nlms",     "fe-bayes",  "nf-rls",    "alpaca",    "maml"};
+                                              "fe-nlms",     "fe-bayes",  "nf-rls",    "alpaca",    "maml",
+                                              "fe-res-rls"};
   return names;
 }
 
@@ -68,7 +69,7 @@ const std::vector<std::string>& DefaultCompareMethods() {
   static const std::vector<std::string> names = [] {
     std::vector<std::string> v;
     for (const auto& m : CompareMethodNames()) {
-      if (m != "alpaca" && m != "maml") v.push_back(m);
+      if (m != "alpaca" && m != "maml" && m != "fe-res-rls") v.push_back(m);
     }
     return v;
   }();
@@ -89,6 +90,7 @@ std::string CompareMethodNeeds(const std::string& method) {
   if (method == "node") return "node";
   if (method == "nf-rls") return "nf";
   if (method == "alpaca" || method == "maml") return method;
+  if (method == "fe-res-rls") return "fe-res";
   if (method.rfind("fe-", 0) == 0) return "fe";
   return "";
 }
@@ -189,10 +191,18 @@ std::unique_ptr<adapt::OnlineEstimator> MakeCompareEstimator(const std::string& 
     auto node = std::shared_ptr<const models::BasisSet>(models.maml, &models.maml->node.bases);
     return std::make_unique<adapt::MamlEstimator>(method, node, run, trained.loss_weights);
   }
-  const auto& bases = needs == "node" ? models.node : needs == "nf" ? models.nf : models.fe;
+  const auto& bases = needs == "node"     ? models.node
+                      : needs == "nf"     ? models.nf
+                      : needs == "fe-res" ? models.fe_res
+                                          : models.fe;
   if (!bases) {
     throw Error(fmt::format("compare: method '{}' needs {} bases (--{}) for seed {}", method,
                             needs == "nf" ? "Euler-integrator FE (Neural-Fly-style)" : needs, needs, models.seed));
+  }
+  if ((needs == "fe-res") != bases->has_residual()) {
+    throw Error(fmt::format("compare: method '{}' needs {} model (--{}), the one given for seed {} is a '{}'", method,
+                            needs == "fe-res" ? "an FE + Res (train --model fe-res)" : "a model without a residual",
+                            needs, models.seed, models::ModelName(bases->config())));
   }
   const bool want_node = needs == "node";
   if (want_node != (bases->config().kind == models::ModelKind::kNeuralOde)) {
@@ -214,7 +224,7 @@ std::unique_ptr<adapt::OnlineEstimator> MakeCompareEstimator(const std::string& 
     a.method = adapt::EstimatorMethod::kSlidingWindow;
     return std::make_unique<adapt::AdapterEstimator>(method, bases, a, prior.mean);
   }
-  if (method == "fe-rls" || method == "nf-rls") return std::make_unique<adapt::AdapterEstimator>(method, bases, a, prior.mean);
+  if (method == "fe-rls" || method == "nf-rls" || method == "fe-res-rls") return std::make_unique<adapt::AdapterEstimator>(method, bases, a, prior.mean);
   if (method == "fe-rls+cd") {
     a.change_detection.enabled = true;
     return std::make_unique<adapt::AdapterEstimator>(method, bases, a, prior.mean);
@@ -683,10 +693,11 @@ CompareResult RunCompareCommand(const CompareCommand& command) {
   if (command.train_until_s >= 0.0) options.score_from_s = std::max(options.score_from_s, command.train_until_s);
   Validate(options);
   const std::size_t seeds = std::max(
-      {command.fe.size(), command.node.size(), command.nf.size(), command.alpaca.size(), command.maml.size()});
-  for (const auto* list : {&command.fe, &command.node, &command.nf, &command.alpaca, &command.maml}) {
+      {command.fe.size(), command.node.size(), command.nf.size(), command.alpaca.size(), command.maml.size(),
+       command.fe_res.size()});
+  for (const auto* list : {&command.fe, &command.node, &command.nf, &command.alpaca, &command.maml, &command.fe_res}) {
     if (!list->empty() && list->size() != seeds) {
-      throw Error(fmt::format("compare: --fe, --node, --nf, --alpaca and --maml must name one folder per seed each ({} given for "
+      throw Error(fmt::format("compare: --fe, --node, --nf, --alpaca, --maml and --fe-res must name one folder per seed each ({} given for "
                               "one, {} for another)",
                               list->size(), seeds));
     }
@@ -698,10 +709,12 @@ CompareResult RunCompareCommand(const CompareCommand& command) {
                        : needs == "node"   ? command.node
                        : needs == "alpaca" ? command.alpaca
                        : needs == "maml"   ? command.maml
+                       : needs == "fe-res" ? command.fe_res
                                            : command.nf;
     if (!needs.empty() && list.empty()) throw Error("compare: method '" + m + "' needs --" + needs + " models");
   }
-  const auto fe = LoadAll(command.fe), node = LoadAll(command.node), nf = LoadAll(command.nf);
+  const auto fe = LoadAll(command.fe), node = LoadAll(command.node), nf = LoadAll(command.nf),
+             fe_res = LoadAll(command.fe_res);
   std::vector<std::shared_ptr<const models::AlpacaModel>> alpaca;
   for (const auto& d : command.alpaca) alpaca.push_back(std::make_shared<const models::AlpacaModel>(models::LoadAlpacaModel(d)));
   std::vector<std::shared_ptr<const models::MamlModel>> maml;
@@ -710,7 +723,7 @@ CompareResult RunCompareCommand(const CompareCommand& command) {
   for (std::size_t i = 0; i < seeds; ++i) {
     models.push_back({std::to_string(i), fe.empty() ? nullptr : fe[i], node.empty() ? nullptr : node[i],
                       nf.empty() ? nullptr : nf[i], alpaca.empty() ? nullptr : alpaca[i],
-                      maml.empty() ? nullptr : maml[i]});
+                      maml.empty() ? nullptr : maml[i], fe_res.empty() ? nullptr : fe_res[i]});
   }
   data::PreprocessOptions preprocess;
   preprocess.initial_scene = command.initial_scene;
@@ -735,7 +748,7 @@ CompareResult RunCompareCommand(const CompareCommand& command) {
   }
   const auto streams = MakeCompareStreams(runs.sets);
   fs::create_directories(command.out_dir);
-  const nlohmann::json config = {{"command", "compare"},
+  nlohmann::json config = {{"command", "compare"},
                                  {"options", OptionsJson(options)},
                                  {"fe", Strings(command.fe)},
                                  {"node", Strings(command.node)},
@@ -749,6 +762,7 @@ CompareResult RunCompareCommand(const CompareCommand& command) {
                                  {"initial_scene", command.initial_scene},
                                  {"train_until_s", command.train_until_s},
                                  {"update_timing", "steady_clock around each Update, this machine, as loaded"}};
+  if (!command.fe_res.empty()) config["fe_res"] = Strings(command.fe_res);  // only when given: older records unchanged
   WriteFileAtomically(command.out_dir / "config.json", config.dump(2) + "\n");
   CompareResult result = RunCompare(models, streams, prior_sets, options);
   const std::string messages = WriteCompareResults(command.out_dir, result);

@@ -101,8 +101,10 @@ std::vector<Eigen::VectorXd> FitWindowCoefficients(const models::BasisSet& model
     all.insert(all.end(), examples[w].begin(), examples[w].end());
   }
   if (all.empty()) return {};
-  const auto increments = model.Increments(models::ToModelBatch(all));
-  const models::StateBatch targets = models::TargetBatch(all);
+  const models::ModelBatch batch = models::ToModelBatch(all);
+  const auto increments = model.Increments(batch);
+  // FE + Res: α is fitted on dx − g_res.
+  const models::StateBatch targets = models::TargetBatch(all) - model.ResidualIncrement(batch);
   std::vector<Eigen::VectorXd> alphas;
   alphas.reserve(examples.size());
   Eigen::Index row = 0;
@@ -181,7 +183,7 @@ std::vector<std::vector<StateArray>> RolloutOverLog(const models::BasisSet& mode
       batch.dt[w] = logged.dt;
     }
     const auto increments = model.Increments(batch);
-    models::StateBatch dx = models::StateBatch::Zero(n, kStateDim);
+    models::StateBatch dx = model.has_residual() ? model.ResidualIncrement(batch) : models::StateBatch::Zero(n, kStateDim);
     for (int j = 0; j < k; ++j) dx += alpha.col(j).asDiagonal() * increments[static_cast<std::size_t>(j)];
     for (Eigen::Index w = 0; w < n; ++w) {
       const auto uw = static_cast<std::size_t>(w);

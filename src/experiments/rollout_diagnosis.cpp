@@ -149,8 +149,8 @@ RolloutDiagnosis DiagnoseRollouts(const std::vector<models::BasisSet>& models, c
           norms.push_back(a.norm());
           cancellation.push_back(a.lpNorm<1>() / std::max(std::abs(a.sum()), 1e-12));
           for (int j = 0; j < k; ++j) per_basis[static_cast<std::size_t>(j)].push_back(a[j]);
-          const auto system = models::BuildCoefficientSystem(model.Increments(models::ToModelBatch(examples[w])),
-                                                             models::TargetBatch(examples[w]));
+          const auto system = models::BuildCoefficientSystem(
+              models::EvaluateBases(model, models::ToModelBatch(examples[w])), models::TargetBatch(examples[w]));
           Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(system.gram +
                                                              options.ridge_lambda * Eigen::MatrixXd::Identity(k, k));
           condition.push_back(eig.eigenvalues().maxCoeff() / eig.eigenvalues().minCoeff());

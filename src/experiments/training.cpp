@@ -21,13 +21,16 @@ std::string TrainerPresetHelp() {
 }
 
 train::TrainerOptions PresetTrainerOptions(const std::string& model, const std::string& preset) {
-  if (model != "fe" && model != "node") throw OptionsError("model: '" + model + "' is not fe or node");
+  if (model != "fe" && model != "fe-res" && model != "node") {
+    throw OptionsError("model: '" + model + "' is not fe, fe-res or node");
+  }
   const auto& names = TrainerPresetNames();
   if (std::find(names.begin(), names.end(), preset) == names.end()) {
     throw OptionsError("preset: '" + preset + "' is not smoke, quick or paper");
   }
   train::TrainerOptions options;  // the defaults are the paper's sizes
   options.model = model == "node" ? models::ModelConfig::PaperNeuralOde() : models::ModelConfig::PaperFunctionEncoder();
+  options.model.residual = model == "fe-res";  // FE + Res: the FE's bases and a residual network
   if (preset == "quick") {
     options.steps = 300;
     options.functions_per_batch = 8;
@@ -46,7 +49,8 @@ train::TrainerOptions PresetTrainerOptions(const std::string& model, const std::
     // The paper's sizes train through terrafe's own engine (2.5-3.8x LibTorch per step here,
     // the same loss curve within 1e-5: train/native_engine.h); quick and smoke keep LibTorch so
     // the records of earlier runs stay valid.
-    options.engine = train::TrainEngine::kNative;
+    // The native engine has no FE + Res: fe-res trains with LibTorch at every preset.
+    if (!options.model.residual) options.engine = train::TrainEngine::kNative;
   }
   return options;
 }
@@ -64,7 +68,7 @@ train::TrainSummary TrainOnRuns(const TrainRunRequest& request, const std::vecto
     std::cerr << "warning: " << warning << "\n";
   }
   if (request.verbose) {
-    std::cout << "training " << models::ToString(options.model.kind) << " (k=" << options.model.num_bases << ", "
+    std::cout << "training " << models::ModelName(options.model) << " (k=" << options.model.num_bases << ", "
               << options.model.NumParameters() << " parameters, seed " << options.seed << ") on";
     for (const auto& s : learning.train_scenes) std::cout << " " << s.scene << " (" << s.train.size() << ")";
     std::cout << "; evaluating on";

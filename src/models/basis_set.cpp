@@ -31,11 +31,12 @@ RowMatrixXf MlpWeights::Forward(const RowMatrixXf& x) const {
   return h;
 }
 
-BasisSet::BasisSet(ModelConfig config, std::vector<MlpWeights> bases)
-    : config_(std::move(config)), bases_(std::move(bases)) {
+BasisSet::BasisSet(ModelConfig config, std::vector<MlpWeights> networks)
+    : config_(std::move(config)), bases_(std::move(networks)) {
   Validate(config_);
-  if (static_cast<int>(bases_.size()) != config_.num_bases) {
-    throw std::invalid_argument("BasisSet: config has k = " + std::to_string(config_.num_bases) + " but " +
+  if (static_cast<int>(bases_.size()) != config_.NumNetworks()) {
+    throw std::invalid_argument("BasisSet: config has k = " + std::to_string(config_.num_bases) +
+                                (config_.residual ? " bases and a residual" : "") + " but " +
                                 std::to_string(bases_.size()) + " networks were given");
   }
   for (std::size_t j = 0; j < bases_.size(); ++j) {
@@ -56,13 +57,36 @@ BasisSet::BasisSet(ModelConfig config, std::vector<MlpWeights> bases)
       in = out;
     }
   }
+  if (config_.residual) {
+    residual_ = std::move(bases_.back());
+    bases_.pop_back();
+  }
+}
+
+const MlpWeights& BasisSet::residual() const {
+  if (!has_residual()) throw std::logic_error("BasisSet::residual: this model has no residual network");
+  return residual_;
 }
 
 RowMatrixXf BasisSet::VectorField(int j, const RowMatrixXf& states, const RowMatrixXf& commands) const {
   RowMatrixXf input(states.rows(), ModelConfig::kInputDim);
   input.leftCols(kStateDim) = states;
   input.rightCols(kCommandDim) = commands;
-  return bases_[static_cast<std::size_t>(j)].Forward(input);
+  if (j == num_bases() && has_residual()) return residual_.Forward(input);
+  return bases_.at(static_cast<std::size_t>(j)).Forward(input);
+}
+
+StateBatch BasisSet::NetworkIncrement(const MlpWeights& network, const RowMatrixXf& s, const RowMatrixXf& u,
+                                      const Eigen::VectorXf& dt) const {
+  auto field = [&](const RowMatrixXf& x) {
+    RowMatrixXf input(x.rows(), ModelConfig::kInputDim);
+    input.leftCols(kStateDim) = x;
+    input.rightCols(kCommandDim) = u;
+    return network.Forward(input);
+  };
+  const RowMatrixXf increment =
+      config_.integrator == Integrator::kEuler ? EulerIncrement(s, dt, field) : Rk4Increment(s, dt, field);
+  return increment.cast<double>();
 }
 
 std::vector<StateBatch> BasisSet::Increments(const ModelBatch& batch) const {
@@ -74,13 +98,28 @@ std::vector<StateBatch> BasisSet::Increments(const ModelBatch& batch) const {
   const Eigen::VectorXf dt = batch.dt.cast<float>();
   std::vector<StateBatch> out;
   out.reserve(bases_.size());
-  for (int j = 0; j < num_bases(); ++j) {
-    auto field = [&](const RowMatrixXf& x) { return VectorField(j, x, u); };
-    const RowMatrixXf increment = config_.integrator == Integrator::kEuler ? EulerIncrement(s, dt, field)
-                                                                            : Rk4Increment(s, dt, field);
-    out.push_back(increment.cast<double>());
-  }
+  for (const auto& network : bases_) out.push_back(NetworkIncrement(network, s, u, dt));
   return out;
+}
+
+StateBatch BasisSet::ResidualIncrement(const ModelBatch& batch) const {
+  ValidateBatch(batch);
+  if (!has_residual()) return StateBatch::Zero(batch.states.rows(), kStateDim);
+  RowMatrixXf s = batch.states.cast<float>();
+  s.leftCols(3).setZero();
+  return NetworkIncrement(residual_, s, batch.commands.cast<float>(), batch.dt.cast<float>());
+}
+
+BasisSet ResidualAsBasis(const BasisSet& bases) {
+  if (!bases.has_residual()) return bases;
+  ModelConfig config = bases.config();
+  config.residual = false;
+  config.num_bases = bases.num_bases() + 1;
+  std::vector<MlpWeights> networks;
+  networks.reserve(static_cast<std::size_t>(config.num_bases));
+  networks.push_back(bases.residual());
+  networks.insert(networks.end(), bases.bases().begin(), bases.bases().end());
+  return BasisSet(std::move(config), std::move(networks));
 }
 
 }  // namespace terrafe::models

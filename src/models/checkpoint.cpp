@@ -132,7 +132,7 @@ void CheckCompatible(const CheckpointManifest& manifest, const ModelConfig& expe
     for (std::size_t i = 0; i < h.size(); ++i) s += (i ? "," : "") + std::to_string(h[i]);
     return s + "]";
   };
-  note("kind", ToString(got.kind), ToString(expected.kind));
+  note("kind", ModelName(got), ModelName(expected));
   note("k", std::to_string(got.num_bases), std::to_string(expected.num_bases));
   note("hidden", widths(got.hidden), widths(expected.hidden));
   note("activation", ToString(got.activation), ToString(expected.activation));

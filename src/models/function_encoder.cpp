@@ -44,6 +44,24 @@ StateBatch Combine(const std::vector<StateBatch>& increments, const Eigen::Vecto
   return out;
 }
 
+BasisEvaluation EvaluateBases(const BasisSet& bases, const ModelBatch& batch) {
+  BasisEvaluation out;
+  out.increments = bases.Increments(batch);
+  out.residual = bases.ResidualIncrement(batch);
+  return out;
+}
+
+CoefficientSystem BuildCoefficientSystem(const BasisEvaluation& evaluation, const StateBatch& targets) {
+  if (evaluation.residual.rows() != targets.rows()) {
+    throw std::invalid_argument("coefficient fit: residual/target row counts differ");
+  }
+  return BuildCoefficientSystem(evaluation.increments, targets - evaluation.residual);
+}
+
+StateBatch Combine(const BasisEvaluation& evaluation, const Eigen::VectorXd& coefficients) {
+  return evaluation.residual + Combine(evaluation.increments, coefficients);
+}
+
 FunctionEncoder::FunctionEncoder(BasisSet bases)
     : bases_(std::move(bases)), coefficients_(Eigen::VectorXd::Zero(bases_.num_bases())) {
   if (bases_.config().kind != ModelKind::kFunctionEncoder) {
@@ -62,13 +80,13 @@ void FunctionEncoder::SetCoefficients(const Eigen::VectorXd& coefficients) {
 }
 
 Eigen::VectorXd FunctionEncoder::FitCoefficients(const ModelBatch& examples, const StateBatch& targets) {
-  const auto system = BuildCoefficientSystem(bases_.Increments(examples), targets);
+  const auto system = BuildCoefficientSystem(EvaluateBases(bases_, examples), targets);
   coefficients_ = SolveRidge(system, bases_.config().ridge_lambda);
   return coefficients_;
 }
 
 StateBatch FunctionEncoder::DoPredict(const ModelBatch& batch) const {
-  return Combine(bases_.Increments(batch), coefficients_);
+  return Combine(EvaluateBases(bases_, batch), coefficients_);
 }
 
 NeuralOde::NeuralOde(BasisSet network) : network_(std::move(network)) {

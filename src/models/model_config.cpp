@@ -31,6 +31,8 @@ bool ModelConfig::IsValid(std::string* error) const {
     check.Require(hidden[i] >= 1 && hidden[i] <= kMaxWidth, "hidden[" + std::to_string(i) + "]", hidden[i],
                   "must be in [1, " + std::to_string(kMaxWidth) + "]");
   }
+  check.Require(!residual || kind == ModelKind::kFunctionEncoder, "residual", residual,
+                "is for a function encoder (fe-res), not a neural ODE");
   check.Require(ridge_lambda >= 0.0 && ridge_lambda < 1e6, "ridge_lambda", ridge_lambda, "must be in [0, 1e6)");
   return check.Finish(error);
 }
@@ -47,6 +49,10 @@ long ModelConfig::ParametersPerBasis() const {
 }
 
 std::string ToString(ModelKind kind) { return kind == ModelKind::kNeuralOde ? "node" : "fe"; }
+
+std::string ModelName(const ModelConfig& config) {
+  return config.residual ? "fe-res" : ToString(config.kind);
+}
 
 std::string ToString(Activation activation) {
   switch (activation) {
@@ -85,6 +91,7 @@ void to_json(nlohmann::json& j, const ModelConfig& config) {
                      {"activation", ToString(config.activation)},
                      {"integrator", ToString(config.integrator)},
                      {"ridge_lambda", config.ridge_lambda}};
+  if (config.residual) j["residual"] = true;
 }
 
 namespace {
@@ -136,6 +143,9 @@ void from_json(const nlohmann::json& j, ModelConfig& config) {
     } else if (key == "ridge_lambda") {
       if (!value.is_number()) throw std::invalid_argument("field 'ridge_lambda' = " + value.dump() + ": must be a number");
       config.ridge_lambda = value.get<double>();
+    } else if (key == "residual") {
+      if (!value.is_boolean()) throw std::invalid_argument("field 'residual' = " + value.dump() + ": must be true or false");
+      config.residual = value.get<bool>();
     } else {
       throw std::invalid_argument("unknown model config field '" + key + "'");
     }

@@ -24,7 +24,7 @@ ModelPrior MeanTerrainPrior(const BasisSet& bases, const std::vector<TerrainTran
     } else {
       chosen.assign(terrain.transitions.begin(), terrain.transitions.end());
     }
-    const auto system = BuildCoefficientSystem(bases.Increments(ToModelBatch(chosen)), TargetBatch(chosen));
+    const auto system = BuildCoefficientSystem(EvaluateBases(bases, ToModelBatch(chosen)), TargetBatch(chosen));
     sum += SolveRidge(system, bases.config().ridge_lambda);
     prior.scenes.push_back(terrain.scene);
   }

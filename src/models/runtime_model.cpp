@@ -102,7 +102,7 @@ std::string ReadRegularFileExactly(const fs::path& path, long expected) {
 // Decodes the flat weights (layout: runtime_model.h), rejecting non-finite values.
 std::vector<MlpWeights> DecodeWeights(const ModelConfig& config, const std::string& bytes, const fs::path& path) {
   const auto widths = LayerWidths(config);
-  std::vector<MlpWeights> bases(static_cast<std::size_t>(config.num_bases));
+  std::vector<MlpWeights> bases(static_cast<std::size_t>(config.NumNetworks()));
   std::size_t offset = 0;
   auto next = [&](std::size_t j, std::size_t l, const char* what, long row, long col) {
     const float value = ReadFloat(bytes.data() + offset);
@@ -320,8 +320,11 @@ void WriteRuntimeModel(const fs::path& dir, const BasisSet& bases, long step, co
   }
   std::string bytes;
   bytes.reserve(static_cast<std::size_t>(ExpectedWeightsBytes(config)));
-  for (std::size_t j = 0; j < bases.bases().size(); ++j) {
-    const auto& layers = bases.bases()[j].layers;
+  std::vector<const MlpWeights*> networks;
+  for (const auto& basis : bases.bases()) networks.push_back(&basis);
+  if (bases.has_residual()) networks.push_back(&bases.residual());  // FE + Res: the residual last
+  for (std::size_t j = 0; j < networks.size(); ++j) {
+    const auto& layers = networks[j]->layers;
     for (std::size_t l = 0; l < layers.size(); ++l) {
       const auto& layer = layers[l];
       for (long r = 0; r < layer.weight.rows(); ++r) {

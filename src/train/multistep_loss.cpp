@@ -69,10 +69,13 @@ torch::Tensor MultiStepLoss(const models::torch_impl::BasisNetwork& network, con
     }
     const auto step = flat_steps.select(1, k);  // [n, 9]
     const auto s = torch::cat({zeros3, torch::stack({vx, vy, wz}, 1)}, 1);
-    const auto g = network->Increments(s, step.slice(1, 0, 2), step.select(1, 2));  // [k, n, 6]
+    const auto all = network->Increments(s, step.slice(1, 0, 2), step.select(1, 2));  // [k (+1), n, 6]
+    const auto split = models::torch_impl::SplitResidual(all, network->config());
+    const auto& g = split.bases;
     torch::Tensor dx;
     if (alpha.defined()) {
       dx = torch::einsum("fj,jfwd->fwd", {alpha, g.reshape({g.size(0), f, w, kStateDim})}).reshape({n, kStateDim});
+      if (split.residual.defined()) dx = dx + split.residual;  // FE + Res
     } else {
       dx = g[0];
     }

@@ -105,15 +105,21 @@ StepTimes TimeTrainingSteps(const TrainerOptions& options, int repetitions, int 
   const long n = options.model.kind == models::ModelKind::kFunctionEncoder ? options.example_points : 0;
   for (int r = 0; r <= repetitions; ++r) Timed(r > 0, times, [&] {
     const auto flat = batch.reshape({static_cast<long>(b) * points, kPackedColumns});
-    const auto g = network->Increments(flat.slice(1, 0, 6), flat.slice(1, 6, 8), flat.slice(1, 8, 9).reshape({-1}))
-                       .reshape({options.model.num_bases, b, points, kStateDim});
+    const auto split = models::torch_impl::SplitResidual(
+        network->Increments(flat.slice(1, 0, 6), flat.slice(1, 6, 8), flat.slice(1, 8, 9).reshape({-1}))
+            .reshape({options.model.NumNetworks(), b, points, kStateDim}),
+        options.model);
+    const auto& g = split.bases;
     const auto dx = batch.slice(2, 9, 15);
     torch::Tensor loss;
     if (n > 0) {
-      const auto alpha =
-          models::torch_impl::FitCoefficients(g.slice(2, 0, n), dx.slice(1, 0, n), options.model.ridge_lambda);
-      loss = OneStepLoss(models::torch_impl::CombineBases(alpha, g.slice(2, n, points)), dx.slice(1, n, points),
-                         options.loss);
+      const auto& r = split.residual;
+      const auto alpha = models::torch_impl::FitCoefficients(
+          g.slice(2, 0, n), models::torch_impl::FitTargets(dx.slice(1, 0, n), r.defined() ? r.slice(1, 0, n) : r),
+          options.model.ridge_lambda);
+      auto prediction = models::torch_impl::CombineBases(alpha, g.slice(2, n, points));
+      if (r.defined()) prediction = prediction + r.slice(1, n, points);
+      loss = OneStepLoss(prediction, dx.slice(1, n, points), options.loss);
     } else {
       loss = OneStepLoss(g[0], dx, options.loss);
     }

@@ -37,7 +37,7 @@ std::vector<int> LayerWidths(const ModelConfig& config) {
 BasisNetworkImpl::BasisNetworkImpl(const ModelConfig& config) : config_(config) {
   Validate(config_);
   const auto widths = LayerWidths(config_);
-  const int k = config_.num_bases;
+  const int k = config_.NumNetworks();
   for (std::size_t l = 0; l + 1 < widths.size(); ++l) {
     // nn.Linear's default initialisation, U(-1/sqrt(in), 1/sqrt(in)), for each basis.
     const double bound = 1.0 / std::sqrt(static_cast<double>(widths[l]));
@@ -65,7 +65,7 @@ torch::Tensor BasisNetworkImpl::VectorField(const torch::Tensor& input) const {
 torch::Tensor BasisNetworkImpl::Increments(const torch::Tensor& s, const torch::Tensor& u,
                                            const torch::Tensor& dt) const {
   const auto n = s.size(0);
-  const auto k = static_cast<long>(config_.num_bases);
+  const auto k = static_cast<long>(config_.NumNetworks());
   // Pose invariance: the networks see [0, 0, 0, vx, vy, wz].
   const auto s0 = torch::cat({torch::zeros({n, 3}, s.options()), s.slice(1, 3, 6)}, 1);
   const auto x0 = s0.unsqueeze(0).expand({k, n, kStateDim});
@@ -78,6 +78,15 @@ torch::Tensor BasisNetworkImpl::Increments(const torch::Tensor& s, const torch::
   const auto k3 = field(x0 + 0.5 * step * k2);
   const auto k4 = field(x0 + step * k3);
   return step / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+}
+
+SplitIncrements SplitResidual(const torch::Tensor& g, const ModelConfig& config) {
+  if (!config.residual) return {g, torch::Tensor()};
+  return {g.slice(0, 0, config.num_bases), g[config.num_bases]};
+}
+
+torch::Tensor FitTargets(const torch::Tensor& dx, const torch::Tensor& residual) {
+  return residual.defined() ? dx - residual : dx;
 }
 
 torch::Tensor FitCoefficients(const torch::Tensor& g, const torch::Tensor& dx, double lambda) {
@@ -100,8 +109,8 @@ torch::Tensor CombineBases(const torch::Tensor& alpha, const torch::Tensor& g) {
 BasisSet Export(const BasisNetwork& network) {
   torch::NoGradGuard no_grad;
   const auto& config = network->config();
-  std::vector<MlpWeights> bases(static_cast<std::size_t>(config.num_bases));
-  for (int j = 0; j < config.num_bases; ++j) {
+  std::vector<MlpWeights> bases(static_cast<std::size_t>(config.NumNetworks()));  // FE + Res: the residual last
+  for (int j = 0; j < config.NumNetworks(); ++j) {
     bases[static_cast<std::size_t>(j)].activation = config.activation;
     for (std::size_t l = 0; l < network->weights.size(); ++l) {
       // torch stores [in, out] for x @ W; the exported layer is [out, in].
@@ -119,8 +128,8 @@ BasisSet Export(const BasisNetwork& network) {
 void Import(const BasisSet& bases, BasisNetwork& network) {
   torch::NoGradGuard no_grad;
   if (!(bases.config() == network->config())) throw std::invalid_argument("Import: configurations differ");
-  for (int j = 0; j < bases.num_bases(); ++j) {
-    const auto& mlp = bases.bases()[static_cast<std::size_t>(j)];
+  for (int j = 0; j < bases.config().NumNetworks(); ++j) {
+    const auto& mlp = j < bases.num_bases() ? bases.bases()[static_cast<std::size_t>(j)] : bases.residual();
     for (std::size_t l = 0; l < network->weights.size(); ++l) {
       const auto& layer = mlp.layers[l];
       auto w = torch::from_blob(const_cast<float*>(layer.weight.data()), {layer.weight.rows(), layer.weight.cols()});

@@ -15,7 +15,8 @@
 namespace terrafe::models::torch_impl {
 
 // k MLP vector fields evaluated together as batched matmuls. Parameters:
-// weight_l [k, in_l, out_l] and bias_l [k, 1, out_l] for every layer l.
+// weight_l [k, in_l, out_l] and bias_l [k, 1, out_l] for every layer l. An FE + Res
+// (config.residual) holds k + 1 networks, the residual last (index k), in the same tensors.
 class BasisNetworkImpl : public torch::nn::Module {
  public:
   explicit BasisNetworkImpl(const ModelConfig& config);
@@ -26,8 +27,8 @@ class BasisNetworkImpl : public torch::nn::Module {
   // [k, N, 8] -> [k, N, 6].
   torch::Tensor VectorField(const torch::Tensor& input) const;
 
-  // One integrator step of every basis: s [N, 6] (pose columns are zeroed),
-  // u [N, 2], dt [N] -> increments G [k, N, 6].
+  // One integrator step of every network: s [N, 6] (pose columns are zeroed),
+  // u [N, 2], dt [N] -> increments G [k (+1 residual), N, 6].
   torch::Tensor Increments(const torch::Tensor& s, const torch::Tensor& u, const torch::Tensor& dt) const;
 
   // bf16 matmuls (AMX on this CPU) with fp32 weights, activations stored fp32.
@@ -41,6 +42,16 @@ class BasisNetworkImpl : public torch::nn::Module {
   bool bf16_matmuls_ = false;
 };
 TORCH_MODULE(BasisNetwork);
+
+// Splits Increments()' output (reshaped to [k (+1), ...]) into the k bases and the FE + Res
+// residual (undefined for a plain FE or a NODE).
+struct SplitIncrements {
+  torch::Tensor bases;     // [k, ...]
+  torch::Tensor residual;  // [...] or undefined
+};
+SplitIncrements SplitResidual(const torch::Tensor& g, const ModelConfig& config);
+// dx − residual (dx when residual is undefined): what α is fitted on.
+torch::Tensor FitTargets(const torch::Tensor& dx, const torch::Tensor& residual);
 
 // Differentiable ridge least squares, batched over B functions:
 // g [k, B, n, 6], dx [B, n, 6] -> α [B, k].

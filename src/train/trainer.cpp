@@ -83,6 +83,9 @@ bool TrainerOptions::IsValid(std::string* error) const {
   }
   check.Require(any_weight, "loss.component_weights", "[0, ...]", "needs at least one weight > 0");
   if (engine == TrainEngine::kNative) {
+    check.Require(!model.residual, "engine", "native",
+                  "the native engine (--engine native) does not train FE + Res (--model fe-res, model.residual); "
+                  "use --engine libtorch");
     check.Require(loss.horizon_steps == 1, "loss.horizon_steps", loss.horizon_steps,
                   "the native engine (engine: native) has only the one-step loss (1); use engine: libtorch");
     check.Require(!bf16_matmuls, "bf16_matmuls", bf16_matmuls,
@@ -638,7 +641,7 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
   auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(); };
   std::unique_ptr<ProgressBar> progress;
   if (run.show_progress) {
-    progress = std::make_unique<ProgressBar>("train " + models::ToString(options.model.kind), options.steps);
+    progress = std::make_unique<ProgressBar>("train " + models::ModelName(options.model), options.steps);
     progress->Update(start_step);
   }
   double loss_value = 0.0, loss_sum = 0.0;
@@ -651,7 +654,7 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
     std::set<std::string> names;
     for (const auto scene : function_scenes) names.insert(scenes[scene].scene);
     std::string text = "training step " + std::to_string(done) + " of " + std::to_string(options.steps) + " (" +
-                       models::ToString(options.model.kind) + ", batch from terrain" + (names.size() > 1 ? "s" : "");
+                       models::ModelName(options.model) + ", batch from terrain" + (names.size() > 1 ? "s" : "");
     for (const auto& name : names) text += (name == *names.begin() ? " " : ", ") + name;
     return text + ")";
   };
@@ -682,10 +685,15 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
         if (is_fe) {
           const auto examples = torch::stack(example_parts);  // [B, n, 15]
           const auto flat = examples.reshape({b * num_examples, 15});
-          example_g = network->Increments(flat.slice(1, 0, 6), flat.slice(1, 6, 8), flat.slice(1, 8, 9).reshape({-1}))
-                          .reshape({options.model.num_bases, b, num_examples, kStateDim});
+          const auto split = models::torch_impl::SplitResidual(
+              network->Increments(flat.slice(1, 0, 6), flat.slice(1, 6, 8), flat.slice(1, 8, 9).reshape({-1}))
+                  .reshape({options.model.NumNetworks(), b, num_examples, kStateDim}),
+              options.model);
+          example_g = split.bases;
           try {
-            alpha = models::torch_impl::FitCoefficients(example_g, examples.slice(2, 9, 15), options.model.ridge_lambda);
+            alpha = models::torch_impl::FitCoefficients(
+                example_g, models::torch_impl::FitTargets(examples.slice(2, 9, 15), split.residual),
+                options.model.ridge_lambda);
           } catch (const c10::Error& e) {
             throw TrainingError(where(done) + ": the ridge solve for the coefficients failed (" + TorchMessage(e) +
                                 "): " + DiagnoseGram(example_g, function_scenes, scenes) + kHint);
@@ -726,20 +734,29 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
       }
       const auto batch = torch::stack(parts);  // [B, points, 15]
       const auto flat = batch.reshape({b * points, 15});
-      const auto g = network->Increments(flat.slice(1, 0, 6), flat.slice(1, 6, 8), flat.slice(1, 8, 9).reshape({-1}))
-                         .reshape({options.model.num_bases, b, points, kStateDim});
+      const auto split = models::torch_impl::SplitResidual(
+          network->Increments(flat.slice(1, 0, 6), flat.slice(1, 6, 8), flat.slice(1, 8, 9).reshape({-1}))
+              .reshape({options.model.NumNetworks(), b, points, kStateDim}),
+          options.model);
+      const auto& g = split.bases;
+      // FE + Res: the residual is trained jointly, α fitted on dx − g_res, predictions g_res + Σ α G.
+      const auto& g_res = split.residual;
       const auto dx = batch.slice(2, 9, 15);
       if (is_fe) {
         const auto example_g = g.slice(2, 0, num_examples);
         torch::Tensor alpha;
         try {
-          alpha = models::torch_impl::FitCoefficients(example_g, dx.slice(1, 0, num_examples),
-                                                      options.model.ridge_lambda);
+          alpha = models::torch_impl::FitCoefficients(
+              example_g,
+              models::torch_impl::FitTargets(dx.slice(1, 0, num_examples),
+                                             g_res.defined() ? g_res.slice(1, 0, num_examples) : torch::Tensor()),
+              options.model.ridge_lambda);
         } catch (const c10::Error& e) {
           throw TrainingError(where(done) + ": the ridge solve for the coefficients failed (" + TorchMessage(e) +
                               "): " + DiagnoseGram(example_g, function_scenes, scenes) + kHint);
         }
-        const auto prediction = models::torch_impl::CombineBases(alpha, g.slice(2, num_examples, points));
+        auto prediction = models::torch_impl::CombineBases(alpha, g.slice(2, num_examples, points));
+        if (g_res.defined()) prediction = prediction + g_res.slice(1, num_examples, points);
         loss = OneStepLoss(prediction, dx.slice(1, num_examples, points), options.loss);
         loss_value = loss.item<double>();
         if (!std::isfinite(loss_value)) {

@@ -18,7 +18,7 @@ inline models::BasisSet RandomBasisSet(const models::ModelConfig& config, std::u
                                        float out_scale = 0.3f) {
   Rng rng(seed);
   std::vector<models::MlpWeights> nets;
-  for (int j = 0; j < config.num_bases; ++j) {
+  for (int j = 0; j < config.NumNetworks(); ++j) {
     models::MlpWeights mlp;
     mlp.activation = config.activation;
     int in = models::ModelConfig::kInputDim;

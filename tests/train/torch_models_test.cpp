@@ -9,6 +9,7 @@
 
 #include <caffe2/serialize/inline_container.h>
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include "terrafe/core/file_io.h"
 #include "terrafe/models/function_encoder.h"
@@ -102,6 +103,71 @@ TEST(TorchModels, GradientThroughLeastSquaresMatchesFiniteDifferences) {
     ++checked;
   }
   EXPECT_EQ(checked, 5);
+}
+
+// FE + Res: the LibTorch prediction (α fitted on dx − g_res, then g_res + Σ α G) equals the
+// exported runtime's to fp32 rounding; the checkpoint round-trips the residual.
+TEST(TorchModels, FeResPredictionMatchesTheExportedRuntimeAndRoundTrips) {
+  torch::manual_seed(11);
+  ModelConfig config = SmallFe(3);
+  config.residual = true;
+  BasisNetwork net(config);
+  EXPECT_EQ(net->weights[0].size(0), 4);  // k bases + the residual, in the same tensors
+  const BasisSet exported = torch_impl::Export(net);
+  ASSERT_TRUE(exported.has_residual());
+  EXPECT_EQ(exported.num_bases(), 3);
+  Rng rng(12);
+  const ModelBatch ex = testing::RandomBatch(rng, 60), qu = testing::RandomBatch(rng, 40);
+  StateBatch target(60, kStateDim);
+  for (int i = 0; i < 60; ++i) {
+    for (int c = 0; c < kStateDim; ++c) target(i, c) = 0.1 * std::sin(0.7 * i + c) + 0.05 * ex.states(i, kVx);
+  }
+  auto tensors = [](const ModelBatch& b) {
+    return std::make_tuple(ToTensor(b.states).to(torch::kFloat32), ToTensor(b.commands).to(torch::kFloat32),
+                           torch::from_blob(const_cast<double*>(b.dt.data()), {b.rows()}, torch::kFloat64)
+                               .to(torch::kFloat32));
+  };
+  torch::NoGradGuard no_grad;
+  auto [se, ue, dte] = tensors(ex);
+  auto [sq, uq, dtq] = tensors(qu);
+  const auto ge = torch_impl::SplitResidual(net->Increments(se, ue, dte).unsqueeze(1), config);
+  const auto gq = torch_impl::SplitResidual(net->Increments(sq, uq, dtq).unsqueeze(1), config);
+  const auto alpha = torch_impl::FitCoefficients(
+      ge.bases, torch_impl::FitTargets(ToTensor(target).to(torch::kFloat32).unsqueeze(0), ge.residual), 1e-3);
+  const auto theirs_t = (torch_impl::CombineBases(alpha, gq.bases) + gq.residual)[0].to(torch::kFloat64).contiguous();
+  const Eigen::Map<const StateBatch> theirs(theirs_t.data_ptr<double>(), 40, kStateDim);
+  FunctionEncoder fe(exported);
+  const Eigen::VectorXd ours_alpha = fe.FitCoefficients(ex, target);
+  const StateBatch ours = fe.Predict(qu);
+  const auto alpha_d = alpha[0].to(torch::kFloat64).contiguous();
+  const Eigen::Map<const Eigen::VectorXd> theirs_alpha(alpha_d.data_ptr<double>(), 3);
+  EXPECT_LT((ours_alpha - theirs_alpha).norm(), 1e-4 * std::max(1.0, ours_alpha.norm()));
+  EXPECT_LT((ours - theirs).norm(), 1e-5 * theirs.norm());
+  // The residual really contributes: without it the prediction is elsewhere.
+  EXPECT_GT((ours - Combine(exported.Increments(qu), ours_alpha)).norm(), 1e-3 * theirs.norm());
+
+  // Checkpoint round trip: the residual network and the flag come back bit for bit.
+  const fs::path dir = terrafe::testing::TempRoot() / "terrafe_ckpt_feres";
+  fs::remove_all(dir);
+  CheckpointManifest manifest;
+  manifest.step = 5;
+  manifest.data_fingerprint = "x";
+  torch_impl::SaveCheckpoint(dir, net, manifest);
+  const LoadedModel loaded = train::LoadCheckpoint(dir);
+  EXPECT_TRUE(loaded.manifest.model.residual);
+  EXPECT_EQ(loaded.bases.ResidualIncrement(qu), exported.ResidualIncrement(qu));
+  const auto g_loaded = loaded.bases.Increments(qu), g_exported = exported.Increments(qu);
+  for (std::size_t j = 0; j < g_loaded.size(); ++j) EXPECT_EQ(g_loaded[j], g_exported[j]) << j;
+  // Import is Export's inverse, the residual included.
+  torch::manual_seed(13);
+  BasisNetwork other(config);
+  torch_impl::Import(exported, other);
+  for (std::size_t l = 0; l < other->weights.size(); ++l) EXPECT_TRUE(torch::equal(other->weights[l], net->weights[l]));
+  // A plain FE checkpoint's manifest has no residual field.
+  BasisNetwork plain(SmallFe(3));
+  torch_impl::SaveCheckpoint(dir / "plain", plain, manifest);
+  EXPECT_FALSE(nlohmann::json::parse(ReadFile(dir / "plain" / "manifest.json"))["model"].contains("residual"));
+  fs::remove_all(dir);
 }
 
 class CheckpointTest : public ::testing::Test {

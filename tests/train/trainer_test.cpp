@@ -251,6 +251,53 @@ std::string MessageOf(const std::function<void()>& run) {
   return "";
 }
 
+TEST_F(TrainerTest, FeResTrainingLowersHeldOutLossAndExportsItsResidual) {
+  auto options = TinyOptions(models::ModelKind::kFunctionEncoder);
+  options.model.residual = true;
+  options.steps = 150;
+  const double initial = InitialMse(options);
+  const auto summary = Train(options, scenes_, eval_, out_ / "feres", false);
+  const double final_mse = summary.final_mse.at(0).second;
+  std::cout << "fe-res held-out 1-step MSE: initial " << initial << ", after training " << final_mse << "\n";
+  EXPECT_LT(final_mse, initial / 5.0);
+  // Checkpoint and runtime model carry the residual; both predict the same (bit for bit).
+  const models::LoadedModel loaded = train::LoadCheckpoint(out_ / "feres");
+  EXPECT_TRUE(loaded.manifest.model.residual);
+  const models::RuntimeModel runtime = models::LoadModel(out_ / "feres");
+  EXPECT_EQ(runtime.manifest.model, options.model);
+  ASSERT_TRUE(runtime.bases.has_residual());
+  const auto batch = ToModelBatch(scenes_[2].test);
+  EXPECT_EQ(runtime.bases.ResidualIncrement(batch), loaded.bases.ResidualIncrement(batch));
+  EXPECT_EQ(models::MakeDynamicsModel(runtime)->kind(), "fe-res");
+  EXPECT_EQ(runtime.manifest.prior.alpha.size(), 4u);
+  // train_config.json records it; a plain FE's does not mention it.
+  const auto config = nlohmann::json::parse(ReadFile(out_ / "feres" / "train_config.json"));
+  EXPECT_EQ(config["model"]["residual"], true);
+  // Resuming as a plain FE is refused, naming the kinds.
+  auto plain = options;
+  plain.model.residual = false;
+  plain.steps = 160;
+  const std::string message = MessageOf([&] { Train(plain, scenes_, eval_, out_ / "feres", false); });
+  EXPECT_NE(message.find("kind: checkpoint fe-res, expected fe"), std::string::npos) << message;
+}
+
+TEST_F(TrainerTest, FeResIsRefusedByTheNativeEngineAndOnANeuralOde) {
+  auto options = TinyOptions(models::ModelKind::kFunctionEncoder);
+  options.model.residual = true;
+  options.engine = TrainEngine::kNative;
+  std::string error;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("--engine native"), std::string::npos) << error;
+  EXPECT_NE(error.find("fe-res"), std::string::npos) << error;
+  auto node = TinyOptions(models::ModelKind::kNeuralOde);
+  node.model.residual = true;
+  EXPECT_FALSE(node.IsValid(&error));
+  EXPECT_NE(error.find("residual"), std::string::npos) << error;
+  EXPECT_THROW(Train(node, scenes_, eval_, out_ / "node", false), OptionsError);
+  EXPECT_FALSE(fs::exists(out_ / "node"));
+}
+
+
 TEST_F(TrainerTest, NonFiniteDataIsRefusedBeforeAnyStepNamingTheTransition) {
   auto scenes = scenes_;
   scenes[1].train[17].command[0] = 1e300;  // finite in double, +inf in float32

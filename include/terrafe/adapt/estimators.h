@@ -52,9 +52,10 @@
 
 namespace terrafe::adapt {
 
-// G (6 × k) of one (x, u, dt): each basis's model-frame increment.
+// G (6 × k) of one (x, u, dt): each basis's model-frame increment; with `residual`, also
+// the FE + Res residual increment g_res (zero for a plain FE).
 BasisMatrix EvaluateBases(const models::BasisSet& bases, const StateArray& state, const CommandArray& command,
-                          double dt);
+                          double dt, Vector6d* residual = nullptr);
 
 // Shared by the FE-based methods: G of the last (x, u, dt) asked for, so that
 // Predict-then-Update of one transition evaluates the bases once.
@@ -63,6 +64,9 @@ class BasisCache {
   explicit BasisCache(std::shared_ptr<const models::BasisSet> bases);
   const models::BasisSet& bases() const { return *bases_; }
   const BasisMatrix& Get(const StateArray& state, const CommandArray& command, double dt) const;
+  // g_res of the same (x, u, dt) (zero for a plain FE): the FE-based methods fit α on
+  // dx − g_res and predict g_res + G α.
+  const Vector6d& Residual(const StateArray& state, const CommandArray& command, double dt) const;
 
  private:
   std::shared_ptr<const models::BasisSet> bases_;
@@ -71,6 +75,7 @@ class BasisCache {
   mutable CommandArray command_{};
   mutable double dt_ = 0.0;
   mutable BasisMatrix g_;
+  mutable Vector6d r_ = Vector6d::Zero();
 };
 
 class FixedCoefficientsEstimator final : public OnlineEstimator {

@@ -55,7 +55,8 @@ const std::vector<std::string>& DefaultCompareMethods();
 // Throws terrafe::Error for an unknown name, listing the known ones.
 void CheckCompareMethods(const std::vector<std::string>& methods);
 // What a method needs: "fe" (FE bases), "node", "nf" (Euler-integrator FE bases, the
-// Neural-Fly-style features), "alpaca", "maml" or "" (nothing trained).
+// Neural-Fly-style features), "alpaca", "maml", "fe-res" (an FE + Res model: fe-res-rls,
+// RLS on dx − g_res) or "" (nothing trained).
 std::string CompareMethodNeeds(const std::string& method);
 
 struct CompareOptions {
@@ -92,6 +93,7 @@ struct CompareModels {
   std::shared_ptr<const models::BasisSet> fe, node, nf;
   std::shared_ptr<const models::AlpacaModel> alpaca;
   std::shared_ptr<const models::MamlModel> maml;
+  std::shared_ptr<const models::BasisSet> fe_res;  // FE + Res (fe-res-rls)
 };
 
 struct CompareRow {
@@ -163,6 +165,7 @@ std::string FormatCompareTables(const CompareResult& result);
 struct CompareCommand {
   std::vector<std::filesystem::path> fe, node, nf;  // one per seed; equal counts where given
   std::vector<std::filesystem::path> alpaca, maml;  // likewise
+  std::vector<std::filesystem::path> fe_res;        // likewise: FE + Res models (fe-res-rls)
   std::vector<std::filesystem::path> data, prior_data;
   std::vector<std::string> prior_scenes;
   std::string initial_scene;

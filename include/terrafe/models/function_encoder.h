@@ -31,11 +31,24 @@ Eigen::VectorXd SolveRidge(const CoefficientSystem& system, double lambda);
 // Σ_j α_j G_j.
 StateBatch Combine(const std::vector<StateBatch>& increments, const Eigen::VectorXd& coefficients);
 
+// The one place that turns a batch into what the coefficient fits need: the k basis
+// increments G_j and the residual g_res (zeros for a plain FE), so that every fit solves
+// on targets − residual and every prediction is residual + Σ α_j G_j (FE + Res).
+struct BasisEvaluation {
+  std::vector<StateBatch> increments;  // k × [n, 6]
+  StateBatch residual;                 // [n, 6]
+};
+BasisEvaluation EvaluateBases(const BasisSet& bases, const ModelBatch& batch);
+// Ridge fit of α on targets − residual (FE + Res) or on the targets (FE).
+CoefficientSystem BuildCoefficientSystem(const BasisEvaluation& evaluation, const StateBatch& targets);
+// residual + Σ_j α_j G_j.
+StateBatch Combine(const BasisEvaluation& evaluation, const Eigen::VectorXd& coefficients);
+
 class FunctionEncoder final : public DynamicsModel {
  public:
   explicit FunctionEncoder(BasisSet bases);
 
-  std::string kind() const override { return "fe"; }
+  std::string kind() const override { return ModelName(bases_.config()); }  // "fe" or "fe-res"
   const BasisSet& bases() const { return bases_; }
   int num_bases() const { return bases_.num_bases(); }
 

@@ -20,6 +20,11 @@ struct ModelConfig {
   Activation activation = Activation::kRelu;
   Integrator integrator = Integrator::kRk4;
   double ridge_lambda = 1e-3;       // λ of (G + λI) α = F, raw units
+  // FE + Res (function encoder only): one more network, the residual g_res, integrated
+  // like a basis and added with coefficient 1: dx = g_res + Σ_j α_j G_j; α is fitted on
+  // dx − g_res. num_bases stays k (the fitted bases). Written to JSON only when true, so
+  // files and hashes of plain FEs are unchanged.
+  bool residual = false;
 
   static constexpr int kInputDim = 8;   // [s (6), u (2)]
   static constexpr int kOutputDim = 6;  // ds/dt
@@ -36,11 +41,15 @@ struct ModelConfig {
   bool IsValid(std::string* error) const;
   // Parameters per basis network and in total.
   long ParametersPerBasis() const;
-  long NumParameters() const { return ParametersPerBasis() * num_bases; }
+  long NumParameters() const { return ParametersPerBasis() * NumNetworks(); }
+  // Networks stored: the k bases, then the residual when there is one.
+  int NumNetworks() const { return num_bases + (residual ? 1 : 0); }
   bool operator==(const ModelConfig&) const = default;
 };
 
 std::string ToString(ModelKind kind);
+// "fe", "fe-res" or "node": the kind as the CLI names it.
+std::string ModelName(const ModelConfig& config);
 std::string ToString(Activation activation);
 std::string ToString(Integrator integrator);
 // Throw std::invalid_argument listing the accepted names.

@@ -19,6 +19,8 @@
 //   bias_l of basis j, [w_{l+1}];
 // i.e. exactly DenseLayer::weight (row-major) followed by DenseLayer::bias, so the file
 // is k * ModelConfig::ParametersPerBasis() floats (4 bytes each) and nothing else.
+// An FE + Res ("residual": true in "model", absent otherwise) stores its residual network
+// after the k bases, as network k (messages call it "basis k"): (k + 1) networks of floats.
 //
 // Loading checks, before anything is allocated: the format and version, every JSON field's
 // type and range (num_bases ≤ kMaxRuntimeBases, hidden widths ≤ kMaxRuntimeWidth, at most
