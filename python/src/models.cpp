@@ -154,8 +154,9 @@ void RegisterModels(py::module_& m) {
 
 Immutable; load it with terrafe.load_model. Engines, adapters and controllers built from it
 share its weights.)doc")
-      .def_property_readonly("kind", [](const Model& self) { return models::ToString(self.bases->config().kind); },
-                             "\"fe\" (function encoder) or \"node\" (neural ODE)")
+      .def_property_readonly("kind", [](const Model& self) { return models::ModelName(self.bases->config()); },
+                             "\"fe\" (function encoder), \"fe-res\" (FE + Res: a residual network plus the span) or "
+                             "\"node\" (neural ODE)")
       .def_property_readonly("num_bases", &Model::num_bases, "k, the number of basis functions (1 for a NODE)")
       .def_property_readonly("hidden", [](const Model& self) { return self.bases->config().hidden; },
                              "hidden layer widths of each basis MLP")
@@ -193,7 +194,8 @@ share its weights.)doc")
             models::StateBatch dx;
             {
               py::gil_scoped_release release;
-              dx = self.is_function_encoder() ? models::Combine(self.bases->Increments(batch), alpha)
+              // FE + Res: g_res + Σ α G.
+              dx = self.is_function_encoder() ? models::Combine(models::EvaluateBases(*self.bases, batch), alpha)
                                               : self.bases->Increments(batch)[0];
             }
             return FromStateBatch(dx);
