@@ -56,7 +56,10 @@ TrainEngine ParseTrainEngine(const std::string& name) {
 bool TrainerOptions::IsValid(std::string* error) const {
   OptionsChecker check("TrainerOptions");
   std::string model_error;
-  check.Require(model.IsValid(&model_error), "model", "{...}", model_error);
+  // Validated first: the rule is read as a view of model_error, which must be filled by then
+  // (argument evaluation order is unspecified).
+  const bool model_ok = model.IsValid(&model_error);
+  check.Require(model_ok, "model", "{...}", model_error);
   check.Require(steps >= 1, "steps", steps, "must be >= 1");
   check.Require(learning_rate > 0 && learning_rate < 1, "learning_rate", learning_rate, "must be in (0, 1)");
   check.Require(grad_clip_norm > 0, "grad_clip_norm", grad_clip_norm, "must be > 0");

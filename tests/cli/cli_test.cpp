@@ -203,10 +203,11 @@ TEST(CliCompare, UnknownMethodIsAUsageErrorAndAnEmptyDataFolderARuntimeError) {
   EXPECT_EQ(no_models.exit_code, 1) << no_models.output;
   EXPECT_NE(no_models.output.find("method 'fe-rls' needs --fe models"), std::string::npos) << no_models.output;
   EXPECT_FALSE(fs::exists(dir / "out"));
-  for (const std::string m : {"alpaca", "maml"}) {
+  for (const std::string m : {"alpaca", "maml", "fe-res-rls"}) {
     const auto meta = Terrafe({"compare", "--data", dir.string(), "--out", (dir / "out").string(), "--methods", m});
     EXPECT_EQ(meta.exit_code, 1) << meta.output;
-    EXPECT_NE(meta.output.find("method '" + m + "' needs --" + m + " models"), std::string::npos) << meta.output;
+    const std::string needs = m == "fe-res-rls" ? "fe-res" : m;
+    EXPECT_NE(meta.output.find("method '" + m + "' needs --" + needs + " models"), std::string::npos) << meta.output;
   }
   // A model folder of another kind given as --alpaca: a clear runtime error.
   fs::create_directories(dir / "fe" / "checkpoint");

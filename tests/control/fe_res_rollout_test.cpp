@@ -12,6 +12,7 @@
 #include "../models/test_networks.h"
 #include "terrafe/adapt/coefficient_estimator.h"
 #include "terrafe/adapt/estimators.h"
+#include "terrafe/adapt/rollout_fit.h"
 #include "terrafe/control/rollout_engine.h"
 #include "terrafe/control/rollout_models.h"
 #include "terrafe/core/body_frame.h"
@@ -197,6 +198,43 @@ TEST_F(FeResRolloutTest, EstimatorsFitOnTargetsMinusTheResidualAndPredictResidua
   const models::StateBatch r = bases_.ResidualIncrement(one);
   const auto z = zero.Predict(t.state, t.command, t.dt);
   for (int c = 0; c < 6; ++c) EXPECT_EQ(z.mean[c], r(0, c));
+}
+
+// A logged chain driven by the FE + Res itself: the rollout fit's cost is zero at the true α
+// only when the residual is rolled out too, and Gauss–Newton from elsewhere comes back to it.
+TEST_F(FeResRolloutTest, RolloutFitRollsOutTheResidualAndRecoversAlpha) {
+  std::vector<data::Transition> chain;
+  StateArray x = x0_;
+  for (int t = 0; t < 30; ++t) {
+    data::Transition tr;
+    tr.time = 0.1 * t;
+    tr.state = x;
+    tr.command = {controls_[static_cast<std::size_t>(t) * 2], controls_[static_cast<std::size_t>(t) * 2 + 1]};
+    tr.dt = 0.1;
+    models::ModelBatch b;
+    b.states.resize(1, 6);
+    b.commands.resize(1, 2);
+    b.dt = Eigen::VectorXd::Constant(1, 0.1);
+    const StateArray s = ModelFrameState(x);
+    for (int i = 0; i < 6; ++i) b.states(0, i) = s[i];
+    b.commands << tr.command[0], tr.command[1];
+    const auto dx = fe_.Predict(b);
+    for (int i = 0; i < 6; ++i) tr.delta[i] = dx(0, i);
+    x = ApplyBodyFrameDelta(x, tr.delta);
+    chain.push_back(tr);
+  }
+  const Eigen::Vector3d truth(alpha_[0], alpha_[1], alpha_[2]);
+  EXPECT_LT(adapt::RolloutCost(bases_, chain, truth, 10), 1e-20);
+  models::ModelConfig plain = FeResConfig();
+  plain.residual = false;
+  const models::BasisSet without(plain, std::vector<models::MlpWeights>(bases_.bases().begin(), bases_.bases().end()));
+  EXPECT_GT(adapt::RolloutCost(without, chain, truth, 10), 1e-4);
+  adapt::RolloutFitOptions options;
+  options.horizon_steps = 10;
+  options.iterations = 8;
+  const auto fit = adapt::FitRolloutCoefficients(bases_, chain, truth + Eigen::Vector3d(0.05, -0.04, 0.03), options);
+  EXPECT_LT(fit.final_cost, 1e-3 * fit.initial_cost);
+  EXPECT_LT((fit.coefficients - truth).norm(), 1e-3) << fit.coefficients.transpose();
 }
 
 }  // namespace
