@@ -7,7 +7,8 @@
 #
 #   bench/fe_res_kstep.sh [OUT]        (env: TERRAFE=<binary>, SEEDS="0 1 2", STEPS=100, THREADS=2)
 #
-# Reruns skip what is already there (collect, each training); kstep always reruns.
+# Then `terrafe compare` streams fe-rls, fe-res-rls and fe-window over the same models.
+# Reruns skip what is already there (collect, each training); kstep and compare always rerun.
 set -eu
 BIN=${TERRAFE:-build/apps/terrafe/terrafe}
 OUT=${1:-/tmp/terrafe_fe_res_kstep}
@@ -33,5 +34,12 @@ for from in preceding elsewhere; do
   # shellcheck disable=SC2086 # $models is a list of options
   "$BIN" kstep $models --data "$OUT/data" --examples-from "$from" --out "$OUT/kstep_$from" -q
 done
+# Streaming: RLS on dx − g_res (fe-res-rls) beside fe-rls and fe-window, the same models.
+fe=""; feres=""
+for seed in $SEEDS; do fe="$fe $OUT/models/fe-$seed"; feres="$feres $OUT/models/fe-res-$seed"; done
+D="$OUT/data"
+# shellcheck disable=SC2086
+"$BIN" compare --fe $fe --fe-res $feres --methods fe-rls,fe-res-rls,fe-window --data "$D/scene5" "$D/scene1" \
+  --prior-data "$D/scene0" "$D/scene2" "$D/scene3" "$D/scene4" "$D/scene6" "$D/scene7" --out "$OUT/compare" -q
 uptime >>"$OUT/load.txt"
-echo "tables: $OUT/kstep_preceding/kstep.md $OUT/kstep_elsewhere/kstep.md"
+echo "tables: $OUT/kstep_preceding/kstep.md $OUT/kstep_elsewhere/kstep.md $OUT/compare/ (compare.md)"

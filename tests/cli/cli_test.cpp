@@ -225,6 +225,12 @@ TEST(CliCompare, UnknownMethodIsAUsageErrorAndAnEmptyDataFolderARuntimeError) {
                                "--config", (dir / "maml.json").string()});
   EXPECT_EQ(config.exit_code, 2) << config.output;
   EXPECT_NE(config.output.find("unknown MAML trainer option 'outer_steps'"), std::string::npos) << config.output;
+  // train --model fe-res: the native engine is refused by name before anything is read or written.
+  const auto native = Terrafe({"train", "--model", "fe-res", "--engine", "native", "--data", dir.string(), "--out",
+                               (dir / "r").string()});
+  EXPECT_EQ(native.exit_code, 2) << native.output;
+  EXPECT_NE(native.output.find("--engine native"), std::string::npos) << native.output;
+  EXPECT_FALSE(fs::exists(dir / "r"));
   // A folder without runs.
   const auto empty = Terrafe({"compare", "--data", dir.string(), "--out", (dir / "out").string(), "--methods",
                               "zero-change"});

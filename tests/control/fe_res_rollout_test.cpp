@@ -224,7 +224,9 @@ TEST_F(FeResRolloutTest, RolloutFitRollsOutTheResidualAndRecoversAlpha) {
     chain.push_back(tr);
   }
   const Eigen::Vector3d truth(alpha_[0], alpha_[1], alpha_[2]);
-  EXPECT_LT(adapt::RolloutCost(bases_, chain, truth, 10), 1e-20);
+  // Rounding level: the order of the sum differs from FunctionEncoder's, and a last-bit change
+  // of a state can move its float cast by one ulp (≈ 1e-8 relative) at the next step.
+  EXPECT_LT(adapt::RolloutCost(bases_, chain, truth, 10), 1e-12);
   models::ModelConfig plain = FeResConfig();
   plain.residual = false;
   const models::BasisSet without(plain, std::vector<models::MlpWeights>(bases_.bases().begin(), bases_.bases().end()));
