@@ -213,7 +213,8 @@ Returns dx [n, 6] float64, the same numbers as models::FunctionEncoder::Predict.
           },
           py::arg("states"), py::arg("commands"), py::arg("dt"),
           R"doc(The basis increments as regression matrices G [n, 6, k] float64: G[i, :, j] = G_j(s_i, u_i, dt_i),
-so that dx_i = G[i] @ α. Inputs as predict. Feed them to RecursiveLs.update or batch_ridge.)doc")
+so that dx_i = G[i] @ α (an "fe-res" model: dx_i − g_res(s_i, u_i, dt_i) = G[i] @ α, the residual not
+included; fit_coefficients subtracts it). Inputs as predict. Feed them to RecursiveLs.update or batch_ridge.)doc")
       .def(
           "fit_coefficients",
           [](const Model& self, const CArray<double>& states, const CArray<double>& commands, const py::object& dt,
