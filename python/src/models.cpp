@@ -154,8 +154,9 @@ void RegisterModels(py::module_& m) {
 
 Immutable; load it with terrafe.load_model. Engines, adapters and controllers built from it
 share its weights.)doc")
-      .def_property_readonly("kind", [](const Model& self) { return models::ToString(self.bases->config().kind); },
-                             "\"fe\" (function encoder) or \"node\" (neural ODE)")
+      .def_property_readonly("kind", [](const Model& self) { return models::ModelName(self.bases->config()); },
+                             "\"fe\" (function encoder), \"fe-res\" (FE + Res: a residual network plus the span) or "
+                             "\"node\" (neural ODE)")
       .def_property_readonly("num_bases", &Model::num_bases, "k, the number of basis functions (1 for a NODE)")
       .def_property_readonly("hidden", [](const Model& self) { return self.bases->config().hidden; },
                              "hidden layer widths of each basis MLP")
@@ -193,7 +194,8 @@ share its weights.)doc")
             models::StateBatch dx;
             {
               py::gil_scoped_release release;
-              dx = self.is_function_encoder() ? models::Combine(self.bases->Increments(batch), alpha)
+              // FE + Res: g_res + Σ α G.
+              dx = self.is_function_encoder() ? models::Combine(models::EvaluateBases(*self.bases, batch), alpha)
                                               : self.bases->Increments(batch)[0];
             }
             return FromStateBatch(dx);
@@ -211,7 +213,8 @@ Returns dx [n, 6] float64, the same numbers as models::FunctionEncoder::Predict.
           },
           py::arg("states"), py::arg("commands"), py::arg("dt"),
           R"doc(The basis increments as regression matrices G [n, 6, k] float64: G[i, :, j] = G_j(s_i, u_i, dt_i),
-so that dx_i = G[i] @ α. Inputs as predict. Feed them to RecursiveLs.update or batch_ridge.)doc")
+so that dx_i = G[i] @ α (an "fe-res" model: dx_i − g_res(s_i, u_i, dt_i) = G[i] @ α, the residual not
+included; fit_coefficients subtracts it). Inputs as predict. Feed them to RecursiveLs.update or batch_ridge.)doc")
       .def(
           "fit_coefficients",
           [](const Model& self, const CArray<double>& states, const CArray<double>& commands, const py::object& dt,

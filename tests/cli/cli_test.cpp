@@ -204,10 +204,11 @@ TEST(CliCompare, UnknownMethodIsAUsageErrorAndAnEmptyDataFolderARuntimeError) {
   EXPECT_EQ(no_models.exit_code, 1) << no_models.output;
   EXPECT_NE(no_models.output.find("method 'fe-rls' needs --fe models"), std::string::npos) << no_models.output;
   EXPECT_FALSE(fs::exists(dir / "out"));
-  for (const std::string m : {"alpaca", "maml"}) {
+  for (const std::string m : {"alpaca", "maml", "fe-res-rls"}) {
     const auto meta = Terrafe({"compare", "--data", dir.string(), "--out", (dir / "out").string(), "--methods", m});
     EXPECT_EQ(meta.exit_code, 1) << meta.output;
-    EXPECT_NE(meta.output.find("method '" + m + "' needs --" + m + " models"), std::string::npos) << meta.output;
+    const std::string needs = m == "fe-res-rls" ? "fe-res" : m;
+    EXPECT_NE(meta.output.find("method '" + m + "' needs --" + needs + " models"), std::string::npos) << meta.output;
   }
   // A model folder of another kind given as --alpaca: a clear runtime error.
   fs::create_directories(dir / "fe" / "checkpoint");
@@ -225,6 +226,12 @@ TEST(CliCompare, UnknownMethodIsAUsageErrorAndAnEmptyDataFolderARuntimeError) {
                                "--config", (dir / "maml.json").string()});
   EXPECT_EQ(config.exit_code, 2) << config.output;
   EXPECT_NE(config.output.find("unknown MAML trainer option 'outer_steps'"), std::string::npos) << config.output;
+  // train --model fe-res: the native engine is refused by name before anything is read or written.
+  const auto native = Terrafe({"train", "--model", "fe-res", "--engine", "native", "--data", dir.string(), "--out",
+                               (dir / "r").string()});
+  EXPECT_EQ(native.exit_code, 2) << native.output;
+  EXPECT_NE(native.output.find("--engine native"), std::string::npos) << native.output;
+  EXPECT_FALSE(fs::exists(dir / "r"));
   // A folder without runs.
   const auto empty = Terrafe({"compare", "--data", dir.string(), "--out", (dir / "out").string(), "--methods",
                               "zero-change"});
