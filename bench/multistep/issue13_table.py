@@ -107,11 +107,19 @@ def kstep_tables(out, set_name, labels, lines):
 
 def one_step_table(out, set_name, labels, lines):
     path = os.path.join(out, "eval", f"{set_name}.summary.csv")
-    if not os.path.exists(path):
+    single = os.path.join(out, "eval", f"{set_name}.csv")  # one model per label: no summary file
+    if os.path.exists(path):
+        with open(path, newline="") as f:
+            rows = list(csv.DictReader(f))
+    elif os.path.exists(single):
+        with open(single, newline="") as f:
+            rows = list(csv.DictReader(f))
+        for r in rows:
+            for k in [k for k in r if k.startswith("mse_")]:
+                r["median_" + k[4:]] = r["min_" + k[4:]] = r["max_" + k[4:]] = r[k]
+    else:
         lines.append(f"_No one-step results for {set_name} yet._\n")
         return
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
     present = [l for l in labels if f"median_{l}" in rows[0]]
     lines.append("One-step MSE (terrafe eval, 100 random examples, raw units): median [min, max] over seeds.\n")
     lines.append("| scene | role | " + " | ".join(present) + " |")
