@@ -1,7 +1,9 @@
 // Parity of the native training engine with the LibTorch trainer: gradients against
 // autograd, one step of clipping + Adam, 100-step loss curves, checkpoints both ways.
 #include "terrafe/train/native_engine.h"
-#include "test_support.h"
+
+#include <gtest/gtest.h>
+#include <torch/torch.h>
 
 #include <algorithm>
 #include <cmath>
@@ -11,9 +13,6 @@
 #include <string>
 #include <tuple>
 
-#include <gtest/gtest.h>
-#include <torch/torch.h>
-
 #include "multistep_loss.h"
 #include "native/torch_bridge.h"
 #include "terrafe/core/body_frame.h"
@@ -22,6 +21,7 @@
 #include "terrafe/train/checkpoint_io.h"
 #include "terrafe/train/evaluate.h"
 #include "terrafe/train/metrics_csv.h"
+#include "test_support.h"
 #include "torch_networks.h"
 
 namespace terrafe::train {
@@ -39,12 +39,16 @@ std::vector<data::Transition> Terrain(double a, int n, std::uint64_t seed) {
   std::vector<data::Transition> out;
   for (int i = 0; i < n; ++i) {
     data::Transition t;
-    t.state = {rng.Uniform(-1, 1), rng.Uniform(-1, 1), rng.Uniform(-3, 3), rng.Uniform(0, 3), rng.Uniform(-0.4, 0.4),
-               rng.Uniform(-1, 1)};
+    t.state = {rng.Uniform(-1, 1), rng.Uniform(-1, 1),     rng.Uniform(-3, 3),
+               rng.Uniform(0, 3),  rng.Uniform(-0.4, 0.4), rng.Uniform(-1, 1)};
     t.command = {rng.Uniform(0, 4), rng.Uniform(-1, 1)};
     t.dt = rng.Uniform(0.08, 0.12);
     const double vx = t.state[kVx], vy = t.state[kVy], wz = t.state[kWz];
-    t.delta = {vx * t.dt, vy * t.dt, wz * t.dt, a * (t.command[0] - vx) * t.dt, -a * vy * t.dt + 0.1 * vx * wz * t.dt,
+    t.delta = {vx * t.dt,
+               vy * t.dt,
+               wz * t.dt,
+               a * (t.command[0] - vx) * t.dt,
+               -a * vy * t.dt + 0.1 * vx * wz * t.dt,
                a * (t.command[1] - wz) * t.dt};
     out.push_back(t);
   }
@@ -132,8 +136,8 @@ TEST_P(NativeGradients, EqualLibTorchAutogradWithin1e4Relative) {
   // Tiles of 16 rows: several tiles per basis, the last one padded.
   NativeEngine engine(options, 16);
   CopyFromTorch(network, nullptr, engine);
-  const double native_loss = engine.LossAndGradients(batch.data(), options.functions_per_batch,
-                                                     options.example_points + options.query_points);
+  const double native_loss =
+      engine.LossAndGradients(batch.data(), options.functions_per_batch, options.example_points + options.query_points);
   EXPECT_NEAR(native_loss, loss.item<double>(), 1e-5 * std::abs(loss.item<double>()));
   const auto params = network->parameters();
   ASSERT_EQ(static_cast<int>(params.size()), engine.num_tensors());
@@ -298,6 +302,16 @@ class NativeTraining : public ::testing::Test {
     return options;
   }
 
+  // 100 steps from the same initialisation: the native engine with bf16 matmuls against the
+  // fp32 LibTorch trainer, every step's loss within `tolerance` relative.
+  void ExpectBf16CurveNearFp32(ModelKind kind, double tolerance) {
+    Train(Options(kind, TrainEngine::kLibTorch), scenes_, eval_, out_ / "torch", false);
+    auto bf16 = Options(kind, TrainEngine::kNative);
+    bf16.bf16_matmuls = true;
+    Train(bf16, scenes_, eval_, out_ / "native", false);
+    ExpectSameCurve(LossCurve(out_ / "native"), LossCurve(out_ / "torch"), tolerance);
+  }
+
   std::vector<double> LossCurve(const fs::path& dir) {
     std::vector<double> curve;
     for (const auto& row : ReadMetricsCsv(dir / "metrics.csv").rows) curve.push_back(row.at(2));
@@ -338,20 +352,12 @@ TEST_F(NativeTraining, NeuralOdeLossCurveEqualsLibTorchOver100Steps) {
 // relative of the fp32 LibTorch trainer's (the bf16 tolerance).
 TEST_F(NativeTraining, FunctionEncoderBf16LossCurveWithin2PercentOfFp32Over100Steps) {
   TERRAFE_SKIP_WITHOUT_BF16();
-  Train(Options(ModelKind::kFunctionEncoder, TrainEngine::kLibTorch), scenes_, eval_, out_ / "torch", false);
-  auto bf16 = Options(ModelKind::kFunctionEncoder, TrainEngine::kNative);
-  bf16.bf16_matmuls = true;
-  Train(bf16, scenes_, eval_, out_ / "native", false);
-  ExpectSameCurve(LossCurve(out_ / "native"), LossCurve(out_ / "torch"), 2e-2);
+  ExpectBf16CurveNearFp32(ModelKind::kFunctionEncoder, 2e-2);
 }
 
 TEST_F(NativeTraining, NeuralOdeBf16LossCurveWithin2PercentOfFp32Over100Steps) {
   TERRAFE_SKIP_WITHOUT_BF16();
-  Train(Options(ModelKind::kNeuralOde, TrainEngine::kLibTorch), scenes_, eval_, out_ / "torch", false);
-  auto bf16 = Options(ModelKind::kNeuralOde, TrainEngine::kNative);
-  bf16.bf16_matmuls = true;
-  Train(bf16, scenes_, eval_, out_ / "native", false);
-  ExpectSameCurve(LossCurve(out_ / "native"), LossCurve(out_ / "torch"), 2e-2);
+  ExpectBf16CurveNearFp32(ModelKind::kNeuralOde, 2e-2);
 }
 
 // The checkpoint a native run writes loads through the LibTorch loader, evaluates to
