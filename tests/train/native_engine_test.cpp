@@ -114,6 +114,16 @@ double RelativeError(const std::vector<float>& a, const torch::Tensor& reference
 
 using GradientCase = std::tuple<ModelKind, Activation, Integrator>;
 
+// The network the gradient tests start from: seed 3, weights 2.5× nn.Linear's default so
+// that the activations leave their linear range.
+models::torch_impl::BasisNetwork ScaledNetwork(const models::ModelConfig& config) {
+  torch::manual_seed(3);
+  models::torch_impl::BasisNetwork network(config);
+  torch::NoGradGuard no_grad;
+  for (auto& p : network->parameters()) p.mul_(2.5);
+  return network;
+}
+
 class NativeGradients : public ::testing::TestWithParam<GradientCase> {};
 
 // dL/dθ of the native engine equals LibTorch autograd within 1e-4 (max-abs error over a
@@ -122,13 +132,7 @@ TEST_P(NativeGradients, EqualLibTorchAutogradWithin1e4Relative) {
   const auto [kind, activation, integrator] = GetParam();
   TrainerOptions options = Tiny(kind, activation, integrator);
   options.loss.component_weights = {1.0, 0.5, 2.0, 1.0, 1.5, 1.0};  // the weighted loss path too
-  torch::manual_seed(3);
-  models::torch_impl::BasisNetwork network(options.model);
-  // Larger weights than nn.Linear's default: the activations leave their linear range.
-  {
-    torch::NoGradGuard no_grad;
-    for (auto& p : network->parameters()) p.mul_(2.5);
-  }
+  auto network = ScaledNetwork(options.model);
   const auto batch = Batch(options);
   const auto loss = TorchLoss(network, options, batch);
   loss.backward();
@@ -194,12 +198,7 @@ TEST_P(NativeBf16Gradients, EqualLibTorchFp32AutogradWithinBf16Tolerance) {
   TERRAFE_SKIP_WITHOUT_BF16();
   const auto [kind, activation, integrator] = GetParam();
   TrainerOptions options = Tiny(kind, activation, integrator);
-  torch::manual_seed(3);
-  models::torch_impl::BasisNetwork network(options.model);
-  {
-    torch::NoGradGuard no_grad;
-    for (auto& p : network->parameters()) p.mul_(2.5);
-  }
+  auto network = ScaledNetwork(options.model);
   const auto batch = Batch(options);
   const auto loss = TorchLoss(network, options, batch);
   loss.backward();
