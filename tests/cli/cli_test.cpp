@@ -1,12 +1,12 @@
 // The terrafe command line as a user meets it (issue 12, D.19-D.22, A.3-A.5): exit status 2
 // for usage errors and 1 for runtime errors, options checked before any output, -q
 // everywhere, and the options that used to be ignored silently.
+#include <gtest/gtest.h>
+
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
-
-#include <gtest/gtest.h>
-#include <nlohmann/json.hpp>
 
 #include "terrafe/core/file_io.h"
 #include "terrafe/experiments/subprocess.h"
@@ -62,10 +62,21 @@ TEST(CliExitStatus, RuntimeErrorsAreOne) {
 }
 
 TEST(CliOptions, EveryCommandTakesQuiet) {
-  for (const std::vector<std::string>& cmd : std::vector<std::vector<std::string>>{
-           {"collect"}, {"data", "stats"}, {"train"}, {"eval"}, {"adapt-curve"}, {"adapt-switch"}, {"navigate"},
-           {"bench", "rollout"}, {"bench", "mppi"}, {"bench", "train"}, {"plot", "training"}, {"plot", "timelapse"},
-           {"plot", "error-per-scene"}, {"kstep"}, {"reproduce"}}) {
+  for (const std::vector<std::string>& cmd : std::vector<std::vector<std::string>>{{"collect"},
+                                                                                   {"data", "stats"},
+                                                                                   {"train"},
+                                                                                   {"eval"},
+                                                                                   {"adapt-curve"},
+                                                                                   {"adapt-switch"},
+                                                                                   {"navigate"},
+                                                                                   {"bench", "rollout"},
+                                                                                   {"bench", "mppi"},
+                                                                                   {"bench", "train"},
+                                                                                   {"plot", "training"},
+                                                                                   {"plot", "timelapse"},
+                                                                                   {"plot", "error-per-scene"},
+                                                                                   {"kstep"},
+                                                                                   {"reproduce"}}) {
     auto args = cmd;
     args.push_back("-q");
     args.push_back("--help");
@@ -80,17 +91,23 @@ TEST(CliBenchTrain, TimesTheNativeEngineAndLibTorchPerModel) {
   const auto run = Terrafe({"bench", "train", "-q", "--functions", "2", "--example-points", "10", "--query-points",
                             "20", "--repetitions", "1", "--threads", "1"});
   ASSERT_EQ(run.exit_code, 0) << run.output;
-  for (const char* row : {"fe    native fp32", "fe    native bf16", "fe    libtorch fp32", "node  native fp32",
-                          "node  native bf16", "node  libtorch fp32"}) {
+  for (const char* row : {"fe    native fp32", "fe    libtorch fp32", "node  native fp32", "node  libtorch fp32"}) {
     EXPECT_NE(run.output.find(row), std::string::npos) << row << " missing: " << run.output;
+  }
+  // The bf16 row, or (on a CPU where oneDNN has only reference bf16 kernels) the message that
+  // says why it was skipped.
+  for (const std::string model : {"fe", "node"}) {
+    const bool row = run.output.find(model + (model == "fe" ? "    " : "  ") + "native bf16") != std::string::npos;
+    const bool skipped = run.output.find(model + " native bf16: skipped (") != std::string::npos;
+    EXPECT_TRUE(row || skipped) << model << " native bf16 neither timed nor skipped with a reason: " << run.output;
   }
 }
 
 // -q silences every status line, including collect's "up to date, skipped" on a rerun.
 TEST(CliOptions, QuietCollectRerunPrintsNothing) {
   const fs::path dir = FreshDir("cli_quiet_collect");
-  const std::vector<std::string> args = {"collect", "-q", "--scene", "scene3", "--minutes", "0.05", "--out",
-                                         (dir / "c").string()};
+  const std::vector<std::string> args = {"collect",   "-q",   "--scene", "scene3",
+                                         "--minutes", "0.05", "--out",   (dir / "c").string()};
   const auto first = Terrafe(args);
   ASSERT_EQ(first.exit_code, 0) << first.output;
   const auto again = Terrafe(args);
@@ -117,8 +134,8 @@ TEST(CliOptions, BadOptionsFailBeforeAnyWorkOrOutput) {
 
 TEST(CliNavigate, ExplicitPriorLogsMustExist) {
   const fs::path dir = FreshDir("cli-prior");
-  const auto run = Terrafe({"navigate", "--model", "unicycle", "--prior-logs", (dir / "missing").string(), "--out",
-                            (dir / "n").string()});
+  const auto run = Terrafe(
+      {"navigate", "--model", "unicycle", "--prior-logs", (dir / "missing").string(), "--out", (dir / "n").string()});
   EXPECT_EQ(run.exit_code, 2) << run.output;
   EXPECT_NE(run.output.find("--prior-logs"), std::string::npos) << run.output;
   EXPECT_FALSE(fs::exists(dir / "n"));
@@ -129,8 +146,18 @@ TEST(CliNavigate, MppiFileKAndTWinUnlessTheFlagsAreGiven) {
   const fs::path dir = FreshDir("cli-mppi");
   WriteFileAtomically(dir / "mppi.json", R"({"num_samples": 16, "horizon": 10})");
   auto config_of = [&](const std::vector<std::string>& extra, const std::string& name) {
-    std::vector<std::string> args = {"navigate", "--model", "unicycle", "--trials", "1", "--max-time", "0.5",
-                                     "--mppi", (dir / "mppi.json").string(), "--out", (dir / name).string(), "-q"};
+    std::vector<std::string> args = {"navigate",
+                                     "--model",
+                                     "unicycle",
+                                     "--trials",
+                                     "1",
+                                     "--max-time",
+                                     "0.5",
+                                     "--mppi",
+                                     (dir / "mppi.json").string(),
+                                     "--out",
+                                     (dir / name).string(),
+                                     "-q"};
     args.insert(args.end(), extra.begin(), extra.end());
     const auto run = Terrafe(args);
     EXPECT_EQ(run.exit_code, 0) << run.output;
@@ -153,14 +180,14 @@ TEST(CliTerrain, CollectAndNavigateTakeATerrainFile) {
   EXPECT_EQ(config["scene"], "gravel");
   EXPECT_DOUBLE_EQ(config["terrain_params"]["forward"]["extremum_value"].get<double>(), 0.6);
 
-  const auto several = Terrafe({"navigate", "--terrain", (kTerrains / "mixed_user_terrains.json").string(), "--out",
-                                (dir / "n").string()});
+  const auto several = Terrafe(
+      {"navigate", "--terrain", (kTerrains / "mixed_user_terrains.json").string(), "--out", (dir / "n").string()});
   EXPECT_EQ(several.exit_code, 2) << several.output;
   EXPECT_NE(several.output.find("defines 2 terrains"), std::string::npos) << several.output;
 
-  const auto navigate = Terrafe({"navigate", "--terrain", (kTerrains / "gravel.json").string(), "--model", "unicycle",
-                                 "--trials", "1", "--max-time", "0.5", "--samples", "16", "--horizon", "8", "--out",
-                                 (dir / "n").string(), "-q"});
+  const auto navigate =
+      Terrafe({"navigate", "--terrain", (kTerrains / "gravel.json").string(), "--model", "unicycle", "--trials", "1",
+               "--max-time", "0.5", "--samples", "16", "--horizon", "8", "--out", (dir / "n").string(), "-q"});
   ASSERT_EQ(navigate.exit_code, 0) << navigate.output;
   const auto nav_config = nlohmann::json::parse(ReadFile(dir / "n" / "forest-gravel" / "unicycle" / "config.json"));
   EXPECT_EQ(nav_config["terrain"], "gravel");
@@ -175,11 +202,11 @@ TEST(CliTerrain, CollectAndNavigateTakeATerrainFile) {
 // (it used to print recovery 0.00, error nan, and exit 0).
 TEST(CliAdaptSwitch, LogWithoutASwitchIsRefusedBeforeTraining) {
   const fs::path dir = FreshDir("cli-adapt-switch");
-  ASSERT_EQ(Terrafe({"collect", "--scene", "scene0", "--minutes", "0.5", "--out", (dir / "log").string(), "-q"})
-                .exit_code,
-            0);
-  const auto run = Terrafe({"adapt-switch", "--log", (dir / "log").string(), "--train-until", "100", "--out",
-                            (dir / "out").string(), "-q"});
+  ASSERT_EQ(
+      Terrafe({"collect", "--scene", "scene0", "--minutes", "0.5", "--out", (dir / "log").string(), "-q"}).exit_code,
+      0);
+  const auto run = Terrafe(
+      {"adapt-switch", "--log", (dir / "log").string(), "--train-until", "100", "--out", (dir / "out").string(), "-q"});
   EXPECT_EQ(run.exit_code, 1) << run.output;
   EXPECT_NE(run.output.find("not measurable: no terrain switch"), std::string::npos) << run.output;
   EXPECT_FALSE(fs::exists(dir / "out" / "fe-log")) << "trained before refusing";
@@ -193,14 +220,14 @@ namespace {
 
 TEST(CliCompare, UnknownMethodIsAUsageErrorAndAnEmptyDataFolderARuntimeError) {
   const fs::path dir = FreshDir("cli-compare");
-  const auto bad = Terrafe({"compare", "--data", dir.string(), "--out", (dir / "out").string(), "--methods",
-                            "zero-change,reptile"});
+  const auto bad =
+      Terrafe({"compare", "--data", dir.string(), "--out", (dir / "out").string(), "--methods", "zero-change,reptile"});
   EXPECT_EQ(bad.exit_code, 2) << bad.output;
   EXPECT_NE(bad.output.find("unknown method 'reptile'"), std::string::npos) << bad.output;
   EXPECT_FALSE(fs::exists(dir / "out"));
   // A method whose models are missing: refused before anything is read or written.
-  const auto no_models = Terrafe({"compare", "--data", dir.string(), "--out", (dir / "out").string(), "--methods",
-                                  "fe-rls"});
+  const auto no_models =
+      Terrafe({"compare", "--data", dir.string(), "--out", (dir / "out").string(), "--methods", "fe-rls"});
   EXPECT_EQ(no_models.exit_code, 1) << no_models.output;
   EXPECT_NE(no_models.output.find("method 'fe-rls' needs --fe models"), std::string::npos) << no_models.output;
   EXPECT_FALSE(fs::exists(dir / "out"));
@@ -218,8 +245,8 @@ TEST(CliCompare, UnknownMethodIsAUsageErrorAndAnEmptyDataFolderARuntimeError) {
   EXPECT_EQ(wrong.exit_code, 1) << wrong.output;
   EXPECT_NE(wrong.output.find("not an ALPaCA one"), std::string::npos) << wrong.output;
   // train --model alpaca|maml: flags of the FE/NODE trainer and unknown config keys are usage errors.
-  const auto bases = Terrafe({"train", "--model", "alpaca", "--data", dir.string(), "--out", (dir / "a").string(),
-                              "--bases", "4"});
+  const auto bases =
+      Terrafe({"train", "--model", "alpaca", "--data", dir.string(), "--out", (dir / "a").string(), "--bases", "4"});
   EXPECT_EQ(bases.exit_code, 2) << bases.output;
   WriteFileAtomically(dir / "maml.json", R"({"inner_steps": 2, "outer_steps": 5})");
   const auto config = Terrafe({"train", "--model", "maml", "--data", dir.string(), "--out", (dir / "m").string(),
@@ -227,14 +254,14 @@ TEST(CliCompare, UnknownMethodIsAUsageErrorAndAnEmptyDataFolderARuntimeError) {
   EXPECT_EQ(config.exit_code, 2) << config.output;
   EXPECT_NE(config.output.find("unknown MAML trainer option 'outer_steps'"), std::string::npos) << config.output;
   // train --model fe-res: the native engine is refused by name before anything is read or written.
-  const auto native = Terrafe({"train", "--model", "fe-res", "--engine", "native", "--data", dir.string(), "--out",
-                               (dir / "r").string()});
+  const auto native = Terrafe(
+      {"train", "--model", "fe-res", "--engine", "native", "--data", dir.string(), "--out", (dir / "r").string()});
   EXPECT_EQ(native.exit_code, 2) << native.output;
   EXPECT_NE(native.output.find("--engine native"), std::string::npos) << native.output;
   EXPECT_FALSE(fs::exists(dir / "r"));
   // A folder without runs.
-  const auto empty = Terrafe({"compare", "--data", dir.string(), "--out", (dir / "out").string(), "--methods",
-                              "zero-change"});
+  const auto empty =
+      Terrafe({"compare", "--data", dir.string(), "--out", (dir / "out").string(), "--methods", "zero-change"});
   EXPECT_EQ(empty.exit_code, 1) << empty.output;
   EXPECT_FALSE(fs::exists(dir / "out" / "compare.csv"));
   const auto help = Terrafe({"compare", "--help"});
