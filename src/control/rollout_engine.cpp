@@ -128,6 +128,17 @@ struct NeuralRolloutEngine::Impl {
     const float* sample_alpha = nullptr;  // [K][k]: each row's α (else active_alpha for all)
   };
 
+  // A rollout job over K = samples sequences of T = horizon steps (α set by the caller).
+  static Job RolloutJob(std::span<const float> controls, std::span<float> states, int samples, int horizon, float dt) {
+    Job job;
+    job.controls = controls.data();
+    job.states = states.data();
+    job.samples = samples;
+    job.horizon = horizon;
+    job.dt = dt;
+    return job;
+  }
+
   // An FE + Res runs as a plain FE of k + 1 bases, the residual first with coefficient 1
   // (models::ResidualAsBasis): the kernels never see the difference.
   Impl(const models::BasisSet& b, const RolloutEngineOptions& o)
@@ -675,12 +686,7 @@ void NeuralRolloutEngine::DoRollout(const StateArray& /*x0*/, std::span<const fl
     }
     impl_->active_alpha = impl_->call_alpha.data();
   }
-  Impl::Job task;
-  task.controls = controls.data();
-  task.states = states.data();
-  task.samples = num_samples;
-  task.horizon = horizon;
-  task.dt = dt;
+  Impl::Job task = Impl::RolloutJob(controls, states, num_samples, horizon, dt);
   impl_->Run(task);
 }
 
@@ -701,12 +707,7 @@ void NeuralRolloutEngine::DoRolloutPerSampleCoefficients(const StateArray& /*x0*
       impl_->sample_alpha[r * k + j] = static_cast<float>(coefficients[r * (k - fixed) + j - fixed]);
     }
   }
-  Impl::Job task;
-  task.controls = controls.data();
-  task.states = states.data();
-  task.samples = num_samples;
-  task.horizon = horizon;
-  task.dt = dt;
+  Impl::Job task = Impl::RolloutJob(controls, states, num_samples, horizon, dt);
   task.sample_alpha = impl_->sample_alpha.data();
   impl_->Run(task);
 }
