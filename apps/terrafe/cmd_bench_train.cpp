@@ -12,6 +12,7 @@ void RegisterBenchTrain(CLI::App& bench) {
     std::string model = "both";
     train::TrainBenchOptions options;
     bool no_libtorch = false;
+    bool no_native_fp32 = false;
     bool no_native_bf16 = false;
     bool libtorch_bf16 = false;
     bool quiet = false;
@@ -44,6 +45,7 @@ void RegisterBenchTrain(CLI::App& bench) {
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   cmd->add_flag("--no-libtorch", args->no_libtorch, "Time the native engine only");
+  cmd->add_flag("--no-native-fp32", args->no_native_fp32, "Do not time the native engine's fp32 mode");
   cmd->add_flag("--no-native-bf16", args->no_native_bf16, "Do not time the native engine's bf16 mode");
   cmd->add_flag("--libtorch-bf16", args->libtorch_bf16, "Also time the LibTorch trainer's bf16 mode");
   AddQuietFlag(cmd, args->quiet, "Only the table (no batch and peak lines)");
@@ -51,6 +53,7 @@ void RegisterBenchTrain(CLI::App& bench) {
     auto options = args->options;
     if (args->model != "both") options.models = {args->model};
     options.libtorch = !args->no_libtorch;
+    options.native_fp32 = !args->no_native_fp32;
     options.native_bf16 = !args->no_native_bf16;
     options.libtorch_bf16 = args->libtorch_bf16;
     std::string how;

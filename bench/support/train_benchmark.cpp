@@ -80,7 +80,8 @@ std::vector<TrainBenchRow> BenchmarkTraining(const TrainBenchOptions& bench) {
       TrainEngine engine;
       bool bf16;
     };
-    std::vector<Variant> variants{{"native fp32", TrainEngine::kNative, false}};
+    std::vector<Variant> variants;
+    if (bench.native_fp32) variants.push_back({"native fp32", TrainEngine::kNative, false});
     if (bench.native_bf16) variants.push_back({"native bf16", TrainEngine::kNative, true});
     if (bench.libtorch) variants.push_back({"libtorch fp32", TrainEngine::kLibTorch, false});
     if (bench.libtorch && bench.libtorch_bf16) variants.push_back({"libtorch bf16", TrainEngine::kLibTorch, true});

@@ -22,6 +22,10 @@
 
 #include <algorithm>
 #include <array>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <ctime>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -104,6 +108,37 @@ void Execute(const dnnl::primitive& primitive, const dnnl::stream& stream, std::
     throw TrainingError("native engine: oneDNN matmul failed with status " + std::to_string(status));
   }
 }
+
+// TERRAFE_NATIVE_PROFILE=1: timers around the phases of a step and around every matmul,
+// printed to stderr when the engine is destroyed (per step, the first step left out).
+// Wall clocks (steady_clock, ~20 ns a read) for the matmul/element-wise split inside a
+// worker, thread CPU clocks for the phases.
+using ProfileClock = std::chrono::steady_clock;
+double Seconds(ProfileClock::duration d) { return std::chrono::duration<double>(d).count(); }
+double ThreadCpuSeconds() {
+  timespec t{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+}
+bool ProfileRequested() {
+  const char* v = std::getenv("TERRAFE_NATIVE_PROFILE");
+  return v != nullptr && *v != '\0' && *v != '0';
+}
+// Matmul classes: direction (forward, backward data, backward weights) × layer (first,
+// hidden, last); then the element-wise work of Forward and Backward (all but the matmuls).
+enum ProfileCategory {
+  kFwdFirst, kFwdHidden, kFwdLast, kBwdDataFirst, kBwdDataHidden, kBwdDataLast, kBwdWeightsFirst, kBwdWeightsHidden,
+  kBwdWeightsLast, kForwardTotal, kBackwardTotal, kNumCategories
+};
+constexpr const char* kCategoryNames[kNumCategories] = {
+    "matmul fwd first (K=8)", "matmul fwd hidden", "matmul fwd last (N=6)", "matmul bwd-data first",
+    "matmul bwd-data hidden", "matmul bwd-data last", "matmul bwd-weights first", "matmul bwd-weights hidden",
+    "matmul bwd-weights last", "Forward() total", "Backward() total"};
+enum ProfilePhase { kPhaseFill, kPhasePass1, kPhaseSolve, kPhaseQuery, kPhaseExampleGrad, kPhasePass3, kPhaseReduce,
+                    kPhaseClip, kPhaseAdam, kNumPhases };
+constexpr const char* kPhaseNames[kNumPhases] = {"split/pad batch", "examples forward (pass 1)", "ridge solve",
+                                                 "query fwd+loss+bwd", "dL/dG through solve",
+                                                 "examples fwd+bwd (pass 3)", "sum worker grads", "clip", "Adam"};
 
 float Sigmoid(float a) { return 1.0f / (1.0f + std::exp(-a)); }
 
@@ -252,6 +287,43 @@ struct NativeEngine::Impl {
   std::vector<Worker> workers;
   std::unique_ptr<ThreadPool> pool;
 
+  // TERRAFE_NATIVE_PROFILE
+  bool profile = false;
+  long profiled_steps = 0;  // LossAndGradients calls counted (the first is left out)
+  std::array<double, kNumPhases> phase_wall{}, phase_cpu{};          // main thread's view
+  std::vector<std::array<double, kNumPhases>> phase_worker_cpu, phase_worker_wall;  // [worker]
+  std::vector<std::array<double, kNumCategories>> category_wall;      // [worker]
+  int current_phase = 0;
+  void ResetProfile();
+  void PrintProfile() const;
+  void Run(Worker& w, const dnnl::primitive& primitive, int category, std::initializer_list<dnnl_exec_arg_t> args);
+  int WorkerIndex(const Worker& w) const { return static_cast<int>(&w - workers.data()); }
+  // Times one phase after another on the calling thread (profile mode only).
+  class PhaseTimer {
+   public:
+    PhaseTimer(Impl& e, int phase) : e_(e) { Next(phase); }
+    ~PhaseTimer() { Stop(); }
+    void Next(int phase) {
+      Stop();
+      if (!e_.profile) return;
+      phase_ = phase;
+      e_.current_phase = phase;
+      wall_ = ProfileClock::now();
+      cpu_ = ThreadCpuSeconds();
+    }
+    void Stop() {
+      if (phase_ < 0) return;
+      e_.phase_wall[static_cast<std::size_t>(phase_)] += Seconds(ProfileClock::now() - wall_);
+      e_.phase_cpu[static_cast<std::size_t>(phase_)] += ThreadCpuSeconds() - cpu_;
+      phase_ = -1;
+    }
+   private:
+    Impl& e_;
+    int phase_ = -1;
+    ProfileClock::time_point wall_;
+    double cpu_ = 0.0;
+  };
+
   // The batch of the current step.
   PointSet examples, queries;
   int functions = 0;
@@ -266,6 +338,8 @@ struct NativeEngine::Impl {
   void LoadTile(Worker& w, const PointSet& set, long first);
   void Forward(Worker& w, int basis, int slot);
   void Backward(Worker& w, int basis, int slot);
+  void ForwardBody(Worker& w, int basis, int slot);
+  void BackwardBody(Worker& w, int basis, int slot);
   void Activate(Worker& w, int slot, int stage, int l);
   template <typename Body>
   void ForEachItem(int num_items, Body&& body);
@@ -301,6 +375,10 @@ NativeEngine::Impl::Impl(const TrainerOptions& o, int tile_rows) : options(o), c
   }
   const int threads = o.num_threads > 0 ? o.num_threads : AvailableCores();
   pool = std::make_unique<ThreadPool>(threads);
+  profile = ProfileRequested();
+  phase_worker_cpu.assign(static_cast<std::size_t>(threads), {});
+  phase_worker_wall.assign(static_cast<std::size_t>(threads), {});
+  category_wall.assign(static_cast<std::size_t>(threads), {});
   BuildPrimitives();
   workers.resize(static_cast<std::size_t>(threads));
   for (auto& w : workers) BuildWorker(w);
@@ -370,6 +448,74 @@ void NativeEngine::Impl::BuildPrimitives() {
       wt_mem[j].emplace_back(memory::desc({out, in}, LayerType(l), Tag::ba), engine, w);
       b_mem[j].emplace_back(memory::desc({1, out}, DataType::f32, Tag::ab), engine, b);
     }
+  }
+}
+
+void NativeEngine::Impl::Run(Worker& w, const dnnl::primitive& primitive, int category,
+                             std::initializer_list<dnnl_exec_arg_t> args) {
+  if (!profile) {
+    Execute(primitive, w.stream, args);
+    return;
+  }
+  const auto started = ProfileClock::now();
+  Execute(primitive, w.stream, args);
+  category_wall[static_cast<std::size_t>(WorkerIndex(w))][static_cast<std::size_t>(category)] +=
+      Seconds(ProfileClock::now() - started);
+}
+
+void NativeEngine::Impl::ResetProfile() {
+  phase_wall = {};
+  phase_cpu = {};
+  for (auto& a : phase_worker_cpu) a = {};
+  for (auto& a : phase_worker_wall) a = {};
+  for (auto& a : category_wall) a = {};
+}
+
+void NativeEngine::Impl::PrintProfile() const {
+  const long steps = profiled_steps - 1;
+  if (steps < 1) return;
+  const double per = 1.0 / static_cast<double>(steps);
+  const std::size_t nw = workers.size();
+  std::fprintf(stderr, "native engine profile: %s %s, %ld steps after the first, tile %d, %zu workers (seconds per step)\n",
+               config.kind == models::ModelKind::kFunctionEncoder ? "FE" : "NODE", bf16 ? "bf16" : "fp32", steps, tile,
+               nw);
+  std::fprintf(stderr, "%-28s %9s %9s", "phase", "wall", "main cpu");
+  for (std::size_t wi = 0; wi < nw; ++wi) std::fprintf(stderr, "  w%zu wall  w%zu cpu", wi, wi);
+  std::fprintf(stderr, "\n");
+  double total_wall = 0.0, total_cpu = 0.0;
+  for (int p = 0; p < kNumPhases; ++p) {
+    total_wall += phase_wall[static_cast<std::size_t>(p)];
+    std::fprintf(stderr, "%-28s %9.4f %9.4f", kPhaseNames[p], phase_wall[static_cast<std::size_t>(p)] * per,
+                 phase_cpu[static_cast<std::size_t>(p)] * per);
+    for (std::size_t wi = 0; wi < nw; ++wi) {
+      std::fprintf(stderr, " %9.4f %8.4f", phase_worker_wall[wi][static_cast<std::size_t>(p)] * per,
+                   phase_worker_cpu[wi][static_cast<std::size_t>(p)] * per);
+      total_cpu += phase_worker_cpu[wi][static_cast<std::size_t>(p)];
+    }
+    std::fprintf(stderr, "\n");
+  }
+  std::fprintf(stderr, "%-28s %9.4f  (workers' cpu in parallel phases %.4f)\n", "total", total_wall * per, total_cpu * per);
+  std::fprintf(stderr, "%-28s", "wall inside workers");
+  for (std::size_t wi = 0; wi < nw; ++wi) std::fprintf(stderr, "  w%zu %8s", wi, "");
+  std::fprintf(stderr, "\n");
+  for (int c = 0; c < kNumCategories; ++c) {
+    std::fprintf(stderr, "%-28s", kCategoryNames[c]);
+    for (std::size_t wi = 0; wi < nw; ++wi) std::fprintf(stderr, " %11.4f", category_wall[wi][static_cast<std::size_t>(c)] * per);
+    std::fprintf(stderr, "\n");
+  }
+  for (std::size_t wi = 0; wi < nw; ++wi) {
+    const auto& c = category_wall[wi];
+    double matmul = 0.0;
+    for (int i = 0; i < kForwardTotal; ++i) matmul += c[static_cast<std::size_t>(i)];
+    double busy = 0.0;
+    for (int p = 0; p < kNumPhases; ++p) busy += phase_worker_wall[wi][static_cast<std::size_t>(p)];
+    std::fprintf(stderr,
+                 "worker %zu: busy %.4f, Forward+Backward %.4f, matmuls %.4f (%.1f %% of Forward+Backward), "
+                 "element-wise in Forward/Backward %.4f, outside Forward/Backward %.4f\n",
+                 wi, busy * per, (c[kForwardTotal] + c[kBackwardTotal]) * per, matmul * per,
+                 100.0 * matmul / (c[kForwardTotal] + c[kBackwardTotal]),
+                 (c[kForwardTotal] + c[kBackwardTotal] - matmul) * per,
+                 (busy - c[kForwardTotal] - c[kBackwardTotal]) * per);
   }
 }
 
@@ -495,6 +641,12 @@ void NativeEngine::Impl::Activate(Worker& w, int slot, int s, int l) {
 // The forward pass of basis j over the loaded tile: w.gsum = G [T, 6]. The activations
 // go to `slot`, one buffer per stage, so that they hold what the backward pass needs.
 void NativeEngine::Impl::Forward(Worker& w, int j, int slot) {
+  const auto started = profile ? ProfileClock::now() : ProfileClock::time_point();
+  ForwardBody(w, j, slot);
+  if (profile) category_wall[static_cast<std::size_t>(WorkerIndex(w))][kForwardTotal] += Seconds(ProfileClock::now() - started);
+}
+
+void NativeEngine::Impl::ForwardBody(Worker& w, int j, int slot) {
   const int T = tile;
   std::fill(w.gsum.begin(), w.gsum.end(), 0.0f);
   std::memcpy(w.z[slot][0].data(), w.x0.data(), sizeof(float) * static_cast<std::size_t>(T) * kIn);
@@ -517,7 +669,7 @@ void NativeEngine::Impl::Forward(Worker& w, int j, int slot) {
       const bool round_output = bf16 && l == 0 && !last && !silu;  // fp32 first layer, bf16 H_0
       const memory& dst =
           last ? w.kout_mem : (silu ? w.a_mem[slot][s][l] : (round_output ? w.h0_mem : w.h_mem[slot][s][l]));
-      Execute(forward[l], w.stream,
+      Run(w, forward[l], l == 0 ? kFwdFirst : (last ? kFwdLast : kFwdHidden),
               {{DNNL_ARG_SRC, src.get()},
                {DNNL_ARG_WEIGHTS, w_mem[j][l].get()},
                {DNNL_ARG_BIAS, b_mem[j][l].get()},
@@ -537,6 +689,12 @@ void NativeEngine::Impl::Forward(Worker& w, int j, int slot) {
 // The backward pass of basis j over the tile whose forward pass left its activations in
 // `slot`, from w.dg = dL/dG [T, 6]: adds dL/dW and dL/db to the worker's gradients.
 void NativeEngine::Impl::Backward(Worker& w, int j, int slot) {
+  const auto started = profile ? ProfileClock::now() : ProfileClock::time_point();
+  BackwardBody(w, j, slot);
+  if (profile) category_wall[static_cast<std::size_t>(WorkerIndex(w))][kBackwardTotal] += Seconds(ProfileClock::now() - started);
+}
+
+void NativeEngine::Impl::BackwardBody(Worker& w, int j, int slot) {
   const int T = tile;
   for (int s = 0; s < stages; ++s) {
     const float c = combine[static_cast<std::size_t>(s)] * combine_scale;
@@ -555,7 +713,7 @@ void NativeEngine::Impl::Backward(Worker& w, int j, int slot) {
       const memory& da = last ? w.dk_mem[s] : w.da_mem[l];
       const float* da_ptr = last ? w.dk[s].data() : w.da[l].data();
       const memory& input_t = l == 0 ? w.zt_mem[slot][s] : w.ht_mem[slot][s][l - 1];
-      Execute(backward_weights[l], w.stream,
+      Run(w, backward_weights[l], l == 0 ? kBwdWeightsFirst : (last ? kBwdWeightsLast : kBwdWeightsHidden),
               {{DNNL_ARG_SRC, input_t.get()},
                {DNNL_ARG_WEIGHTS, da.get()},
                {DNNL_ARG_DST, w.dw_mem[j][l].get()},
@@ -563,7 +721,7 @@ void NativeEngine::Impl::Backward(Worker& w, int j, int slot) {
       float* db = w.grads[static_cast<std::size_t>(2 * l + 1)].data() + static_cast<std::ptrdiff_t>(j) * out;
       AddColumnSums(da_ptr, T, out, db);
       if (l == 0 && s == 0) break;  // the data do not need a gradient
-      Execute(backward_data[l], w.stream,
+      Run(w, backward_data[l], l == 0 ? kBwdDataFirst : (last ? kBwdDataLast : kBwdDataHidden),
               {{DNNL_ARG_SRC, da.get()},
                {DNNL_ARG_WEIGHTS, wt_mem[j][l].get()},
                {DNNL_ARG_DST, w.dh_mem[l].get()},
@@ -624,7 +782,15 @@ void NativeEngine::Impl::ForEachItem(int num_items, Body&& body) {
     ScopedOneOmpThread one_thread;
     const int begin = static_cast<int>(static_cast<long>(num_items) * wi / n_workers);
     const int end = static_cast<int>(static_cast<long>(num_items) * (wi + 1) / n_workers);
+    const auto started = profile ? ProfileClock::now() : ProfileClock::time_point();
+    const double cpu_started = profile ? ThreadCpuSeconds() : 0.0;
     for (int item = begin; item < end; ++item) body(workers[static_cast<std::size_t>(wi)], item);
+    if (profile) {
+      phase_worker_wall[static_cast<std::size_t>(wi)][static_cast<std::size_t>(current_phase)] +=
+          Seconds(ProfileClock::now() - started);
+      phase_worker_cpu[static_cast<std::size_t>(wi)][static_cast<std::size_t>(current_phase)] +=
+          ThreadCpuSeconds() - cpu_started;
+    }
   });
 }
 
@@ -732,7 +898,9 @@ NativeEngine::NativeEngine(const TrainerOptions& options, int tile_rows) {
   impl_ = std::make_unique<Impl>(options, tile_rows);
 }
 
-NativeEngine::~NativeEngine() = default;
+NativeEngine::~NativeEngine() {
+  if (impl_->profile) impl_->PrintProfile();
+}
 
 int NativeEngine::num_tensors() const { return static_cast<int>(impl_->params.size()); }
 
@@ -766,6 +934,8 @@ double NativeEngine::LossAndGradients(const float* batch, int functions, int poi
   }
   const int n = fe ? e.options.example_points : 0;
   e.functions = functions;
+  if (e.profile && e.profiled_steps == 0) e.ResetProfile();  // leave the first (warm-up) step out
+  Impl::PhaseTimer phase(e, kPhaseFill);
   e.RoundWeights();
   // Split the rows into example and query sets, each padded to whole tiles.
   auto fill = [&](Impl::PointSet& set, int first_row, int rows_per_function) {
@@ -800,6 +970,7 @@ double NativeEngine::LossAndGradients(const float* batch, int functions, int poi
   const auto tile_values = static_cast<std::size_t>(e.tile) * kOut;
   if (fe) {
     // Pass 1: the example increments, for the solve.
+    phase.Next(kPhasePass1);
     e.g_examples.assign(static_cast<std::size_t>(e.k) * Pe * kOut, 0.0f);
     e.dg_examples.assign(e.g_examples.size(), 0.0f);
     e.ForEachItem(example_tiles * e.k, [&](Impl::Worker& w, int item) {
@@ -810,8 +981,10 @@ double NativeEngine::LossAndGradients(const float* batch, int functions, int poi
       std::memcpy(e.g_examples.data() + (j * Pe + static_cast<std::size_t>(first)) * kOut, w.gsum.data(),
                   sizeof(float) * tile_values);
     });
+    phase.Next(kPhaseSolve);
     e.Solve();
   }
+  phase.Next(kPhaseQuery);
   // Pass 2: per query tile, every basis forward (activations kept), the loss, backward.
   e.ForEachItem(static_cast<int>(e.queries.tiles(e.tile)), [&](Impl::Worker& w, int item) {
     const long first = static_cast<long>(item) * e.tile;
@@ -829,7 +1002,9 @@ double NativeEngine::LossAndGradients(const float* batch, int functions, int poi
   if (fe) {
     // Pass 3: the example points again (forward recomputed: they are ~1/11 of the
     // points), backward from their gradient through the solve.
+    phase.Next(kPhaseExampleGrad);
     e.ExampleGradients();
+    phase.Next(kPhasePass3);
     e.ForEachItem(example_tiles * e.k, [&](Impl::Worker& w, int item) {
       const int j = item / example_tiles;
       const long first = static_cast<long>(item % example_tiles) * e.tile;
@@ -840,6 +1015,7 @@ double NativeEngine::LossAndGradients(const float* batch, int functions, int poi
       e.Backward(w, j, 0);
     });
   }
+  phase.Next(kPhaseReduce);
   for (std::size_t t = 0; t < e.params.size(); ++t) {
     auto& total = e.grads[t];
     std::copy(e.workers[0].grads[t].begin(), e.workers[0].grads[t].end(), total.begin());
@@ -848,6 +1024,8 @@ double NativeEngine::LossAndGradients(const float* batch, int functions, int poi
       for (std::size_t i = 0; i < total.size(); ++i) total[i] += part[i];
     }
   }
+  phase.Stop();
+  ++e.profiled_steps;
   double loss = 0.0;
   for (const auto& w : e.workers) loss += w.loss;
   loss /= static_cast<double>(e.queries.count) * kOut;
@@ -861,6 +1039,7 @@ double NativeEngine::LossAndGradients(const float* batch, int functions, int poi
 
 double NativeEngine::ClipGradients(double max_norm) {
   // As clip_grad_norm_: the 2-norm of the per-tensor 2-norms, one float coefficient for all.
+  Impl::PhaseTimer phase(*impl_, kPhaseClip);
   double sum = 0.0;
   for (const auto& grad : impl_->grads) {
     double s = 0.0;
@@ -881,6 +1060,7 @@ double NativeEngine::ClipGradients(double max_norm) {
 void NativeEngine::AdamStep() {
   Impl& e = *impl_;
   constexpr double kBeta1 = 0.9, kBeta2 = 0.999, kEps = 1e-8;
+  Impl::PhaseTimer phase(e, kPhaseAdam);
   ++e.adam_step;
   const double bias1 = 1.0 - std::pow(kBeta1, static_cast<double>(e.adam_step));
   const double bias2 = 1.0 - std::pow(kBeta2, static_cast<double>(e.adam_step));

@@ -16,6 +16,7 @@ struct TrainBenchOptions {
   int repetitions = 5;
   int threads = 0;               // 0: all cores
   int tile_rows = 0;             // native engine points per tile (0: its default)
+  bool native_fp32 = true;       // time the native engine's fp32 mode
   bool native_bf16 = true;       // time the native engine's bf16 mode too
   bool libtorch = true;          // time the LibTorch trainer too
   bool libtorch_bf16 = false;    // and its bf16 mode
