@@ -147,16 +147,6 @@ float Sigmoid(float a) { return 1.0f / (1.0f + std::exp(-a)); }
 // (the ReLU mask is a coin flip for the branch predictor).
 #define TERRAFE_VECTOR_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
 
-TERRAFE_VECTOR_CLONES void ReluBackward(const float* __restrict dh, const float* __restrict h, float* __restrict out,
-                                        std::size_t n) {
-  for (std::size_t i = 0; i < n; ++i) out[i] = h[i] > 0.0f ? dh[i] : 0.0f;
-}
-
-TERRAFE_VECTOR_CLONES void TanhBackward(const float* __restrict dh, const float* __restrict h, float* __restrict out,
-                                        std::size_t n) {
-  for (std::size_t i = 0; i < n; ++i) out[i] = dh[i] * (1.0f - h[i] * h[i]);
-}
-
 // sums[c] += Σ_r x[r][c] over rows × cols.
 TERRAFE_VECTOR_CLONES void AddColumnSums(const float* __restrict x, int rows, int cols, float* __restrict sums) {
   for (int r = 0; r < rows; ++r) {
@@ -189,26 +179,43 @@ TERRAFE_VECTOR_CLONES void ConvertToBf16(const float* __restrict x, std::uint16_
   for (std::size_t i = 0; i < n; ++i) out[i] = ToBf16(x[i]);
 }
 
-// The activation derivatives with the hidden outputs stored in bf16 (the bf16 mode); the
-// gradient goes out in fp32 (for the bias gradients) and in bf16 (the next matmuls' input).
-TERRAFE_VECTOR_CLONES void ReluBackwardBf16(const float* __restrict dh, const std::uint16_t* __restrict h,
-                                            float* __restrict out, std::uint16_t* __restrict out_bf16, std::size_t n) {
-  for (std::size_t i = 0; i < n; ++i) {
-    const float v = FromBf16(h[i]) > 0.0f ? dh[i] : 0.0f;
-    out[i] = v;
-    out_bf16[i] = ToBf16(v);
+// The activation derivatives, dA = dH ⊙ act'(·) from the stored hidden outputs H, with the
+// column sums of dA (the previous layer's bias gradient) added to sums[cols] in the same
+// pass, row after row as AddColumnSums does (the same sums, bit for bit). H and dA are
+// fp32 or bf16 (bf16 mode: H is stored in bf16, and dA is written in bf16 where it is the
+// input of bf16 matmuls, in fp32 for the fp32 first layer).
+inline float Load(float v) { return v; }
+inline float Load(std::uint16_t v) { return FromBf16(v); }
+inline void Store(float v, float* out) { *out = v; }
+inline void Store(float v, std::uint16_t* out) { *out = ToBf16(v); }
+
+template <bool kRelu, typename H, typename Out>
+__attribute__((always_inline)) inline void ActivationBackwardSumsBody(const float* __restrict dh, const H* __restrict h,
+                                                                      Out* __restrict out, int rows, int cols,
+                                                                      float* __restrict sums) {
+  for (int r = 0; r < rows; ++r) {
+    const std::ptrdiff_t o = static_cast<std::ptrdiff_t>(r) * cols;
+    for (int c = 0; c < cols; ++c) {
+      const float hv = Load(h[o + c]);
+      const float v = kRelu ? (hv > 0.0f ? dh[o + c] : 0.0f) : dh[o + c] * (1.0f - hv * hv);
+      Store(v, out + o + c);
+      sums[c] += v;
+    }
   }
 }
 
-TERRAFE_VECTOR_CLONES void TanhBackwardBf16(const float* __restrict dh, const std::uint16_t* __restrict h,
-                                            float* __restrict out, std::uint16_t* __restrict out_bf16, std::size_t n) {
-  for (std::size_t i = 0; i < n; ++i) {
-    const float hv = FromBf16(h[i]);
-    const float v = dh[i] * (1.0f - hv * hv);
-    out[i] = v;
-    out_bf16[i] = ToBf16(v);
+#define TERRAFE_ACTIVATION_BACKWARD(name, relu, H, Out)                                                         \
+  TERRAFE_VECTOR_CLONES void name(const float* __restrict dh, const H* __restrict h, Out* __restrict out, int rows, \
+                                  int cols, float* __restrict sums) {                                             \
+    ActivationBackwardSumsBody<relu>(dh, h, out, rows, cols, sums);                                              \
   }
-}
+TERRAFE_ACTIVATION_BACKWARD(ReluBackwardSums, true, float, float)
+TERRAFE_ACTIVATION_BACKWARD(TanhBackwardSums, false, float, float)
+TERRAFE_ACTIVATION_BACKWARD(ReluBackwardSums, true, std::uint16_t, std::uint16_t)
+TERRAFE_ACTIVATION_BACKWARD(TanhBackwardSums, false, std::uint16_t, std::uint16_t)
+TERRAFE_ACTIVATION_BACKWARD(ReluBackwardSums, true, std::uint16_t, float)
+TERRAFE_ACTIVATION_BACKWARD(TanhBackwardSums, false, std::uint16_t, float)
+#undef TERRAFE_ACTIVATION_BACKWARD
 
 }  // namespace
 
@@ -282,6 +289,10 @@ struct NativeEngine::Impl {
     std::vector<std::vector<std::vector<memory>>> h_mem, ht_mem, a_mem;  // [slot][stage][l]
     std::vector<memory> dk_mem, da_mem, dh_mem;
     std::vector<std::vector<memory>> dw_mem;  // [basis][layer] over grads
+    // The last layer's dWᵀ [k][out][in] (its slot in grads stays 0 until the step's sum).
+    std::vector<float> dwt;
+    std::vector<memory> dwt_mem;  // [basis]
+    std::vector<memory> dkt_mem;  // [stage]: dk [T, 6] read as [6, T]
     memory kout_mem;
   };
   std::vector<Worker> workers;
@@ -426,10 +437,19 @@ void NativeEngine::Impl::BuildPrimitives() {
     backward_data.push_back(make(memory::desc({T, out}, mt, Tag::ab), memory::desc({out, in}, mt, Tag::ba), nullptr,
                                  memory::desc({T, in}, DataType::f32, Tag::ab), dnnl::post_ops(), "backward data " + shape));
     // dW += Hᵀ dA: the inputs [T, in] read as [in, T], accumulated in fp32 (sum post-op).
+    // The last layer (N = 6) computes the transpose, dWᵀ += dkᵀ H [6, in], into a buffer of
+    // its own (Worker::dwt): with N = in the kernel runs ~2× faster than with N = 6 (oneDNN
+    // has no fast kernel for a transposed destination); the step's sum transposes it.
     dnnl::post_ops sum;
     sum.append_sum(1.0f);
-    backward_weights.push_back(make(memory::desc({in, T}, mt, Tag::ba), memory::desc({T, out}, mt, Tag::ab), nullptr,
-                                    memory::desc({in, out}, DataType::f32, Tag::ab), sum, "backward weights " + shape));
+    if (hidden) {
+      backward_weights.push_back(make(memory::desc({in, T}, mt, Tag::ba), memory::desc({T, out}, mt, Tag::ab), nullptr,
+                                      memory::desc({in, out}, DataType::f32, Tag::ab), sum, "backward weights " + shape));
+    } else {
+      backward_weights.push_back(make(memory::desc({out, T}, mt, Tag::ba), memory::desc({T, in}, mt, Tag::ab), nullptr,
+                                      memory::desc({out, in}, DataType::f32, Tag::ab), sum,
+                                      "backward weights (transposed) " + shape));
+    }
   }
   w_mem.assign(static_cast<std::size_t>(k), {});
   wt_mem.assign(static_cast<std::size_t>(k), {});
@@ -594,6 +614,8 @@ void NativeEngine::Impl::BuildWorker(Worker& w) {
   if (bf16) w.dkb.assign(static_cast<std::size_t>(stages), std::vector<std::uint16_t>(rows * kOut, 0));
   for (int s = 0; s < stages; ++s) {
     w.dk_mem.push_back(bf16 ? view_bf16(w.dkb[s], T, kOut, Tag::ab) : view(w.dk[s], T, kOut, Tag::ab));
+    w.dkt_mem.push_back(LayerType(layers - 1) == DataType::bf16 ? view_bf16(w.dkb[s], kOut, T, Tag::ba)
+                                                                : view(w.dk[s], kOut, T, Tag::ba));
   }
   for (int l = 0; l < layers; ++l) {
     w.da.emplace_back(rows * widths[l + 1], 0.0f);
@@ -605,6 +627,12 @@ void NativeEngine::Impl::BuildWorker(Worker& w) {
       w.da_mem.push_back(view(w.da.back(), T, widths[l + 1], Tag::ab));
     }
     w.dh_mem.push_back(view(w.dh.back(), T, widths[l], Tag::ab));
+  }
+  const memory::dim last_in = widths[layers - 1];
+  w.dwt.assign(static_cast<std::size_t>(k) * kOut * last_in, 0.0f);
+  for (int j = 0; j < k; ++j) {
+    w.dwt_mem.emplace_back(memory::desc({kOut, last_in}, DataType::f32, Tag::ab), engine,
+                           w.dwt.data() + static_cast<std::ptrdiff_t>(j) * kOut * last_in);
   }
   w.dw_mem.assign(static_cast<std::size_t>(k), {});
   for (int j = 0; j < k; ++j) {
@@ -707,19 +735,31 @@ void NativeEngine::Impl::BackwardBody(Worker& w, int j, int slot) {
   for (int s = stages - 1; s >= 0; --s) {
     // dk_s is complete here (stage s + 1 has added its part).
     if (bf16) ConvertToBf16(w.dk[s].data(), w.dkb[s].data(), static_cast<std::size_t>(T) * kOut);
+    bool bias_summed = false;  // dL/db_l already added by the activation's backward kernel
     for (int l = layers - 1; l >= 0; --l) {
       const int out = widths[l + 1], in = widths[l];
       const bool last = l + 1 == layers;
       const memory& da = last ? w.dk_mem[s] : w.da_mem[l];
       const float* da_ptr = last ? w.dk[s].data() : w.da[l].data();
-      const memory& input_t = l == 0 ? w.zt_mem[slot][s] : w.ht_mem[slot][s][l - 1];
-      Run(w, backward_weights[l], l == 0 ? kBwdWeightsFirst : (last ? kBwdWeightsLast : kBwdWeightsHidden),
-              {{DNNL_ARG_SRC, input_t.get()},
-               {DNNL_ARG_WEIGHTS, da.get()},
-               {DNNL_ARG_DST, w.dw_mem[j][l].get()},
-               {DNNL_ARG_SCRATCHPAD, w.scratch.get()}});
+      if (last) {
+        // dWᵀ += dkᵀ H.
+        const memory& input = l == 0 ? w.z_mem[slot][s] : w.h_mem[slot][s][l - 1];
+        Run(w, backward_weights[l], kBwdWeightsLast,
+            {{DNNL_ARG_SRC, w.dkt_mem[s].get()},
+             {DNNL_ARG_WEIGHTS, input.get()},
+             {DNNL_ARG_DST, w.dwt_mem[j].get()},
+             {DNNL_ARG_SCRATCHPAD, w.scratch.get()}});
+      } else {
+        const memory& input_t = l == 0 ? w.zt_mem[slot][s] : w.ht_mem[slot][s][l - 1];
+        Run(w, backward_weights[l], l == 0 ? kBwdWeightsFirst : kBwdWeightsHidden,
+            {{DNNL_ARG_SRC, input_t.get()},
+             {DNNL_ARG_WEIGHTS, da.get()},
+             {DNNL_ARG_DST, w.dw_mem[j][l].get()},
+             {DNNL_ARG_SCRATCHPAD, w.scratch.get()}});
+      }
       float* db = w.grads[static_cast<std::size_t>(2 * l + 1)].data() + static_cast<std::ptrdiff_t>(j) * out;
-      AddColumnSums(da_ptr, T, out, db);
+      if (!bias_summed) AddColumnSums(da_ptr, T, out, db);
+      bias_summed = false;
       if (l == 0 && s == 0) break;  // the data do not need a gradient
       Run(w, backward_data[l], l == 0 ? kBwdDataFirst : (last ? kBwdDataLast : kBwdDataHidden),
               {{DNNL_ARG_SRC, da.get()},
@@ -731,23 +771,28 @@ void NativeEngine::Impl::BackwardBody(Worker& w, int j, int slot) {
         const std::size_t n = static_cast<std::size_t>(T) * in;
         const float* dh = w.dh[l].data();
         float* prev = w.da[l - 1].data();
+        float* prev_db = w.grads[static_cast<std::size_t>(2 * l - 1)].data() + static_cast<std::ptrdiff_t>(j) * in;
         if (bf16 && !silu) {
           const std::uint16_t* h = w.hb[slot][s][l - 1].data();
-          std::uint16_t* prev_bf16 = w.dab[l - 1].data();
-          if (config.activation == models::Activation::kRelu) {
-            ReluBackwardBf16(dh, h, prev, prev_bf16, n);
+          const bool relu = config.activation == models::Activation::kRelu;
+          if (LayerType(l - 1) == DataType::bf16) {
+            std::uint16_t* prev_bf16 = w.dab[l - 1].data();
+            relu ? ReluBackwardSums(dh, h, prev_bf16, T, in, prev_db) : TanhBackwardSums(dh, h, prev_bf16, T, in, prev_db);
           } else {
-            TanhBackwardBf16(dh, h, prev, prev_bf16, n);
+            relu ? ReluBackwardSums(dh, h, prev, T, in, prev_db) : TanhBackwardSums(dh, h, prev, T, in, prev_db);
           }
+          bias_summed = true;
           continue;
         }
         const float* h = bf16 ? nullptr : w.h[slot][s][l - 1].data();
         switch (config.activation) {
           case models::Activation::kRelu:
-            ReluBackward(dh, h, prev, n);
+            ReluBackwardSums(dh, h, prev, T, in, prev_db);
+            bias_summed = true;
             break;
           case models::Activation::kTanh:
-            TanhBackward(dh, h, prev, n);
+            TanhBackwardSums(dh, h, prev, T, in, prev_db);
+            bias_summed = true;
             break;
           case models::Activation::kSilu: {
             const float* a = w.a[slot][s][l - 1].data();
@@ -962,6 +1007,7 @@ double NativeEngine::LossAndGradients(const float* batch, int functions, int poi
   fill(e.queries, n, points - n);
   for (auto& w : e.workers) {
     for (auto& grad : w.grads) std::fill(grad.begin(), grad.end(), 0.0f);
+    std::fill(w.dwt.begin(), w.dwt.end(), 0.0f);
     w.loss = 0.0;
     w.dalpha.assign(static_cast<std::size_t>(functions) * e.k, 0.0);
   }
@@ -1022,6 +1068,21 @@ double NativeEngine::LossAndGradients(const float* batch, int functions, int poi
     for (std::size_t wi = 1; wi < e.workers.size(); ++wi) {
       const auto& part = e.workers[wi].grads[t];
       for (std::size_t i = 0; i < total.size(); ++i) total[i] += part[i];
+    }
+  }
+  {
+    // The last layer's weight gradient from the workers' dWᵀ, summed in worker order.
+    const int in = e.widths[e.layers - 1];
+    auto& total = e.grads[static_cast<std::size_t>(2 * (e.layers - 1))];
+    for (int j = 0; j < e.k; ++j) {
+      for (int i = 0; i < in; ++i) {
+        for (int o = 0; o < kOut; ++o) {
+          const std::size_t from = (static_cast<std::size_t>(j) * kOut + o) * in + i;
+          float sum = e.workers[0].dwt[from];
+          for (std::size_t wi = 1; wi < e.workers.size(); ++wi) sum += e.workers[wi].dwt[from];
+          total[(static_cast<std::size_t>(j) * in + i) * kOut + o] = sum;
+        }
+      }
     }
   }
   phase.Stop();
