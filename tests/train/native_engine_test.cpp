@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -194,10 +195,7 @@ bool Bf16KernelsAvailable() {
 
 class NativeBf16Gradients : public ::testing::TestWithParam<GradientCase> {};
 
-TEST_P(NativeBf16Gradients, EqualLibTorchFp32AutogradWithinBf16Tolerance) {
-  TERRAFE_SKIP_WITHOUT_BF16();
-  const auto [kind, activation, integrator] = GetParam();
-  TrainerOptions options = Tiny(kind, activation, integrator);
+void ExpectBf16GradientsNearFp32Autograd(TrainerOptions options) {
   auto network = ScaledNetwork(options.model);
   const auto batch = Batch(options);
   const auto loss = TorchLoss(network, options, batch);
@@ -226,6 +224,38 @@ TEST_P(NativeBf16Gradients, EqualLibTorchFp32AutogradWithinBf16Tolerance) {
   EXPECT_GT(worst_vs_fp32, 1e-5) << "the bf16 gradients equal the fp32 engine's: no bf16 matmul ran";
   std::cout << "worst relative gradient error (bf16 vs fp32 autograd) " << worst << ", vs the fp32 engine "
             << worst_vs_fp32 << "\n";
+}
+
+TEST_P(NativeBf16Gradients, EqualLibTorchFp32AutogradWithinBf16Tolerance) {
+  TERRAFE_SKIP_WITHOUT_BF16();
+  const auto [kind, activation, integrator] = GetParam();
+  ExpectBf16GradientsNearFp32Autograd(Tiny(kind, activation, integrator));
+}
+
+// Hidden width 128 (the paper's FE): the bf16 activation backward's hand AVX-512 kernel
+// (bias-gradient sums kept in registers; the tiny widths above take its masked-tail path)
+// gives the same bits as the compiler-vectorised kernel (TERRAFE_NATIVE_GENERIC_KERNELS=1).
+TEST(NativeBf16Gradients, Width128HandKernelsEqualGenericKernelsExactly) {
+  TERRAFE_SKIP_WITHOUT_BF16();
+  for (const auto activation : {Activation::kRelu, Activation::kTanh}) {
+    SCOPED_TRACE(models::ToString(activation));
+    TrainerOptions options = Tiny(ModelKind::kFunctionEncoder, activation, Integrator::kRk4);
+    options.model.num_bases = 2;
+    options.model.hidden = {128, 128};
+    options.bf16_matmuls = true;
+    auto network = ScaledNetwork(options.model);
+    const auto batch = Batch(options);
+    const int points = options.example_points + options.query_points;
+    NativeEngine hand(options, 16);
+    ::setenv("TERRAFE_NATIVE_GENERIC_KERNELS", "1", 1);
+    NativeEngine generic(options, 16);
+    ::unsetenv("TERRAFE_NATIVE_GENERIC_KERNELS");
+    CopyFromTorch(network, nullptr, hand);
+    CopyFromTorch(network, nullptr, generic);
+    EXPECT_EQ(hand.LossAndGradients(batch.data(), options.functions_per_batch, points),
+              generic.LossAndGradients(batch.data(), options.functions_per_batch, points));
+    for (int i = 0; i < hand.num_tensors(); ++i) EXPECT_EQ(hand.gradient(i), generic.gradient(i)) << "tensor " << i;
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(AllModels, NativeBf16Gradients,

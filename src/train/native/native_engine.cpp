@@ -33,8 +33,10 @@
 #include <sstream>
 #include <stdexcept>
 #include <thread>
+#include <type_traits>
 
 #include <Eigen/Dense>
+#include <immintrin.h>
 #include <oneapi/dnnl/dnnl.hpp>
 
 #include "terrafe/core/thread_pool.h"
@@ -217,6 +219,91 @@ TERRAFE_ACTIVATION_BACKWARD(ReluBackwardSums, true, std::uint16_t, float)
 TERRAFE_ACTIVATION_BACKWARD(TanhBackwardSums, false, std::uint16_t, float)
 #undef TERRAFE_ACTIVATION_BACKWARD
 
+// The bf16 mode's activation backward (bf16 H in, bf16 or fp32 dA out) by hand in AVX-512:
+// the same operations in the same order as ActivationBackwardSumsBody, so the same bits,
+// ~2× faster than the compiler's vectorisation of it (which reloads and re-stores the
+// column sums for every row). kVectors > 0: cols = 16 kVectors, the sums stay in
+// registers over the rows; 0: any cols (a masked tail), the sums in memory. The bf16 mode
+// runs only where oneDNN has AVX-512 bf16 kernels; HasAvx512Bw guards it anyway.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12, the masked intrinsics
+template <bool kRelu, typename Out>
+__attribute__((target("avx512f,avx512bw,avx512vl"), always_inline)) inline __m512 ActivationBackward16(
+    const float* __restrict dh, const std::uint16_t* __restrict h, Out* __restrict out, __mmask16 mask) {
+  const __m512i hw = _mm512_cvtepu16_epi32(_mm256_maskz_loadu_epi16(mask, h));
+  const __m512 hv = _mm512_castsi512_ps(_mm512_slli_epi32(hw, 16));
+  __m512 d;
+  if constexpr (kRelu) {
+    d = _mm512_maskz_loadu_ps(_mm512_mask_cmp_ps_mask(mask, hv, _mm512_setzero_ps(), _CMP_GT_OQ), dh);
+  } else {
+    d = _mm512_mul_ps(_mm512_maskz_loadu_ps(mask, dh), _mm512_sub_ps(_mm512_set1_ps(1.0f), _mm512_mul_ps(hv, hv)));
+  }
+  if constexpr (std::is_same_v<Out, float>) {
+    _mm512_mask_storeu_ps(out, mask, d);
+  } else {
+    __m512i u = _mm512_castps_si512(d);
+    u = _mm512_add_epi32(u, _mm512_add_epi32(_mm512_set1_epi32(0x7fff),
+                                             _mm512_and_si512(_mm512_srli_epi32(u, 16), _mm512_set1_epi32(1))));
+    _mm256_mask_storeu_epi16(out, mask, _mm512_cvtepi32_epi16(_mm512_srli_epi32(u, 16)));
+  }
+  return d;
+}
+
+template <bool kRelu, typename Out, int kVectors>
+__attribute__((target("avx512f,avx512bw,avx512vl"))) void ActivationBackwardSumsAvx512(const float* __restrict dh,
+                                                                              const std::uint16_t* __restrict h,
+                                                                              Out* __restrict out, int rows, int cols,
+                                                                              float* __restrict sums) {
+  if constexpr (kVectors > 0) {
+    __m512 acc[kVectors];
+    for (int v = 0; v < kVectors; ++v) acc[v] = _mm512_loadu_ps(sums + 16 * v);
+    for (int r = 0; r < rows; ++r) {
+      const std::ptrdiff_t o = static_cast<std::ptrdiff_t>(r) * cols;
+#pragma GCC unroll 32
+      for (int v = 0; v < kVectors; ++v) {
+        const std::ptrdiff_t i = o + 16 * v;
+        acc[v] = _mm512_add_ps(acc[v], ActivationBackward16<kRelu>(dh + i, h + i, out + i, 0xffff));
+      }
+    }
+    for (int v = 0; v < kVectors; ++v) _mm512_storeu_ps(sums + 16 * v, acc[v]);
+  } else {
+    for (int r = 0; r < rows; ++r) {
+      const std::ptrdiff_t o = static_cast<std::ptrdiff_t>(r) * cols;
+      for (int c = 0; c < cols; c += 16) {
+        const __mmask16 mask = cols - c >= 16 ? static_cast<__mmask16>(0xffff)
+                                              : static_cast<__mmask16>((1u << (cols - c)) - 1u);
+        const __m512 d = ActivationBackward16<kRelu>(dh + o + c, h + o + c, out + o + c, mask);
+        _mm512_mask_storeu_ps(sums + c, mask, _mm512_add_ps(_mm512_maskz_loadu_ps(mask, sums + c), d));
+      }
+    }
+  }
+}
+#pragma GCC diagnostic pop
+
+bool HasAvx512Bw() {
+  static const bool has = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
+                           __builtin_cpu_supports("avx512vl");
+  return has;
+}
+
+// hand_kernels: false runs the compiler-vectorised kernel (TERRAFE_NATIVE_GENERIC_KERNELS=1,
+// for the test that the two give the same bits).
+template <typename Out>
+void ActivationBackwardSumsBf16(bool hand_kernels, bool relu, const float* dh, const std::uint16_t* h, Out* out,
+                                int rows, int cols, float* sums) {
+  if (hand_kernels && HasAvx512Bw()) {
+    if (cols == 128) {
+      relu ? ActivationBackwardSumsAvx512<true, Out, 8>(dh, h, out, rows, cols, sums)
+           : ActivationBackwardSumsAvx512<false, Out, 8>(dh, h, out, rows, cols, sums);
+    } else {
+      relu ? ActivationBackwardSumsAvx512<true, Out, 0>(dh, h, out, rows, cols, sums)
+           : ActivationBackwardSumsAvx512<false, Out, 0>(dh, h, out, rows, cols, sums);
+    }
+    return;
+  }
+  relu ? ReluBackwardSums(dh, h, out, rows, cols, sums) : TanhBackwardSums(dh, h, out, rows, cols, sums);
+}
+
 }  // namespace
 
 struct NativeEngine::Impl {
@@ -298,6 +385,9 @@ struct NativeEngine::Impl {
   std::vector<Worker> workers;
   std::unique_ptr<ThreadPool> pool;
 
+  // TERRAFE_NATIVE_GENERIC_KERNELS=1 (read at construction): the compiler-vectorised
+  // element-wise kernels instead of the hand AVX-512 ones.
+  bool hand_kernels = true;
   // TERRAFE_NATIVE_PROFILE
   bool profile = false;
   long profiled_steps = 0;  // LossAndGradients calls counted (the first is left out)
@@ -387,6 +477,8 @@ NativeEngine::Impl::Impl(const TrainerOptions& o, int tile_rows) : options(o), c
   const int threads = o.num_threads > 0 ? o.num_threads : AvailableCores();
   pool = std::make_unique<ThreadPool>(threads);
   profile = ProfileRequested();
+  const char* generic = std::getenv("TERRAFE_NATIVE_GENERIC_KERNELS");
+  hand_kernels = generic == nullptr || *generic == '\0' || *generic == '0';
   phase_worker_cpu.assign(static_cast<std::size_t>(threads), {});
   phase_worker_wall.assign(static_cast<std::size_t>(threads), {});
   category_wall.assign(static_cast<std::size_t>(threads), {});
@@ -776,10 +868,9 @@ void NativeEngine::Impl::BackwardBody(Worker& w, int j, int slot) {
           const std::uint16_t* h = w.hb[slot][s][l - 1].data();
           const bool relu = config.activation == models::Activation::kRelu;
           if (LayerType(l - 1) == DataType::bf16) {
-            std::uint16_t* prev_bf16 = w.dab[l - 1].data();
-            relu ? ReluBackwardSums(dh, h, prev_bf16, T, in, prev_db) : TanhBackwardSums(dh, h, prev_bf16, T, in, prev_db);
+            ActivationBackwardSumsBf16(hand_kernels, relu, dh, h, w.dab[l - 1].data(), T, in, prev_db);
           } else {
-            relu ? ReluBackwardSums(dh, h, prev, T, in, prev_db) : TanhBackwardSums(dh, h, prev, T, in, prev_db);
+            ActivationBackwardSumsBf16(hand_kernels, relu, dh, h, prev, T, in, prev_db);
           }
           bias_summed = true;
           continue;
