@@ -233,7 +233,7 @@ TEST_P(NativeBf16Gradients, EqualLibTorchFp32AutogradWithinBf16Tolerance) {
 }
 
 // Hidden width 128 (the paper's FE): the bf16 activation backward's hand AVX-512 kernel
-// (bias-gradient sums kept in registers; the tiny widths above take its masked-tail path)
+// (bias-gradient sums kept in registers; the tiny widths above take the generic kernel)
 // gives the same bits as the compiler-vectorised kernel (TERRAFE_NATIVE_GENERIC_KERNELS=1).
 TEST(NativeBf16Gradients, Width128HandKernelsEqualGenericKernelsExactly) {
   TERRAFE_SKIP_WITHOUT_BF16();

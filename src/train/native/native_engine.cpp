@@ -221,10 +221,11 @@ TERRAFE_ACTIVATION_BACKWARD(TanhBackwardSums, false, std::uint16_t, float)
 
 // The bf16 mode's activation backward (bf16 H in, bf16 or fp32 dA out) by hand in AVX-512:
 // the same operations in the same order as ActivationBackwardSumsBody, so the same bits,
-// ~2× faster than the compiler's vectorisation of it (which reloads and re-stores the
-// column sums for every row). kVectors > 0: cols = 16 kVectors, the sums stay in
-// registers over the rows; 0: any cols (a masked tail), the sums in memory. The bf16 mode
-// runs only where oneDNN has AVX-512 bf16 kernels; HasAvx512Bw guards it anyway.
+// faster than the compiler's vectorisation of it (which reloads and re-stores the column
+// sums for every row) at cols = 16 kVectors, the sums kept in registers over the rows;
+// used for the FE's width 128 only (a masked version for the NODE's 362 measured no
+// faster than the compiler's). The bf16 mode runs only where oneDNN has AVX-512 bf16
+// kernels; HasAvx512Bw guards it anyway.
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12, the masked intrinsics
 template <bool kRelu, typename Out>
@@ -254,29 +255,18 @@ __attribute__((target("avx512f,avx512bw,avx512vl"))) void ActivationBackwardSums
                                                                               const std::uint16_t* __restrict h,
                                                                               Out* __restrict out, int rows, int cols,
                                                                               float* __restrict sums) {
-  if constexpr (kVectors > 0) {
-    __m512 acc[kVectors];
-    for (int v = 0; v < kVectors; ++v) acc[v] = _mm512_loadu_ps(sums + 16 * v);
-    for (int r = 0; r < rows; ++r) {
-      const std::ptrdiff_t o = static_cast<std::ptrdiff_t>(r) * cols;
-#pragma GCC unroll 32
-      for (int v = 0; v < kVectors; ++v) {
-        const std::ptrdiff_t i = o + 16 * v;
-        acc[v] = _mm512_add_ps(acc[v], ActivationBackward16<kRelu>(dh + i, h + i, out + i, 0xffff));
-      }
-    }
-    for (int v = 0; v < kVectors; ++v) _mm512_storeu_ps(sums + 16 * v, acc[v]);
-  } else {
-    for (int r = 0; r < rows; ++r) {
-      const std::ptrdiff_t o = static_cast<std::ptrdiff_t>(r) * cols;
-      for (int c = 0; c < cols; c += 16) {
-        const __mmask16 mask = cols - c >= 16 ? static_cast<__mmask16>(0xffff)
-                                              : static_cast<__mmask16>((1u << (cols - c)) - 1u);
-        const __m512 d = ActivationBackward16<kRelu>(dh + o + c, h + o + c, out + o + c, mask);
-        _mm512_mask_storeu_ps(sums + c, mask, _mm512_add_ps(_mm512_maskz_loadu_ps(mask, sums + c), d));
-      }
+  static_assert(kVectors > 0 && kVectors <= 24, "the sums stay in zmm registers");
+  __m512 acc[kVectors];
+  for (int v = 0; v < kVectors; ++v) acc[v] = _mm512_loadu_ps(sums + 16 * v);
+  for (int r = 0; r < rows; ++r) {
+    const std::ptrdiff_t o = static_cast<std::ptrdiff_t>(r) * cols;
+#pragma GCC unroll 24
+    for (int v = 0; v < kVectors; ++v) {
+      const std::ptrdiff_t i = o + 16 * v;
+      acc[v] = _mm512_add_ps(acc[v], ActivationBackward16<kRelu>(dh + i, h + i, out + i, 0xffff));
     }
   }
+  for (int v = 0; v < kVectors; ++v) _mm512_storeu_ps(sums + 16 * v, acc[v]);
 }
 #pragma GCC diagnostic pop
 
@@ -291,14 +281,9 @@ bool HasAvx512Bw() {
 template <typename Out>
 void ActivationBackwardSumsBf16(bool hand_kernels, bool relu, const float* dh, const std::uint16_t* h, Out* out,
                                 int rows, int cols, float* sums) {
-  if (hand_kernels && HasAvx512Bw()) {
-    if (cols == 128) {
-      relu ? ActivationBackwardSumsAvx512<true, Out, 8>(dh, h, out, rows, cols, sums)
-           : ActivationBackwardSumsAvx512<false, Out, 8>(dh, h, out, rows, cols, sums);
-    } else {
-      relu ? ActivationBackwardSumsAvx512<true, Out, 0>(dh, h, out, rows, cols, sums)
-           : ActivationBackwardSumsAvx512<false, Out, 0>(dh, h, out, rows, cols, sums);
-    }
+  if (hand_kernels && cols == 128 && HasAvx512Bw()) {
+    relu ? ActivationBackwardSumsAvx512<true, Out, 8>(dh, h, out, rows, cols, sums)
+         : ActivationBackwardSumsAvx512<false, Out, 8>(dh, h, out, rows, cols, sums);
     return;
   }
   relu ? ReluBackwardSums(dh, h, out, rows, cols, sums) : TanhBackwardSums(dh, h, out, rows, cols, sums);
