@@ -103,6 +103,20 @@ TEST(CliBenchTrain, TimesTheNativeEngineAndLibTorchPerModel) {
   }
 }
 
+// --no-native-fp32 --no-libtorch: the native bf16 rows alone (or the reason they are skipped).
+TEST(CliBenchTrain, NoNativeFp32NoLibTorchTimesOnlyTheBf16Engine) {
+  const auto run = Terrafe({"bench", "train", "-q", "--functions", "2", "--example-points", "10", "--query-points",
+                            "20", "--repetitions", "1", "--threads", "1", "--no-native-fp32", "--no-libtorch"});
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_EQ(run.output.find("native fp32"), std::string::npos) << run.output;
+  EXPECT_EQ(run.output.find("libtorch"), std::string::npos) << run.output;
+  for (const std::string model : {"fe", "node"}) {
+    const bool row = run.output.find(model + (model == "fe" ? "    " : "  ") + "native bf16") != std::string::npos;
+    const bool skipped = run.output.find(model + " native bf16: skipped (") != std::string::npos;
+    EXPECT_TRUE(row || skipped) << model << ": " << run.output;
+  }
+}
+
 // -q silences every status line, including collect's "up to date, skipped" on a rerun.
 TEST(CliOptions, QuietCollectRerunPrintsNothing) {
   const fs::path dir = FreshDir("cli_quiet_collect");
