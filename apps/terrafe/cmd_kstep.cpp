@@ -1,5 +1,6 @@
 #include <algorithm>
 #include <iostream>
+#include <limits>
 #include <memory>
 
 #include "commands.h"
@@ -56,9 +57,25 @@ void RegisterKStep(CLI::App& app) {
   cmd->add_option("--estimators", args->estimators,
                   "FE coefficient estimators, each scored on the same windows: ls (the ridge fit, default), rollout "
                   "(Gauss-Newton on the rollout error of the example transitions, started from the ridge fit; "
-                  "labelled '<label>+rollout')")
+                  "labelled '<label>+rollout'), map (the ridge fit shrunk toward the training terrains' prior: MAP "
+                  "with its mean and covariance, '<label>+map'), prior-ridge (ridge toward the prior mean, "
+                  "'<label>+prior-ridge')")
       ->delimiter(',')
-      ->check(CLI::IsMember({"ls", "rollout"}));
+      ->check(CLI::IsMember({"ls", "rollout", "map", "prior-ridge"}));
+  cmd->add_option("--prior-weights", o.prior_weights,
+                  "map / prior-ridge: weights w of the pull toward the training terrains' prior (each scored on its "
+                  "own; several are labelled '<label>+map@<w>'); map: w = 1 is the Gaussian posterior, prior-ridge: w "
+                  "in lambda's units; 0 = the plain ridge, inf = the prior itself")
+      ->delimiter(',')
+      ->check(CLI::Range(0.0, std::numeric_limits<double>::infinity()))
+      ->capture_default_str();
+  cmd->add_option("--prior-scenes", o.prior_scenes,
+                  "map / prior-ridge: the scenes the prior is fitted on (default: the models' training scenes from "
+                  "their data.json); the evaluated scene is always left out")
+      ->delimiter(',');
+  cmd->add_option("--prior-shrink", o.prior_shrink, "map: FitBayesPrior's shrink of the prior covariance P0")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
   cmd->add_option("--fit-horizon", o.rollout_fit.horizon_steps,
                   "Rollout fit: longest piece of the examples rolled out, steps")
       ->check(CLI::PositiveNumber)

@@ -6,6 +6,7 @@
 #include <iostream>
 #include <limits>
 #include <numeric>
+#include <optional>
 #include <sstream>
 #include <stdexcept>
 
@@ -41,14 +42,29 @@ KStepExamples ParseKStepExamples(const std::string& name) {
 }
 
 std::string ToString(KStepEstimator estimator) {
-  return estimator == KStepEstimator::kLeastSquares ? "ls" : "rollout";
+  switch (estimator) {
+    case KStepEstimator::kLeastSquares: return "ls";
+    case KStepEstimator::kRolloutFit: return "rollout";
+    case KStepEstimator::kMap: return "map";
+    case KStepEstimator::kPriorRidge: return "prior-ridge";
+  }
+  return "?";
 }
 
 KStepEstimator ParseKStepEstimator(const std::string& name) {
   if (name == "ls") return KStepEstimator::kLeastSquares;
   if (name == "rollout") return KStepEstimator::kRolloutFit;
-  throw std::invalid_argument("unknown coefficient estimator '" + name + "' (expected 'ls' or 'rollout')");
+  if (name == "map") return KStepEstimator::kMap;
+  if (name == "prior-ridge") return KStepEstimator::kPriorRidge;
+  throw std::invalid_argument("unknown coefficient estimator '" + name +
+                              "' (expected 'ls', 'rollout', 'map' or 'prior-ridge')");
 }
+
+namespace {
+
+bool UsesPrior(KStepEstimator e) { return e == KStepEstimator::kMap || e == KStepEstimator::kPriorRidge; }
+
+}  // namespace
 
 bool KStepOptions::IsValid(std::string* error) const {
   OptionsChecker check("KStepOptions");
@@ -61,6 +77,17 @@ bool KStepOptions::IsValid(std::string* error) const {
   check.Require(!estimators.empty(), "estimators", "[]", "must name at least one coefficient estimator");
   std::string fit_error;
   check.Require(rollout_fit.IsValid(&fit_error), "rollout_fit", "{...}", fit_error);
+  check.Require(!prior_weights.empty(), "prior_weights", "[]", "must hold at least one weight");
+  for (double w : prior_weights) {
+    check.Require(!std::isnan(w) && w >= 0.0, "prior_weights", w, "must be >= 0 (inf: the prior itself)");
+  }
+  for (std::size_t i = 0; i < prior_weights.size(); ++i) {
+    for (std::size_t j = 0; j < i; ++j) {
+      check.Require(prior_weights[i] != prior_weights[j], "prior_weights", prior_weights[i], "must not repeat");
+    }
+  }
+  for (const auto& scene : prior_scenes) check.Require(!scene.empty(), "prior_scenes", "''", "scene names must not be empty");
+  check.Require(std::isfinite(prior_shrink) && prior_shrink > 0.0, "prior_shrink", prior_shrink, "must be finite and > 0");
   return check.Finish(error);
 }
 
@@ -91,6 +118,12 @@ std::vector<StateArray> LoggedStates(const LogWindow& window, int steps) {
 std::vector<Eigen::VectorXd> FitWindowCoefficients(const models::BasisSet& model,
                                                    const std::vector<std::vector<data::Transition>>& examples,
                                                    double lambda) {
+  return FitWindowCoefficients(model, examples, lambda, nullptr);
+}
+
+std::vector<Eigen::VectorXd> FitWindowCoefficients(const models::BasisSet& model,
+                                                   const std::vector<std::vector<data::Transition>>& examples,
+                                                   double lambda, const adapt::PriorShrinkage* shrinkage) {
   if (model.config().kind != models::ModelKind::kFunctionEncoder) {
     return std::vector<Eigen::VectorXd>(examples.size(), Eigen::VectorXd::Ones(model.num_bases()));
   }
@@ -113,7 +146,8 @@ std::vector<Eigen::VectorXd> FitWindowCoefficients(const models::BasisSet& model
     std::vector<models::StateBatch> slice;
     slice.reserve(increments.size());
     for (const auto& g : increments) slice.emplace_back(g.middleRows(row, n));
-    alphas.push_back(models::SolveRidge(models::BuildCoefficientSystem(slice, targets.middleRows(row, n)), lambda));
+    const auto system = models::BuildCoefficientSystem(slice, targets.middleRows(row, n));
+    alphas.push_back(shrinkage ? adapt::SolveTowardPrior(system, lambda, *shrinkage) : models::SolveRidge(system, lambda));
     row += n;
   }
   return alphas;
@@ -320,15 +354,16 @@ struct RolloutFitCost {
 };
 
 std::vector<KStepRollout> ScoreRollouts(const models::BasisSet& model, const std::vector<KStepDraw>& draws,
-                                        const KStepOptions& options, KStepEstimator estimator, RolloutFitCost* cost,
-                                        double* dt_sum, long* dt_count) {
+                                        const KStepOptions& options, KStepEstimator estimator,
+                                        const adapt::PriorShrinkage* shrinkage, RolloutFitCost* cost, double* dt_sum,
+                                        long* dt_count) {
   std::vector<LogWindow> windows;
   std::vector<std::vector<data::Transition>> examples;
   for (const auto& d : draws) {
     windows.push_back(d.window);
     examples.push_back(d.examples);
   }
-  auto alphas = FitWindowCoefficients(model, examples, options.ridge_lambda);
+  auto alphas = FitWindowCoefficients(model, examples, options.ridge_lambda, shrinkage);
   if (estimator == KStepEstimator::kRolloutFit) {
     for (std::size_t w = 0; w < alphas.size(); ++w) {
       const auto fit = adapt::FitRolloutCoefficients(model, examples[w], alphas[w], options.rollout_fit);
@@ -385,34 +420,88 @@ KStepResult RunKStepEval(const std::vector<models::BasisSet>& models, const std:
   struct Entry {
     std::size_t model;
     KStepEstimator estimator;
+    double weight = 0.0;  // map / prior-ridge
   };
   std::vector<Entry> entries;
   std::vector<std::string> model_labels, unique_labels;
   std::vector<std::uint64_t> replica;  // position of each entry within its label
+  bool needs_prior = false;
   for (std::size_t m = 0; m < models.size(); ++m) {
     const std::string base = labels.empty() ? "model" + std::to_string(m) : labels[m];
     const bool fe = models[m].config().kind == models::ModelKind::kFunctionEncoder;
     for (const auto estimator : options.estimators) {
       if (!fe && estimator != options.estimators.front()) continue;
       const bool plain = !fe || estimator == KStepEstimator::kLeastSquares;
-      entries.push_back({m, fe ? estimator : KStepEstimator::kLeastSquares});
-      model_labels.push_back(plain ? base : base + "+" + ToString(estimator));
-      replica.push_back(static_cast<std::uint64_t>(std::count(model_labels.begin(), model_labels.end() - 1, model_labels.back())));
-      if (replica.back() == 0) unique_labels.push_back(model_labels.back());
+      const bool prior = fe && UsesPrior(estimator);
+      needs_prior = needs_prior || prior;
+      const std::vector<double> weights = prior ? options.prior_weights : std::vector<double>{0.0};
+      for (const double w : weights) {
+        entries.push_back({m, fe ? estimator : KStepEstimator::kLeastSquares, w});
+        std::string label = plain ? base : base + "+" + ToString(estimator);
+        if (prior && options.prior_weights.size() > 1) label += fmt::format("@{:g}", w);
+        model_labels.push_back(label);
+        replica.push_back(
+            static_cast<std::uint64_t>(std::count(model_labels.begin(), model_labels.end() - 1, model_labels.back())));
+        if (replica.back() == 0) unique_labels.push_back(model_labels.back());
+      }
     }
+  }
+  if (needs_prior && options.prior_scenes.empty()) {
+    throw Error("k-step: the map / prior-ridge estimators need the scenes to fit the prior on (the models' training "
+                "scenes: KStepOptions.prior_scenes, --prior-scenes; read from each model's data.json when the models "
+                "are given as folders)");
   }
   RolloutFitCost fit_cost;
   double dt_sum = 0.0;
   long dt_count = 0;
   for (const auto& scene : options.scenes) {
     std::vector<std::vector<KStepDraw>> draws_of_replica;
+    // The prior of each model for this scene: FitBayesPrior on the prior scenes but this one.
+    std::vector<std::string> prior_scenes;
+    for (const auto& s : options.prior_scenes) {
+      if (s != scene && std::find(prior_scenes.begin(), prior_scenes.end(), s) == prior_scenes.end()) prior_scenes.push_back(s);
+    }
+    std::vector<data::TransitionSet> prior_sets;
+    std::vector<int> prior_of(models.size(), -1);  // index into result.priors
+    for (std::size_t e = 0; e < entries.size(); ++e) {
+      const std::size_t m = entries[e].model;
+      if (!UsesPrior(entries[e].estimator) || prior_of[m] >= 0) continue;
+      if (prior_sets.empty()) {
+        for (const auto& set : sets) {
+          if (std::find(prior_scenes.begin(), prior_scenes.end(), set.scene) != prior_scenes.end()) prior_sets.push_back(set);
+        }
+        if (prior_sets.empty()) {
+          std::string names;
+          for (const auto& s : prior_scenes) names += (names.empty() ? "" : ", ") + s;
+          throw Error(fmt::format("k-step: no transitions of the prior scenes ({}) in the data for the map / "
+                                  "prior-ridge prior of scene '{}' (the evaluated scene is never one of them; "
+                                  "--prior-scenes)",
+                                  names.empty() ? std::string("none left") : names, scene));
+        }
+      }
+      KStepResult::Prior p;
+      p.model = static_cast<int>(m);
+      p.scene = scene;
+      p.scenes = prior_scenes;
+      p.prior = adapt::FitBayesPrior(models[m], prior_sets, options.ridge_lambda, options.prior_shrink);
+      prior_of[m] = static_cast<int>(result.priors.size());
+      result.priors.push_back(std::move(p));
+    }
     for (std::size_t e = 0; e < entries.size(); ++e) {
       const std::size_t m = entries[e].model;
       while (draws_of_replica.size() <= replica[e]) {
         draws_of_replica.push_back(DrawKStepRollouts(sets, scene, options, draws_of_replica.size()));
       }
-      for (auto& r : ScoreRollouts(models[m], draws_of_replica[replica[e]], options, entries[e].estimator, &fit_cost,
-                                   &dt_sum, &dt_count)) {
+      std::optional<adapt::PriorShrinkage> shrinkage;
+      if (UsesPrior(entries[e].estimator)) {
+        shrinkage = adapt::MakePriorShrinkage(result.priors[static_cast<std::size_t>(prior_of[m])].prior,
+                                              entries[e].estimator == KStepEstimator::kMap
+                                                  ? adapt::ShrinkageMetric::kPrecision
+                                                  : adapt::ShrinkageMetric::kIdentity,
+                                              entries[e].weight);
+      }
+      for (auto& r : ScoreRollouts(models[m], draws_of_replica[replica[e]], options, entries[e].estimator,
+                                   shrinkage ? &*shrinkage : nullptr, &fit_cost, &dt_sum, &dt_count)) {
         r.label = model_labels[e];
         r.model = static_cast<int>(m);
         r.scene = scene;
@@ -474,7 +563,31 @@ KStepResult RunKStepEval(const std::vector<fs::path>& checkpoint_dirs, const std
     models.push_back(train::LoadCheckpoint(ResolveCheckpointDir(dir)).bases);
     if (labels.empty()) names.push_back((dir.has_filename() ? dir : dir.parent_path()).filename().string());
   }
-  return RunKStepEval(models, names, sets, options);
+  KStepOptions resolved = options;
+  const bool needs_prior = std::any_of(options.estimators.begin(), options.estimators.end(), UsesPrior);
+  if (needs_prior && resolved.prior_scenes.empty()) {
+    // The models' own training scenes (data.json beside the checkpoint); FE models only, and they must agree.
+    std::optional<std::vector<std::string>> scenes;
+    for (std::size_t m = 0; m < models.size(); ++m) {
+      if (models[m].config().kind != models::ModelKind::kFunctionEncoder) continue;
+      fs::path dir = checkpoint_dirs[m];
+      if (!dir.has_filename()) dir = dir.parent_path();
+      TrainingProvenance provenance;
+      if (!ReadTrainingProvenance(dir, &provenance) && !ReadTrainingProvenance(ResolveCheckpointDir(dir), &provenance)) {
+        throw Error("k-step: no data.json (the training scenes) beside " + checkpoint_dirs[m].string() +
+                    " for the map / prior-ridge prior; give --prior-scenes");
+      }
+      auto train_scenes = provenance.train_scenes;
+      std::sort(train_scenes.begin(), train_scenes.end());
+      if (scenes && *scenes != train_scenes) {
+        throw Error("k-step: the FE models were trained on different scenes (" + checkpoint_dirs[m].string() +
+                    "); the map / prior-ridge prior needs one set: give --prior-scenes");
+      }
+      scenes = train_scenes;
+    }
+    if (scenes) resolved.prior_scenes = *scenes;
+  }
+  return RunKStepEval(models, names, sets, resolved);
 }
 
 void WriteKStepCsv(const fs::path& path, const KStepResult& result) {
@@ -567,6 +680,17 @@ std::string FormatKStepMarkdown(const KStepResult& result) {
         static_cast<double>(result.rollout_fit_rollouts) / result.rollout_fit_updates,
         static_cast<double>(result.rollout_fit_basis_evaluations) / result.rollout_fit_updates,
         result.rollout_fit_cost_reduction);
+  }
+  if (!result.priors.empty()) {
+    std::string weights, scenes;
+    for (double w : result.options.prior_weights) weights += (weights.empty() ? "" : ", ") + fmt::format("{:g}", w);
+    for (const auto& sc : result.options.prior_scenes) scenes += (scenes.empty() ? "" : ", ") + sc;
+    out << fmt::format(
+        "\n'+map' / '+prior-ridge' labels: the ridge fit shrunk toward the training terrains' prior ᾱ instead of "
+        "toward 0 (adapt/prior_shrinkage.h; map: penalty w (σ̄²/n)(α − ᾱ)ᵀP0⁻¹(α − ᾱ), w = 1 the Gaussian posterior; "
+        "prior-ridge: w ||α − ᾱ||²), w = {}; prior fitted (FitBayesPrior, shrink {:g}) on {}, the evaluated scene "
+        "always left out.\n",
+        weights, result.options.prior_shrink, scenes);
   }
   for (const auto& scene : result.options.scenes) {
     out << fmt::format("\n## {} ({})\n\n| label |", scene, PaperSceneRole(scene));
@@ -718,6 +842,28 @@ KStepResult RunKStepCommand(const std::vector<fs::path>& model_dirs, const std::
                              {"basis_evaluations_per_update",
                               static_cast<double>(result.rollout_fit_basis_evaluations) / result.rollout_fit_updates},
                              {"median_cost_ratio_final_over_ls", result.rollout_fit_cost_reduction}};
+  }
+  if (!result.priors.empty()) {
+    std::vector<double> weights = options.prior_weights;
+    config["prior"] = {{"weights", nlohmann::json::array()},
+                       {"shrink", options.prior_shrink},
+                       {"source", "adapt::FitBayesPrior on the prior scenes' sets (the evaluated scene left out), "
+                                  "lambda = ridge_lambda"},
+                       {"fits", nlohmann::json::array()}};
+    for (double w : weights) config["prior"]["weights"].push_back(std::isinf(w) ? nlohmann::json("inf") : nlohmann::json(w));
+    for (const auto& p : result.priors) {
+      const auto& b = p.prior;
+      config["prior"]["fits"].push_back(
+          {{"model", p.model},
+           {"scene", p.scene},
+           {"scenes", p.scenes},
+           {"sets", b.sets},
+           {"transitions", b.transitions},
+           {"mean", std::vector<double>(b.mean.data(), b.mean.data() + b.mean.size())},
+           {"covariance_diagonal",
+            std::vector<double>(b.covariance.diagonal().data(), b.covariance.diagonal().data() + b.covariance.rows())},
+           {"noise_variance", std::vector<double>(b.noise_variance.data(), b.noise_variance.data() + kStateDim)}});
+    }
   }
   for (const auto& m : model_dirs) config["models"].push_back(m.string());
   for (const auto& d : data) config["data"].push_back(d.string());

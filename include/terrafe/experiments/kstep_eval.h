@@ -27,6 +27,14 @@
 //    chains cut into pieces of rollout_fit.horizon_steps). Every FE is scored once per
 //    estimator, under the label "<label>" (ls) and "<label>+rollout"; a neural ODE once.
 //    The cost of the rollout fit (rollouts, basis evaluations per update) is recorded.
+//    "map" and "prior-ridge": the ridge fit shrunk toward the training terrains' prior
+//    instead of toward zero (adapt/prior_shrinkage.h), once per weight in prior_weights,
+//    labelled "<label>+map" (one weight) or "<label>+map@<w>" (several). The prior (ᾱ, P0,
+//    σ²) is adapt::FitBayesPrior on the sets of prior_scenes (the models' training scenes:
+//    read from each model's data.json when empty), with the model's λ = ridge_lambda and
+//    shrink prior_shrink, fitted per model and evaluated scene and NEVER on the evaluated
+//    scene: it is left out of the prior's scenes (so a training scene is scored
+//    leave-one-scene-out, the tuning protocol of docs/multistep.md).
 //  - Pairing: the r-th model of every label (e.g. seed r of FE and seed r of NODE) uses
 //    the same windows (draw r of the scene); different r draw different windows. Models
 //    sharing a label are pooled: each contributes rollouts_per_model rollouts.
@@ -53,6 +61,8 @@
 
 #include <Eigen/Core>
 
+#include "terrafe/adapt/estimators.h"
+#include "terrafe/adapt/prior_shrinkage.h"
 #include "terrafe/adapt/rollout_fit.h"
 #include "terrafe/core/types.h"
 #include "terrafe/data/transition.h"
@@ -61,8 +71,8 @@
 namespace terrafe::experiments {
 
 enum class KStepExamples { kPreceding, kElsewhere };
-enum class KStepEstimator { kLeastSquares, kRolloutFit };
-std::string ToString(KStepEstimator estimator);              // "ls", "rollout"
+enum class KStepEstimator { kLeastSquares, kRolloutFit, kMap, kPriorRidge };
+std::string ToString(KStepEstimator estimator);              // "ls", "rollout", "map", "prior-ridge"
 KStepEstimator ParseKStepEstimator(const std::string& name);  // throws std::invalid_argument
 std::string ToString(KStepExamples examples);            // "preceding", "elsewhere"
 KStepExamples ParseKStepExamples(const std::string& name);  // throws std::invalid_argument
@@ -77,6 +87,12 @@ struct KStepOptions {
   std::uint64_t seed = 0;
   std::vector<KStepEstimator> estimators = {KStepEstimator::kLeastSquares};  // per FE
   adapt::RolloutFitOptions rollout_fit;
+  // The prior estimators (map, prior-ridge): their weights w (each scored on its own), the
+  // scenes their prior is fitted on (empty: the models' training scenes) and FitBayesPrior's
+  // shrink of P0.
+  std::vector<double> prior_weights = {1.0};
+  std::vector<std::string> prior_scenes;
+  double prior_shrink = 0.1;
 
   bool IsValid(std::string* error) const;
 };
@@ -96,6 +112,10 @@ std::vector<StateArray> LoggedStates(const LogWindow& window, int steps);
 std::vector<Eigen::VectorXd> FitWindowCoefficients(const models::BasisSet& model,
                                                    const std::vector<std::vector<data::Transition>>& examples,
                                                    double lambda);
+// The same fits shrunk toward a prior (adapt::SolveTowardPrior); null: the plain ridge.
+std::vector<Eigen::VectorXd> FitWindowCoefficients(const models::BasisSet& model,
+                                                   const std::vector<std::vector<data::Transition>>& examples,
+                                                   double lambda, const adapt::PriorShrinkage* shrinkage);
 
 // Open-loop rollouts of `model` over every window at once (see the protocol above):
 // result[w][i] is x̂_i of window w, i = 0..steps (x̂_0 the logged start state). A diverged
@@ -156,6 +176,14 @@ struct KStepResult {
   long rollout_fit_basis_evaluations = 0;  // rows × steps × k
   double rollout_fit_cost_reduction = 0.0;  // median of final / initial window cost
   double nominal_dt = 0.1;             // mean logged dt over every window, s (for the time axis)
+  // The priors the map / prior-ridge estimators used: one per model and evaluated scene.
+  struct Prior {
+    int model = 0;
+    std::string scene;                      // the evaluated scene (left out of `scenes`)
+    std::vector<std::string> scenes;        // the scenes it was fitted on
+    adapt::BayesPrior prior;
+  };
+  std::vector<Prior> priors;
   KStepOptions options;
 
   const KStepCurve* Find(const std::string& label, const std::string& scene) const;  // null if absent
