@@ -269,5 +269,35 @@ TEST(CliCompare, UnknownMethodIsAUsageErrorAndAnEmptyDataFolderARuntimeError) {
   EXPECT_NE(help.output.find("--bayes-forgetting"), std::string::npos);
 }
 
+// kstep's prior-shrunk estimators: named in the help, bad names and weights are usage errors
+// (exit 2, before anything is read), a valid one reaches the model loading (exit 1 here).
+TEST(CliKStep, PriorEstimatorsAreNamedAndBadWeightsRefused) {
+  const fs::path dir = FreshDir("cli-kstep-prior");
+  const auto help = Terrafe({"kstep", "--help"});
+  EXPECT_EQ(help.exit_code, 0);
+  for (const char* text : {"map", "prior-ridge", "--prior-weights", "--prior-scenes", "--prior-shrink"}) {
+    EXPECT_NE(help.output.find(text), std::string::npos) << text;
+  }
+  const std::vector<std::string> base = {"kstep", "--model", (dir / "none").string(), "--data", (dir / "none").string(),
+                                         "--out", (dir / "out").string()};
+  auto with = [&](std::vector<std::string> extra) {
+    auto args = base;
+    args.insert(args.end(), extra.begin(), extra.end());
+    return Terrafe(args);
+  };
+  const auto unknown = with({"--estimators", "ls,bayes"});
+  EXPECT_EQ(unknown.exit_code, 2) << unknown.output;
+  EXPECT_NE(unknown.output.find("--estimators"), std::string::npos) << unknown.output;
+  const auto negative = with({"--estimators", "map", "--prior-weights", "1,-2"});
+  EXPECT_EQ(negative.exit_code, 2) << negative.output;
+  EXPECT_NE(negative.output.find("--prior-weights"), std::string::npos) << negative.output;
+  const auto shrink = with({"--estimators", "map", "--prior-shrink", "0"});
+  EXPECT_EQ(shrink.exit_code, 2) << shrink.output;
+  EXPECT_NE(shrink.output.find("--prior-shrink"), std::string::npos) << shrink.output;
+  const auto valid = with({"--estimators", "ls,map,prior-ridge", "--prior-weights", "0,1,inf"});
+  EXPECT_EQ(valid.exit_code, 1) << valid.output;  // parsed; the model folder does not exist
+  EXPECT_FALSE(fs::exists(dir / "out" / "kstep.md"));
+}
+
 }  // namespace
 }  // namespace terrafe

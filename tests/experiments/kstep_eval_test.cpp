@@ -6,10 +6,14 @@
 #include <cmath>
 #include <filesystem>
 #include <limits>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include "terrafe/adapt/estimators.h"
 #include "terrafe/core/error.h"
 #include "terrafe/core/file_io.h"
 
@@ -316,6 +320,115 @@ TEST(KStepEval, RolloutFitIsScoredOnTheSameWindowsUnderItsOwnLabel) {
   EXPECT_NE(FormatKStepMarkdown(result).find("'+rollout' labels"), std::string::npos);
   EXPECT_EQ(ParseKStepEstimator("rollout"), KStepEstimator::kRolloutFit);
   EXPECT_THROW(ParseKStepEstimator("gn"), std::invalid_argument);
+}
+
+// Three terrains: the evaluated one (gain 2) and two training ones (gains 1 and 0.6).
+std::vector<data::TransitionSet> ThreeTerrains() {
+  auto sets = GeneratedLog(Node(2.0f), {200}, "sceneA");
+  for (const auto& [gain, scene] : {std::pair{1.0f, "sceneB"}, std::pair{0.6f, "sceneC"}}) {
+    for (auto& set : GeneratedLog(Node(gain), {150}, scene)) sets.push_back(std::move(set));
+  }
+  return sets;
+}
+
+TEST(KStepEval, PriorEstimatorsShrinkTowardTheTrainingScenesPriorOnTheSameWindows) {
+  const auto sets = ThreeTerrains();
+  KStepOptions options = SmallOptions();
+  options.estimators = {KStepEstimator::kLeastSquares, KStepEstimator::kMap, KStepEstimator::kPriorRidge};
+  options.prior_weights = {0.0, std::numeric_limits<double>::infinity()};
+  options.prior_scenes = {"sceneA", "sceneB", "sceneC"};  // sceneA is evaluated: left out of its prior
+  const auto result = RunKStepEval({Fe(1.0f), Node(1.0f)}, {"FE", "NODE"}, sets, options);
+  for (const char* label : {"FE", "FE+map@0", "FE+map@inf", "FE+prior-ridge@0", "FE+prior-ridge@inf", "NODE"}) {
+    EXPECT_NE(result.Find(label, "sceneA"), nullptr) << label;
+  }
+  EXPECT_EQ(result.curves.size(), 6u);  // a NODE has no coefficients to shrink
+  // One prior (model 0, sceneA), fitted on sceneB and sceneC only, exactly FitBayesPrior's.
+  ASSERT_EQ(result.priors.size(), 1u);
+  EXPECT_EQ(result.priors[0].model, 0);
+  EXPECT_EQ(result.priors[0].scenes, (std::vector<std::string>{"sceneB", "sceneC"}));
+  const std::vector<data::TransitionSet> training(sets.begin() + 1, sets.end());
+  const auto expected = adapt::FitBayesPrior(Fe(1.0f), training, options.ridge_lambda, options.prior_shrink);
+  EXPECT_EQ(result.priors[0].prior.mean, expected.mean);
+  EXPECT_EQ(result.priors[0].prior.covariance, expected.covariance);
+  // w = 0 is the plain ridge fit, rollout for rollout; w = inf is the prior itself for both metrics.
+  auto rollouts = [&](const std::string& label) {
+    std::vector<const KStepRollout*> out;
+    for (const auto& r : result.rollouts) {
+      if (r.label == label) out.push_back(&r);
+    }
+    return out;
+  };
+  const auto ls = rollouts("FE"), map0 = rollouts("FE+map@0"), ridge0 = rollouts("FE+prior-ridge@0");
+  const auto map_inf = rollouts("FE+map@inf"), ridge_inf = rollouts("FE+prior-ridge@inf");
+  ASSERT_EQ(ls.size(), 12u);
+  ASSERT_EQ(map0.size(), 12u);
+  ASSERT_EQ(map_inf.size(), 12u);
+  for (std::size_t i = 0; i < ls.size(); ++i) {
+    EXPECT_EQ(map0[i]->start_time, ls[i]->start_time);  // the same windows
+    EXPECT_EQ(map0[i]->accumulated, ls[i]->accumulated);
+    EXPECT_EQ(ridge0[i]->accumulated, ls[i]->accumulated);
+    EXPECT_EQ(map_inf[i]->accumulated, ridge_inf[i]->accumulated);
+  }
+  // The prior's α in every window: exactly the rollout with the prior mean.
+  std::vector<LogWindow> windows;
+  for (const auto& d : DrawKStepRollouts(sets, "sceneA", options, 0)) windows.push_back(d.window);
+  const auto predicted = RolloutOverLog(Fe(1.0f), std::vector<Eigen::VectorXd>(windows.size(), expected.mean), windows,
+                                        options.horizon_steps);
+  const auto logged = LoggedStates(windows[0], options.horizon_steps);
+  EXPECT_EQ(map_inf[0]->accumulated.front(), StateSquaredError(predicted[0][1], logged[1]));
+  // The generator (gain 2) is outside the prior's terrains (gains 0.6–1): the prior alone is worse than the fit.
+  EXPECT_GT(result.Find("FE+map@inf", "sceneA")->median.back(), result.Find("FE", "sceneA")->median.back());
+  EXPECT_NE(FormatKStepMarkdown(result).find("'+map' / '+prior-ridge' labels"), std::string::npos);
+  EXPECT_EQ(ParseKStepEstimator("map"), KStepEstimator::kMap);
+  EXPECT_EQ(ParseKStepEstimator("prior-ridge"), KStepEstimator::kPriorRidge);
+  EXPECT_EQ(ToString(KStepEstimator::kPriorRidge), "prior-ridge");
+  // One weight: the plain "+map" label.
+  options.prior_weights = {2.0};
+  options.estimators = {KStepEstimator::kMap};
+  const auto single = RunKStepEval({Fe(1.0f)}, {"FE"}, sets, options);
+  ASSERT_EQ(single.curves.size(), 1u);
+  EXPECT_EQ(single.curves[0].label, "FE+map");
+}
+
+TEST(KStepEval, PriorEstimatorsRefuseBadWeightsAndAPriorFromTheEvaluatedScene) {
+  const auto sets = ThreeTerrains();
+  KStepOptions bad = SmallOptions();
+  bad.estimators = {KStepEstimator::kMap};
+  bad.prior_weights = {-1.0};
+  bad.prior_shrink = 0.0;
+  std::string error;
+  EXPECT_FALSE(bad.IsValid(&error));
+  EXPECT_NE(error.find("prior_weights = -1"), std::string::npos) << error;
+  EXPECT_NE(error.find("prior_shrink"), std::string::npos) << error;
+  bad = SmallOptions();
+  bad.prior_weights = {1.0, 1.0};
+  EXPECT_FALSE(bad.IsValid(&error));
+  EXPECT_NE(error.find("must not repeat"), std::string::npos) << error;
+  bad.prior_weights = {};
+  EXPECT_FALSE(bad.IsValid(&error));
+  EXPECT_NE(error.find("prior_weights"), std::string::npos) << error;
+
+  KStepOptions options = SmallOptions();
+  options.estimators = {KStepEstimator::kLeastSquares, KStepEstimator::kMap};
+  auto message = [&](const KStepOptions& o) {
+    try {
+      RunKStepEval({Fe(1.0f)}, {"FE"}, sets, o);
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  // No prior scenes named (models given loaded, not as folders with a data.json).
+  EXPECT_NE(message(options).find("--prior-scenes"), std::string::npos);
+  // Only the evaluated scene: nothing is left to fit the prior on.
+  options.prior_scenes = {"sceneA"};
+  const std::string only_evaluated = message(options);
+  EXPECT_NE(only_evaluated.find("never one of them"), std::string::npos) << only_evaluated;
+  EXPECT_NE(only_evaluated.find("'sceneA'"), std::string::npos) << only_evaluated;
+  // The ls-only evaluation needs no prior scenes.
+  options.prior_scenes.clear();
+  options.estimators = {KStepEstimator::kLeastSquares};
+  EXPECT_EQ(message(options), "no error");
 }
 
 TEST(KStepEval, DivergedRolloutsHaveInfinitePositionAndHeadingErrors) {
