@@ -11,6 +11,8 @@
 #   --terrafe BIN             terrafe binary (default: build/apps/terrafe/terrafe of this checkout)
 #   --jobs N                  processes at once (default 1); each runs --threads 1 under nice -n 10
 #   --slots DIR               share DIR/slot* locks with issue13_table.sh (see there)
+#   --config FILE             controller YAML passed to every navigate (e.g. another online
+#                             ridge_lambda; configs/controller.yaml lists every key)
 #   --table-only              only rebuild nav_table.md
 # Every model uses the controller's defaults (FE: RLS adaptation from the model's own prior).
 set -euo pipefail
@@ -19,7 +21,7 @@ root="$(cd "$here/../.." && pwd)"
 [[ $# -ge 1 ]] || { sed -n '2,16p' "$0"; exit 2; }
 OUT="$1"; shift
 TERRAFE="$root/build/apps/terrafe/terrafe"
-WORLDS="forest mixed"; TERRAIN=scene1; SEEDS="$(seq -s ' ' 100 119)"; K=256; T=60; JOBS=1; SLOTS=""; TABLE_ONLY=0
+WORLDS="forest mixed"; TERRAIN=scene1; SEEDS="$(seq -s ' ' 100 119)"; K=256; T=60; JOBS=1; SLOTS=""; TABLE_ONLY=0; CONFIG=""
 MODELS=(); LABELS=()
 while [[ $# -gt 0 ]]; do
   case "$1" in
@@ -32,6 +34,7 @@ while [[ $# -gt 0 ]]; do
     --terrafe) TERRAFE="$2"; shift 2 ;;
     --jobs) JOBS="$2"; shift 2 ;;
     --slots) SLOTS="$2"; shift 2 ;;
+    --config) CONFIG="$(cd "$(dirname "$2")" && pwd)/$(basename "$2")"; shift 2 ;;
     --table-only) TABLE_ONLY=1; shift ;;
     *) echo "unknown option '$1'" >&2; exit 2 ;;
   esac
@@ -44,6 +47,7 @@ if [[ $TABLE_ONLY -eq 0 ]]; then   # the running instance's record stays as it i
   {
     echo "date: $(date -u +%FT%TZ)"; echo "terrafe: $TERRAFE"; echo "git: $(git -C "$root" rev-parse HEAD 2>/dev/null || echo unknown)"
     echo "worlds: $WORLDS, terrain: $TERRAIN, seeds: $SEEDS"; echo "navigate: --samples $K --horizon $T --threads 1 --trials 1 (defaults otherwise)"
+    if [[ -n "$CONFIG" ]]; then echo "controller config: $CONFIG"; sed 's/^/  | /' "$CONFIG"; fi
     for i in "${!LABELS[@]}"; do echo "model ${LABELS[$i]}: ${MODELS[$i]}"; done
   } > "$OUT/run_config.txt"
 fi
@@ -56,6 +60,7 @@ q() { printf '%q ' "$@"; }
 if [[ $TABLE_ONLY -eq 0 ]]; then
   : > "$OUT/jobs/list"
   model_args=(); for m in "${MODELS[@]}"; do model_args+=(--model "$m"); done
+  if [[ -n "$CONFIG" ]]; then model_args+=(--config "$CONFIG"); fi
   for seed in $SEEDS; do
     for world in $WORLDS; do
       echo "nav-$world-s$seed $(q "$TERRAFE" navigate --world "$world" --terrain "$TERRAIN" "${model_args[@]}" --label "${LABELS[@]}" \
