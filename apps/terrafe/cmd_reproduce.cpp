@@ -29,6 +29,7 @@ void RegisterReproduce(CLI::App& app) {
     std::string initial_scene;
     std::string terrain;
     int steps = 0;
+    std::string engine;
     double minutes = 0.0;
     int trials = -1;
     int trials_per_job = -1;
@@ -76,6 +77,9 @@ void RegisterReproduce(CLI::App& app) {
   cmd->add_option("--timelapse-scene", args->timelapse_scene, "Scene of the rollout timelapse (default scene1)");
   cmd->add_option("--seeds", args->seeds, "Override the training seeds, e.g. 0,1,2")->delimiter(',');
   cmd->add_option("--steps", args->steps, "Override the training steps")->check(CLI::PositiveNumber);
+  cmd->add_option("--engine", args->engine,
+                  "Override the training engine (train_engine): libtorch or native (quick and paper train native)")
+      ->check(CLI::IsMember({"libtorch", "native"}));
   cmd->add_option("--minutes", args->minutes, "Override the simulated minutes per scene")->check(CLI::PositiveNumber);
   cmd->add_option("--trials", args->trials, "Override the closed-loop trials per model (0: skip)")
       ->check(CLI::NonNegativeNumber);
@@ -131,6 +135,7 @@ void RegisterReproduce(CLI::App& app) {
     if (!args->timelapse_scene.empty()) c.timelapse_scene = args->timelapse_scene;
     if (!args->seeds.empty()) c.seeds = args->seeds;
     if (args->steps > 0) c.train_steps = args->steps;
+    if (!args->engine.empty()) c.train_engine = args->engine;
     if (args->minutes > 0) c.minutes_per_scene = args->minutes;
     if (args->trials >= 0) c.nav_trials = args->trials;
     if (args->trials_per_job >= 0) c.nav_trials_per_job = args->trials_per_job;

@@ -54,6 +54,9 @@ bool ReproduceConfig::IsValid(std::string* error) const {
     return fail("trainer_preset: smoke, quick or paper");
   }
   if (train_steps < 1) return fail("train_steps must be >= 1");
+  if (!train_engine.empty() && train_engine != "libtorch" && train_engine != "native") {
+    return fail("train_engine: libtorch, native or empty (the trainer preset's)");
+  }
   if (eval_every < 1) return fail("eval_every must be >= 1");
   if (eval_examples < 1) return fail("eval_examples must be >= 1");
   if (adapt_windows.empty()) return fail("adapt_windows: need at least one n");
@@ -97,12 +100,18 @@ bool ReproduceConfig::IsValid(std::string* error) const {
 ReproduceConfig ReproducePreset(const std::string& name) {
   ReproduceConfig config;  // the defaults are the quick preset
   if (name != "quick" && name != "paper") throw OptionsError("preset: '" + name + "' is not quick or paper");
-  // Training sizes come from the trainer preset of the same name (one definition, training.h).
-  const train::TrainerOptions trainer = PresetTrainerOptions("fe", name);
+  // Batch sizes come from the trainer preset of the same name (one definition, training.h).
   config.trainer_preset = name;
+  // quick: the quick trainer batch, but 1500 steps (not 300) through the native engine, so that
+  // `make demo` stays within ~10 minutes on an idle 2-core machine (README, "Results").
+  if (name == "quick") {
+    config.train_engine = "native";
+    return config;
+  }
+  // paper: the trainer preset's steps, curve points and engine, unchanged (its stage hashes).
+  const train::TrainerOptions trainer = PresetTrainerOptions("fe", name);
   config.train_steps = trainer.steps;
   config.eval_every = trainer.eval_every;
-  if (name == "quick") return config;
   config.preset = "paper";
   config.minutes_per_scene = 15.0;
   config.seeds = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9};
@@ -148,6 +157,7 @@ void to_json(json& j, const ReproduceConfig& c) {
            {"nav_models", c.nav_models},
            {"nav_precision", c.nav_precision},
            {"threads", c.threads}};
+  if (!c.train_engine.empty()) j["train_engine"] = c.train_engine;  // only when set: older configs unchanged
 }
 
 ReproduceConfig ReproduceConfigFromJson(const json& j, const std::string& source) {
@@ -161,6 +171,7 @@ ReproduceConfig ReproduceConfigFromJson(const json& j, const std::string& source
       else if (key == "trainer_preset") c.trainer_preset = value.get<std::string>();
       else if (key == "train_steps") c.train_steps = value.get<int>();
       else if (key == "eval_every") c.eval_every = value.get<int>();
+      else if (key == "train_engine") c.train_engine = value.get<std::string>();
       else if (key == "train_scenes") c.train_scenes = value.get<std::vector<std::string>>();
       else if (key == "heldout_scenes") c.heldout_scenes = value.get<std::vector<std::string>>();
       else if (key == "terrain_file") c.terrain_file = value.get<std::string>();
@@ -836,6 +847,7 @@ struct ReproducePipeline {
         options.eval_examples = config.eval_examples;
         options.seed = seed;
         options.num_threads = config.threads;  // what the hash sees; the job runs with its own count
+        if (!config.train_engine.empty()) options.engine = train::ParseTrainEngine(config.train_engine);
         const std::string name = ModelDirName(kind, seed);
         train_config["runs"][name] = options;
         model_dirs.push_back(models_dir / name);
@@ -1267,7 +1279,8 @@ struct ReproducePipeline {
        << "`stages/*.json`.\n\n"
        << "Models: FE (function encoder, k = 8 neural-ODE bases, coefficients by least squares) and NODE (one neural "
        << "ODE), trained on " << fmt::format("{}", fmt::join(train_scenes, ", ")) << " for " << config.train_steps
-       << " steps (trainer preset " << config.trainer_preset << "), seeds "
+       << " steps (trainer preset " << config.trainer_preset
+       << (config.train_engine.empty() ? std::string() : ", " + config.train_engine + " engine") << "), seeds "
        << fmt::format("{}", fmt::join(config.seeds, ", ")) << ". " << NeverTrainedSentence(eval_results) << "\n";
     Section(md, "The paper's claims, measured");
     md << FormatClaimsTable(claims);

@@ -102,12 +102,23 @@ TEST(TrainerPresets, OneDefinitionPerNameSharedByTrainAndReproduce) {
   EXPECT_EQ(PresetTrainerOptions("fe", "paper").steps, 10000);
   EXPECT_EQ(PresetTrainerOptions("fe", "paper").functions_per_batch, 32);
   EXPECT_EQ(PresetTrainerOptions("fe", "paper").query_points, 1000);
-  for (const std::string name : {"quick", "paper"}) {
-    const auto config = ReproducePreset(name);
-    EXPECT_EQ(config.trainer_preset, name);
-    EXPECT_EQ(config.train_steps, PresetTrainerOptions("fe", name).steps) << name;
-    EXPECT_EQ(config.eval_every, PresetTrainerOptions("fe", name).eval_every) << name;
-  }
+  // reproduce's presets train the batch of the trainer preset of their name; paper also its
+  // steps, curve points and engine (native) unchanged.
+  const auto paper = ReproducePreset("paper");
+  EXPECT_EQ(paper.trainer_preset, "paper");
+  EXPECT_EQ(paper.train_steps, PresetTrainerOptions("fe", "paper").steps);
+  EXPECT_EQ(paper.eval_every, PresetTrainerOptions("fe", "paper").eval_every);
+  EXPECT_EQ(paper.train_engine, "");
+  EXPECT_EQ(PresetTrainerOptions("fe", "paper").engine, train::TrainEngine::kNative);
+  EXPECT_EQ(PresetTrainerOptions("node", "paper").engine, train::TrainEngine::kNative);
+  // quick: the quick batch for 1500 steps (not train's 300) through the native engine, so that
+  // `make demo` stays within ~10 minutes on an idle 2-core machine (README).
+  const auto quick = ReproducePreset("quick");
+  EXPECT_EQ(quick.trainer_preset, "quick");
+  EXPECT_EQ(quick.train_steps, 1500);
+  EXPECT_EQ(quick.eval_every, 100);
+  EXPECT_EQ(quick.train_engine, "native");
+  EXPECT_EQ(PresetTrainerOptions("fe", "quick").engine, train::TrainEngine::kLibTorch);  // `train --preset quick`
   EXPECT_THROW(PresetTrainerOptions("fe", "huge"), OptionsError);
 }
 

@@ -412,5 +412,29 @@ TEST(ReproduceConfigJson, ReadsBackWhatItWritesAndNamesUnknownKeys) {
   EXPECT_THROW(ReproduceConfigFromJson(bad, "x.json"), InputError);
 }
 
+// train_engine: written only when set (the paper preset's reproduce_config.json keeps its keys),
+// read back, validated; the quick preset's sets it to native.
+TEST(ReproduceConfigJson, TrainEngineIsWrittenOnlyWhenSetAndValidated) {
+  const nlohmann::json paper = ReproducePreset("paper");
+  EXPECT_FALSE(paper.contains("train_engine")) << paper.dump();
+  const nlohmann::json quick = ReproducePreset("quick");
+  EXPECT_EQ(quick.at("train_engine"), "native");
+  EXPECT_EQ(quick.at("train_steps"), 1500);
+  EXPECT_EQ(nlohmann::json(ReproduceConfigFromJson(quick, "q.json")), quick);
+  // An older quick configuration (no key): the trainer preset's engine, as before.
+  nlohmann::json old = quick;
+  old.erase("train_engine");
+  EXPECT_EQ(ReproduceConfigFromJson(old, "q.json").train_engine, "");
+  nlohmann::json bad = quick;
+  bad["train_engine"] = "cuda";
+  try {
+    ReproduceConfigFromJson(bad, "q.json");
+    FAIL() << "train_engine 'cuda' was accepted";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.file(), "q.json");
+    EXPECT_NE(std::string(e.what()).find("train_engine"), std::string::npos) << e.what();
+  }
+}
+
 }  // namespace
 }  // namespace terrafe::experiments

@@ -112,6 +112,10 @@ TEST(ReproducePresets, PaperUsesThePapersSizesAndQuickIsSmall) {
   EXPECT_EQ(paper.nav_horizon, 100);
   const auto quick = ReproducePreset("quick");
   EXPECT_LT(quick.train_steps, paper.train_steps);
+  EXPECT_EQ(quick.train_steps, 1500);
+  EXPECT_EQ(quick.train_engine, "native");
+  EXPECT_EQ(quick.seeds, (std::vector<std::uint64_t>{0, 1}));
+  EXPECT_DOUBLE_EQ(quick.minutes_per_scene, 3.0);
   std::string error;
   EXPECT_TRUE(quick.IsValid(&error)) << error;
   EXPECT_TRUE(paper.IsValid(&error)) << error;
@@ -197,6 +201,7 @@ TEST(ReproducePipeline, TinyRunWritesTheReportAndResumes) {
   c.nav_precision = "fp32";
   c.compare_cross_minutes = 1.2;  // long enough to cross onto the ice once (at ~65 s)
   c.threads = 1;
+  c.train_engine = "native";  // as the quick preset trains
   request.out = out;
   request.show_progress = false;
   const auto first = RunReproduce(request);
@@ -211,8 +216,14 @@ TEST(ReproducePipeline, TinyRunWritesTheReportAndResumes) {
                            "models/node-seed0/checkpoint/manifest.json", "stages/train.json"}) {
     EXPECT_TRUE(fs::exists(out / path)) << path;
   }
+  for (const char* model : {"fe-seed0", "node-seed0"}) {
+    const auto options = nlohmann::json::parse(ReadFile(out / "models" / model / "train_config.json"));
+    EXPECT_EQ(options.value("engine", "libtorch"), "native") << model;
+  }
+  EXPECT_EQ(nlohmann::json::parse(ReadFile(out / "reproduce_config.json")).value("train_engine", ""), "native");
   const std::string report = ReadFile(out / "report.md");
   EXPECT_NE(report.find("The paper's claims, measured"), std::string::npos);
+  EXPECT_NE(report.find("for 2 steps (trainer preset quick, native engine)"), std::string::npos) << report.substr(0, 800);
   EXPECT_NE(report.find("| scene1 | extrapolation |"), std::string::npos) << report;
   // The compare stage: every method the FE and NODE feed, on the held-out scenes and the crossing.
   const std::string compare_csv = ReadFile(out / "compare" / "compare.csv");

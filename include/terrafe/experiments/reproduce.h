@@ -34,8 +34,15 @@ struct ReproduceConfig {
   // train: every model kind × every seed
   std::vector<std::uint64_t> seeds = {0, 1};
   std::string trainer_preset = "quick";  // PresetTrainerOptions (ReproducePreset: the same name)
-  int train_steps = 300;                 // the trainer preset's steps unless overridden (--steps)
-  int eval_every = 50;                   // steps between the training curves' points (the preset's)
+  // The quick preset trains the quick trainer batch for more steps than `train --preset quick`
+  // (300), through the native engine (ReproducePreset); the paper preset uses its trainer
+  // preset's steps and engine.
+  int train_steps = 1500;                // the trainer preset's steps unless overridden (--steps)
+  int eval_every = 100;                  // steps between the training curves' points
+  // "" (the trainer preset's engine: quick's is LibTorch, paper's native) | "libtorch" | "native".
+  // ReproducePreset("quick") sets "native". Written to JSON only when set, so the paper preset's
+  // reproduce_config.json and stage hashes, and older configurations read back, stay as they were.
+  std::string train_engine;
   std::vector<std::string> train_scenes; // empty: the paper's
   // Scenes the evaluation, the claims and the report treat as held out (any names; none
   // may be trained on). Empty: the paper's roles (scene5 interpolation, scene1 extrapolation).
@@ -78,8 +85,10 @@ struct ReproduceConfig {
   bool IsValid(std::string* error) const;
 };
 
-// "quick" (minutes on 2 cores) or "paper" (the paper's sizes: 15 min of driving per scene,
-// 10 seeds, 10k training steps, 1000 rollouts, K = 1000 and T = 100 in closed loop).
+// "quick" (minutes on 2 cores: 3 min of driving per scene, 2 seeds, 1500 native training steps
+// at the quick trainer batch, 8 x (100 + 200) points) or "paper" (the paper's sizes: 15 min of
+// driving per scene, 10 seeds, 10k training steps, 1000 rollouts, K = 1000 and T = 100 in
+// closed loop).
 ReproduceConfig ReproducePreset(const std::string& name);
 void to_json(nlohmann::json& j, const ReproduceConfig& config);
 // The inverse (reproduce_config.json, reproduce --config): every key optional, unknown keys
