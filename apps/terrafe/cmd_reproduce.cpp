@@ -48,9 +48,10 @@ void RegisterReproduce(CLI::App& app) {
       "report.md with every table and figure and the paper's claims against the measured figures. Resumable: a stage "
       "that finished with the same configuration is skipped (stages/<stage>.json); rerun after an interruption.");
   cmd->add_option("--preset", args->preset,
-                  "quick: minutes on 2 cores (3 min of driving per scene, 2 seeds, train's quick preset = 300 steps, "
-                  "4 closed-loop trials K=256 T=60); paper: the paper's sizes (15 min per scene, 10 seeds, train's "
-                  "paper preset = 10k steps, 1000 rollouts, 20 trials K=1000 T=100) - days on 2 cores, see README")
+                  "quick: minutes on 2 cores (3 min of driving per scene, 2 seeds, 1500 native-engine steps at train's "
+                  "quick batch, 4 closed-loop trials K=256 T=60); paper: the paper's sizes (15 min per scene, 10 "
+                  "seeds, train's paper preset = 10k native steps, 1000 rollouts, 20 trials K=1000 T=100) - about a "
+                  "day and a half on 2 cores, see README")
       ->check(CLI::IsMember({"quick", "paper"}))
       ->capture_default_str();
   cmd->add_option("--out", args->out, "Output folder (report.md, reproduce_config.json, stages/, one folder per stage)")
