@@ -29,6 +29,7 @@ void RegisterReproduce(CLI::App& app) {
     std::string initial_scene;
     std::string terrain;
     int steps = 0;
+    std::string engine;
     double minutes = 0.0;
     int trials = -1;
     int trials_per_job = -1;
@@ -47,9 +48,10 @@ void RegisterReproduce(CLI::App& app) {
       "report.md with every table and figure and the paper's claims against the measured figures. Resumable: a stage "
       "that finished with the same configuration is skipped (stages/<stage>.json); rerun after an interruption.");
   cmd->add_option("--preset", args->preset,
-                  "quick: minutes on 2 cores (3 min of driving per scene, 2 seeds, train's quick preset = 300 steps, "
-                  "4 closed-loop trials K=256 T=60); paper: the paper's sizes (15 min per scene, 10 seeds, train's "
-                  "paper preset = 10k steps, 1000 rollouts, 20 trials K=1000 T=100) - days on 2 cores, see README")
+                  "quick: minutes on 2 cores (3 min of driving per scene, 2 seeds, 1500 native-engine steps at train's "
+                  "quick batch, 4 closed-loop trials K=256 T=60); paper: the paper's sizes (15 min per scene, 10 "
+                  "seeds, train's paper preset = 10k native steps, 1000 rollouts, 20 trials K=1000 T=100) - about a "
+                  "day and a half on 2 cores, see README")
       ->check(CLI::IsMember({"quick", "paper"}))
       ->capture_default_str();
   cmd->add_option("--out", args->out, "Output folder (report.md, reproduce_config.json, stages/, one folder per stage)")
@@ -76,6 +78,9 @@ void RegisterReproduce(CLI::App& app) {
   cmd->add_option("--timelapse-scene", args->timelapse_scene, "Scene of the rollout timelapse (default scene1)");
   cmd->add_option("--seeds", args->seeds, "Override the training seeds, e.g. 0,1,2")->delimiter(',');
   cmd->add_option("--steps", args->steps, "Override the training steps")->check(CLI::PositiveNumber);
+  cmd->add_option("--engine", args->engine,
+                  "Override the training engine (train_engine): libtorch or native (quick and paper train native)")
+      ->check(CLI::IsMember({"libtorch", "native"}));
   cmd->add_option("--minutes", args->minutes, "Override the simulated minutes per scene")->check(CLI::PositiveNumber);
   cmd->add_option("--trials", args->trials, "Override the closed-loop trials per model (0: skip)")
       ->check(CLI::NonNegativeNumber);
@@ -131,6 +136,7 @@ void RegisterReproduce(CLI::App& app) {
     if (!args->timelapse_scene.empty()) c.timelapse_scene = args->timelapse_scene;
     if (!args->seeds.empty()) c.seeds = args->seeds;
     if (args->steps > 0) c.train_steps = args->steps;
+    if (!args->engine.empty()) c.train_engine = args->engine;
     if (args->minutes > 0) c.minutes_per_scene = args->minutes;
     if (args->trials >= 0) c.nav_trials = args->trials;
     if (args->trials_per_job >= 0) c.nav_trials_per_job = args->trials_per_job;
