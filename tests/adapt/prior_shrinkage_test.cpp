@@ -81,7 +81,9 @@ TEST(PriorShrinkage, InfiniteWeightIsThePriorAndLargeWeightsTendToIt) {
     std::vector<double> d;
     for (double w : {1.0, 1e2, 1e4, 1e6, 1e8}) {
       d.push_back((SolveTowardPrior(system, 1e-3, MakePriorShrinkage(prior, metric, w)) - prior.mean).norm());
-      if (d.size() > 1) EXPECT_LT(d.back(), d[d.size() - 2]) << ToString(metric) << " w " << w;
+      if (d.size() > 1) {
+        EXPECT_LT(d.back(), d[d.size() - 2]) << ToString(metric) << " w " << w;
+      }
     }
     EXPECT_NEAR(d[4] / d[3], 1e-2, 1e-4) << ToString(metric);  // ∝ 1/w once the prior dominates
     EXPECT_LT(d[4], 1e-4) << ToString(metric);
