@@ -1,5 +1,6 @@
-# Shared by issue13_table.sh and issue13_navigate.sh (sourced): resumable jobs with per-job
-# locks and optional process slots. Needs OUT (jobs in $OUT/jobs) and SLOTS ("" for none).
+# Shared by the bench/multistep scripts (sourced). run_job / acquire_slot (issue13_table.sh,
+# issue13_navigate.sh): resumable jobs with per-job locks and optional process slots; they need
+# OUT (jobs in $OUT/jobs) and SLOTS ("" for none). kstep_once (reg_tune.sh, reg_heldout.sh).
 
 # Holds one of $SLOTS/slot* on fd 9 (released when the job's shell exits); no-op without --slots.
 acquire_slot() {
@@ -35,4 +36,13 @@ run_job() {
   else
     echo "[$(date -u +%T)] FAILED $name (see $log)"; return 1
   fi
+}
+# One `terrafe kstep` run into DIR unless DIR/kstep_summary.csv says it finished: TERRAFE, a
+# title for the progress line, DIR, then kstep's arguments (without --out). Log: DIR.log.
+kstep_once() {
+  local title="$1" dir="$2"; shift 2
+  [[ -e "$dir/kstep_summary.csv" ]] && return 0
+  mkdir -p "$(dirname "$dir")"
+  echo "== $title ($(date -u +%T), $(uptime | sed 's/.*load/load/'))"
+  nice -n 10 "$TERRAFE" kstep "$@" --out "$dir" --quiet > "$dir.log" 2>&1 || { echo "failed: see $dir.log" >&2; exit 1; }
 }

@@ -11,6 +11,7 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"; root="$(cd "$here/../.." &
 [[ $# -ge 5 ]] || { sed -n '2,9p' "$0"; exit 2; }
 OUT="$1"; SRC="$2"; JACKAL="$3"; MAP_W="$4"; RIDGE_W="$5"
 TERRAFE="${TERRAFE:-$root/build/apps/terrafe/terrafe}"
+source "$here/jobs.sh"
 LABELS="${LABELS:-FE-1step FE-10step}"; SETS="${SETS:-sim jackal}"
 mkdir -p "$OUT"
 {
@@ -31,13 +32,9 @@ for set in $SETS; do
       for seed in 0 1 2; do m+=("$SRC/models/$set/$label-seed$seed"); l+=("$label"); done
       for spec in "map:$MAP_W" "prior-ridge:$RIDGE_W"; do
         IFS=: read -r est weights <<<"$spec"
-        dir="$OUT/$set-$protocol/$label-$est"
-        [[ -e "$dir/kstep_summary.csv" ]] && continue
-        mkdir -p "$OUT/$set-$protocol"
-        echo "== $set $protocol $label $est ($(date -u +%T), $(uptime | sed 's/.*load/load/'))"
-        nice -n 10 "$TERRAFE" kstep --model "${m[@]}" --label "${l[@]}" --data "${data[@]}" --scenes "$scenes" \
-          --examples-from "$protocol" --rollouts 100 --seed 0 --estimators "$est" --prior-weights "$weights" \
-          --out "$dir" --quiet > "$dir.log" 2>&1 || { echo "failed: see $dir.log" >&2; exit 1; }
+        kstep_once "$set $protocol $label $est" "$OUT/$set-$protocol/$label-$est" --model "${m[@]}" \
+          --label "${l[@]}" --data "${data[@]}" --scenes "$scenes" --examples-from "$protocol" --rollouts 100 \
+          --seed 0 --estimators "$est" --prior-weights "$weights"
       done
     done
   done

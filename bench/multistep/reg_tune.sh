@@ -15,6 +15,7 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"; root="$(cd "$here/../.." &
 [[ $# -ge 3 ]] || { sed -n '2,14p' "$0"; exit 2; }
 OUT="$1"; MODELS="$2"; DATA="$3"; SET="${4:-sim}"; PROTOCOL="${5:-preceding}"; ROLLOUTS="${6:-50}"
 TERRAFE="${TERRAFE:-$root/build/apps/terrafe/terrafe}"
+source "$here/jobs.sh"
 MAP_WEIGHTS="${MAP_WEIGHTS:-1,10,100,inf}"
 RIDGE_WEIGHTS="${RIDGE_WEIGHTS:-0.001,0.01,0.1}"
 LABELS="${LABELS:-FE-1step FE-10step}"
@@ -37,13 +38,9 @@ for label in $LABELS; do
   for seed in 0 1 2; do m+=("$MODELS/$SET/$label-seed$seed"); l+=("$label"); done
   for spec in "ls,map:$MAP_WEIGHTS:map" "prior-ridge:$RIDGE_WEIGHTS:prior-ridge"; do
     IFS=: read -r est weights name <<<"$spec"
-    dir="$OUT/$SET-$PROTOCOL/$label-$name"
-    [[ -e "$dir/kstep_summary.csv" ]] && continue
-    mkdir -p "$OUT/$SET-$PROTOCOL"
-    echo "== $label $name ($(date -u +%T), $(uptime | sed 's/.*load/load/'))"
-    nice -n 10 "$TERRAFE" kstep --model "${m[@]}" --label "${l[@]}" --data "${data[@]}" --scenes "$SCENES" \
-      --examples-from "$PROTOCOL" --rollouts "$ROLLOUTS" --seed 0 --estimators "$est" --prior-weights "$weights" \
-      --out "$dir" --quiet > "$dir.log" 2>&1 || { echo "failed: see $dir.log" >&2; exit 1; }
+    kstep_once "$label $name" "$OUT/$SET-$PROTOCOL/$label-$name" --model "${m[@]}" --label "${l[@]}" \
+      --data "${data[@]}" --scenes "$SCENES" --examples-from "$PROTOCOL" --rollouts "$ROLLOUTS" --seed 0 \
+      --estimators "$est" --prior-weights "$weights"
   done
 done
 echo "done $(date -u +%T)"

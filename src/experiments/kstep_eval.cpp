@@ -11,6 +11,7 @@
 #include <stdexcept>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <nlohmann/json.hpp>
 
 #include "terrafe/core/body_frame.h"
@@ -113,12 +114,6 @@ std::vector<StateArray> LoggedStates(const LogWindow& window, int steps) {
     states.push_back(j < t.size() ? t[j].state : ApplyBodyFrameDelta(t[j - 1].state, t[j - 1].delta));
   }
   return states;
-}
-
-std::vector<Eigen::VectorXd> FitWindowCoefficients(const models::BasisSet& model,
-                                                   const std::vector<std::vector<data::Transition>>& examples,
-                                                   double lambda) {
-  return FitWindowCoefficients(model, examples, lambda, nullptr);
 }
 
 std::vector<Eigen::VectorXd> FitWindowCoefficients(const models::BasisSet& model,
@@ -471,12 +466,12 @@ KStepResult RunKStepEval(const std::vector<models::BasisSet>& models, const std:
           if (std::find(prior_scenes.begin(), prior_scenes.end(), set.scene) != prior_scenes.end()) prior_sets.push_back(set);
         }
         if (prior_sets.empty()) {
-          std::string names;
-          for (const auto& s : prior_scenes) names += (names.empty() ? "" : ", ") + s;
           throw Error(fmt::format("k-step: no transitions of the prior scenes ({}) in the data for the map / "
                                   "prior-ridge prior of scene '{}' (the evaluated scene is never one of them; "
                                   "--prior-scenes)",
-                                  names.empty() ? std::string("none left") : names, scene));
+                                  prior_scenes.empty() ? std::string("none left")
+                                                       : fmt::format("{}", fmt::join(prior_scenes, ", ")),
+                                  scene));
         }
       }
       KStepResult::Prior p;
@@ -682,9 +677,8 @@ std::string FormatKStepMarkdown(const KStepResult& result) {
         result.rollout_fit_cost_reduction);
   }
   if (!result.priors.empty()) {
-    std::string weights, scenes;
-    for (double w : result.options.prior_weights) weights += (weights.empty() ? "" : ", ") + fmt::format("{:g}", w);
-    for (const auto& sc : result.options.prior_scenes) scenes += (scenes.empty() ? "" : ", ") + sc;
+    const std::string weights = fmt::format("{:g}", fmt::join(result.options.prior_weights, ", "));
+    const std::string scenes = fmt::format("{}", fmt::join(result.options.prior_scenes, ", "));
     out << fmt::format(
         "\n'+map' / '+prior-ridge' labels: the ridge fit shrunk toward the training terrains' prior ᾱ instead of "
         "toward 0 (adapt/prior_shrinkage.h; map: penalty w (σ̄²/n)(α − ᾱ)ᵀP0⁻¹(α − ᾱ), w = 1 the Gaussian posterior; "
@@ -844,13 +838,12 @@ KStepResult RunKStepCommand(const std::vector<fs::path>& model_dirs, const std::
                              {"median_cost_ratio_final_over_ls", result.rollout_fit_cost_reduction}};
   }
   if (!result.priors.empty()) {
-    std::vector<double> weights = options.prior_weights;
     config["prior"] = {{"weights", nlohmann::json::array()},
                        {"shrink", options.prior_shrink},
                        {"source", "adapt::FitBayesPrior on the prior scenes' sets (the evaluated scene left out), "
                                   "lambda = ridge_lambda"},
                        {"fits", nlohmann::json::array()}};
-    for (double w : weights) config["prior"]["weights"].push_back(std::isinf(w) ? nlohmann::json("inf") : nlohmann::json(w));
+    for (double w : options.prior_weights) config["prior"]["weights"].push_back(std::isinf(w) ? nlohmann::json("inf") : nlohmann::json(w));
     for (const auto& p : result.priors) {
       const auto& b = p.prior;
       config["prior"]["fits"].push_back(

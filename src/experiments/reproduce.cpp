@@ -54,8 +54,12 @@ bool ReproduceConfig::IsValid(std::string* error) const {
     return fail("trainer_preset: smoke, quick or paper");
   }
   if (train_steps < 1) return fail("train_steps must be >= 1");
-  if (!train_engine.empty() && train_engine != "libtorch" && train_engine != "native") {
-    return fail("train_engine: libtorch, native or empty (the trainer preset's)");
+  if (!train_engine.empty()) {
+    try {
+      train::ParseTrainEngine(train_engine);
+    } catch (const std::invalid_argument&) {
+      return fail("train_engine: libtorch, native or empty (the trainer preset's)");
+    }
   }
   if (eval_every < 1) return fail("eval_every must be >= 1");
   if (eval_examples < 1) return fail("eval_examples must be >= 1");

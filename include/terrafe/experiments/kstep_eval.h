@@ -107,15 +107,12 @@ struct LogWindow {
 std::vector<StateArray> LoggedStates(const LogWindow& window, int steps);
 
 // α per window, batched over all windows: the ridge fit on that window's examples for a
-// function encoder; [1] for a neural ODE (examples ignored). Throws std::invalid_argument
-// for an FE window without examples.
+// function encoder, shrunk toward a prior when `shrinkage` is given (adapt::SolveTowardPrior;
+// null: the plain ridge); [1] for a neural ODE (examples ignored). Throws
+// std::invalid_argument for an FE window without examples.
 std::vector<Eigen::VectorXd> FitWindowCoefficients(const models::BasisSet& model,
                                                    const std::vector<std::vector<data::Transition>>& examples,
-                                                   double lambda);
-// The same fits shrunk toward a prior (adapt::SolveTowardPrior); null: the plain ridge.
-std::vector<Eigen::VectorXd> FitWindowCoefficients(const models::BasisSet& model,
-                                                   const std::vector<std::vector<data::Transition>>& examples,
-                                                   double lambda, const adapt::PriorShrinkage* shrinkage);
+                                                   double lambda, const adapt::PriorShrinkage* shrinkage = nullptr);
 
 // Open-loop rollouts of `model` over every window at once (see the protocol above):
 // result[w][i] is x̂_i of window w, i = 0..steps (x̂_0 the logged start state). A diverged
