@@ -18,3 +18,11 @@ if(TARGET bench_rollout_engine)
   target_link_libraries(bench_rollout_engine PRIVATE torch)
   target_include_directories(bench_rollout_engine PRIVATE ${TERRAFE_TRAIN_INTERNAL_DIR})
 endif()
+
+# The training engine's GEMM microbenchmark: oneDNN's primitives against the hand kernels
+# (src/train/native/bf16_gemm.h, internal to train/).
+if(TARGET bench_train_gemm)
+  find_package(TerrafeDnnl REQUIRED)
+  target_link_libraries(bench_train_gemm PRIVATE DNNL::dnnl)
+  target_include_directories(bench_train_gemm PRIVATE ${TERRAFE_TRAIN_INTERNAL_DIR})
+endif()

@@ -2,6 +2,7 @@ find_package(Torch REQUIRED)
 find_package(TerrafeDnnl REQUIRED)
 terrafe_add_library(train
   SOURCES evaluate.cpp metrics_csv.cpp multistep_loss.cpp runtime_export.cpp torch_networks.cpp trainer.cpp
+    native/bf16_gemm.cpp
     native/native_engine.cpp
     native/torch_bridge.cpp
     step_timing.cpp

@@ -10,3 +10,8 @@ terrafe_add_test(test_native_engine
   SOURCES native_engine_test.cpp
   DEPS terrafe::train torch)
 target_include_directories(test_native_engine PRIVATE ${TERRAFE_TRAIN_INTERNAL_DIR})
+# The hand AVX-512 bf16 GEMM of the native engine against a double-precision reference.
+terrafe_add_test(test_bf16_gemm
+  SOURCES bf16_gemm_test.cpp
+  DEPS terrafe::train)
+target_include_directories(test_bf16_gemm PRIVATE ${TERRAFE_TRAIN_INTERNAL_DIR})

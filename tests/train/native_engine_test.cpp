@@ -258,6 +258,63 @@ TEST(NativeBf16Gradients, Width128HandKernelsEqualGenericKernelsExactly) {
   }
 }
 
+bool CpuHasAvx512Bf16() {
+  std::ifstream cpuinfo("/proc/cpuinfo");
+  for (std::string line; std::getline(cpuinfo, line);) {
+    if (line.rfind("flags", 0) == 0) return line.find(" avx512_bf16") != std::string::npos;
+  }
+  return false;
+}
+
+// The hand bf16 GEMM (src/train/native/bf16_gemm.h) runs the hidden layers' three matmuls
+// on an avx512_bf16 CPU and gives the loss and gradients of oneDNN's kernels
+// (TERRAFE_NATIVE_GEMM=onednn) up to the fp32 summation order: the bf16 roundings of
+// the activations then differ by an ulp here and there. FE [8, 128, 128, 6] (the hand
+// kernel's full 6 × 64 blocks) and NODE [8, 20, 16, 6] (every tail), each activation (tanh:
+// the forward stays in oneDNN, its post-op).
+TEST(NativeBf16Gradients, HandGemmEqualsOneDnnGemmWithinSummationOrder) {
+  TERRAFE_SKIP_WITHOUT_BF16();
+  if (!CpuHasAvx512Bf16()) GTEST_SKIP() << "no avx512_bf16: the engine runs oneDNN only";
+  for (const auto kind : {ModelKind::kFunctionEncoder, ModelKind::kNeuralOde}) {
+    for (const auto activation : {Activation::kRelu, Activation::kTanh, Activation::kSilu}) {
+      SCOPED_TRACE(std::string(kind == ModelKind::kFunctionEncoder ? "FE " : "NODE ") + models::ToString(activation));
+      TrainerOptions options = Tiny(kind, activation, Integrator::kRk4);
+      if (kind == ModelKind::kFunctionEncoder) {
+        options.model.num_bases = 2;
+        options.model.hidden = {128, 128};
+      }
+      options.bf16_matmuls = true;
+      auto network = ScaledNetwork(options.model);
+      const auto batch = Batch(options);
+      const int points = options.example_points + options.query_points;
+      NativeEngine hand(options, 16);
+      ::setenv("TERRAFE_NATIVE_GEMM", "onednn", 1);
+      NativeEngine onednn(options, 16);
+      ::unsetenv("TERRAFE_NATIVE_GEMM");
+      EXPECT_NE(hand.MatmulImplementations()[4].find("hand avx512_bf16"), std::string::npos);
+      EXPECT_EQ(onednn.MatmulImplementations()[4].find("hand"), std::string::npos);
+      CopyFromTorch(network, nullptr, hand);
+      CopyFromTorch(network, nullptr, onednn);
+      const double loss_hand = hand.LossAndGradients(batch.data(), options.functions_per_batch, points);
+      const double loss_onednn = onednn.LossAndGradients(batch.data(), options.functions_per_batch, points);
+      EXPECT_NEAR(loss_hand, loss_onednn, 1e-3 * std::abs(loss_onednn));
+      double worst = 0.0;
+      for (int i = 0; i < hand.num_tensors(); ++i) {
+        const auto& a = hand.gradient(i);
+        const auto& b = onednn.gradient(i);
+        float scale = 0.0f, error = 0.0f;
+        for (std::size_t e = 0; e < a.size(); ++e) {
+          scale = std::max(scale, std::abs(b[e]));
+          error = std::max(error, std::abs(a[e] - b[e]));
+        }
+        EXPECT_LE(error, 5e-3f * scale) << "tensor " << i;
+        worst = std::max(worst, static_cast<double>(error / scale));
+      }
+      std::cout << "worst relative gradient difference, hand vs oneDNN GEMM: " << worst << "\n";
+    }
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(AllModels, NativeBf16Gradients,
                          ::testing::Combine(::testing::Values(ModelKind::kFunctionEncoder, ModelKind::kNeuralOde),
                                             ::testing::Values(Activation::kRelu, Activation::kTanh, Activation::kSilu),
@@ -467,16 +524,48 @@ TEST(NativeEngine, Bf16MatmulsUseOptimisedOneDnnKernels) {
     EXPECT_EQ(impl.find("ref"), std::string::npos) << impl;
     std::cout << impl << "\n";
   }
-  const bool cpu_bf16 = [] {
-    std::ifstream cpuinfo("/proc/cpuinfo");
-    for (std::string line; std::getline(cpuinfo, line);) {
-      if (line.rfind("flags", 0) == 0) return line.find(" avx512_bf16") != std::string::npos;
-    }
-    return false;
-  }();
-  if (cpu_bf16) {
+  if (CpuHasAvx512Bf16()) {
     for (std::size_t i = 3; i < impls.size(); ++i) EXPECT_NE(impls[i].find("bf16"), std::string::npos) << impls[i];
   }
+}
+
+// Dispatch: the hidden layer's three matmuls take the hand bf16 kernels exactly when the
+// CPU has avx512_bf16 and TERRAFE_NATIVE_GEMM does not say onednn; the first and last
+// layers, and the fp32 mode, always run oneDNN; an unknown value is refused.
+TEST(NativeEngine, HiddenLayersPickHandBf16KernelsOnAvx512Bf16UnlessOneDnnIsForced) {
+  TERRAFE_SKIP_WITHOUT_BF16();
+  TrainerOptions options;
+  options.bf16_matmuls = true;
+  const bool cpu_bf16 = CpuHasAvx512Bf16();
+  const std::vector<std::size_t> hidden_rows = {3, 4, 5}, none;
+  const auto hand_rows = [](const std::vector<std::string>& impls) {
+    std::vector<std::size_t> rows;
+    for (std::size_t i = 0; i < impls.size(); ++i) {
+      if (impls[i].find("hand avx512_bf16") != std::string::npos) rows.push_back(i);
+    }
+    return rows;
+  };
+  {
+    NativeEngine engine(options);
+    const auto rows = hand_rows(engine.MatmulImplementations());
+    EXPECT_EQ(rows, cpu_bf16 ? hidden_rows : none);
+  }
+  for (const char* value : {"hand", "onednn"}) {
+    ::setenv("TERRAFE_NATIVE_GEMM", value, 1);
+    NativeEngine engine(options);
+    const auto impls = engine.MatmulImplementations();
+    const bool hand = std::string(value) == "hand" && cpu_bf16;
+    EXPECT_EQ(hand_rows(impls), hand ? hidden_rows : none) << value;
+    if (!hand) {
+      for (std::size_t i = 3; i < 6; ++i) EXPECT_NE(impls[i].find("brg"), std::string::npos) << impls[i];
+    }
+  }
+  ::setenv("TERRAFE_NATIVE_GEMM", "mkl", 1);
+  EXPECT_THROW(NativeEngine engine(options), TrainingError);
+  ::unsetenv("TERRAFE_NATIVE_GEMM");
+  options.bf16_matmuls = false;
+  NativeEngine fp32(options);
+  EXPECT_TRUE(hand_rows(fp32.MatmulImplementations()).empty());
 }
 
 }  // namespace

@@ -39,6 +39,7 @@
 #include <immintrin.h>
 #include <oneapi/dnnl/dnnl.hpp>
 
+#include "bf16_gemm.h"
 #include "terrafe/core/thread_pool.h"
 
 namespace terrafe::train {
@@ -324,6 +325,14 @@ struct NativeEngine::Impl {
   // Shared read-only views of the weights: per basis and layer, W [in, out], Wᵀ and b.
   std::vector<std::vector<memory>> w_mem, wt_mem, b_mem;
   std::vector<std::vector<std::uint16_t>> weights_bf16;  // bf16 mode: per layer, all bases [k, in, out]
+  // hand_gemm (bf16 mode on a CPU with avx512_bf16, unless TERRAFE_NATIVE_GEMM=onednn):
+  // the hidden layers' three matmuls run in the hand kernels of bf16_gemm.h instead of
+  // oneDNN (the tanh forward stays in oneDNN: its post-op). Per hidden layer and basis,
+  // the weights pair-packed for the forward (W) and the backward data (Wᵀ), every step.
+  bool hand_gemm = false;
+  bool HandLayer(int l) const { return hand_gemm && l > 0 && l + 1 < layers; }
+  bool HandForward(int l) const { return HandLayer(l) && config.activation != models::Activation::kTanh; }
+  std::vector<std::vector<std::vector<std::uint16_t>>> w_pairs, wt_pairs;  // [l][basis]
 
   // Points of one role (FE: the example points, the query points; NODE: all in queries),
   // padded to whole tiles with dt = 0 rows.
@@ -364,6 +373,9 @@ struct NativeEngine::Impl {
     // The last layer's dWᵀ [k][out][in] (its slot in grads stays 0 until the step's sum).
     std::vector<float> dwt;
     std::vector<memory> dwt_mem;  // [basis]
+    // hand_gemm: a hidden layer's input H and output gradient dA of one tile, pair-packed
+    // for dW += Hᵀ dA.
+    std::vector<std::uint16_t> h_pairs, da_pairs;
     std::vector<memory> dkt_mem;  // [stage]: dk [T, 6] read as [6, T]
     memory kout_mem;
   };
@@ -383,6 +395,8 @@ struct NativeEngine::Impl {
   void ResetProfile();
   void PrintProfile() const;
   void Run(Worker& w, const dnnl::primitive& primitive, int category, std::initializer_list<dnnl_exec_arg_t> args);
+  template <typename Kernel>
+  void RunHand(Worker& w, int category, Kernel&& kernel);
   int WorkerIndex(const Worker& w) const { return static_cast<int>(&w - workers.data()); }
   // Times one phase after another on the calling thread (profile mode only).
   class PhaseTimer {
@@ -464,10 +478,23 @@ NativeEngine::Impl::Impl(const TrainerOptions& o, int tile_rows) : options(o), c
   profile = ProfileRequested();
   const char* generic = std::getenv("TERRAFE_NATIVE_GENERIC_KERNELS");
   hand_kernels = generic == nullptr || *generic == '\0' || *generic == '0';
+  const char* gemm = std::getenv("TERRAFE_NATIVE_GEMM");
+  const std::string gemm_choice = gemm != nullptr ? gemm : "";
+  if (!gemm_choice.empty() && gemm_choice != "hand" && gemm_choice != "onednn") {
+    throw TrainingError("native engine: TERRAFE_NATIVE_GEMM='" + gemm_choice + "' (expected 'hand' or 'onednn')");
+  }
+  hand_gemm = bf16 && gemm_choice != "onednn" && bf16_gemm::Supported();
   phase_worker_cpu.assign(static_cast<std::size_t>(threads), {});
   phase_worker_wall.assign(static_cast<std::size_t>(threads), {});
   category_wall.assign(static_cast<std::size_t>(threads), {});
   BuildPrimitives();
+  for (int l = 0; l < layers; ++l) {
+    if (!HandLayer(l)) continue;
+    for (int d = HandForward(l) ? 0 : 1; d < 3; ++d) {
+      std::string& info = impl_info[static_cast<std::size_t>(3 * l + d)];
+      info = info.substr(0, info.find(": ")) + ": hand avx512_bf16 (bf16_gemm)";
+    }
+  }
   workers.resize(static_cast<std::size_t>(threads));
   for (auto& w : workers) BuildWorker(w);
 }
@@ -534,6 +561,15 @@ void NativeEngine::Impl::BuildPrimitives() {
   if (bf16) {
     for (int l = 0; l < layers; ++l) weights_bf16.emplace_back(params[static_cast<std::size_t>(2 * l)].size(), 0);
   }
+  w_pairs.assign(static_cast<std::size_t>(layers), {});
+  wt_pairs.assign(static_cast<std::size_t>(layers), {});
+  for (int l = 0; l < layers; ++l) {
+    if (!HandLayer(l)) continue;
+    for (int j = 0; j < k; ++j) {
+      w_pairs[static_cast<std::size_t>(l)].emplace_back(bf16_gemm::PackedSize(widths[l], widths[l + 1]), 0);
+      wt_pairs[static_cast<std::size_t>(l)].emplace_back(bf16_gemm::PackedSize(widths[l + 1], widths[l]), 0);
+    }
+  }
   for (int j = 0; j < k; ++j) {
     for (int l = 0; l < layers; ++l) {
       const memory::dim in = widths[l], out = widths[l + 1];
@@ -556,6 +592,18 @@ void NativeEngine::Impl::Run(Worker& w, const dnnl::primitive& primitive, int ca
   }
   const auto started = ProfileClock::now();
   Execute(primitive, w.stream, args);
+  category_wall[static_cast<std::size_t>(WorkerIndex(w))][static_cast<std::size_t>(category)] +=
+      Seconds(ProfileClock::now() - started);
+}
+
+template <typename Kernel>
+void NativeEngine::Impl::RunHand(Worker& w, int category, Kernel&& kernel) {
+  if (!profile) {
+    kernel();
+    return;
+  }
+  const auto started = ProfileClock::now();
+  kernel();
   category_wall[static_cast<std::size_t>(WorkerIndex(w))][static_cast<std::size_t>(category)] +=
       Seconds(ProfileClock::now() - started);
 }
@@ -622,6 +670,14 @@ void NativeEngine::Impl::RoundWeights() {
   for (int l = 1; l < layers; ++l) {
     const auto& w = params[static_cast<std::size_t>(2 * l)];
     ConvertToBf16(w.data(), weights_bf16[static_cast<std::size_t>(l)].data(), w.size());
+    if (!HandLayer(l)) continue;
+    const int in = widths[l], out = widths[l + 1];
+    for (int j = 0; j < k; ++j) {
+      const std::uint16_t* wj = weights_bf16[static_cast<std::size_t>(l)].data() + static_cast<std::ptrdiff_t>(j) * in * out;
+      bf16_gemm::PackPairs(wj, in, out, out, w_pairs[static_cast<std::size_t>(l)][static_cast<std::size_t>(j)].data());
+      bf16_gemm::PackPairsTransposed(wj, out, in, out,
+                                     wt_pairs[static_cast<std::size_t>(l)][static_cast<std::size_t>(j)].data());
+    }
   }
 }
 
@@ -705,6 +761,11 @@ void NativeEngine::Impl::BuildWorker(Worker& w) {
     }
     w.dh_mem.push_back(view(w.dh.back(), T, widths[l], Tag::ab));
   }
+  for (int l = 0; l < layers; ++l) {
+    if (!HandLayer(l)) continue;
+    w.h_pairs.resize(std::max(w.h_pairs.size(), bf16_gemm::PackedSize(tile, widths[l])));
+    w.da_pairs.resize(std::max(w.da_pairs.size(), bf16_gemm::PackedSize(tile, widths[l + 1])));
+  }
   const memory::dim last_in = widths[layers - 1];
   w.dwt.assign(static_cast<std::size_t>(k) * kOut * last_in, 0.0f);
   for (int j = 0; j < k; ++j) {
@@ -772,6 +833,25 @@ void NativeEngine::Impl::ForwardBody(Worker& w, int j, int slot) {
       const bool last = l + 1 == layers;
       const memory& src = l == 0 ? w.z_mem[slot][s] : w.h_mem[slot][s][l - 1];
       const bool round_output = bf16 && l == 0 && !last && !silu;  // fp32 first layer, bf16 H_0
+      if (HandForward(l)) {
+        // H_l = bf16(ReLU(H_{l−1} W + b)), or SiLU's fp32 pre-activation A_l = H_{l−1} W + b.
+        const int in = widths[l], out = widths[l + 1];
+        bf16_gemm::Output o;
+        o.ldc = out;
+        o.bias = params[static_cast<std::size_t>(2 * l + 1)].data() + static_cast<std::ptrdiff_t>(j) * out;
+        if (silu) {
+          o.f32 = w.a[slot][s][l].data();
+        } else {
+          o.bf16 = w.hb[slot][s][l].data();
+          o.relu = true;
+        }
+        RunHand(w, kFwdHidden, [&] {
+          bf16_gemm::Gemm(bf16_gemm::MatrixA::Rows(w.hb[slot][s][l - 1].data(), in),
+                          w_pairs[static_cast<std::size_t>(l)][static_cast<std::size_t>(j)].data(), T, out, in, o);
+        });
+        Activate(w, slot, s, l);
+        continue;
+      }
       const memory& dst =
           last ? w.kout_mem : (silu ? w.a_mem[slot][s][l] : (round_output ? w.h0_mem : w.h_mem[slot][s][l]));
       Run(w, forward[l], l == 0 ? kFwdFirst : (last ? kFwdLast : kFwdHidden),
@@ -818,7 +898,18 @@ void NativeEngine::Impl::BackwardBody(Worker& w, int j, int slot) {
       const bool last = l + 1 == layers;
       const memory& da = last ? w.dk_mem[s] : w.da_mem[l];
       const float* da_ptr = last ? w.dk[s].data() : w.da[l].data();
-      if (last) {
+      if (HandLayer(l)) {
+        // dW += H_{l−1}ᵀ dA_l from the tile's pair-packed H_{l−1} and dA_l.
+        bf16_gemm::Output o;
+        o.f32 = w.grads[static_cast<std::size_t>(2 * l)].data() + static_cast<std::ptrdiff_t>(j) * in * out;
+        o.ldc = out;
+        o.accumulate = true;
+        RunHand(w, kBwdWeightsHidden, [&] {
+          bf16_gemm::PackPairs(w.hb[slot][s][l - 1].data(), T, in, in, w.h_pairs.data());
+          bf16_gemm::PackPairs(w.dab[l].data(), T, out, out, w.da_pairs.data());
+          bf16_gemm::Gemm(bf16_gemm::MatrixA::Packed(w.h_pairs.data()), w.da_pairs.data(), in, out, T, o);
+        });
+      } else if (last) {
         // dWᵀ += dkᵀ H.
         const memory& input = l == 0 ? w.z_mem[slot][s] : w.h_mem[slot][s][l - 1];
         Run(w, backward_weights[l], kBwdWeightsLast,
@@ -838,11 +929,22 @@ void NativeEngine::Impl::BackwardBody(Worker& w, int j, int slot) {
       if (!bias_summed) AddColumnSums(da_ptr, T, out, db);
       bias_summed = false;
       if (l == 0 && s == 0) break;  // the data do not need a gradient
-      Run(w, backward_data[l], l == 0 ? kBwdDataFirst : (last ? kBwdDataLast : kBwdDataHidden),
-              {{DNNL_ARG_SRC, da.get()},
-               {DNNL_ARG_WEIGHTS, wt_mem[j][l].get()},
-               {DNNL_ARG_DST, w.dh_mem[l].get()},
-               {DNNL_ARG_SCRATCHPAD, w.scratch.get()}});
+      if (HandLayer(l)) {
+        // dH_l = dA_l Wᵀ.
+        bf16_gemm::Output o;
+        o.f32 = w.dh[l].data();
+        o.ldc = in;
+        RunHand(w, kBwdDataHidden, [&] {
+          bf16_gemm::Gemm(bf16_gemm::MatrixA::Rows(w.dab[l].data(), out),
+                          wt_pairs[static_cast<std::size_t>(l)][static_cast<std::size_t>(j)].data(), T, in, out, o);
+        });
+      } else {
+        Run(w, backward_data[l], l == 0 ? kBwdDataFirst : (last ? kBwdDataLast : kBwdDataHidden),
+            {{DNNL_ARG_SRC, da.get()},
+             {DNNL_ARG_WEIGHTS, wt_mem[j][l].get()},
+             {DNNL_ARG_DST, w.dh_mem[l].get()},
+             {DNNL_ARG_SCRATCHPAD, w.scratch.get()}});
+      }
       if (l > 0) {
         // dA_{l−1} = dH_l ⊙ act'(A_{l−1}).
         const std::size_t n = static_cast<std::size_t>(T) * in;
