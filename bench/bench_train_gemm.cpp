@@ -6,6 +6,8 @@
 //   backward data  dX [T, in] = dA [T, out] · Wᵀ                      (fp32 out)
 //   backward wts   dW [in, out] += Xᵀ · dA                             (fp32, accumulated;
 //                  the hand kernel's per-tile pair packing of X and dA is inside the timing)
+// and the same three for the last layer (out = 6): k = X W + b (fp32), dX = dk Wᵀ and the
+// transposed dWᵀ [6, in] += dkᵀ X (as the engine computes them).
 // Counters: GFLOP/s (2·T·in·out per call) and the fraction of one core's bf16 peak
 // (measured clock × 2 pipes × 16 lanes × 2 pairs × 2 FLOP). Run with
 //   bench_train_gemm --benchmark_repetitions=15 --benchmark_report_aggregates_only=true
@@ -73,7 +75,10 @@ std::vector<std::uint16_t> RandomBf16(std::size_t n, std::uint64_t seed, double 
   return v;
 }
 
-enum Product { kForward, kBackwardData, kBackwardWeights };
+// The hidden layer's three products, then the last layer's (N = 6: k = H W + b in fp32,
+// dH = dk Wᵀ, dWᵀ += dkᵀ H as the engine computes it).
+enum Product { kForward, kBackwardData, kBackwardWeights, kLastForward, kLastBackwardData, kLastBackwardWeights };
+bool LastLayer(Product p) { return p >= kLastForward; }
 
 struct Operands {
   int in, out;
@@ -96,12 +101,12 @@ void SetCounters(benchmark::State& state, int in, int out) {
                                                      benchmark::Counter::kIsIterationInvariantRate);
 }
 
-// args: product, width (in = out).
+// args: product, width (in = width; out = width, or 6 for the last layer).
 void BM_OneDnn(benchmark::State& state) {
   // One thread, as each engine worker runs its primitives (Debian's oneDNN: OpenMP).
   if (auto* set = reinterpret_cast<void (*)(int)>(dlsym(RTLD_DEFAULT, "omp_set_num_threads"))) set(1);
   const auto product = static_cast<Product>(state.range(0));
-  const int in = static_cast<int>(state.range(1)), out = in;
+  const int in = static_cast<int>(state.range(1)), out = LastLayer(product) ? 6 : in;
   Operands op(in, out);
   dnnl::engine engine(dnnl::engine::kind::cpu, 0);
   dnnl::stream stream(engine);
@@ -111,8 +116,19 @@ void BM_OneDnn(benchmark::State& state) {
   dnnl::post_ops post;
   memory::desc src, wei, dst;
   const memory::desc bias({1, out}, DataType::f32, Tag::ab);
-  const bool forward = product == kForward;
+  const bool forward = product == kForward || product == kLastForward;
   switch (product) {
+    case kLastForward:
+      src = memory::desc({T, in}, DataType::bf16, Tag::ab);
+      wei = memory::desc({in, out}, DataType::bf16, Tag::ab);
+      dst = memory::desc({T, out}, DataType::f32, Tag::ab);
+      break;
+    case kLastBackwardWeights:
+      post.append_sum(1.0f);
+      src = memory::desc({out, T}, DataType::bf16, Tag::ba);
+      wei = memory::desc({T, in}, DataType::bf16, Tag::ab);
+      dst = memory::desc({out, in}, DataType::f32, Tag::ab);
+      break;
     case kForward:
       post.append_eltwise(1.0f, dnnl::algorithm::eltwise_relu, 0.0f, 0.0f);
       src = memory::desc({T, in}, DataType::bf16, Tag::ab);
@@ -120,6 +136,7 @@ void BM_OneDnn(benchmark::State& state) {
       dst = memory::desc({T, out}, DataType::bf16, Tag::ab);
       break;
     case kBackwardData:
+    case kLastBackwardData:
       src = memory::desc({T, out}, DataType::bf16, Tag::ab);
       wei = memory::desc({out, in}, DataType::bf16, Tag::ba);
       dst = memory::desc({T, in}, DataType::f32, Tag::ab);
@@ -144,7 +161,18 @@ void BM_OneDnn(benchmark::State& state) {
       wei_mem = memory(wei, engine, op.w.data());
       dst_mem = memory(dst, engine, op.y16.data());
       break;
+    case kLastForward:
+      src_mem = memory(src, engine, op.x.data());
+      wei_mem = memory(wei, engine, op.w.data());
+      dst_mem = memory(dst, engine, op.y32.data());
+      break;
+    case kLastBackwardWeights:
+      src_mem = memory(src, engine, op.da.data());
+      wei_mem = memory(wei, engine, op.x.data());
+      dst_mem = memory(dst, engine, op.dw.data());
+      break;
     case kBackwardData:
+    case kLastBackwardData:
       src_mem = memory(src, engine, op.da.data());
       wei_mem = memory(wei, engine, op.w.data());
       dst_mem = memory(dst, engine, op.dx.data());
@@ -175,7 +203,7 @@ void BM_Hand(benchmark::State& state) {
     return;
   }
   const auto product = static_cast<Product>(state.range(0));
-  const int in = static_cast<int>(state.range(1)), out = in;
+  const int in = static_cast<int>(state.range(1)), out = LastLayer(product) ? 6 : in;
   Operands op(in, out);
   std::vector<std::uint16_t> w_packed(gemm::PackedSize(in, out)), wt_packed(gemm::PackedSize(out, in));
   gemm::PackPairs(op.w.data(), in, out, out, w_packed.data());
@@ -192,7 +220,27 @@ void BM_Hand(benchmark::State& state) {
         gemm::Gemm(gemm::MatrixA::Rows(op.x.data(), in), w_packed.data(), kTile, out, in, o);
         break;
       }
-      case kBackwardData: {
+      case kLastForward: {
+        gemm::Output o;
+        o.f32 = op.y32.data();
+        o.ldc = out;
+        o.bias = op.bias.data();
+        gemm::Gemm(gemm::MatrixA::Rows(op.x.data(), in), w_packed.data(), kTile, out, in, o);
+        break;
+      }
+      case kLastBackwardWeights: {
+        // dWᵀ [6, in] += dkᵀ H: A = dkᵀ from the pair-packed dk, B = the pair-packed H.
+        gemm::PackPairs(op.da.data(), kTile, out, out, da_pairs.data());
+        gemm::PackPairs(op.x.data(), kTile, in, in, x_pairs.data());
+        gemm::Output o;
+        o.f32 = op.dw.data();
+        o.ldc = in;
+        o.accumulate = true;
+        gemm::Gemm(gemm::MatrixA::Packed(da_pairs.data()), x_pairs.data(), out, in, kTile, o);
+        break;
+      }
+      case kBackwardData:
+      case kLastBackwardData: {
         gemm::Output o;
         o.f32 = op.dx.data();
         o.ldc = in;
@@ -223,7 +271,9 @@ double Max(const std::vector<double>& v) { return *std::max_element(v.begin(), v
 void Shapes(benchmark::internal::Benchmark* b) {
   b->ArgNames({"product", "width"});
   for (int width : {128, 362}) {
-    for (int product : {kForward, kBackwardData, kBackwardWeights}) b->Args({product, width});
+    for (int product : {kForward, kBackwardData, kBackwardWeights, kLastForward, kLastBackwardData, kLastBackwardWeights}) {
+      b->Args({product, width});
+    }
   }
   b->ComputeStatistics("min", Min);
   b->ComputeStatistics("max", Max);

@@ -529,15 +529,16 @@ TEST(NativeEngine, Bf16MatmulsUseOptimisedOneDnnKernels) {
   }
 }
 
-// Dispatch: the hidden layer's three matmuls take the hand bf16 kernels exactly when the
-// CPU has avx512_bf16 and TERRAFE_NATIVE_GEMM does not say onednn; the first and last
-// layers, and the fp32 mode, always run oneDNN; an unknown value is refused.
+// Dispatch: the hidden layer's three matmuls and the last layer's weight gradient take the
+// hand bf16 kernels exactly when the CPU has avx512_bf16 and TERRAFE_NATIVE_GEMM does not
+// say onednn; the first layer, the last layer's forward and backward data, and the fp32
+// mode always run oneDNN; an unknown value is refused.
 TEST(NativeEngine, HiddenLayersPickHandBf16KernelsOnAvx512Bf16UnlessOneDnnIsForced) {
   TERRAFE_SKIP_WITHOUT_BF16();
   TrainerOptions options;
   options.bf16_matmuls = true;
   const bool cpu_bf16 = CpuHasAvx512Bf16();
-  const std::vector<std::size_t> hidden_rows = {3, 4, 5}, none;
+  const std::vector<std::size_t> hidden_rows = {3, 4, 5, 8}, none;  // + the last layer's dW
   const auto hand_rows = [](const std::vector<std::string>& impls) {
     std::vector<std::size_t> rows;
     for (std::size_t i = 0; i < impls.size(); ++i) {

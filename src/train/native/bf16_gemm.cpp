@@ -1,9 +1,9 @@
-// Hand AVX-512 bf16 GEMM (bf16_gemm.h). A register-blocked microkernel of kRows rows ×
-// kVectors × 16 columns: per K pair it loads kVectors words-vectors of packed B, broadcasts
+// Hand AVX-512 bf16 GEMM (bf16_gemm.h). A register-blocked microkernel of kRows (8) rows ×
+// kVectors (3) × 16 columns: per K pair it loads kVectors words-vectors of packed B, broadcasts
 // one 32-bit pair of each A row and issues kRows × kVectors vdpbf16ps into fp32
 // accumulators that stay in registers over the whole K; the epilogue then adds C / the
 // bias, applies ReLU and stores fp32 or bf16 (vcvtneps2bf16: round to nearest even).
-// Loop order: column blocks outside (the block's B panel, ≤ 46 KB at K = 362, stays in
+// Loop order: column blocks outside (the block's B panel, ≤ 35 KB at K = 362, stays in
 // L1), row blocks inside.
 #include "bf16_gemm.h"
 
@@ -27,10 +27,12 @@ bool Supported() {
 
 namespace {
 
-// 6 × 64: 24 accumulators + 4 B vectors of the 32 zmm registers; per K pair 4 loads and 6
-// broadcasts feed 24 vdpbf16ps.
-constexpr int kRows = 6;
-constexpr int kVectors = 4;
+// 8 rows × 48 columns: 24 accumulators + 3 B vectors of the 32 zmm registers; per K pair 3
+// loads and 8 broadcasts feed 24 vdpbf16ps (on Zen 5 at 256 × 128 × 128 as fast as or
+// faster than 6 × 64 within the machine's noise; 12 × 32 and 24-row blocks for N = 6 were
+// no faster).
+constexpr int kRows = 8;
+constexpr int kVectors = 3;
 
 inline __mmask16 ColumnMask(int valid) {
   return valid >= 16 ? static_cast<__mmask16>(0xffff)
@@ -125,19 +127,21 @@ BlockFn PickVectors(int nv) {
     case 1: return Block<MR, 1>;
     case 2: return Block<MR, 2>;
     case 3: return Block<MR, 3>;
-    default: return Block<MR, kVectors>;
+    default: return Block<MR, 4>;
   }
 }
 
 BlockFn Pick(int rows, int nv) {
-  static_assert(kRows == 6, "Pick lists the row counts 1..6");
+  static_assert(kRows <= 8, "Pick lists the row counts 1..8");
   switch (rows) {
     case 1: return PickVectors<1>(nv);
     case 2: return PickVectors<2>(nv);
     case 3: return PickVectors<3>(nv);
     case 4: return PickVectors<4>(nv);
     case 5: return PickVectors<5>(nv);
-    default: return PickVectors<kRows>(nv);
+    case 6: return PickVectors<6>(nv);
+    case 7: return PickVectors<7>(nv);
+    default: return PickVectors<8>(nv);
   }
 }
 

@@ -329,8 +329,11 @@ struct NativeEngine::Impl {
   // the hidden layers' three matmuls run in the hand kernels of bf16_gemm.h instead of
   // oneDNN (the tanh forward stays in oneDNN: its post-op). Per hidden layer and basis,
   // the weights pair-packed for the forward (W) and the backward data (Wᵀ), every step.
+  // The last layer's transposed weight gradient dWᵀ += dkᵀ H too (the bench_train_gemm
+  // microbenchmark: ~20 % faster than oneDNN's; its forward and backward data were not).
   bool hand_gemm = false;
   bool HandLayer(int l) const { return hand_gemm && l > 0 && l + 1 < layers; }
+  bool HandLastWeights() const { return hand_gemm && layers > 1; }
   bool HandForward(int l) const { return HandLayer(l) && config.activation != models::Activation::kTanh; }
   std::vector<std::vector<std::vector<std::uint16_t>>> w_pairs, wt_pairs;  // [l][basis]
 
@@ -375,6 +378,7 @@ struct NativeEngine::Impl {
     std::vector<memory> dwt_mem;  // [basis]
     // hand_gemm: a hidden layer's input H and output gradient dA of one tile, pair-packed
     // for dW += Hᵀ dA.
+    // (and the last layer's H and dk).
     std::vector<std::uint16_t> h_pairs, da_pairs;
     std::vector<memory> dkt_mem;  // [stage]: dk [T, 6] read as [6, T]
     memory kout_mem;
@@ -488,13 +492,15 @@ NativeEngine::Impl::Impl(const TrainerOptions& o, int tile_rows) : options(o), c
   phase_worker_wall.assign(static_cast<std::size_t>(threads), {});
   category_wall.assign(static_cast<std::size_t>(threads), {});
   BuildPrimitives();
+  auto mark_hand = [&](int l, int direction) {
+    std::string& info = impl_info[static_cast<std::size_t>(3 * l + direction)];
+    info = info.substr(0, info.find(": ")) + ": hand avx512_bf16 (bf16_gemm)";
+  };
   for (int l = 0; l < layers; ++l) {
     if (!HandLayer(l)) continue;
-    for (int d = HandForward(l) ? 0 : 1; d < 3; ++d) {
-      std::string& info = impl_info[static_cast<std::size_t>(3 * l + d)];
-      info = info.substr(0, info.find(": ")) + ": hand avx512_bf16 (bf16_gemm)";
-    }
+    for (int d = HandForward(l) ? 0 : 1; d < 3; ++d) mark_hand(l, d);
   }
+  if (HandLastWeights()) mark_hand(layers - 1, 2);
   workers.resize(static_cast<std::size_t>(threads));
   for (auto& w : workers) BuildWorker(w);
 }
@@ -766,6 +772,10 @@ void NativeEngine::Impl::BuildWorker(Worker& w) {
     w.h_pairs.resize(std::max(w.h_pairs.size(), bf16_gemm::PackedSize(tile, widths[l])));
     w.da_pairs.resize(std::max(w.da_pairs.size(), bf16_gemm::PackedSize(tile, widths[l + 1])));
   }
+  if (HandLastWeights()) {
+    w.h_pairs.resize(std::max(w.h_pairs.size(), bf16_gemm::PackedSize(tile, widths[layers - 1])));
+    w.da_pairs.resize(std::max(w.da_pairs.size(), bf16_gemm::PackedSize(tile, kOut)));
+  }
   const memory::dim last_in = widths[layers - 1];
   w.dwt.assign(static_cast<std::size_t>(k) * kOut * last_in, 0.0f);
   for (int j = 0; j < k; ++j) {
@@ -908,6 +918,17 @@ void NativeEngine::Impl::BackwardBody(Worker& w, int j, int slot) {
           bf16_gemm::PackPairs(w.hb[slot][s][l - 1].data(), T, in, in, w.h_pairs.data());
           bf16_gemm::PackPairs(w.dab[l].data(), T, out, out, w.da_pairs.data());
           bf16_gemm::Gemm(bf16_gemm::MatrixA::Packed(w.h_pairs.data()), w.da_pairs.data(), in, out, T, o);
+        });
+      } else if (last && HandLastWeights()) {
+        // dWᵀ += dkᵀ H from the pair-packed dk and H.
+        bf16_gemm::Output o;
+        o.f32 = w.dwt.data() + static_cast<std::ptrdiff_t>(j) * kOut * in;
+        o.ldc = in;
+        o.accumulate = true;
+        RunHand(w, kBwdWeightsLast, [&] {
+          bf16_gemm::PackPairs(w.dkb[s].data(), T, kOut, kOut, w.da_pairs.data());
+          bf16_gemm::PackPairs(w.hb[slot][s][l - 1].data(), T, in, in, w.h_pairs.data());
+          bf16_gemm::Gemm(bf16_gemm::MatrixA::Packed(w.da_pairs.data()), w.h_pairs.data(), kOut, in, T, o);
         });
       } else if (last) {
         // dWᵀ += dkᵀ H.
