@@ -266,10 +266,11 @@ bool CpuHasAvx512Bf16() {
   return false;
 }
 
-// The hand bf16 GEMM (src/train/native/bf16_gemm.h) runs the hidden layers' three matmuls
-// on an avx512_bf16 CPU and gives the loss and gradients of oneDNN's kernels
-// (TERRAFE_NATIVE_GEMM=onednn) up to the fp32 summation order: the bf16 roundings of
-// the activations then differ by an ulp here and there. FE [8, 128, 128, 6] (the hand
+// The hand bf16 GEMM (src/train/native/bf16_gemm.h, TERRAFE_NATIVE_GEMM=hand) runs the
+// hidden layers' three matmuls and the last layer's dW on an avx512_bf16 CPU and gives the
+// loss and gradients of oneDNN's kernels up to the fp32 summation order (where it differs,
+// the bf16 roundings of the activations differ by an ulp here and there; on these shapes
+// the two sum in the same order and agree bit for bit). FE [8, 128, 128, 6] (the hand
 // kernel's full 6 × 64 blocks) and NODE [8, 20, 16, 6] (every tail), each activation (tanh:
 // the forward stays in oneDNN, its post-op).
 TEST(NativeBf16Gradients, HandGemmEqualsOneDnnGemmWithinSummationOrder) {
@@ -287,10 +288,10 @@ TEST(NativeBf16Gradients, HandGemmEqualsOneDnnGemmWithinSummationOrder) {
       auto network = ScaledNetwork(options.model);
       const auto batch = Batch(options);
       const int points = options.example_points + options.query_points;
+      ::setenv("TERRAFE_NATIVE_GEMM", "hand", 1);
       NativeEngine hand(options, 16);
-      ::setenv("TERRAFE_NATIVE_GEMM", "onednn", 1);
-      NativeEngine onednn(options, 16);
       ::unsetenv("TERRAFE_NATIVE_GEMM");
+      NativeEngine onednn(options, 16);
       EXPECT_NE(hand.MatmulImplementations()[4].find("hand avx512_bf16"), std::string::npos);
       EXPECT_EQ(onednn.MatmulImplementations()[4].find("hand"), std::string::npos);
       CopyFromTorch(network, nullptr, hand);
@@ -530,9 +531,9 @@ TEST(NativeEngine, Bf16MatmulsUseOptimisedOneDnnKernels) {
 }
 
 // Dispatch: the hidden layer's three matmuls and the last layer's weight gradient take the
-// hand bf16 kernels exactly when the CPU has avx512_bf16 and TERRAFE_NATIVE_GEMM does not
-// say onednn; the first layer, the last layer's forward and backward data, and the fp32
-// mode always run oneDNN; an unknown value is refused.
+// hand bf16 kernels exactly when TERRAFE_NATIVE_GEMM=hand and the CPU has avx512_bf16
+// (CPUID); unset or onednn, oneDNN runs them; the first layer, the last layer's forward
+// and backward data, and the fp32 mode always run oneDNN; an unknown value is refused.
 TEST(NativeEngine, HiddenLayersPickHandBf16KernelsOnAvx512Bf16UnlessOneDnnIsForced) {
   TERRAFE_SKIP_WITHOUT_BF16();
   TrainerOptions options;
@@ -549,7 +550,7 @@ TEST(NativeEngine, HiddenLayersPickHandBf16KernelsOnAvx512Bf16UnlessOneDnnIsForc
   {
     NativeEngine engine(options);
     const auto rows = hand_rows(engine.MatmulImplementations());
-    EXPECT_EQ(rows, cpu_bf16 ? hidden_rows : none);
+    EXPECT_EQ(rows, none);
   }
   for (const char* value : {"hand", "onednn"}) {
     ::setenv("TERRAFE_NATIVE_GEMM", value, 1);

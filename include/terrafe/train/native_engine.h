@@ -67,8 +67,9 @@ class NativeEngine {
   // The weights in torch-free form (what LoadCheckpoint returns for the same weights).
   models::BasisSet Export() const;
   // The implementation of each matmul, for benchmarks and tests: oneDNN's ("brg:avx512_core",
-  // ...) or "hand avx512_bf16 (bf16_gemm)" where the hand kernels run it (bf16 mode, the
-  // hidden layers, on CPUs with avx512_bf16; TERRAFE_NATIVE_GEMM=onednn forces oneDNN).
+  // ...) or "hand avx512_bf16 (bf16_gemm)" where the hand kernels run it (bf16 mode with
+  // TERRAFE_NATIVE_GEMM=hand on CPUs with avx512_bf16: the hidden layers and the last
+  // layer's weight gradient; TERRAFE_NATIVE_GEMM=onednn or unset: oneDNN everywhere).
   std::vector<std::string> MatmulImplementations() const;
   // Multiply-adds × 2 of one LossAndGradients call at this batch (what it executes,
   // recomputation included) and of the minimal forward + backward (no recomputation).

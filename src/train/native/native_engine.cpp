@@ -325,12 +325,16 @@ struct NativeEngine::Impl {
   // Shared read-only views of the weights: per basis and layer, W [in, out], Wᵀ and b.
   std::vector<std::vector<memory>> w_mem, wt_mem, b_mem;
   std::vector<std::vector<std::uint16_t>> weights_bf16;  // bf16 mode: per layer, all bases [k, in, out]
-  // hand_gemm (bf16 mode on a CPU with avx512_bf16, unless TERRAFE_NATIVE_GEMM=onednn):
-  // the hidden layers' three matmuls run in the hand kernels of bf16_gemm.h instead of
-  // oneDNN (the tanh forward stays in oneDNN: its post-op). Per hidden layer and basis,
-  // the weights pair-packed for the forward (W) and the backward data (Wᵀ), every step.
-  // The last layer's transposed weight gradient dWᵀ += dkᵀ H too (the bench_train_gemm
-  // microbenchmark: ~20 % faster than oneDNN's; its forward and backward data were not).
+  // hand_gemm (TERRAFE_NATIVE_GEMM=hand, bf16 mode, on a CPU with avx512_bf16; otherwise
+  // oneDNN): the hidden layers' three matmuls run in the hand kernels of bf16_gemm.h
+  // instead of oneDNN (the tanh forward stays in oneDNN: its post-op). Not the default:
+  // on this project's Zen 5 they run as fast as oneDNN 2.6's brgemm (within ±5 % in
+  // bench_train_gemm, and no difference measurable in the engine; docs/training_engine.md,
+  // "Hand bf16 kernels, session 6"), with bit-identical results on the tests' shapes.
+  // Per hidden layer and basis, the weights pair-packed for the forward (W) and the
+  // backward data (Wᵀ), every step.
+  // With it the last layer's transposed weight gradient dWᵀ += dkᵀ H too (its forward and
+  // backward data stay in oneDNN: at N = 6 and K = 6 the hand kernel is slower).
   bool hand_gemm = false;
   bool HandLayer(int l) const { return hand_gemm && l > 0 && l + 1 < layers; }
   bool HandLastWeights() const { return hand_gemm && layers > 1; }
@@ -487,7 +491,7 @@ NativeEngine::Impl::Impl(const TrainerOptions& o, int tile_rows) : options(o), c
   if (!gemm_choice.empty() && gemm_choice != "hand" && gemm_choice != "onednn") {
     throw TrainingError("native engine: TERRAFE_NATIVE_GEMM='" + gemm_choice + "' (expected 'hand' or 'onednn')");
   }
-  hand_gemm = bf16 && gemm_choice != "onednn" && bf16_gemm::Supported();
+  hand_gemm = bf16 && gemm_choice == "hand" && bf16_gemm::Supported();
   phase_worker_cpu.assign(static_cast<std::size_t>(threads), {});
   phase_worker_wall.assign(static_cast<std::size_t>(threads), {});
   category_wall.assign(static_cast<std::size_t>(threads), {});
