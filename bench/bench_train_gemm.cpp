@@ -101,13 +101,19 @@ void SetCounters(benchmark::State& state, int in, int out) {
                                                      benchmark::Counter::kIsIterationInvariantRate);
 }
 
-// args: product, width (in = width; out = width, or 6 for the last layer).
+// args: product, width (in = width; out = width, or 6 for the last layer), operand sets:
+// the calls cycle over that many separate sets of operands (1: everything stays in L1/L2,
+// as a kernel alone; 8: ≈ 3 MB of operands for the width 128, the scale of what a worker
+// of the engine touches between two uses of one basis' activations in the query pass).
 void BM_OneDnn(benchmark::State& state) {
   // One thread, as each engine worker runs its primitives (Debian's oneDNN: OpenMP).
   if (auto* set = reinterpret_cast<void (*)(int)>(dlsym(RTLD_DEFAULT, "omp_set_num_threads"))) set(1);
   const auto product = static_cast<Product>(state.range(0));
   const int in = static_cast<int>(state.range(1)), out = LastLayer(product) ? 6 : in;
-  Operands op(in, out);
+  const auto sets = static_cast<std::size_t>(state.range(2));
+  std::vector<Operands> ops;
+  ops.reserve(sets);
+  for (std::size_t i = 0; i < sets; ++i) ops.emplace_back(in, out);
   dnnl::engine engine(dnnl::engine::kind::cpu, 0);
   dnnl::stream stream(engine);
   const memory::dim T = kTile;
@@ -154,43 +160,35 @@ void BM_OneDnn(benchmark::State& state) {
   dnnl::matmul matmul(pd);
   std::vector<std::uint8_t> scratch(std::max<std::size_t>(1, pd.scratchpad_desc().get_size()));
   memory scratch_mem(pd.scratchpad_desc(), engine, scratch.data());
-  memory src_mem, wei_mem, dst_mem;
-  switch (product) {
-    case kForward:
-      src_mem = memory(src, engine, op.x.data());
-      wei_mem = memory(wei, engine, op.w.data());
-      dst_mem = memory(dst, engine, op.y16.data());
-      break;
-    case kLastForward:
-      src_mem = memory(src, engine, op.x.data());
-      wei_mem = memory(wei, engine, op.w.data());
-      dst_mem = memory(dst, engine, op.y32.data());
-      break;
-    case kLastBackwardWeights:
-      src_mem = memory(src, engine, op.da.data());
-      wei_mem = memory(wei, engine, op.x.data());
-      dst_mem = memory(dst, engine, op.dw.data());
-      break;
-    case kBackwardData:
-    case kLastBackwardData:
-      src_mem = memory(src, engine, op.da.data());
-      wei_mem = memory(wei, engine, op.w.data());
-      dst_mem = memory(dst, engine, op.dx.data());
-      break;
-    case kBackwardWeights:
-      src_mem = memory(src, engine, op.x.data());
-      wei_mem = memory(wei, engine, op.da.data());
-      dst_mem = memory(dst, engine, op.dw.data());
-      break;
+  std::vector<memory> keep;  // the memory objects behind the argument lists
+  std::vector<std::vector<dnnl_exec_arg_t>> args(sets);
+  for (std::size_t i = 0; i < sets; ++i) {
+    Operands& op = ops[i];
+    void *s_ptr = nullptr, *w_ptr = nullptr, *d_ptr = nullptr;
+    switch (product) {
+      case kForward: s_ptr = op.x.data(); w_ptr = op.w.data(); d_ptr = op.y16.data(); break;
+      case kLastForward: s_ptr = op.x.data(); w_ptr = op.w.data(); d_ptr = op.y32.data(); break;
+      case kLastBackwardWeights: s_ptr = op.da.data(); w_ptr = op.x.data(); d_ptr = op.dw.data(); break;
+      case kBackwardData:
+      case kLastBackwardData: s_ptr = op.da.data(); w_ptr = op.w.data(); d_ptr = op.dx.data(); break;
+      case kBackwardWeights: s_ptr = op.x.data(); w_ptr = op.da.data(); d_ptr = op.dw.data(); break;
+    }
+    keep.emplace_back(src, engine, s_ptr);
+    keep.emplace_back(wei, engine, w_ptr);
+    keep.emplace_back(dst, engine, d_ptr);
+    keep.emplace_back(bias, engine, op.bias.data());
+    const std::size_t b = keep.size() - 4;
+    args[i] = {{DNNL_ARG_SRC, keep[b].get()},
+               {DNNL_ARG_WEIGHTS, keep[b + 1].get()},
+               {DNNL_ARG_DST, keep[b + 2].get()},
+               {DNNL_ARG_SCRATCHPAD, scratch_mem.get()}};
+    if (forward) args[i].push_back({DNNL_ARG_BIAS, keep[b + 3].get()});
   }
-  memory bias_mem(bias, engine, op.bias.data());
-  std::vector<dnnl_exec_arg_t> args = {{DNNL_ARG_SRC, src_mem.get()},
-                                       {DNNL_ARG_WEIGHTS, wei_mem.get()},
-                                       {DNNL_ARG_DST, dst_mem.get()},
-                                       {DNNL_ARG_SCRATCHPAD, scratch_mem.get()}};
-  if (forward) args.push_back({DNNL_ARG_BIAS, bias_mem.get()});
+  std::size_t i = 0;
   for (auto _ : state) {
-    dnnl_primitive_execute(matmul.get(), stream.get(), static_cast<int>(args.size()), args.data());
+    const auto& a = args[i];
+    i = i + 1 == sets ? 0 : i + 1;
+    dnnl_primitive_execute(matmul.get(), stream.get(), static_cast<int>(a.size()), a.data());
     benchmark::ClobberMemory();
   }
   state.SetLabel(pd.impl_info_str());
@@ -204,12 +202,24 @@ void BM_Hand(benchmark::State& state) {
   }
   const auto product = static_cast<Product>(state.range(0));
   const int in = static_cast<int>(state.range(1)), out = LastLayer(product) ? 6 : in;
-  Operands op(in, out);
-  std::vector<std::uint16_t> w_packed(gemm::PackedSize(in, out)), wt_packed(gemm::PackedSize(out, in));
-  gemm::PackPairs(op.w.data(), in, out, out, w_packed.data());
-  gemm::PackPairsTransposed(op.w.data(), out, in, out, wt_packed.data());
+  const auto sets = static_cast<std::size_t>(state.range(2));
+  std::vector<Operands> ops;
+  ops.reserve(sets);
+  std::vector<std::vector<std::uint16_t>> w_packed, wt_packed;
+  for (std::size_t i = 0; i < sets; ++i) {
+    ops.emplace_back(in, out);
+    w_packed.emplace_back(gemm::PackedSize(in, out));
+    wt_packed.emplace_back(gemm::PackedSize(out, in));
+    gemm::PackPairs(ops[i].w.data(), in, out, out, w_packed[i].data());
+    gemm::PackPairsTransposed(ops[i].w.data(), out, in, out, wt_packed[i].data());
+  }
   std::vector<std::uint16_t> x_pairs(gemm::PackedSize(kTile, in)), da_pairs(gemm::PackedSize(kTile, out));
+  std::size_t i = 0;
   for (auto _ : state) {
+    Operands& op = ops[i];
+    const std::uint16_t* wp = w_packed[i].data();
+    const std::uint16_t* wtp = wt_packed[i].data();
+    i = i + 1 == sets ? 0 : i + 1;
     switch (product) {
       case kForward: {
         gemm::Output o;
@@ -217,7 +227,7 @@ void BM_Hand(benchmark::State& state) {
         o.ldc = out;
         o.bias = op.bias.data();
         o.relu = true;
-        gemm::Gemm(gemm::MatrixA::Rows(op.x.data(), in), w_packed.data(), kTile, out, in, o);
+        gemm::Gemm(gemm::MatrixA::Rows(op.x.data(), in), wp, kTile, out, in, o);
         break;
       }
       case kLastForward: {
@@ -225,7 +235,7 @@ void BM_Hand(benchmark::State& state) {
         o.f32 = op.y32.data();
         o.ldc = out;
         o.bias = op.bias.data();
-        gemm::Gemm(gemm::MatrixA::Rows(op.x.data(), in), w_packed.data(), kTile, out, in, o);
+        gemm::Gemm(gemm::MatrixA::Rows(op.x.data(), in), wp, kTile, out, in, o);
         break;
       }
       case kLastBackwardWeights: {
@@ -244,7 +254,7 @@ void BM_Hand(benchmark::State& state) {
         gemm::Output o;
         o.f32 = op.dx.data();
         o.ldc = in;
-        gemm::Gemm(gemm::MatrixA::Rows(op.da.data(), out), wt_packed.data(), kTile, in, out, o);
+        gemm::Gemm(gemm::MatrixA::Rows(op.da.data(), out), wtp, kTile, in, out, o);
         break;
       }
       case kBackwardWeights: {
@@ -269,11 +279,15 @@ double Min(const std::vector<double>& v) { return *std::min_element(v.begin(), v
 double Max(const std::vector<double>& v) { return *std::max_element(v.begin(), v.end()); }
 
 void Shapes(benchmark::internal::Benchmark* b) {
-  b->ArgNames({"product", "width"});
+  b->ArgNames({"product", "width", "sets"});
   for (int width : {128, 362}) {
     for (int product : {kForward, kBackwardData, kBackwardWeights, kLastForward, kLastBackwardData, kLastBackwardWeights}) {
-      b->Args({product, width});
+      b->Args({product, width, 1});
     }
+  }
+  // The hidden 128 × 128 products with operands cycled over 8 and 32 sets (out of cache).
+  for (int sets : {8, 32}) {
+    for (int product : {kForward, kBackwardData, kBackwardWeights}) b->Args({product, 128, sets});
   }
   b->ComputeStatistics("min", Min);
   b->ComputeStatistics("max", Max);

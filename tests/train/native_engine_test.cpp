@@ -534,7 +534,7 @@ TEST(NativeEngine, Bf16MatmulsUseOptimisedOneDnnKernels) {
 // hand bf16 kernels exactly when TERRAFE_NATIVE_GEMM=hand and the CPU has avx512_bf16
 // (CPUID); unset or onednn, oneDNN runs them; the first layer, the last layer's forward
 // and backward data, and the fp32 mode always run oneDNN; an unknown value is refused.
-TEST(NativeEngine, HiddenLayersPickHandBf16KernelsOnAvx512Bf16UnlessOneDnnIsForced) {
+TEST(NativeEngine, HiddenLayersTakeHandBf16KernelsOnlyWhenAskedOnAvx512Bf16) {
   TERRAFE_SKIP_WITHOUT_BF16();
   TrainerOptions options;
   options.bf16_matmuls = true;
