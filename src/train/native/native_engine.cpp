@@ -326,15 +326,15 @@ struct NativeEngine::Impl {
   std::vector<std::vector<memory>> w_mem, wt_mem, b_mem;
   std::vector<std::vector<std::uint16_t>> weights_bf16;  // bf16 mode: per layer, all bases [k, in, out]
   // hand_gemm (TERRAFE_NATIVE_GEMM=hand, bf16 mode, on a CPU with avx512_bf16; otherwise
-  // oneDNN): the hidden layers' three matmuls run in the hand kernels of bf16_gemm.h
-  // instead of oneDNN (the tanh forward stays in oneDNN: its post-op). Not the default:
-  // on this project's Zen 5 they run as fast as oneDNN 2.6's brgemm (within ±5 % in
-  // bench_train_gemm, and no difference measurable in the engine; docs/training_engine.md,
+  // oneDNN): the hidden layers' three matmuls and the last layer's transposed weight
+  // gradient dWᵀ += dkᵀ H run in the hand kernels of bf16_gemm.h instead of oneDNN (the
+  // tanh forward stays in oneDNN, its post-op; the last layer's forward and backward data
+  // too: at N = 6 and K = 6 the hand kernel is slower). Not the default: on this
+  // project's Zen 5 they run as fast as oneDNN 2.6's brgemm (hand / oneDNN time 0.95–1.11
+  // in bench_train_gemm, no difference measurable in the engine; docs/training_engine.md,
   // "Hand bf16 kernels, session 6"), with bit-identical results on the tests' shapes.
-  // Per hidden layer and basis, the weights pair-packed for the forward (W) and the
-  // backward data (Wᵀ), every step.
-  // With it the last layer's transposed weight gradient dWᵀ += dkᵀ H too (its forward and
-  // backward data stay in oneDNN: at N = 6 and K = 6 the hand kernel is slower).
+  // w_pairs, wt_pairs: per hidden layer and basis, W pair-packed for the forward and Wᵀ
+  // for the backward data, every step.
   bool hand_gemm = false;
   bool HandLayer(int l) const { return hand_gemm && l > 0 && l + 1 < layers; }
   bool HandLastWeights() const { return hand_gemm && layers > 1; }
@@ -380,9 +380,8 @@ struct NativeEngine::Impl {
     // The last layer's dWᵀ [k][out][in] (its slot in grads stays 0 until the step's sum).
     std::vector<float> dwt;
     std::vector<memory> dwt_mem;  // [basis]
-    // hand_gemm: a hidden layer's input H and output gradient dA of one tile, pair-packed
-    // for dW += Hᵀ dA.
-    // (and the last layer's H and dk).
+    // hand_gemm: a layer's input H and output gradient dA (the last layer: dk) of one
+    // tile, pair-packed for its weight gradient.
     std::vector<std::uint16_t> h_pairs, da_pairs;
     std::vector<memory> dkt_mem;  // [stage]: dk [T, 6] read as [6, T]
     memory kout_mem;
