@@ -5,7 +5,7 @@
 #   BASE=/path/to/main/terrafe BIN=build/apps/terrafe/terrafe bench/train_gemm_ab.sh out.txt "fe node" 3
 set -eu
 out=$1; models=${2:-"fe node"}; rounds=${3:-3}
-: "${BASE:?BASE: the base binary}" "${BIN:?BIN: this build's terrafe}"
+: "${BASE:?BASE: the base binary}" "${BIN:?BIN: the terrafe of this build}"
 for r in $(seq 1 "$rounds"); do
   for m in $models; do
     for v in base onednn hand; do
