@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "terrafe/core/memory.h"
+#include "terrafe/core/rng.h"
 #include "terrafe/core/thread_pool.h"
 #include "terrafe/models/model_config.h"
 
@@ -61,19 +62,55 @@ bool RolloutEngineOptions::IsValid(std::string* error) const {
   };
   if (num_threads < 0) return fail("num_threads must be >= 0 (0: all cores), got " + std::to_string(num_threads));
   if (max_samples < 1) return fail("max_samples must be >= 1, got " + std::to_string(max_samples));
-  if (precision != Precision::kFp32 && precision != Precision::kBf16) return fail("precision is not fp32 or bf16");
+  if (precision != Precision::kFp32 && precision != Precision::kBf16 && precision != Precision::kInt8) {
+    return fail("precision is not fp32, bf16 or int8");
+  }
+  if (precision == Precision::kInt8) {
+    std::string calibration_error;
+    if (!int8_calibration.IsValid(&calibration_error)) return fail("int8_calibration: " + calibration_error);
+  }
   if (threading != Threading::kPartitionSamples && threading != Threading::kOneDnnOpenMp) {
     return fail("threading is not a known mode");
   }
   return true;
 }
 
-std::string ToString(Precision precision) { return precision == Precision::kBf16 ? "bf16" : "fp32"; }
+bool Int8Calibration::IsValid(std::string* error) const {
+  auto fail = [&](const std::string& message) {
+    if (error != nullptr) *error = message;
+    return false;
+  };
+  static constexpr const char* kNames[] = {"vx", "vy", "wz", "v_cmd", "w_cmd"};
+  for (std::size_t i = 0; i < low.size(); ++i) {
+    if (!std::isfinite(low[i]) || !std::isfinite(high[i]) || !(low[i] <= high[i])) {
+      return fail(std::string("the box of ") + kNames[i] + " must be finite with low <= high, got [" +
+                  std::to_string(low[i]) + ", " + std::to_string(high[i]) + "]");
+    }
+  }
+  if (!(dt > 0.0f) || !std::isfinite(dt)) return fail("dt must be finite and > 0, got " + std::to_string(dt));
+  if (samples < 1 || samples > 1 << 20) {
+    return fail("samples must be in [1, 1048576], got " + std::to_string(samples));
+  }
+  return true;
+}
+
+std::string ToString(Precision precision) {
+  switch (precision) {
+    case Precision::kBf16:
+      return "bf16";
+    case Precision::kInt8:
+      return "int8";
+    case Precision::kFp32:
+      break;
+  }
+  return "fp32";
+}
 
 Precision ParsePrecision(const std::string& name) {
   if (name == "fp32") return Precision::kFp32;
   if (name == "bf16") return Precision::kBf16;
-  throw std::invalid_argument("unknown precision '" + name + "' (accepted: fp32, bf16)");
+  if (name == "int8") return Precision::kInt8;
+  throw std::invalid_argument("unknown precision '" + name + "' (accepted: fp32, bf16, int8)");
 }
 
 // ---------------------------------------------------------------------------------------
@@ -94,6 +131,9 @@ struct NeuralRolloutEngine::Impl {
   struct PrimitiveSet {
     int rows = 0;
     std::vector<dnnl::matmul> layers;
+    // int8: [basis * L + layer] for layers >= 1 (the output scales are static, one set
+    // per basis and layer: oneDNN 2.6 runs runtime scales on gemm:jit, ~1.35× slower).
+    std::vector<dnnl::matmul> basis_layers;
     std::vector<std::string> impl;
     std::vector<memory> src;  // per layer (layer 0: `in`; stage 0 uses `in0` below)
     std::vector<memory> dst;  // per layer
@@ -156,6 +196,8 @@ struct NeuralRolloutEngine::Impl {
   void Step(Worker& worker, PrimitiveSet& set, float dt, int begin = 0);
   void PoisonNonFinite(Worker& worker, int rows);
   std::pair<int, int> Chunk(int w, int samples) const;
+  void CalibrateInt8();
+  void QuantizeInt8();
 
   models::BasisSet bases;
   RolloutEngineOptions options;
@@ -163,6 +205,7 @@ struct NeuralRolloutEngine::Impl {
   bool residual = false;  // the model is an FE + Res
   OmpControl omp;
   bool bf16 = false;
+  bool int8 = false;
   bool avx512bf16 = false;
   int threads = 1;
   int num_workers = 1;
@@ -179,6 +222,14 @@ struct NeuralRolloutEngine::Impl {
   bool amx_input = false;                        // layer 0 as a split-bf16 K = 32 AMX matmul
   std::vector<std::vector<float>> input_wt;      // [basis]: layer-0 W transposed, [8][width]
   std::vector<Worker> workers;
+  // int8: act_scale[j][l] is the u8 step of hidden layer l's output of basis j (real =
+  // step · u8); for layers l >= 1, the s8 weights [in][out], the bias divided by the
+  // input step times the weight scale, and oneDNN's per-output-channel output scales.
+  std::vector<std::vector<float>> act_scale;
+  std::vector<float> act_inv_scale;  // [basis]: 1 / act_scale[j][0] (the input layer's quantisation)
+  std::vector<std::vector<std::vector<std::int8_t>>> q_weight;  // [layer][basis]
+  std::vector<std::vector<std::vector<float>>> q_bias;          // [layer][basis]
+  std::vector<std::vector<std::vector<float>>> q_scale;         // [layer][basis]
 
   std::shared_ptr<ThreadPool> pool;  // options.thread_pool, or num_workers threads of its own; null for one worker
   const float* active_alpha = nullptr;  // this call's α: `alpha` or `call_alpha`
@@ -196,6 +247,7 @@ void NeuralRolloutEngine::Impl::Build() {
     throw std::invalid_argument("NeuralRolloutEngine: a neural ODE has one basis, got " + std::to_string(k));
   }
   bf16 = options.precision == Precision::kBf16;
+  int8 = options.precision == Precision::kInt8;
   avx512bf16 = __builtin_cpu_supports("avx512bf16");
   num_stages = config.integrator == models::Integrator::kEuler ? 1 : 4;
   // Until SetCoefficients: 1/k each (the mean of the bases, as ReferenceNeuralRollout),
@@ -222,6 +274,22 @@ void NeuralRolloutEngine::Impl::Build() {
     omp_threads_per_worker = threads;
   }
 
+  if (int8) {
+    if (config.activation != models::Activation::kRelu || shapes.size() < 2) {
+      throw std::invalid_argument("NeuralRolloutEngine: int8 needs a ReLU model with hidden layers (u8 activations); "
+                                  "this one uses " +
+                                  models::ToString(config.activation) + " with " +
+                                  std::to_string(shapes.size() - 1) + " hidden layer(s): use fp32 or bf16");
+    }
+    const bool vnni = !options.int8_pretend_no_vnni && __builtin_cpu_supports("avx512f") &&
+                      __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl") &&
+                      __builtin_cpu_supports("avx512vnni");
+    if (!vnni) {
+      throw std::runtime_error(
+          "NeuralRolloutEngine: int8 rollouts need a CPU with AVX-512 VNNI (avx512f, avx512bw, avx512vl, "
+          "avx512_vnni: u8 x s8 dot products); this CPU lacks it: use fp32 or bf16");
+    }
+  }
   fused_input = options.fused_input_layer && shapes.size() > 1 && config.activation == models::Activation::kRelu &&
                 __builtin_cpu_supports("avx512f") && (!bf16 || avx512bf16);
   amx_input = bf16 && avx512bf16 && options.amx_input_layer && shapes.size() > 1;
@@ -235,6 +303,10 @@ void NeuralRolloutEngine::Impl::Build() {
     input_wt.push_back(std::move(wt));
   }
 
+  if (int8) {
+    CalibrateInt8();
+    QuantizeInt8();
+  }
   engine = dnnl::engine(dnnl::engine::kind::cpu, 0);
   packed.resize(shapes.size());
   bias.resize(shapes.size());
@@ -242,7 +314,8 @@ void NeuralRolloutEngine::Impl::Build() {
     const memory::desc desc({1, shapes[l].out}, DataType::f32, memory::format_tag::ab);
     for (int j = 0; j < k; ++j) {
       const auto& b = bases.bases()[static_cast<std::size_t>(j)].layers[l].bias;
-      bias[l].emplace_back(desc, engine, const_cast<float*>(b.data()));
+      float* data = int8 && l > 0 ? q_bias[l][static_cast<std::size_t>(j)].data() : const_cast<float*>(b.data());
+      bias[l].emplace_back(desc, engine, data);
     }
   }
   BuildWorkers();
@@ -257,11 +330,93 @@ void NeuralRolloutEngine::Impl::Build() {
   if (num_workers > 1) pool = options.thread_pool != nullptr ? options.thread_pool : std::make_shared<ThreadPool>(num_workers);
 }
 
+// The int8 activation steps, static and deterministic: the fp32 forward of every basis
+// over Int8Calibration's box sample, every integrator stage (stage inputs x + c·k from the
+// basis's own fp32 field, as in Step), the largest output of each hidden layer / 255.
+void NeuralRolloutEngine::Impl::CalibrateInt8() {
+  using models::RowMatrixXf;
+  const Int8Calibration& c = options.int8_calibration;
+  const int n = c.samples;
+  const auto L = static_cast<int>(shapes.size());
+  RowMatrixXf x0 = RowMatrixXf::Zero(n, kIn);
+  Rng rng(c.seed);
+  for (int r = 0; r < n; ++r) {
+    for (int i = 0; i < 5; ++i) {
+      x0(r, 3 + i) = static_cast<float>(rng.Uniform(c.low[static_cast<std::size_t>(i)], c.high[static_cast<std::size_t>(i)]));
+    }
+  }
+  const float stage_coef[4] = {0.0f, 0.5f * c.dt, 0.5f * c.dt, c.dt};
+  act_scale.assign(static_cast<std::size_t>(k), std::vector<float>(static_cast<std::size_t>(L - 1), 0.0f));
+  act_inv_scale.assign(static_cast<std::size_t>(k), 1.0f);
+  for (int j = 0; j < k; ++j) {
+    const auto& net = bases.bases()[static_cast<std::size_t>(j)];
+    std::vector<float>& largest = act_scale[static_cast<std::size_t>(j)];
+    RowMatrixXf field;
+    for (int stage = 0; stage < num_stages; ++stage) {
+      RowMatrixXf h = x0;
+      if (stage > 0) h.leftCols(kOut) += stage_coef[stage] * field;
+      for (int l = 0; l < L; ++l) {
+        const auto& layer = net.layers[static_cast<std::size_t>(l)];
+        RowMatrixXf z = h * layer.weight.transpose();
+        z.rowwise() += layer.bias.transpose();
+        if (l + 1 < L) {
+          z = z.cwiseMax(0.0f);
+          largest[static_cast<std::size_t>(l)] = std::max(largest[static_cast<std::size_t>(l)], z.maxCoeff());
+        }
+        h = std::move(z);
+      }
+      field = std::move(h);
+    }
+    // A layer that never fires gets step 1 (its u8 outputs are 0 whatever the step).
+    for (float& v : largest) v = v > 0.0f && std::isfinite(v) ? v / 255.0f : 1.0f;
+    act_inv_scale[static_cast<std::size_t>(j)] = 1.0f / largest[0];
+  }
+}
+
+// s8 weights per output channel (step max_c |W[o][c]| / 127, round to nearest), and
+// oneDNN's dst = scale[o] · (acc + bias[o]) with acc = Σ u8 · s8: real pre-activation
+// a = s_in · sw[o] · acc + b[o], so scale[o] = s_in · sw[o] / s_out (s_out = 1 for the
+// fp32 last layer) and bias[o] = b[o] / (s_in · sw[o]); ReLU commutes with the positive
+// scale.
+void NeuralRolloutEngine::Impl::QuantizeInt8() {
+  const std::size_t L = shapes.size();
+  q_weight.assign(L, {});
+  q_bias.assign(L, {});
+  q_scale.assign(L, {});
+  for (std::size_t l = 1; l < L; ++l) {
+    const LayerShape& shape = shapes[l];
+    for (int j = 0; j < k; ++j) {
+      const auto& layer = bases.bases()[static_cast<std::size_t>(j)].layers[l];
+      const float s_in = act_scale[static_cast<std::size_t>(j)][l - 1];
+      const float s_out = shape.last ? 1.0f : act_scale[static_cast<std::size_t>(j)][l];
+      std::vector<std::int8_t> w(static_cast<std::size_t>(shape.in) * static_cast<std::size_t>(shape.out));
+      std::vector<float> b(static_cast<std::size_t>(shape.out)), scale(static_cast<std::size_t>(shape.out));
+      for (int o = 0; o < shape.out; ++o) {
+        const float largest = layer.weight.row(o).cwiseAbs().maxCoeff();
+        const float sw = largest > 0.0f ? largest / 127.0f : 1.0f;
+        for (int i = 0; i < shape.in; ++i) {
+          const float q = std::nearbyint(layer.weight(o, i) / sw);
+          w[static_cast<std::size_t>(i) * static_cast<std::size_t>(shape.out) + static_cast<std::size_t>(o)] =
+              static_cast<std::int8_t>(std::clamp(q, -127.0f, 127.0f));
+        }
+        b[static_cast<std::size_t>(o)] = layer.bias[o] / (s_in * sw);
+        scale[static_cast<std::size_t>(o)] = s_in * sw / s_out;
+      }
+      q_weight[l].push_back(std::move(w));
+      q_bias[l].push_back(std::move(b));
+      q_scale[l].push_back(std::move(scale));
+    }
+  }
+}
+
 namespace {
 // The bytes BuildWorkers allocates per worker for `capacity` rows (keep the two in step).
-std::uint64_t WorkerBufferBytes(std::uint64_t rows, std::uint64_t first_width, std::uint64_t max_width, bool bf16,
-                                bool amx_input) {
-  const std::uint64_t act_bytes = bf16 ? sizeof(std::uint16_t) : sizeof(float);
+std::uint64_t WorkerBufferBytes(std::uint64_t rows, std::uint64_t first_width, std::uint64_t max_width,
+                                Precision precision, bool amx_input) {
+  const bool bf16 = precision != Precision::kFp32;  // the fp32 layer-0 buffer `tmp` (bf16, int8)
+  const std::uint64_t act_bytes = precision == Precision::kFp32   ? sizeof(float)
+                                  : precision == Precision::kBf16 ? sizeof(std::uint16_t)
+                                                                  : sizeof(std::uint8_t);
   const std::uint64_t sizes[] = {
       AlignedSize(SaturatingProduct({rows, kIn, sizeof(float)})),                           // in0
       AlignedSize(SaturatingProduct({rows, kIn, sizeof(float)})),                           // in
@@ -286,11 +441,12 @@ void NeuralRolloutEngine::Impl::BuildWorkers() {
   RequireMemory(SaturatingProduct({static_cast<std::uint64_t>(num_workers),
                                    WorkerBufferBytes(static_cast<std::uint64_t>(capacity),
                                                      static_cast<std::uint64_t>(first_width),
-                                                     static_cast<std::uint64_t>(max_width), bf16, amx_input)}),
+                                                     static_cast<std::uint64_t>(max_width), options.precision,
+                                                     amx_input)}),
                 "the rollout engine's workspace",
                 "K = " + std::to_string(options.max_samples) + " samples over " + std::to_string(num_workers) +
                     " worker(s)");
-  const std::size_t act_bytes = bf16 ? sizeof(std::uint16_t) : sizeof(float);
+  const std::size_t act_bytes = int8 ? sizeof(std::uint8_t) : bf16 ? sizeof(std::uint16_t) : sizeof(float);
   const auto rows = static_cast<std::size_t>(capacity);
   workers.resize(static_cast<std::size_t>(num_workers));
   for (Worker& worker : workers) {
@@ -298,7 +454,7 @@ void NeuralRolloutEngine::Impl::BuildWorkers() {
     worker.stream = dnnl::stream(engine);
     worker.in0 = AllocateAligned(rows * kIn * sizeof(float));
     worker.in = AllocateAligned(rows * kIn * sizeof(float));
-    worker.tmp = AllocateAligned(bf16 ? rows * static_cast<std::size_t>(shapes[0].out) * sizeof(float) : 0);
+    worker.tmp = AllocateAligned(bf16 || int8 ? rows * static_cast<std::size_t>(shapes[0].out) * sizeof(float) : 0);
     worker.split = AllocateAligned(amx_input ? (rows + 1) * kSplitK * sizeof(std::uint16_t) : 0);
     for (auto& a : worker.act) a = AllocateAligned(rows * static_cast<std::size_t>(max_width) * act_bytes);
     worker.kout = AllocateAligned(rows * kOut * sizeof(float));
@@ -331,10 +487,15 @@ const NeuralRolloutEngine::Impl::PackedLayer& NeuralRolloutEngine::Impl::PackedF
   const bool split = layer == 0 && amx_input;
   const memory::desc split_plain({kSplitK, shape.out}, DataType::f32, memory::format_tag::ab);
   std::vector<float> stacked;
+  const bool quantized = int8 && layer > 0;
+  const memory::desc q_plain({shape.in, shape.out}, DataType::s8, memory::format_tag::ab);
   for (int j = 0; j < k; ++j) {
     const auto& w = bases.bases()[static_cast<std::size_t>(j)].layers[static_cast<std::size_t>(layer)].weight;
     memory source(plain, engine, const_cast<float*>(w.data()));
-    if (split) {
+    if (quantized) {
+      source = memory(q_plain, engine,
+                      q_weight[static_cast<std::size_t>(layer)][static_cast<std::size_t>(j)].data());
+    } else if (split) {
       // [W_hi; W_hi; W_lo; W_lo] (rows of {in, out}), each part exact in bf16.
       stacked.assign(static_cast<std::size_t>(kSplitK) * shape.out, 0.0f);
       for (int c = 0; c < kIn; ++c) {
@@ -364,8 +525,42 @@ NeuralRolloutEngine::Impl::PrimitiveSet NeuralRolloutEngine::Impl::MakeSet(Worke
   const auto L = static_cast<int>(shapes.size());
   std::size_t scratch = 0;
   std::vector<dnnl::matmul::primitive_desc> pds;
+  if (int8) set.basis_layers.resize(static_cast<std::size_t>(k) * static_cast<std::size_t>(L));
   for (int l = 0; l < L; ++l) {
     const LayerShape& shape = shapes[static_cast<std::size_t>(l)];
+    if (int8 && l > 0) {
+      // u8 (the previous ReLU's output) × s8 → s32, then per-channel output scale,
+      // bias (pre-divided by the scales), ReLU; u8 out (saturating) or fp32 for the last.
+      const memory::desc src({rows, shape.in}, DataType::u8, memory::format_tag::ab);
+      const memory::desc wei({shape.in, shape.out}, DataType::s8, memory::format_tag::any);
+      const memory::desc bia({1, shape.out}, DataType::f32, memory::format_tag::ab);
+      const memory::desc dst({rows, shape.out}, shape.last ? DataType::f32 : DataType::u8, memory::format_tag::ab);
+      dnnl::post_ops post;
+      if (!shape.last) post.append_eltwise(1.0f, dnnl::algorithm::eltwise_relu, 0.0f, 0.0f);
+      for (int j = 0; j < k; ++j) {
+        dnnl::primitive_attr attr;
+        attr.set_post_ops(post);
+        attr.set_scratchpad_mode(dnnl::scratchpad_mode::user);
+        attr.set_output_scales(1 << 1, q_scale[static_cast<std::size_t>(l)][static_cast<std::size_t>(j)]);
+        dnnl::matmul::primitive_desc pd(dnnl::matmul::desc(src, wei, bia, dst), attr, engine);
+        const std::string impl = pd.impl_info_str();
+        if (impl.find("ref") != std::string::npos ||
+            (impl.find("vnni") == std::string::npos && impl.find("amx") == std::string::npos)) {
+          throw std::runtime_error("NeuralRolloutEngine: oneDNN offers no AVX-512 VNNI or AMX kernel ('" + impl +
+                                   "') for the int8 layer " + std::to_string(l) + " [" + std::to_string(rows) + "," +
+                                   std::to_string(shape.in) + "]x[" + std::to_string(shape.in) + "," +
+                                   std::to_string(shape.out) + "]: use fp32 or bf16");
+        }
+        scratch = std::max(scratch, pd.scratchpad_desc().get_size());
+        set.basis_layers[static_cast<std::size_t>(j * L + l)] = dnnl::matmul(pd);
+        if (j == 0) {
+          set.impl.push_back(impl);
+          set.layers.push_back(set.basis_layers[static_cast<std::size_t>(l)]);
+          pds.push_back(pd);
+        }
+      }
+      continue;
+    }
     // Layer 0 (K = 8) stays fp32: no AMX gain at K = 8 and the state input keeps full
     // precision; in bf16 mode its output is converted for the AMX layers that follow.
     // With amx_input, layer 0 is the split-bf16 K = 32 product, bf16 in and out.
@@ -411,7 +606,7 @@ NeuralRolloutEngine::Impl::PrimitiveSet NeuralRolloutEngine::Impl::MakeSet(Worke
     void* src_ptr = l == 0 ? (amx_input ? static_cast<void*>(worker.split.get()) : static_cast<void*>(worker.in.get()))
                            : static_cast<void*>(worker.act[(l - 1) % 2].get());
     void* dst_ptr = shape.last ? static_cast<void*>(worker.kout.get())
-                               : (l == 0 && bf16 && !amx_input ? static_cast<void*>(worker.tmp.get())
+                               : (l == 0 && (bf16 || int8) && !amx_input ? static_cast<void*>(worker.tmp.get())
                                                                : static_cast<void*>(worker.act[l % 2].get()));
     set.src.emplace_back(pd.src_desc(), engine, src_ptr);
     set.dst.emplace_back(pd.dst_desc(), engine, dst_ptr);
@@ -480,7 +675,10 @@ void NeuralRolloutEngine::Impl::Forward(Worker& worker, PrimitiveSet& set, int b
   } else if (fused_input) {
     const float* x = k_prev == nullptr ? in0 : in;
     const float* b = bases.bases()[j].layers[0].bias.data();
-    if (bf16) {
+    if (int8) {
+      InputLayerU8Avx512(x, rows, input_wt[j].data(), b, shapes[0].out, act_inv_scale[j],
+                         reinterpret_cast<std::uint8_t*>(worker.act[0].get()));
+    } else if (bf16) {
       InputLayerAvx512<true>(x, rows, input_wt[j].data(), b, shapes[0].out, worker.act[0].get());
     } else {
       InputLayerAvx512<false>(x, rows, input_wt[j].data(), b, shapes[0].out, worker.act[0].get());
@@ -491,6 +689,14 @@ void NeuralRolloutEngine::Impl::Forward(Worker& worker, PrimitiveSet& set, int b
       ToBf16(reinterpret_cast<const float*>(worker.tmp.get()), reinterpret_cast<std::uint16_t*>(worker.act[0].get()),
              static_cast<std::size_t>(rows) * static_cast<std::size_t>(shapes[0].out), avx512bf16);
     }
+    if (int8) {
+      QuantizeU8(reinterpret_cast<const float*>(worker.tmp.get()), reinterpret_cast<std::uint8_t*>(worker.act[0].get()),
+                 static_cast<std::size_t>(rows) * static_cast<std::size_t>(shapes[0].out), act_inv_scale[j]);
+    }
+  }
+  if (int8) {
+    for (std::size_t l = 1; l < L; ++l) Execute(set.basis_layers[j * L + l], worker.stream, set.args[j * L + l].data());
+    return;
   }
   for (std::size_t l = 1; l < L; ++l) Execute(set.layers[l], worker.stream, set.args[j * L + l].data());
 }
@@ -753,7 +959,7 @@ std::string NeuralRolloutEngine::implementation_info() const {
     info += (l == 0 ? "" : "; ") + std::string("layer") + std::to_string(l) + " [" + std::to_string(shape.in) + "x" +
             std::to_string(shape.out) + "]:";
     if (l == 0 && impl_->fused_input) {
-      info += " terrafe:avx512_fused";
+      info += impl_->int8 ? " terrafe:avx512_fused_u8" : " terrafe:avx512_fused";
       continue;
     }
     if (l == 0 && impl_->amx_input) info += " split-bf16 K=32";
@@ -782,7 +988,8 @@ std::uint64_t NeuralRolloutEngine::WorkspaceBytes(const models::ModelConfig& con
   return SaturatingProduct({static_cast<std::uint64_t>(workers),
                             WorkerBufferBytes(static_cast<std::uint64_t>(capacity),
                                               static_cast<std::uint64_t>(first_width),
-                                              static_cast<std::uint64_t>(max_width), bf16, amx_input)});
+                                              static_cast<std::uint64_t>(max_width), options.precision,
+                                              amx_input)});
 }
 
 double NeuralRolloutEngine::MatmulFlops(int num_samples, int horizon) const {

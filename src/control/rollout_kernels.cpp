@@ -5,6 +5,7 @@
 #include <immintrin.h>
 
 #include <cstddef>
+#include <cmath>
 #include <cstring>
 
 namespace terrafe::control::detail {
@@ -74,6 +75,44 @@ TERRAFE_AVX512_KERNEL void InputLayerAvx512(const float* x, int rows,
         _mm512_mask_storeu_ps(static_cast<float*>(out) + at, mask, h);
       }
     }
+  }
+}
+
+TERRAFE_AVX512_INT8_KERNEL void InputLayerU8Avx512(const float* x, int rows, const float* wt, const float* b, int width,
+                                                    float inv_scale, std::uint8_t* out) {
+  const __m512 zero = _mm512_setzero_ps();
+  const __m512 scale = _mm512_set1_ps(inv_scale);
+  for (int o = 0; o < width; o += 16) {
+    const int left = width - o;
+    const auto mask = static_cast<__mmask16>(left >= 16 ? 0xffffu : (1u << left) - 1u);
+    const __m512 bias = _mm512_maskz_loadu_ps(mask, b + o);
+    __m512 w[kIn];
+    for (int c = 0; c < kIn; ++c) w[c] = _mm512_maskz_loadu_ps(mask, wt + static_cast<std::ptrdiff_t>(c) * width + o);
+    for (int r = 0; r < rows; ++r) {
+      const float* xr = x + static_cast<std::ptrdiff_t>(r) * kIn;
+      __m512 a0 = _mm512_fmadd_ps(_mm512_set1_ps(xr[0]), w[0], bias);
+      __m512 a1 = _mm512_mul_ps(_mm512_set1_ps(xr[1]), w[1]);
+      a0 = _mm512_fmadd_ps(_mm512_set1_ps(xr[2]), w[2], a0);
+      a1 = _mm512_fmadd_ps(_mm512_set1_ps(xr[3]), w[3], a1);
+      a0 = _mm512_fmadd_ps(_mm512_set1_ps(xr[4]), w[4], a0);
+      a1 = _mm512_fmadd_ps(_mm512_set1_ps(xr[5]), w[5], a1);
+      a0 = _mm512_fmadd_ps(_mm512_set1_ps(xr[6]), w[6], a0);
+      a1 = _mm512_fmadd_ps(_mm512_set1_ps(xr[7]), w[7], a1);
+      // The maskz forms (all lanes) avoid GCC's maybe-uninitialized false positive.
+      const __mmask16 all = 0xffffu;
+      const __m512 h = _mm512_mul_ps(_mm512_maskz_max_ps(all, zero, _mm512_add_ps(a0, a1)), scale);
+      // Round to nearest even (the default MXCSR mode), then unsigned saturation: a
+      // value ≥ 2^31 or NaN converts to 0x80000000, which saturates to 255.
+      const __m128i q = _mm512_maskz_cvtusepi32_epi8(all, _mm512_maskz_cvtps_epi32(all, h));
+      _mm_mask_storeu_epi8(out + static_cast<std::ptrdiff_t>(r) * width + o, mask, q);
+    }
+  }
+}
+
+void QuantizeU8(const float* src, std::uint8_t* dst, std::size_t n, float inv_scale) {
+  for (std::size_t i = 0; i < n; ++i) {
+    const float v = src[i] * inv_scale;
+    dst[i] = !(v < 255.0f) ? std::uint8_t{255} : v > 0.0f ? static_cast<std::uint8_t>(std::nearbyint(v)) : std::uint8_t{0};
   }
 }
 

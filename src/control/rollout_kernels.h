@@ -13,6 +13,9 @@ namespace terrafe::control::detail {
 // The target of the AVX-512 kernels (declaration and definition must agree).
 #define TERRAFE_AVX512_KERNEL __attribute__((target("avx512f,avx512bw,avx512vl,avx512bf16")))
 
+// The target of the int8 helpers (no bf16 instruction: VNNI CPUs without avx512_bf16).
+#define TERRAFE_AVX512_INT8_KERNEL __attribute__((target("avx512f,avx512bw,avx512vl")))
+
 inline constexpr int kIn = models::ModelConfig::kInputDim;  // [s (6), u (2)]
 
 // fp32 -> bf16, round to nearest even, NaN kept NaN.
@@ -23,6 +26,13 @@ void ToBf16(const float* src, std::uint16_t* dst, std::size_t n, bool avx512bf16
 // the .cpp). wt: [8][width] (W transposed), b: [width]. NaN propagates.
 template <bool kBf16Out>
 TERRAFE_AVX512_KERNEL void InputLayerAvx512(const float* x, int rows, const float* wt, const float* b, int width, void* out);
+// The K = 8 input layer quantised for the int8 layers that follow:
+// out[r] = sat_u8(round(relu(b + W x[r]) · inv_scale)) (round to nearest even, clipped at
+// 255; NaN gives 255 — the engine poisons non-finite samples anyway). As above otherwise.
+TERRAFE_AVX512_INT8_KERNEL void InputLayerU8Avx512(const float* x, int rows, const float* wt, const float* b, int width,
+                                                    float inv_scale, std::uint8_t* out);
+// n values x ≥ 0 (a ReLU's output) -> sat_u8(round(x · inv_scale)), portable.
+void QuantizeU8(const float* src, std::uint8_t* dst, std::size_t n, float inv_scale);
 // Rows of 8 floats -> rows of 32 bf16 [hi lo hi lo] (the AMX input layer's split input);
 // z holds rows rounded up to 2.
 TERRAFE_AVX512_KERNEL void SplitBf16Rows(const float* x, int rows, std::uint16_t* z);

@@ -3,10 +3,12 @@
 // K samples × T steps × RK4 stages × k bases of MLP forwards as GEMM-shaped oneDNN
 // matmuls with bias + activation fused as post-ops, weights packed once at
 // construction, both cores busy, no allocation inside Rollout() after warm-up.
-// fp32 or bf16 (AMX) matmuls; accumulation and state integration stay fp32.
+// fp32, bf16 (AMX) or int8 (AVX-512 VNNI / AMX) matmuls; accumulation and state
+// integration stay fp32 (int8: s32 accumulation, dequantised per layer).
 // Rolls out in the model frame of DESIGN.md: each step predicts dx from
 // [0,0,0,vx,vy,wz], u, dt and composes it onto the world pose.
 
+#include <array>
 #include <cstdint>
 #include <memory>
 #include <span>
@@ -18,7 +20,28 @@
 
 namespace terrafe::control {
 
-enum class Precision { kFp32, kBf16 };
+// kInt8: the hidden→hidden and hidden→output layers as u8 × s8 → s32 oneDNN matmuls
+// (static per-layer activation scales calibrated at construction, per-output-channel
+// weight scales, hidden outputs requantised to u8, the last layer dequantised to fp32);
+// the K = 8 input layer stays fp32 with its output quantised to u8 in the same pass.
+// ReLU models only (u8 activations). See docs/rollout_precision.md.
+enum class Precision { kFp32, kBf16, kInt8 };
+
+// The deterministic calibration of the int8 activation scales: `samples` model inputs
+// drawn (Rng(seed)) uniformly from the box below, every integrator stage evaluated in
+// fp32 at step `dt`, the scale of each hidden layer of each basis = its largest
+// activation / 255 (u8). Inputs outside the box may saturate a layer (clip at 255).
+struct Int8Calibration {
+  // Box of the model input [vx, vy, wz, v_cmd, w_cmd] (m/s, m/s, rad/s, m/s, rad/s):
+  // MPPI's default command bounds (v ∈ [-1, 3], |w| ≤ 1.5) with a margin, and the
+  // velocities a ground robot reaches under them.
+  std::array<float, 5> low = {-1.5f, -1.0f, -2.5f, -1.0f, -1.5f};
+  std::array<float, 5> high = {3.5f, 1.0f, 2.5f, 3.0f, 1.5f};
+  float dt = 0.1f;
+  int samples = 4096;
+  std::uint64_t seed = 1;
+  bool IsValid(std::string* error) const;
+};
 
 // How the cores share a rollout.
 //   kPartitionSamples: each of num_threads workers rolls out its own contiguous block of
@@ -44,6 +67,11 @@ struct RolloutEngineOptions {
   // layer keeps ~16 mantissa bits (fp32 accumulation) at AMX speed; its output is
   // bf16 like every AMX layer's. Needs avx512_bf16; takes precedence over the fused kernel.
   bool amx_input_layer = false;
+  // int8 only: how the activation scales are calibrated (see Int8Calibration).
+  Int8Calibration int8_calibration;
+  // Testing seam: behave as on a CPU without AVX-512 VNNI, so that the int8 refusal
+  // can be tested on any machine.
+  bool int8_pretend_no_vnni = false;
   // A pool to run the workers on, shared with other users (e.g. the simulator oracle or
   // a second engine), so that one process starts one set of threads; its calls are
   // serialised (core/thread_pool.h), so sharers never oversubscribe the cores. Null: the
@@ -52,12 +80,13 @@ struct RolloutEngineOptions {
   bool IsValid(std::string* error) const;
 };
 
-std::string ToString(Precision precision);  // "fp32" | "bf16"
+std::string ToString(Precision precision);  // "fp32" | "bf16" | "int8"
 // Throws std::invalid_argument listing the accepted names.
 Precision ParsePrecision(const std::string& name);
 
 // Throws std::invalid_argument on invalid options and std::runtime_error when oneDNN
-// offers only a reference (ref:*) implementation for a matmul. One Rollout() at a time
+// offers only a reference (ref:*) implementation for a matmul, or, for int8, when the
+// CPU lacks AVX-512 VNNI or oneDNN picks no VNNI/AMX kernel for an int8 layer. One Rollout() at a time
 // per engine (it drives its own worker threads); use one engine per planning thread.
 class NeuralRolloutEngine final : public RolloutModel {
  public:
