@@ -23,7 +23,7 @@ controller:                # MPPI (Williams et al. 2017; names as Nav2's MPPI co
   seed: 0                  # noise stream (navigate mixes in each trial's seed)
 
 rollout:                   # learned models (function encoder, neural ODE)
-  precision: fp32          # fp32 | bf16 (AMX matmuls, fp32 accumulation and integration)
+  precision: fp32          # fp32 | bf16 (AMX matmuls, fp32 accumulation and integration) | int8 (VNNI)
   num_threads: 2           # 0: all cores
   max_samples: 0           # engine workspaces, samples (0: batch_size)
   threading: partition     # partition (samples split over threads) | openmp (per matmul)

@@ -170,8 +170,8 @@ void RegisterNavigate(CLI::App& app) {
                       "MPPI horizon T (time_steps of 0.1 s; default: --mppi's, else this)")
           ->capture_default_str();
   cmd->add_option("--oracle-samples", o.oracle_samples, "K for the oracle (0: --samples)")->capture_default_str();
-  args->precision_flag = cmd->add_option("--precision", args->precision, "rollout engine precision for learned models")
-      ->check(CLI::IsMember({"fp32", "bf16"}))
+  args->precision_flag = cmd->add_option("--precision", args->precision, "rollout engine precision for learned models (int8: AVX-512 VNNI, see docs/rollout_precision.md)")
+      ->check(CLI::IsMember({"fp32", "bf16", "int8"}))
       ->capture_default_str();
   args->reference = cmd->add_flag("--reference-rollout", o.reference_rollout,
                 "learned models through the Eigen reference rollout instead of the oneDNN engine (slow)");

@@ -17,7 +17,7 @@
 //     zero_mean_fraction, savgol_window, savgol_order, seed
 //     vx_min_mps, vx_max_mps, wz_max_radps, ax_max_mps2, az_max_radps2
 //   rollout:                       # learned models (control/rollout_engine.h)
-//     precision: fp32 | bf16, num_threads, max_samples (0: batch_size),
+//     precision: fp32 | bf16 | int8, num_threads, max_samples (0: batch_size),
 //     threading: partition | openmp, fused_input_layer, amx_input_layer, reference
 //   critics:                       # by name, merged into the default critic list
 //     goal: {enabled: true, weight: 3.0}
