@@ -1,5 +1,6 @@
 #include "terrafe/control/adaptive_controller.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -177,6 +178,22 @@ void AdaptiveController::Build() {
     } else {
       RolloutEngineOptions eo = config_.engine;
       if (eo.max_samples == 0) eo.max_samples = config_.mppi.num_samples;
+      if (eo.precision == Precision::kInt8) {
+        // The int8 calibration box covers every command this controller can send (and
+        // the speeds they reach, with the default's margins), at its own step.
+        Int8Calibration& c = eo.int8_calibration;
+        const auto v_min = static_cast<float>(config_.mppi.v_min_mps), v_max = static_cast<float>(config_.mppi.v_max_mps);
+        const auto w_max = static_cast<float>(config_.mppi.w_max_radps);
+        c.low[0] = std::min(c.low[0], v_min - 0.5f);
+        c.high[0] = std::max(c.high[0], v_max + 0.5f);
+        c.low[2] = std::min(c.low[2], -w_max - 1.0f);
+        c.high[2] = std::max(c.high[2], w_max + 1.0f);
+        c.low[3] = std::min(c.low[3], v_min);
+        c.high[3] = std::max(c.high[3], v_max);
+        c.low[4] = std::min(c.low[4], -w_max);
+        c.high[4] = std::max(c.high[4], w_max);
+        c.dt = static_cast<float>(config_.mppi.dt_s);
+      }
       auto engine = std::make_shared<NeuralRolloutEngine>(*bases_, eo);
       engine_ = engine.get();
       model_ = std::move(engine);
