@@ -48,7 +48,7 @@ struct PyEngine {
 }  // namespace
 
 void RegisterControl(py::module_& m) {
-  py::class_<PyEngine>(m, "RolloutEngine", R"doc(The batched rollout engine (oneDNN, fp32 or bf16/AMX) for a learned model:
+  py::class_<PyEngine>(m, "RolloutEngine", R"doc(The batched rollout engine (oneDNN, fp32, bf16/AMX or int8/VNNI) for a learned model:
 the same kernels MPPI plans through. Weights are packed once at construction.)doc")
       .def(py::init([](std::shared_ptr<const Model> model, const std::string& precision, int max_samples, int num_threads,
                        const std::string& threading, bool fused_input_layer) {
@@ -72,7 +72,7 @@ the same kernels MPPI plans through. Weights are packed once at construction.)do
            }),
            py::arg("model"), py::arg("precision") = "fp32", py::arg("max_samples") = 1000, py::arg("num_threads") = 0,
            py::arg("threading") = "partition", py::arg("fused_input_layer") = true,
-           R"doc(model: a Model; precision "fp32" | "bf16"; max_samples: the most samples K (or rows) per call;
+           R"doc(model: a Model; precision "fp32" | "bf16" | "int8"; max_samples: the most samples K (or rows) per call;
 num_threads (0: all cores); threading "partition" (samples split over threads) | "openmp".)doc")
       .def_property_readonly("name", [](const PyEngine& self) { return self.engine->name(); })
       .def_property_readonly("num_threads", [](const PyEngine& self) { return self.engine->num_threads(); })
