@@ -245,9 +245,17 @@ TEST_P(EngineAllocation, RolloutAllocatesNothingAfterWarmUp) {
   EXPECT_LE(c.onednn, 8 * executes) << "oneDNN allocates more than its per-execute argument map";
 }
 
-INSTANTIATE_TEST_SUITE_P(Modes, EngineAllocation,
-                         ::testing::Values(AllocCase{Precision::kFp32, Threading::kPartitionSamples},
-                                           AllocCase{Precision::kBf16, Threading::kPartitionSamples}),
+// int8 only where the CPU has AVX-512 VNNI (elsewhere the engine refuses it).
+std::vector<AllocCase> AllocCases() {
+  std::vector<AllocCase> cases = {AllocCase{Precision::kFp32, Threading::kPartitionSamples},
+                                  AllocCase{Precision::kBf16, Threading::kPartitionSamples}};
+  if (__builtin_cpu_supports("avx512vnni") && __builtin_cpu_supports("avx512bw")) {
+    cases.push_back(AllocCase{Precision::kInt8, Threading::kPartitionSamples});
+  }
+  return cases;
+}
+
+INSTANTIATE_TEST_SUITE_P(Modes, EngineAllocation, ::testing::ValuesIn(AllocCases()),
                          [](const auto& info) {
                            return ToString(info.param.precision) +
                                   (info.param.threading == Threading::kPartitionSamples ? "_partition" : "_openmp");
