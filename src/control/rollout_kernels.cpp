@@ -37,6 +37,24 @@ void ToBf16(const float* src, std::uint16_t* dst, std::size_t n, bool avx512bf16
   for (std::size_t i = 0; i < n; ++i) dst[i] = ToBf16Scalar(src[i]);
 }
 
+// One row of the K = 8 input layer for 16 outputs: relu(bias + Σ_c x[c] w[c]), in two
+// accumulation chains to hide the FMA latency (the fp32/bf16 and the u8 kernels share it,
+// so their pre-quantisation values are the same bits). The maskz max (all lanes) avoids
+// GCC's maybe-uninitialized false positive.
+TERRAFE_AVX512_INT8_KERNEL __attribute__((always_inline)) inline __m512 InputLayerRowRelu(const float* xr,
+                                                                                           const __m512 (&w)[kIn],
+                                                                                           __m512 bias) {
+  __m512 a0 = _mm512_fmadd_ps(_mm512_set1_ps(xr[0]), w[0], bias);
+  __m512 a1 = _mm512_mul_ps(_mm512_set1_ps(xr[1]), w[1]);
+  a0 = _mm512_fmadd_ps(_mm512_set1_ps(xr[2]), w[2], a0);
+  a1 = _mm512_fmadd_ps(_mm512_set1_ps(xr[3]), w[3], a1);
+  a0 = _mm512_fmadd_ps(_mm512_set1_ps(xr[4]), w[4], a0);
+  a1 = _mm512_fmadd_ps(_mm512_set1_ps(xr[5]), w[5], a1);
+  a0 = _mm512_fmadd_ps(_mm512_set1_ps(xr[6]), w[6], a0);
+  a1 = _mm512_fmadd_ps(_mm512_set1_ps(xr[7]), w[7], a1);
+  return _mm512_maskz_max_ps(static_cast<__mmask16>(0xffff), _mm512_setzero_ps(), _mm512_add_ps(a0, a1));
+}
+
 // The K = 8 input layer, hand-vectorised: out[r] = relu(b + W x[r]) for the stage
 // inputs x [rows][8], written as fp32 or bf16 for the oneDNN layers that follow (fuses
 // the activation and the bf16 conversion; oneDNN's matmul at K = 8 runs far below peak
@@ -48,7 +66,6 @@ template <bool kBf16Out>
 TERRAFE_AVX512_KERNEL void InputLayerAvx512(const float* x, int rows,
                                                                                       const float* wt, const float* b,
                                                                                       int width, void* out) {
-  const __m512 zero = _mm512_setzero_ps();
   for (int o = 0; o < width; o += 16) {
     const int left = width - o;
     const auto mask = static_cast<__mmask16>(left >= 16 ? 0xffffu : (1u << left) - 1u);
@@ -56,17 +73,7 @@ TERRAFE_AVX512_KERNEL void InputLayerAvx512(const float* x, int rows,
     __m512 w[kIn];
     for (int c = 0; c < kIn; ++c) w[c] = _mm512_maskz_loadu_ps(mask, wt + static_cast<std::ptrdiff_t>(c) * width + o);
     for (int r = 0; r < rows; ++r) {
-      const float* xr = x + static_cast<std::ptrdiff_t>(r) * kIn;
-      // Two accumulation chains to hide the FMA latency.
-      __m512 a0 = _mm512_fmadd_ps(_mm512_set1_ps(xr[0]), w[0], bias);
-      __m512 a1 = _mm512_mul_ps(_mm512_set1_ps(xr[1]), w[1]);
-      a0 = _mm512_fmadd_ps(_mm512_set1_ps(xr[2]), w[2], a0);
-      a1 = _mm512_fmadd_ps(_mm512_set1_ps(xr[3]), w[3], a1);
-      a0 = _mm512_fmadd_ps(_mm512_set1_ps(xr[4]), w[4], a0);
-      a1 = _mm512_fmadd_ps(_mm512_set1_ps(xr[5]), w[5], a1);
-      a0 = _mm512_fmadd_ps(_mm512_set1_ps(xr[6]), w[6], a0);
-      a1 = _mm512_fmadd_ps(_mm512_set1_ps(xr[7]), w[7], a1);
-      const __m512 h = _mm512_maskz_max_ps(static_cast<__mmask16>(0xffff), zero, _mm512_add_ps(a0, a1));
+      const __m512 h = InputLayerRowRelu(x + static_cast<std::ptrdiff_t>(r) * kIn, w, bias);
       const std::ptrdiff_t at = static_cast<std::ptrdiff_t>(r) * width + o;
       if constexpr (kBf16Out) {
         const __m256bh packed = _mm512_cvtneps_pbh(h);
@@ -80,7 +87,6 @@ TERRAFE_AVX512_KERNEL void InputLayerAvx512(const float* x, int rows,
 
 TERRAFE_AVX512_INT8_KERNEL void InputLayerU8Avx512(const float* x, int rows, const float* wt, const float* b, int width,
                                                     float inv_scale, std::uint8_t* out) {
-  const __m512 zero = _mm512_setzero_ps();
   const __m512 scale = _mm512_set1_ps(inv_scale);
   for (int o = 0; o < width; o += 16) {
     const int left = width - o;
@@ -89,18 +95,8 @@ TERRAFE_AVX512_INT8_KERNEL void InputLayerU8Avx512(const float* x, int rows, con
     __m512 w[kIn];
     for (int c = 0; c < kIn; ++c) w[c] = _mm512_maskz_loadu_ps(mask, wt + static_cast<std::ptrdiff_t>(c) * width + o);
     for (int r = 0; r < rows; ++r) {
-      const float* xr = x + static_cast<std::ptrdiff_t>(r) * kIn;
-      __m512 a0 = _mm512_fmadd_ps(_mm512_set1_ps(xr[0]), w[0], bias);
-      __m512 a1 = _mm512_mul_ps(_mm512_set1_ps(xr[1]), w[1]);
-      a0 = _mm512_fmadd_ps(_mm512_set1_ps(xr[2]), w[2], a0);
-      a1 = _mm512_fmadd_ps(_mm512_set1_ps(xr[3]), w[3], a1);
-      a0 = _mm512_fmadd_ps(_mm512_set1_ps(xr[4]), w[4], a0);
-      a1 = _mm512_fmadd_ps(_mm512_set1_ps(xr[5]), w[5], a1);
-      a0 = _mm512_fmadd_ps(_mm512_set1_ps(xr[6]), w[6], a0);
-      a1 = _mm512_fmadd_ps(_mm512_set1_ps(xr[7]), w[7], a1);
-      // The maskz forms (all lanes) avoid GCC's maybe-uninitialized false positive.
       const __mmask16 all = 0xffffu;
-      const __m512 h = _mm512_mul_ps(_mm512_maskz_max_ps(all, zero, _mm512_add_ps(a0, a1)), scale);
+      const __m512 h = _mm512_mul_ps(InputLayerRowRelu(x + static_cast<std::ptrdiff_t>(r) * kIn, w, bias), scale);
       // Round to nearest even (the default MXCSR mode), then unsigned saturation: a
       // value ≥ 2^31 or NaN converts to 0x80000000, which saturates to 255.
       const __m128i q = _mm512_maskz_cvtusepi32_epi8(all, _mm512_maskz_cvtps_epi32(all, h));

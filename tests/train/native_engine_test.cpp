@@ -271,7 +271,7 @@ bool CpuHasAvx512Bf16() {
 // loss and gradients of oneDNN's kernels up to the fp32 summation order (where it differs,
 // the bf16 roundings of the activations differ by an ulp here and there; on these shapes
 // the two sum in the same order and agree bit for bit). FE [8, 128, 128, 6] (the hand
-// kernel's full 6 × 64 blocks) and NODE [8, 20, 16, 6] (every tail), each activation (tanh:
+// kernel's full 8 × 48 blocks and a 32-column tail) and NODE [8, 20, 16, 6] (every tail), each activation (tanh:
 // the forward stays in oneDNN, its post-op).
 TEST(NativeBf16Gradients, HandGemmEqualsOneDnnGemmWithinSummationOrder) {
   TERRAFE_SKIP_WITHOUT_BF16();
