@@ -35,11 +35,13 @@ std::vector<control::Precision> PrecisionList(const std::string& value) {
   while (true) {
     const std::size_t end = value.find(',', begin);
     const std::string name = value.substr(begin, end == std::string::npos ? std::string::npos : end - begin);
-    if (name != "fp32" && name != "bf16" && name != "int8") {
+    Precision p;
+    try {
+      p = control::ParsePrecision(name);  // the one list of precision names
+    } catch (const std::invalid_argument&) {
       throw std::invalid_argument("unknown precision '" + name + "' in '" + value + "' (accepted: " + kPrecisionHelp +
                                   ")");
     }
-    const Precision p = control::ParsePrecision(name);
     if (std::find(list.begin(), list.end(), p) == list.end()) list.push_back(p);
     if (end == std::string::npos) break;
     begin = end + 1;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <memory>
 #include <sstream>
 #include <stdexcept>
 
@@ -52,27 +53,20 @@ std::vector<PrecisionAccuracy> MeasurePrecisionAccuracy(const models::BasisSet& 
   const std::vector<float> controls = MppiLikeControls(K, T, options.seed);
   const StateArray x0 = {0.0, 0.0, 0.0, 1.0, 0.0, 0.0};
   const std::size_t stride = static_cast<std::size_t>(T + 1) * 6;
-  // One-step inputs: the fp32 rollouts' states every 10 steps, up to K of them.
-  auto run = [&](Precision precision, std::vector<float>* states, std::vector<float>* dx, const std::vector<float>* s,
-                 const std::vector<float>* u, std::string* impl) {
+  auto make_engine = [&](Precision precision) {
     RolloutEngineOptions eo;
     eo.precision = precision;
     eo.max_samples = K;
     eo.num_threads = options.num_threads;
-    NeuralRolloutEngine engine(bases, eo);
-    if (!alpha.empty()) engine.SetCoefficients(alpha);
-    states->assign(static_cast<std::size_t>(K) * stride, 0.0f);
-    engine.Rollout(x0, controls, K, T, options.dt, *states);
-    if (s != nullptr) {
-      const int n = static_cast<int>(s->size() / 6);
-      dx->assign(s->size(), 0.0f);
-      engine.PredictIncrements(*s, *u, n, options.dt, *dx);
-    }
-    *impl = engine.implementation_info();
+    auto engine = std::make_unique<NeuralRolloutEngine>(bases, eo);
+    if (!alpha.empty()) engine->SetCoefficients(alpha);
+    return engine;
   };
+  const std::unique_ptr<NeuralRolloutEngine> reference = make_engine(Precision::kFp32);
   std::vector<float> ref_states, ref_dx, s, u;
-  std::string impl;
-  run(Precision::kFp32, &ref_states, &ref_dx, nullptr, nullptr, &impl);
+  ref_states.assign(static_cast<std::size_t>(K) * stride, 0.0f);
+  reference->Rollout(x0, controls, K, T, options.dt, ref_states);
+  // One-step inputs: the fp32 rollouts' states every 10 steps, up to K of them.
   for (int k = 0, t = 0; static_cast<int>(s.size() / 6) < K && k < K; ++k) {
     t = (t + 10) % T;
     const float* x = ref_states.data() + static_cast<std::size_t>(k) * stride + static_cast<std::size_t>(t) * 6;
@@ -80,8 +74,8 @@ std::vector<PrecisionAccuracy> MeasurePrecisionAccuracy(const models::BasisSet& 
     const float* c = controls.data() + (static_cast<std::size_t>(k) * T + t) * 2;
     u.insert(u.end(), c, c + 2);
   }
-  std::vector<float> states;
-  run(Precision::kFp32, &states, &ref_dx, &s, &u, &impl);
+  ref_dx.assign(s.size(), 0.0f);
+  reference->PredictIncrements(s, u, static_cast<int>(s.size() / 6), options.dt, ref_dx);
 
   std::vector<double> paths(steps.size(), 0.0);
   for (int k = 0; k < K; ++k) {
@@ -98,7 +92,7 @@ std::vector<PrecisionAccuracy> MeasurePrecisionAccuracy(const models::BasisSet& 
   ref.at_s = options.at_s;
   ref.median_m = ref.p95_m = ref.max_m = std::vector<double>(steps.size(), 0.0);
   ref.mean_path_m = paths;
-  ref.implementation = impl;
+  ref.implementation = reference->implementation_info();
   results.push_back(ref);
   for (Precision precision : precisions) {
     if (precision == Precision::kFp32) continue;
@@ -106,8 +100,11 @@ std::vector<PrecisionAccuracy> MeasurePrecisionAccuracy(const models::BasisSet& 
     r.precision = precision;
     r.at_s = options.at_s;
     r.mean_path_m = paths;
-    std::vector<float> dx;
-    run(precision, &states, &dx, &s, &u, &r.implementation);
+    std::vector<float> states(ref_states.size()), dx(s.size());
+    const std::unique_ptr<NeuralRolloutEngine> engine = make_engine(precision);
+    engine->Rollout(x0, controls, K, T, options.dt, states);
+    engine->PredictIncrements(s, u, static_cast<int>(s.size() / 6), options.dt, dx);
+    r.implementation = engine->implementation_info();
     double num = 0, den = 0;
     for (std::size_t i = 0; i < dx.size(); ++i) {
       num += (double(dx[i]) - ref_dx[i]) * (double(dx[i]) - ref_dx[i]);

@@ -411,16 +411,21 @@ void NeuralRolloutEngine::Impl::QuantizeInt8() {
 
 namespace {
 // The bytes BuildWorkers allocates per worker for `capacity` rows (keep the two in step).
+// Bytes of one hidden activation in the worker buffers act[0], act[1].
+std::size_t ActivationBytes(Precision precision) {
+  return precision == Precision::kFp32   ? sizeof(float)
+         : precision == Precision::kBf16 ? sizeof(std::uint16_t)
+                                         : sizeof(std::uint8_t);
+}
+
 std::uint64_t WorkerBufferBytes(std::uint64_t rows, std::uint64_t first_width, std::uint64_t max_width,
                                 Precision precision, bool amx_input) {
-  const bool bf16 = precision != Precision::kFp32;  // the fp32 layer-0 buffer `tmp` (bf16, int8)
-  const std::uint64_t act_bytes = precision == Precision::kFp32   ? sizeof(float)
-                                  : precision == Precision::kBf16 ? sizeof(std::uint16_t)
-                                                                  : sizeof(std::uint8_t);
+  const bool has_tmp = precision != Precision::kFp32;  // the fp32 layer-0 output before bf16/u8 conversion
+  const std::uint64_t act_bytes = ActivationBytes(precision);
   const std::uint64_t sizes[] = {
       AlignedSize(SaturatingProduct({rows, kIn, sizeof(float)})),                           // in0
       AlignedSize(SaturatingProduct({rows, kIn, sizeof(float)})),                           // in
-      AlignedSize(bf16 ? SaturatingProduct({rows, first_width, sizeof(float)}) : 0),        // tmp
+      AlignedSize(has_tmp ? SaturatingProduct({rows, first_width, sizeof(float)}) : 0),     // tmp
       AlignedSize(amx_input ? SaturatingProduct({rows + 1, kSplitK, sizeof(std::uint16_t)}) : 0),  // split
       AlignedSize(SaturatingProduct({rows, max_width, act_bytes})),                         // act[0]
       AlignedSize(SaturatingProduct({rows, max_width, act_bytes})),                         // act[1]
@@ -446,7 +451,7 @@ void NeuralRolloutEngine::Impl::BuildWorkers() {
                 "the rollout engine's workspace",
                 "K = " + std::to_string(options.max_samples) + " samples over " + std::to_string(num_workers) +
                     " worker(s)");
-  const std::size_t act_bytes = int8 ? sizeof(std::uint8_t) : bf16 ? sizeof(std::uint16_t) : sizeof(float);
+  const std::size_t act_bytes = ActivationBytes(options.precision);
   const auto rows = static_cast<std::size_t>(capacity);
   workers.resize(static_cast<std::size_t>(num_workers));
   for (Worker& worker : workers) {
@@ -694,11 +699,10 @@ void NeuralRolloutEngine::Impl::Forward(Worker& worker, PrimitiveSet& set, int b
                  static_cast<std::size_t>(rows) * static_cast<std::size_t>(shapes[0].out), act_inv_scale[j]);
     }
   }
-  if (int8) {
-    for (std::size_t l = 1; l < L; ++l) Execute(set.basis_layers[j * L + l], worker.stream, set.args[j * L + l].data());
-    return;
+  // int8: each basis has its own primitives (static output scales); otherwise one per layer.
+  for (std::size_t l = 1; l < L; ++l) {
+    Execute(int8 ? set.basis_layers[j * L + l] : set.layers[l], worker.stream, set.args[j * L + l].data());
   }
-  for (std::size_t l = 1; l < L; ++l) Execute(set.layers[l], worker.stream, set.args[j * L + l].data());
 }
 
 // acc = Σ_j α_j G_j for the model-frame inputs already in in0 (one integrator step).

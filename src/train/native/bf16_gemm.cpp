@@ -123,11 +123,11 @@ using BlockFn = void (*)(const std::uint16_t*, std::ptrdiff_t, std::ptrdiff_t, c
 
 template <int MR>
 BlockFn PickVectors(int nv) {
-  switch (nv) {
+  static_assert(kVectors == 3, "PickVectors lists the vector counts 1..kVectors");
+  switch (nv) {  // nv = ⌈cols / 16⌉ ≤ kVectors (Gemm's column blocks)
     case 1: return Block<MR, 1>;
     case 2: return Block<MR, 2>;
-    case 3: return Block<MR, 3>;
-    default: return Block<MR, 4>;
+    default: return Block<MR, kVectors>;
   }
 }
 

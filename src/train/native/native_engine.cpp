@@ -403,7 +403,7 @@ struct NativeEngine::Impl {
   void PrintProfile() const;
   void Run(Worker& w, const dnnl::primitive& primitive, int category, std::initializer_list<dnnl_exec_arg_t> args);
   template <typename Kernel>
-  void RunHand(Worker& w, int category, Kernel&& kernel);
+  void RunTimed(Worker& w, int category, Kernel&& kernel);
   int WorkerIndex(const Worker& w) const { return static_cast<int>(&w - workers.data()); }
   // Times one phase after another on the calling thread (profile mode only).
   class PhaseTimer {
@@ -593,20 +593,8 @@ void NativeEngine::Impl::BuildPrimitives() {
   }
 }
 
-void NativeEngine::Impl::Run(Worker& w, const dnnl::primitive& primitive, int category,
-                             std::initializer_list<dnnl_exec_arg_t> args) {
-  if (!profile) {
-    Execute(primitive, w.stream, args);
-    return;
-  }
-  const auto started = ProfileClock::now();
-  Execute(primitive, w.stream, args);
-  category_wall[static_cast<std::size_t>(WorkerIndex(w))][static_cast<std::size_t>(category)] +=
-      Seconds(ProfileClock::now() - started);
-}
-
 template <typename Kernel>
-void NativeEngine::Impl::RunHand(Worker& w, int category, Kernel&& kernel) {
+void NativeEngine::Impl::RunTimed(Worker& w, int category, Kernel&& kernel) {
   if (!profile) {
     kernel();
     return;
@@ -615,6 +603,11 @@ void NativeEngine::Impl::RunHand(Worker& w, int category, Kernel&& kernel) {
   kernel();
   category_wall[static_cast<std::size_t>(WorkerIndex(w))][static_cast<std::size_t>(category)] +=
       Seconds(ProfileClock::now() - started);
+}
+
+void NativeEngine::Impl::Run(Worker& w, const dnnl::primitive& primitive, int category,
+                             std::initializer_list<dnnl_exec_arg_t> args) {
+  RunTimed(w, category, [&] { Execute(primitive, w.stream, args); });
 }
 
 void NativeEngine::Impl::ResetProfile() {
@@ -858,7 +851,7 @@ void NativeEngine::Impl::ForwardBody(Worker& w, int j, int slot) {
           o.bf16 = w.hb[slot][s][l].data();
           o.relu = true;
         }
-        RunHand(w, kFwdHidden, [&] {
+        RunTimed(w, kFwdHidden, [&] {
           bf16_gemm::Gemm(bf16_gemm::MatrixA::Rows(w.hb[slot][s][l - 1].data(), in),
                           w_pairs[static_cast<std::size_t>(l)][static_cast<std::size_t>(j)].data(), T, out, in, o);
         });
@@ -917,7 +910,7 @@ void NativeEngine::Impl::BackwardBody(Worker& w, int j, int slot) {
         o.f32 = w.grads[static_cast<std::size_t>(2 * l)].data() + static_cast<std::ptrdiff_t>(j) * in * out;
         o.ldc = out;
         o.accumulate = true;
-        RunHand(w, kBwdWeightsHidden, [&] {
+        RunTimed(w, kBwdWeightsHidden, [&] {
           bf16_gemm::PackPairs(w.hb[slot][s][l - 1].data(), T, in, in, w.h_pairs.data());
           bf16_gemm::PackPairs(w.dab[l].data(), T, out, out, w.da_pairs.data());
           bf16_gemm::Gemm(bf16_gemm::MatrixA::Packed(w.h_pairs.data()), w.da_pairs.data(), in, out, T, o);
@@ -928,7 +921,7 @@ void NativeEngine::Impl::BackwardBody(Worker& w, int j, int slot) {
         o.f32 = w.dwt.data() + static_cast<std::ptrdiff_t>(j) * kOut * in;
         o.ldc = in;
         o.accumulate = true;
-        RunHand(w, kBwdWeightsLast, [&] {
+        RunTimed(w, kBwdWeightsLast, [&] {
           bf16_gemm::PackPairs(w.dkb[s].data(), T, kOut, kOut, w.da_pairs.data());
           bf16_gemm::PackPairs(w.hb[slot][s][l - 1].data(), T, in, in, w.h_pairs.data());
           bf16_gemm::Gemm(bf16_gemm::MatrixA::Packed(w.da_pairs.data()), w.h_pairs.data(), kOut, in, T, o);
@@ -958,7 +951,7 @@ void NativeEngine::Impl::BackwardBody(Worker& w, int j, int slot) {
         bf16_gemm::Output o;
         o.f32 = w.dh[l].data();
         o.ldc = in;
-        RunHand(w, kBwdDataHidden, [&] {
+        RunTimed(w, kBwdDataHidden, [&] {
           bf16_gemm::Gemm(bf16_gemm::MatrixA::Rows(w.dab[l].data(), out),
                           wt_pairs[static_cast<std::size_t>(l)][static_cast<std::size_t>(j)].data(), T, in, out, o);
         });
