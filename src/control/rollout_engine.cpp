@@ -113,6 +113,8 @@ Precision ParsePrecision(const std::string& name) {
   throw std::invalid_argument("unknown precision '" + name + "' (accepted: fp32, bf16, int8)");
 }
 
+bool CpuRunsBf16Natively() { return __builtin_cpu_supports("avx512bf16"); }
+
 // ---------------------------------------------------------------------------------------
 struct NeuralRolloutEngine::Impl {
   struct LayerShape {
@@ -248,7 +250,7 @@ void NeuralRolloutEngine::Impl::Build() {
   }
   bf16 = options.precision == Precision::kBf16;
   int8 = options.precision == Precision::kInt8;
-  avx512bf16 = __builtin_cpu_supports("avx512bf16");
+  avx512bf16 = CpuRunsBf16Natively();
   num_stages = config.integrator == models::Integrator::kEuler ? 1 : 4;
   // Until SetCoefficients: 1/k each (the mean of the bases, as ReferenceNeuralRollout),
   // so a forgotten call never rolls out a zero model. A neural ODE's one basis has weight 1.

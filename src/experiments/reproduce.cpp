@@ -16,6 +16,7 @@
 #include <optional>
 #include <sstream>
 
+#include "terrafe/control/rollout_engine.h"
 #include "terrafe/core/error.h"
 #include "terrafe/core/file_io.h"
 #include "terrafe/core/folder_lock.h"
@@ -500,15 +501,6 @@ std::string FormatClaimsTable(const std::vector<Claim>& claims) {
 // ---------------------------------------------------------------- the pipeline
 
 namespace {
-
-bool CpuHasAmxBf16() {
-  std::ifstream cpuinfo("/proc/cpuinfo");
-  std::string line;
-  while (std::getline(cpuinfo, line)) {
-    if (line.rfind("flags", 0) == 0) return line.find(" amx_bf16") != std::string::npos;
-  }
-  return false;
-}
 
 std::string ModelDirName(const std::string& kind, std::uint64_t seed) { return kind + "-seed" + std::to_string(seed); }
 
@@ -1166,7 +1158,11 @@ struct ReproducePipeline {
   // then the comparison
   void Navigate() {
     if (own_logs || config.nav_trials == 0) return;
-    const std::string precision = config.nav_precision == "bf16" && !CpuHasAmxBf16() ? "fp32" : config.nav_precision;
+    // bf16 where the CPU has bf16 instructions (AMX or avx512_bf16: ≈ 1.8× fp32 at the paper
+    // size, the same closed-loop outcomes on ice, docs/rollout_precision.md); fp32 elsewhere,
+    // where oneDNN would emulate bf16 more slowly than fp32.
+    const std::string precision =
+        config.nav_precision == "bf16" && !control::CpuRunsBf16Natively() ? "fp32" : config.nav_precision;
     json stage_config = {{"train", train_hash},
                          {"data", data_hash},
                          {"trials", config.nav_trials},

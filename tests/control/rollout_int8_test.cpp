@@ -249,5 +249,34 @@ TEST(EngineInt8, PrecisionNamesAndCalibrationValidation) {
                std::invalid_argument);
 }
 
+// reproduce plans in bf16 exactly where CpuRunsBf16Natively(): it must agree with the flags
+// the kernel lists, and there the bf16 engine's matmuls must be bf16 kernels (avx512_core_bf16
+// or AMX), not an emulation that would be slower than fp32.
+TEST(EnginePrecision, Bf16IsNativeExactlyWhereTheCpuListsAvx512Bf16) {
+  std::FILE* cpuinfo = std::fopen("/proc/cpuinfo", "r");
+  if (cpuinfo == nullptr) GTEST_SKIP() << "no /proc/cpuinfo";
+  std::string flags;
+  char line[8192];
+  while (std::fgets(line, sizeof line, cpuinfo) != nullptr) {
+    if (std::string(line).rfind("flags", 0) == 0) {
+      flags = line;
+      break;
+    }
+  }
+  std::fclose(cpuinfo);
+  ASSERT_FALSE(flags.empty());
+  const bool listed = flags.find(" avx512_bf16") != std::string::npos;
+  EXPECT_EQ(CpuRunsBf16Natively(), listed) << flags;
+  if (!listed) GTEST_SKIP() << "no avx512_bf16: bf16 rollouts are emulated here";
+  const models::BasisSet bases = test::RandomBasisSet(ModelConfig::PaperFunctionEncoder(), 43);
+  NeuralRolloutEngine engine(bases, Options(Precision::kBf16, 64));
+  const std::string info = engine.implementation_info();
+  std::printf("[ impl     ] %s: %s\n", engine.name().c_str(), info.c_str());
+  EXPECT_EQ(info.find("ref"), std::string::npos) << info;
+  const std::string matmuls = info.substr(info.find(';'));
+  EXPECT_TRUE(matmuls.find("avx512_core_bf16") != std::string::npos || matmuls.find("amx") != std::string::npos)
+      << info;
+}
+
 }  // namespace
 }  // namespace terrafe::control

@@ -83,6 +83,10 @@ struct RolloutEngineOptions {
 std::string ToString(Precision precision);  // "fp32" | "bf16" | "int8"
 // Throws std::invalid_argument listing the accepted names.
 Precision ParsePrecision(const std::string& name);
+// True where this CPU runs bf16 rollouts in bf16 hardware (avx512_bf16, which every AMX CPU
+// also has): there bf16 planning is ≈ 1.8× faster than fp32 (docs/rollout_precision.md).
+// Elsewhere oneDNN emulates bf16 and fp32 is the faster choice.
+bool CpuRunsBf16Natively();
 
 // Throws std::invalid_argument on invalid options and std::runtime_error when oneDNN
 // offers only a reference (ref:*) implementation for a matmul, or, for int8, when the

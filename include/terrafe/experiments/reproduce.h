@@ -79,7 +79,7 @@ struct ReproduceConfig {
   int nav_oracle_samples = 64;
   double nav_max_time_s = 80.0;  // per trial
   std::vector<std::string> nav_models = {"fe", "node", "unicycle", "oracle"};
-  std::string nav_precision = "bf16";  // learned models' rollout engine (fp32 where AMX is missing)
+  std::string nav_precision = "bf16";  // learned models' rollout engine (fp32 on CPUs without bf16 instructions)
   int threads = 0;                     // 0: all cores
 
   bool IsValid(std::string* error) const;
