@@ -1,5 +1,5 @@
 #include "terrafe/bench/controller_benchmark.h"
-#include "terrafe/bench/statistics.h"
+#include "terrafe/core/statistics.h"
 
 #include <algorithm>
 #include <cmath>
@@ -10,17 +10,8 @@
 #include "terrafe/models/batch.h"
 
 namespace terrafe::control {
-using bench::Median;
 
 namespace {
-
-// Nearest rank: the smallest value with at least p of the samples at or below it.
-double Percentile(std::vector<double> v, double p) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const auto rank = static_cast<std::size_t>(std::ceil(p * static_cast<double>(v.size())));
-  return v[std::clamp<std::size_t>(rank, 1, v.size()) - 1];
-}
 
 // One step of the plant: the function encoder with coefficients `alpha`.
 StateArray PlantStep(const models::BasisSet& bases, const std::vector<double>& alpha, const StateArray& x,
@@ -72,7 +63,7 @@ ControllerBenchResult BenchmarkController(const std::string& label, std::shared_
     x = PlantStep(*bases, alpha, x, info.command, dt);
   }
   r.median_ms = Median(r.step_ms);
-  r.p99_ms = Percentile(r.step_ms, 0.99);
+  r.p99_ms = Quantile(r.step_ms, 0.99);
   r.median_plan_ms = Median(plan);
   r.median_rollout_ms = Median(rollout);
   r.median_adapt_ms = Median(r.adapt_ms);

@@ -1,11 +1,10 @@
 #include "terrafe/bench/mppi_benchmark.h"
-#include "terrafe/bench/statistics.h"
+#include "terrafe/core/statistics.h"
 
 #include <algorithm>
 #include <cstdio>
 
 namespace terrafe::control {
-using bench::Median;
 
 MppiBenchResult BenchmarkMppi(const std::string& label, RolloutModel* model, MppiOptions options, int repetitions,
                               double gflop_per_iteration) {

@@ -8,18 +8,10 @@
 #include <stdexcept>
 
 #include "terrafe/core/rng.h"
+#include "terrafe/core/statistics.h"
 
 namespace terrafe::control {
 namespace {
-
-double Quantile(std::vector<double> v, double q) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const double at = q * static_cast<double>(v.size() - 1);
-  const auto lo = static_cast<std::size_t>(std::floor(at));
-  const std::size_t hi = std::min(lo + 1, v.size() - 1);
-  return v[lo] + (at - static_cast<double>(lo)) * (v[hi] - v[lo]);
-}
 
 std::vector<float> MppiLikeControls(int samples, int horizon, std::uint64_t seed) {
   Rng rng(seed);

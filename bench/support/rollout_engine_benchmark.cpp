@@ -1,5 +1,5 @@
 #include "terrafe/bench/rollout_engine_benchmark.h"
-#include "terrafe/bench/statistics.h"
+#include "terrafe/core/statistics.h"
 
 #include <algorithm>
 #include <chrono>
@@ -10,7 +10,6 @@
 #include "terrafe/core/rng.h"
 
 namespace terrafe::control {
-using bench::Median;
 
 
 models::BasisSet RandomBasisSet(const models::ModelConfig& config, std::uint64_t seed) {
@@ -60,8 +59,7 @@ void Summarize(RolloutTiming& timing) {
   timing.median_cpu_ms = Median(timing.cpu_ms);
   std::vector<double> sorted = timing.ms;
   std::sort(sorted.begin(), sorted.end());
-  const std::size_t n = sorted.size();
-  timing.median_ms = n % 2 == 1 ? sorted[n / 2] : 0.5 * (sorted[n / 2 - 1] + sorted[n / 2]);
+  timing.median_ms = MedianOfSorted(sorted);
   timing.min_ms = sorted.front();
   timing.gflop_per_s = timing.median_ms > 0.0 ? timing.gflop / (timing.median_ms * 1e-3) : 0.0;
 }

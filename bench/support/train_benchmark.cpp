@@ -10,17 +10,12 @@
 #include <sstream>
 #include <thread>
 
+#include "terrafe/core/statistics.h"
 #include "terrafe/models/model_config.h"
 #include "terrafe/train/step_timing.h"
 
 namespace terrafe::train {
 namespace {
-
-double Median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const std::size_t n = v.size();
-  return n % 2 == 1 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
 
 int UsableCores() {
   cpu_set_t set;

@@ -1,7 +1,7 @@
 # libcrypto (libssl-dev) for SHA-256 integrity hashes (core/hash.h).
 find_package(OpenSSL REQUIRED COMPONENTS Crypto)
 terrafe_add_library(core
-  SOURCES body_frame.cpp error.cpp file_io.cpp folder_lock.cpp memory.cpp options.cpp planning_geometry.cpp progress.cpp rng.cpp se2.cpp
+  SOURCES body_frame.cpp error.cpp file_io.cpp folder_lock.cpp memory.cpp options.cpp planning_geometry.cpp progress.cpp rng.cpp se2.cpp statistics.cpp
           sha256.cpp thread_pool.cpp
   DEPS Eigen3::Eigen Threads::Threads
   PRIVATE_DEPS OpenSSL::Crypto)

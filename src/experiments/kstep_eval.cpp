@@ -20,6 +20,7 @@
 #include "terrafe/core/hash.h"
 #include "terrafe/core/options.h"
 #include "terrafe/core/rng.h"
+#include "terrafe/core/statistics.h"
 #include "terrafe/data/dataset.h"
 #include "terrafe/experiments/datasets.h"
 #include "terrafe/experiments/one_step_eval.h"
@@ -333,16 +334,6 @@ std::vector<KStepDraw> DrawKStepRollouts(const std::vector<data::TransitionSet>&
 
 namespace {
 
-// Linear interpolation between order statistics (type 7); inf-safe.
-double Quantile(const std::vector<double>& sorted, double q) {
-  const double pos = q * static_cast<double>(sorted.size() - 1);
-  const auto lo = static_cast<std::size_t>(std::floor(pos));
-  const std::size_t hi = std::min(lo + 1, sorted.size() - 1);
-  const double a = sorted[lo], b = sorted[hi], f = pos - static_cast<double>(lo);
-  if (f == 0.0 || a == b) return a;
-  return a + f * (b - a);
-}
-
 struct RolloutFitCost {
   long updates = 0, rollouts = 0, basis_evaluations = 0;
   std::vector<double> reductions;
@@ -530,9 +521,9 @@ KStepResult RunKStepEval(const std::vector<models::BasisSet>& models, const std:
                       std::vector<double>* p90) {
         for (std::size_t i = 0; i < pool.size(); ++i) values[i] = (pool[i]->*of)[static_cast<std::size_t>(k)];
         std::sort(values.begin(), values.end());
-        median->push_back(Quantile(values, 0.5));
-        p10->push_back(Quantile(values, 0.1));
-        p90->push_back(Quantile(values, 0.9));
+        median->push_back(QuantileOfSorted(values, 0.5));
+        p10->push_back(QuantileOfSorted(values, 0.1));
+        p90->push_back(QuantileOfSorted(values, 0.9));
       };
       for (int k = 0; k < options.horizon_steps; ++k) {
         band(k, &KStepRollout::accumulated, &curve.median, &curve.p10, &curve.p90);

@@ -6,6 +6,7 @@
 #include <fmt/format.h>
 
 #include "terrafe/core/file_io.h"
+#include "terrafe/core/statistics.h"
 #include "terrafe/data/dataset.h"
 #include "terrafe/data/split.h"
 #include "terrafe/experiments/datasets.h"
@@ -112,8 +113,7 @@ OneStepSummary SummarizeByLabel(const OneStepTable& table) {
       std::vector<double> values;
       for (auto m : group) values.push_back(row[m]);
       std::sort(values.begin(), values.end());
-      const std::size_t n = values.size();
-      med.push_back(n % 2 ? values[n / 2] : 0.5 * (values[n / 2 - 1] + values[n / 2]));
+      med.push_back(MedianOfSorted(values));
       lo.push_back(values.front());
       hi.push_back(values.back());
     }

@@ -11,6 +11,7 @@
 
 #include "terrafe/core/error.h"
 #include "terrafe/core/file_io.h"
+#include "terrafe/core/statistics.h"
 #include "terrafe/experiments/datasets.h"
 #include "terrafe/experiments/subprocess.h"
 #include "terrafe/train/metrics_csv.h"
@@ -149,8 +150,7 @@ void PlotTrainingCurves(const std::vector<fs::path>& run_dirs, const std::vector
         if (values.empty()) continue;
         any = true;
         std::sort(values.begin(), values.end());
-        const std::size_t n = values.size();
-        const double median = n % 2 ? values[n / 2] : 0.5 * (values[n / 2 - 1] + values[n / 2]);
+        const double median = MedianOfSorted(values);
         dat << runs[0].steps[r] << " " << median << " " << values.front() << " " << values.back() << "\n";
       }
       if (!any) dat << "nan nan nan nan\n";

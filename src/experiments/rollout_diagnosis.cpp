@@ -11,6 +11,7 @@
 #include "terrafe/core/body_frame.h"
 #include "terrafe/core/file_io.h"
 #include "terrafe/core/options.h"
+#include "terrafe/core/statistics.h"
 #include "terrafe/experiments/datasets.h"
 #include "terrafe/experiments/plotting.h"
 #include "terrafe/models/function_encoder.h"
@@ -23,23 +24,6 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-
-double Median(std::vector<double> v) {
-  if (v.empty()) return kNaN;
-  std::sort(v.begin(), v.end());
-  const std::size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
-double Percentile(std::vector<double> v, double q) {
-  if (v.empty()) return kNaN;
-  std::sort(v.begin(), v.end());
-  const double pos = q * static_cast<double>(v.size() - 1);
-  const auto lo = static_cast<std::size_t>(std::floor(pos));
-  const std::size_t hi = std::min(lo + 1, v.size() - 1);
-  const double f = pos - static_cast<double>(lo);
-  return f == 0.0 || v[lo] == v[hi] ? v[lo] : v[lo] + f * (v[hi] - v[lo]);
-}
 
 // |error| of each component at every step of every window (+inf once diverged).
 ComponentErrors Errors(const std::vector<std::vector<StateArray>>& predicted, const std::vector<LogWindow>& windows,
@@ -156,11 +140,11 @@ RolloutDiagnosis DiagnoseRollouts(const std::vector<models::BasisSet>& models, c
           condition.push_back(eig.eigenvalues().maxCoeff() / eig.eigenvalues().minCoeff());
         }
         d.alpha_norm_median = Median(norms);
-        d.alpha_norm_p90 = Percentile(norms, 0.9);
+        d.alpha_norm_p90 = Quantile(norms, 0.9);
         d.alpha_norm_max = *std::max_element(norms.begin(), norms.end());
         d.cancellation_median = Median(cancellation);
         d.condition_median = Median(condition);
-        d.condition_p90 = Percentile(condition, 0.9);
+        d.condition_p90 = Quantile(condition, 0.9);
         for (int j = 0; j < k; ++j) median_alpha[j] = Median(per_basis[static_cast<std::size_t>(j)]);
       }
       // Single bases (FE) and the median α (NODE: its network) over the windows and the grid.
