@@ -28,6 +28,7 @@ struct TrainArgs {
   int num_bases = 0;
   bool bf16 = false;
   std::string engine;
+  std::string keep_best_on;
   bool reset_optimizer = false;
   bool contiguous_split = false;
   bool quiet = false;
@@ -70,6 +71,7 @@ train::TrainerOptions OptionsFor(const TrainArgs& args) {
   if (args.num_bases > 0 && args.model != "node") options.model.num_bases = args.num_bases;
   if (args.bf16) options.bf16_matmuls = true;
   if (!args.engine.empty()) options.engine = train::ParseTrainEngine(args.engine);
+  if (!args.keep_best_on.empty()) options.keep_best_on = args.keep_best_on;
   if (args.horizon_steps > 0) options.loss.horizon_steps = args.horizon_steps;
   if (args.horizon_schedule_steps >= 0) options.loss.horizon_schedule_steps = args.horizon_schedule_steps;
   if (args.backprop_steps >= 0) options.loss.backprop_steps = args.backprop_steps;
@@ -139,6 +141,10 @@ void RegisterTrain(CLI::App& app) {
                   "Training engine (engine): libtorch (the reference, default) or native (oneDNN, hand-written "
                   "backward; fp32, one-step loss); a run may resume with either")
       ->check(CLI::IsMember({"libtorch", "native"}));
+  cmd->add_option("--keep-best-on", args->keep_best_on,
+                  "Also keep, in OUT/best/ (a checkpoint folder for --model), the model of the evaluation with the "
+                  "lowest one-step MSE on this evaluation set: a metrics.csv column without 'mse_', e.g. a terrain "
+                  "left out of --train-scenes for validation. Select on a terrain you will not report as held out");
   cmd->add_flag("--reset-optimizer", args->reset_optimizer,
                 "Resume even when the checkpoint's optimizer state is missing or corrupted, with a fresh Adam state "
                 "(recorded in the manifest; results differ from an uninterrupted run)");
@@ -146,7 +152,8 @@ void RegisterTrain(CLI::App& app) {
   args->loading.AddTo(cmd);
   cmd->callback([args] {
     if (args->model == "alpaca" || args->model == "maml") {
-      if (args->bf16 || args->num_bases > 0 || args->horizon_steps > 0 || args->horizon_schedule_steps >= 0 ||
+      if (args->bf16 || args->num_bases > 0 || !args->keep_best_on.empty() || args->horizon_steps > 0 ||
+          args->horizon_schedule_steps >= 0 ||
           args->backprop_steps >= 0 || !args->component_weights.empty() || args->preset != "quick") {
         ThrowUsageError("--model " + args->model + " takes --config, --steps, --threads and --seed only");
       }

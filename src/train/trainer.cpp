@@ -118,6 +118,7 @@ void to_json(nlohmann::json& j, const TrainerOptions& o) {
                                {"component_weights", o.loss.component_weights}};
   }
   if (o.engine != TrainEngine::kLibTorch) j["engine"] = ToString(o.engine);
+  if (!o.keep_best_on.empty()) j["keep_best_on"] = o.keep_best_on;
 }
 
 namespace {
@@ -181,6 +182,12 @@ void from_json(const nlohmann::json& j, TrainerOptions& o) {
       if (!value.is_string()) throw std::invalid_argument("trainer option 'engine' = " + value.dump() + ": must be a string");
       o.engine = ParseTrainEngine(value.get<std::string>());
     }
+    else if (key == "keep_best_on") {
+      if (!value.is_string()) {
+        throw std::invalid_argument("trainer option 'keep_best_on' = " + value.dump() + ": must be a string");
+      }
+      o.keep_best_on = value.get<std::string>();
+    }
     else throw std::invalid_argument("unknown trainer option '" + key + "'");
   }
 }
@@ -203,6 +210,10 @@ std::string TrainSummary::BriefReport() const {
       << final_train_loss;
   for (const auto& [name, mse] : final_mse) out << "; " << name << " MSE " << mse;
   out << "; checkpoint " << checkpoint_dir;
+  if (!best_dir.empty()) {
+    if (best_step > 0) out << "; best " << best_dir << " (step " << best_step << ", MSE " << best_mse << ")";
+    else out << "; no finite evaluation to keep in " << best_dir;
+  }
   return out.str();
 }
 
@@ -499,6 +510,43 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
     }
     CheckSameTraining(resumed->training, options_json, checkpoint_dir);
   }
+  // keep_best_on: the evaluation set it names and the best kept so far (best/selection.json),
+  // checked before anything is written.
+  int best_set = -1;
+  const fs::path best_dir = out_dir / "best";
+  double best_mse = std::numeric_limits<double>::infinity();
+  long best_step = 0;
+  if (!options.keep_best_on.empty()) {
+    std::string names;
+    for (std::size_t i = 0; i < eval_sets.size(); ++i) {
+      if (eval_sets[i].name == options.keep_best_on) best_set = static_cast<int>(i);
+      names += (i ? ", " : "") + eval_sets[i].name;
+    }
+    if (best_set < 0) {
+      throw TrainingError("keep_best_on: '" + options.keep_best_on + "' is not an evaluation set of this training (" +
+                          (names.empty() ? std::string("it has none") : "these are: " + names) + ")");
+    }
+    const fs::path selection_file = best_dir / "selection.json";
+    if (fs::exists(best_dir) && !resumed) {
+      throw TrainingError(best_dir.string() + ": is left from another training (there is no checkpoint to resume "
+                          "here); remove it or train into another --out");
+    }
+    if (fs::exists(selection_file)) {
+      try {
+        const auto selection = nlohmann::json::parse(ReadFile(selection_file));
+        const std::string set = selection.at("set").get<std::string>();
+        if (set != options.keep_best_on) {
+          throw TrainingError(selection_file.string() + ": the best model here was selected on '" + set +
+                              "', this run asks for '" + options.keep_best_on + "'; use the same set or another --out");
+        }
+        best_mse = selection.at("mse").get<double>();
+        best_step = selection.at("step").get<long>();
+      } catch (const nlohmann::json::exception& e) {
+        throw models::CheckpointError(selection_file.string() + ": unreadable (" + e.what() +
+                                      "); remove best/ to select again from the next evaluation");
+      }
+    }
+  }
   fs::create_directories(out_dir);
   // Temporaries of atomic writes that a kill interrupted (metrics.csv.tmp.<pid>.<n>, ...).
   static const std::regex kStaleTemp(R"(.+\.tmp\.\d+\.\d+)");
@@ -538,6 +586,11 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
       if (mse != resumed->metrics.end() && mse->is_number()) summary.final_mse.emplace_back(set.name, mse->get<double>());
     }
     summary.checkpoint_dir = checkpoint_dir.string();
+    if (best_set >= 0) {
+      summary.best_dir = best_dir.string();
+      summary.best_step = best_step;
+      summary.best_mse = best_step > 0 ? best_mse : 0.0;
+    }
     // A checkpoint trained before runtime models existed gets one, with no training step.
     WriteTrainingRuntimeModel(checkpoint_dir, LoadCheckpoint(checkpoint_dir).bases, resumed->step, scenes,
                               /*only_if_stale=*/true);
@@ -633,6 +686,27 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
       const auto name = entry.path().filename().string();
       if (name != optimizer_file && std::regex_match(name, kOptimizerPattern)) fs::remove(entry.path());
     }
+  };
+
+  // keep_best_on: the weights of the evaluation with the lowest MSE so far, as a checkpoint
+  // folder (loadable by every command that takes --model) and the selection that chose it;
+  // the selection last, so that a crash leaves it naming an older best, never a missing one.
+  auto save_best = [&](long step, const std::vector<double>& mse) {
+    if (native) CopyToTorch(*native, network, *optimizer);
+    models::CheckpointManifest manifest;
+    manifest.step = step;
+    manifest.training = options_json;
+    manifest.data_fingerprint = fingerprint;
+    for (std::size_t i = 0; i < eval_sets.size() && i < mse.size(); ++i) manifest.metrics["mse_" + eval_sets[i].name] = mse[i];
+    models::torch_impl::SaveCheckpoint(best_dir, network, manifest);
+    WriteTrainingRuntimeModel(best_dir, models::torch_impl::Export(network), step, scenes);
+    const nlohmann::json selection = {
+        {"set", options.keep_best_on},
+        {"step", step},
+        {"mse", mse[static_cast<std::size_t>(best_set)]},
+        {"rule", "the lowest one-step MSE on '" + options.keep_best_on + "' over the evaluations every " +
+                     std::to_string(options.eval_every) + " steps"}};
+    WriteFileAtomically(best_dir / "selection.json", selection.dump(2) + "\n");
   };
 
   g_interrupted = false;
@@ -792,6 +866,14 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
       if (done % options.eval_every == 0 || done == options.steps) {
         last_mse.clear();
         evaluate(&last_mse);
+        if (best_set >= 0) {
+          const double mse = last_mse[static_cast<std::size_t>(best_set)];
+          if (std::isfinite(mse) && mse < best_mse) {
+            save_best(done, last_mse);
+            best_mse = mse;
+            best_step = done;
+          }
+        }
         rows.push_back({done, wall_offset + elapsed(), loss_sum / static_cast<double>(loss_count), last_mse});
         loss_sum = 0.0;
         loss_count = 0;
@@ -826,6 +908,11 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
     summary.final_mse.emplace_back(eval_sets[i].name, last_mse[i]);
   }
   summary.checkpoint_dir = checkpoint_dir.string();
+  if (best_set >= 0) {
+    summary.best_dir = best_dir.string();
+    summary.best_step = best_step;
+    summary.best_mse = best_step > 0 ? best_mse : 0.0;
+  }
   if (g_interrupted) throw Error("training interrupted at step " + std::to_string(step) + "; checkpoint saved in " +
                                  checkpoint_dir.string() + " — rerun the same command to resume");
   return summary;

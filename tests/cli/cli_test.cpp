@@ -283,6 +283,41 @@ TEST(CliCompare, UnknownMethodIsAUsageErrorAndAnEmptyDataFolderARuntimeError) {
   EXPECT_NE(help.output.find("--bayes-forgetting"), std::string::npos);
 }
 
+// train --keep-best-on: the model of the lowest evaluation on a validation terrain lands in
+// OUT/best/ and the report names it; an unknown set is refused before training, with the names.
+TEST(CliTrain, KeepBestOnAValidationTerrainWritesBestAndUnknownSetsAreRefused) {
+  const fs::path dir = terrafe::testing::TempRoot() / "terrafe_cli_keep_best";
+  fs::remove_all(dir);
+  const auto collect = Terrafe({"collect", "-q", "--scene", "scene0", "scene2", "scene3", "--minutes", "0.5", "--out",
+                                (dir / "runs").string()});
+  ASSERT_EQ(collect.exit_code, 0) << collect.output;
+  const std::vector<std::string> base = {"train", "-q", "--model", "fe", "--preset", "smoke", "--data",
+                                         (dir / "runs").string(), "--train-scenes", "scene0,scene2", "--steps", "20",
+                                         "--threads", "1"};
+  auto with = [&](std::vector<std::string> extra) {
+    std::vector<std::string> args = base;
+    args.insert(args.end(), extra.begin(), extra.end());
+    return Terrafe(args);
+  };
+  const auto unknown = with({"--out", (dir / "bad").string(), "--keep-best-on", "scene7"});
+  EXPECT_EQ(unknown.exit_code, 1) << unknown.output;
+  EXPECT_NE(unknown.output.find("'scene7' is not an evaluation set"), std::string::npos) << unknown.output;
+  EXPECT_NE(unknown.output.find("scene3"), std::string::npos) << unknown.output;
+  EXPECT_FALSE(fs::exists(dir / "bad" / "checkpoint"));
+  const auto run = with({"--out", (dir / "fe").string(), "--keep-best-on", "scene3"});
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_NE(run.output.find("best " + (dir / "fe" / "best").string() + " (step "), std::string::npos) << run.output;
+  const auto selection = nlohmann::json::parse(ReadFile(dir / "fe" / "best" / "selection.json"));
+  EXPECT_EQ(selection.at("set"), "scene3");
+  // best/ is a model folder like any other.
+  const auto eval = Terrafe({"eval", "--model", (dir / "fe" / "best").string(), "--data", (dir / "runs").string()});
+  EXPECT_EQ(eval.exit_code, 0) << eval.output;
+  const auto meta = Terrafe({"train", "--model", "alpaca", "--data", (dir / "runs").string(), "--out",
+                             (dir / "a").string(), "--keep-best-on", "scene3"});
+  EXPECT_EQ(meta.exit_code, 2) << meta.output;
+  fs::remove_all(dir);
+}
+
 // kstep's prior-shrunk estimators: named in the help, bad names and weights are usage errors
 // (exit 2, before anything is read), a valid one reaches the model loading (exit 1 here).
 TEST(CliKStep, PriorEstimatorsAreNamedAndBadWeightsRefused) {

@@ -167,6 +167,126 @@ TEST_F(TrainerTest, ResumedRunEqualsUninterruptedRun) {
   for (std::size_t j = 0; j < a.size(); ++j) EXPECT_LT((a[j] - b[j]).norm(), 1e-4 * a[j].norm()) << j;
 }
 
+// The mse_<set> column of metrics.csv as (step, value) rows.
+std::vector<std::pair<long, double>> MetricsColumn(const fs::path& csv, const std::string& set) {
+  std::ifstream in(csv);
+  std::string line;
+  std::getline(in, line);
+  std::vector<std::string> header;
+  for (std::size_t begin = 0, end; begin <= line.size(); begin = end + 1) {
+    end = std::min(line.find(',', begin), line.size());
+    header.push_back(line.substr(begin, end - begin));
+  }
+  const auto column = static_cast<std::size_t>(std::find(header.begin(), header.end(), "mse_" + set) - header.begin());
+  EXPECT_LT(column, header.size()) << line;
+  std::vector<std::pair<long, double>> rows;
+  while (std::getline(in, line)) {
+    std::vector<std::string> cells;
+    for (std::size_t begin = 0, end; begin <= line.size(); begin = end + 1) {
+      end = std::min(line.find(',', begin), line.size());
+      cells.push_back(line.substr(begin, end - begin));
+    }
+    rows.emplace_back(std::stol(cells.at(0)), std::stod(cells.at(column)));
+  }
+  return rows;
+}
+
+// keep_best_on: best/ holds the evaluation with the lowest MSE on the named set, over a
+// resume too, as a checkpoint (and a runtime model) that evaluates to exactly that MSE.
+TEST_F(TrainerTest, KeepBestOnKeepsTheLowestEvaluationAsACheckpointThatEvaluatesToIt) {
+  for (const TrainEngine engine : {TrainEngine::kLibTorch, TrainEngine::kNative}) {
+    SCOPED_TRACE(ToString(engine));
+    auto options = TinyOptions(models::ModelKind::kFunctionEncoder);
+    options.engine = engine;
+    options.steps = 60;
+    options.eval_every = 5;
+    options.checkpoint_every = 30;
+    // A learning rate high enough for a noisy curve: here it is lowest at step 50 (about 15 %
+    // below steps 55 and 60, both engines), and also rises after step 30, the resume point.
+    options.learning_rate = 5e-2;
+    options.keep_best_on = "heldout";
+    const fs::path out = out_ / ToString(engine);
+    auto first = options;
+    first.steps = 30;
+    Train(first, scenes_, eval_, out, false);
+    const auto summary = Train(options, scenes_, eval_, out, false);
+    ASSERT_EQ(summary.resumed_from_step, 30);
+    const auto rows = MetricsColumn(out / "metrics.csv", "heldout");
+    ASSERT_EQ(rows.size(), 12u);
+    const auto lowest = *std::min_element(rows.begin(), rows.end(),
+                                          [](const auto& a, const auto& b) { return a.second < b.second; });
+    std::cout << ToString(engine) << ": lowest held-out MSE " << lowest.second << " at step " << lowest.first
+              << " of 60 (final " << rows.back().second << ")\n";
+    EXPECT_EQ(summary.best_step, lowest.first);
+    EXPECT_LT(summary.best_step, 60) << "the kept model should not be the last one in this setup";
+    EXPECT_NEAR(summary.best_mse, lowest.second, 1e-6 * lowest.second);  // metrics.csv rounds
+    EXPECT_EQ(summary.best_dir, (out / "best").string());
+    EXPECT_NE(summary.BriefReport().find("step " + std::to_string(lowest.first)), std::string::npos)
+        << summary.BriefReport();
+    const auto selection = nlohmann::json::parse(ReadFile(out / "best" / "selection.json"));
+    EXPECT_EQ(selection.at("set"), "heldout");
+    EXPECT_EQ(selection.at("step").get<long>(), summary.best_step);
+    EXPECT_EQ(selection.at("mse").get<double>(), summary.best_mse);
+    // The kept weights are the evaluated ones: the same evaluation gives the same MSE, bit for bit.
+    const auto best = train::LoadCheckpoint(out / "best");
+    EXPECT_EQ(best.manifest.step, summary.best_step);
+    OneStepOptions eval_options;
+    eval_options.num_examples = options.eval_examples;
+    eval_options.max_queries = options.eval_max_queries;
+    eval_options.seed = options.seed * 1000003ULL;  // the trainer's seed of evaluation set 0
+    EXPECT_EQ(EvaluateOneStep(best.bases, eval_[0].transitions, eval_options).mse, summary.best_mse);
+    EXPECT_EQ(models::LoadModel(out / "best").manifest.step, summary.best_step);
+    // The checkpoint to resume from is untouched: it is at the last step.
+    EXPECT_EQ(train::LoadCheckpoint(out / "checkpoint").manifest.step, 60);
+  }
+}
+
+TEST_F(TrainerTest, KeepBestOnRefusesAnUnknownSetAStaleFolderAndAForeignSelection) {
+  auto options = TinyOptions(models::ModelKind::kFunctionEncoder);
+  options.steps = 10;
+  options.eval_every = 5;
+  options.keep_best_on = "scene9";
+  try {
+    Train(options, scenes_, eval_, out_ / "unknown", false);
+    FAIL() << "an unknown evaluation set was accepted";
+  } catch (const TrainingError& e) {
+    EXPECT_NE(std::string(e.what()).find("'scene9' is not an evaluation set"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("heldout"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(fs::exists(out_ / "unknown"));  // refused before anything was written
+  options.keep_best_on = "heldout";
+  const fs::path out = out_ / "run";
+  Train(options, scenes_, eval_, out, false);
+  ASSERT_TRUE(fs::exists(out / "best" / "selection.json"));
+  // A selection made on another set (an edited or copied folder) is not mixed with this one.
+  const std::string original = ReadFile(out / "best" / "selection.json");
+  auto selection = nlohmann::json::parse(original);
+  selection["set"] = "other";
+  WriteFileAtomically(out / "best" / "selection.json", selection.dump());
+  options.steps = 20;
+  try {
+    Train(options, scenes_, eval_, out, false);
+    FAIL() << "a selection on another set was accepted";
+  } catch (const TrainingError& e) {
+    EXPECT_NE(std::string(e.what()).find("selected on 'other'"), std::string::npos) << e.what();
+  }
+  WriteFileAtomically(out / "best" / "selection.json", "{\"set\": \"heldout\", \"st");
+  EXPECT_THROW(Train(options, scenes_, eval_, out, false), models::CheckpointError);
+  EXPECT_EQ(train::LoadCheckpoint(out / "checkpoint").manifest.step, 10);  // nothing trained meanwhile
+  // best/ without a checkpoint to resume belongs to another training.
+  fs::remove_all(out / "checkpoint");
+  WriteFileAtomically(out / "best" / "selection.json", original);
+  EXPECT_THROW(Train(options, scenes_, eval_, out, false), TrainingError);
+  // The option is in the recorded configuration only when set.
+  nlohmann::json j = options;
+  EXPECT_EQ(j.at("keep_best_on"), "heldout");
+  j = TinyOptions(models::ModelKind::kFunctionEncoder);
+  EXPECT_FALSE(j.contains("keep_best_on"));
+  j["keep_best_on"] = 3;
+  TrainerOptions parsed;
+  EXPECT_THROW(from_json(j, parsed), std::invalid_argument);
+}
+
 TEST_F(TrainerTest, TrainingWritesARuntimeModelThatPredictsBitIdenticallyWithItsPrior) {
   auto options = TinyOptions(models::ModelKind::kFunctionEncoder);
   options.steps = 20;

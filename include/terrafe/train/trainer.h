@@ -79,6 +79,13 @@ struct TrainerOptions {
   bool bf16_matmuls = false;    // bf16 matmuls, fp32 weights, accumulation and integration
   LossOptions loss;             // written to JSON only when not the default (older configs, hashes unchanged)
   TrainEngine engine = TrainEngine::kLibTorch;  // written to JSON only when native (hashes unchanged)
+  // The name of an evaluation set (a metrics.csv column without "mse_"): at every evaluation
+  // where its one-step MSE is the lowest so far, the model is also saved to out_dir/best/
+  // (a checkpoint folder like checkpoint/, without optimizer state, plus best/selection.json).
+  // Select on a terrain you do not report: a set you then quote as held out would be tuned
+  // on. Empty: off. Written to JSON only when set (hashes unchanged); a resumed run must ask
+  // for the same set.
+  std::string keep_best_on;
 
   bool IsValid(std::string* error) const;
 };
@@ -127,6 +134,10 @@ struct TrainSummary {
   double final_train_loss = 0.0;
   std::vector<std::pair<std::string, double>> final_mse;  // per eval set
   std::string checkpoint_dir;
+  // With keep_best_on: the evaluation kept in best_dir (step 0: none yet, e.g. every MSE NaN).
+  long best_step = 0;
+  double best_mse = 0.0;
+  std::string best_dir;
   std::string BriefReport() const;
 };
 
