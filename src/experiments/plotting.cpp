@@ -99,6 +99,59 @@ Metrics ReadRunMetrics(const fs::path& run_dir) {
 
 }  // namespace
 
+std::string FormatHeldOutDuringTraining(const std::vector<fs::path>& run_dirs) {
+  std::ostringstream md;
+  md << "| run | scene (role) | lowest MSE (step) | final MSE (step) | final / lowest |\n|---|---|---|---|---|\n";
+  auto row = [&](const std::string& run, const std::string& what, const std::vector<long>& steps,
+                 const std::vector<double>& values) {
+    std::size_t best = values.size();
+    for (std::size_t r = 0; r < values.size(); ++r) {
+      if (std::isfinite(values[r]) && (best == values.size() || values[r] < values[best])) best = r;
+    }
+    if (best == values.size()) {
+      md << "| " << run << " | " << what << " | n/a | n/a | n/a |\n";
+      return;
+    }
+    const double last = values.back();
+    md << fmt::format("| {} | {} | {:.3e} ({}) | {:.3e} ({}) | {:.2f} |\n", run, what, values[best], steps[best], last,
+                      steps.back(), last / values[best]);
+  };
+  for (const auto& dir : run_dirs) {
+    const fs::path path = dir / "metrics.csv";
+    TrainingProvenance provenance;
+    const bool has_provenance = ReadTrainingProvenance(dir, &provenance);
+    const train::MetricsCsv csv = train::ReadMetricsCsv(path);
+    if (csv.columns.empty() || csv.rows.empty()) continue;
+    std::vector<long> steps;
+    std::vector<std::vector<double>> columns(csv.columns.size());
+    for (std::size_t r = 0; r < csv.rows.size(); ++r) {
+      if (csv.rows[r].size() != csv.columns.size()) {
+        throw InputError(path.string(), csv.line_numbers[r], "", "wrong number of fields");
+      }
+      steps.push_back(static_cast<long>(csv.rows[r][0]));
+      for (std::size_t c = 0; c < csv.columns.size(); ++c) columns[c].push_back(csv.rows[r][c]);
+    }
+    std::vector<double> trained(steps.size(), 0.0);
+    int trained_count = 0;
+    const std::string run = dir.filename().string();
+    for (std::size_t c = 3; c < csv.columns.size(); ++c) {
+      const std::string scene = csv.columns[c].substr(4);  // "mse_<scene>"
+      const std::string role = MetricsRole(scene, has_provenance ? &provenance : nullptr);
+      if (role == "in_distribution") {
+        for (std::size_t r = 0; r < steps.size(); ++r) trained[r] += columns[c][r];
+        ++trained_count;
+      } else {
+        row(run, scene + " (" + role + ")", steps, columns[c]);
+      }
+    }
+    if (trained_count > 0) {
+      for (double& v : trained) v /= trained_count;
+      row(run, "training scenes (mean of " + std::to_string(trained_count) + ")", steps, trained);
+    }
+  }
+  return md.str();
+}
+
 void PlotTrainingCurves(const std::vector<fs::path>& run_dirs, const std::vector<std::string>& labels,
                         const fs::path& png) {
   if (run_dirs.empty()) throw std::invalid_argument("no training runs to plot");

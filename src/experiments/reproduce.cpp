@@ -1292,6 +1292,17 @@ struct ReproducePipeline {
     Figure(md, eval_dir / "error_per_scene.png", root, "One-step MSE per scene (median, min–max over seeds)");
     Figure(md, eval_dir / "training_curves.png", root,
            "Training curves: median and min–max band over seeds, in-distribution, interpolation, extrapolation");
+    try {
+      const std::string table = FormatHeldOutDuringTraining(model_dirs);
+      md << "Held-out scenes during training: each run's lowest one-step MSE over its evaluations (every "
+         << config.eval_every << " steps) against its final one. Every other table here uses the final models. "
+         << "A final / lowest ratio well above 1 on a held-out scene while the training scenes keep improving "
+         << "means the bases specialise to the training terrains: choose the step on a validation terrain "
+         << "(`terrafe train --keep-best-on`), never on these scenes, which would tune on the test set.\n\n"
+         << table << "\n";
+    } catch (const std::exception& e) {
+      std::cerr << "warning: " << e.what() << "\n";
+    }
     Section(md, "Online adaptation: error against the number of online points");
     md << "```\n" << adapt_results.value("text", std::string("(not run)\n")) << "```\n\n";
     Figure(md, adapt_dir / "adapt_curve.png", root, "One-step MSE against the number n of online transitions");

@@ -35,6 +35,36 @@ TEST(Plotting, TrainingCurvesSummariseSeedsPerRole) {
   fs::remove_all(dir);
 }
 
+// Per run and held-out scene: the lowest MSE and its step against the final one; the
+// training scenes (by the run's data.json, here scene0 and scene5) as one mean row.
+TEST(Plotting, HeldOutDuringTrainingComparesTheLowestEvaluationWithTheFinalOne) {
+  const fs::path dir = terrafe::testing::TempRoot() / "terrafe_heldout_during_training_test";
+  fs::remove_all(dir);
+  const std::string header = "step,wall_s,train_loss,mse_scene0,mse_scene5,mse_scene1\n";
+  WriteFileAtomically(dir / "fe-seed0" / "metrics.csv",
+                      header + "250,1,0.1,4,8,2\n500,2,0.1,2,6,1\n750,3,0.1,1,2,3\n");
+  WriteFileAtomically(dir / "fe-seed0" / "data.json", R"({"train_scenes": ["scene0", "scene5"], "runs": ["logs"],
+                           "split": {"contiguous": false, "seed": 0, "train_fraction": 0.8}})");
+  WriteFileAtomically(dir / "fe-seed1" / "metrics.csv", header + "250,1,0.1,1,1,nan\n");
+  const std::string md = FormatHeldOutDuringTraining({dir / "fe-seed0", dir / "fe-seed1"});
+  EXPECT_NE(md.find("| fe-seed0 | scene1 (extrapolation) | 1.000e+00 (500) | 3.000e+00 (750) | 3.00 |"),
+            std::string::npos)
+      << md;
+  // (4 + 8) / 2 = 6, (2 + 6) / 2 = 4, (1 + 2) / 2 = 1.5: lowest at the end.
+  EXPECT_NE(md.find("| fe-seed0 | training scenes (mean of 2) | 1.500e+00 (750) | 1.500e+00 (750) | 1.00 |"),
+            std::string::npos)
+      << md;
+  EXPECT_EQ(md.find("| fe-seed0 | scene5"), std::string::npos) << "a training scene of this run is not held out: " << md;
+  // Without data.json the paper's roles apply (scene5 interpolation); a NaN-only column is n/a.
+  EXPECT_NE(md.find("| fe-seed1 | scene5 (interpolation) | 1.000e+00 (250) | 1.000e+00 (250) | 1.00 |"),
+            std::string::npos)
+      << md;
+  EXPECT_NE(md.find("| fe-seed1 | scene1 (extrapolation) | n/a | n/a | n/a |"), std::string::npos) << md;
+  WriteFileAtomically(dir / "bad" / "metrics.csv", header + "250,1,0.1,1\n");
+  EXPECT_THROW(FormatHeldOutDuringTraining({dir / "bad"}), InputError);
+  fs::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace terrafe::experiments
 

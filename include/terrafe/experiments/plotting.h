@@ -29,6 +29,14 @@ bool AnyFinite(const std::vector<double>& values);
 // the reason in *error, when gnuplot fails (the script stays, to be run by hand).
 bool WriteAndRenderGnuplot(const std::filesystem::path& script, const std::string& script_text, std::string* error);
 
+// What the training curves of runs written by `terrafe train` (their metrics.csv) say about
+// the scenes a run was not trained on: per run and scene, the lowest one-step MSE over the
+// evaluations and its step against the final one, as a markdown table; and, for contrast, the
+// mean over the training scenes' test splits. A final/lowest ratio well above 1 on held-out
+// scenes while the training scenes keep improving means the bases specialise to the training
+// terrains (`terrafe train --keep-best-on`). Throws InputError for a malformed metrics.csv.
+std::string FormatHeldOutDuringTraining(const std::vector<std::filesystem::path>& run_dirs);
+
 // Training curves of runs written by `terrafe train` (their metrics.csv): one panel per
 // evaluation role (in-distribution = mean over the training scenes' test splits,
 // interpolation, extrapolation), one line per label with the median over the runs
