@@ -13,6 +13,7 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <csignal>
 #include <chrono>
 #include <cstring>
 #include <fstream>
@@ -116,7 +117,47 @@ pid_t Spawn(const std::vector<std::string>& argv, const fs::path& log) {
   return pid;
 }
 
+// Ctrl-C (SIGINT) or SIGTERM while the local executor runs. Without this the driver died at
+// once and its jobs with it (PR_SET_PDEATHSIG: SIGKILL), so a training lost the steps since
+// its last checkpoint; or, where SIGINT is ignored (a background job of a script), the driver
+// went on starting the next job after each interrupted one.
+volatile std::sig_atomic_t g_stop_signal = 0;
+volatile std::sig_atomic_t g_stop_count = 0;
+extern "C" void OnStopSignal(int signal) {
+  g_stop_signal = signal;
+  g_stop_count = g_stop_count + 1;
+}
+
+// Catches SIGINT and SIGTERM for its lifetime and restores the previous handlers.
+class StopSignals {
+ public:
+  StopSignals() {
+    g_stop_signal = 0;
+    g_stop_count = 0;
+    struct sigaction action {};
+    action.sa_handler = OnStopSignal;
+    sigemptyset(&action.sa_mask);
+    ::sigaction(SIGINT, &action, &previous_int_);
+    ::sigaction(SIGTERM, &action, &previous_term_);
+  }
+  ~StopSignals() {
+    ::sigaction(SIGINT, &previous_int_, nullptr);
+    ::sigaction(SIGTERM, &previous_term_, nullptr);
+  }
+  StopSignals(const StopSignals&) = delete;
+  StopSignals& operator=(const StopSignals&) = delete;
+
+ private:
+  struct sigaction previous_int_ {};
+  struct sigaction previous_term_ {};
+};
+
 ExecutorReport RunLocal(const JobGraph& graph, const ExecutorOptions& options) {
+  // On the first signal no job starts any more and each running one gets SIGINT (a training
+  // saves its checkpoint and exits); the driver waits for them, then reports the interruption.
+  // A second signal kills what still runs.
+  const StopSignals stop_signals;
+  int forwarded = 0;
   ExecutorReport report;
   const int threads = ThreadsPerJob(options.jobs, options.threads);
   std::set<std::string> done;
@@ -141,8 +182,23 @@ ExecutorReport RunLocal(const JobGraph& graph, const ExecutorOptions& options) {
   std::string failure;                 // the first failed job's message
   std::set<std::string> failed;        // failed jobs and the dependents cancelled with them
   std::vector<std::string> cancelled;  // dependents never started because a need failed
+  std::vector<std::string> interrupted;  // jobs a signal stopped
   int finished = 0;
   while (!waiting.empty() || !running.empty()) {
+    if (g_stop_count > forwarded) {
+      const int signal = forwarded == 0 ? SIGINT : SIGKILL;
+      forwarded = g_stop_count;
+      if (options.show_progress) {
+        std::cerr << (signal == SIGINT ? "interrupted: no new job starts; waiting for the running ones to save and "
+                                         "stop (again to kill them)\n"
+                                       : "interrupted again: killing the running jobs\n");
+      }
+      for (const auto& [pid, r] : running) ::kill(pid, signal);
+    }
+    if (g_stop_count > 0) {
+      if (running.empty()) break;
+      waiting.clear();
+    }
     // A job that needs a failed one never starts; everything else goes on (a sweep keeps
     // its independent runs), and the run reports the failure at the end. `waiting` keeps the
     // graph's order (every job after those it needs), so one pass cancels the dependents of
@@ -184,11 +240,16 @@ ExecutorReport RunLocal(const JobGraph& graph, const ExecutorOptions& options) {
       if (!waiting.empty()) throw Error("job graph: '" + waiting.front()->id + "' can never start (a need is missing)");
       break;
     }
+    // Polled, so that a signal handled on any thread of the driver is seen within 50 ms.
     int status = 0;
-    const pid_t pid = ::waitpid(-1, &status, 0);
+    const pid_t pid = ::waitpid(-1, &status, WNOHANG);
     if (pid < 0) {
       if (errno == EINTR) continue;
       throw Error(std::string("waitpid: ") + std::strerror(errno));
+    }
+    if (pid == 0) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      continue;
     }
     const auto found = running.find(pid);
     if (found == running.end()) continue;  // not one of ours
@@ -202,6 +263,9 @@ ExecutorReport RunLocal(const JobGraph& graph, const ExecutorOptions& options) {
       if (options.show_progress) {
         std::cerr << fmt::format("[{}/{}] done   {} ({})\n", finished, total, r.job->id, Elapsed(r.start));
       }
+    } else if (g_stop_count > 0) {
+      if (options.show_progress) std::cerr << "[" << finished << "/" << total << "] stopped " << r.job->id << "\n";
+      interrupted.push_back(r.job->id);
     } else {
       failed.insert(r.job->id);
       if (options.show_progress) std::cerr << "[" << finished << "/" << total << "] FAILED " << r.job->id << "\n";
@@ -217,6 +281,13 @@ ExecutorReport RunLocal(const JobGraph& graph, const ExecutorOptions& options) {
                                               : "killed by signal " + std::to_string(WTERMSIG(status)),
                             r.job->log.string(), Tail(r.job->log, 8));
     }
+  }
+  if (g_stop_count > 0) {
+    throw Error(fmt::format("interrupted by {} after {} of {} jobs{}{}; the finished jobs are kept and interrupted "
+                            "trainings saved a checkpoint: rerun the same command to resume",
+                            g_stop_signal == SIGTERM ? "SIGTERM" : "SIGINT", report.ran, total,
+                            interrupted.empty() ? "" : fmt::format(" (stopped: {})", fmt::join(interrupted, ", ")),
+                            failure.empty() ? "" : "; before it, " + failure));
   }
   if (!failure.empty()) {
     if (!cancelled.empty()) {

@@ -5,7 +5,11 @@
 
 #include <gtest/gtest.h>
 
+#include <signal.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -124,6 +128,41 @@ TEST(LocalExecutor, RunsIndependentJobsTogetherUpToJobs) {
   options.jobs = 1;
   RunJobGraph(graph, dir, options);
   EXPECT_EQ(Lines(dir / "trace"), (std::vector<std::string>{"a start", "a end", "b start", "b end"}));
+}
+
+// Ctrl-C (SIGINT to the driver): the running job gets SIGINT and may save before it stops,
+// the driver waits for it, starts nothing more and reports the interruption; a rerun
+// resumes. The driver's previous SIGINT handling is restored afterwards.
+TEST(LocalExecutor, SigintStopsTheRunAfterTheRunningJobsSavedAndStartsNothingMore) {
+  const fs::path dir = FreshDir("interrupt");
+  GraphJob slow;
+  slow.id = "slow";
+  slow.kind = "k";
+  slow.argv = {"/bin/sh", "-c",
+               "trap 'echo saved > " + (dir / "slow.saved").string() + "; exit 3' INT; touch " +
+                   (dir / "slow.started").string() + "; while :; do sleep 0.05; done",
+               "sh"};
+  slow.log = dir / "logs" / "slow.log";
+  JobGraph graph;
+  graph.jobs = {slow, ShellJob("after", {"slow"}, dir), ShellJob("other", {}, dir)};
+  ExecutorOptions options;
+  options.jobs = 1;
+  options.show_progress = false;
+  struct sigaction before {};
+  ::sigaction(SIGINT, nullptr, &before);
+  std::thread interrupter([&] {
+    for (int i = 0; i < 400 && !fs::exists(dir / "slow.started"); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    ::kill(::getpid(), SIGINT);
+  });
+  const std::string message = GraphError(graph, dir, options, "the interruption");
+  interrupter.join();
+  EXPECT_NE(message.find("interrupted by SIGINT after 0 of 3 jobs (stopped: slow)"), std::string::npos) << message;
+  EXPECT_NE(message.find("rerun the same command to resume"), std::string::npos) << message;
+  EXPECT_EQ(Lines(dir / "slow.saved"), std::vector<std::string>{"saved"});  // it got the signal and saved
+  EXPECT_FALSE(fs::exists(dir / "trace")) << "a job started after the interruption";
+  struct sigaction after {};
+  ::sigaction(SIGINT, nullptr, &after);
+  EXPECT_EQ(after.sa_handler, before.sa_handler);
 }
 
 TEST(LocalExecutor, AFailedJobIsReportedWithItsLogAndItsDependentsDoNotRun) {
