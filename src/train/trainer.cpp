@@ -516,6 +516,18 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
   const fs::path best_dir = out_dir / "best";
   double best_mse = std::numeric_limits<double>::infinity();
   long best_step = 0;
+  if (resumed) {
+    // CheckSameTraining skips keys that one side lacks; a best model must be chosen over every
+    // evaluation of the run, so the set may not change, appear or disappear on a resume.
+    const std::string recorded =
+        resumed->training.is_object() ? resumed->training.value("keep_best_on", std::string()) : std::string();
+    if (recorded != options.keep_best_on) {
+      auto name = [](const std::string& set) { return set.empty() ? std::string("off") : "'" + set + "'"; };
+      throw TrainingError(checkpoint_dir.string() + ": was trained with keep_best_on " + name(recorded) + ", now " +
+                          name(options.keep_best_on) + "; the best model is chosen over all of a run's evaluations: "
+                          "resume with the same --keep-best-on or train into another --out");
+    }
+  }
   if (!options.keep_best_on.empty()) {
     std::string names;
     for (std::size_t i = 0; i < eval_sets.size(); ++i) {
@@ -528,8 +540,21 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
     }
     const fs::path selection_file = best_dir / "selection.json";
     if (fs::exists(best_dir) && !resumed) {
-      throw TrainingError(best_dir.string() + ": is left from another training (there is no checkpoint to resume "
-                          "here); remove it or train into another --out");
+      // No checkpoint but a best/: this training killed before its first checkpoint (it starts
+      // again from step 0 and will evaluate the same way: best/ is rebuilt), or another one.
+      bool same = false;
+      try {
+        const auto kept = models::ReadManifest(best_dir);
+        CheckSameTraining(kept.training, options_json, best_dir);
+        same = kept.data_fingerprint == fingerprint && kept.training.is_object();
+      } catch (const std::exception&) {  // no manifest, unreadable, or other options
+        same = false;
+      }
+      if (!same) {
+        throw TrainingError(best_dir.string() + ": is left from another training (there is no checkpoint to resume "
+                            "here); remove it or train into another --out");
+      }
+      fs::remove_all(best_dir);
     }
     if (fs::exists(selection_file)) {
       try {

@@ -241,7 +241,7 @@ TEST_F(TrainerTest, KeepBestOnKeepsTheLowestEvaluationAsACheckpointThatEvaluates
   }
 }
 
-TEST_F(TrainerTest, KeepBestOnRefusesAnUnknownSetAStaleFolderAndAForeignSelection) {
+TEST_F(TrainerTest, KeepBestOnRefusesUnknownSetsChangedSetsAndForeignBestFolders) {
   auto options = TinyOptions(models::ModelKind::kFunctionEncoder);
   options.steps = 10;
   options.eval_every = 5;
@@ -273,10 +273,39 @@ TEST_F(TrainerTest, KeepBestOnRefusesAnUnknownSetAStaleFolderAndAForeignSelectio
   WriteFileAtomically(out / "best" / "selection.json", "{\"set\": \"heldout\", \"st");
   EXPECT_THROW(Train(options, scenes_, eval_, out, false), models::CheckpointError);
   EXPECT_EQ(train::LoadCheckpoint(out / "checkpoint").manifest.step, 10);  // nothing trained meanwhile
-  // best/ without a checkpoint to resume belongs to another training.
-  fs::remove_all(out / "checkpoint");
   WriteFileAtomically(out / "best" / "selection.json", original);
-  EXPECT_THROW(Train(options, scenes_, eval_, out, false), TrainingError);
+  // The set cannot change, appear or disappear on a resume.
+  for (const std::string other : {"", "scene9"}) {
+    auto changed = options;
+    changed.keep_best_on = other;
+    try {
+      Train(changed, scenes_, eval_, out, false);
+      FAIL() << "a resume with keep_best_on '" << other << "' was accepted";
+    } catch (const Error& e) {  // off: this check; another set: the options' check
+      EXPECT_NE(std::string(e.what()).find("keep_best_on"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("heldout"), std::string::npos) << e.what();
+    }
+  }
+  // best/ without a checkpoint: this training killed before its first checkpoint starts again
+  // and rebuilds it...
+  fs::remove_all(out / "checkpoint");
+  const auto again = Train(options, scenes_, eval_, out, false);
+  EXPECT_EQ(again.resumed_from_step, 0);
+  EXPECT_GT(again.best_step, 0);
+  EXPECT_EQ(nlohmann::json::parse(ReadFile(out / "best" / "selection.json")).at("step").get<long>(), again.best_step);
+  // ...but one left by another training (another seed) is refused.
+  auto other = options;
+  other.seed = 2;
+  Train(other, scenes_, eval_, out_ / "other", false);
+  fs::remove_all(out / "checkpoint");
+  fs::remove_all(out / "best");
+  fs::copy(out_ / "other" / "best", out / "best");
+  try {
+    Train(options, scenes_, eval_, out, false);
+    FAIL() << "a best/ of another training was accepted";
+  } catch (const TrainingError& e) {
+    EXPECT_NE(std::string(e.what()).find("is left from another training"), std::string::npos) << e.what();
+  }
   // The option is in the recorded configuration only when set.
   nlohmann::json j = options;
   EXPECT_EQ(j.at("keep_best_on"), "heldout");
