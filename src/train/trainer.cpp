@@ -364,21 +364,25 @@ void CheckSameTraining(const nlohmann::json& recorded, const nlohmann::json& req
   std::string differences;
   for (const auto& [key, value] : requested.items()) {
     // The engine may change: both train the same model from the same checkpoint.
-    if (key == "steps" || key == "num_threads" || key == "loss" || key == "engine" || !recorded.contains(key) ||
-        recorded[key] == value) {
+    if (key == "steps" || key == "num_threads" || key == "loss" || key == "keep_best_on" || key == "engine" ||
+        !recorded.contains(key) || recorded[key] == value) {
       continue;
     }
     if (!differences.empty()) differences += "; ";
     differences += key + ": checkpoint " + recorded[key].dump() + ", now " + value.dump();
   }
-  // "loss" is written only when not the one-step default: absent on either side means the default.
-  const nlohmann::json one_step;  // null
-  const auto recorded_loss = recorded.contains("loss") ? recorded["loss"] : one_step;
-  const auto requested_loss = requested.contains("loss") ? requested["loss"] : one_step;
-  if (recorded_loss != requested_loss) {
+  // Written only when not the default (to_json), so absent on either side means the default:
+  // "loss" the one-step loss; "keep_best_on" off (a best model is chosen over all of a run's
+  // evaluations, so the selection may not appear, change or disappear on a resume).
+  for (const auto& [key, default_name] : {std::pair<const char*, const char*>{"loss", "one-step (default)"},
+                                          std::pair<const char*, const char*>{"keep_best_on", "off"}}) {
+    const nlohmann::json absent;  // null
+    const auto was = recorded.contains(key) ? recorded[key] : absent;
+    const auto now = requested.contains(key) ? requested[key] : absent;
+    if (was == now) continue;
+    auto text = [&](const nlohmann::json& v) { return v.is_null() ? std::string(default_name) : v.dump(); };
     if (!differences.empty()) differences += "; ";
-    differences += "loss: checkpoint " + (recorded_loss.is_null() ? std::string("one-step (default)") : recorded_loss.dump()) +
-                   ", now " + (requested_loss.is_null() ? std::string("one-step (default)") : requested_loss.dump());
+    differences += std::string(key) + ": checkpoint " + text(was) + ", now " + text(now);
   }
   if (!differences.empty()) {
     throw models::CheckpointError(dir.string() + ": was trained with other options (" + differences +
@@ -516,18 +520,12 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
   const fs::path best_dir = out_dir / "best";
   double best_mse = std::numeric_limits<double>::infinity();
   long best_step = 0;
-  if (resumed) {
-    // CheckSameTraining skips keys that one side lacks; a best model must be chosen over every
-    // evaluation of the run, so the set may not change, appear or disappear on a resume.
-    const std::string recorded =
-        resumed->training.is_object() ? resumed->training.value("keep_best_on", std::string()) : std::string();
-    if (recorded != options.keep_best_on) {
-      auto name = [](const std::string& set) { return set.empty() ? std::string("off") : "'" + set + "'"; };
-      throw TrainingError(checkpoint_dir.string() + ": was trained with keep_best_on " + name(recorded) + ", now " +
-                          name(options.keep_best_on) + "; the best model is chosen over all of a run's evaluations: "
-                          "resume with the same --keep-best-on or train into another --out");
-    }
-  }
+  auto report_best = [&](TrainSummary& summary) {
+    if (best_set < 0) return;
+    summary.best_dir = best_dir.string();
+    summary.best_step = best_step;
+    summary.best_mse = best_step > 0 ? best_mse : 0.0;
+  };
   if (!options.keep_best_on.empty()) {
     std::string names;
     for (std::size_t i = 0; i < eval_sets.size(); ++i) {
@@ -611,11 +609,7 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
       if (mse != resumed->metrics.end() && mse->is_number()) summary.final_mse.emplace_back(set.name, mse->get<double>());
     }
     summary.checkpoint_dir = checkpoint_dir.string();
-    if (best_set >= 0) {
-      summary.best_dir = best_dir.string();
-      summary.best_step = best_step;
-      summary.best_mse = best_step > 0 ? best_mse : 0.0;
-    }
+    report_best(summary);
     // A checkpoint trained before runtime models existed gets one, with no training step.
     WriteTrainingRuntimeModel(checkpoint_dir, LoadCheckpoint(checkpoint_dir).bases, resumed->step, scenes,
                               /*only_if_stale=*/true);
@@ -685,15 +679,18 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
   // The optimizer state first, then the weights and the manifest (the commit point),
   // then the files the new manifest no longer names; every file atomically, so a
   // failure (disk full) anywhere leaves the previous checkpoint complete.
-  auto save = [&](long step, const std::vector<double>& last_mse, double last_loss) {
-    if (native) CopyToTorch(*native, network, *optimizer);
+  // The manifest of the weights at `step` with their evaluation (checkpoint/ and best/).
+  auto manifest_at = [&](long step, const std::vector<double>& mse) {
     models::CheckpointManifest manifest;
     manifest.step = step;
     manifest.training = options_json;
     manifest.data_fingerprint = fingerprint;
-    for (std::size_t i = 0; i < eval_sets.size() && i < last_mse.size(); ++i) {
-      manifest.metrics["mse_" + eval_sets[i].name] = last_mse[i];
-    }
+    for (std::size_t i = 0; i < eval_sets.size() && i < mse.size(); ++i) manifest.metrics["mse_" + eval_sets[i].name] = mse[i];
+    return manifest;
+  };
+  auto save = [&](long step, const std::vector<double>& last_mse, double last_loss) {
+    if (native) CopyToTorch(*native, network, *optimizer);
+    models::CheckpointManifest manifest = manifest_at(step, last_mse);
     const std::string optimizer_file = "optimizer-" + std::to_string(step) + ".pt";
     // Serialised in memory: LibTorch's own file writer ends in std::terminate on a full disk.
     std::ostringstream optimizer_bytes;
@@ -718,12 +715,7 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
   // the selection last, so that a crash leaves it naming an older best, never a missing one.
   auto save_best = [&](long step, const std::vector<double>& mse) {
     if (native) CopyToTorch(*native, network, *optimizer);
-    models::CheckpointManifest manifest;
-    manifest.step = step;
-    manifest.training = options_json;
-    manifest.data_fingerprint = fingerprint;
-    for (std::size_t i = 0; i < eval_sets.size() && i < mse.size(); ++i) manifest.metrics["mse_" + eval_sets[i].name] = mse[i];
-    models::torch_impl::SaveCheckpoint(best_dir, network, manifest);
+    models::torch_impl::SaveCheckpoint(best_dir, network, manifest_at(step, mse));
     WriteTrainingRuntimeModel(best_dir, models::torch_impl::Export(network), step, scenes);
     const nlohmann::json selection = {
         {"set", options.keep_best_on},
@@ -933,11 +925,7 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
     summary.final_mse.emplace_back(eval_sets[i].name, last_mse[i]);
   }
   summary.checkpoint_dir = checkpoint_dir.string();
-  if (best_set >= 0) {
-    summary.best_dir = best_dir.string();
-    summary.best_step = best_step;
-    summary.best_mse = best_step > 0 ? best_mse : 0.0;
-  }
+  report_best(summary);
   if (g_interrupted) throw Error("training interrupted at step " + std::to_string(step) + "; checkpoint saved in " +
                                  checkpoint_dir.string() + " — rerun the same command to resume");
   return summary;

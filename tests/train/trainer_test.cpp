@@ -281,7 +281,7 @@ TEST_F(TrainerTest, KeepBestOnRefusesUnknownSetsChangedSetsAndForeignBestFolders
     try {
       Train(changed, scenes_, eval_, out, false);
       FAIL() << "a resume with keep_best_on '" << other << "' was accepted";
-    } catch (const Error& e) {  // off: this check; another set: the options' check
+    } catch (const Error& e) {  // the options' check: keep_best_on counts as off where it is absent
       EXPECT_NE(std::string(e.what()).find("keep_best_on"), std::string::npos) << e.what();
       EXPECT_NE(std::string(e.what()).find("heldout"), std::string::npos) << e.what();
     }
