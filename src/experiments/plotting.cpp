@@ -72,29 +72,59 @@ std::string MetricsRole(const std::string& scene, const TrainingProvenance* prov
   return role == "in_distribution" ? "heldout" : role;
 }
 
-Metrics ReadRunMetrics(const fs::path& run_dir) {
-  const fs::path path = run_dir / "metrics.csv";
+// The evaluation columns of a run's metrics.csv ("mse_<scene>"), each with its role for this
+// run; no columns and no steps for an empty file. Throws InputError for a row with the
+// wrong number of fields.
+struct RunColumns {
+  fs::path path;
+  bool has_header = false;
+  std::vector<long> steps;
+  std::vector<std::string> scenes, roles;  // per column
+  std::vector<std::vector<double>> mse;    // [column][row]
+};
+
+RunColumns ReadRunColumns(const fs::path& run_dir) {
+  RunColumns run;
+  run.path = run_dir / "metrics.csv";
   TrainingProvenance provenance;
   const bool has_provenance = ReadTrainingProvenance(run_dir, &provenance);
-  const train::MetricsCsv csv = train::ReadMetricsCsv(path);
-  if (csv.columns.empty()) throw InputError(path.string(), 1, "", "empty metrics file");
-  Metrics metrics;
+  const train::MetricsCsv csv = train::ReadMetricsCsv(run.path);
+  run.has_header = !csv.columns.empty();
+  for (std::size_t c = 3; c < csv.columns.size(); ++c) {
+    run.scenes.push_back(csv.columns[c].substr(4));
+    run.roles.push_back(MetricsRole(run.scenes.back(), has_provenance ? &provenance : nullptr));
+  }
+  run.mse.resize(run.scenes.size());
   for (std::size_t r = 0; r < csv.rows.size(); ++r) {
     const auto& values = csv.rows[r];
     if (values.size() != csv.columns.size()) {
-      throw InputError(path.string(), csv.line_numbers[r], "", "wrong number of fields");
+      throw InputError(run.path.string(), csv.line_numbers[r], "", "wrong number of fields");
     }
-    metrics.steps.push_back(static_cast<long>(values[0]));
+    run.steps.push_back(static_cast<long>(values[0]));
+    for (std::size_t c = 0; c < run.scenes.size(); ++c) run.mse[c].push_back(values[c + 3]);
+  }
+  return run;
+}
+
+// Per role, the mean over its scenes at every step.
+std::map<std::string, std::vector<double>> RoleMeans(const RunColumns& run) {
+  std::map<std::string, std::vector<double>> means;
+  for (std::size_t r = 0; r < run.steps.size(); ++r) {
     std::map<std::string, std::pair<double, int>> sums;
-    for (std::size_t c = 3; c < csv.columns.size(); ++c) {
-      const std::string scene = csv.columns[c].substr(4);  // "mse_<scene>"
-      auto& [sum, count] = sums[MetricsRole(scene, has_provenance ? &provenance : nullptr)];
-      sum += values[c];
+    for (std::size_t c = 0; c < run.scenes.size(); ++c) {
+      auto& [sum, count] = sums[run.roles[c]];
+      sum += run.mse[c][r];
       ++count;
     }
-    for (const auto& [role, sc] : sums) metrics.role_mse[role].push_back(sc.first / sc.second);
+    for (const auto& [role, sc] : sums) means[role].push_back(sc.first / sc.second);
   }
-  return metrics;
+  return means;
+}
+
+Metrics ReadRunMetrics(const fs::path& run_dir) {
+  const RunColumns run = ReadRunColumns(run_dir);
+  if (!run.has_header) throw InputError(run.path.string(), 1, "", "empty metrics file");
+  return {run.steps, RoleMeans(run)};
 }
 
 }  // namespace
@@ -117,36 +147,18 @@ std::string FormatHeldOutDuringTraining(const std::vector<fs::path>& run_dirs) {
                       steps.back(), last / values[best]);
   };
   for (const auto& dir : run_dirs) {
-    const fs::path path = dir / "metrics.csv";
-    TrainingProvenance provenance;
-    const bool has_provenance = ReadTrainingProvenance(dir, &provenance);
-    const train::MetricsCsv csv = train::ReadMetricsCsv(path);
-    if (csv.columns.empty() || csv.rows.empty()) continue;
-    std::vector<long> steps;
-    std::vector<std::vector<double>> columns(csv.columns.size());
-    for (std::size_t r = 0; r < csv.rows.size(); ++r) {
-      if (csv.rows[r].size() != csv.columns.size()) {
-        throw InputError(path.string(), csv.line_numbers[r], "", "wrong number of fields");
-      }
-      steps.push_back(static_cast<long>(csv.rows[r][0]));
-      for (std::size_t c = 0; c < csv.columns.size(); ++c) columns[c].push_back(csv.rows[r][c]);
-    }
-    std::vector<double> trained(steps.size(), 0.0);
-    int trained_count = 0;
+    const RunColumns columns = ReadRunColumns(dir);
+    if (columns.steps.empty()) continue;
     const std::string run = dir.filename().string();
-    for (std::size_t c = 3; c < csv.columns.size(); ++c) {
-      const std::string scene = csv.columns[c].substr(4);  // "mse_<scene>"
-      const std::string role = MetricsRole(scene, has_provenance ? &provenance : nullptr);
-      if (role == "in_distribution") {
-        for (std::size_t r = 0; r < steps.size(); ++r) trained[r] += columns[c][r];
-        ++trained_count;
-      } else {
-        row(run, scene + " (" + role + ")", steps, columns[c]);
+    for (std::size_t c = 0; c < columns.scenes.size(); ++c) {
+      if (columns.roles[c] != "in_distribution") {
+        row(run, columns.scenes[c] + " (" + columns.roles[c] + ")", columns.steps, columns.mse[c]);
       }
     }
-    if (trained_count > 0) {
-      for (double& v : trained) v /= trained_count;
-      row(run, "training scenes (mean of " + std::to_string(trained_count) + ")", steps, trained);
+    const auto trained = std::count(columns.roles.begin(), columns.roles.end(), "in_distribution");
+    if (trained > 0) {
+      row(run, "training scenes (mean of " + std::to_string(trained) + ")", columns.steps,
+          RoleMeans(columns).at("in_distribution"));
     }
   }
   return md.str();
