@@ -55,6 +55,27 @@ TERRAFE_AVX512_INT8_KERNEL __attribute__((always_inline)) inline __m512 InputLay
   return _mm512_maskz_max_ps(static_cast<__mmask16>(0xffff), _mm512_setzero_ps(), _mm512_add_ps(a0, a1));
 }
 
+// The registers of one block of 16 outputs from output o: the lane mask (short for the last
+// block of a width that is not a multiple of 16), the bias and the 8 weight columns, which
+// stay in registers while the rows stream through (both input-layer kernels).
+struct InputLayerBlock {
+  __mmask16 mask;
+  __m512 bias;
+  __m512 w[kIn];
+};
+TERRAFE_AVX512_INT8_KERNEL __attribute__((always_inline)) inline InputLayerBlock LoadInputLayerBlock(const float* wt,
+                                                                                                    const float* b,
+                                                                                                    int width, int o) {
+  InputLayerBlock block;
+  const int left = width - o;
+  block.mask = static_cast<__mmask16>(left >= 16 ? 0xffffu : (1u << left) - 1u);
+  block.bias = _mm512_maskz_loadu_ps(block.mask, b + o);
+  for (int c = 0; c < kIn; ++c) {
+    block.w[c] = _mm512_maskz_loadu_ps(block.mask, wt + static_cast<std::ptrdiff_t>(c) * width + o);
+  }
+  return block;
+}
+
 // The K = 8 input layer, hand-vectorised: out[r] = relu(b + W x[r]) for the stage
 // inputs x [rows][8], written as fp32 or bf16 for the oneDNN layers that follow (fuses
 // the activation and the bf16 conversion; oneDNN's matmul at K = 8 runs far below peak
@@ -67,19 +88,15 @@ TERRAFE_AVX512_KERNEL void InputLayerAvx512(const float* x, int rows,
                                                                                       const float* wt, const float* b,
                                                                                       int width, void* out) {
   for (int o = 0; o < width; o += 16) {
-    const int left = width - o;
-    const auto mask = static_cast<__mmask16>(left >= 16 ? 0xffffu : (1u << left) - 1u);
-    const __m512 bias = _mm512_maskz_loadu_ps(mask, b + o);
-    __m512 w[kIn];
-    for (int c = 0; c < kIn; ++c) w[c] = _mm512_maskz_loadu_ps(mask, wt + static_cast<std::ptrdiff_t>(c) * width + o);
+    const InputLayerBlock block = LoadInputLayerBlock(wt, b, width, o);
     for (int r = 0; r < rows; ++r) {
-      const __m512 h = InputLayerRowRelu(x + static_cast<std::ptrdiff_t>(r) * kIn, w, bias);
+      const __m512 h = InputLayerRowRelu(x + static_cast<std::ptrdiff_t>(r) * kIn, block.w, block.bias);
       const std::ptrdiff_t at = static_cast<std::ptrdiff_t>(r) * width + o;
       if constexpr (kBf16Out) {
         const __m256bh packed = _mm512_cvtneps_pbh(h);
-        _mm256_mask_storeu_epi16(static_cast<std::uint16_t*>(out) + at, mask, reinterpret_cast<const __m256i&>(packed));
+        _mm256_mask_storeu_epi16(static_cast<std::uint16_t*>(out) + at, block.mask, reinterpret_cast<const __m256i&>(packed));
       } else {
-        _mm512_mask_storeu_ps(static_cast<float*>(out) + at, mask, h);
+        _mm512_mask_storeu_ps(static_cast<float*>(out) + at, block.mask, h);
       }
     }
   }
@@ -89,18 +106,14 @@ TERRAFE_AVX512_INT8_KERNEL void InputLayerU8Avx512(const float* x, int rows, con
                                                     float inv_scale, std::uint8_t* out) {
   const __m512 scale = _mm512_set1_ps(inv_scale);
   for (int o = 0; o < width; o += 16) {
-    const int left = width - o;
-    const auto mask = static_cast<__mmask16>(left >= 16 ? 0xffffu : (1u << left) - 1u);
-    const __m512 bias = _mm512_maskz_loadu_ps(mask, b + o);
-    __m512 w[kIn];
-    for (int c = 0; c < kIn; ++c) w[c] = _mm512_maskz_loadu_ps(mask, wt + static_cast<std::ptrdiff_t>(c) * width + o);
+    const InputLayerBlock block = LoadInputLayerBlock(wt, b, width, o);
     for (int r = 0; r < rows; ++r) {
       const __mmask16 all = 0xffffu;
-      const __m512 h = _mm512_mul_ps(InputLayerRowRelu(x + static_cast<std::ptrdiff_t>(r) * kIn, w, bias), scale);
+      const __m512 h = _mm512_mul_ps(InputLayerRowRelu(x + static_cast<std::ptrdiff_t>(r) * kIn, block.w, block.bias), scale);
       // Round to nearest even (the default MXCSR mode), then unsigned saturation: a
       // value ≥ 2^31 or NaN converts to 0x80000000, which saturates to 255.
       const __m128i q = _mm512_maskz_cvtusepi32_epi8(all, _mm512_maskz_cvtps_epi32(all, h));
-      _mm_mask_storeu_epi8(out + static_cast<std::ptrdiff_t>(r) * width + o, mask, q);
+      _mm_mask_storeu_epi8(out + static_cast<std::ptrdiff_t>(r) * width + o, block.mask, q);
     }
   }
 }
