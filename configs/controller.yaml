@@ -55,6 +55,7 @@ critics:                   # by name, merged into the default list; weight >= 0,
 
 adaptation:                # function encoders: online coefficients from odometry
   enabled: true            # false: plan with the prior α throughout
+  max_gap_periods: 1.5     # transitions longer than this many model_dt_s (odometry gaps, pauses) are not learned from
   method: rls              # rls (forgetting) | window (sliding-window least squares)
   ridge_lambda: 0.001      # λ of (G + λI) α = F, raw units
   window_size: 50          # window: transitions (5 s at 10 Hz)

@@ -55,6 +55,8 @@ bool ControllerConfig::IsValid(std::string* error) const {
                     " (the engine's workspaces hold max_samples rollouts; 0 sizes them for num_samples)");
   check.Require(recovery.IsValid(&sub), "recovery", sub, "must be valid");
   check.Require(adaptation.IsValid(&sub), "adaptation", sub, "must be valid");
+  check.Require(std::isfinite(adapt_max_gap_periods) && adapt_max_gap_periods >= 1.0, "adapt_max_gap_periods",
+                adapt_max_gap_periods, "must be >= 1 (control periods; a one-period transition must be learned from)");
   check.Require(uncertainty.IsValid(&sub), "uncertainty", sub, "must be valid");
   try {
     (void)CriticSet::FromJson(critics);
@@ -92,6 +94,7 @@ nlohmann::json ToJson(const ControllerConfig& c) {
             {"rate_limit_mps2", c.recovery.rate_limit_mps2}}},
           {"uncertainty", c.uncertainty},
           {"adapt_online", c.adapt_online},
+          {"adapt_max_gap_periods", c.adapt_max_gap_periods},
           {"adaptation",
            {{"method", adapt::ToString(a.method)},
             {"ridge_lambda", a.ridge_lambda},
@@ -305,7 +308,22 @@ const ControllerStepInfo& AdaptiveController::Step(const OdometrySample& odometr
   if ((adapter_ != nullptr || estimator_ != nullptr) && previous_state_.has_value() && odometry.contact_side == 0) {
     double dt = time_s - previous_time_;
     if (std::abs(dt - config_.mppi.dt_s) <= kPeriodTolerance) dt = config_.mppi.dt_s;
-    if (dt > 0.0 && std::isfinite(dt)) {
+    const double max_dt = config_.adapt_max_gap_periods * config_.mppi.dt_s;
+    if (!(dt > 0.0) || !std::isfinite(dt)) {
+      char reason[160];
+      std::snprintf(reason, sizeof(reason), "transition skipped: time stamp %.9g s is not after the previous one, %.9g s",
+                    time_s, previous_time_);
+      adaptation_error_ = reason;
+      info_.adaptation_error = adaptation_error_;
+    } else if (dt > max_dt + kPeriodTolerance) {
+      char reason[224];
+      std::snprintf(reason, sizeof(reason),
+                    "transition skipped: odometry gap of %.6g s > adapt_max_gap_periods %.6g x %.6g s (the command "
+                    "in force over it is unknown)",
+                    dt, config_.adapt_max_gap_periods, config_.mppi.dt_s);
+      adaptation_error_ = reason;
+      info_.adaptation_error = adaptation_error_;
+    } else {
       try {
         data::Transition t;
         t.time = previous_time_;

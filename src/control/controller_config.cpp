@@ -225,6 +225,7 @@ ControllerConfig ParseControllerConfig(const std::string& yaml, const std::strin
     Section s(node, "adaptation", source);
     adapt::AdaptationOptions& a = c.adaptation;
     s.Read("enabled", &c.adapt_online);
+    s.Read("max_gap_periods", &c.adapt_max_gap_periods);
     ReadEnum(s, "method", &a.method, adapt::ParseEstimatorMethod, adapt::ToString(a.method), node);
     s.Read("ridge_lambda", &a.ridge_lambda);
     s.Read("window_size", &a.window_size);
@@ -324,6 +325,7 @@ std::string ToYaml(const ControllerConfig& c) {
   const adapt::ChangeDetectorOptions& cd = a.change_detection;
   out << "adaptation:\n"
       << "  enabled: " << Bool(c.adapt_online) << "\n"
+      << "  max_gap_periods: " << Number(c.adapt_max_gap_periods) << "\n"
       << "  method: " << adapt::ToString(a.method) << "\n"
       << "  ridge_lambda: " << Number(a.ridge_lambda) << "\n"
       << "  window_size: " << a.window_size << "\n"

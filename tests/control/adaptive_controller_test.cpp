@@ -2,10 +2,13 @@
 // equivalence with the hand-composed loop it replaced, adaptation, contact and Reset.
 #include "terrafe/control/adaptive_controller.h"
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <memory>
 #include <stdexcept>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -219,6 +222,91 @@ TEST(AdaptiveController, AdaptsTowardsTheTerrainItDrivesOn) {
       << controller.adapter()->summary().BriefReport();
   // The plant is the model itself (no noise): the estimate reaches the truth.
   for (int j = 0; j < 3; ++j) EXPECT_NEAR(controller.coefficients()[static_cast<std::size_t>(j)], truth[j], 1e-3) << j;
+}
+
+// Across a gap in the odometry (a dropped message, a pause, a push by hand) the command
+// that acted is unknown: such a transition, and a time stamp that does not advance, is
+// skipped with its reason and α stays; the next regular transition is learned from again.
+// Let through (adapt_max_gap_periods = 20), the same push drags α off the terrain.
+TEST(AdaptiveController, GapsAndStampsThatDoNotAdvanceAreNotLearnedFrom) {
+  const auto bases = SmallBases(5);
+  const std::vector<double> truth = {1.2, -0.3, 0.4};
+  const auto drive = [&](double max_gap_periods, std::vector<std::string>* reasons) {
+    ControllerConfig config = SmallConfig();
+    config.mppi.noise_std = {1.0, 1.0};
+    config.adaptation.ridge_lambda = 1e-9;
+    config.adaptation.forgetting = 1.0;
+    config.adapt_max_gap_periods = max_gap_periods;
+    AdaptiveController controller(bases, config);
+    PlanningScene scene;
+    scene.waypoints = {{20.0, 5.0, 1.0}};
+    controller.SetScene(scene);
+    StateArray x{0, 0, 0, 0, 0, 0};
+    double t = 0.0;
+    // One sample at time `t`, then the plant moves over `dt` under its command.
+    const auto sample = [&](double dt) {
+      const ControllerStepInfo& info = controller.Step({x, 0}, t);
+      reasons->push_back(std::string(info.adaptation_error));
+      const bool adapted = info.adapted;
+      x = PlantStep(*bases, truth, x, info.command, dt);
+      t += dt;
+      return adapted;
+    };
+    for (int i = 0; i < 60; ++i) EXPECT_EQ(sample(0.1), i > 0) << i;
+    EXPECT_TRUE(sample(0.15));
+    EXPECT_TRUE(sample(1.0)) << "1.5 periods is still one transition (the default's edge): " << reasons->back();
+    const std::vector<double> before(controller.coefficients().begin(), controller.coefficients().end());
+    // That 1 s was a pause, and someone pushed the robot: 3 m forward, the heading turned by 1 rad.
+    x[kPx] += 3.0;
+    x[kPsi] += 1.0;
+    const ControllerStepInfo& gap = controller.Step({x, 0}, t);
+    reasons->push_back(std::string(gap.adaptation_error));
+    const bool gap_adapted = gap.adapted;
+    const std::vector<double> after(controller.coefficients().begin(), controller.coefficients().end());
+    // The same time stamp again, then a NaN one: nothing to learn from either.
+    const ControllerStepInfo& same = controller.Step({x, 0}, t);
+    EXPECT_FALSE(same.adapted);
+    EXPECT_NE(std::string(same.adaptation_error).find("transition skipped: time stamp"), std::string::npos)
+        << same.adaptation_error;
+    EXPECT_FALSE(controller.Step({x, 0}, std::nan("")).adapted);
+    EXPECT_EQ(std::vector<double>(controller.coefficients().begin(), controller.coefficients().end()), after);
+    // Regular transitions again (the first one's gap is from the NaN stamp).
+    EXPECT_FALSE(sample(0.1));
+    for (int i = 0; i < 3; ++i) EXPECT_TRUE(sample(0.1)) << i;
+    return std::make_tuple(before, after, gap_adapted);
+  };
+
+  std::vector<std::string> reasons;
+  const auto [before, after, gap_adapted] = drive(1.5, &reasons);
+  EXPECT_FALSE(gap_adapted);
+  EXPECT_EQ(after, before);  // bit for bit: the gap did not touch α
+  const std::string& gap_reason = reasons[reasons.size() - 5];
+  EXPECT_NE(gap_reason.find("transition skipped: odometry gap of 1 s > adapt_max_gap_periods 1.5 x 0.1 s"),
+            std::string::npos)
+      << gap_reason;
+  for (int j = 0; j < 3; ++j) EXPECT_NEAR(after[static_cast<std::size_t>(j)], truth[j], 1e-3) << j;
+
+  std::vector<std::string> lenient_reasons;
+  const auto [lenient_before, lenient_after, lenient_adapted] = drive(20.0, &lenient_reasons);
+  EXPECT_TRUE(lenient_adapted);
+  EXPECT_EQ(lenient_before, before);  // the same drive up to the gap
+  double moved = 0.0;
+  for (int j = 0; j < 3; ++j) moved = std::max(moved, std::abs(lenient_after[static_cast<std::size_t>(j)] - truth[j]));
+  EXPECT_GT(moved, 0.5) << "a push learned from must move α off the terrain";
+}
+
+TEST(ControllerConfigCheck, AdaptMaxGapPeriodsBelowOneOrNotFiniteIsRefusedNamingTheField) {
+  for (double bad : {0.99, 0.0, -1.0, std::nan(""), std::numeric_limits<double>::infinity()}) {
+    ControllerConfig config = SmallConfig();
+    config.adapt_max_gap_periods = bad;
+    std::string error;
+    EXPECT_FALSE(config.IsValid(&error)) << bad;
+    EXPECT_NE(error.find("adapt_max_gap_periods"), std::string::npos) << error;
+  }
+  ControllerConfig config = SmallConfig();
+  config.adapt_max_gap_periods = 1.0;
+  std::string error;
+  EXPECT_TRUE(config.IsValid(&error)) << error;
 }
 
 // Any OnlineEstimator can replace the built-in one: here the Kalman filter of issue 14,

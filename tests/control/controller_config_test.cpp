@@ -40,6 +40,7 @@ rollout:
   precision: bf16
 adaptation:
   method: window
+  max_gap_periods: 3
   change_detection: {enabled: true, threshold: 9}
 recovery:
   enabled: false
@@ -53,6 +54,7 @@ recovery:
   EXPECT_EQ(c.mppi.noise_std[1], ControllerConfig{}.mppi.noise_std[1]);
   EXPECT_EQ(c.engine.precision, Precision::kBf16);
   EXPECT_EQ(c.adaptation.method, adapt::EstimatorMethod::kSlidingWindow);
+  EXPECT_EQ(c.adapt_max_gap_periods, 3.0);
   EXPECT_TRUE(c.adaptation.change_detection.enabled);
   EXPECT_EQ(c.adaptation.change_detection.threshold, 9.0);
   EXPECT_FALSE(c.recovery.enabled);
@@ -76,6 +78,8 @@ TEST(ControllerConfig, BadValuesNameTheKeyAndTheRule) {
   e = ErrorOf("rollout:\n  precision: fp16\n");
   EXPECT_NE(e.find("rollout.precision"), std::string::npos) << e;
   EXPECT_NE(e.find("fp32, bf16"), std::string::npos) << e;
+  e = ErrorOf("adaptation:\n  max_gap_periods: 0.5\n");
+  EXPECT_NE(e.find("adapt_max_gap_periods"), std::string::npos) << e;
   e = ErrorOf("controller:\n  temperature: -1\n");
   EXPECT_NE(e.find("temperature"), std::string::npos) << e;
   // Cross-object: the engine must hold the batch.
@@ -123,6 +127,7 @@ TEST(ControllerConfig, ToYamlReadsBackToTheSameConfig) {
   c.adaptation.min_eigenvalue = 3.3e-9;
   c.adaptation.low_excitation = adapt::LowExcitationPolicy::kHoldLastGood;
   c.recovery.backoff_time_s = 2.5;
+  c.adapt_max_gap_periods = 2.25;
   c.critics = ParseControllerConfig("critics:\n  smoothness: {weight: 0.7}\n", "<s>").critics;
   const ControllerConfig back = ParseControllerConfig(ToYaml(c), "<yaml>");
   EXPECT_EQ(ToJson(back), ToJson(c)) << ToYaml(c);

@@ -25,6 +25,11 @@
 // the previous one; samples taken while the bumper is pressed are not terrain dynamics and
 // are skipped. dt is the difference of the time stamps; a difference within 1 ns of the
 // control period counts as exactly one period (the rounding of an accumulated clock).
+// Nor does it learn across a gap: a time stamp not after the previous one, or a dt longer
+// than adapt_max_gap_periods control periods (a dropped odometry message, a pause, an
+// e-stop or a teleoperated interlude, when the command that acted is not the one the
+// controller returned), is skipped with the reason in ControllerStepInfo::adaptation_error,
+// as the offline pipeline splits its logs there (data/preprocess.h, max_gap_s).
 //
 // Not thread-safe; one instance per robot. After the first Step() the MPPI part does not
 // allocate; adaptation works on small Eigen objects.
@@ -70,6 +75,9 @@ struct ControllerConfig {
   bool reference_rollout = false;  // learned models through ReferenceNeuralRollout (slow, exact)
   RecoveryOptions recovery;
   bool adapt_online = true;            // function encoders: adapt α from odometry
+  // Longest transition adapted from, in control periods (mppi.dt_s); longer ones are
+  // skipped (see the class comment). 1.5: the offline pipeline's 0.15 s at 10 Hz. >= 1.
+  double adapt_max_gap_periods = 1.5;
   adapt::AdaptationOptions adaptation;  // function encoders only
   // The uncertainty-aware tree clearance (control/uncertainty.h). clearance_sigmas > 0
   // needs a function encoder whose estimator (SetEstimator) keeps a coefficient
@@ -116,7 +124,9 @@ struct ControllerStepInfo {
   bool adapted = false;          // this step's transition updated α
   std::span<const double> coefficients;  // α in force for this step's plan (FE; empty otherwise)
   const adapt::AdaptSummary* adaptation = nullptr;  // FE with adaptation; null otherwise
-  // Why this step's adaptation failed (α kept its last value); empty when it did not.
+  // Why this step's transition was not learned from (α kept its last value): the
+  // estimator refused it ("adaptation failed: ...") or it spans a gap ("transition
+  // skipped: ..."); empty otherwise (also for the first sample and while in contact).
   std::string_view adaptation_error;
   ControllerTimings timings;
 
