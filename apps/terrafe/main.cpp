@@ -27,6 +27,9 @@ void ThrowUsageError(const std::string& message) { throw CLI::ValidationError(me
 }  // namespace terrafe::cli
 
 int main(int argc, char** argv) {
+  // Line-buffered stdout also into a file or pipe: a job's log (reproduce/sweep --job,
+  // Slurm) shows each line when it happens, not a buffer's worth hours later.
+  std::setvbuf(stdout, nullptr, _IOLBF, BUFSIZ);
   std::string& line = terrafe::cli::StoredCommandLine();
   line = "terrafe";
   for (int i = 1; i < argc; ++i) line += " " + terrafe::experiments::ShellQuote(argv[i]);

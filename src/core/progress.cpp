@@ -23,9 +23,31 @@ std::string FormatDuration(double seconds) {
   return buffer;
 }
 
-ProgressBar::ProgressBar(std::string label, std::int64_t total)
+std::string FormatProgress(const std::string& label, std::int64_t done, std::int64_t total, std::int64_t initial,
+                           double elapsed_s) {
+  total = std::max<std::int64_t>(total, 1);
+  done = std::clamp<std::int64_t>(done, 0, total);
+  const double fraction = static_cast<double>(done) / static_cast<double>(total);
+  const std::int64_t this_run = done - std::clamp<std::int64_t>(initial, 0, done);
+  const double rate = elapsed_s > 0 ? static_cast<double>(this_run) / elapsed_s : 0.0;
+  const double eta = rate > 0 ? static_cast<double>(total - done) / rate : NAN;
+  constexpr int kWidth = 28;
+  std::string bar(static_cast<std::size_t>(fraction * kWidth), '#');
+  bar.resize(kWidth, '.');
+  char buffer[160];
+  std::snprintf(buffer, sizeof buffer, " [%s] %3.0f%% %lld/%lld  %s elapsed, ETA %s", bar.c_str(), 100.0 * fraction,
+                static_cast<long long>(done), static_cast<long long>(total), FormatDuration(elapsed_s).c_str(),
+                done == total ? "0s" : FormatDuration(eta).c_str());
+  std::string line = label + buffer;
+  if (initial > 0) line += " (resumed at " + std::to_string(initial) + ")";
+  return line;
+}
+
+ProgressBar::ProgressBar(std::string label, std::int64_t total, std::int64_t initial)
     : label_(std::move(label)),
       total_(std::max<std::int64_t>(total, 1)),
+      initial_(std::clamp<std::int64_t>(initial, 0, total_)),
+      done_(initial_),
       enabled_(std::getenv("TERRAFE_NO_PROGRESS") == nullptr),
       interactive_(::isatty(STDERR_FILENO) != 0),
       start_(std::chrono::steady_clock::now()),
@@ -61,16 +83,8 @@ void ProgressBar::Draw(bool force) {
   last_draw_ = now;
   last_decile_ = decile;
   const double elapsed = std::chrono::duration<double>(now - start_).count();
-  const double rate = elapsed > 0 ? static_cast<double>(done_) / elapsed : 0.0;
-  const double eta = rate > 0 ? static_cast<double>(total_ - done_) / rate : NAN;
-  constexpr int kWidth = 28;
-  const int filled = static_cast<int>(fraction * kWidth);
-  std::string bar(static_cast<std::size_t>(filled), '#');
-  bar.resize(kWidth, '.');
-  std::fprintf(stderr, "%s%s [%s] %3.0f%% %lld/%lld  %s elapsed, ETA %s%s", interactive_ ? "\r" : "",
-               label_.c_str(), bar.c_str(), 100.0 * fraction, static_cast<long long>(done_),
-               static_cast<long long>(total_), FormatDuration(elapsed).c_str(),
-               done_ == total_ ? "0s" : FormatDuration(eta).c_str(), interactive_ ? "   " : "\n");
+  const std::string line = FormatProgress(label_, done_, total_, initial_, elapsed);
+  std::fprintf(stderr, "%s%s%s", interactive_ ? "\r" : "", line.c_str(), interactive_ ? "   " : "\n");
   std::fflush(stderr);
 }
 

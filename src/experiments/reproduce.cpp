@@ -1454,7 +1454,9 @@ void RunReproduceJob(const fs::path& out, const std::string& id, int threads) {
     throw InputError(request_path.string(), 0, "", std::string("not a reproduce request (") + e.what() + ")");
   }
   request.out = out;
-  request.show_progress = false;
+  // A job's output is its log file (jobs/<id>/log.txt, Slurm's output): the bars print a
+  // line at every 10 % there, so a long training shows where it is and its ETA.
+  request.show_progress = true;
   ReproducePipeline pipeline(request, threads);
   const PipelineJob& job = pipeline.Job(id);
   RunAsGraphJob(out, id, ConfigHash(job.config), [&] { pipeline.RunJob(job); });

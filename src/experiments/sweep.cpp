@@ -124,8 +124,10 @@ void WriteSummary(const std::vector<SweepRun>& runs, const fs::path& out) {
   std::vector<json> results;
   for (const auto& r : runs) {
     const auto record = ReadStageRecord(out, r.id);
-    results.push_back(record ? record->results : json());
-    for (const auto& [name, value] : results.back().value("final_mse", json::object()).items()) sets.insert(name);
+    results.push_back(record && record->results.is_object() ? record->results : json::object());
+    // A named json: items() of the temporary that value() returns would dangle in the loop.
+    const json mse = results.back().value("final_mse", json::object());
+    for (const auto& [name, value] : mse.items()) sets.insert(name);
   }
   std::ostringstream csv;
   csv << "variant,overrides,model,seed,steps,final_train_loss";
@@ -310,7 +312,7 @@ void RunSweepJob(const fs::path& out_dir, const std::string& id, int threads) {
       request.train_scenes = config.train_scenes;
       request.run_paths = config.data;
       request.out = run.dir;
-      request.show_progress = false;
+      request.show_progress = true;  // into the job's log: a line at every 10 %
       const auto summary = TrainOnRuns(request, loaded.sets);
       std::cout << summary.BriefReport() << "\n";
       json mse = json::object();

@@ -733,7 +733,7 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
   auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(); };
   std::unique_ptr<ProgressBar> progress;
   if (run.show_progress) {
-    progress = std::make_unique<ProgressBar>("train " + models::ModelName(options.model), options.steps);
+    progress = std::make_unique<ProgressBar>("train " + models::ModelName(options.model), options.steps, start_step);
     progress->Update(start_step);
   }
   double loss_value = 0.0, loss_sum = 0.0;

@@ -3,6 +3,7 @@
 // everywhere, and the options that used to be ignored silently.
 #include <gtest/gtest.h>
 
+#include <cstdlib>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -315,6 +316,37 @@ TEST(CliTrain, KeepBestOnAValidationTerrainWritesBestAndUnknownSetsAreRefused) {
   const auto meta = Terrafe({"train", "--model", "alpaca", "--data", (dir / "runs").string(), "--out",
                              (dir / "a").string(), "--keep-best-on", "scene3"});
   EXPECT_EQ(meta.exit_code, 2) << meta.output;
+  fs::remove_all(dir);
+}
+
+// A sweep end to end through the local executor. Its jobs (and reproduce's) write their
+// training's progress into their log files, a line at every 10 % with its ETA, so `tail -f
+// jobs/<id>/log.txt` shows where a long job is (it was silent, its stdout came only at the
+// end); and the summary job writes sweep.csv (it crashed on a dangling json before).
+TEST(CliSweep, RunsEndToEndWithProgressInTheJobLogsAndASummaryCsv) {
+  const fs::path dir = FreshDir("cli-sweep-progress");
+  const auto collect = Terrafe({"collect", "-q", "--scene", "scene0", "scene2", "--minutes", "0.5", "--out",
+                                (dir / "runs").string()});
+  ASSERT_EQ(collect.exit_code, 0) << collect.output;
+  // CI silences the bars (.ci/run sets TERRAFE_NO_PROGRESS); this test is about them.
+  const char* silenced = std::getenv("TERRAFE_NO_PROGRESS");
+  const std::string silenced_value = silenced == nullptr ? "" : silenced;
+  ::unsetenv("TERRAFE_NO_PROGRESS");
+  const fs::path config = dir / "sweep.yaml";
+  WriteFileAtomically(config, "data: [" + (dir / "runs").string() +
+                                  "]\ntrain_scenes: [scene0]\npreset: smoke\nmodels: [fe]\nseeds: [0]\n"
+                                  "grid:\n  steps: [20]\n");
+  const auto sweep = Terrafe({"sweep", config.string(), "--out", (dir / "sweep").string(), "--threads", "1"});
+  if (silenced != nullptr) ::setenv("TERRAFE_NO_PROGRESS", silenced_value.c_str(), 1);
+  ASSERT_EQ(sweep.exit_code, 0) << sweep.output;
+  const std::string log = ReadFile(dir / "sweep" / "jobs" / "train-v00-fe-seed0" / "log.txt");
+  EXPECT_NE(log.find("train fe [############################] 100% 20/20"), std::string::npos) << log;
+  EXPECT_NE(log.find("train fe [##############..............]  50% 10/20"), std::string::npos) << log;
+  EXPECT_EQ(log.find('\r'), std::string::npos) << "a log file gets lines, not a redrawn bar";
+  // The summary job (it crashed on a dangling json before) tabulates the run.
+  const std::string csv = ReadFile(dir / "sweep" / "sweep.csv");
+  EXPECT_EQ(csv.substr(0, csv.find('\n')), "variant,overrides,model,seed,steps,final_train_loss,mse_scene0,mse_scene2");
+  EXPECT_NE(csv.find("\nv00,\"{\"\"steps\"\":20}\",fe,0,20,"), std::string::npos) << csv;
   fs::remove_all(dir);
 }
 

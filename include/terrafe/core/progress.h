@@ -1,7 +1,9 @@
 #pragma once
 // A progress bar with rate and ETA for long work, written to stderr.
-// On a terminal it redraws one line; otherwise (CI, pipes) it prints a line at
-// every 10 % so logs stay short. Silent when TERRAFE_NO_PROGRESS is set.
+// On a terminal it redraws one line; otherwise (CI, pipes, a job's log file) it prints a
+// line at every 10 % so logs stay short. Silent when TERRAFE_NO_PROGRESS is set.
+// Resumed work (a training from its checkpoint) starts at `initial`: the rate and the ETA
+// count only what this run did, not the units done before it.
 
 #include <chrono>
 #include <cstdint>
@@ -11,7 +13,7 @@ namespace terrafe {
 
 class ProgressBar {
  public:
-  ProgressBar(std::string label, std::int64_t total);
+  ProgressBar(std::string label, std::int64_t total, std::int64_t initial = 0);
   ~ProgressBar();
   ProgressBar(const ProgressBar&) = delete;
   ProgressBar& operator=(const ProgressBar&) = delete;
@@ -27,7 +29,8 @@ class ProgressBar {
 
   std::string label_;
   std::int64_t total_;
-  std::int64_t done_ = 0;
+  std::int64_t initial_;
+  std::int64_t done_;
   bool enabled_;
   bool interactive_;
   bool finished_ = false;
@@ -38,5 +41,11 @@ class ProgressBar {
 
 // "1h02m", "3m05s", "12.3s".
 std::string FormatDuration(double seconds);
+
+// One progress line without its "\r" or "\n": label, bar, percent, done/total, elapsed,
+// ETA = (total − done) / rate with rate = (done − initial) / elapsed_s, and
+// "(resumed at <initial>)" when initial > 0. ETA "?" before this run has done a unit.
+std::string FormatProgress(const std::string& label, std::int64_t done, std::int64_t total, std::int64_t initial,
+                           double elapsed_s);
 
 }  // namespace terrafe
