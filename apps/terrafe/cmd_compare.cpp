@@ -1,4 +1,9 @@
+#include <iostream>
 #include <memory>
+#include <string>
+#include <vector>
+
+#include <fmt/format.h>
 
 #include "commands.h"
 #include "terrafe/core/error.h"
@@ -49,7 +54,7 @@ void RegisterCompare(CLI::App& app) {
                   "Terrain of the rows before the first trigger (default: those rows are dropped)");
   cmd->add_option("--out", args->out, "Output folder")->required();
   cmd->add_option("--methods", args->methods,
-                  "Methods (default all, alpaca and maml when --alpaca / --maml are given): zero-change, unicycle, linear-rls, node, fe-prior, fe-offline (uses the "
+                  "Methods (default: every one whose models are given, and alpaca, maml and fe-res-rls when --alpaca / --maml / --fe-res are): zero-change, unicycle, linear-rls, node, fe-prior, fe-offline (uses the "
                   "future: the best fixed coefficients), fe-window, fe-rls, fe-rls+cd, fe-kalman, fe-nlms, fe-bayes, "
                   "nf-rls")
       ->delimiter(',');
@@ -83,6 +88,23 @@ void RegisterCompare(CLI::App& app) {
     if (!args->methods.empty()) {
       options.methods = args->methods;
     } else {
+      // The default: every method whose models are given (and the model-free ones), so
+      // `--fe A --node B` compares what A and B feed instead of asking for --nf models.
+      const auto given = [&](const std::string& needs) {
+        if (needs == "fe") return !args->fe.empty();
+        if (needs == "node") return !args->node.empty();
+        if (needs == "nf") return !args->nf.empty();
+        return true;
+      };
+      std::vector<std::string> left_out;
+      options.methods.clear();
+      for (const auto& m : experiments::DefaultCompareMethods()) {
+        const std::string needs = experiments::CompareMethodNeeds(m);
+        (needs.empty() || given(needs) ? options.methods : left_out).push_back(m);
+      }
+      if (!left_out.empty()) {
+        std::cerr << fmt::format("compare: left out for want of models (--fe, --node, --nf): {}\n", fmt::join(left_out, ", "));
+      }
       if (!args->alpaca.empty()) options.methods.push_back("alpaca");
       if (!args->maml.empty()) options.methods.push_back("maml");
       if (!args->fe_res.empty()) options.methods.push_back("fe-res-rls");

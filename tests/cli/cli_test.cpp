@@ -319,6 +319,33 @@ TEST(CliTrain, KeepBestOnAValidationTerrainWritesBestAndUnknownSetsAreRefused) {
   fs::remove_all(dir);
 }
 
+// compare's default methods are the ones whose models are given (and the model-free ones):
+// `--fe A` alone compares what A feeds, where it asked for --node and --nf models before.
+TEST(CliCompare, TheDefaultMethodsAreTheOnesWhoseModelsAreGiven) {
+  const fs::path dir = FreshDir("cli-compare-default");
+  const auto collect = Terrafe({"collect", "-q", "--scene", "scene0", "scene1", "--minutes", "0.5", "--out",
+                                (dir / "runs").string()});
+  ASSERT_EQ(collect.exit_code, 0) << collect.output;
+  const auto train = Terrafe({"train", "-q", "--model", "fe", "--preset", "smoke", "--data", (dir / "runs").string(),
+                              "--train-scenes", "scene0", "--steps", "5", "--threads", "1", "--out",
+                              (dir / "fe").string()});
+  ASSERT_EQ(train.exit_code, 0) << train.output;
+  const auto run = Terrafe({"compare", "--fe", (dir / "fe").string(), "--data", (dir / "runs" / "scene1").string(),
+                            "--prior-data", (dir / "runs").string(), "--prior-scenes", "scene0", "--horizons", "1",
+                            "--out", (dir / "out").string()});
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_NE(run.output.find("compare: left out for want of models (--fe, --node, --nf): node, nf-rls"),
+            std::string::npos)
+      << run.output;
+  const std::string csv = ReadFile(dir / "out" / "compare.csv");
+  for (const char* method : {"zero-change", "unicycle", "linear-rls", "fe-prior", "fe-rls", "fe-bayes"}) {
+    EXPECT_NE(csv.find(std::string(",") + method + ","), std::string::npos) << method;
+  }
+  EXPECT_EQ(csv.find(",node,"), std::string::npos);
+  EXPECT_EQ(csv.find(",nf-rls,"), std::string::npos);
+  fs::remove_all(dir);
+}
+
 // A sweep end to end through the local executor. Its jobs (and reproduce's) write their
 // training's progress into their log files, a line at every 10 % with its ETA, so `tail -f
 // jobs/<id>/log.txt` shows where a long job is (it was silent, its stdout came only at the
