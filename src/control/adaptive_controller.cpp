@@ -369,6 +369,8 @@ const ControllerStepInfo& AdaptiveController::Step(const OdometrySample& odometr
     command = info_.mppi.command;
     info_.mode = info_.mppi.status == MppiStatus::kOk ? ControllerMode::kMppi : ControllerMode::kSafeStop;
     info_.reason = info_.mppi.reason;
+    // Stopped because it cannot plan, not stuck: the blind back-off must not start from it.
+    if (info_.mode == ControllerMode::kSafeStop) recovery_->RestartStuckWindow();
   }
   const auto t3 = Clock::now();
 

@@ -42,16 +42,22 @@ bool ContactRecovery::Update(const StateArray& state, int obstacle_side, const C
   finished_ = false;
   if (!options_.enabled) return false;
   // Position history for the stuck test (ring buffer; the oldest entry at history_head_).
-  std::size_t write = 0;
-  if (history_count_ < window_) {
-    write = static_cast<std::size_t>((history_head_ + history_count_) % window_);
-    ++history_count_;
+  // A non-finite position is no observation of progress (NaN distances compare false, so it
+  // would read as "stuck"): the window starts again.
+  if (!(std::isfinite(state[kPx]) && std::isfinite(state[kPy]))) {
+    RestartStuckWindow();
   } else {
-    write = static_cast<std::size_t>(history_head_);
-    history_head_ = (history_head_ + 1) % window_;
+    std::size_t write = 0;
+    if (history_count_ < window_) {
+      write = static_cast<std::size_t>((history_head_ + history_count_) % window_);
+      ++history_count_;
+    } else {
+      write = static_cast<std::size_t>(history_head_);
+      history_head_ = (history_head_ + 1) % window_;
+    }
+    history_[2 * write] = state[kPx];
+    history_[2 * write + 1] = state[kPy];
   }
-  history_[2 * write] = state[kPx];
-  history_[2 * write + 1] = state[kPy];
 
   if (remaining_steps_ == 0) {
     bool stuck = false;

@@ -152,6 +152,29 @@ TEST(AdaptiveController, AFailingModelCommandsASafeStopCarryingItsMessage) {
 
 // The controller is the loop RunNavigation used to spell out: OnlineAdapter + engine
 // coefficients + ContactRecovery + Mppi, step for step, bit for bit.
+// A controller that cannot plan (the model fails, or the odometry is not finite) brakes and
+// stays stopped: standing still for stuck_time_s must not start the "stuck" back-off, which
+// drives blind. Before, after 5 s of safe stop the recovery reversed at 0.6 m/s, every 5 s.
+TEST(AdaptiveController, ASafeStopStaysStoppedAndNeverStartsTheStuckBackOff) {
+  for (const bool nan_odometry : {false, true}) {
+    const ControllerConfig config = SmallConfig();
+    std::unique_ptr<AdaptiveController> controller =
+        nan_odometry ? std::make_unique<AdaptiveController>(SmallBases(), config)
+                     : std::make_unique<AdaptiveController>(std::make_shared<ThrowingModel>(), config);
+    controller->SetScene(OneWaypoint());
+    StateArray x{0, 0, 0, 0, 0, 0};
+    if (nan_odometry) x[kPx] = std::nan("");
+    const int steps = static_cast<int>(3 * config.recovery.stuck_time_s / config.mppi.dt_s);
+    for (int step = 0; step < steps; ++step) {
+      const ControllerStepInfo& info = controller->Step({x, 0}, 0.1 * step);
+      ASSERT_EQ(info.mode, ControllerMode::kSafeStop) << "step " << step << " (nan odometry " << nan_odometry
+                                                      << "): " << info.BriefReport();
+      EXPECT_EQ(info.command[0], 0.0) << step;
+    }
+    EXPECT_EQ(controller->recovery().num_triggers(), 0) << nan_odometry;
+  }
+}
+
 TEST(AdaptiveController, EqualsTheHandComposedLoop) {
   const auto bases = SmallBases(21);
   const std::vector<double> truth = {0.9, 0.2, -0.1};

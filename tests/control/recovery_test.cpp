@@ -1,6 +1,7 @@
 #include "terrafe/control/recovery.h"
 
 #include <cmath>
+#include <limits>
 
 #include <gtest/gtest.h>
 
@@ -83,6 +84,39 @@ TEST(ContactRecovery, TriggersWhenStuckWithoutContactAndNotWhileMoving) {
   // 9 still positions (i = 8), the farthest is 3.0 − 2.8 = 0.2 m (at i = 7 it is 3.01 − 2.7).
   EXPECT_EQ(triggered_at, 8);
   EXPECT_EQ(recovery.last_reason(), "stuck");
+}
+
+// A NaN position is no observation of progress: with NaN odometry the distances compare
+// false, which read as "stuck" and backed the robot off blind every window. Each NaN (and
+// RestartStuckWindow) starts the window again; a full window of finite still positions
+// still triggers, after exactly as many steps as from a fresh start.
+TEST(ContactRecovery, NonFinitePositionsAndRestartsNeverCountAsStuck) {
+  ContactRecovery recovery(Options(), 0.1);
+  const CommandArray u{0.5, 0.0};
+  CommandArray out{};
+  const double nan = std::nan("");
+  for (int i = 0; i < 100; ++i) {
+    EXPECT_FALSE(recovery.Update({nan, 0, 0, nan, 0, 0}, 0, u, &out)) << i;
+    EXPECT_FALSE(recovery.Update({0, std::numeric_limits<double>::infinity(), 0, 0, 0, 0}, 0, u, &out)) << i;
+  }
+  const auto still_until_triggered = [&] {
+    for (int i = 0; i < 100; ++i) {
+      if (recovery.Update({1.0, 2.0, 0, 0, 0, 0}, 0, u, &out)) return i;
+    }
+    return -1;
+  };
+  const int fresh = still_until_triggered();
+  EXPECT_EQ(fresh, 10);  // the 11-observation window (1 s / 0.1 s + 1) full of one position
+  EXPECT_EQ(recovery.last_reason(), "stuck");
+  recovery.Reset();
+  for (int i = 0; i < 8; ++i) EXPECT_FALSE(recovery.Update({1.0, 2.0, 0, 0, 0, 0}, 0, u, &out));
+  EXPECT_FALSE(recovery.Update({nan, 2.0, 0, 0, 0, 0}, 0, u, &out));  // restarts the window
+  EXPECT_EQ(still_until_triggered(), fresh);
+  recovery.Reset();
+  for (int i = 0; i < 8; ++i) EXPECT_FALSE(recovery.Update({1.0, 2.0, 0, 0, 0, 0}, 0, u, &out));
+  recovery.RestartStuckWindow();
+  EXPECT_EQ(still_until_triggered(), fresh);
+  EXPECT_EQ(recovery.num_triggers(), 1);  // since the last Reset
 }
 
 TEST(ContactRecovery, DisabledNeverDrivesAndOptionsAreValidated) {

@@ -5,7 +5,8 @@
 // A real robot (and terrafe's simulator) stops dead against an obstacle; a planner whose
 // model knows nothing of contacts keeps pushing into it. The recovery:
 //   trigger  in contact (obstacle_side != 0), or the robot moved less than stuck_distance_m
-//            over the last stuck_time_s (a full window of observations);
+//            over the last stuck_time_s (a full window of finite observations; a
+//            non-finite state, or RestartStuckWindow(), starts the window afresh);
 //   action   drive away from the obstacle for backoff_time_s at backoff_speed_mps —
 //            backwards when the obstacle is ahead or when stuck without contact, forwards
 //            when it is behind — with zero yaw rate, the speed ramped at rate_limit_mps2
@@ -38,6 +39,10 @@ class ContactRecovery {
 
   // Forgets the history (new trial).
   void Reset();
+  // Starts the "no progress" window afresh. The controller calls it while it cannot plan
+  // (a safe stop): a robot that is stopped on purpose is not stuck, and the back-off
+  // drives blind.
+  void RestartStuckWindow() { history_count_ = history_head_ = 0; }
   // One control step. state: the measured state; obstacle_side: +1 when in contact with an
   // obstacle ahead of the robot's centre (body x > 0), −1 behind, 0 when not in contact;
   // last_command: the command applied during the previous period. Returns true when the
