@@ -84,38 +84,6 @@ void RegisterCompare(CLI::App& app) {
   cmd->add_option("--maml-window", o.maml_window, "maml window, transitions (0: as meta-trained)")
       ->check(CLI::NonNegativeNumber);
   cmd->callback([args] {
-    auto options = args->options;
-    if (!args->methods.empty()) {
-      options.methods = args->methods;
-    } else {
-      // The default: every method whose models are given (and the model-free ones), so
-      // `--fe A --node B` compares what A and B feed instead of asking for --nf models.
-      const auto given = [&](const std::string& needs) {
-        if (needs == "fe") return !args->fe.empty();
-        if (needs == "node") return !args->node.empty();
-        if (needs == "nf") return !args->nf.empty();
-        return true;
-      };
-      std::vector<std::string> left_out;
-      options.methods.clear();
-      for (const auto& m : experiments::DefaultCompareMethods()) {
-        const std::string needs = experiments::CompareMethodNeeds(m);
-        (needs.empty() || given(needs) ? options.methods : left_out).push_back(m);
-      }
-      if (!left_out.empty()) {
-        std::cerr << fmt::format("compare: left out for want of models (--fe, --node, --nf): {}\n", fmt::join(left_out, ", "));
-      }
-      if (!args->alpaca.empty()) options.methods.push_back("alpaca");
-      if (!args->maml.empty()) options.methods.push_back("maml");
-      if (!args->fe_res.empty()) options.methods.push_back("fe-res-rls");
-    }
-    if (!args->horizons.empty()) options.horizons_s = args->horizons;
-    try {
-      experiments::CheckCompareMethods(options.methods);
-    } catch (const Error& e) {
-      ThrowUsageError(e.what());
-    }
-    Validate(options);
     experiments::CompareCommand c;
     for (const auto& p : args->fe) c.fe.emplace_back(p);
     for (const auto& p : args->node) c.node.emplace_back(p);
@@ -129,6 +97,25 @@ void RegisterCompare(CLI::App& app) {
     c.initial_scene = args->initial_scene;
     c.train_until_s = args->train_until;
     c.out_dir = args->out;
+    auto options = args->options;
+    if (!args->methods.empty()) {
+      options.methods = args->methods;
+    } else {
+      // The default: every method whose models are given (and the model-free ones), so
+      // `--fe A --node B` compares what A and B feed instead of asking for --nf models.
+      std::vector<std::string> left_out;
+      options.methods = experiments::CompareMethodsWithModels(c, &left_out);
+      if (!left_out.empty()) {
+        std::cerr << fmt::format("compare: left out for want of models (--fe, --node, --nf): {}\n", fmt::join(left_out, ", "));
+      }
+    }
+    if (!args->horizons.empty()) options.horizons_s = args->horizons;
+    try {
+      experiments::CheckCompareMethods(options.methods);
+    } catch (const Error& e) {
+      ThrowUsageError(e.what());
+    }
+    Validate(options);
     c.options = options;
     experiments::RunCompareCommand(c);
   });

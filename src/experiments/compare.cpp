@@ -671,9 +671,33 @@ std::vector<std::string> Strings(const std::vector<fs::path>& paths) {
   return s;
 }
 
+// The folders a method's needs (CompareMethodNeeds, not "") are given in.
+const std::vector<std::filesystem::path>& ModelsFor(const CompareCommand& command, const std::string& needs) {
+  return needs == "fe"       ? command.fe
+         : needs == "node"   ? command.node
+         : needs == "alpaca" ? command.alpaca
+         : needs == "maml"   ? command.maml
+         : needs == "fe-res" ? command.fe_res
+                             : command.nf;
+}
+
 }  // namespace
 
 nlohmann::json CompareOptionsJson(const CompareOptions& options) { return OptionsJson(options); }
+
+std::vector<std::string> CompareMethodsWithModels(const CompareCommand& command, std::vector<std::string>* left_out) {
+  const auto& defaults = DefaultCompareMethods();
+  std::vector<std::string> methods;
+  for (const auto& m : CompareMethodNames()) {
+    const std::string needs = CompareMethodNeeds(m);
+    if (needs.empty() || !ModelsFor(command, needs).empty()) {
+      methods.push_back(m);
+    } else if (left_out != nullptr && std::find(defaults.begin(), defaults.end(), m) != defaults.end()) {
+      left_out->push_back(m);
+    }
+  }
+  return methods;
+}
 
 CompareResult RunCompareCommand(const CompareCommand& command) {
   CompareOptions options = command.options;
@@ -692,13 +716,9 @@ CompareResult RunCompareCommand(const CompareCommand& command) {
   // Each method's models must be given before anything is loaded.
   for (const auto& m : options.methods) {
     const std::string needs = CompareMethodNeeds(m);
-    const auto& list = needs == "fe"       ? command.fe
-                       : needs == "node"   ? command.node
-                       : needs == "alpaca" ? command.alpaca
-                       : needs == "maml"   ? command.maml
-                       : needs == "fe-res" ? command.fe_res
-                                           : command.nf;
-    if (!needs.empty() && list.empty()) throw Error("compare: method '" + m + "' needs --" + needs + " models");
+    if (!needs.empty() && ModelsFor(command, needs).empty()) {
+      throw Error("compare: method '" + m + "' needs --" + needs + " models");
+    }
   }
   const auto fe = LoadAll(command.fe), node = LoadAll(command.node), nf = LoadAll(command.nf),
              fe_res = LoadAll(command.fe_res);

@@ -174,5 +174,10 @@ struct CompareCommand {
   CompareOptions options;
 };
 CompareResult RunCompareCommand(const CompareCommand& command);
+// The methods `command` has the models for, in CompareMethodNames() order: the default
+// methods whose models are given (and the model-free ones), then alpaca, maml and
+// fe-res-rls when their models are given. *left_out (may be null): the default methods
+// dropped for want of models.
+std::vector<std::string> CompareMethodsWithModels(const CompareCommand& command, std::vector<std::string>* left_out);
 
 }  // namespace terrafe::experiments
