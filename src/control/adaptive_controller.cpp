@@ -7,6 +7,8 @@
 #include <exception>
 #include <utility>
 
+#include <fmt/format.h>
+
 #include "terrafe/control/rollout_models.h"
 #include "terrafe/core/body_frame.h"
 #include "terrafe/core/error.h"
@@ -305,24 +307,22 @@ const ControllerStepInfo& AdaptiveController::Step(const OdometrySample& odometr
   const StateArray& x = odometry.state;
 
   // Learn from the transition since the last sample (not while pressed against a tree).
+  // Not learned from: α keeps its last value, the step still plans, and the info says why.
+  const auto not_learned = [this](std::string why) {
+    adaptation_error_ = std::move(why);
+    info_.adaptation_error = adaptation_error_;
+  };
   if ((adapter_ != nullptr || estimator_ != nullptr) && previous_state_.has_value() && odometry.contact_side == 0) {
     double dt = time_s - previous_time_;
     if (std::abs(dt - config_.mppi.dt_s) <= kPeriodTolerance) dt = config_.mppi.dt_s;
     const double max_dt = config_.adapt_max_gap_periods * config_.mppi.dt_s;
     if (!(dt > 0.0) || !std::isfinite(dt)) {
-      char reason[160];
-      std::snprintf(reason, sizeof(reason), "transition skipped: time stamp %.9g s is not after the previous one, %.9g s",
-                    time_s, previous_time_);
-      adaptation_error_ = reason;
-      info_.adaptation_error = adaptation_error_;
+      not_learned(fmt::format("transition skipped: time stamp {:.9g} s is not after the previous one, {:.9g} s", time_s,
+                              previous_time_));
     } else if (dt > max_dt + kPeriodTolerance) {
-      char reason[224];
-      std::snprintf(reason, sizeof(reason),
-                    "transition skipped: odometry gap of %.6g s > adapt_max_gap_periods %.6g x %.6g s (the command "
-                    "in force over it is unknown)",
-                    dt, config_.adapt_max_gap_periods, config_.mppi.dt_s);
-      adaptation_error_ = reason;
-      info_.adaptation_error = adaptation_error_;
+      not_learned(fmt::format("transition skipped: odometry gap of {:.6g} s > adapt_max_gap_periods {:.6g} x {:.6g} s "
+                              "(the command in force over it is unknown)",
+                              dt, config_.adapt_max_gap_periods, config_.mppi.dt_s));
     } else {
       try {
         data::Transition t;
@@ -341,9 +341,7 @@ const ControllerStepInfo& AdaptiveController::Step(const OdometrySample& odometr
         }
         info_.adapted = true;
       } catch (const std::exception& e) {
-        // α keeps its last value; the step still plans.
-        adaptation_error_ = std::string("adaptation failed: ") + e.what();
-        info_.adaptation_error = adaptation_error_;
+        not_learned(std::string("adaptation failed: ") + e.what());
       }
     }
   }
