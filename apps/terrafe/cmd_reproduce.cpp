@@ -154,8 +154,9 @@ void RegisterReproduce(CLI::App& app) {
     }
     const auto executor = MakeExecutorOptions(args->exec, args->threads, args->quiet);
     const std::filesystem::path binary = ThisBinary();
-    if (args->exec.print_graph) {
-      PrintJobGraph(experiments::ReproduceJobGraph(request, binary), std::cout);
+    if (args->exec.print_graph || args->exec.list_jobs) {
+      const auto graph = experiments::ReproduceJobGraph(request, binary);
+      args->exec.list_jobs ? PrintJobList(graph, std::cout) : PrintJobGraph(graph, std::cout);
       return;
     }
     const auto outcomes = experiments::RunReproduceGraph(request, binary, executor);

@@ -37,8 +37,9 @@ void RegisterSweep(CLI::App& app) {
     if (args->config.empty()) ThrowUsageError("sweep: the configuration file is required");
     const auto config = experiments::LoadSweepConfig(args->config);
     const auto executor = MakeExecutorOptions(args->exec, args->threads, args->quiet);
-    if (args->exec.print_graph) {
-      PrintJobGraph(experiments::SweepJobGraph(config, args->out, ThisBinary()), std::cout);
+    if (args->exec.print_graph || args->exec.list_jobs) {
+      const auto graph = experiments::SweepJobGraph(config, args->out, ThisBinary());
+      args->exec.list_jobs ? PrintJobList(graph, std::cout) : PrintJobGraph(graph, std::cout);
       return;
     }
     const auto report = experiments::RunSweep(config, args->out, ThisBinary(), executor);

@@ -22,6 +22,7 @@ struct ExecutorArgs {
   double poll_s = 0.0;
   bool dry_run = false;
   bool print_graph = false;
+  bool list_jobs = false;
   // one job (what the executors run)
   std::string job;
   int job_threads = 0;
@@ -53,6 +54,9 @@ inline void AddExecutorOptions(CLI::App* cmd, ExecutorArgs& a) {
   cmd->add_flag("--dry-run", a.dry_run, "slurm: print the sbatch scripts it would submit and exit");
   cmd->add_flag("--print-graph", a.print_graph,
                 "Print the job graph (jobs per kind, each job and what it needs, done or not) and exit");
+  cmd->add_flag("--list-jobs", a.list_jobs,
+                "Print one line per job for scripts, tab-separated: id, kind, done or todo, the folder it writes "
+                "under --out (- when none; a file belongs to the deepest folder above it), and exit");
   cmd->add_option("--job", a.job, "Run one job of the graph in --out (what the executors invoke)")->group("");
   cmd->add_option("--job-threads", a.job_threads, "Threads of that job")->group("");
 }
@@ -89,6 +93,14 @@ inline void PrintJobGraph(const experiments::JobGraph& graph, std::ostream& out)
       for (const auto& n : job.needs) out << " " << n;
     }
     out << "\n";
+  }
+}
+
+// One line per job: id, kind, "done" or "todo", folder ("-" when none), tab-separated.
+inline void PrintJobList(const experiments::JobGraph& graph, std::ostream& out) {
+  for (const auto& job : graph.jobs) {
+    out << job.id << '\t' << job.kind << '\t' << (job.done ? "done" : "todo") << '\t'
+        << (job.folder.empty() ? std::string("-") : job.folder.generic_string()) << '\n';
   }
 }
 

@@ -676,6 +676,7 @@ struct PipelineJob {
   std::vector<fs::path> outputs;   // must exist for "done"
   std::function<json()> body;
   bool always = false;             // rerun every time (the report)
+  fs::path folder;                 // where it writes, when not stage_dir (GraphJob::folder)
 };
 
 // The stages of RunReproduce as a graph of jobs, sharing what every job needs to know
@@ -1249,6 +1250,8 @@ struct ReproducePipeline {
            }
            return json{{"models", models}, {"table", FormatNavigationSummary(nav_runs)}, {"precision", precision}};
          }});
+    // Its folder holds the blocks' folders, so it has no stage_dir to move aside.
+    jobs.back().folder = nav_dir;
   }
 
   // 8. claims + report (always rewritten: cheap, and it reflects every job's record)
@@ -1414,6 +1417,8 @@ JobGraph ReproduceJobGraph(const ReproduceRequest& request, const fs::path& terr
     g.done = pipeline.Done(job);
     g.argv = {terrafe_binary.string(), "reproduce", "--out", out.string(), "--job", job.id};
     g.log = out / "jobs" / job.id / "log.txt";
+    const fs::path& folder = job.folder.empty() ? job.stage_dir : job.folder;
+    if (!folder.empty()) g.folder = folder.lexically_relative(request.out);
     graph.jobs.push_back(std::move(g));
   }
   return graph;

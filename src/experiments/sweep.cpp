@@ -254,6 +254,7 @@ JobGraph SweepJobGraph(const SweepConfig& config, const fs::path& out_dir, const
   for (const auto& r : runs) {
     GraphJob g = job(r.id, "train");
     g.done = StageFinished(out, r.id, r.config, {r.dir / "checkpoint" / "manifest.json"});
+    g.folder = r.dir.lexically_relative(out);
     ids.push_back(r.id);
     graph.jobs.push_back(std::move(g));
   }

@@ -374,6 +374,10 @@ TEST(CliSweep, RunsEndToEndWithProgressInTheJobLogsAndASummaryCsv) {
   const std::string csv = ReadFile(dir / "sweep" / "sweep.csv");
   EXPECT_EQ(csv.substr(0, csv.find('\n')), "variant,overrides,model,seed,steps,final_train_loss,mse_scene0,mse_scene2");
   EXPECT_NE(csv.find("\nv00,\"{\"\"steps\"\":20}\",fe,0,20,"), std::string::npos) << csv;
+  // What scripts read: each job, done, and the folder it wrote.
+  const auto jobs = Terrafe({"sweep", config.string(), "--out", (dir / "sweep").string(), "--list-jobs"});
+  ASSERT_EQ(jobs.exit_code, 0) << jobs.output;
+  EXPECT_EQ(jobs.output, "train-v00-fe-seed0\ttrain\tdone\tmodels/v00/fe-seed0\nsummary\tgather\tdone\t-\n");
   fs::remove_all(dir);
 }
 

@@ -433,6 +433,26 @@ TEST(ReproduceGraph, ClosedLoopTrialsRunInBlocksThatTheComparisonGathers) {
   EXPECT_THROW(ReproduceJobGraph(request, "/usr/bin/terrafe"), Error);
 }
 
+TEST(ReproduceGraph, EachJobNamesTheFolderItWritesRelativeToTheOutputFolder) {
+  ReproduceRequest request;
+  request.config.nav_trials = 4;
+  request.config.nav_trials_per_job = 2;
+  request.config.nav_models = {"fe"};
+  for (const std::string suffix : {"", "/"}) {  // --out with or without a trailing slash
+    request.out = FreshDir("folders").string() + suffix;
+    const JobGraph graph = ReproduceJobGraph(request, "/usr/bin/terrafe");
+    EXPECT_EQ(FindJob(graph, "eval").folder, fs::path("eval")) << suffix;
+    EXPECT_EQ(FindJob(graph, "timelapse").folder, fs::path("timelapse"));
+    EXPECT_EQ(FindJob(graph, "train-fe-seed0").folder, fs::path("models/fe-seed0"));
+    EXPECT_EQ(FindJob(graph, "navigate-FE-trials02-03").folder, fs::path("navigate/FE/trials02-03"));
+    // The gather writes beside the blocks' folders, so its own lies above theirs.
+    EXPECT_EQ(FindJob(graph, "navigate").folder, fs::path("navigate"));
+    EXPECT_TRUE(FindJob(graph, "report").folder.empty());
+    EXPECT_TRUE(FindJob(graph, "train").folder.empty());
+    for (const auto& job : graph.jobs) EXPECT_TRUE(job.folder.is_relative()) << job.id;
+  }
+}
+
 TEST(ReproduceConfigJson, ReadsBackWhatItWritesAndNamesUnknownKeys) {
   const ReproduceConfig paper = ReproducePreset("paper");
   const nlohmann::json j = paper;

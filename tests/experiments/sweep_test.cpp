@@ -35,6 +35,8 @@ TEST(Sweep, GridIsTheProductOfItsListsInFileOrder) {
   EXPECT_EQ(graph.jobs.back().id, "summary");
   EXPECT_EQ(graph.jobs.back().needs.size(), 36u);
   EXPECT_EQ(graph.jobs.front().id, "train-v00-fe-seed0");
+  EXPECT_EQ(graph.jobs.front().folder, fs::path("models/v00/fe-seed0"));
+  EXPECT_TRUE(graph.jobs.back().folder.empty());  // the summary writes sweep.csv at the top
   EXPECT_EQ(SweepVariants(SweepConfigFromJson(SweepConfigToJson(config))), variants);
 }
 

@@ -33,6 +33,10 @@ struct GraphJob {
   bool done = false;               // finished before with the same configuration (its record)
   std::vector<std::string> argv;   // the one terrafe invocation that runs it (argv[0] = terrafe)
   std::filesystem::path log;       // its stdout and stderr
+  // Where it writes its outputs, relative to the output folder ("eval", "navigate/FE/trials00-04");
+  // empty: no folder of its own. Folders nest (the navigate gather's holds the blocks'): a file
+  // belongs to the job with the deepest folder above it.
+  std::filesystem::path folder;
 };
 
 struct JobGraph {
