@@ -56,7 +56,7 @@ void RegisterCompare(CLI::App& app) {
   cmd->add_option("--methods", args->methods,
                   "Methods (default: every one whose models are given, and alpaca, maml and fe-res-rls when --alpaca / --maml / --fe-res are): zero-change, unicycle, linear-rls, node, fe-prior, fe-offline (uses the "
                   "future: the best fixed coefficients), fe-window, fe-rls, fe-rls+cd, fe-kalman, fe-nlms, fe-bayes, "
-                  "nf-rls")
+                  "nf-rls, fe-rollout (the fe-window LS refitted to the window's rollout error; not in the default set)")
       ->delimiter(',');
   cmd->add_option("--horizons", args->horizons, "k-step horizons, s (default 1,5,10)")->delimiter(',');
   cmd->add_option("--kstep-every", o.kstep_every_s, "Seconds between k-step origins")
@@ -65,6 +65,15 @@ void RegisterCompare(CLI::App& app) {
   cmd->add_option("--lambda", o.ridge_lambda, "Ridge lambda of every FE fit")->check(CLI::PositiveNumber)->capture_default_str();
   cmd->add_option("--forgetting", o.rls_forgetting, "RLS forgetting (fe-rls, nf-rls, linear-rls)")->capture_default_str();
   cmd->add_option("--window", o.window_size, "fe-window size, transitions")->check(CLI::PositiveNumber)->capture_default_str();
+  cmd->add_option("--rollout-every", o.rollout_refit_every, "fe-rollout: transitions between refits")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  cmd->add_option("--rollout-horizon", o.rollout_horizon, "fe-rollout: longest piece rolled out, transitions")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  cmd->add_option("--rollout-iterations", o.rollout_iterations, "fe-rollout: Gauss-Newton iterations per refit")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   cmd->add_option("--bayes-forgetting", o.bayes_forgetting, "fe-bayes forgetting rho (1: exact posterior)")
       ->capture_default_str();
   cmd->add_option("--kalman-q", o.kalman_process_fraction,

@@ -191,8 +191,19 @@ void RegisterNavigate(CLI::App& app) {
       cmd->add_flag("--change-detection", args->change_detection, "FE: re-adapt on detected terrain changes");
   cmd->add_option("--estimator", o.estimator,
                   "FE online estimator instead of --adapt-method's: fe-bayes (Gaussian posterior over the "
-                  "coefficients) | fe-kalman; its prior is fitted on --prior-logs (required)")
-      ->check(CLI::IsMember({"fe-bayes", "fe-kalman"}));
+                  "coefficients) | fe-kalman | fe-rollout (the window LS of --adapt-method window's size, refitted to "
+                  "the window's open-loop rollout error every --rollout-every steps); its prior is fitted on "
+                  "--prior-logs (required)")
+      ->check(CLI::IsMember({"fe-bayes", "fe-kalman", "fe-rollout"}));
+  cmd->add_option("--rollout-every", o.rollout_refit_every, "fe-rollout: control steps between refits")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  cmd->add_option("--rollout-horizon", o.rollout_horizon, "fe-rollout: longest piece rolled out, transitions")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  cmd->add_option("--rollout-iterations", o.rollout_iterations, "fe-rollout: Gauss-Newton iterations per refit")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   cmd->add_option("--bayes-forgetting", o.bayes_forgetting, "fe-bayes forgetting ρ in (0, 1]")->capture_default_str();
   args->uncertainty_sigmas =
       cmd->add_option("--uncertainty-sigmas", o.uncertainty.clearance_sigmas,

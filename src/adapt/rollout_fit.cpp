@@ -263,4 +263,77 @@ RolloutFitResult FitRolloutCoefficients(const models::BasisSet& bases, const std
   return result;
 }
 
+// ---------------------------------------------------------------- streamed
+
+bool RolloutRefitOptions::IsValid(std::string* error) const {
+  OptionsChecker check("RolloutRefitOptions");
+  std::string nested;
+  check.Require(window.IsValid(&nested), "window", "{...}", nested);
+  check.Require(window.method == EstimatorMethod::kSlidingWindow, "window.method", ToString(window.method),
+                "must be window (the fit rolls out the window's transitions)");
+  check.Require(refit_every >= 1, "refit_every", refit_every, "must be >= 1");
+  check.Require(min_transitions >= 1 && min_transitions <= window.window_size, "min_transitions", min_transitions,
+                "must be in [1, window.window_size]");
+  nested.clear();
+  check.Require(fit.IsValid(&nested), "fit", "{...}", nested);
+  return check.Finish(error);
+}
+
+RolloutFitEstimator::RolloutFitEstimator(std::string name, std::shared_ptr<const models::BasisSet> bases,
+                                         RolloutRefitOptions options, Eigen::VectorXd prior)
+    : name_(std::move(name)),
+      cache_(std::move(bases)),
+      options_((Validate(options), std::move(options))),
+      prior_(prior.size() == 0 ? Eigen::VectorXd::Zero(cache_.bases().num_bases()) : std::move(prior)),
+      window_ls_(cache_.bases().num_bases(), options_.window, prior_),
+      alpha_(prior_) {}
+
+IncrementPrediction RolloutFitEstimator::Predict(const StateArray& state, const CommandArray& command, double dt) const {
+  CheckPredictInputs("RolloutFitEstimator::Predict", state, command, dt);
+  IncrementPrediction p;
+  p.mean = cache_.Get(state, command, dt) * alpha_ + cache_.Residual(state, command, dt);
+  return p;
+}
+
+void RolloutFitEstimator::Update(const data::Transition& t) {
+  if (!IsUsableTransition(t)) return;
+  const Vector6d y = Eigen::Map<const Vector6d>(t.delta.data());
+  window_ls_.Update(cache_.Get(t.state, t.command, t.dt), y - cache_.Residual(t.state, t.command, t.dt));
+  window_.push_back(t);
+  while (window_.size() > static_cast<std::size_t>(options_.window.window_size)) window_.pop_front();
+  ++since_refit_;
+  if (window_.size() < static_cast<std::size_t>(options_.min_transitions) || since_refit_ < options_.refit_every) {
+    if (refits_ == 0) alpha_ = window_ls_.coefficients();
+    return;
+  }
+  const std::vector<data::Transition> window(window_.begin(), window_.end());
+  const Eigen::VectorXd& ls = window_ls_.coefficients();
+  const int horizon = options_.fit.horizon_steps;
+  const bool keep = refits_ > 0 && RolloutCost(cache_.bases(), window, alpha_, horizon) <
+                                       RolloutCost(cache_.bases(), window, ls, horizon);
+  const Eigen::VectorXd start = keep ? alpha_ : ls;
+  last_fit_ = FitRolloutCoefficients(cache_.bases(), window, start, options_.fit);
+  alpha_ = last_fit_.coefficients;
+  since_refit_ = 0;
+  ++refits_;
+}
+
+void RolloutFitEstimator::Reset() {
+  window_ls_.Reset();
+  window_.clear();
+  alpha_ = prior_;
+  since_refit_ = 0;
+  refits_ = 0;
+  last_fit_ = RolloutFitResult();
+}
+
+long RolloutFitEstimator::StateSize() const {
+  const long k = cache_.bases().num_bases();
+  // The window LS (as AdapterEstimator's), the transitions (state, command, dt, time,
+  // delta) and α.
+  const long w = options_.window.window_size;
+  return 2 * k + w * (kStateDim * k + kStateDim) + k * k + k + w * (2 * kStateDim + kCommandDim + 2) + k;
+}
+
 }  // namespace terrafe::adapt
+

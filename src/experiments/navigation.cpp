@@ -12,6 +12,7 @@
 #include <fmt/format.h>
 
 #include "terrafe/adapt/estimators.h"
+#include "terrafe/adapt/rollout_fit.h"
 #include "terrafe/control/adaptive_controller.h"
 #include "terrafe/control/controller_config.h"
 #include "terrafe/control/recovery.h"
@@ -110,6 +111,17 @@ std::unique_ptr<adapt::OnlineEstimator> MakeNavigationEstimator(const Navigation
   if (o.estimator.empty()) return nullptr;
   if (o.estimator == "fe-bayes") {
     return std::make_unique<adapt::BayesEstimator>(o.estimator, m.bases, prior, o.bayes_forgetting);
+  }
+  if (o.estimator == "fe-rollout") {
+    adapt::RolloutRefitOptions r;
+    r.window.ridge_lambda = o.adaptation.ridge_lambda;
+    r.window.window_size = o.adaptation.window_size;
+    r.window.low_excitation = o.adaptation.low_excitation;
+    r.refit_every = o.rollout_refit_every;
+    r.min_transitions = std::min(o.adaptation.window_size, o.rollout_horizon);
+    r.fit.horizon_steps = o.rollout_horizon;
+    r.fit.iterations = o.rollout_iterations;
+    return std::make_unique<adapt::RolloutFitEstimator>(o.estimator, m.bases, r, prior.mean);
   }
   adapt::KalmanOptions k;
   k.process_noise = o.kalman_process_fraction * prior.covariance.trace() / m.bases->num_bases();
@@ -330,8 +342,11 @@ bool NavigationOptions::IsValid(std::string* error) const {
   check.Require(plot_every_steps >= 1, "plot_every_steps", plot_every_steps, "must be >= 1");
   check.Require(plot_rollouts >= 0, "plot_rollouts", plot_rollouts, "must be >= 0");
   std::string sub;
-  check.Require(estimator.empty() || estimator == "fe-bayes" || estimator == "fe-kalman", "estimator", estimator,
-                "must be empty (the controller's window LS / RLS), fe-bayes or fe-kalman");
+  check.Require(estimator.empty() || estimator == "fe-bayes" || estimator == "fe-kalman" || estimator == "fe-rollout",
+                "estimator", estimator, "must be empty (the controller's window LS / RLS), fe-bayes, fe-kalman or fe-rollout");
+  check.Require(rollout_refit_every >= 1, "rollout_refit_every", rollout_refit_every, "must be >= 1");
+  check.Require(rollout_horizon >= 1, "rollout_horizon", rollout_horizon, "must be >= 1");
+  check.Require(rollout_iterations >= 0, "rollout_iterations", rollout_iterations, "must be >= 0");
   check.Require(estimator.empty() || !prior_logs.empty(), "estimator", estimator,
                 "needs prior_logs (--prior-logs: the training-scene logs its prior and noise are fitted on)");
   check.Require(std::isfinite(bayes_forgetting) && bayes_forgetting > 0 && bayes_forgetting <= 1, "bayes_forgetting",
@@ -341,7 +356,8 @@ bool NavigationOptions::IsValid(std::string* error) const {
   check.Require(std::isfinite(kalman_process_fraction) && kalman_process_fraction >= 0, "kalman_process_fraction",
                 kalman_process_fraction, "must be >= 0");
   check.Require(uncertainty.IsValid(&sub), "uncertainty", sub, "must be valid");
-  check.Require(!uncertainty.enabled() || !estimator.empty(), "uncertainty.clearance_sigmas",
+  check.Require(!uncertainty.enabled() || estimator == "fe-bayes" || estimator == "fe-kalman",
+                "uncertainty.clearance_sigmas",
                 uncertainty.clearance_sigmas,
                 "> 0 needs an estimator with a coefficient covariance (estimator fe-bayes or fe-kalman)");
   check.Require(mppi.IsValid(&sub), "mppi", sub, "must be valid");
@@ -351,7 +367,7 @@ bool NavigationOptions::IsValid(std::string* error) const {
 }
 
 nlohmann::json ToJson(const NavigationOptions& o) {
-  return {{"world", o.world},
+  nlohmann::json j = {{"world", o.world},
           {"terrain", o.terrain},
           {"terrain_file", o.terrain_file.string()},
           {"terrain_params", TerrainParamsToJson(TerrainsWithFile(o.terrain_file).Get(o.terrain))},
@@ -403,6 +419,14 @@ nlohmann::json ToJson(const NavigationOptions& o) {
             {"max_radius_m", o.forest.max_radius_m},
             {"min_gap_m", o.forest.min_gap_m},
             {"clearance_m", o.forest.clearance_m}}}};
+  // Only with the estimator that uses them, so that other runs keep their records (and a
+  // reproduce navigate stage its hash).
+  if (o.estimator == "fe-rollout") {
+    j["rollout_refit_every"] = o.rollout_refit_every;
+    j["rollout_horizon"] = o.rollout_horizon;
+    j["rollout_iterations"] = o.rollout_iterations;
+  }
+  return j;
 }
 
 sim::World MakeNavigationWorld(const NavigationOptions& o, std::uint64_t trial_seed) {

@@ -999,8 +999,10 @@ struct ReproducePipeline {
   // over the held-out scenes and, on the simulator, a pavement -> ice crossing
   std::vector<std::string> CompareMethods() const {
     if (!config.compare_methods.empty()) return config.compare_methods;
+    // compare's default set (opt-in methods such as fe-rollout only through compare_methods)
+    // less those that need models reproduce does not train.
     std::vector<std::string> methods;
-    for (const auto& m : CompareMethodNames()) {
+    for (const auto& m : DefaultCompareMethods()) {
       const std::string needs = CompareMethodNeeds(m);
       if (needs.empty() || needs == "fe" || needs == "node") methods.push_back(m);
     }

@@ -134,5 +134,113 @@ TEST(RolloutFit, PiecesFollowChainsAndBadInputIsRefused) {
   EXPECT_THROW(FitRolloutCoefficients(bases, window, truth, options), OptionsError);
 }
 
+// ---------------------------------------------------------------- the streamed estimator
+
+RolloutRefitOptions SmallRefit() {
+  RolloutRefitOptions o;
+  o.window.window_size = 30;
+  o.window.ridge_lambda = 1e-3;
+  o.refit_every = 5;
+  o.min_transitions = 10;
+  o.fit.horizon_steps = 10;
+  return o;
+}
+
+TEST(RolloutFitEstimator, FollowsTheWindowLsUntilItsFirstRefitThenRefitsOnSchedule) {
+  const auto bases = std::make_shared<const BasisSet>(ThreeBases());
+  Eigen::VectorXd truth(3);
+  truth << 0.6, 0.3, 0.25;
+  const auto stream = Generate(*bases, truth, 60);
+  const Eigen::VectorXd prior = Eigen::VectorXd::Constant(3, 1.0 / 3.0);
+  RolloutFitEstimator estimator("fe-rollout", bases, SmallRefit(), prior);
+  EXPECT_EQ(estimator.coefficients(), prior);
+  Eigen::VectorXd held;
+  for (int n = 1; n <= 60; ++n) {
+    estimator.Update(stream[static_cast<std::size_t>(n - 1)]);
+    // First refit once the window holds 10 (update 10), then every 5 updates.
+    const long expected = n < 10 ? 0 : 1 + (n - 10) / 5;
+    ASSERT_EQ(estimator.refits(), expected) << n;
+    EXPECT_EQ(estimator.window().size(), static_cast<std::size_t>(std::min(n, 30))) << n;
+    if (n < 10) {
+      EXPECT_EQ(estimator.coefficients(), estimator.window_coefficients()) << n;
+    } else if ((n - 10) % 5 == 0) {
+      held = estimator.coefficients();  // just refitted
+      EXPECT_EQ(held, estimator.last_fit().coefficients);
+    } else {
+      EXPECT_EQ(estimator.coefficients(), held) << n;  // held between refits
+    }
+  }
+  // In the span and noiseless: the refits find the generating α (the window LS is ridge-shrunk).
+  EXPECT_LT((estimator.coefficients() - truth).norm(), 1e-4) << estimator.coefficients().transpose();
+  // Predict is G α: the logged increment of the generating α.
+  const auto& t = stream.back();
+  const auto p = estimator.Predict(t.state, t.command, t.dt);
+  for (int c = 0; c < kStateDim; ++c) EXPECT_NEAR(p.mean[c], t.delta[c], 1e-5 * (1.0 + std::abs(t.delta[c]))) << c;
+  // A non-finite transition is ignored; Reset goes back to the prior.
+  data::Transition bad = stream.back();
+  bad.delta[kVx] = std::nan("");
+  const Eigen::VectorXd before = estimator.coefficients();
+  estimator.Update(bad);
+  EXPECT_EQ(estimator.coefficients(), before);
+  EXPECT_EQ(estimator.refits(), 11);
+  EXPECT_EQ(estimator.window().size(), 30u);
+  estimator.Reset();
+  EXPECT_EQ(estimator.coefficients(), prior);
+  EXPECT_EQ(estimator.refits(), 0);
+  EXPECT_TRUE(estimator.window().empty());
+  EXPECT_GT(estimator.StateSize(), 30 * 6 * 3);
+}
+
+TEST(RolloutFitEstimator, EveryRefitRollsTheWindowOutNoWorseThanTheWindowLs) {
+  // A vehicle outside the span (NeverRaisesTheWindowCostOfTheStart's): the rollout fit
+  // and the one-step LS disagree.
+  const auto bases = std::make_shared<const BasisSet>(ThreeBases());
+  models::ModelConfig one;
+  one.kind = models::ModelKind::kNeuralOde;
+  one.num_bases = 1;
+  one.hidden = {8};
+  const BasisSet truth(one, {Field(4.0f, 6.0f)});
+  const auto stream = Generate(truth, Eigen::VectorXd::Ones(1), 80);
+  const auto options = SmallRefit();
+  RolloutFitEstimator estimator("fe-rollout", bases, options, Eigen::VectorXd::Constant(3, 1.0 / 3.0));
+  int strictly_better = 0;
+  long refits = 0;
+  for (const auto& t : stream) {
+    estimator.Update(t);
+    if (estimator.refits() == refits) continue;
+    refits = estimator.refits();
+    const std::vector<data::Transition> window(estimator.window().begin(), estimator.window().end());
+    const double fitted = RolloutCost(*bases, window, estimator.coefficients(), options.fit.horizon_steps);
+    const double ls = RolloutCost(*bases, window, estimator.window_coefficients(), options.fit.horizon_steps);
+    EXPECT_LE(fitted, ls) << "refit " << refits;
+    EXPECT_DOUBLE_EQ(fitted, estimator.last_fit().final_cost);
+    if (fitted < 0.99 * ls) ++strictly_better;
+  }
+  EXPECT_EQ(refits, 15);  // updates 10, 15, …, 80
+  EXPECT_GE(strictly_better, 10);
+}
+
+TEST(RolloutFitEstimator, BadOptionsAndPriorsAreRefused) {
+  const auto bases = std::make_shared<const BasisSet>(ThreeBases());
+  const Eigen::VectorXd prior = Eigen::VectorXd::Zero(3);
+  auto o = SmallRefit();
+  o.refit_every = 0;
+  EXPECT_THROW(RolloutFitEstimator("r", bases, o, prior), OptionsError);
+  o = SmallRefit();
+  o.window.method = EstimatorMethod::kRecursive;
+  EXPECT_THROW(RolloutFitEstimator("r", bases, o, prior), OptionsError);
+  o = SmallRefit();
+  o.min_transitions = 31;  // more than the window holds
+  EXPECT_THROW(RolloutFitEstimator("r", bases, o, prior), OptionsError);
+  o = SmallRefit();
+  o.fit.horizon_steps = 0;
+  EXPECT_THROW(RolloutFitEstimator("r", bases, o, prior), OptionsError);
+  EXPECT_THROW(RolloutFitEstimator("r", bases, SmallRefit(), Eigen::VectorXd::Zero(2)), std::invalid_argument);
+  EXPECT_THROW(RolloutFitEstimator("r", nullptr, SmallRefit(), prior), std::invalid_argument);
+  RolloutFitEstimator ok("r", bases, SmallRefit(), prior);
+  EXPECT_THROW(ok.Predict({0, 0, 0, 1, 0, 0}, {1, 0}, 0.0), std::invalid_argument);
+}
+
 }  // namespace
 }  // namespace terrafe::adapt
+

@@ -144,6 +144,31 @@ TEST(Compare, AdaptiveMethodsTrackASwitchAndTheBayesianOnesAreCalibrated) {
   EXPECT_TRUE(fs::exists(dir / "trace.csv"));
 }
 
+TEST(Compare, RolloutRefitTracksASwitchAndIsRecordedOnlyWhenItRuns) {
+  const auto sets = SwitchingRun(150, 150);
+  auto options = SmallOptions();
+  options.methods = {"fe-prior", "fe-window", "fe-rollout"};
+  options.rollout_horizon = 10;
+  const auto result = RunCompare({Models()}, MakeCompareStreams(sets), sets, options);
+  ASSERT_EQ(result.rows.size(), 3u);
+  const auto& prior = result.rows[0];
+  const auto& rollout = result.rows[2];
+  EXPECT_EQ(rollout.method, "fe-rollout");
+  EXPECT_EQ(rollout.transitions, result.rows[1].transitions);
+  EXPECT_LT(rollout.one_step_mse, 0.5 * prior.one_step_mse);
+  EXPECT_EQ(rollout.switches, 1);
+  EXPECT_EQ(rollout.never_recovered, 0);
+  EXPECT_GT(rollout.state_size, result.rows[1].state_size);  // the window LS and its transitions
+  for (double a : rollout.accumulated) EXPECT_TRUE(std::isfinite(a));
+  // The default set leaves it out, and its options enter the record only when it runs, so
+  // earlier compare and reproduce records keep their hashes.
+  EXPECT_EQ(std::count(DefaultCompareMethods().begin(), DefaultCompareMethods().end(), "fe-rollout"), 0);
+  EXPECT_FALSE(CompareOptionsJson(CompareOptions{}).contains("rollout_horizon"));
+  EXPECT_EQ(CompareOptionsJson(options).at("rollout_horizon"), 10);
+  options.rollout_refit_every = 0;
+  EXPECT_THROW(RunCompare({Models()}, MakeCompareStreams(sets), sets, options), OptionsError);
+}
+
 TEST(Compare, KalmanWithoutProcessNoiseIsExactlyTheBayesPosteriorWithoutForgetting) {
   // Same prior (α0, P0) and noise model: the Kalman filter with Q = 0 is the exact posterior.
   const auto sets = SwitchingRun(80, 80);

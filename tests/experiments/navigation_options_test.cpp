@@ -135,8 +135,22 @@ TEST(NavigationBlocks, ABlockOfTrialsRunAloneMatchesThoseTrialsOfTheWholeRun) {
 TEST(NavigationOptions, EstimatorAndUncertaintyAreCheckedByName) {
   EXPECT_NE(ErrorFor([](NavigationOptions& o) { o.estimator = "fe-magic"; })
                 .find("NavigationOptions.estimator = fe-magic: must be empty (the controller's window LS / RLS), "
-                      "fe-bayes or fe-kalman"),
+                      "fe-bayes, fe-kalman or fe-rollout"),
             std::string::npos);
+  // fe-rollout keeps no coefficient covariance: no uncertainty-aware clearance with it.
+  EXPECT_NE(ErrorFor([](NavigationOptions& o) {
+              o.estimator = "fe-rollout";
+              o.prior_logs = "logs";
+              o.uncertainty.clearance_sigmas = 2.0;
+            }).find("clearance_sigmas = 2: > 0 needs an estimator with a coefficient covariance"),
+            std::string::npos);
+  EXPECT_NE(ErrorFor([](NavigationOptions& o) { o.rollout_refit_every = 0; }).find("rollout_refit_every = 0"),
+            std::string::npos);
+  // Its options enter config.json only when it runs.
+  EXPECT_FALSE(ToJson(NavigationOptions{}).contains("rollout_horizon"));
+  NavigationOptions rollout;
+  rollout.estimator = "fe-rollout";
+  EXPECT_EQ(ToJson(rollout).at("rollout_horizon"), 20);
   EXPECT_NE(ErrorFor([](NavigationOptions& o) { o.estimator = "fe-bayes"; }).find("needs prior_logs"),
             std::string::npos);
   EXPECT_NE(ErrorFor([](NavigationOptions& o) { o.uncertainty.clearance_sigmas = 2.0; })

@@ -21,10 +21,16 @@
 // rollouts of every piece, each step of a rollout one evaluation of the k bases.
 
 #include <cstddef>
+#include <deque>
+#include <memory>
+#include <string>
 #include <vector>
 
 #include <Eigen/Core>
 
+#include "terrafe/adapt/coefficient_estimator.h"
+#include "terrafe/adapt/estimators.h"
+#include "terrafe/adapt/online_estimator.h"
 #include "terrafe/data/transition.h"
 #include "terrafe/models/basis_set.h"
 
@@ -67,5 +73,63 @@ double RolloutCost(const models::BasisSet& bases, const std::vector<data::Transi
 // or invalid options. A neural ODE (k = 1) is fitted too (its single scale).
 RolloutFitResult FitRolloutCoefficients(const models::BasisSet& bases, const std::vector<data::Transition>& window,
                                         const Eigen::VectorXd& start, const RolloutFitOptions& options = {});
+
+// ---------------------------------------------------------------- streamed
+
+// The rollout fit as an online method (`terrafe compare` method fe-rollout): the window
+// LS of AdapterEstimator (the start), refitted for rollouts at a slower rate, as a
+// controller would run it between plans.
+//   every usable Update: the sliding-window ridge LS takes the transition, the window of
+//     the last `window.window_size` transitions takes it too;
+//   until the first refit: α = the window LS (as fe-window);
+//   every `refit_every` usable updates once the window holds `min_transitions`:
+//     start = whichever of the window LS and the α in force has the lower window cost C,
+//     α ← FitRolloutCoefficients(window, start, fit), held until the next refit.
+// A refit never raises C above the window LS's (the fit accepts only descents).
+struct RolloutRefitOptions {
+  AdaptationOptions window = [] {
+    AdaptationOptions a;
+    a.method = EstimatorMethod::kSlidingWindow;
+    return a;
+  }();
+  int refit_every = 10;       // usable updates between refits (1 s at 10 Hz)
+  int min_transitions = 20;   // no refit before the window holds this many
+  RolloutFitOptions fit;
+
+  bool IsValid(std::string* error) const;
+};
+
+class RolloutFitEstimator final : public OnlineEstimator {
+ public:
+  // prior: k values (the window LS's prior and the α before any data; empty: zeros). Throws
+  // OptionsError / std::invalid_argument naming the bad argument.
+  RolloutFitEstimator(std::string name, std::shared_ptr<const models::BasisSet> bases, RolloutRefitOptions options,
+                      Eigen::VectorXd prior);
+  std::string name() const override { return name_; }
+  IncrementPrediction Predict(const StateArray& state, const CommandArray& command, double dt) const override;
+  void Update(const data::Transition& transition) override;
+  void Reset() override;
+  long StateSize() const override;
+  Eigen::VectorXd coefficients() const override { return alpha_; }
+
+  // The window LS α (the start of the next refit).
+  const Eigen::VectorXd& window_coefficients() const { return window_ls_.coefficients(); }
+  const std::deque<data::Transition>& window() const { return window_; }
+  long refits() const { return refits_; }
+  // The last refit's result (empty coefficients before the first).
+  const RolloutFitResult& last_fit() const { return last_fit_; }
+
+ private:
+  std::string name_;
+  BasisCache cache_;
+  RolloutRefitOptions options_;
+  Eigen::VectorXd prior_;
+  CoefficientEstimator window_ls_;
+  std::deque<data::Transition> window_;
+  Eigen::VectorXd alpha_;
+  int since_refit_ = 0;
+  long refits_ = 0;
+  RolloutFitResult last_fit_;
+};
 
 }  // namespace terrafe::adapt

@@ -65,7 +65,13 @@ struct CompareOptions {
   double score_from_s = -1e300;       // transitions before are used, not scored
   std::vector<double> horizons_s = {1.0, 5.0, 10.0};
   double kstep_every_s = 5.0;
-  int window_size = 50;               // fe-window
+  int window_size = 50;               // fe-window, fe-rollout (its window LS and the transitions it rolls out)
+  // fe-rollout (adapt::RolloutFitEstimator): the window LS refitted to the window's
+  // open-loop rollout error every `rollout_refit_every` transitions, in pieces of at most
+  // `rollout_horizon` transitions, `rollout_iterations` Gauss–Newton steps.
+  int rollout_refit_every = 10;
+  int rollout_horizon = 20;
+  int rollout_iterations = 3;
   double rls_forgetting = 0.98;       // fe-rls, fe-rls+cd, nf-rls, linear-rls
   double kalman_process_fraction = 0.01;  // fe-kalman Q = f · trace(P0)/k · I per transition
   double nlms_step = 0.5;             // fe-nlms μ (component weights 1/σ_c of the noise model)
