@@ -285,6 +285,12 @@ void NlmsEstimator::Update(const data::Transition& t) {
 
 // ---------------------------------------------------------------- FE-Bayes
 
+std::vector<double> BayesPrior::variances() const {
+  // diagonal() is a strided view of the column-major matrix: copy it element by element.
+  const Eigen::VectorXd d = covariance.diagonal();
+  return {d.data(), d.data() + d.size()};
+}
+
 BayesPrior FitBayesPrior(const models::BasisSet& bases, const std::vector<data::TransitionSet>& sets, double lambda,
                          double shrink, std::size_t min_transitions, std::size_t max_per_set) {
   const int k = bases.num_bases();

@@ -844,8 +844,7 @@ KStepResult RunKStepCommand(const std::vector<fs::path>& model_dirs, const std::
            {"sets", b.sets},
            {"transitions", b.transitions},
            {"mean", std::vector<double>(b.mean.data(), b.mean.data() + b.mean.size())},
-           {"covariance_diagonal",
-            std::vector<double>(b.covariance.diagonal().data(), b.covariance.diagonal().data() + b.covariance.rows())},
+           {"covariance_diagonal", b.variances()},
            {"noise_variance", std::vector<double>(b.noise_variance.data(), b.noise_variance.data() + kStateDim)}});
     }
   }

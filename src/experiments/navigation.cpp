@@ -515,8 +515,7 @@ NavigationRun RunNavigation(const NavigationOptions& options, const std::filesys
     const auto& p = estimator_prior;
     config["estimator_prior"] = {
         {"mean", std::vector<double>(p.mean.data(), p.mean.data() + p.mean.size())},
-        {"covariance_diagonal", std::vector<double>(p.covariance.diagonal().data(),
-                                                    p.covariance.diagonal().data() + p.covariance.rows())},
+        {"covariance_diagonal", p.variances()},
         {"noise_variance", std::vector<double>(p.noise_variance.data(), p.noise_variance.data() + kStateDim)},
         {"sets", p.sets},
         {"transitions", p.transitions},

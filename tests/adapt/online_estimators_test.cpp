@@ -175,6 +175,11 @@ TEST(FitBayesPrior, RecoversTheTerrainSpreadAndTheNoiseOfEachComponent) {
   for (const auto& a : alphas) scatter += (a - mean) * (a - mean).transpose() / 2.0;
   const Eigen::MatrixXd expected = scatter + 0.1 * scatter.trace() / kK * Eigen::MatrixXd::Identity(kK, kK);
   EXPECT_LT((prior.covariance - expected).norm(), 0.1 * expected.norm());
+  // The recorded variances are P0's diagonal, not its first column (P0 is not diagonal here).
+  ASSERT_GT(std::abs(prior.covariance(1, 0)), 1e-6);
+  const std::vector<double> variances = prior.variances();
+  ASSERT_EQ(variances.size(), static_cast<std::size_t>(kK));
+  for (int j = 0; j < kK; ++j) EXPECT_EQ(variances[static_cast<std::size_t>(j)], prior.covariance(j, j)) << j;
   EXPECT_THROW(FitBayesPrior(*bases, {}, 1e-3), std::invalid_argument);
 
   // α drifting within a set is noise for a model with one α per terrain: the cross-fitted

@@ -41,6 +41,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
@@ -193,6 +194,9 @@ struct BayesPrior {
   Vector6d noise_variance = Vector6d::Ones();
   int sets = 0;                // training sets used
   long transitions = 0;        // transitions the noise was measured on
+
+  // P0's diagonal (the per-coefficient prior variances), for records.
+  std::vector<double> variances() const;
 };
 
 // Per-set ridge fits (λ) on the sets with ≥ min_transitions transitions (≤ max_per_set,
