@@ -6,6 +6,7 @@
 #include <fmt/format.h>
 
 #include "commands.h"
+#include "rollout_refit_flags.h"
 #include "terrafe/core/error.h"
 #include "terrafe/core/options.h"
 #include "terrafe/experiments/compare.h"
@@ -65,15 +66,7 @@ void RegisterCompare(CLI::App& app) {
   cmd->add_option("--lambda", o.ridge_lambda, "Ridge lambda of every FE fit")->check(CLI::PositiveNumber)->capture_default_str();
   cmd->add_option("--forgetting", o.rls_forgetting, "RLS forgetting (fe-rls, nf-rls, linear-rls)")->capture_default_str();
   cmd->add_option("--window", o.window_size, "fe-window size, transitions")->check(CLI::PositiveNumber)->capture_default_str();
-  cmd->add_option("--rollout-every", o.rollout_refit_every, "fe-rollout: transitions between refits")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  cmd->add_option("--rollout-horizon", o.rollout_horizon, "fe-rollout: longest piece rolled out, transitions")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  cmd->add_option("--rollout-iterations", o.rollout_iterations, "fe-rollout: Gauss-Newton iterations per refit")
-      ->check(CLI::NonNegativeNumber)
-      ->capture_default_str();
+  cli::AddRolloutRefitFlags(cmd, &o.rollout, "transitions");
   cmd->add_option("--bayes-forgetting", o.bayes_forgetting, "fe-bayes forgetting rho (1: exact posterior)")
       ->capture_default_str();
   cmd->add_option("--kalman-q", o.kalman_process_fraction,

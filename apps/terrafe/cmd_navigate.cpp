@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "commands.h"
+#include "rollout_refit_flags.h"
 #include "terrafe/control/controller_config.h"
 #include "terrafe/core/file_io.h"
 #include "terrafe/core/options.h"
@@ -195,15 +196,7 @@ void RegisterNavigate(CLI::App& app) {
                   "the window's open-loop rollout error every --rollout-every steps); its prior is fitted on "
                   "--prior-logs (required)")
       ->check(CLI::IsMember({"fe-bayes", "fe-kalman", "fe-rollout"}));
-  cmd->add_option("--rollout-every", o.rollout_refit_every, "fe-rollout: control steps between refits")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  cmd->add_option("--rollout-horizon", o.rollout_horizon, "fe-rollout: longest piece rolled out, transitions")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  cmd->add_option("--rollout-iterations", o.rollout_iterations, "fe-rollout: Gauss-Newton iterations per refit")
-      ->check(CLI::NonNegativeNumber)
-      ->capture_default_str();
+  cli::AddRolloutRefitFlags(cmd, &o.rollout, "control steps");
   cmd->add_option("--bayes-forgetting", o.bayes_forgetting, "fe-bayes forgetting ρ in (0, 1]")->capture_default_str();
   args->uncertainty_sigmas =
       cmd->add_option("--uncertainty-sigmas", o.uncertainty.clearance_sigmas,

@@ -7,6 +7,7 @@
 #include <string>
 
 #include <Eigen/Cholesky>
+#include <nlohmann/json.hpp>
 
 #include "terrafe/core/body_frame.h"
 #include "terrafe/core/options.h"
@@ -277,6 +278,29 @@ bool RolloutRefitOptions::IsValid(std::string* error) const {
   nested.clear();
   check.Require(fit.IsValid(&nested), "fit", "{...}", nested);
   return check.Finish(error);
+}
+
+bool RolloutRefitSchedule::IsValid(std::string* error) const {
+  OptionsChecker check("RolloutRefitSchedule");
+  check.Require(refit_every >= 1, "refit_every", refit_every, "must be >= 1");
+  check.Require(horizon_steps >= 1, "horizon_steps", horizon_steps, "must be >= 1");
+  check.Require(iterations >= 0, "iterations", iterations, "must be >= 0");
+  return check.Finish(error);
+}
+
+void to_json(nlohmann::json& j, const RolloutRefitSchedule& s) {
+  j = {{"refit_every", s.refit_every}, {"horizon_steps", s.horizon_steps}, {"iterations", s.iterations}};
+}
+
+RolloutRefitOptions RolloutRefitSchedule::With(const AdaptationOptions& window) const {
+  RolloutRefitOptions r;
+  r.window = window;
+  r.window.method = EstimatorMethod::kSlidingWindow;
+  r.refit_every = refit_every;
+  r.min_transitions = std::min(window.window_size, horizon_steps);
+  r.fit.horizon_steps = horizon_steps;
+  r.fit.iterations = iterations;
+  return r;
 }
 
 RolloutFitEstimator::RolloutFitEstimator(std::string name, std::shared_ptr<const models::BasisSet> bases,

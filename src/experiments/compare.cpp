@@ -14,7 +14,6 @@
 
 #include "terrafe/adapt/calibration.h"
 #include "terrafe/adapt/meta_estimators.h"
-#include "terrafe/adapt/rollout_fit.h"
 #include "terrafe/core/body_frame.h"
 #include "terrafe/core/error.h"
 #include "terrafe/core/file_io.h"
@@ -99,9 +98,8 @@ bool CompareOptions::IsValid(std::string* error) const {
   for (double h : horizons_s) check.Require(h > 0.0 && h <= 600.0, "horizons_s", h, "must be in (0, 600] s");
   check.Require(kstep_every_s > 0.0, "kstep_every_s", kstep_every_s, "must be > 0");
   check.Require(window_size >= 1, "window_size", window_size, "must be >= 1");
-  check.Require(rollout_refit_every >= 1, "rollout_refit_every", rollout_refit_every, "must be >= 1");
-  check.Require(rollout_horizon >= 1, "rollout_horizon", rollout_horizon, "must be >= 1");
-  check.Require(rollout_iterations >= 0, "rollout_iterations", rollout_iterations, "must be >= 0");
+  std::string rollout_error;
+  check.Require(rollout.IsValid(&rollout_error), "rollout", "{...}", rollout_error);
   check.Require(rls_forgetting > 0.0 && rls_forgetting <= 1.0, "rls_forgetting", rls_forgetting, "must be in (0, 1]");
   check.Require(kalman_process_fraction >= 0.0, "kalman_process_fraction", kalman_process_fraction, "must be >= 0");
   check.Require(nlms_step > 0.0 && nlms_step < 2.0, "nlms_step", nlms_step, "must be in (0, 2)");
@@ -216,14 +214,7 @@ std::unique_ptr<adapt::OnlineEstimator> MakeCompareEstimator(const std::string& 
     return std::make_unique<adapt::AdapterEstimator>(method, bases, a, prior.mean);
   }
   if (method == "fe-rollout") {
-    adapt::RolloutRefitOptions r;
-    r.window = a;
-    r.window.method = adapt::EstimatorMethod::kSlidingWindow;
-    r.refit_every = options.rollout_refit_every;
-    r.min_transitions = std::min(options.window_size, options.rollout_horizon);
-    r.fit.horizon_steps = options.rollout_horizon;
-    r.fit.iterations = options.rollout_iterations;
-    return std::make_unique<adapt::RolloutFitEstimator>(method, bases, r, prior.mean);
+    return std::make_unique<adapt::RolloutFitEstimator>(method, bases, options.rollout.With(a), prior.mean);
   }
   if (method == "fe-rls" || method == "nf-rls" || method == "fe-res-rls") return std::make_unique<adapt::AdapterEstimator>(method, bases, a, prior.mean);
   if (method == "fe-rls+cd") {
@@ -680,9 +671,7 @@ nlohmann::json OptionsJson(const CompareOptions& o) {
   // Recorded only when the method runs, so that a compare (or a reproduce stage) without
   // fe-rollout keeps the record and stage hash it had before the method existed.
   if (std::find(o.methods.begin(), o.methods.end(), "fe-rollout") != o.methods.end()) {
-    j["rollout_refit_every"] = o.rollout_refit_every;
-    j["rollout_horizon"] = o.rollout_horizon;
-    j["rollout_iterations"] = o.rollout_iterations;
+    j["rollout"] = o.rollout;
   }
   return j;
 }

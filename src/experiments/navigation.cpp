@@ -12,7 +12,6 @@
 #include <fmt/format.h>
 
 #include "terrafe/adapt/estimators.h"
-#include "terrafe/adapt/rollout_fit.h"
 #include "terrafe/control/adaptive_controller.h"
 #include "terrafe/control/controller_config.h"
 #include "terrafe/control/recovery.h"
@@ -113,15 +112,7 @@ std::unique_ptr<adapt::OnlineEstimator> MakeNavigationEstimator(const Navigation
     return std::make_unique<adapt::BayesEstimator>(o.estimator, m.bases, prior, o.bayes_forgetting);
   }
   if (o.estimator == "fe-rollout") {
-    adapt::RolloutRefitOptions r;
-    r.window.ridge_lambda = o.adaptation.ridge_lambda;
-    r.window.window_size = o.adaptation.window_size;
-    r.window.low_excitation = o.adaptation.low_excitation;
-    r.refit_every = o.rollout_refit_every;
-    r.min_transitions = std::min(o.adaptation.window_size, o.rollout_horizon);
-    r.fit.horizon_steps = o.rollout_horizon;
-    r.fit.iterations = o.rollout_iterations;
-    return std::make_unique<adapt::RolloutFitEstimator>(o.estimator, m.bases, r, prior.mean);
+    return std::make_unique<adapt::RolloutFitEstimator>(o.estimator, m.bases, o.rollout.With(o.adaptation), prior.mean);
   }
   adapt::KalmanOptions k;
   k.process_noise = o.kalman_process_fraction * prior.covariance.trace() / m.bases->num_bases();
@@ -344,9 +335,7 @@ bool NavigationOptions::IsValid(std::string* error) const {
   std::string sub;
   check.Require(estimator.empty() || estimator == "fe-bayes" || estimator == "fe-kalman" || estimator == "fe-rollout",
                 "estimator", estimator, "must be empty (the controller's window LS / RLS), fe-bayes, fe-kalman or fe-rollout");
-  check.Require(rollout_refit_every >= 1, "rollout_refit_every", rollout_refit_every, "must be >= 1");
-  check.Require(rollout_horizon >= 1, "rollout_horizon", rollout_horizon, "must be >= 1");
-  check.Require(rollout_iterations >= 0, "rollout_iterations", rollout_iterations, "must be >= 0");
+  check.Require(rollout.IsValid(&sub), "rollout", sub, "must be valid");
   check.Require(estimator.empty() || !prior_logs.empty(), "estimator", estimator,
                 "needs prior_logs (--prior-logs: the training-scene logs its prior and noise are fitted on)");
   check.Require(std::isfinite(bayes_forgetting) && bayes_forgetting > 0 && bayes_forgetting <= 1, "bayes_forgetting",
@@ -422,9 +411,7 @@ nlohmann::json ToJson(const NavigationOptions& o) {
   // Only with the estimator that uses them, so that other runs keep their records (and a
   // reproduce navigate stage its hash).
   if (o.estimator == "fe-rollout") {
-    j["rollout_refit_every"] = o.rollout_refit_every;
-    j["rollout_horizon"] = o.rollout_horizon;
-    j["rollout_iterations"] = o.rollout_iterations;
+    j["rollout"] = o.rollout;
   }
   return j;
 }

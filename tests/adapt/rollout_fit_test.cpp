@@ -237,6 +237,23 @@ TEST(RolloutFitEstimator, BadOptionsAndPriorsAreRefused) {
   EXPECT_THROW(RolloutFitEstimator("r", bases, o, prior), OptionsError);
   EXPECT_THROW(RolloutFitEstimator("r", bases, SmallRefit(), Eigen::VectorXd::Zero(2)), std::invalid_argument);
   EXPECT_THROW(RolloutFitEstimator("r", nullptr, SmallRefit(), prior), std::invalid_argument);
+  // The user's schedule over a window LS: the sliding window whatever the method, no refit
+  // before the window holds min(window, horizon).
+  RolloutRefitSchedule schedule;
+  schedule.horizon_steps = 80;
+  AdaptationOptions rls;
+  rls.method = EstimatorMethod::kRecursive;
+  rls.window_size = 50;
+  const RolloutRefitOptions made = schedule.With(rls);
+  EXPECT_EQ(made.window.method, EstimatorMethod::kSlidingWindow);
+  EXPECT_EQ(made.min_transitions, 50);
+  EXPECT_EQ(made.fit.horizon_steps, 80);
+  EXPECT_EQ(made.refit_every, 10);
+  std::string error;
+  EXPECT_TRUE(made.IsValid(&error)) << error;
+  schedule.iterations = -1;
+  EXPECT_FALSE(schedule.IsValid(&error));
+  EXPECT_NE(error.find("RolloutRefitSchedule.iterations = -1"), std::string::npos) << error;
   RolloutFitEstimator ok("r", bases, SmallRefit(), prior);
   EXPECT_THROW(ok.Predict({0, 0, 0, 1, 0, 0}, {1, 0}, 0.0), std::invalid_argument);
 }

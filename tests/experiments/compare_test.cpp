@@ -148,7 +148,7 @@ TEST(Compare, RolloutRefitTracksASwitchAndIsRecordedOnlyWhenItRuns) {
   const auto sets = SwitchingRun(150, 150);
   auto options = SmallOptions();
   options.methods = {"fe-prior", "fe-window", "fe-rollout"};
-  options.rollout_horizon = 10;
+  options.rollout.horizon_steps = 10;
   const auto result = RunCompare({Models()}, MakeCompareStreams(sets), sets, options);
   ASSERT_EQ(result.rows.size(), 3u);
   const auto& prior = result.rows[0];
@@ -163,9 +163,9 @@ TEST(Compare, RolloutRefitTracksASwitchAndIsRecordedOnlyWhenItRuns) {
   // The default set leaves it out, and its options enter the record only when it runs, so
   // earlier compare and reproduce records keep their hashes.
   EXPECT_EQ(std::count(DefaultCompareMethods().begin(), DefaultCompareMethods().end(), "fe-rollout"), 0);
-  EXPECT_FALSE(CompareOptionsJson(CompareOptions{}).contains("rollout_horizon"));
-  EXPECT_EQ(CompareOptionsJson(options).at("rollout_horizon"), 10);
-  options.rollout_refit_every = 0;
+  EXPECT_FALSE(CompareOptionsJson(CompareOptions{}).contains("rollout"));
+  EXPECT_EQ(CompareOptionsJson(options).at("rollout").at("horizon_steps"), 10);
+  options.rollout.refit_every = 0;
   EXPECT_THROW(RunCompare({Models()}, MakeCompareStreams(sets), sets, options), OptionsError);
 }
 

@@ -144,13 +144,14 @@ TEST(NavigationOptions, EstimatorAndUncertaintyAreCheckedByName) {
               o.uncertainty.clearance_sigmas = 2.0;
             }).find("clearance_sigmas = 2: > 0 needs an estimator with a coefficient covariance"),
             std::string::npos);
-  EXPECT_NE(ErrorFor([](NavigationOptions& o) { o.rollout_refit_every = 0; }).find("rollout_refit_every = 0"),
+  EXPECT_NE(ErrorFor([](NavigationOptions& o) { o.rollout.refit_every = 0; }).find("RolloutRefitSchedule.refit_every = 0"),
             std::string::npos);
   // Its options enter config.json only when it runs.
-  EXPECT_FALSE(ToJson(NavigationOptions{}).contains("rollout_horizon"));
+  EXPECT_FALSE(ToJson(NavigationOptions{}).contains("rollout"));
   NavigationOptions rollout;
   rollout.estimator = "fe-rollout";
-  EXPECT_EQ(ToJson(rollout).at("rollout_horizon"), 20);
+  EXPECT_EQ(ToJson(rollout).at("rollout"),
+            (nlohmann::json{{"refit_every", 10}, {"horizon_steps", 20}, {"iterations", 3}}));
   EXPECT_NE(ErrorFor([](NavigationOptions& o) { o.estimator = "fe-bayes"; }).find("needs prior_logs"),
             std::string::npos);
   EXPECT_NE(ErrorFor([](NavigationOptions& o) { o.uncertainty.clearance_sigmas = 2.0; })

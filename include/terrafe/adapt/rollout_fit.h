@@ -27,6 +27,7 @@
 #include <vector>
 
 #include <Eigen/Core>
+#include <nlohmann/json_fwd.hpp>
 
 #include "terrafe/adapt/coefficient_estimator.h"
 #include "terrafe/adapt/estimators.h"
@@ -98,6 +99,21 @@ struct RolloutRefitOptions {
 
   bool IsValid(std::string* error) const;
 };
+
+// What a user chooses of fe-rollout (the --rollout-every, --rollout-horizon and
+// --rollout-iterations flags of compare and navigate); the window is the method's window LS.
+struct RolloutRefitSchedule {
+  int refit_every = 10;    // usable updates between refits, >= 1
+  int horizon_steps = 20;  // longest piece rolled out, transitions, >= 1
+  int iterations = 3;      // Gauss–Newton iterations per refit, >= 0
+
+  bool IsValid(std::string* error) const;
+  // The estimator's options over `window` (set to the sliding window): no refit before the
+  // window holds min(window_size, horizon_steps) transitions.
+  RolloutRefitOptions With(const AdaptationOptions& window) const;
+};
+// {"refit_every", "horizon_steps", "iterations"}, for records.
+void to_json(nlohmann::json& j, const RolloutRefitSchedule& schedule);
 
 class RolloutFitEstimator final : public OnlineEstimator {
  public:

@@ -38,6 +38,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "terrafe/adapt/rollout_fit.h"
+
 #include "terrafe/adapt/estimators.h"
 #include "terrafe/data/transition.h"
 #include "terrafe/experiments/adapt_switch.h"
@@ -66,12 +68,9 @@ struct CompareOptions {
   std::vector<double> horizons_s = {1.0, 5.0, 10.0};
   double kstep_every_s = 5.0;
   int window_size = 50;               // fe-window, fe-rollout (its window LS and the transitions it rolls out)
-  // fe-rollout (adapt::RolloutFitEstimator): the window LS refitted to the window's
-  // open-loop rollout error every `rollout_refit_every` transitions, in pieces of at most
-  // `rollout_horizon` transitions, `rollout_iterations` Gauss–Newton steps.
-  int rollout_refit_every = 10;
-  int rollout_horizon = 20;
-  int rollout_iterations = 3;
+  // fe-rollout (adapt::RolloutFitEstimator): fe-window's LS refitted to the window's
+  // open-loop rollout error on this schedule.
+  adapt::RolloutRefitSchedule rollout;
   double rls_forgetting = 0.98;       // fe-rls, fe-rls+cd, nf-rls, linear-rls
   double kalman_process_fraction = 0.01;  // fe-kalman Q = f · trace(P0)/k · I per transition
   double nlms_step = 0.5;             // fe-nlms μ (component weights 1/σ_c of the noise model)

@@ -21,6 +21,7 @@
 #include <nlohmann/json.hpp>
 
 #include "terrafe/adapt/coefficient_estimator.h"
+#include "terrafe/adapt/rollout_fit.h"
 #include "terrafe/control/adaptive_controller.h"
 #include "terrafe/control/critics.h"
 #include "terrafe/control/mppi.h"
@@ -71,16 +72,14 @@ struct NavigationOptions {
   // posterior over α (ρ = bayes_forgetting); "fe-kalman" the random-walk Kalman filter
   // (Q = kalman_process_fraction · trace(P0)/k · I); "fe-rollout" the window LS of
   // `adaptation` (window_size, ridge_lambda) refitted to the window's rollout error every
-  // rollout_refit_every steps (adapt::RolloutFitEstimator, as compare's fe-rollout). All
+  // `rollout` schedule (adapt::RolloutFitEstimator, as compare's fe-rollout). All
   // fit their prior (mean, P0, noise) on prior_logs with FitBayesPrior (λ = the model's
   // ridge_lambda), as compare does.
   std::string estimator;
   double bayes_forgetting = 0.98;        // (0, 1]
   double bayes_prior_shrink = 0.1;       // > 0
   double kalman_process_fraction = 0.01; // >= 0
-  int rollout_refit_every = 10;          // fe-rollout: control steps between refits, >= 1
-  int rollout_horizon = 20;              // fe-rollout: longest piece rolled out, transitions, >= 1
-  int rollout_iterations = 3;            // fe-rollout: Gauss–Newton iterations per refit, >= 0
+  adapt::RolloutRefitSchedule rollout;   // fe-rollout (refit_every in control steps)
   // The uncertainty-aware tree clearance (control/uncertainty.h); clearance_sigmas > 0
   // needs estimator fe-bayes or fe-kalman.
   control::UncertaintyOptions uncertainty;
