@@ -360,4 +360,3 @@ long RolloutFitEstimator::StateSize() const {
 }
 
 }  // namespace terrafe::adapt
-

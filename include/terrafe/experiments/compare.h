@@ -38,9 +38,8 @@
 
 #include <nlohmann/json.hpp>
 
-#include "terrafe/adapt/rollout_fit.h"
-
 #include "terrafe/adapt/estimators.h"
+#include "terrafe/adapt/rollout_fit.h"
 #include "terrafe/data/transition.h"
 #include "terrafe/experiments/adapt_switch.h"
 #include "terrafe/models/alpaca_model.h"
