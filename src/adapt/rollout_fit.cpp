@@ -11,6 +11,7 @@
 
 #include "terrafe/core/body_frame.h"
 #include "terrafe/core/options.h"
+#include "terrafe/models/rollout.h"
 
 namespace terrafe::adapt {
 
@@ -91,67 +92,46 @@ class Rollouts {
   long basis_evaluations = 0;
 
   // Residuals (6 per covered step, pieces in order) of every candidate α (columns of
-  // `alphas`, [k, C]) in one batch; a diverged rollout gives +inf residuals.
+  // `alphas`, [k, C]) in one batch; a diverged rollout gives +inf residuals from the step
+  // it diverged on.
   std::vector<Eigen::VectorXd> Residuals(const Eigen::MatrixXd& alphas) {
     const auto k = alphas.rows();
     const auto candidates = static_cast<std::size_t>(alphas.cols());
     const std::size_t p = pieces_.size();
-    const auto n = static_cast<Eigen::Index>(candidates * p);
-    std::vector<StateArray> state(static_cast<std::size_t>(n));
-    std::vector<char> bad(static_cast<std::size_t>(n), 0);
+    const std::size_t n = candidates * p;
+    // Row c·p + i: candidate c on piece i.
+    std::vector<StateArray> start(n);
+    std::vector<int> lengths(n);
+    Eigen::MatrixXd coefficients(static_cast<Eigen::Index>(n), k);
     for (std::size_t c = 0; c < candidates; ++c) {
-      for (std::size_t i = 0; i < p; ++i) state[c * p + i] = window_[pieces_[i].start].state;
+      for (std::size_t i = 0; i < p; ++i) {
+        start[c * p + i] = window_[pieces_[i].start].state;
+        lengths[c * p + i] = static_cast<int>(pieces_[i].length);
+        coefficients.row(static_cast<Eigen::Index>(c * p + i)) = alphas.col(static_cast<Eigen::Index>(c)).transpose();
+      }
     }
+    const models::RolloutPaths paths = models::Rollout(bases_, start, coefficients, lengths, [&](std::size_t r, int step) {
+      const auto& t = window_[pieces_[r % p].start + static_cast<std::size_t>(step)];
+      return models::RolloutStepInput{t.command, t.dt};
+    });
+    basis_evaluations += static_cast<long>(n) * static_cast<long>(k) * static_cast<long>(longest_);
+    rollouts += static_cast<long>(n);
+
     std::vector<Eigen::VectorXd> residuals(candidates, Eigen::VectorXd::Zero(static_cast<Eigen::Index>(6 * steps_)));
     std::vector<std::size_t> offset(p, 0);
     for (std::size_t i = 1; i < p; ++i) offset[i] = offset[i - 1] + 6 * pieces_[i - 1].length;
-    models::ModelBatch batch;
-    batch.states = models::StateBatch::Zero(n, kStateDim);
-    batch.commands.resize(n, kCommandDim);
-    batch.dt.resize(n);
-    for (std::size_t step = 0; step < longest_; ++step) {
-      for (Eigen::Index r = 0; r < n; ++r) {
-        const auto& piece = pieces_[static_cast<std::size_t>(r) % p];
-        const bool active = step < piece.length && !bad[static_cast<std::size_t>(r)];
-        // Finished or diverged rows keep a harmless input; their outputs are discarded.
-        const auto& t = window_[piece.start + std::min(step, piece.length - 1)];
-        const StateArray s = active ? ModelFrameState(state[static_cast<std::size_t>(r)]) : StateArray{};
-        for (int c = 0; c < kStateDim; ++c) batch.states(r, c) = s[c];
-        batch.commands(r, kVCmd) = t.command[kVCmd];
-        batch.commands(r, kWCmd) = t.command[kWCmd];
-        batch.dt[r] = t.dt;
-      }
-      const auto g = bases_.Increments(batch);
-      basis_evaluations += static_cast<long>(n) * static_cast<long>(k);
-      // FE + Res: the residual is added with coefficient 1 (one more network evaluation per row).
-      const models::StateBatch g_res = bases_.has_residual() ? bases_.ResidualIncrement(batch) : models::StateBatch();
-      for (Eigen::Index r = 0; r < n; ++r) {
-        const auto c = static_cast<std::size_t>(r) / p, i = static_cast<std::size_t>(r) % p;
-        const auto& piece = pieces_[i];
-        if (step >= piece.length) continue;
-        auto& out = residuals[c];
+    for (std::size_t r = 0; r < n; ++r) {
+      const auto c = r / p, i = r % p;
+      const auto& piece = pieces_[i];
+      auto& out = residuals[c];
+      for (std::size_t step = 0; step < piece.length; ++step) {
         const auto at = static_cast<Eigen::Index>(offset[i] + 6 * step);
-        if (bad[static_cast<std::size_t>(r)]) {
+        const StateArray& x = paths.states[r][step + 1];
+        if (models::HasDiverged(x)) {
           out.segment(at, 6).setConstant(std::numeric_limits<double>::infinity());
           continue;
         }
-        StateArray delta{};
-        if (g_res.rows() > 0) {
-          for (int d = 0; d < kStateDim; ++d) delta[d] = g_res(r, d);
-        }
-        for (Eigen::Index j = 0; j < k; ++j) {
-          for (int d = 0; d < kStateDim; ++d) delta[d] += alphas(j, static_cast<Eigen::Index>(c)) * g[static_cast<std::size_t>(j)](r, d);
-        }
-        auto& x = state[static_cast<std::size_t>(r)];
-        x = ApplyBodyFrameDelta(x, delta);
         const StateArray logged = LoggedNext(window_[piece.start + step]);
-        bool finite = true;
-        for (double v : x) finite = finite && std::isfinite(v) && std::abs(v) < 1e6;
-        if (!finite) {
-          bad[static_cast<std::size_t>(r)] = 1;
-          out.segment(at, 6).setConstant(std::numeric_limits<double>::infinity());
-          continue;
-        }
         out[at + 0] = x[kPx] - logged[kPx];
         out[at + 1] = x[kPy] - logged[kPy];
         out[at + 2] = std::remainder(x[kPsi] - logged[kPsi], 2.0 * M_PI);
@@ -160,7 +140,6 @@ class Rollouts {
         out[at + 5] = x[kWz] - logged[kWz];
       }
     }
-    rollouts += static_cast<long>(n);
     return residuals;
   }
 

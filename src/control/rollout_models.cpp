@@ -8,7 +8,7 @@
 
 #include "terrafe/core/body_frame.h"
 #include "terrafe/core/se2.h"
-#include "terrafe/models/batch.h"
+#include "terrafe/models/rollout.h"
 
 namespace terrafe::control {
 
@@ -74,45 +74,20 @@ void ReferenceNeuralRollout::DoRollout(const StateArray& x0, std::span<const flo
                                        int horizon, float dt, std::span<float> states,
                                        std::span<const double> coefficients) {
   const std::span<const double> alpha = coefficients.empty() ? std::span<const double>(coefficients_) : coefficients;
+  const auto k = static_cast<Eigen::Index>(alpha.size());
+  const Eigen::MatrixXd rows =
+      Eigen::Map<const Eigen::RowVectorXd>(alpha.data(), k).replicate(static_cast<Eigen::Index>(num_samples), 1);
+  const std::vector<StateArray> start(static_cast<std::size_t>(num_samples), x0);
+  const std::vector<int> lengths(static_cast<std::size_t>(num_samples), horizon);
+  const models::RolloutPaths paths = models::Rollout(bases_, start, rows, lengths, [&](std::size_t sample, int t) {
+    const float* u = controls.data() + (sample * static_cast<std::size_t>(horizon) + static_cast<std::size_t>(t)) * kCommandDim;
+    return models::RolloutStepInput{{u[kVCmd], u[kWCmd]}, dt};
+  });
   const std::size_t traj = static_cast<std::size_t>(horizon + 1) * kStateDim;
-  std::vector<StateArray> current(static_cast<std::size_t>(num_samples), x0);
-  for (int k = 0; k < num_samples; ++k) {
-    for (int i = 0; i < kStateDim; ++i) states[k * traj + i] = static_cast<float>(x0[i]);
-  }
-  models::ModelBatch batch;
-  batch.states.resize(num_samples, kStateDim);
-  batch.commands.resize(num_samples, kCommandDim);
-  batch.dt = Eigen::VectorXd::Constant(num_samples, dt);
-  for (int t = 0; t < horizon; ++t) {
-    bool all_finite = true;
-    for (int k = 0; k < num_samples; ++k) {
-      const StateArray s = ModelFrameState(current[k]);
+  for (std::size_t sample = 0; sample < paths.states.size(); ++sample) {
+    for (int t = 0; t <= horizon; ++t) {
       for (int i = 0; i < kStateDim; ++i) {
-        // A diverged sample stays NaN but must not make the batch invalid for the others.
-        batch.states(k, i) = std::isfinite(s[i]) ? s[i] : 0.0;
-        all_finite = all_finite && std::isfinite(s[i]);
-      }
-      const float* u = controls.data() + (static_cast<std::size_t>(k) * horizon + t) * kCommandDim;
-      batch.commands(k, kVCmd) = std::isfinite(u[0]) ? u[0] : 0.0;
-      batch.commands(k, kWCmd) = std::isfinite(u[1]) ? u[1] : 0.0;
-    }
-    (void)all_finite;
-    const std::vector<models::StateBatch> g = bases_.Increments(batch);
-    // FE + Res: g_res + Σ α_j G_j.
-    const models::StateBatch g_res = bases_.has_residual() ? bases_.ResidualIncrement(batch) : models::StateBatch();
-    for (int k = 0; k < num_samples; ++k) {
-      StateArray delta{};
-      if (g_res.rows() > 0) {
-        for (int i = 0; i < kStateDim; ++i) delta[i] = g_res(k, i);
-      }
-      for (std::size_t j = 0; j < g.size(); ++j) {
-        for (int i = 0; i < kStateDim; ++i) delta[i] += alpha[j] * g[j](k, i);
-      }
-      bool finite = true;
-      for (double v : current[k]) finite = finite && std::isfinite(v);
-      current[k] = finite ? ApplyBodyFrameDelta(current[k], delta) : current[k];
-      for (int i = 0; i < kStateDim; ++i) {
-        states[k * traj + (t + 1) * kStateDim + i] = static_cast<float>(current[k][i]);
+        states[sample * traj + static_cast<std::size_t>(t) * kStateDim + i] = static_cast<float>(paths.states[sample][t][i]);
       }
     }
   }

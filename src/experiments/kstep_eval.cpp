@@ -27,6 +27,7 @@
 #include "terrafe/experiments/plotting.h"
 #include "terrafe/models/checkpoint.h"
 #include "terrafe/models/function_encoder.h"
+#include "terrafe/models/rollout.h"
 #include "terrafe/models/transition_batch.h"
 #include "terrafe/train/checkpoint_io.h"
 
@@ -149,20 +150,6 @@ std::vector<Eigen::VectorXd> FitWindowCoefficients(const models::BasisSet& model
   return alphas;
 }
 
-namespace {
-
-constexpr double kDivergedMagnitude = 1e3;  // |v| (m/s) or |wz| (rad/s) no ground robot reaches
-
-bool Diverged(const StateArray& x) {
-  for (double v : x) {
-    if (!std::isfinite(v)) return true;
-  }
-  return std::abs(x[kVx]) > kDivergedMagnitude || std::abs(x[kVy]) > kDivergedMagnitude ||
-         std::abs(x[kWz]) > kDivergedMagnitude;
-}
-
-}  // namespace
-
 std::vector<std::vector<StateArray>> RolloutOverLog(const models::BasisSet& model,
                                                     const std::vector<Eigen::VectorXd>& coefficients,
                                                     const std::vector<LogWindow>& windows, int steps) {
@@ -186,47 +173,18 @@ std::vector<std::vector<StateArray>> RolloutOverLog(const models::BasisSet& mode
     }
   }
   Eigen::MatrixXd alpha(n, k);  // [window, basis]
-  for (Eigen::Index w = 0; w < n; ++w) alpha.row(w) = coefficients[static_cast<std::size_t>(w)].transpose();
-
-  std::vector<std::vector<StateArray>> out(windows.size());
-  std::vector<StateArray> current(windows.size());
-  std::vector<char> diverged(windows.size(), 0);
+  std::vector<StateArray> start(windows.size());
   for (std::size_t w = 0; w < windows.size(); ++w) {
-    current[w] = windows[w].set->transitions[windows[w].start].state;
-    out[w].reserve(static_cast<std::size_t>(steps) + 1);
-    out[w].push_back(current[w]);
+    alpha.row(static_cast<Eigen::Index>(w)) = coefficients[w].transpose();
+    start[w] = windows[w].set->transitions[windows[w].start].state;
   }
-  constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-  models::ModelBatch batch;
-  batch.states = models::StateBatch::Zero(n, kStateDim);
-  batch.commands.resize(n, kCommandDim);
-  batch.dt.resize(n);
-  for (int i = 0; i < steps; ++i) {
-    for (Eigen::Index w = 0; w < n; ++w) {
-      const auto uw = static_cast<std::size_t>(w);
-      const auto& logged = windows[uw].set->transitions[windows[uw].start + static_cast<std::size_t>(i)];
-      // A diverged row keeps a harmless input so the batch stays valid; its output is discarded.
-      const StateArray s = diverged[uw] ? StateArray{} : ModelFrameState(current[uw]);
-      for (int c = 0; c < kStateDim; ++c) batch.states(w, c) = s[c];
-      batch.commands(w, kVCmd) = logged.command[kVCmd];
-      batch.commands(w, kWCmd) = logged.command[kWCmd];
-      batch.dt[w] = logged.dt;
-    }
-    const auto increments = model.Increments(batch);
-    models::StateBatch dx = model.has_residual() ? model.ResidualIncrement(batch) : models::StateBatch::Zero(n, kStateDim);
-    for (int j = 0; j < k; ++j) dx += alpha.col(j).asDiagonal() * increments[static_cast<std::size_t>(j)];
-    for (Eigen::Index w = 0; w < n; ++w) {
-      const auto uw = static_cast<std::size_t>(w);
-      if (!diverged[uw]) {
-        StateArray delta;
-        for (int c = 0; c < kStateDim; ++c) delta[c] = dx(w, c);
-        current[uw] = ApplyBodyFrameDelta(current[uw], delta);
-        if (Diverged(current[uw])) diverged[uw] = 1;
-      }
-      out[uw].push_back(diverged[uw] ? StateArray{kNaN, kNaN, kNaN, kNaN, kNaN, kNaN} : current[uw]);
-    }
-  }
-  return out;
+  const std::vector<int> lengths(windows.size(), steps);
+  // The logged commands and sample times, open loop.
+  auto paths = models::Rollout(model, start, alpha, lengths, [&](std::size_t w, int i) {
+    const auto& logged = windows[w].set->transitions[windows[w].start + static_cast<std::size_t>(i)];
+    return models::RolloutStepInput{logged.command, logged.dt};
+  });
+  return std::move(paths.states);
 }
 
 double StateSquaredError(const StateArray& predicted, const StateArray& logged) {

@@ -3,7 +3,7 @@
 # of the models (torch_networks, .pt checkpoints) lives in train/.
 terrafe_add_library(models
   SOURCES basis_set.cpp checkpoint.cpp dynamics_model.cpp function_encoder.cpp model_config.cpp prior.cpp
-          runtime_model.cpp transition_batch.cpp
+          rollout.cpp runtime_model.cpp transition_batch.cpp
           alpaca_model.cpp
           node_gradient.cpp
           maml_model.cpp

@@ -9,6 +9,7 @@
 #include "terrafe/core/body_frame.h"
 #include "terrafe/core/rng.h"
 #include "terrafe/models/basis_set.h"
+#include "terrafe/models/rollout.h"
 
 namespace terrafe::control::test {
 
@@ -77,35 +78,24 @@ inline std::vector<float> StepwiseRandomControls(Rng& rng, int samples, int hori
   return u;
 }
 
-// The rollout of DESIGN.md from the exported model: dx = Σ α_j G_j (BasisSet::Increments),
-// x_{t+1} = ApplyBodyFrameDelta(x_t, dx), in double. Returns [K][T+1][6].
+// The rollout of DESIGN.md from the exported model (models::Rollout, the one rollout of the
+// runtime, in double), the engine's parity reference. Returns [K][T+1][6].
 inline std::vector<double> ReferenceRollout(const models::BasisSet& bases, const std::vector<double>& alpha,
                                             const StateArray& x0, const std::vector<float>& controls, int samples,
                                             int horizon, double dt) {
   const auto K = static_cast<std::size_t>(samples), T = static_cast<std::size_t>(horizon);
+  const Eigen::MatrixXd coefficients =
+      Eigen::Map<const Eigen::RowVectorXd>(alpha.data(), static_cast<Eigen::Index>(alpha.size())).replicate(samples, 1);
+  const models::RolloutPaths paths =
+      models::Rollout(bases, std::vector<StateArray>(K, x0), coefficients, std::vector<int>(K, horizon),
+                      [&](std::size_t k, int t) {
+                        const std::size_t at = (k * T + static_cast<std::size_t>(t)) * 2;
+                        return models::RolloutStepInput{{controls[at], controls[at + 1]}, dt};
+                      });
   std::vector<double> out(K * (T + 1) * 6);
-  std::vector<StateArray> x(K, x0);
   for (std::size_t k = 0; k < K; ++k) {
-    for (int m = 0; m < 6; ++m) out[k * (T + 1) * 6 + m] = x0[static_cast<std::size_t>(m)];
-  }
-  models::ModelBatch batch;
-  batch.states.resize(samples, kStateDim);
-  batch.commands.resize(samples, kCommandDim);
-  batch.dt = models::TimeBatch::Constant(samples, dt);
-  for (std::size_t t = 0; t < T; ++t) {
-    for (std::size_t k = 0; k < K; ++k) {
-      for (int m = 0; m < 6; ++m) batch.states(static_cast<Eigen::Index>(k), m) = x[k][static_cast<std::size_t>(m)];
-      batch.commands(static_cast<Eigen::Index>(k), 0) = controls[(k * T + t) * 2];
-      batch.commands(static_cast<Eigen::Index>(k), 1) = controls[(k * T + t) * 2 + 1];
-    }
-    const auto g = bases.Increments(batch);
-    for (std::size_t k = 0; k < K; ++k) {
-      StateArray dx{};
-      for (std::size_t j = 0; j < g.size(); ++j) {
-        for (int m = 0; m < 6; ++m) dx[static_cast<std::size_t>(m)] += alpha[j] * g[j](static_cast<Eigen::Index>(k), m);
-      }
-      x[k] = ApplyBodyFrameDelta(x[k], dx);
-      for (int m = 0; m < 6; ++m) out[(k * (T + 1) + t + 1) * 6 + m] = x[k][static_cast<std::size_t>(m)];
+    for (std::size_t t = 0; t <= T; ++t) {
+      for (int m = 0; m < 6; ++m) out[(k * (T + 1) + t) * 6 + m] = paths.states[k][t][static_cast<std::size_t>(m)];
     }
   }
   return out;

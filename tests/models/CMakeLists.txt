@@ -1,7 +1,7 @@
 # The runtime's tests link no LibTorch (the LibTorch side is tested in tests/train).
 terrafe_add_test(test_models
   SOURCES rk4_test.cpp function_encoder_test.cpp unicycle_test.cpp runtime_model_test.cpp
-          fe_res_test.cpp
+          fe_res_test.cpp rollout_test.cpp
   DEPS terrafe::models)
 
 # The runtime/training split as the build sees it: the link closure of the runtime
