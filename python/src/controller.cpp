@@ -45,6 +45,7 @@ py::dict StepDict(const control::ControllerStepInfo& info) {
   mppi["cost_min"] = info.mppi.cost_min;
   mppi["cost_mean"] = info.mppi.cost_mean;
   mppi["num_finite"] = info.mppi.num_finite;
+  mppi["num_diverged"] = info.mppi.num_diverged;
   mppi["effective_sample_size"] = info.mppi.effective_sample_size;
   mppi["timings_ms"] = py::dict(py::arg("sample") = info.mppi.timings.sample_ms, py::arg("rollout") = info.mppi.timings.rollout_ms,
                                 py::arg("cost") = info.mppi.timings.cost_ms, py::arg("update") = info.mppi.timings.update_ms,
@@ -141,7 +142,7 @@ time: the sample's stamp (s, increasing); contact_side: the bumper (+1 obstacle 
 Returns a dict: command [2] (v m/s, w rad/s, to apply for the next period), mode ("mppi" |
 "recovery" | "safe_stop"), reason, adapted, coefficients [k], adaptation (dict or None),
 adaptation_error, mppi (status, reason, cost_min, cost_mean, num_finite,
-effective_sample_size, timings_ms), timings_ms (adapt, recovery, plan, total), brief.)doc")
+num_diverged, effective_sample_size, timings_ms), timings_ms (adapt, recovery, plan, total), brief.)doc")
       .def("reset", [](PyController& self) { self.controller->Reset(); },
            "Back to the state after construction: α = prior, empty plan, histories forgotten.")
       .def_property_readonly("coefficients", [](const PyController& self) {

@@ -14,6 +14,7 @@
 #include "terrafe/control/savitzky_golay.h"
 #include "terrafe/core/memory.h"
 #include "terrafe/core/options.h"
+#include "terrafe/models/rollout.h"
 
 namespace terrafe::control {
 namespace {
@@ -163,9 +164,9 @@ void from_json(const nlohmann::json& j, MppiOptions& o) {
 
 std::string MppiStepInfo::BriefReport(int num_samples) const {
   char buffer[256];
-  std::snprintf(buffer, sizeof(buffer), "%.*s: cost min %.3g mean %.3g, finite %d/%d, ESS %.1f, %.1f ms (rollout %.1f)",
+  std::snprintf(buffer, sizeof(buffer), "%.*s: cost min %.3g mean %.3g, finite %d/%d, diverged %d, ESS %.1f, %.1f ms (rollout %.1f)",
                 static_cast<int>(reason.size()), reason.data(), cost_min, cost_mean, num_finite, num_samples,
-                effective_sample_size, timings.total_ms, timings.rollout_ms);
+                num_diverged, effective_sample_size, timings.total_ms, timings.rollout_ms);
   return buffer;
 }
 
@@ -289,6 +290,7 @@ bool Mppi::Evaluate() {
   const std::size_t seq = static_cast<std::size_t>(t_total) * kCommandDim;
   const std::size_t traj = static_cast<std::size_t>(t_total + 1) * kStateDim;
   bool any_finite = false;
+  num_diverged_ = 0;
   for (int k = 0; k < k_total; ++k) {
     // Affine control cost γ Σ_t Uᵀ Σ⁻¹ ε.
     const double* eps = noise_.data() + k * seq;
@@ -296,8 +298,11 @@ bool Mppi::Evaluate() {
     for (std::size_t i = 0; i < seq; ++i) control += mean_[i] * inv_variance_[i % kCommandDim] * eps[i];
     double cost = static_cast<double>(costs_[k]) + options_.control_cost_gamma * control;
     const float* s = states_.data() + k * traj;
-    bool finite = std::isfinite(cost);
-    for (std::size_t i = 0; i < traj && finite; ++i) finite = std::isfinite(s[i]);
+    // The rollouts' one divergence rule (models/rollout.h) on every state of the trajectory.
+    bool diverged = false;
+    for (std::size_t i = 0; i < traj && !diverged; i += kStateDim) diverged = models::HasDiverged(s + i);
+    num_diverged_ += diverged ? 1 : 0;
+    const bool finite = std::isfinite(cost) && !diverged;
     costs_[k] = finite ? static_cast<float>(cost) : std::numeric_limits<float>::infinity();
     any_finite = any_finite || finite;
   }
@@ -419,6 +424,7 @@ MppiStepInfo Mppi::Step(const StateArray& state, std::span<const double> coeffic
       const auto c = Clock::now();
       const bool any_finite = !model_failed && Evaluate();
       const auto d = Clock::now();
+      info.num_diverged = model_failed ? 0 : num_diverged_;
       info.timings.sample_ms += Ms(a, b);
       info.timings.rollout_ms += Ms(b, c);
       info.timings.cost_ms += Ms(c, d);

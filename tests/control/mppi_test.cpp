@@ -373,7 +373,7 @@ TEST(Mppi, SmoothingKeepsAPolynomialMeanAndDefaultsMatchThePaper) {
 // path critics look it up in their distance fields, or every state is huge.
 class PoisonedPositionModel final : public RolloutModel {
  public:
-  enum Mode { kHalfNaN, kAllNaN, kAllInfinite, kAllHuge };
+  enum Mode { kHalfNaN, kAllNaN, kAllInfinite, kAllHuge, kHalfTooFast };
   explicit PoisonedPositionModel(Mode mode) : mode_(mode) {}
   std::string name() const override { return "poisoned"; }
 
@@ -383,10 +383,15 @@ class PoisonedPositionModel final : public RolloutModel {
     good_.Rollout(x0, controls, k, t, dt, states);
     const std::size_t traj = static_cast<std::size_t>(t + 1) * 6;
     for (int i = 0; i < k; ++i) {
-      if (mode_ == kHalfNaN && i % 2 == 0) continue;
+      if ((mode_ == kHalfNaN || mode_ == kHalfTooFast) && i % 2 == 0) continue;
       float* s = states.data() + i * traj;
       if (mode_ == kAllHuge) {
         for (std::size_t j = 6; j < traj; ++j) s[j] = (j % 2 == 0 ? 1e30f : -1e30f);
+        continue;
+      }
+      if (mode_ == kHalfTooFast) {
+        // Finite, but faster than any ground robot from mid-horizon on: a diverged model.
+        for (int step = t / 2; step <= t; ++step) s[step * 6 + kVx] = 1500.0f;
         continue;
       }
       const float bad =
@@ -417,6 +422,7 @@ TEST(Mppi, NaNPositionsInSomeRolloutsCostInfinityAndGetNoWeight) {
     const auto info = mppi.Step({0, 0, 0, 0.5, 0, 0});
     ASSERT_EQ(info.status, MppiStatus::kOk) << info.reason;
     EXPECT_EQ(info.num_finite, 100);
+    EXPECT_EQ(info.num_diverged, 100);
     double weight_sum = 0.0;
     for (int k = 0; k < 200; ++k) {
       ASSERT_FALSE(std::isnan(mppi.weights()[k])) << k;
@@ -449,6 +455,24 @@ TEST(Mppi, NaNOrInfinitePositionsInEveryRolloutStopSafelyWithAReason) {
     }
     for (double u : mppi.mean_controls()) EXPECT_EQ(u, 0.0);
   }
+}
+
+TEST(Mppi, FiniteRolloutsFasterThanTheDivergenceLimitCountAsDivergedAndGetNoWeight) {
+  PoisonedPositionModel model(PoisonedPositionModel::kHalfTooFast);
+  Mppi mppi = PoisonedMppi(&model);
+  const auto info = mppi.Step({0, 0, 0, 0.5, 0, 0});
+  ASSERT_EQ(info.status, MppiStatus::kOk) << info.reason;
+  EXPECT_EQ(info.num_diverged, 100);
+  EXPECT_EQ(info.num_finite, 100);
+  for (int k = 0; k < 200; ++k) {
+    if (k % 2 == 1) {
+      EXPECT_TRUE(std::isinf(mppi.costs()[k])) << k;
+      EXPECT_EQ(mppi.weights()[k], 0.0) << k;
+    } else {
+      EXPECT_TRUE(std::isfinite(mppi.costs()[k])) << k;
+    }
+  }
+  EXPECT_NE(info.BriefReport(200).find("diverged 100"), std::string::npos) << info.BriefReport(200);
 }
 
 TEST(Mppi, HugeStatesInEveryRolloutNeverCrashNorGiveNaN) {

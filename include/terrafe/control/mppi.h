@@ -8,7 +8,9 @@
 //      drawn around zero instead of U (v_k = clip(ε_k), a "brake / do nothing" family);
 //      "clip" enforces the control bounds and the rate (acceleration) bounds sequentially
 //      from the last applied command, and ε_k is recomputed as v_k − U afterwards;
-//   2. roll all K out through the RolloutModel; a rollout with any non-finite state costs +∞;
+//   2. roll all K out through the RolloutModel; a rollout that diverged (models/rollout.h:
+//      a state not finite, or a speed or yaw rate above models::kDivergenceLimit) costs +∞,
+//      and MppiStepInfo::num_diverged counts them;
 //   3. S_k = Σ critics + γ Σ_t U_tᵀ Σ⁻¹ ε_k,t (the affine control-cost term, γ =
 //      control_cost_gamma; Williams uses γ = λ);
 //   4. w_k = exp(−(S_k − ρ)/λ) / η with ρ = min_k S_k (the minimum-cost baseline) and η the
@@ -18,7 +20,7 @@
 //   6. emit u = U_0, shift U one step (warm start; the last step repeats).
 // Steps 1–5 repeat num_iterations times.
 //
-// Safety: if the state is non-finite, the model throws, or every rollout is non-finite,
+// Safety: if the state is non-finite, the model throws, or every rollout diverged,
 // Step() commands a safe stop — each channel moved towards 0 as fast as the rate bounds
 // allow (0 itself when the last command is within one rate step of it) — reports why in
 // MppiStepInfo::reason, sets every weight to 0 and resets U to zero. The critics never
@@ -114,6 +116,9 @@ struct MppiStepInfo {
   double cost_min = 0.0;   // over finite samples (last iteration)
   double cost_mean = 0.0;  // over finite samples
   int num_finite = 0;      // samples with a finite cost
+  // Samples whose rollout diverged (models::HasDiverged on any state: not finite, or a speed
+  // or yaw rate above models::kDivergenceLimit); they cost +inf. Of the last iteration.
+  int num_diverged = 0;
   double effective_sample_size = 0.0;  // 1/Σw², in [1, K]
   // Uncertainty on: σ_T, the predicted position spread at the horizon's end (m), and the
   // largest clearance inflation of this step's plan (m); 0 when off.
@@ -207,6 +212,7 @@ class Mppi {
   std::vector<double> inflation_;         // [T+1] the critics' clearance inflation
   bool inflation_active_ = false;         // this Step's critics saw inflation_
   StateArray state_{};
+  int num_diverged_ = 0;  // of the last Evaluate()
   std::array<char, 512> failure_reason_{};  // MppiStepInfo::reason of a failed rollout
 };
 
