@@ -19,4 +19,15 @@ StateArray ApplyBodyFrameDelta(const StateArray& x_t, const StateArray& delta) {
 
 StateArray ModelFrameState(const StateArray& x_t) { return {0.0, 0.0, 0.0, x_t[kVx], x_t[kVy], x_t[kWz]}; }
 
+Pose2 TwistPoseIncrement(const StateArray& x_t, const StateArray& x_next, double dt) {
+  const double dpsi = 0.5 * (x_t[kWz] + x_next[kWz]) * dt;
+  const Vec2 v_next_in_t = Rotate({x_next[kVx], x_next[kVy]}, dpsi);
+  return {0.5 * (x_t[kVx] + v_next_in_t.x) * dt, 0.5 * (x_t[kVy] + v_next_in_t.y) * dt, dpsi};
+}
+
+StateArray WithTwistIntegratedPose(const StateArray& x_t, const StateArray& x_next, double dt) {
+  const Pose2 pose = Compose({x_t[kPx], x_t[kPy], x_t[kPsi]}, TwistPoseIncrement(x_t, x_next, dt));
+  return {pose.x, pose.y, pose.psi, x_next[kVx], x_next[kVy], x_next[kWz]};
+}
+
 }  // namespace terrafe

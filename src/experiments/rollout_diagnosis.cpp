@@ -15,6 +15,7 @@
 #include "terrafe/experiments/datasets.h"
 #include "terrafe/experiments/plotting.h"
 #include "terrafe/models/function_encoder.h"
+#include "terrafe/models/rollout.h"
 #include "terrafe/models/transition_batch.h"
 
 namespace terrafe::experiments {
@@ -47,6 +48,91 @@ ComponentErrors Errors(const std::vector<std::vector<StateArray>>& predicted, co
     out.vy.push_back(Median(columns[3]));
     out.wz.push_back(Median(columns[4]));
   }
+  // Poses integrated from velocities: the rollout's, and the log's own.
+  std::vector<std::vector<double>> from_velocity(static_cast<std::size_t>(steps)),
+      logged_twist(static_cast<std::size_t>(steps));
+  for (std::size_t w = 0; w < windows.size(); ++w) {
+    const auto logged = LoggedStates(windows[w], steps);
+    StateArray own = predicted[w][0], from_log = logged[0];
+    for (int k = 1; k <= steps; ++k) {
+      const double dt = windows[w].set->transitions[windows[w].start + static_cast<std::size_t>(k - 1)].dt;
+      own = WithTwistIntegratedPose(own, predicted[w][static_cast<std::size_t>(k)], dt);
+      from_log = WithTwistIntegratedPose(from_log, logged[static_cast<std::size_t>(k)], dt);
+      const auto& truth = logged[static_cast<std::size_t>(k)];
+      from_velocity[static_cast<std::size_t>(k - 1)].push_back(
+          std::isfinite(own[kPx]) ? std::hypot(own[kPx] - truth[kPx], own[kPy] - truth[kPy]) : kInf);
+      logged_twist[static_cast<std::size_t>(k - 1)].push_back(std::hypot(from_log[kPx] - truth[kPx], from_log[kPy] - truth[kPy]));
+    }
+  }
+  for (int k = 0; k < steps; ++k) {
+    out.position_from_velocity.push_back(Median(from_velocity[static_cast<std::size_t>(k)]));
+    out.logged_twist_position.push_back(Median(logged_twist[static_cast<std::size_t>(k)]));
+  }
+  return out;
+}
+
+VelocityStability Stability(const models::BasisSet& model, const std::vector<Eigen::VectorXd>& alphas,
+                            const std::vector<std::vector<StateArray>>& predicted, const std::vector<LogWindow>& windows,
+                            int steps) {
+  constexpr int kEvery = 10;
+  constexpr double kStep = 1e-3;  // m/s, rad/s: the bases run in float
+  constexpr int kVelocity[3] = {kVx, kVy, kWz};
+  struct Sample {
+    std::size_t window;
+    int step;
+  };
+  std::vector<Sample> samples;
+  for (std::size_t w = 0; w < windows.size(); ++w) {
+    for (int t = 0; t < steps; t += kEvery) {
+      if (models::HasDiverged(predicted[w][static_cast<std::size_t>(t)])) break;
+      samples.push_back({w, t});
+    }
+  }
+  VelocityStability out;
+  out.samples = static_cast<long>(samples.size());
+  if (samples.empty()) return out;
+  // Six one-step rollouts per sample: ±kStep on vx, vy, wz.
+  std::vector<StateArray> start;
+  Eigen::MatrixXd coefficients(static_cast<Eigen::Index>(6 * samples.size()), model.num_bases());
+  for (std::size_t i = 0; i < samples.size(); ++i) {
+    const StateArray x = ModelFrameState(predicted[samples[i].window][static_cast<std::size_t>(samples[i].step)]);
+    for (int d = 0; d < 3; ++d) {
+      for (double sign : {1.0, -1.0}) {
+        StateArray p = x;
+        p[kVelocity[d]] += sign * kStep;
+        coefficients.row(static_cast<Eigen::Index>(start.size())) = alphas[samples[i].window].transpose();
+        start.push_back(p);
+      }
+    }
+  }
+  const auto paths = models::Rollout(model, start, coefficients, std::vector<int>(start.size(), 1),
+                                     [&](std::size_t row, int) {
+                                       const Sample& s = samples[row / 6];
+                                       const auto& t = windows[s.window].set->transitions[windows[s.window].start +
+                                                                                          static_cast<std::size_t>(s.step)];
+                                       return models::RolloutStepInput{t.command, t.dt};
+                                     });
+  std::vector<double> radii;
+  for (std::size_t i = 0; i < samples.size(); ++i) {
+    Eigen::Matrix3d jacobian;
+    bool finite = true;
+    for (int d = 0; d < 3; ++d) {
+      const auto& plus = paths.states[6 * i + 2 * static_cast<std::size_t>(d)][1];
+      const auto& minus = paths.states[6 * i + 2 * static_cast<std::size_t>(d) + 1][1];
+      for (int r = 0; r < 3; ++r) jacobian(r, d) = (plus[kVelocity[r]] - minus[kVelocity[r]]) / (2.0 * kStep);
+      finite = finite && !models::HasDiverged(plus) && !models::HasDiverged(minus);
+    }
+    if (!finite) continue;
+    radii.push_back(Eigen::EigenSolver<Eigen::Matrix3d>(jacobian, false).eigenvalues().cwiseAbs().maxCoeff());
+  }
+  out.samples = static_cast<long>(radii.size());
+  if (radii.empty()) return out;
+  out.radius_median = Median(radii);
+  out.radius_p90 = Quantile(radii, 0.9);
+  out.radius_max = *std::max_element(radii.begin(), radii.end());
+  out.expanding_fraction =
+      static_cast<double>(std::count_if(radii.begin(), radii.end(), [](double r) { return r > 1.0; })) /
+      static_cast<double>(radii.size());
   return out;
 }
 
@@ -102,6 +188,7 @@ RolloutDiagnosis DiagnoseRollouts(const std::vector<models::BasisSet>& models, c
       const auto alphas = FitWindowCoefficients(model, examples, options.ridge_lambda);
       const auto predicted = RolloutOverLog(model, alphas, windows, h);
       d.errors = Errors(predicted, windows, h);
+      d.stability = Stability(model, alphas, predicted, windows, h);
       // Speed regions: the window's mean logged |v|.
       const double dt = dt_count > 0 ? dt_sum / static_cast<double>(dt_count) : 0.1;
       const int k5 = StepAt(5.0, dt, h);
@@ -225,14 +312,27 @@ std::string FormatRolloutDiagnosis(const RolloutDiagnosis& diagnosis) {
                      "steps ({:.1f} s).\n",
                      diagnosis.options.rollouts_per_model, diagnosis.options.example_transitions,
                      ToString(diagnosis.options.examples), h, h * dt);
-  out << "\n## Median absolute error per component\n\n| label | scene | t (s) | position (m) | heading (rad) | vx (m/s) | "
-         "vy (m/s) | wz (rad/s) |\n|---|---|---|---|---|---|---|---|\n";
+  out << "\n## Median absolute error per component\n\nPosition from its velocities: the pose integrated (trapezoid) "
+         "from the rollout's own velocities; logged twist: the pose integrated from the logged velocities (no model: "
+         "how far the log's twist and pose disagree).\n\n| label | scene | t (s) | position (m) | position from its "
+         "velocities (m) | logged twist (m) | heading (rad) | vx (m/s) | vy (m/s) | wz (rad/s) |\n"
+         "|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& m : diagnosis.models) {
     for (int k : steps) {
       const auto i = static_cast<std::size_t>(k - 1);
-      out << fmt::format("| {} | {} | {:.1f} | {} | {} | {} | {} | {} |\n", m.label, m.scene, k * dt, num(m.errors.px_py[i]),
-                         num(m.errors.psi[i]), num(m.errors.vx[i]), num(m.errors.vy[i]), num(m.errors.wz[i]));
+      out << fmt::format("| {} | {} | {:.1f} | {} | {} | {} | {} | {} | {} | {} |\n", m.label, m.scene, k * dt,
+                         num(m.errors.px_py[i]), num(m.errors.position_from_velocity[i]),
+                         num(m.errors.logged_twist_position[i]), num(m.errors.psi[i]), num(m.errors.vx[i]),
+                         num(m.errors.vy[i]), num(m.errors.wz[i]));
     }
+  }
+  out << "\n## Local stability of the velocity dynamics\n\nSpectral radius ρ of the one-step Jacobian "
+         "∂(vx, vy, wz)ₜ₊₁/∂(vx, vy, wz)ₜ of the combined model along the rollouts (every 10th step); ρ > 1 expands "
+         "velocity errors.\n\n| label | scene | samples | ρ median | ρ 90 % | ρ max | ρ > 1 |\n|---|---|---|---|---|---|---|\n";
+  for (const auto& m : diagnosis.models) {
+    const auto& s = m.stability;
+    out << fmt::format("| {} | {} | {} | {} | {} | {} | {:.1f} % |\n", m.label, m.scene, s.samples, num(s.radius_median),
+                       num(s.radius_p90), num(s.radius_max), 100.0 * s.expanding_fraction);
   }
   out << "\n## Position error at 5 s by the window's mean speed\n\n| label | scene |";
   if (!diagnosis.models.empty()) {
@@ -276,7 +376,9 @@ bool WriteRolloutDiagnosis(const fs::path& out_dir, const RolloutDiagnosis& diag
   WriteFileAtomically(out_dir / "diagnosis.md", FormatRolloutDiagnosis(diagnosis));
   const std::vector<std::pair<std::string, std::vector<double> ComponentErrors::*>> components{
       {"position_m", &ComponentErrors::px_py}, {"heading_rad", &ComponentErrors::psi}, {"vx_mps", &ComponentErrors::vx},
-      {"vy_mps", &ComponentErrors::vy},        {"wz_radps", &ComponentErrors::wz}};
+      {"vy_mps", &ComponentErrors::vy},        {"wz_radps", &ComponentErrors::wz},
+      {"position_from_velocity_m", &ComponentErrors::position_from_velocity},
+      {"logged_twist_position_m", &ComponentErrors::logged_twist_position}};
   std::ostringstream csv, dat;
   csv << "label,scene,step,time_s,component,median_abs_error\n";
   auto finite = [](double v) { return std::isfinite(v) ? fmt::format("{:.9g}", v) : std::string("NaN"); };
@@ -297,9 +399,9 @@ bool WriteRolloutDiagnosis(const fs::path& out_dir, const RolloutDiagnosis& diag
   WriteFileAtomically(dat_path, dat.str());
   const std::vector<std::string> colors{"#1565c0", "#c62828", "#2e7d32", "#6a1b9a", "#ef6c00", "#00838f", "#5d4037"};
   std::ostringstream gp;
-  gp << "set terminal pngcairo size 1600,800 font 'DejaVu Sans,10'\nset output "
+  gp << "set terminal pngcairo size 2000,800 font 'DejaVu Sans,10'\nset output "
      << GnuplotQuote((out_dir / "diagnosis_components.png").string()) << "\n"
-     << "set multiplot layout 2,3 title 'Median absolute error per state component of open-loop rollouts'\n"
+     << "set multiplot layout 2,4 title 'Median absolute error per state component of open-loop rollouts'\n"
      << "set logscale y\nset grid\nset key top left font ',8'\nset xlabel 'prediction horizon (s)'\n";
   for (std::size_t c = 0; c < components.size(); ++c) {
     gp << "set title '" << components[c].first << "' noenhanced\nplot ";

@@ -45,5 +45,36 @@ TEST(BodyFrame, PureRotationOfConstantWorldVelocity) {
   EXPECT_NEAR(d[kPsi], M_PI / 2, 1e-12);
 }
 
+// Constant speed v and yaw rate w: the exact arc is (v sin(wT)/w, v (1 − cos(wT))/w, wT).
+TEST(TwistPoseIncrement, IsExactOnStraightLinesAndSecondOrderOnArcs) {
+  const Pose2 straight = TwistPoseIncrement({0, 0, 0, 1.5, -0.2, 0}, {9, 9, 9, 1.5, -0.2, 0}, 0.1);
+  EXPECT_NEAR(straight.x, 0.15, 1e-15);
+  EXPECT_NEAR(straight.y, -0.02, 1e-15);
+  EXPECT_EQ(straight.psi, 0.0);
+  const double v = 2.0, w = 0.8;
+  auto error = [&](double dt) {
+    // In the body frame of each state the velocity of a constant arc is (v, 0), yaw rate w.
+    const Pose2 p = TwistPoseIncrement({0, 0, 0, v, 0, w}, {0, 0, 0, v, 0, w}, dt);
+    EXPECT_NEAR(p.psi, w * dt, 1e-15);
+    return std::hypot(p.x - v * std::sin(w * dt) / w, p.y - v * (1 - std::cos(w * dt)) / w);
+  };
+  // Local error O(dt³): halving dt divides it by 8.
+  EXPECT_NEAR(error(0.2) / error(0.1), 8.0, 0.05);
+  EXPECT_NEAR(error(0.1) / error(0.05), 8.0, 0.05);
+}
+
+TEST(TwistPoseIncrement, WithTwistIntegratedPoseComposesFromTheStartPose) {
+  const StateArray x{3.0, -1.0, 1.1, 1.0, 0.1, 0.4};
+  const StateArray next{100, 100, 100, 1.2, 0.0, 0.6};
+  const StateArray out = WithTwistIntegratedPose(x, next, 0.1);
+  const Pose2 expected = Compose({x[kPx], x[kPy], x[kPsi]}, TwistPoseIncrement(x, next, 0.1));
+  EXPECT_DOUBLE_EQ(out[kPx], expected.x);
+  EXPECT_DOUBLE_EQ(out[kPy], expected.y);
+  EXPECT_DOUBLE_EQ(out[kPsi], 1.1 + 0.05);
+  EXPECT_EQ(out[kVx], 1.2);
+  EXPECT_EQ(out[kVy], 0.0);
+  EXPECT_EQ(out[kWz], 0.6);
+}
+
 }  // namespace
 }  // namespace terrafe

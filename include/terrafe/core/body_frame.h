@@ -10,6 +10,7 @@
 // Rolling out inverts it exactly:
 //   pose_{t+1} = pose_t ⊕ (dx_b, dy_b, dpsi);  v_{t+1} = R(dpsi)^T (v_t + (dvx, dvy)).
 
+#include "terrafe/core/se2.h"
 #include "terrafe/core/types.h"
 
 namespace terrafe {
@@ -23,5 +24,15 @@ StateArray ApplyBodyFrameDelta(const StateArray& x_t, const StateArray& delta);
 
 // The model's input state: [0, 0, 0, vx, vy, wz] (pose removed).
 StateArray ModelFrameState(const StateArray& x_t);
+
+// The pose increment (dx_b, dy_b, dpsi) in body-t coordinates that the body velocities of
+// x_t and x_next imply over dt, by the trapezoid rule: dpsi = (wz_t + wz_next)·dt/2 and
+// (dx_b, dy_b) = (v_t + R(dpsi)·v_next)·dt/2 (v_next rotated from body t+1 into body t).
+// Where it disagrees with the logged pose increment, the logged twist and pose disagree
+// (wheel slip on real odometry).
+Pose2 TwistPoseIncrement(const StateArray& x_t, const StateArray& x_next, double dt);
+
+// x_next with its pose replaced by x_t's pose composed with TwistPoseIncrement.
+StateArray WithTwistIntegratedPose(const StateArray& x_t, const StateArray& x_next, double dt);
 
 }  // namespace terrafe

@@ -4,6 +4,9 @@
 //  - the median absolute error of each state component at 1, 5 and 10 s (position
 //    world frame m, heading rad, vx, vy m/s, wz rad/s: velocities in each state's own body
 //    frame), and its median over time for a figure;
+//  - the position error split into what the rollout's own velocities imply (pose integrated
+//    from them) and what the log's twist implies for its own pose (no model);
+//  - the local stability of the α-combined velocity dynamics along the rollouts;
 //  - the position error at 5 s by speed region (windows binned by the mean logged speed);
 //  - for an FE: ‖α‖₂ of the windows' ridge fits (median, 90 %, max), the cancellation
 //    ‖α‖₁ / |Σ_j α_j|, and the condition number of G + λI (median, 90 %);
@@ -23,6 +26,21 @@ namespace terrafe::experiments {
 
 struct ComponentErrors {
   std::vector<double> px_py, psi, vx, vy, wz;  // median |error| at k = 1..H (position: |p̂ − p|)
+  // The position error split: of the pose integrated (core::TwistPoseIncrement, trapezoid)
+  // from the rollout's own velocities — what its velocity dynamics alone cost — and of the
+  // pose integrated from the logged velocities, no model involved: how far the log's twist
+  // and pose disagree (slip, odometry over-reading), the floor of any kinematic pose.
+  std::vector<double> position_from_velocity, logged_twist_position;
+};
+
+// Local stability of the coefficient-combined velocity dynamics along the rollouts: the
+// spectral radius ρ of J = ∂(vx, vy, wz)_{t+1} / ∂(vx, vy, wz)_t (central differences, the
+// window's α and logged command), every 10th step of every window until it diverges.
+// ρ > 1: the one-step velocity map expands errors there.
+struct VelocityStability {
+  long samples = 0;
+  double radius_median = 0.0, radius_p90 = 0.0, radius_max = 0.0;
+  double expanding_fraction = 0.0;  // of the samples, ρ > 1
 };
 
 struct SpeedBin {
@@ -44,6 +62,7 @@ struct ModelDiagnosis {
   std::string label;
   std::string scene;
   ComponentErrors errors;
+  VelocityStability stability;
   std::vector<SpeedBin> speed_bins;
   bool is_fe = false;
   double alpha_norm_median = 0.0, alpha_norm_p90 = 0.0, alpha_norm_max = 0.0;
