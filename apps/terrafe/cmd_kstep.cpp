@@ -30,10 +30,14 @@ void RegisterKStep(CLI::App& app) {
       "coefficients per rollout from example transitions first. Reports position (m) and heading (rad) errors at 1, 5 "
       "and 10 s beside the accumulated MSE. Writes kstep.md, kstep_summary.csv, kstep.csv/.png, kstep_rollouts.csv, "
       "config.json");
-  cmd->add_option("--model", args->models, "Trained model folders (train --out) or checkpoint folders")->required();
+  cmd->add_option("--model", args->models,
+                  "Trained model folders (train --out) or checkpoint folders, and the baselines 'zero-change' (body "
+                  "velocity held) and 'unicycle' (the commanded arc), scored on the windows of the first model of "
+                  "each label")
+      ->required();
   cmd->add_option("--label", args->labels,
-                  "A label per --model (default: folder names); models sharing a label (seeds) are pooled, each "
-                  "contributing --rollouts rollouts");
+                  "A label per model folder (default: folder names; baselines are labelled by their names); models "
+                  "sharing a label (seeds) are pooled, each contributing --rollouts rollouts");
   cmd->add_option("--data", args->data, "Run folders or folders of runs")->required();
   cmd->add_option("--out", args->out, "Output folder")->required();
   cmd->add_option("--scenes", args->scenes, "Scenes to evaluate (default scene5,scene1: the held-out ones)")
@@ -94,7 +98,15 @@ void RegisterKStep(CLI::App& app) {
       options.estimators.clear();
       for (const auto& name : args->estimators) options.estimators.push_back(experiments::ParseKStepEstimator(name));
     }
-    std::vector<std::filesystem::path> models(args->models.begin(), args->models.end());
+    std::vector<std::filesystem::path> models;
+    for (const auto& name : args->models) {
+      experiments::KStepBaseline baseline;
+      if (experiments::ParseKStepBaseline(name, &baseline)) {
+        options.baselines.push_back(baseline);
+      } else {
+        models.emplace_back(name);
+      }
+    }
     std::vector<std::filesystem::path> data(args->data.begin(), args->data.end());
     if (!args->diagnose) {
       experiments::RunKStepCommand(models, args->labels, data, args->out, options);
@@ -102,7 +114,7 @@ void RegisterKStep(CLI::App& app) {
     }
     const auto runs = experiments::LoadRuns(experiments::ExpandRunDirs(data), data::PreprocessOptions{});
     experiments::RunKStepCommand(models, args->labels, runs.sets, data, args->out, options);
-    // One model per label: the first of each.
+    // One learned model per label: the first of each.
     std::vector<models::BasisSet> first;
     std::vector<std::string> labels;
     for (std::size_t m = 0; m < models.size(); ++m) {

@@ -10,6 +10,7 @@
 #include "terrafe/core/options.h"
 #include "terrafe/models/batch.h"
 #include "terrafe/models/unicycle.h"
+#include "terrafe/models/zero_change.h"
 
 namespace terrafe::adapt {
 namespace {
@@ -470,18 +471,11 @@ long LinearFeatureRls::StateSize() const {
 
 // ---------------------------------------------------------------- zero change, unicycle
 
-IncrementPrediction ZeroChangeEstimator::Predict(const StateArray& x, const CommandArray& u, double dt) const {
-  CheckPredictInputs("ZeroChangeEstimator::Predict", x, u, dt);
-  IncrementPrediction p;
-  const double dpsi = x[kWz] * dt;
-  const double c = std::cos(dpsi), s = std::sin(dpsi);
-  // v_{t+1} = R(dpsi)ᵀ (v_t + dv) = v_t  ⇔  dv = R(dpsi) v_t − v_t.
-  p.mean << x[kVx] * dt, x[kVy] * dt, dpsi, c * x[kVx] - s * x[kVy] - x[kVx], s * x[kVx] + c * x[kVy] - x[kVy], 0.0;
-  return p;
-}
+namespace {
 
-IncrementPrediction UnicycleEstimator::Predict(const StateArray& x, const CommandArray& u, double dt) const {
-  CheckPredictInputs("UnicycleEstimator::Predict", x, u, dt);
+// One prediction of a fixed model (unicycle, zero change), in the model frame.
+IncrementPrediction PredictWith(const models::DynamicsModel& model, const StateArray& x, const CommandArray& u,
+                                double dt) {
   models::ModelBatch batch;
   batch.states.resize(1, kStateDim);
   batch.commands.resize(1, kCommandDim);
@@ -491,11 +485,21 @@ IncrementPrediction UnicycleEstimator::Predict(const StateArray& x, const Comman
   batch.commands(0, 0) = u[0];
   batch.commands(0, 1) = u[1];
   batch.dt(0) = dt;
-  static const models::UnicycleModel model;
-  const models::StateBatch dx = model.Predict(batch);
   IncrementPrediction p;
-  p.mean = dx.row(0).transpose();
+  p.mean = model.Predict(batch).row(0).transpose();
   return p;
+}
+
+}  // namespace
+
+IncrementPrediction ZeroChangeEstimator::Predict(const StateArray& x, const CommandArray& u, double dt) const {
+  CheckPredictInputs("ZeroChangeEstimator::Predict", x, u, dt);
+  return PredictWith(models::ZeroChangeModel(), x, u, dt);
+}
+
+IncrementPrediction UnicycleEstimator::Predict(const StateArray& x, const CommandArray& u, double dt) const {
+  CheckPredictInputs("UnicycleEstimator::Predict", x, u, dt);
+  return PredictWith(models::UnicycleModel(), x, u, dt);
 }
 
 }  // namespace terrafe::adapt

@@ -29,6 +29,8 @@
 #include "terrafe/models/function_encoder.h"
 #include "terrafe/models/rollout.h"
 #include "terrafe/models/transition_batch.h"
+#include "terrafe/models/unicycle.h"
+#include "terrafe/models/zero_change.h"
 #include "terrafe/train/checkpoint_io.h"
 
 namespace terrafe::experiments {
@@ -63,6 +65,17 @@ KStepEstimator ParseKStepEstimator(const std::string& name) {
                               "' (expected 'ls', 'rollout', 'map' or 'prior-ridge')");
 }
 
+std::string ToString(KStepBaseline baseline) {
+  return baseline == KStepBaseline::kZeroChange ? "zero-change" : "unicycle";
+}
+
+bool ParseKStepBaseline(const std::string& name, KStepBaseline* baseline) {
+  if (name == "zero-change") *baseline = KStepBaseline::kZeroChange;
+  else if (name == "unicycle") *baseline = KStepBaseline::kUnicycle;
+  else return false;
+  return true;
+}
+
 namespace {
 
 bool UsesPrior(KStepEstimator e) { return e == KStepEstimator::kMap || e == KStepEstimator::kPriorRidge; }
@@ -91,6 +104,11 @@ bool KStepOptions::IsValid(std::string* error) const {
   }
   for (const auto& scene : prior_scenes) check.Require(!scene.empty(), "prior_scenes", "''", "scene names must not be empty");
   check.Require(std::isfinite(prior_shrink) && prior_shrink > 0.0, "prior_shrink", prior_shrink, "must be finite and > 0");
+  for (std::size_t i = 0; i < baselines.size(); ++i) {
+    for (std::size_t j = 0; j < i; ++j) {
+      check.Require(baselines[i] != baselines[j], "baselines", ToString(baselines[i]), "must not repeat");
+    }
+  }
   return check.Finish(error);
 }
 
@@ -150,6 +168,36 @@ std::vector<Eigen::VectorXd> FitWindowCoefficients(const models::BasisSet& model
   return alphas;
 }
 
+namespace {
+
+void CheckWindows(const std::vector<LogWindow>& windows, int steps) {
+  if (steps < 0) throw std::invalid_argument("RolloutOverLog: steps must be >= 0");
+  for (std::size_t w = 0; w < windows.size(); ++w) {
+    if (windows[w].set == nullptr) throw std::invalid_argument(fmt::format("RolloutOverLog: window {} has no set", w));
+    if (windows[w].start + static_cast<std::size_t>(steps) > windows[w].set->size()) {
+      throw std::invalid_argument(fmt::format("RolloutOverLog: window [{}, {}) runs past the end of '{}' ({} transitions)",
+                                              windows[w].start, windows[w].start + static_cast<std::size_t>(steps),
+                                              windows[w].set->source, windows[w].set->size()));
+    }
+  }
+}
+
+std::vector<StateArray> WindowStarts(const std::vector<LogWindow>& windows) {
+  std::vector<StateArray> start(windows.size());
+  for (std::size_t w = 0; w < windows.size(); ++w) start[w] = windows[w].set->transitions[windows[w].start].state;
+  return start;
+}
+
+// The logged commands and sample times of each window, open loop.
+models::RolloutInputs LoggedInputs(const std::vector<LogWindow>& windows) {
+  return [&windows](std::size_t w, int i) {
+    const auto& logged = windows[w].set->transitions[windows[w].start + static_cast<std::size_t>(i)];
+    return models::RolloutStepInput{logged.command, logged.dt};
+  };
+}
+
+}  // namespace
+
 std::vector<std::vector<StateArray>> RolloutOverLog(const models::BasisSet& model,
                                                     const std::vector<Eigen::VectorXd>& coefficients,
                                                     const std::vector<LogWindow>& windows, int steps) {
@@ -157,33 +205,26 @@ std::vector<std::vector<StateArray>> RolloutOverLog(const models::BasisSet& mode
     throw std::invalid_argument(fmt::format("RolloutOverLog: {} windows but {} coefficient vectors", windows.size(),
                                             coefficients.size()));
   }
-  if (steps < 0) throw std::invalid_argument("RolloutOverLog: steps must be >= 0");
+  CheckWindows(windows, steps);
   const int k = model.num_bases();
-  const auto n = static_cast<Eigen::Index>(windows.size());
+  Eigen::MatrixXd alpha(static_cast<Eigen::Index>(windows.size()), k);  // [window, basis]
   for (std::size_t w = 0; w < windows.size(); ++w) {
-    if (windows[w].set == nullptr) throw std::invalid_argument(fmt::format("RolloutOverLog: window {} has no set", w));
     if (coefficients[w].size() != k) {
       throw std::invalid_argument(fmt::format("RolloutOverLog: window {} has {} coefficients, the model {} bases", w,
                                               coefficients[w].size(), k));
     }
-    if (windows[w].start + static_cast<std::size_t>(steps) > windows[w].set->size()) {
-      throw std::invalid_argument(fmt::format("RolloutOverLog: window [{}, {}) runs past the end of '{}' ({} transitions)",
-                                              windows[w].start, windows[w].start + static_cast<std::size_t>(steps),
-                                              windows[w].set->source, windows[w].set->size()));
-    }
-  }
-  Eigen::MatrixXd alpha(n, k);  // [window, basis]
-  std::vector<StateArray> start(windows.size());
-  for (std::size_t w = 0; w < windows.size(); ++w) {
     alpha.row(static_cast<Eigen::Index>(w)) = coefficients[w].transpose();
-    start[w] = windows[w].set->transitions[windows[w].start].state;
   }
-  const std::vector<int> lengths(windows.size(), steps);
-  // The logged commands and sample times, open loop.
-  auto paths = models::Rollout(model, start, alpha, lengths, [&](std::size_t w, int i) {
-    const auto& logged = windows[w].set->transitions[windows[w].start + static_cast<std::size_t>(i)];
-    return models::RolloutStepInput{logged.command, logged.dt};
-  });
+  auto paths = models::Rollout(model, WindowStarts(windows), alpha, std::vector<int>(windows.size(), steps),
+                               LoggedInputs(windows));
+  return std::move(paths.states);
+}
+
+std::vector<std::vector<StateArray>> RolloutOverLog(const models::DynamicsModel& model,
+                                                    const std::vector<LogWindow>& windows, int steps) {
+  CheckWindows(windows, steps);
+  auto paths =
+      models::Rollout(model, WindowStarts(windows), std::vector<int>(windows.size(), steps), LoggedInputs(windows));
   return std::move(paths.states);
 }
 
@@ -292,6 +333,10 @@ std::vector<KStepDraw> DrawKStepRollouts(const std::vector<data::TransitionSet>&
 
 namespace {
 
+std::vector<KStepRollout> ScorePredicted(const std::vector<std::vector<StateArray>>& predicted,
+                                         const std::vector<LogWindow>& windows, const KStepOptions& options,
+                                         double* dt_sum, long* dt_count);
+
 struct RolloutFitCost {
   long updates = 0, rollouts = 0, basis_evaluations = 0;
   std::vector<double> reductions;
@@ -318,7 +363,29 @@ std::vector<KStepRollout> ScoreRollouts(const models::BasisSet& model, const std
       if (fit.initial_cost > 0 && std::isfinite(fit.initial_cost)) cost->reductions.push_back(fit.final_cost / fit.initial_cost);
     }
   }
-  const auto predicted = RolloutOverLog(model, alphas, windows, options.horizon_steps);
+  return ScorePredicted(RolloutOverLog(model, alphas, windows, options.horizon_steps), windows, options, dt_sum,
+                        dt_count);
+}
+
+std::vector<LogWindow> Windows(const std::vector<KStepDraw>& draws) {
+  std::vector<LogWindow> windows;
+  for (const auto& d : draws) windows.push_back(d.window);
+  return windows;
+}
+
+std::vector<KStepRollout> ScoreBaseline(KStepBaseline baseline, const std::vector<KStepDraw>& draws,
+                                        const KStepOptions& options) {
+  const models::UnicycleModel unicycle;
+  const models::ZeroChangeModel zero_change;
+  const models::DynamicsModel& model =
+      baseline == KStepBaseline::kUnicycle ? static_cast<const models::DynamicsModel&>(unicycle) : zero_change;
+  const auto windows = Windows(draws);
+  return ScorePredicted(RolloutOverLog(model, windows, options.horizon_steps), windows, options, nullptr, nullptr);
+}
+
+std::vector<KStepRollout> ScorePredicted(const std::vector<std::vector<StateArray>>& predicted,
+                                         const std::vector<LogWindow>& windows, const KStepOptions& options,
+                                         double* dt_sum, long* dt_count) {
   std::vector<KStepRollout> out;
   for (std::size_t w = 0; w < windows.size(); ++w) {
     const auto logged = LoggedStates(windows[w], options.horizon_steps);
@@ -340,8 +407,10 @@ std::vector<KStepRollout> ScoreRollouts(const models::BasisSet& model, const std
         r.position_error.push_back(std::hypot(p[kPx] - x[kPx], p[kPy] - x[kPy]));
         r.heading_error.push_back(std::abs(std::remainder(p[kPsi] - x[kPsi], 2.0 * M_PI)));
       }
-      *dt_sum += windows[w].set->transitions[windows[w].start + static_cast<std::size_t>(k) - 1].dt;
-      ++*dt_count;
+      if (dt_sum != nullptr) {
+        *dt_sum += windows[w].set->transitions[windows[w].start + static_cast<std::size_t>(k) - 1].dt;
+        ++*dt_count;
+      }
     }
     out.push_back(std::move(r));
   }
@@ -353,7 +422,7 @@ std::vector<KStepRollout> ScoreRollouts(const models::BasisSet& model, const std
 KStepResult RunKStepEval(const std::vector<models::BasisSet>& models, const std::vector<std::string>& labels,
                          const std::vector<data::TransitionSet>& sets, const KStepOptions& options) {
   Validate(options);
-  if (models.empty()) throw std::invalid_argument("k-step: no models to evaluate");
+  if (models.empty() && options.baselines.empty()) throw std::invalid_argument("k-step: no models to evaluate");
   if (!labels.empty() && labels.size() != models.size()) {
     throw std::invalid_argument(fmt::format("k-step: {} labels for {} models (give one --label per --model, or none)",
                                             labels.size(), models.size()));
@@ -389,6 +458,13 @@ KStepResult RunKStepEval(const std::vector<models::BasisSet>& models, const std:
         if (replica.back() == 0) unique_labels.push_back(model_labels.back());
       }
     }
+  }
+  for (const auto baseline : options.baselines) {
+    if (std::find(unique_labels.begin(), unique_labels.end(), ToString(baseline)) != unique_labels.end()) {
+      throw std::invalid_argument("k-step: a model is labelled '" + ToString(baseline) + "', the name of a baseline");
+    }
+    unique_labels.push_back(ToString(baseline));
+    model_labels.push_back(ToString(baseline));
   }
   if (needs_prior && options.prior_scenes.empty()) {
     throw Error("k-step: the map / prior-ridge estimators need the scenes to fit the prior on (the models' training "
@@ -448,6 +524,17 @@ KStepResult RunKStepEval(const std::vector<models::BasisSet>& models, const std:
                                    shrinkage ? &*shrinkage : nullptr, &fit_cost, &dt_sum, &dt_count)) {
         r.label = model_labels[e];
         r.model = static_cast<int>(m);
+        r.scene = scene;
+        result.rollouts.push_back(std::move(r));
+      }
+    }
+    if (!options.baselines.empty() && draws_of_replica.empty()) {
+      draws_of_replica.push_back(DrawKStepRollouts(sets, scene, options, 0));
+    }
+    for (const auto baseline : options.baselines) {
+      for (auto& r : ScoreBaseline(baseline, draws_of_replica[0], options)) {
+        r.label = ToString(baseline);
+        r.model = -1;
         r.scene = scene;
         result.rollouts.push_back(std::move(r));
       }
@@ -772,6 +859,7 @@ KStepResult RunKStepCommand(const std::vector<fs::path>& model_dirs, const std::
                            {"labels", labels},
                            {"wall_s", seconds}};
   for (const auto e : options.estimators) config["estimators"].push_back(ToString(e));
+  for (const auto b : options.baselines) config["baselines"].push_back(ToString(b));
   if (result.rollout_fit_updates > 0) {
     config["rollout_fit"] = {{"horizon_steps", options.rollout_fit.horizon_steps},
                              {"iterations", options.rollout_fit.iterations},

@@ -5,6 +5,7 @@
 #include <string>
 
 #include "terrafe/models/unicycle.h"
+#include "terrafe/models/zero_change.h"
 
 namespace terrafe::models {
 
@@ -54,6 +55,23 @@ StateBatch UnicycleModel::DoPredict(const ModelBatch& batch) const {
     dx(i, kVx) = v * std::cos(dpsi) - batch.states(i, kVx);
     dx(i, kVy) = v * std::sin(dpsi) - batch.states(i, kVy);
     dx(i, kWz) = w - batch.states(i, kWz);
+  }
+  return dx;
+}
+
+StateBatch ZeroChangeModel::DoPredict(const ModelBatch& batch) const {
+  StateBatch dx(batch.rows(), kStateDim);
+  for (Eigen::Index i = 0; i < batch.rows(); ++i) {
+    const double vx = batch.states(i, kVx), vy = batch.states(i, kVy), dt = batch.dt[i];
+    const double dpsi = batch.states(i, kWz) * dt;
+    const double c = std::cos(dpsi), s = std::sin(dpsi);
+    // v_{t+1} = R(dpsi)ᵀ (v_t + dv) = v_t  ⇔  dv = R(dpsi) v_t − v_t.
+    dx(i, kPx) = vx * dt;
+    dx(i, kPy) = vy * dt;
+    dx(i, kPsi) = dpsi;
+    dx(i, kVx) = c * vx - s * vy - vx;
+    dx(i, kVy) = s * vx + c * vy - vy;
+    dx(i, kWz) = 0.0;
   }
   return dx;
 }

@@ -35,19 +35,14 @@ int RolloutPaths::num_diverged() const {
   return static_cast<int>(std::count_if(diverged_at.begin(), diverged_at.end(), [](int s) { return s > 0; }));
 }
 
-RolloutPaths Rollout(const BasisSet& model, std::span<const StateArray> start, const Eigen::MatrixXd& coefficients,
-                     std::span<const int> steps, const RolloutInputs& inputs) {
+RolloutPaths Rollout(const IncrementFunction& increments, std::span<const StateArray> start, std::span<const int> steps,
+                     const RolloutInputs& inputs) {
   const std::size_t rows = start.size();
-  const int k = model.num_bases();
-  if (steps.size() != rows || static_cast<std::size_t>(coefficients.rows()) != rows) {
-    throw std::invalid_argument("models::Rollout: " + std::to_string(rows) + " start states, " +
-                                std::to_string(steps.size()) + " step counts and " +
-                                std::to_string(coefficients.rows()) + " coefficient rows");
+  if (steps.size() != rows) {
+    throw std::invalid_argument("models::Rollout: " + std::to_string(rows) + " start states and " +
+                                std::to_string(steps.size()) + " step counts");
   }
-  if (coefficients.cols() != k) {
-    throw std::invalid_argument("models::Rollout: " + std::to_string(coefficients.cols()) +
-                                " coefficients per row for a model of " + std::to_string(k) + " bases");
-  }
+  if (!increments) throw std::invalid_argument("models::Rollout: no model");
   if (!inputs) throw std::invalid_argument("models::Rollout: no inputs");
   int longest = 0;
   for (int s : steps) {
@@ -92,9 +87,11 @@ RolloutPaths Rollout(const BasisSet& model, std::span<const StateArray> start, c
       batch.commands(row, kWCmd) = active[r] ? in.command[kWCmd] : 0.0;
       batch.dt[row] = active[r] ? in.dt : 0.1;
     }
-    const std::vector<StateBatch> g = model.Increments(batch);
-    StateBatch dx = model.has_residual() ? model.ResidualIncrement(batch) : StateBatch::Zero(n, kStateDim);
-    for (int j = 0; j < k; ++j) dx += coefficients.col(j).asDiagonal() * g[static_cast<std::size_t>(j)];
+    const StateBatch dx = increments(batch);
+    if (dx.rows() != n) {
+      throw std::invalid_argument("models::Rollout: the model returned " + std::to_string(dx.rows()) +
+                                  " increments for " + std::to_string(n) + " rows");
+    }
     for (std::size_t r = 0; r < rows; ++r) {
       if (t >= steps[r]) continue;
       if (!active[r]) {
@@ -113,6 +110,32 @@ RolloutPaths Rollout(const BasisSet& model, std::span<const StateArray> start, c
     }
   }
   return paths;
+}
+
+RolloutPaths Rollout(const DynamicsModel& model, std::span<const StateArray> start, std::span<const int> steps,
+                     const RolloutInputs& inputs) {
+  return Rollout([&](const ModelBatch& batch) { return model.Predict(batch); }, start, steps, inputs);
+}
+
+RolloutPaths Rollout(const BasisSet& model, std::span<const StateArray> start, const Eigen::MatrixXd& coefficients,
+                     std::span<const int> steps, const RolloutInputs& inputs) {
+  const int k = model.num_bases();
+  if (static_cast<std::size_t>(coefficients.rows()) != start.size()) {
+    throw std::invalid_argument("models::Rollout: " + std::to_string(start.size()) + " start states and " +
+                                std::to_string(coefficients.rows()) + " coefficient rows");
+  }
+  if (coefficients.cols() != k) {
+    throw std::invalid_argument("models::Rollout: " + std::to_string(coefficients.cols()) +
+                                " coefficients per row for a model of " + std::to_string(k) + " bases");
+  }
+  // g_res + Σ_j α_rj G_j, row by row.
+  const auto combined = [&](const ModelBatch& batch) {
+    const std::vector<StateBatch> g = model.Increments(batch);
+    StateBatch dx = model.has_residual() ? model.ResidualIncrement(batch) : StateBatch::Zero(batch.rows(), kStateDim);
+    for (int j = 0; j < k; ++j) dx += coefficients.col(j).asDiagonal() * g[static_cast<std::size_t>(j)];
+    return dx;
+  };
+  return Rollout(combined, start, steps, inputs);
 }
 
 }  // namespace terrafe::models

@@ -16,6 +16,10 @@
 #include "terrafe/adapt/estimators.h"
 #include "terrafe/core/error.h"
 #include "terrafe/core/file_io.h"
+#include "terrafe/core/options.h"
+#include "terrafe/models/transition_batch.h"
+#include "terrafe/models/unicycle.h"
+#include "terrafe/models/zero_change.h"
 
 namespace terrafe::experiments {
 namespace {
@@ -52,6 +56,76 @@ TEST(KStepEval, ExactModelGivesZeroErrorAndFeRecoversItFromExamples) {
   EXPECT_LT(fe->p90.back(), 1e-12);
   EXPECT_EQ(fe->diverged, 0);
   EXPECT_NEAR(result.nominal_dt, 0.1, 0.01);
+}
+
+// A log the kinematic unicycle generates exactly (from the wavy commands, dt 0.1 s).
+std::vector<data::TransitionSet> UnicycleLog(int n) {
+  const models::UnicycleModel unicycle;
+  data::TransitionSet set;
+  set.source = "unicycle-run";
+  set.scene = "sceneA";
+  StateArray x{1.0, -2.0, 0.3, 0.5, 0.0, 0.0};
+  for (int i = 0; i < n; ++i) {
+    data::Transition t;
+    t.time = 0.1 * i;
+    t.state = x;
+    t.command = testing::WavyCommands(i);
+    t.dt = 0.1;
+    const auto dx = unicycle.Predict(models::ToModelBatch({t}));
+    for (int c = 0; c < kStateDim; ++c) t.delta[c] = dx(0, c);
+    x = ApplyBodyFrameDelta(x, t.delta);
+    set.transitions.push_back(t);
+  }
+  set.start_time = 0.0;
+  set.end_time = 0.1 * n;
+  return {set};
+}
+
+TEST(KStepEval, BaselinesAreScoredOnTheFirstModelsWindowsUnderTheirNames) {
+  const auto sets = UnicycleLog(150);
+  KStepOptions options = SmallOptions();
+  options.baselines = {KStepBaseline::kUnicycle, KStepBaseline::kZeroChange};
+  const auto result = RunKStepEval({Node(2.0f)}, {"NODE"}, sets, options);
+  const auto* unicycle = result.Find("unicycle", "sceneA");
+  const auto* zero = result.Find("zero-change", "sceneA");
+  ASSERT_NE(unicycle, nullptr);
+  ASSERT_NE(zero, nullptr);
+  EXPECT_EQ(unicycle->rollouts, 12);
+  EXPECT_EQ(unicycle->p90.back(), 0.0);  // the generator itself, bit for bit
+  EXPECT_GT(zero->median.back(), 1e-3);  // the commands change: holding the velocity is wrong
+  EXPECT_EQ(unicycle->diverged + zero->diverged, 0);
+  // The same windows as the model's.
+  std::vector<double> model_starts, baseline_starts;
+  for (const auto& r : result.rollouts) {
+    if (r.label == "NODE") model_starts.push_back(r.start_time);
+    if (r.label == "unicycle") {
+      baseline_starts.push_back(r.start_time);
+      EXPECT_EQ(r.model, -1);
+    }
+  }
+  EXPECT_EQ(model_starts, baseline_starts);
+  // Baselines alone are a valid evaluation; a model may not take a baseline's name.
+  EXPECT_EQ(RunKStepEval(std::vector<models::BasisSet>{}, {}, sets, options).curves.size(), 2u);
+  EXPECT_THROW(RunKStepEval({Node(2.0f)}, {"unicycle"}, sets, options), std::invalid_argument);
+  options.baselines = {KStepBaseline::kUnicycle, KStepBaseline::kUnicycle};
+  EXPECT_THROW(RunKStepEval({Node(2.0f)}, {"NODE"}, sets, options), OptionsError);
+}
+
+TEST(KStepEval, ZeroChangeHoldsTheBodyVelocityAndTheEstimatorPredictsTheSame) {
+  data::Transition t;
+  t.state = {4.0, 1.0, 0.2, 1.5, 0.3, 0.4};
+  t.command = {0.0, 0.0};
+  t.dt = 0.1;
+  const auto dx = models::ZeroChangeModel().Predict(models::ToModelBatch({t}));
+  StateArray delta;
+  for (int c = 0; c < kStateDim; ++c) delta[c] = dx(0, c);
+  const StateArray next = ApplyBodyFrameDelta(t.state, delta);
+  EXPECT_NEAR(next[kVx], 1.5, 1e-15);
+  EXPECT_NEAR(next[kVy], 0.3, 1e-15);
+  EXPECT_EQ(next[kWz], 0.4);
+  EXPECT_NEAR(next[kPsi], 0.2 + 0.04, 1e-15);
+  const auto estimated = adapt::ZeroChangeEstimator().Predict(t.state, t.command, t.dt);
+  for (int c = 0; c < kStateDim; ++c) EXPECT_EQ(estimated.mean[c], delta[c]) << c;
 }
 
 TEST(KStepEval, WrongModelAccumulatesPositiveNonDecreasingError) {

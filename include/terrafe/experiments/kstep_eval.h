@@ -67,10 +67,16 @@
 #include "terrafe/core/types.h"
 #include "terrafe/data/transition.h"
 #include "terrafe/models/basis_set.h"
+#include "terrafe/models/dynamics_model.h"
 
 namespace terrafe::experiments {
 
 enum class KStepExamples { kPreceding, kElsewhere };
+// Fixed models scored beside the learned ones: zero change (body velocity held,
+// models/zero_change.h) and the kinematic unicycle (models/unicycle.h).
+enum class KStepBaseline { kZeroChange, kUnicycle };
+std::string ToString(KStepBaseline baseline);              // "zero-change", "unicycle"
+bool ParseKStepBaseline(const std::string& name, KStepBaseline* baseline);  // false if not a baseline's name
 enum class KStepEstimator { kLeastSquares, kRolloutFit, kMap, kPriorRidge };
 std::string ToString(KStepEstimator estimator);              // "ls", "rollout", "map", "prior-ridge"
 KStepEstimator ParseKStepEstimator(const std::string& name);  // throws std::invalid_argument
@@ -93,6 +99,9 @@ struct KStepOptions {
   std::vector<double> prior_weights = {1.0};
   std::vector<std::string> prior_scenes;
   double prior_shrink = 0.1;
+  // Scored on draw 0 of each scene (the windows of the first model of every label), under
+  // their own names; their rollouts have model = -1.
+  std::vector<KStepBaseline> baselines;
 
   bool IsValid(std::string* error) const;
 };
@@ -121,6 +130,9 @@ std::vector<Eigen::VectorXd> FitWindowCoefficients(const models::BasisSet& model
 std::vector<std::vector<StateArray>> RolloutOverLog(const models::BasisSet& model,
                                                     const std::vector<Eigen::VectorXd>& coefficients,
                                                     const std::vector<LogWindow>& windows, int steps);
+// The same through a fixed model (a baseline).
+std::vector<std::vector<StateArray>> RolloutOverLog(const models::DynamicsModel& model,
+                                                    const std::vector<LogWindow>& windows, int steps);
 
 // e_k of the protocol for one predicted/logged state pair; +inf if `predicted` is not finite.
 double StateSquaredError(const StateArray& predicted, const StateArray& logged);
@@ -137,7 +149,7 @@ std::vector<KStepDraw> DrawKStepRollouts(const std::vector<data::TransitionSet>&
 
 struct KStepRollout {
   std::string label;
-  int model = 0;  // index into the models / checkpoint_dirs
+  int model = 0;  // index into the models / checkpoint_dirs; -1 for a baseline
   std::string scene;
   std::string source;  // the window's run
   double start_time = 0.0;

@@ -24,6 +24,8 @@
 
 #include "terrafe/core/types.h"
 #include "terrafe/models/basis_set.h"
+#include "terrafe/models/batch.h"
+#include "terrafe/models/dynamics_model.h"
 
 namespace terrafe::models {
 
@@ -52,6 +54,19 @@ struct RolloutPaths {
 
   int num_diverged() const;
 };
+
+// The model-frame increments [R, 6] of every row of a batch of R rows.
+using IncrementFunction = std::function<StateBatch(const ModelBatch&)>;
+
+// Rolls out rows r = 0..R-1 from start[r] for steps[r] steps through `increments`, all rows
+// in one batch per step (finished and diverged rows get a harmless input whose increment is
+// discarded). Throws std::invalid_argument when the sizes disagree or a step count is negative.
+RolloutPaths Rollout(const IncrementFunction& increments, std::span<const StateArray> start, std::span<const int> steps,
+                     const RolloutInputs& inputs);
+
+// The same through a fixed model (the unicycle, zero change).
+RolloutPaths Rollout(const DynamicsModel& model, std::span<const StateArray> start, std::span<const int> steps,
+                     const RolloutInputs& inputs);
 
 // Rolls out rows r = 0..R-1 from start[r] with coefficients.row(r) (k = model.num_bases()
 // values; a neural ODE's single basis takes 1) for steps[r] steps, all rows in one batch per
