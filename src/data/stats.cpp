@@ -81,6 +81,7 @@ RunStats ComputeRunStats(const DrivingLog& log, const PreprocessReport& report, 
   s.retimed = report.timing.retimed;
   s.bunched = report.timing.retimed || !report.timing.rejected.empty();
   s.timing = report.timing.Describe();
+  s.twist_pose = MeasureTwistPoseAgreement(sets);
   return s;
 }
 
@@ -123,6 +124,8 @@ std::string FormatRunStatsTable(const std::vector<RunStats>& stats) {
       if (s.bunched) out += fmt::format("  {:<{}}  {}\n", s.name, name_width, s.timing);
     }
   }
+  out += "logged twist against logged pose (per transition, pose increment from the velocities vs the pose's own):\n";
+  for (const RunStats& s : stats) out += fmt::format("  {:<{}}  {}\n", s.name, name_width, s.twist_pose.Describe());
   return out;
 }
 

@@ -1,5 +1,5 @@
 terrafe_add_test(test_data
-  SOURCES log_io_test.cpp preprocess_test.cpp real_logs_test.cpp split_test.cpp dataset_test.cpp bursty_log_test.cpp
+  SOURCES log_io_test.cpp preprocess_test.cpp real_logs_test.cpp split_test.cpp dataset_test.cpp bursty_log_test.cpp twist_pose_test.cpp
     read_file_test.cpp preprocess_invariant_test.cpp
   DEPS terrafe::data)
 

@@ -9,6 +9,7 @@
 #include "terrafe/core/driving_log.h"
 #include "terrafe/data/preprocess.h"
 #include "terrafe/data/transition.h"
+#include "terrafe/data/twist_pose.h"
 
 namespace terrafe::data {
 
@@ -41,6 +42,7 @@ struct RunStats {
   bool retimed = false;               // sample times recovered (the run was received in bursts)
   bool bunched = false;               // received in bursts (re-timed or not)
   std::string timing;                 // SampleTimeReport::Describe()
+  TwistPoseAgreement twist_pose;      // the logged twist against the logged pose
 };
 
 RunStats ComputeRunStats(const DrivingLog& log, const PreprocessReport& report,
@@ -51,7 +53,8 @@ RunStats ComputeRunStats(const DrivingLog& log, const PreprocessReport& report,
 RunStats ComputeRunStats(const std::filesystem::path& run_dir, const PreprocessOptions& options = {});
 
 // A fixed-width table, one row per run, then one "drops" line per run, then one "sample
-// times" line per run that was received in bursts (re-timed, and by how much, or why not).
+// times" line per run that was received in bursts (re-timed, and by how much, or why not),
+// then one "twist/pose" line per run.
 std::string FormatRunStatsTable(const std::vector<RunStats>& stats);
 
 }  // namespace terrafe::data
