@@ -12,6 +12,7 @@
 #include "rollout_refit_flags.h"
 #include "terrafe/control/controller_config.h"
 #include "terrafe/core/file_io.h"
+#include "terrafe/core/folder_lock.h"
 #include "terrafe/core/options.h"
 #include "terrafe/experiments/collect.h"
 #include "terrafe/experiments/datasets.h"
@@ -118,6 +119,8 @@ void Run(const NavigateArgs& args) {
   // Every range before any output or work (OptionsError: exit 2).
   Validate(base);
   const std::filesystem::path root = std::filesystem::path(args.out) / (base.world + "-" + base.terrain);
+  // The models' folders and comparison.md: one navigate run at a time here.
+  const FolderLock lock(root);
   std::vector<experiments::NavigationRun> runs;
   for (std::size_t i = 0; i < args.models.size(); ++i) {
     experiments::NavigationOptions options = base;

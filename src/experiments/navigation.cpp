@@ -19,6 +19,7 @@
 #include "terrafe/experiments/oracle_rollout.h"
 #include "terrafe/core/body_frame.h"
 #include "terrafe/core/file_io.h"
+#include "terrafe/core/folder_lock.h"
 #include "terrafe/core/options.h"
 #include "terrafe/core/progress.h"
 #include "terrafe/core/rng.h"
@@ -58,22 +59,44 @@ struct LearnedModel {
   std::vector<data::TransitionSet> prior_sets;  // the --prior-logs transitions (FE, when given)
 };
 
+// Whether `path` names a runtime model: model.json itself, or a folder with one in it or in
+// its checkpoint/ (models::ResolveModelDir's places).
+bool HasRuntimeModel(const std::filesystem::path& path) {
+  std::error_code ec;
+  if (path.filename() == models::kRuntimeManifestName) return std::filesystem::exists(path, ec);
+  return std::filesystem::exists(path / models::kRuntimeManifestName, ec) ||
+         std::filesystem::exists(path / "checkpoint" / models::kRuntimeManifestName, ec);
+}
+
 // The model as a robot loads it: the runtime model (models::LoadModel) with its prior α,
-// which training computed from its own scenes. A checkpoint folder without a runtime model
-// (older runs) is read through the LibTorch loader. Explicit prior logs replace the
-// model's prior by the mean of per-scene fits on those logs.
+// which training computed from its own scenes. A runtime model that is there but fails to
+// load (corrupted, tampered with, non-finite) is an error with its reason: the LibTorch
+// checkpoint beside it is never used in its place. Only a folder without a runtime model
+// (older runs) is read through the LibTorch loader, and stderr says so. Explicit prior logs
+// replace the model's prior by the mean of per-scene fits on those logs.
 LearnedModel LoadLearned(const NavigationOptions& o) {
   LearnedModel m;
   std::vector<double> model_prior;
   std::vector<std::string> model_prior_scenes;
-  try {
+  if (HasRuntimeModel(o.model)) {
     auto runtime = models::LoadModel(o.model);
     model_prior = runtime.manifest.prior.alpha;
     model_prior_scenes = runtime.manifest.prior.scenes;
     m.bases = std::make_shared<const models::BasisSet>(std::move(runtime.bases));
     m.loaded_from = "runtime model";
-  } catch (const models::RuntimeModelError&) {
-    auto loaded = train::LoadCheckpoint(ResolveCheckpointDir(o.model));
+  } else {
+    std::filesystem::path dir;
+    try {
+      dir = ResolveCheckpointDir(o.model);
+    } catch (const models::CheckpointError&) {
+      models::ResolveModelDir(o.model);  // throws what is there instead: no such folder, not a model folder
+      throw;
+    }
+    std::fprintf(stderr,
+                 "warning: navigate: %s has no runtime model (%s); loading its LibTorch checkpoint %s instead, "
+                 "which carries no prior α (write a runtime model with `terrafe export %s`)\n",
+                 o.model.c_str(), models::kRuntimeManifestName, dir.c_str(), o.model.c_str());
+    auto loaded = train::LoadCheckpoint(dir);
     m.bases = std::make_shared<const models::BasisSet>(std::move(loaded.bases));
     m.loaded_from = "LibTorch checkpoint";
   }
@@ -243,7 +266,7 @@ void WriteTrialsCsv(const std::filesystem::path& path, const NavigationRun& run)
   for (const auto& r : run.trials) {
     out << fmt::format("{},{},{},{},{},{},{},{},{},{},{:.2f},{:.2f},{:.3f},{:.3f},{},{},{:.1f},{:.2f},{:.2f},{:.1f},{}\n",
                        run.label, run.options.world, run.options.terrain, r.trial, r.seed, r.waypoints_reached,
-                       r.num_waypoints, r.collisions, r.collisions == 0 ? 1 : 0, r.completed ? 1 : 0, r.time_s,
+                       r.num_waypoints, r.collisions, CollisionFree(r) ? 1 : 0, r.completed ? 1 : 0, r.time_s,
                        r.path_length_m, r.peak_lateral_mps, r.peak_slip_angle_rad, r.safe_stops, r.recoveries,
                        r.recovery_time_s, r.mean_step_ms,
                        r.max_step_ms, r.mean_ess, r.end_reason);
@@ -253,7 +276,7 @@ void WriteTrialsCsv(const std::filesystem::path& path, const NavigationRun& run)
 
 struct Aggregate {
   int n = 0, completed = 0, collision_free = 0, collisions = 0, waypoints = 0, waypoint_total = 0;
-  int recoveries = 0;
+  int recoveries = 0, time_outs = 0, safe_stops = 0, never_moved = 0;
   double time_completed = 0.0, time_all = 0.0, path = 0.0, lateral = 0.0, step_ms = 0.0;
 };
 
@@ -262,13 +285,16 @@ Aggregate Summarise(const NavigationRun& run) {
   for (const auto& r : run.trials) {
     ++a.n;
     a.completed += r.completed;
-    a.collision_free += r.collisions == 0;
+    a.time_outs += !r.completed;
+    a.collision_free += CollisionFree(r);
     a.collisions += r.collisions;
     a.waypoints += r.waypoints_reached;
     a.waypoint_total += r.num_waypoints;
     if (r.completed) a.time_completed += r.time_s;
     a.time_all += r.time_s;
     a.recoveries += r.recoveries;
+    a.safe_stops += r.safe_stops;
+    a.never_moved += NeverMoved(r);
     a.path += r.path_length_m;
     a.lateral = std::max(a.lateral, r.peak_lateral_mps);
     a.step_ms += r.mean_step_ms;
@@ -278,30 +304,44 @@ Aggregate Summarise(const NavigationRun& run) {
 
 std::string ComparisonTable(const std::vector<NavigationRun>& runs) {
   std::string out =
-      "| model | world | terrain | K×T | trials | completed | collision-free | waypoints | collisions (total) | "
-      "mean time to finish (s) | mean time, all trials (s) | recoveries | mean path (m) | peak \\|vy\\| (m/s) | "
-      "MPPI step (ms) |\n"
-      "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+      "| model | world | terrain | K×T | trials | completed | time-outs | collision-free (completed, no collision) | "
+      "waypoints | collisions (total) | mean time to finish (s) | mean time, all trials (s) | safe-stop steps | "
+      "recoveries | mean path (m) | peak \\|vy\\| (m/s) | MPPI step (ms) |\n"
+      "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& run : runs) {
     const Aggregate a = Summarise(run);
     if (a.n == 0) continue;
     const int k = run.options.model == "oracle" && run.options.oracle_samples > 0 ? run.options.oracle_samples
                                                                                   : run.options.mppi.num_samples;
-    out += fmt::format("| {} | {} | {} | {}×{} | {} | {} ({:.0f} %) | {} ({:.0f} %) | {}/{} | {} | {} | {:.1f} | {} | {:.1f} | "
-                       "{:.2f} | {:.1f} |\n",
+    out += fmt::format("| {} | {} | {} | {}×{} | {} | {} ({:.0f} %) | {} | {} ({:.0f} %) | {}/{} | {} | {} | {:.1f} | "
+                       "{} | {} | {:.1f} | {:.2f} | {:.1f} |\n",
                        run.label, run.options.world, run.options.terrain, k, run.options.mppi.horizon, a.n,
-                       a.completed, 100.0 * a.completed / a.n, a.collision_free, 100.0 * a.collision_free / a.n,
-                       a.waypoints, a.waypoint_total, a.collisions,
+                       a.completed, 100.0 * a.completed / a.n, a.time_outs, a.collision_free,
+                       100.0 * a.collision_free / a.n, a.waypoints, a.waypoint_total, a.collisions,
                        a.completed > 0 ? fmt::format("{:.1f}", a.time_completed / a.completed) : "–",
-                       a.time_all / a.n, a.recoveries, a.path / a.n,
-                       a.lateral, a.step_ms / a.n);
+                       a.time_all / a.n, a.safe_stops, a.recoveries, a.path / a.n, a.lateral, a.step_ms / a.n);
   }
   return out;
+}
+
+// "the robot never moved in 2 of 2 trial(s) (...)" when some trial of the run never moved;
+// empty otherwise.
+std::string NeverMovedWarning(const NavigationRun& run) {
+  const Aggregate a = Summarise(run);
+  if (a.never_moved == 0) return "";
+  return fmt::format("{}: the robot never moved (path < {:g} m) in {} of {} trial(s); {} safe-stop step(s) in all: "
+                     "the planner found no safe command, so these trials avoided no tree and are not collision-free "
+                     "(check the model)",
+                     run.label, kNeverMovedM, a.never_moved, a.n, a.safe_stops);
 }
 
 }  // namespace
 
 control::MppiOptions DefaultNavigationMppi() { return control::DefaultControllerMppi(); }
+
+bool CollisionFree(const TrialResult& trial) { return trial.completed && trial.collisions == 0; }
+
+bool NeverMoved(const TrialResult& trial) { return trial.path_length_m < kNeverMovedM; }
 
 bool NavigationOptions::IsValid(std::string* error) const {
   OptionsChecker check("NavigationOptions");
@@ -481,7 +521,8 @@ NavigationRun RunNavigation(const NavigationOptions& options, const std::filesys
   NavigationRun run;
   run.options = options;
   run.label = NavigationLabel(options);
-  std::filesystem::create_directories(out_dir);
+  // One run per output folder at a time: two would mix their trials and tables.
+  const FolderLock lock(out_dir);
   LearnedModel learned;
   if (IsLearned(options.model)) learned = LoadLearned(options);
   const control::ControllerConfig controller_config = MakeControllerConfig(options);
@@ -629,6 +670,10 @@ NavigationRun RunNavigation(const NavigationOptions& options, const std::filesys
   progress.Finish();
   std::string md = fmt::format("# terrafe navigate: {} on {} ({})\n\n", run.label, options.world, options.terrain);
   md += ComparisonTable({run}) + "\n";
+  if (const std::string warning = NeverMovedWarning(run); !warning.empty()) {
+    std::fprintf(stderr, "warning: navigate %s\n", warning.c_str());
+    md += "**Warning**: " + warning + ".\n\n";
+  }
   md += "| trial | seed | waypoints | collisions | time (s) | path (m) | peak \\|vy\\| (m/s) | peak slip angle (rad) | "
         "safe stops | recoveries | MPPI step (ms) | ESS | plot |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& r : run.trials) {

@@ -1,6 +1,7 @@
 // NavigationOptions range validation (issue 12 C.16): values that used to overflow the
 // step count (and count a trial that never drove as collision-free) or hang are refused.
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <limits>
 #include <string>
@@ -8,6 +9,8 @@
 #include <gtest/gtest.h>
 
 #include "terrafe/core/error.h"
+#include "terrafe/core/file_io.h"
+#include "terrafe/core/hash.h"
 #include "terrafe/experiments/navigation.h"
 #include "terrafe/models/runtime_model.h"
 #include "../control/rollout_engine_test_util.h"
@@ -215,6 +218,103 @@ TEST(Navigation, StartsTheFunctionEncoderFromTheRuntimeModelsPrior) {
   o.prior_logs = root / "no-logs-here";
   EXPECT_THROW(RunNavigation(o, root / "out2"), Error);
   std::filesystem::remove_all(root);
+}
+
+// A runtime model that is there but fails to load is an error with its own reason, never a
+// silent fall-back to the LibTorch checkpoint beside it (and its uniform 1/k prior).
+TEST(Navigation, ARuntimeModelThatFailsToLoadIsAnErrorWithItsReason) {
+  const auto root = std::filesystem::path(testing::TempDir()) / "terrafe_nav_broken_model";
+  std::filesystem::remove_all(root);
+  models::ModelConfig config = models::ModelConfig::PaperFunctionEncoder();
+  config.hidden = {16, 16};
+  const models::BasisSet bases = control::test::RandomBasisSet(config, 7);
+  NavigationOptions o;
+  o.model = (root / "model").string();
+  o.trials = 1;
+  o.max_time_s = 0.2;
+  o.mppi.num_samples = 16;
+  o.mppi.horizon = 5;
+  o.plot_rollouts = 0;
+  const auto weights = [&] {
+    for (const auto& entry : std::filesystem::directory_iterator(root / "model")) {
+      if (entry.path().extension() == ".bin") return entry.path();
+    }
+    return std::filesystem::path();
+  };
+  const auto expect_error = [&](const std::string& reason) {
+    try {
+      RunNavigation(o, root / "out");
+      ADD_FAILURE() << "navigate ran on a broken runtime model";
+    } catch (const models::RuntimeModelError& e) {
+      EXPECT_NE(std::string(e.what()).find(reason), std::string::npos) << e.what();
+    } catch (const std::exception& e) {
+      ADD_FAILURE() << "not the runtime model's error: " << e.what();
+    }
+    EXPECT_FALSE(std::filesystem::exists(root / "out" / "trials.csv"));
+  };
+  // A flipped byte (SHA-256 mismatch), with a LibTorch manifest beside it.
+  models::WriteRuntimeModel(root / "model", bases, 12, {});
+  WriteFileAtomically(root / "model" / "manifest.json", "{\"format\": \"terrafe-checkpoint\"}\n");
+  {
+    std::string bytes = ReadFile(weights());
+    bytes[bytes.size() / 2] ^= 0x01;
+    WriteFileAtomically(weights(), bytes);
+  }
+  expect_error("corrupted or tampered with");
+  // A NaN weight under a matching hash.
+  {
+    std::string bytes = ReadFile(weights());
+    const float nan = std::numeric_limits<float>::quiet_NaN();
+    std::memcpy(bytes.data() + 4 * 3, &nan, sizeof nan);
+    WriteFileAtomically(weights(), bytes);
+    auto manifest = ReadJson(root / "model" / models::kRuntimeManifestName);
+    manifest["weights_sha256"] = Sha256Hex(bytes);
+    WriteFileAtomically(root / "model" / models::kRuntimeManifestName, manifest.dump());
+  }
+  expect_error("non-finite weight");
+  std::filesystem::remove_all(root);
+}
+
+// "Collision-free" counts the trials that reached every waypoint without a collision; a
+// model that never moved is neither, and the summary says so.
+TEST(Navigation, TrialsThatNeverFinishedAreNotCollisionFree) {
+  NavigationRun run;
+  run.label = "still";
+  run.options.trials = 2;
+  for (int i = 0; i < 2; ++i) {
+    TrialResult t;
+    t.trial = i;
+    t.num_waypoints = 3;
+    t.safe_stops = 800;
+    t.time_s = 80.0;
+    t.end_reason = "time limit";
+    run.trials.push_back(t);
+  }
+  EXPECT_FALSE(CollisionFree(run.trials[0]));
+  EXPECT_TRUE(NeverMoved(run.trials[0]));
+  const std::string table = FormatNavigationSummary({run});
+  EXPECT_EQ(table.find("(100 %)"), std::string::npos) << table;
+  EXPECT_NE(table.find("time-outs"), std::string::npos) << table;
+  EXPECT_NE(table.find("safe-stop steps"), std::string::npos) << table;
+  EXPECT_NE(table.find("| 2 | 0 (0 %) | 2 | 0 (0 %) | 0/6 | 0 |"), std::string::npos) << table;
+
+  // A run too short to move: summary.md warns, trials.csv's collision_free is 0.
+  NavigationOptions o;
+  o.trials = 1;
+  o.max_time_s = 0.1;
+  o.mppi.num_samples = 16;
+  o.mppi.horizon = 5;
+  o.num_threads = 1;
+  o.plot_rollouts = 0;
+  const auto out = std::filesystem::path(testing::TempDir()) / "terrafe_nav_never_moved";
+  std::filesystem::remove_all(out);
+  const NavigationRun short_run = RunNavigation(o, out);
+  ASSERT_EQ(short_run.trials.size(), 1u);
+  EXPECT_TRUE(NeverMoved(short_run.trials[0]));
+  EXPECT_NE(ReadFile(out / "summary.md").find("never moved"), std::string::npos) << ReadFile(out / "summary.md");
+  const std::string csv = ReadFile(out / "trials.csv");
+  EXPECT_NE(csv.find(",0,0,0,0.10,"), std::string::npos) << csv;  // collisions, collision_free, completed, time
+  std::filesystem::remove_all(out);
 }
 
 }  // namespace

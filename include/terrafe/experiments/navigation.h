@@ -123,6 +123,13 @@ struct TrialResult {
   std::filesystem::path plot;    // PNG (empty if gnuplot failed)
 };
 
+// A trial is collision-free when it reached every waypoint without a collision: one that
+// stood still (safe stops) or was stuck until the time limit avoided nothing.
+bool CollisionFree(const TrialResult& trial);
+// Below this path length (m) a trial counts as one in which the robot never moved.
+inline constexpr double kNeverMovedM = 0.1;
+bool NeverMoved(const TrialResult& trial);
+
 struct NavigationRun {
   NavigationOptions options;
   std::string label;
@@ -143,7 +150,10 @@ void ApplyControllerConfig(const control::ControllerConfig& config, NavigationOp
 // Runs options.trials trials and writes, under out_dir: trial_<i>.png (+ .dat/.gp in
 // plots/), trials.csv, summary.md, config.json (effective options, seeds) and
 // controller.yaml (the effective controller config, readable by navigate --config).
-// Each step: simulator -> odometry -> AdaptiveController::Step -> command.
+// Each step: simulator -> odometry -> AdaptiveController::Step -> command. Holds out_dir's
+// lock (core/folder_lock.h) throughout: a second run on the folder is refused. A model
+// folder with a runtime model that fails to load is an error naming the reason; only one
+// without a runtime model is read as a LibTorch checkpoint (said on stderr).
 NavigationRun RunNavigation(const NavigationOptions& options, const std::filesystem::path& out_dir);
 
 // One line per run (model): trials, completed, collision-free, waypoints, collisions, time.
