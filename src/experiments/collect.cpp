@@ -1,8 +1,13 @@
 #include "terrafe/experiments/collect.h"
 
+#include <cstdio>
+#include <string_view>
+
 #include <nlohmann/json.hpp>
 
 #include "terrafe/core/file_io.h"
+#include "terrafe/core/folder_lock.h"
+#include "terrafe/core/hash.h"
 #include "terrafe/core/progress.h"
 #include "terrafe/data/log_io.h"
 #include "terrafe/models/checkpoint.h"
@@ -60,6 +65,52 @@ nlohmann::json TerrainParamsToJson(const sim::TerrainParams& params) {
   return {{"forward", curve(params.forward)}, {"sideways", curve(params.sideways)}};
 }
 
+namespace {
+
+// The completion record of a run folder: its configuration, then (written last) "files",
+// the SHA-256 of every log file the run wrote.
+constexpr const char* kCollectRecordName = "collect_config.json";
+
+nlohmann::json LogFileHashes(const fs::path& dir) {
+  nlohmann::json files = nlohmann::json::object();
+  for (const std::string_view name : {data::kOdomFileName, data::kCommandFileName, data::kTriggerFileName}) {
+    if (fs::exists(dir / name)) files[std::string(name)] = Sha256HexOfFile(dir / name);
+  }
+  return files;
+}
+
+// Empty when `dir` holds a complete run of `config`: its record has this configuration and
+// every log file there has the hash the record lists (and none is there that it does not
+// list); otherwise why it must be collected again.
+std::string WhyNotUpToDate(const fs::path& dir, const nlohmann::json& config) {
+  const fs::path record_path = dir / kCollectRecordName;
+  if (!fs::exists(record_path)) return "";  // nothing there (or an interrupted run): no note
+  nlohmann::json record;
+  try {
+    record = nlohmann::json::parse(ReadFile(record_path));
+  } catch (const nlohmann::json::exception&) {
+    return record_path.string() + " is unreadable";
+  }
+  if (!record.is_object() || !record.contains("files")) {
+    return record_path.string() + " records no file hashes (an older terrafe wrote it)";
+  }
+  const nlohmann::json files = record["files"];
+  record.erase("files");
+  if (record != config) return "";  // another configuration: collected again, as always
+  const nlohmann::json now = LogFileHashes(dir);
+  if (!now.contains(std::string(data::kOdomFileName))) return (dir / data::kOdomFileName).string() + " is missing";
+  if (now != files) {
+    for (const auto& [name, hash] : files.items()) {
+      if (!now.contains(name)) return (dir / name).string() + " is missing";
+      if (now[name] != hash) return (dir / name).string() + " is not the file this run wrote (SHA-256 differs)";
+    }
+    return "a log file is there that this run did not write";
+  }
+  return "up to date";
+}
+
+}  // namespace
+
 std::vector<std::string> ResolveCollectScenes(const CollectRequest& request) {
   const sim::TerrainLibrary library = TerrainsWithFile(request.base.terrain_config);
   std::vector<std::string> scenes;
@@ -80,6 +131,8 @@ std::vector<fs::path> CollectScenes(const CollectRequest& request) {
   const std::vector<std::string> scenes = ResolveCollectScenes(request);
   const sim::TerrainLibrary library = TerrainsWithFile(request.base.terrain_config);
   const bool single = scenes.size() == 1;
+  // One collection per output folder at a time: two would interleave their files.
+  const FolderLock lock(request.out);
   std::vector<fs::path> written;
   for (const auto& scene : scenes) {
     sim::CollectOptions options = request.base;
@@ -95,20 +148,20 @@ std::vector<fs::path> CollectScenes(const CollectRequest& request) {
       config["terrain_params"] = TerrainParamsToJson(library.Get(scene));
       if (!request.cross_scene.empty()) config["cross_terrain_params"] = TerrainParamsToJson(library.Get(request.cross_scene));
     }
-    const fs::path config_path = dir / "collect_config.json";
-    if (fs::exists(config_path) && fs::exists(dir / data::kOdomFileName)) {
-      try {
-        if (nlohmann::json::parse(ReadFile(config_path)) == config) {
-          if (request.show_progress) {
-            std::fprintf(stderr, "collect %s: up to date in %s, skipped\n", scene.c_str(), dir.c_str());
-          }
-          written.push_back(dir);
-          continue;
-        }
-      } catch (const nlohmann::json::exception&) {
-        // unreadable config: collect again
-      }
+    const fs::path config_path = dir / kCollectRecordName;
+    const std::string state = WhyNotUpToDate(dir, config);
+    if (state == "up to date") {
+      if (request.show_progress) std::fprintf(stderr, "collect %s: up to date in %s, skipped\n", scene.c_str(), dir.c_str());
+      written.push_back(dir);
+      continue;
     }
+    if (!state.empty()) std::fprintf(stderr, "collect %s: collecting again: %s\n", scene.c_str(), state.c_str());
+    // The completion record goes before any new file is written, so that a run cut short
+    // (disk full, a kill) leaves none and a rerun collects again instead of trusting a mix of
+    // old and new files.
+    std::error_code ec;
+    fs::remove(config_path, ec);
+    if (ec) throw IoError("cannot remove " + config_path.string() + ": " + ec.message());
     std::unique_ptr<sim::TerrainMap> map;
     if (!request.cross_scene.empty()) {
       map = std::make_unique<sim::TerrainMap>(scene, library.Get(scene));
@@ -126,8 +179,10 @@ std::vector<fs::path> CollectScenes(const CollectRequest& request) {
     }
     log.name = scene;
     data::WriteDrivingLog(dir, log);
-    // Written last: its presence marks a complete run.
-    WriteFileAtomically(config_path, config.dump(2) + "\n");
+    // Written last: its presence (with the hashes of the files) marks a complete run.
+    nlohmann::json record = config;
+    record["files"] = LogFileHashes(dir);
+    WriteFileAtomically(config_path, record.dump(2) + "\n");
     written.push_back(dir);
   }
   return written;

@@ -1,13 +1,27 @@
 #include "terrafe/experiments/collect.h"
 #include "test_support.h"
 
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
 #include <filesystem>
+#include <string>
+#include <vector>
+
+#include <fcntl.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <gtest/gtest.h>
 
+#include "terrafe/core/error.h"
+#include "terrafe/core/file_io.h"
 #include "terrafe/data/dataset.h"
 #include "terrafe/data/log_io.h"
 #include "terrafe/data/preprocess.h"
+
+extern char** environ;
 
 namespace terrafe::experiments {
 namespace {
@@ -84,6 +98,92 @@ TEST_F(CollectTest, UnknownSceneIsRejected) {
   request.show_progress = false;
   EXPECT_THROW(CollectScenes(request), std::exception);
   EXPECT_FALSE(fs::exists(out_ / "odom.csv"));
+}
+
+// A run whose log files have been altered since it was written is collected again, not
+// reported "up to date".
+TEST_F(CollectTest, AlteredLogIsCollectedAgain) {
+  CollectRequest request;
+  request.scenes = {"scene0"};
+  request.minutes = 0.1;
+  request.out = out_;
+  request.show_progress = false;
+  CollectScenes(request);
+  const std::string odom = ReadFile(out_ / "odom.csv");
+  WriteFileAtomically(out_ / "odom.csv", odom.substr(0, odom.size() / 2));  // truncated
+  CollectScenes(request);
+  EXPECT_EQ(ReadFile(out_ / "odom.csv"), odom);
+}
+
+// The request of DiskFullDuringCollect, small: cmd_vel.csv (10 Hz) several times odom.csv (1 Hz).
+CollectRequest DiskFullRequest(const fs::path& out, std::uint64_t seed) {
+  CollectRequest request;
+  request.scenes = {"scene0"};
+  request.minutes = 0.2;
+  request.seed = seed;
+  request.base.odom_rate_hz = 1.0;
+  request.out = out;
+  request.show_progress = false;
+  return request;
+}
+
+// Run only as the child of DiskFullDuringCollectLeavesNoCompletionRecord, under its file-size
+// limit; exits as the CLI does (1 on a terrafe error).
+TEST_F(CollectTest, DiskFullChild) {
+  const char* out = std::getenv("TERRAFE_TEST_COLLECT_DISK_FULL_OUT");
+  if (out == nullptr) GTEST_SKIP() << "runs only as a child process of the disk-full test";
+  try {
+    CollectScenes(DiskFullRequest(out, 2));
+  } catch (const Error& e) {
+    std::fprintf(stderr, "terrafe: error: %s\n", e.what());
+    std::fflush(stderr);
+    std::_Exit(1);
+  }
+  std::_Exit(0);
+}
+
+// Disk full part-way through a run (odom.csv written, cmd_vel.csv not): the old run's
+// completion record must not vouch for the mix, so a rerun of the old request collects again.
+TEST_F(CollectTest, DiskFullDuringCollectLeavesNoCompletionRecord) {
+  CollectScenes(DiskFullRequest(out_, 1));
+  const std::string odom = ReadFile(out_ / "odom.csv"), commands = ReadFile(out_ / "cmd_vel.csv");
+  const auto limit = static_cast<rlim_t>(2 * odom.size());
+  ASSERT_LT(limit, commands.size() * 3 / 4) << "the log files' sizes do not allow the test";
+  const fs::path child_stderr = out_.parent_path() / "terrafe_collect_disk_full_stderr.txt";
+  std::vector<std::string> environment{"TERRAFE_TEST_COLLECT_DISK_FULL_OUT=" + out_.string()};
+  for (char** e = environ; *e != nullptr; ++e) environment.emplace_back(*e);
+  std::vector<char*> envp;
+  for (auto& entry : environment) envp.push_back(entry.data());
+  envp.push_back(nullptr);
+  std::string filter = "--gtest_filter=CollectTest.DiskFullChild";
+  char* argv[] = {filter.data(), filter.data(), nullptr};
+  const pid_t child = ::fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    const int err = ::open(child_stderr.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    const int null = ::open("/dev/null", O_WRONLY);
+    ::dup2(null, 1);
+    ::dup2(err, 2);
+    std::signal(SIGXFSZ, SIG_IGN);
+    const rlimit file_size{limit, limit};
+    ::setrlimit(RLIMIT_FSIZE, &file_size);
+    ::execve("/proc/self/exe", argv, envp.data());
+    ::_exit(127);
+  }
+  int status = 0;
+  ASSERT_EQ(::waitpid(child, &status, 0), child);
+  const std::string error = ReadFile(child_stderr);
+  ASSERT_TRUE(WIFEXITED(status)) << error;
+  EXPECT_EQ(WEXITSTATUS(status), 1) << error;
+  EXPECT_NE(error.find("cmd_vel.csv"), std::string::npos) << error;
+  EXPECT_NE(ReadFile(out_ / "odom.csv"), odom) << "the new run's odom.csv was not written: the test proves nothing";
+  EXPECT_EQ(ReadFile(out_ / "cmd_vel.csv"), commands);
+  EXPECT_FALSE(fs::exists(out_ / "collect_config.json")) << "a completion record beside a half-written run";
+  // The old request is not "up to date" on the mix: it collects its run again.
+  CollectScenes(DiskFullRequest(out_, 1));
+  EXPECT_EQ(ReadFile(out_ / "odom.csv"), odom);
+  EXPECT_EQ(ReadFile(out_ / "cmd_vel.csv"), commands);
+  fs::remove(child_stderr);
 }
 
 }  // namespace

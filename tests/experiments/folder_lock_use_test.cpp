@@ -8,6 +8,8 @@
 #include <gtest/gtest.h>
 
 #include "terrafe/core/folder_lock.h"
+#include "terrafe/experiments/collect.h"
+#include "terrafe/experiments/navigation.h"
 #include "terrafe/experiments/reproduce.h"
 #include "terrafe/experiments/training.h"
 
@@ -59,6 +61,39 @@ TEST(FolderLockUse, TrainRefusesARunFolderAnotherTrainingHolds) {
     FAIL() << e.what();
   } catch (const std::exception&) {
   }
+}
+
+TEST(FolderLockUse, NavigateAndCollectRefuseAFolderAnotherRunHolds) {
+  const fs::path nav = FreshDir("navigate");
+  NavigationOptions o;
+  o.trials = 1;
+  o.max_time_s = 0.2;
+  o.mppi.num_samples = 8;
+  o.mppi.horizon = 4;
+  o.num_threads = 1;
+  o.plot_rollouts = 0;
+  {
+    const FolderLock other_run(nav);
+    EXPECT_THROW(RunNavigation(o, nav), FolderLockedError);
+    EXPECT_FALSE(fs::exists(nav / "config.json"));
+    EXPECT_FALSE(fs::exists(nav / "trials.csv"));
+  }
+  EXPECT_NO_THROW(RunNavigation(o, nav));
+  EXPECT_TRUE(fs::exists(nav / "trials.csv"));
+
+  const fs::path logs = FreshDir("collect");
+  CollectRequest request;
+  request.scenes = {"scene0"};
+  request.minutes = 0.02;
+  request.out = logs;
+  request.show_progress = false;
+  {
+    const FolderLock other_run(logs);
+    EXPECT_THROW(CollectScenes(request), FolderLockedError);
+    EXPECT_FALSE(fs::exists(logs / "odom.csv"));
+  }
+  EXPECT_NO_THROW(CollectScenes(request));
+  EXPECT_TRUE(fs::exists(logs / "odom.csv"));
 }
 
 }  // namespace

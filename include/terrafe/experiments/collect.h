@@ -39,9 +39,12 @@ std::uint64_t SceneSeed(std::uint64_t seed, const std::string& scene);
 std::vector<std::string> ResolveCollectScenes(const CollectRequest& request);
 
 // Runs the collections; returns the run folders written. Every scene is checked first
-// (ResolveCollectScenes), so a bad name fails before any output. A run folder whose
-// collect_config.json matches the effective config (terrain parameters included) is
-// skipped (resumable).
+// (ResolveCollectScenes), so a bad name fails before any output. Holds the lock of
+// request.out (core/folder_lock.h) throughout. collect_config.json is a run's completion
+// record: removed before a run writes its first file, written last with the effective
+// config and "files" (the SHA-256 of each log file). A run folder whose record matches the
+// effective config (terrain parameters included) and whose files have those hashes is
+// skipped (resumable); one cut short (disk full, a kill) or altered is collected again.
 std::vector<std::filesystem::path> CollectScenes(const CollectRequest& request);
 
 // The terrains a terrain JSON file defines (canonical names, in file order). Throws like
