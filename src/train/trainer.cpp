@@ -314,6 +314,31 @@ std::vector<MetricsRow> ReadMetrics(const fs::path& path, long up_to_step, std::
   return rows;
 }
 
+// Refuses to go on from rows of metrics.csv that lack an evaluation the run made: every
+// eval_every steps up to `up_to_step`, and at `up_to_step` itself when `final` (the last
+// step of a finished run is always evaluated). Rows of an earlier, shorter step target
+// (evaluated at that target) may be there besides. A gap means the file was truncated,
+// damaged or deleted; resuming on it would write a curve with a hole in it.
+void CheckMetricsComplete(const fs::path& path, const std::vector<MetricsRow>& rows, int eval_every, long up_to_step,
+                          bool final) {
+  std::set<long> have;
+  for (const auto& row : rows) have.insert(row.step);
+  std::vector<long> missing;
+  for (long step = eval_every; step <= up_to_step; step += eval_every) {
+    if (!have.count(step)) missing.push_back(step);
+  }
+  if (final && up_to_step > 0 && up_to_step % eval_every != 0 && !have.count(up_to_step)) missing.push_back(up_to_step);
+  if (missing.empty()) return;
+  std::string steps;
+  for (std::size_t i = 0; i < missing.size() && i < 5; ++i) steps += (i ? ", " : "") + std::to_string(missing[i]);
+  if (missing.size() > 5) steps += ", ... (" + std::to_string(missing.size()) + " in all)";
+  throw models::CheckpointError(
+      path.string() + ": " + (fs::exists(path) ? "lacks" : "is missing, with") + " the evaluation(s) of step(s) " +
+      steps + " that the checkpoint at step " + std::to_string(up_to_step) +
+      " made (the file was truncated or deleted); continuing would leave a gap in the training curve: restore it, "
+      "or train into a new --out");
+}
+
 // The integrity hash of checkpoint files written here (the optimizer state): SHA-256, as for the weights.
 std::string HashForIntegrity(const fs::path& file) { return models::WeightsHash(file); }
 
@@ -498,6 +523,26 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
   // An existing checkpoint must be this training's, and not past the requested steps,
   // before anything is written.
   std::optional<models::CheckpointManifest> resumed;
+  if (!fs::exists(checkpoint_dir / "manifest.json") && fs::is_directory(checkpoint_dir)) {
+    // The runtime model is written only after a manifest commits: with it (or its weights)
+    // there and no manifest, the manifest of a committed checkpoint is gone. Its step, the
+    // optimizer state it names and the hashes are lost with it, and training from step 0
+    // would replace the weights: refuse. (Files of a first checkpoint whose manifest never
+    // committed, optimizer-<n>.pt and weights-<n>.pt alone, are written again from step 0.)
+    static const std::regex kCommitted(R"(model\.json|weights-\d+\.bin)");
+    std::string left;
+    for (const auto& entry : fs::directory_iterator(checkpoint_dir)) {
+      const std::string name = entry.path().filename().string();
+      if (std::regex_match(name, kCommitted)) left += (left.empty() ? "" : ", ") + name;
+    }
+    if (!left.empty()) {
+      throw models::CheckpointError(checkpoint_dir.string() + ": has " + left +
+                                    " but no manifest.json: the checkpoint cannot be resumed (its step, optimizer "
+                                    "state and hashes are recorded there) and training from step 0 would overwrite "
+                                    "it; restore manifest.json, or move " + checkpoint_dir.string() +
+                                    " aside (or train into a new --out) to start again");
+    }
+  }
   if (fs::exists(checkpoint_dir / "manifest.json")) {
     resumed = models::ReadManifest(checkpoint_dir);
     models::CheckCompatible(*resumed, options.model);
@@ -598,6 +643,7 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
 
   if (resumed && resumed->step == options.steps) {
     const auto rows = ReadMetrics(out_dir / "metrics.csv", resumed->step, eval_sets.size());
+    CheckMetricsComplete(out_dir / "metrics.csv", rows, options.eval_every, resumed->step, /*final=*/true);
     TrainSummary summary;
     summary.steps_done = resumed->step;
     summary.resumed_from_step = resumed->step;
@@ -625,6 +671,24 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
   bool optimizer_reset = false;
   nlohmann::json optimizer_resets = nlohmann::json::array();  // steps at which Adam restarted, over all resumes
   std::vector<MetricsRow> rows;
+  // The train losses since the last evaluation (their mean is metrics.csv's next train_loss).
+  double loss_sum = 0.0;
+  long loss_count = 0;
+  // Which engine trained which steps ([{"engine", "from_step"}], recorded in the manifest):
+  // a checkpoint may move between the engines, and whoever adopts it can tell.
+  nlohmann::json engines = nlohmann::json::array();
+  if (resumed) {
+    engines = resumed->resume.value("engines", nlohmann::json::array());
+    if (!engines.is_array() || engines.empty()) {
+      // Written before the history was: the engine of its (last) training options.
+      const std::string engine = resumed->training.is_object() ? resumed->training.value("engine", std::string("libtorch"))
+                                                               : std::string("libtorch");
+      engines = nlohmann::json::array({{{"engine", engine}, {"from_step", 0}}});
+    }
+  }
+  if (engines.empty() || engines.back().value("engine", std::string()) != ToString(options.engine)) {
+    engines.push_back({{"engine", ToString(options.engine)}, {"from_step", resumed ? resumed->step : 0L}});
+  }
   if (resumed) {
     {
       // Copy into the existing parameters: the optimizer holds references to them.
@@ -644,6 +708,9 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
     }
     start_step = resumed->step;
     rows = ReadMetrics(out_dir / "metrics.csv", start_step, eval_sets.size());
+    CheckMetricsComplete(out_dir / "metrics.csv", rows, options.eval_every, start_step, /*final=*/false);
+    loss_sum = resumed->resume.value("loss_sum_since_eval", 0.0);
+    loss_count = resumed->resume.value("loss_steps_since_eval", 0L);
   }
 
   std::vector<torch::Tensor> packed;
@@ -699,7 +766,14 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
     manifest.resume["optimizer_file"] = optimizer_file;
     manifest.resume["optimizer_hash"] = HashForIntegrity(checkpoint_dir / optimizer_file);
     manifest.resume["last_train_loss"] = last_loss;
+    // The train loss of the steps since the last evaluation (metrics.csv's next train_loss is
+    // their mean): a resumed run continues the sum, so its curve is the uninterrupted run's.
+    if (loss_count > 0) {
+      manifest.resume["loss_sum_since_eval"] = loss_sum;
+      manifest.resume["loss_steps_since_eval"] = loss_count;
+    }
     if (!optimizer_resets.empty()) manifest.resume["optimizer_reset_at_steps"] = optimizer_resets;
+    manifest.resume["engines"] = engines;
     models::torch_impl::SaveCheckpoint(checkpoint_dir, network, manifest);
     WriteTrainingRuntimeModel(checkpoint_dir, models::torch_impl::Export(network), step, scenes);
     // Older states and the temporaries of writes a crash interrupted.
@@ -736,8 +810,7 @@ TrainSummary TrainOrThrowTorch(const TrainerOptions& options, const std::vector<
     progress = std::make_unique<ProgressBar>("train " + models::ModelName(options.model), options.steps, start_step);
     progress->Update(start_step);
   }
-  double loss_value = 0.0, loss_sum = 0.0;
-  long loss_count = 0;
+  double loss_value = 0.0;
   std::vector<double> last_mse;
   long step = start_step;
   std::vector<std::size_t> function_scenes(static_cast<std::size_t>(b));

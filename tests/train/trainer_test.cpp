@@ -2,6 +2,9 @@
 #include "test_support.h"
 
 #include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <thread>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
@@ -10,6 +13,7 @@
 #include <functional>
 
 #include <fcntl.h>
+#include <signal.h>
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 #include <sys/resource.h>
@@ -25,6 +29,7 @@
 #include "terrafe/models/transition_batch.h"
 #include "terrafe/train/checkpoint_io.h"
 #include "terrafe/train/evaluate.h"
+#include "terrafe/train/metrics_csv.h"
 
 namespace terrafe::train {
 namespace {
@@ -616,6 +621,88 @@ TEST_F(TrainerTest, DiskFullDuringCheckpointIsACleanErrorAndKeepsThePreviousChec
   EXPECT_EQ(summary.resumed_from_step, 5);
   EXPECT_FALSE(summary.optimizer_reset);
   EXPECT_EQ(summary.steps_done, 10);
+}
+
+// A resume on a metrics.csv that lacks evaluations the checkpoint made (truncated, or
+// deleted) would leave a gap in the training curve: refused, naming the file and steps.
+TEST_F(TrainerTest, ResumeRefusesAMetricsFileThatLacksEvaluations) {
+  const fs::path run = out_ / "run";
+  Train(FewSteps(10), scenes_, eval_, run, false);
+  const std::string metrics = ReadFile(run / "metrics.csv");
+  const std::string header_and_first = metrics.substr(0, metrics.find('\n', metrics.find('\n') + 1) + 1);
+  WriteFileAtomically(run / "metrics.csv", header_and_first);
+  std::string message = MessageOf([&] { Train(FewSteps(20), scenes_, eval_, run, false); });
+  EXPECT_NE(message.find((run / "metrics.csv").string() + ": lacks the evaluation(s) of step(s) 10"),
+            std::string::npos)
+      << message;
+  message = MessageOf([&] { Train(FewSteps(10), scenes_, eval_, run, false); });  // the finished run too
+  EXPECT_NE(message.find("lacks the evaluation(s) of step(s) 10"), std::string::npos) << message;
+  fs::remove(run / "metrics.csv");
+  message = MessageOf([&] { Train(FewSteps(20), scenes_, eval_, run, false); });
+  EXPECT_NE(message.find("is missing, with the evaluation(s) of step(s) 5, 10"), std::string::npos) << message;
+  EXPECT_EQ(models::ReadManifest(run / "checkpoint").step, 10);
+  WriteFileAtomically(run / "metrics.csv", metrics);
+  EXPECT_EQ(Train(FewSteps(20), scenes_, eval_, run, false).resumed_from_step, 10);
+}
+
+// Without its manifest a checkpoint cannot be resumed; training from step 0 over it would
+// replace its weights: refused, the files left as they are.
+TEST_F(TrainerTest, ACheckpointWithoutItsManifestIsRefusedNotTrainedOver) {
+  const fs::path run = out_ / "run";
+  Train(FewSteps(5), scenes_, eval_, run, false);
+  fs::remove(run / "checkpoint" / "manifest.json");
+  const std::string message = MessageOf([&] { Train(FewSteps(10), scenes_, eval_, run, false); });
+  EXPECT_NE(message.find("but no manifest.json"), std::string::npos) << message;
+  EXPECT_NE(message.find("weights-5.bin"), std::string::npos) << message;
+  EXPECT_EQ(FileNames(run / "checkpoint"),
+            (std::vector<std::string>{"model.json", "optimizer-5.pt", "weights-5.bin", "weights-5.pt"}));
+}
+
+// Ctrl-C between two evaluations: the resumed run's metrics.csv is the uninterrupted run's
+// (the train loss of the steps since the last evaluation is carried in the checkpoint).
+TEST_F(TrainerTest, RunInterruptedBetweenEvaluationsResumesToTheSameMetrics) {
+  const auto options = TinyOptions(models::ModelKind::kFunctionEncoder);  // 300 steps, evaluated every 100
+  Train(options, scenes_, eval_, out_ / "straight", false);
+  const fs::path run = out_ / "interrupted";
+  std::atomic<bool> stop{false};
+  std::thread interrupter([&] {
+    // A little after the first evaluation and checkpoint (step 100), Ctrl-C: training stops a
+    // few steps on.
+    while (!stop && !fs::exists(run / "checkpoint" / models::kRuntimeManifestName)) {
+      std::this_thread::sleep_for(std::chrono::microseconds(200));
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(40));
+    if (!stop) ::kill(::getpid(), SIGINT);
+  });
+  const std::string message = MessageOf([&] { Train(options, scenes_, eval_, run, false); });
+  stop = true;
+  interrupter.join();
+  EXPECT_NE(message.find("training interrupted at step"), std::string::npos) << message;
+  const long at = models::ReadManifest(run / "checkpoint").step;
+  EXPECT_GT(at, 100);
+  EXPECT_LT(at, 200) << "interrupted too late to test the train loss of a part-way evaluation period";
+  EXPECT_EQ(Train(options, scenes_, eval_, run, false).resumed_from_step, at);
+  const auto straight = train::ReadMetricsCsv(out_ / "straight" / "metrics.csv");
+  const auto resumed = train::ReadMetricsCsv(run / "metrics.csv");
+  ASSERT_EQ(resumed.rows.size(), straight.rows.size());
+  for (std::size_t r = 0; r < straight.rows.size(); ++r) {
+    EXPECT_EQ(resumed.rows[r][0], straight.rows[r][0]);
+    for (std::size_t c = 2; c < straight.rows[r].size(); ++c) {  // wall_s (column 1) aside
+      EXPECT_NEAR(resumed.rows[r][c], straight.rows[r][c], 1e-5 * std::abs(straight.rows[r][c]))
+          << straight.columns[c] << " at step " << straight.rows[r][0];
+    }
+  }
+}
+
+// The manifest says which engine trained which steps, so whoever adopts a checkpoint can tell.
+TEST_F(TrainerTest, TheManifestRecordsWhichEngineTrainedWhichSteps) {
+  const fs::path run = out_ / "run";
+  Train(FewSteps(5), scenes_, eval_, run, false);
+  auto options = FewSteps(10);
+  options.engine = TrainEngine::kNative;
+  Train(options, scenes_, eval_, run, false);
+  EXPECT_EQ(models::ReadManifest(run / "checkpoint").resume.at("engines"),
+            (nlohmann::json{{{"engine", "libtorch"}, {"from_step", 0}}, {{"engine", "native"}, {"from_step", 5}}}));
 }
 
 }  // namespace

@@ -148,6 +148,13 @@ struct TrainSummary {
 // total: a checkpoint already at it returns at once (already_complete), one past it
 // is refused (a run cannot be shortened). Every file is written atomically; a failed
 // write (disk full) throws IoError and leaves the previous checkpoint loadable.
+// A resume is refused (CheckpointError) when metrics.csv lacks an evaluation the checkpoint
+// made (truncated or deleted: the curve would have a gap), and when checkpoint/ holds a
+// committed checkpoint's files (model.json, weights-<n>.bin) but no manifest.json (training
+// from step 0 would overwrite it). The manifest carries the train loss of the steps since
+// the last evaluation (resume.loss_sum_since_eval, loss_steps_since_eval), so a run stopped
+// between two evaluations (Ctrl-C) resumes to the uninterrupted run's metrics.csv, and the
+// engines that trained it (resume.engines: [{"engine", "from_step"}]).
 // Throws TrainingError for non-finite data or a step that fails.
 TrainSummary Train(const TrainerOptions& options, const std::vector<SceneData>& scenes,
                    const std::vector<EvalSet>& eval_sets, const std::filesystem::path& out_dir,
