@@ -15,6 +15,7 @@
 #include <map>
 #include <optional>
 #include <sstream>
+#include <string_view>
 
 #include "terrafe/control/rollout_engine.h"
 #include "terrafe/core/error.h"
@@ -35,6 +36,7 @@
 #include "terrafe/experiments/plotting.h"
 #include "terrafe/experiments/timelapse.h"
 #include "terrafe/experiments/training.h"
+#include "terrafe/models/checkpoint.h"
 #include "terrafe/sim/terrain.h"
 
 namespace terrafe::experiments {
@@ -219,11 +221,123 @@ namespace {
 
 fs::path RecordPath(const fs::path& root, const std::string& name) { return root / "stages" / (name + ".json"); }
 
+std::string ResultsHash(const json& results) { return Sha256Hex(results.dump()); }
+
+// SHA-256 of a file, computed once per process for a file whose size and time are unchanged
+// (the driver checks every job's record, and many read the same logs and models).
+std::string FileHash(const fs::path& path) {
+  struct Entry {
+    std::uintmax_t size;
+    fs::file_time_type time;
+    std::string hash;
+  };
+  static std::map<std::string, Entry> cache;
+  const std::string key = fs::absolute(path).lexically_normal().string();
+  const auto size = fs::file_size(path);
+  const auto time = fs::last_write_time(path);
+  const auto it = cache.find(key);
+  if (it != cache.end() && it->second.size == size && it->second.time == time) return it->second.hash;
+  std::string hash = Sha256HexOfFile(path);
+  cache[key] = {size, time, hash};
+  return hash;
+}
+
+// A path as a record names it: relative to the output folder when inside it, else absolute.
+std::string RecordKey(const fs::path& root, const fs::path& path) {
+  const fs::path rel = fs::absolute(path).lexically_normal().lexically_relative(fs::absolute(root).lexically_normal());
+  if (!rel.empty() && *rel.begin() != "..") return rel.generic_string();
+  return fs::absolute(path).lexically_normal().string();
+}
+
+// Every regular file at `path` (a file, or the files under a folder, lock files aside).
+void HashTree(const fs::path& root, const fs::path& path, json* hashes) {
+  std::error_code ec;
+  if (fs::is_regular_file(path, ec)) {
+    (*hashes)[RecordKey(root, path)] = FileHash(path);
+    return;
+  }
+  if (!fs::is_directory(path, ec)) return;
+  for (const auto& entry : fs::recursive_directory_iterator(path)) {
+    if (!entry.is_regular_file() || entry.path().filename() == FolderLock::kFileName) continue;
+    (*hashes)[RecordKey(root, entry.path())] = FileHash(entry.path());
+  }
+}
+
+// The log files of run folders (or folders of runs), as ExpandRunDirs finds them.
+void HashLogs(const fs::path& root, const fs::path& path, json* hashes) {
+  auto run = [&](const fs::path& dir) {
+    for (const std::string_view name : {data::kOdomFileName, data::kCommandFileName, data::kTriggerFileName}) {
+      std::error_code ec;
+      if (fs::is_regular_file(dir / name, ec)) (*hashes)[RecordKey(root, dir / name)] = FileHash(dir / name);
+    }
+  };
+  std::error_code ec;
+  if (fs::is_regular_file(path / data::kOdomFileName, ec)) return run(path);
+  if (!fs::is_directory(path, ec)) return;
+  for (const auto& entry : fs::directory_iterator(path)) {
+    if (entry.is_directory() && fs::is_regular_file(entry.path() / data::kOdomFileName, ec)) run(entry.path());
+  }
+}
+
+std::vector<fs::path> HashedOutputs(const fs::path& stage_dir, const std::vector<fs::path>& outputs,
+                                    const StageContent& content) {
+  if (!content.outputs.empty()) return content.outputs;
+  if (!stage_dir.empty()) return {stage_dir};
+  return outputs;
+}
+
+json InputHashes(const fs::path& root, const StageContent& content) {
+  json hashes = json::object();
+  for (const auto& p : content.inputs) HashTree(root, p, &hashes);
+  for (const auto& p : content.log_inputs) HashLogs(root, p, &hashes);
+  for (const auto& id : content.input_records) {
+    const auto record = ReadStageRecord(root, id);
+    hashes["record:" + id] = record && record->finished ? ResultsHash(record->results) : std::string("none");
+  }
+  return hashes;
+}
+
+json OutputHashes(const fs::path& root, const std::vector<fs::path>& paths) {
+  json hashes = json::object();
+  for (const auto& p : paths) HashTree(root, p, &hashes);
+  return hashes;
+}
+
+// The first difference between the hashes a record kept and those of what is there now.
+std::string CompareHashes(const json& recorded, const json& now, const std::string& what) {
+  for (const auto& [key, hash] : recorded.items()) {
+    const std::string name = key.rfind("record:", 0) == 0 ? "the results of stages/" + key.substr(7) + ".json" : key;
+    if (!now.contains(key)) return "its " + what + " " + name + " is gone";
+    if (now[key] != hash) {
+      return "its " + what + " " + name + " changed since it ran (SHA-256 " + now[key].get<std::string>().substr(0, 12) +
+             "…, recorded " + hash.get<std::string>().substr(0, 12) + "…)";
+    }
+  }
+  for (const auto& [key, hash] : now.items()) {
+    if (!recorded.contains(key)) return "its " + what + " " + key + " is new since it ran";
+  }
+  return "";
+}
+
+// Moves `dir` to the first free <prefix>, <prefix>.2, ... (nothing is deleted).
+fs::path MoveAside(const fs::path& dir, const std::string& prefix) {
+  fs::path aside = prefix;
+  for (int n = 2; fs::exists(aside); ++n) aside = prefix + "." + std::to_string(n);
+  fs::create_directories(aside.parent_path());
+  fs::rename(dir, aside);
+  return aside;
+}
+
 }  // namespace
 
 void WriteStageRecord(const fs::path& root, const StageRecord& record) {
-  const json j = {{"stage", record.name},    {"config_hash", record.hash}, {"finished", record.finished},
-                  {"wall_s", record.wall_s}, {"config", record.config},    {"results", record.results}};
+  json j = {{"stage", record.name},    {"config_hash", record.hash}, {"finished", record.finished},
+            {"wall_s", record.wall_s}, {"config", record.config},    {"results", record.results}};
+  if (record.has_content_hashes()) {
+    j["results_sha256"] = record.results_sha256;
+    j["inputs"] = record.inputs;
+    j["outputs"] = record.outputs;
+  }
   WriteFileAtomically(RecordPath(root, record.name), j.dump(2) + "\n");
 }
 
@@ -238,30 +352,97 @@ std::optional<StageRecord> ReadStageRecord(const fs::path& root, const std::stri
   }
   StageRecord record;
   record.name = name;
-  record.hash = j.value("config_hash", std::string());
-  record.finished = j.value("finished", false);
-  record.wall_s = j.value("wall_s", 0.0);
-  record.config = j.value("config", json());
-  record.results = j.value("results", json());
+  try {
+    record.hash = j.value("config_hash", std::string());
+    record.finished = j.value("finished", false);
+    record.wall_s = j.value("wall_s", 0.0);
+    record.config = j.value("config", json());
+    record.results = j.value("results", json());
+    record.results_sha256 = j.value("results_sha256", std::string());
+    record.inputs = j.value("inputs", json::object());
+    record.outputs = j.value("outputs", json::object());
+  } catch (const json::exception& e) {
+    throw InputError(path.string(), 0, "", std::string("not a stage record (") + e.what() + "); delete it to rerun");
+  }
+  if (record.has_content_hashes() && (!record.inputs.is_object() || !record.outputs.is_object())) {
+    throw InputError(path.string(), 0, "inputs", "must be objects of SHA-256 hashes; delete the record to rerun");
+  }
   return record;
 }
 
+std::string WhyStageStale(const fs::path& root, const StageRecord& record, const StageContent& content) {
+  if (record.has_content_hashes()) {
+    if (ResultsHash(record.results) != record.results_sha256) {
+      return "its recorded results (stages/" + record.name + ".json) were edited since it ran (their SHA-256 is not "
+             "the one recorded with them)";
+    }
+    if (auto why = CompareHashes(record.inputs, InputHashes(root, content), "input"); !why.empty()) return why;
+  }
+  if (content.verify) {
+    if (auto why = content.verify(); !why.empty()) return why;
+  }
+  return "";
+}
+
+namespace {
+
+std::string WhyNotReusable(const fs::path& root, const StageRecord& record, const fs::path& stage_dir,
+                           const std::vector<fs::path>& outputs, const StageContent& content) {
+  if (auto why = WhyStageStale(root, record, content); !why.empty()) return why;
+  if (!record.has_content_hashes()) return "";
+  return CompareHashes(record.outputs, OutputHashes(root, HashedOutputs(stage_dir, outputs, content)), "output");
+}
+
+}  // namespace
+
 bool StageFinished(const fs::path& root, const std::string& name, const json& config,
-                   const std::vector<fs::path>& outputs) {
+                   const std::vector<fs::path>& outputs, const StageContent& content) {
   const auto previous = ReadStageRecord(root, name);
-  return previous && previous->finished && previous->hash == ConfigHash(config) &&
-         std::all_of(outputs.begin(), outputs.end(), [](const fs::path& p) { return fs::exists(p); });
+  if (!previous || !previous->finished || previous->hash != ConfigHash(config) ||
+      !std::all_of(outputs.begin(), outputs.end(), [](const fs::path& p) { return fs::exists(p); })) {
+    return false;
+  }
+  if (!WhyStageStale(root, *previous, content).empty()) return false;
+  // The files the record lists, as they are now (RunStage, which knows the stage's folder,
+  // also notices files added to it).
+  for (const auto& [key, hash] : previous->outputs.items()) {
+    const fs::path path = fs::path(key).is_absolute() ? fs::path(key) : root / key;
+    std::error_code ec;
+    if (!fs::is_regular_file(path, ec) || FileHash(path) != hash) return false;
+  }
+  return true;
 }
 
 StageRecord RunStage(const fs::path& root, const std::string& name, const json& config, const fs::path& stage_dir,
-                     const std::vector<fs::path>& outputs, const std::function<json()>& body, bool* skipped) {
+                     const std::vector<fs::path>& outputs, const std::function<json()>& body, bool* skipped,
+                     const StageContent& content) {
   const std::string hash = ConfigHash(config);
   if (auto previous = ReadStageRecord(root, name)) {
     const bool outputs_there =
         std::all_of(outputs.begin(), outputs.end(), [](const fs::path& p) { return fs::exists(p); });
     if (previous->hash == hash && previous->finished && outputs_there) {
-      if (skipped) *skipped = true;
-      return *previous;
+      const std::string why = WhyNotReusable(root, *previous, stage_dir, outputs, content);
+      if (why.empty()) {
+        if (!previous->has_content_hashes()) {
+          // Written before records carried content hashes: adopted as it is, from now on checked.
+          previous->results_sha256 = ResultsHash(previous->results);
+          previous->inputs = InputHashes(root, content);
+          previous->outputs = OutputHashes(root, HashedOutputs(stage_dir, outputs, content));
+          WriteStageRecord(root, *previous);
+          std::cerr << "reproduce: stage '" << name << "': its record predates content hashes; adopted as it is "
+                    << "(the hashes of its inputs and outputs as they are now are added to it; delete "
+                    << RecordPath(root, name).string() << " to run the stage again)\n";
+        }
+        if (skipped) *skipped = true;
+        return *previous;
+      }
+      const fs::path folder = !stage_dir.empty() ? stage_dir : content.own_folder;
+      const std::string prefix = !stage_dir.empty() ? stage_dir.string() + ".stale-" : content.aside_prefix.string();
+      std::cerr << "reproduce: stage '" << name << "' cannot be reused: " << why << "; running it again";
+      if (!folder.empty() && !prefix.empty() && fs::exists(folder)) {
+        std::cerr << " (previous outputs moved to " << MoveAside(folder, prefix + hash + "-changed").string() << ")";
+      }
+      std::cerr << "\n";
     }
     if (previous->hash != hash && !stage_dir.empty() && fs::exists(stage_dir)) {
       fs::path aside = stage_dir;
@@ -282,6 +463,9 @@ StageRecord RunStage(const fs::path& root, const std::string& name, const json& 
   record.results = body();
   record.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   record.finished = true;
+  record.results_sha256 = ResultsHash(record.results);
+  record.inputs = InputHashes(root, content);
+  record.outputs = OutputHashes(root, HashedOutputs(stage_dir, outputs, content));
   WriteStageRecord(root, record);
   return record;
 }
@@ -475,13 +659,23 @@ std::vector<Claim> EvaluateClaims(const json& eval, const json& adapt, const jso
       const auto& f = navigate["models"][fe];
       const auto& n = navigate["models"][node];
       const int fc = f.value("collisions", -1), nc = n.value("collisions", -1);
+      const int trials = f.value("trials", 0);
+      // Collision-free counts completed trials only: a robot that never reached its waypoints
+      // (safe stops, stuck until the time limit) avoided nothing.
+      const int f_completed = f.value("completed", trials), n_completed = n.value("completed", trials);
       c.measured =
-          fmt::format("{} trials: FE {} collisions ({} collision-free), NODE {} ({} collision-free)",
-                      f.value("trials", 0), fc, f.value("collision_free", 0), nc, n.value("collision_free", 0));
+          fmt::format("{} trials: FE {} collisions ({} collision-free), NODE {} ({} collision-free)", trials, fc,
+                      f.value("collision_free", 0), nc, n.value("collision_free", 0));
+      if (f_completed < trials || n_completed < trials) {
+        c.measured += fmt::format("; completed: FE {}, NODE {}", f_completed, n_completed);
+      }
       c.verdict = (fc == 0 && nc > 0)
                       ? "holds"
                       : (fc <= nc ? "holds in part (FE ≤ NODE, but FE is not collision-free)" : "does not hold");
       if (fc == 0 && nc == 0) c.verdict = "holds in part (both collision-free)";
+      if (f_completed < trials) {
+        c.verdict = fmt::format("does not hold (FE completed {} of {} trials)", f_completed, trials);
+      }
     }
     claims.push_back(c);
   }
@@ -501,6 +695,36 @@ std::string FormatClaimsTable(const std::vector<Claim>& claims) {
 // ---------------------------------------------------------------- the pipeline
 
 namespace {
+
+// Why the checkpoint in a run folder is not the work of `engine` ("" when it is, or when
+// there is none): the engines its manifest says trained it (the trainer's history; an
+// older manifest names only the engine of its training options).
+std::string ForeignEngine(const fs::path& run_dir, const std::string& engine) {
+  const fs::path checkpoint = run_dir / "checkpoint";
+  if (!fs::exists(checkpoint / "manifest.json")) return "";
+  models::CheckpointManifest manifest;
+  try {
+    manifest = models::ReadManifest(checkpoint);
+  } catch (const std::exception&) {
+    return "";  // the trainer says what is wrong with it
+  }
+  json engines = manifest.resume.value("engines", json::array());
+  if (!engines.is_array() || engines.empty()) {
+    const std::string recorded =
+        manifest.training.is_object() ? manifest.training.value("engine", std::string("libtorch")) : "libtorch";
+    engines = json::array({{{"engine", recorded}, {"from_step", 0}}});
+  }
+  for (const auto& e : engines) {
+    const std::string used = e.is_object() ? e.value("engine", std::string()) : std::string();
+    if (used != engine) {
+      return fmt::format("its checkpoint ({}) was trained by the {} engine (from step {}), but this stage trains "
+                         "with the {} engine",
+                         (checkpoint / "manifest.json").string(), used.empty() ? "unknown" : used,
+                         e.is_object() ? e.value("from_step", 0L) : 0L, engine);
+    }
+  }
+  return "";
+}
 
 std::string ModelDirName(const std::string& kind, std::uint64_t seed) { return kind + "-seed" + std::to_string(seed); }
 
@@ -676,7 +900,8 @@ struct PipelineJob {
   std::vector<fs::path> outputs;   // must exist for "done"
   std::function<json()> body;
   bool always = false;             // rerun every time (the report)
-  fs::path folder;                 // where it writes, when not stage_dir (GraphJob::folder)
+  fs::path folder{};               // where it writes, when not stage_dir (GraphJob::folder)
+  StageContent content{};          // what it reads and writes: hashed into its record, checked on reuse
 };
 
 // The stages of RunReproduce as a graph of jobs, sharing what every job needs to know
@@ -711,7 +936,9 @@ struct ReproducePipeline {
     throw OptionsError("reproduce --job: no job '" + id + "' in this run's graph (jobs: " + known + ")");
   }
 
-  bool Done(const PipelineJob& job) const { return !job.always && StageFinished(root, job.id, job.config, job.outputs); }
+  bool Done(const PipelineJob& job) const {
+    return !job.always && StageFinished(root, job.id, job.config, job.outputs, job.content);
+  }
 
   StageOutcome RunJob(const PipelineJob& job) {
     std::cout << "\n== reproduce job " << job.id << "\n" << std::flush;
@@ -729,7 +956,8 @@ struct ReproducePipeline {
       outcome.wall_s = record.wall_s;
       return outcome;
     }
-    const auto rec = RunStage(root, job.id, job.config, job.stage_dir, job.outputs, job.body, &outcome.skipped);
+    const auto rec =
+        RunStage(root, job.id, job.config, job.stage_dir, job.outputs, job.body, &outcome.skipped, job.content);
     outcome.wall_s = rec.wall_s;
     if (outcome.skipped) {
       outcome.note = "done before with the same configuration (stages/" + job.id + ".json)";
@@ -748,9 +976,15 @@ struct ReproducePipeline {
     return *loaded;
   }
 
+  // A finished record's results (null: none); results that are not those recorded with
+  // their hash (edited after its stage ran: RunStage reruns such a stage) are refused.
   json Results(const std::string& id) const {
     const auto record = ReadStageRecord(root, id);
     if (!record || !record->finished) return json();
+    if (record->has_content_hashes() && Sha256Hex(record->results.dump()) != record->results_sha256) {
+      throw Error(RecordPath(root, id).string() + ": its results were edited after the stage ran (SHA-256 differs "
+                  "from the one recorded); rerun reproduce to run the stage again");
+    }
     return record->results;
   }
 
@@ -818,6 +1052,10 @@ struct ReproducePipeline {
              for (const auto& d : CollectScenes(collect)) written.push_back(d.string());
              return json{{"runs", written}};
            }});
+      // Moved out of logs/ when its files changed: inside, it would be read as one more run.
+      jobs.back().content.outputs = {dir};
+      jobs.back().content.own_folder = dir;
+      jobs.back().content.aside_prefix = root / "logs.stale" / (scene + ".stale-");
     }
     // The collect stage: every scene's record, gathered.
     Add({"collect", "gather", collect_ids, data_config, {}, {logs_dir}, [this, collect_ids] {
@@ -827,6 +1065,7 @@ struct ReproducePipeline {
            }
            return json{{"runs", written}};
          }});
+    jobs.back().content.input_records = collect_ids;
   }
 
   // 2. FE and NODE, one job per model × seed
@@ -853,8 +1092,18 @@ struct ReproducePipeline {
         manifests.push_back(dir / "checkpoint" / "manifest.json");
         const json run_config = {{"data", data_hash}, {"train_scenes", train_scenes}, {"options", options}};
         train_ids.push_back("train-" + name);
-        Add({train_ids.back(), "train", needs, run_config, dir, {manifests.back()}, [this, options, dir, name] {
+        const std::string engine = train::ToString(options.engine);
+        auto foreign_engine = [dir, engine] { return ForeignEngine(dir, engine); };
+        Add({train_ids.back(), "train", needs, run_config, dir, {manifests.back()},
+             [this, options, dir, name, foreign_engine] {
                std::cout << "-- train " << name << "\n";
+               // A checkpoint here that another engine trained (a `terrafe train` into this folder)
+               // is not this stage's to resume: moved aside, trained afresh.
+               if (const std::string why = foreign_engine(); !why.empty()) {
+                 const fs::path aside = MoveAside(dir, dir.string() + ".stale-engine");
+                 std::cerr << "reproduce: " << name << ": " << why << "; moved to " << aside.string()
+                           << " and training from step 0\n";
+               }
                TrainRunRequest run;
                run.options = options;
                run.options.num_threads = threads;
@@ -869,6 +1118,9 @@ struct ReproducePipeline {
                            {"steps_per_s", summary.steps_per_second},
                            {"final_train_loss", summary.final_train_loss}};
              }});
+        jobs.back().content.log_inputs = data_paths;
+        jobs.back().content.input_records = needs;
+        jobs.back().content.verify = foreign_engine;
       }
     }
     train_hash = ConfigHash(train_config);
@@ -877,6 +1129,7 @@ struct ReproducePipeline {
            for (const auto& id : train_ids) results[id.substr(6)] = Results(id);
            return results;
          }});
+    jobs.back().content.input_records = train_ids;
   }
 
   // 3. one-step MSE per scene, training curves, error per scene
@@ -904,6 +1157,9 @@ struct ReproducePipeline {
            }
            return SummaryToJson(summary);
          }});
+    jobs.back().content.inputs = model_dirs;
+    jobs.back().content.log_inputs = data_paths;
+    jobs.back().content.input_records = {"train"};
   }
 
   // 4. MSE against the number of online points
@@ -953,6 +1209,9 @@ struct ReproducePipeline {
            }
            return json{{"first_n_beating_node", first}, {"rows", table}, {"text", FormatAdaptCurveTable(held_out)}};
          }});
+    jobs.back().content.inputs = {fe_dir, node_dir};
+    jobs.back().content.log_inputs = data_paths;
+    jobs.back().content.input_records = {"train"};
   }
 
   // 5. accumulated k-step error
@@ -993,6 +1252,9 @@ struct ReproducePipeline {
                        {"text", FormatKStepTable(primary)},
                        {"text_preceding", FormatKStepTable(online)}};
          }});
+    jobs.back().content.inputs = model_dirs;
+    jobs.back().content.log_inputs = data_paths;
+    jobs.back().content.input_records = {"train"};
   }
 
   // 5b. every online-adaptation method streamed predict-before-update (`terrafe compare`)
@@ -1082,6 +1344,9 @@ struct ReproducePipeline {
                        {"horizons_s", result.options.horizons_s},
                        {"per_seed", summary}};
          }});
+    jobs.back().content.inputs = model_dirs;
+    jobs.back().content.log_inputs = data_paths;
+    jobs.back().content.input_records = {"train"};
   }
 
   // 6. predicted rollouts during a fast turn
@@ -1110,6 +1375,10 @@ struct ReproducePipeline {
            }
            return json::object();
          }});
+    jobs.back().content.inputs = {models_dir / ModelDirName("fe", config.seeds.front()),
+                                  models_dir / ModelDirName("node", config.seeds.front())};
+    if (own_logs) jobs.back().content.log_inputs = data_paths;
+    jobs.back().content.input_records = {"train"};
   }
 
   // The options of one model's closed-loop run (trials first .. first + count - 1).
@@ -1203,6 +1472,11 @@ struct ReproducePipeline {
                for (const auto& t : run.trials) trials.push_back(TrialToJson(t));
                return json{{"label", run.label}, {"trials", trials}};
              }});
+        if (kind == "fe" || kind == "node") {
+          jobs.back().content.inputs = {models_dir / ModelDirName(kind, config.seeds.front())};
+        }
+        if (kind == "fe") jobs.back().content.log_inputs = {logs_dir};  // its prior's logs
+        jobs.back().content.input_records = needs;
       }
     }
     // The gathered comparison is the same whichever blocks ran it (trial i keeps seed + i).
@@ -1225,11 +1499,14 @@ struct ReproducePipeline {
                dirs.push_back(block.dir);
              }
              int collisions = 0, collision_free = 0, completed = 0, waypoints = 0, total_waypoints = 0;
+             int safe_stops = 0, never_moved = 0;
              double time_sum = 0.0;
              for (const auto& t : run.trials) {
                collisions += t.collisions;
-               collision_free += t.collisions == 0 ? 1 : 0;
+               collision_free += CollisionFree(t) ? 1 : 0;
                completed += t.completed ? 1 : 0;
+               safe_stops += t.safe_stops;
+               never_moved += NeverMoved(t) ? 1 : 0;
                waypoints += t.waypoints_reached;
                total_waypoints += t.num_waypoints;
                time_sum += t.time_s;
@@ -1238,6 +1515,9 @@ struct ReproducePipeline {
                                   {"collisions", collisions},
                                   {"collision_free", collision_free},
                                   {"completed", completed},
+                                  {"time_outs", static_cast<int>(run.trials.size()) - completed},
+                                  {"safe_stops", safe_stops},
+                                  {"never_moved", never_moved},
                                   {"waypoints", waypoints},
                                   {"total_waypoints", total_waypoints},
                                   {"mean_time_s", run.trials.empty() ? 0.0 : time_sum / run.trials.size()}};
@@ -1254,6 +1534,9 @@ struct ReproducePipeline {
          }});
     // Its folder holds the blocks' folders, so it has no stage_dir to move aside.
     jobs.back().folder = nav_dir;
+    jobs.back().content.input_records = nav_ids;
+    jobs.back().content.outputs = {nav_dir / "comparison.md", nav_dir / "paths_fe_vs_node.png",
+                                   nav_dir / "paths_fe_vs_node.gp"};
   }
 
   // 8. claims + report (always rewritten: cheap, and it reflects every job's record)
@@ -1416,7 +1699,12 @@ JobGraph ReproduceJobGraph(const ReproduceRequest& request, const fs::path& terr
     g.id = job.id;
     g.kind = job.kind;
     g.needs = job.needs;
-    g.done = pipeline.Done(job);
+    // A job whose needs rerun may see other inputs: it runs, and skips itself (RunStage) if
+    // what it finds then is what its record holds.
+    g.done = pipeline.Done(job) && std::all_of(job.needs.begin(), job.needs.end(), [&](const std::string& need) {
+               return std::any_of(graph.jobs.begin(), graph.jobs.end(),
+                                  [&](const GraphJob& earlier) { return earlier.id == need && earlier.done; });
+             });
     g.argv = {terrafe_binary.string(), "reproduce", "--out", out.string(), "--job", job.id};
     g.log = out / "jobs" / job.id / "log.txt";
     const fs::path& folder = job.folder.empty() ? job.stage_dir : job.folder;

@@ -2,6 +2,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <map>
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -102,6 +103,96 @@ TEST(ReproduceStages, CorruptRecordIsAnErrorNamingTheFile) {
   }
 }
 
+// A finished record vouches for its stage only while its results, inputs and outputs are
+// what it recorded: an edit reruns the stage, after moving its old outputs aside.
+TEST(ReproduceStages, EditedResultsInputsOrOutputsRerunTheStageAfterMovingItsOutputsAside) {
+  const fs::path root = FreshDir("stage-content");
+  const fs::path dir = root / "eval";
+  const fs::path input = root / "logs" / "scene0" / "odom.csv";
+  WriteFileAtomically(input, "t,x\n0,1\n1,2\n");
+  int calls = 0;
+  auto body = [&] {
+    ++calls;
+    WriteFileAtomically(dir / "one_step.csv", "mse\n0.5\n");
+    return json{{"mse", 0.5}};
+  };
+  StageContent content;
+  content.log_inputs = {root / "logs"};
+  bool skipped = false;
+  const auto first = RunStage(root, "eval", json{{"k", 1}}, dir, {dir / "one_step.csv"}, body, &skipped, content);
+  EXPECT_FALSE(first.results_sha256.empty());
+  EXPECT_TRUE(first.inputs.contains("logs/scene0/odom.csv")) << first.inputs.dump();
+  EXPECT_TRUE(first.outputs.contains("eval/one_step.csv")) << first.outputs.dump();
+  RunStage(root, "eval", json{{"k", 1}}, dir, {dir / "one_step.csv"}, body, &skipped, content);
+  EXPECT_TRUE(skipped);
+  EXPECT_TRUE(StageFinished(root, "eval", json{{"k", 1}}, {dir / "one_step.csv"}, content));
+
+  // Forged numbers in the record: not reused, rerun, the old outputs kept aside.
+  json record = json::parse(ReadFile(root / "stages" / "eval.json"));
+  record["results"]["mse"] = 0.001;
+  WriteFileAtomically(root / "stages" / "eval.json", record.dump(2));
+  EXPECT_FALSE(StageFinished(root, "eval", json{{"k", 1}}, {dir / "one_step.csv"}, content));
+  auto rec = RunStage(root, "eval", json{{"k", 1}}, dir, {dir / "one_step.csv"}, body, &skipped, content);
+  EXPECT_FALSE(skipped);
+  EXPECT_EQ(calls, 2);
+  EXPECT_EQ(rec.results.at("mse"), 0.5);
+  EXPECT_TRUE(fs::exists(root / ("eval.stale-" + first.hash + "-changed") / "one_step.csv"));
+
+  // An output edited, then an input truncated: rerun each time.
+  WriteFileAtomically(dir / "one_step.csv", "mse\n0.001\n");
+  EXPECT_FALSE(StageFinished(root, "eval", json{{"k", 1}}, {dir / "one_step.csv"}, content));
+  RunStage(root, "eval", json{{"k", 1}}, dir, {dir / "one_step.csv"}, body, &skipped, content);
+  EXPECT_FALSE(skipped);
+  EXPECT_EQ(calls, 3);
+  EXPECT_EQ(ReadFile(dir / "one_step.csv"), "mse\n0.5\n");
+  EXPECT_TRUE(fs::exists(root / ("eval.stale-" + first.hash + "-changed.2") / "one_step.csv"));
+  WriteFileAtomically(input, "t,x\n0,1\n");
+  EXPECT_FALSE(StageFinished(root, "eval", json{{"k", 1}}, {dir / "one_step.csv"}, content));
+  RunStage(root, "eval", json{{"k", 1}}, dir, {dir / "one_step.csv"}, body, &skipped, content);
+  EXPECT_FALSE(skipped);
+  EXPECT_EQ(calls, 4);
+  // A file added to the stage's folder is not its output either.
+  WriteFileAtomically(dir / "extra.csv", "x\n");
+  RunStage(root, "eval", json{{"k", 1}}, dir, {dir / "one_step.csv"}, body, &skipped, content);
+  EXPECT_FALSE(skipped);
+  EXPECT_EQ(calls, 5);
+  RunStage(root, "eval", json{{"k", 1}}, dir, {dir / "one_step.csv"}, body, &skipped, content);
+  EXPECT_TRUE(skipped);
+}
+
+// A record written before records carried content hashes (docs/results/paper/stages) is
+// adopted as it is, once, and checked from then on.
+TEST(ReproduceStages, RecordWithoutContentHashesIsAdoptedAndCheckedFromThenOn) {
+  const fs::path root = FreshDir("stage-legacy");
+  const fs::path dir = root / "kstep";
+  WriteFileAtomically(dir / "kstep.csv", "k,mse\n1,2\n");
+  const json config = {{"k", 1}};
+  WriteFileAtomically(root / "stages" / "kstep.json",
+                      json{{"stage", "kstep"}, {"config_hash", ConfigHash(config)}, {"finished", true},
+                           {"wall_s", 1.0}, {"config", config}, {"results", {{"final", 2.0}}}}
+                          .dump(2));
+  int calls = 0;
+  auto body = [&] {
+    ++calls;
+    WriteFileAtomically(dir / "kstep.csv", "k,mse\n1,2\n");
+    return json{{"final", 2.0}};
+  };
+  EXPECT_TRUE(StageFinished(root, "kstep", config, {dir / "kstep.csv"}));
+  bool skipped = false;
+  const auto adopted = RunStage(root, "kstep", config, dir, {dir / "kstep.csv"}, body, &skipped);
+  EXPECT_TRUE(skipped);
+  EXPECT_EQ(calls, 0);
+  EXPECT_EQ(adopted.results.at("final"), 2.0);
+  const auto record = ReadStageRecord(root, "kstep");
+  ASSERT_TRUE(record.has_value());
+  EXPECT_TRUE(record->has_content_hashes());
+  EXPECT_TRUE(record->outputs.contains("kstep/kstep.csv"));
+  WriteFileAtomically(dir / "kstep.csv", "k,mse\n1,200\n");
+  RunStage(root, "kstep", config, dir, {dir / "kstep.csv"}, body, &skipped);
+  EXPECT_FALSE(skipped);
+  EXPECT_EQ(calls, 1);
+}
+
 TEST(ReproducePresets, PaperUsesThePapersSizesAndQuickIsSmall) {
   const auto paper = ReproducePreset("paper");
   EXPECT_EQ(paper.seeds.size(), 10u);
@@ -173,6 +264,15 @@ TEST(ReproduceClaims, VerdictsFollowTheMeasuredNumbers) {
   claims = EvaluateClaims(EvalResults(1e-4, 2e-4, 1e-4, 5e-4, 2e-4, 2e-3), adapt, kstep_mixed, nav);
   EXPECT_EQ(claims[4].verdict, "holds with random examples; not on scene5 with the preceding transitions");
 
+  // Collision-free counts completed trials: an FE that never reached its waypoints (it
+  // safe-stopped or was stuck until the time limit) has 0 collisions and proves nothing.
+  const json nav_still = {{"models",
+                           {{"FE", {{"trials", 4}, {"collisions", 0}, {"collision_free", 0}, {"completed", 0}}},
+                            {"NODE", {{"trials", 4}, {"collisions", 11}, {"collision_free", 1}, {"completed", 4}}}}}};
+  claims = EvaluateClaims(EvalResults(1e-4, 2e-4, 1e-4, 5e-4, 2e-4, 2e-3), adapt, kstep, nav_still);
+  EXPECT_EQ(claims[5].verdict, "does not hold (FE completed 0 of 4 trials)") << claims[5].measured;
+  EXPECT_NE(claims[5].measured.find("completed: FE 0, NODE 4"), std::string::npos) << claims[5].measured;
+
   claims = EvaluateClaims(json(), json(), json(), json());
   for (const auto& c : claims) EXPECT_EQ(c.verdict, "not run");
   EXPECT_NE(FormatClaimsTable(claims).find("| 6 |"), std::string::npos);
@@ -242,6 +342,44 @@ TEST(ReproducePipeline, TinyRunWritesTheReportAndResumes) {
     }
   }
   EXPECT_EQ(ReadFile(out / "report.md").find("The paper's claims"), report.find("The paper's claims"));
+
+  // What the records cannot vouch for is run again: forged numbers in stages/eval.json; a
+  // truncated log under its intact record (collected again, moved out of logs/, so that the
+  // models trained on the log as it was stay valid); and a checkpoint that another engine
+  // trained into an interrupted training's folder (moved aside, trained afresh).
+  const json eval_record = json::parse(ReadFile(out / "stages" / "eval.json"));
+  json forged = eval_record;
+  forged["results"]["scenes"][0]["median"]["FE"] = 1e-12;
+  WriteFileAtomically(out / "stages" / "eval.json", forged.dump(2));
+  const fs::path odom_path = out / "logs" / "scene0" / "odom.csv";
+  const std::string odom = ReadFile(odom_path);
+  WriteFileAtomically(odom_path, odom.substr(0, odom.size() / 2));
+  json train_record = json::parse(ReadFile(out / "stages" / "train-fe-seed0.json"));
+  train_record["finished"] = false;
+  WriteFileAtomically(out / "stages" / "train-fe-seed0.json", train_record.dump(2));
+  const fs::path manifest_path = out / "models" / "fe-seed0" / "checkpoint" / "manifest.json";
+  json manifest = json::parse(ReadFile(manifest_path));
+  manifest["resume"]["engines"] = json::array({{{"engine", "libtorch"}, {"from_step", 0}}});
+  WriteFileAtomically(manifest_path, manifest.dump(2));
+  std::map<std::string, bool> skipped;
+  for (const auto& stage : RunReproduce(request)) skipped[stage.name] = stage.skipped;
+  EXPECT_FALSE(skipped.at("eval"));
+  EXPECT_FALSE(skipped.at("collect-scene0"));
+  EXPECT_TRUE(skipped.at("collect-scene1"));
+  EXPECT_FALSE(skipped.at("train-fe-seed0"));
+  EXPECT_TRUE(skipped.at("train-node-seed0")) << "the log collected again is the one it was trained on";
+  EXPECT_EQ(ReadFile(odom_path), odom);
+  EXPECT_TRUE(fs::exists(out / "logs.stale" / ("scene0.stale-" + json::parse(ReadFile(out / "stages" / "collect-scene0.json"))
+                                                                     .at("config_hash")
+                                                                     .get<std::string>() +
+                                               "-changed")));
+  EXPECT_FALSE(fs::exists(out / "logs" / "scene0.stale")) << "a moved-aside log inside logs/ is read as a run";
+  EXPECT_TRUE(fs::exists(out / "models" / "fe-seed0.stale-engine" / "checkpoint" / "manifest.json"));
+  EXPECT_EQ(json::parse(ReadFile(manifest_path)).at("resume").at("engines"),
+            json::array({{{"engine", "native"}, {"from_step", 0}}}));
+  const json rerun_eval = json::parse(ReadFile(out / "stages" / "eval.json"));
+  EXPECT_NE(rerun_eval["results"]["scenes"][0]["median"]["FE"].get<double>(), 1e-12);
+  EXPECT_EQ(ReadFile(out / "report.md").find("1.00e-12"), std::string::npos);
 }
 
 }  // namespace

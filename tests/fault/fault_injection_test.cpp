@@ -120,8 +120,11 @@ int RunWithKills(const std::vector<std::string>& args, double window_s, int kill
 json WithoutTimes(json value) {
   if (value.is_object()) {
     // optimizer_hash: the optimizer file's bytes follow LibTorch's address order from run to
-    // run (its records are compared by ZipEntriesSorted instead).
-    for (const char* key : {"wall_s", "wall_seconds", "steps_per_second", "steps_per_s", "optimizer_hash"}) {
+    // run (its records are compared by ZipEntriesSorted instead). A stage record's content
+    // hashes (inputs, outputs, results_sha256) cover files and results that hold wall-clock
+    // times; those files and results are compared here without their times.
+    for (const char* key : {"wall_s", "wall_seconds", "steps_per_second", "steps_per_s", "optimizer_hash", "inputs",
+                            "outputs", "results_sha256"}) {
       value.erase(key);
     }
     for (auto& [key, item] : value.items()) item = WithoutTimes(item);

@@ -13,7 +13,11 @@
 // it depends on) in <out>/stages/<stage>.json. A rerun skips a stage that finished with
 // the same hash; a stage whose configuration changed is rerun after its old outputs are
 // moved aside to <folder>.stale-<old hash> (nothing is deleted). An interrupted stage
-// (no "finished" record) is rerun; training resumes from its checkpoints.
+// (no "finished" record) is rerun; training resumes from its checkpoints. A finished record
+// also carries content hashes of what the stage read and wrote and of its results (RunStage):
+// a stage whose record no longer matches what is there (forged results, a truncated log, an
+// edited output) is rerun after its outputs are moved aside, and stderr says why. A training
+// folder holding a checkpoint another engine trained is moved aside and trained afresh.
 
 #include <cstdint>
 #include <filesystem>
@@ -157,25 +161,61 @@ struct StageRecord {
   double wall_s = 0.0;
   nlohmann::json config;
   nlohmann::json results;  // what the report needs from the stage
+  // Content hashes (SHA-256, hex) written with a finished record: of the files the stage
+  // read (`inputs`) and wrote (`outputs`), by path (relative to the output folder; absolute
+  // outside it; "record:<id>" for the results of another stage's record it read), and of
+  // its own `results` (results_sha256). Empty in records written before they existed.
+  nlohmann::json inputs = nlohmann::json::object();
+  nlohmann::json outputs = nlohmann::json::object();
+  std::string results_sha256;
+  bool has_content_hashes() const { return !results_sha256.empty(); }
 };
 
-// Runs body() unless <root>/stages/<name>.json finished with ConfigHash(config) and every
-// path in `outputs` exists; then returns the recorded results with *skipped = true. With
-// another hash recorded, `stage_dir` (if it exists) is first renamed to
-// <stage_dir>.stale-<old hash>. The record is written (atomically) before body() runs,
-// unfinished, and again when it returns.
+// What a stage reads and writes besides its configuration: hashed into its record when it
+// finishes and checked before the record is reused.
+struct StageContent {
+  std::vector<std::filesystem::path> inputs;      // files or folders it reads (a folder: every file under it)
+  std::vector<std::filesystem::path> log_inputs;  // log folders it reads (run folders or folders of runs:
+                                                  // their odom.csv, cmd_vel.csv and triggers.csv)
+  std::vector<std::string> input_records;         // ids of the stages whose recorded results it reads
+  // Files or folders it writes. Empty: stage_dir, or (without one) the outputs that must exist.
+  std::vector<std::filesystem::path> outputs;
+  // Without a stage_dir: a folder of its own moved aside, to <aside_prefix><hash>-changed,
+  // when its outputs changed (collect moves logs/<scene> out of logs/, where it would be
+  // read as one more run). Empty: nothing is moved (the stage rewrites its files).
+  std::filesystem::path own_folder, aside_prefix;
+  // More checks of the outputs: why they cannot be reused ("" when they can).
+  std::function<std::string()> verify;
+};
+
+// Runs body() unless <root>/stages/<name>.json finished with ConfigHash(config), every path
+// in `outputs` exists and the record vouches for what is there: its results, inputs and
+// outputs have the content hashes it recorded, and content.verify() finds nothing. Then
+// the recorded results are returned with *skipped = true. With another hash recorded,
+// `stage_dir` (if it exists) is first renamed to <stage_dir>.stale-<old hash>; with the same
+// hash but content that changed (the results edited, an input or output file altered,
+// missing or added), stderr says which and the stage reruns after its outputs are moved
+// aside to <stage_dir>.stale-<hash>-changed (or content.own_folder to
+// <content.aside_prefix><hash>-changed; nothing is deleted). A finished record with the same
+// hash but no content hashes (written by an older terrafe) is adopted as it is: stderr says
+// so and the hashes of what is there now are added to it. The record is written
+// (atomically) before body() runs, unfinished, and again, with the content hashes, when it
+// returns.
 // The record as written (atomically) and read back; nullopt when there is none; a
 // corrupt record is an InputError naming the file.
 void WriteStageRecord(const std::filesystem::path& root, const StageRecord& record);
 std::optional<StageRecord> ReadStageRecord(const std::filesystem::path& root, const std::string& name);
-// True when <root>/stages/<name>.json finished with ConfigHash(config) and every output exists
-// (the condition under which RunStage skips).
+// Why a finished record with the configuration's hash cannot be reused as it is ("": it
+// can; a record without content hashes is judged by content.verify() alone).
+std::string WhyStageStale(const std::filesystem::path& root, const StageRecord& record, const StageContent& content);
+// True when <root>/stages/<name>.json finished with ConfigHash(config), every output exists
+// and WhyStageStale finds nothing (the condition under which RunStage skips).
 bool StageFinished(const std::filesystem::path& root, const std::string& name, const nlohmann::json& config,
-                   const std::vector<std::filesystem::path>& outputs);
+                   const std::vector<std::filesystem::path>& outputs, const StageContent& content = {});
 
 StageRecord RunStage(const std::filesystem::path& root, const std::string& name, const nlohmann::json& config,
                      const std::filesystem::path& stage_dir, const std::vector<std::filesystem::path>& outputs,
-                     const std::function<nlohmann::json()>& body, bool* skipped);
+                     const std::function<nlohmann::json()>& body, bool* skipped, const StageContent& content = {});
 
 // The report's claims table, from the stages' results (any may be null: "not run").
 struct Claim {
