@@ -329,9 +329,9 @@ std::string ComparisonTable(const std::vector<NavigationRun>& runs) {
 std::string NeverMovedWarning(const NavigationRun& run) {
   const Aggregate a = Summarise(run);
   if (a.never_moved == 0) return "";
-  return fmt::format("{}: the robot never moved (path < {:g} m) in {} of {} trial(s); {} safe-stop step(s) in all: "
-                     "the planner found no safe command, so these trials avoided no tree and are not collision-free "
-                     "(check the model)",
+  return fmt::format("{}: the robot never moved (path < {:g} m) in {} of {} trial(s) ({} safe-stop step(s) in all); "
+                     "such a trial avoids no tree and does not count as collision-free: check the model (and the "
+                     "time limit)",
                      run.label, kNeverMovedM, a.never_moved, a.n, a.safe_stops);
 }
 
