@@ -353,7 +353,7 @@ TEST(ReproducePipeline, TinyRunWritesTheReportAndResumes) {
   WriteFileAtomically(out / "stages" / "eval.json", forged.dump(2));
   const fs::path odom_path = out / "logs" / "scene0" / "odom.csv";
   const std::string odom = ReadFile(odom_path);
-  WriteFileAtomically(odom_path, odom.substr(0, odom.size() / 2));
+  WriteFileAtomically(odom_path, odom.substr(0, odom.find('\n', odom.size() / 2) + 1));  // whole rows: it parses
   json train_record = json::parse(ReadFile(out / "stages" / "train-fe-seed0.json"));
   train_record["finished"] = false;
   WriteFileAtomically(out / "stages" / "train-fe-seed0.json", train_record.dump(2));
