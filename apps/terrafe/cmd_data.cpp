@@ -27,7 +27,10 @@ void RegisterData(CLI::App& app) {
     Validate(options);
     std::vector<std::filesystem::path> paths(dirs->begin(), dirs->end());
     std::vector<data::RunStats> all;
-    for (const auto& run : experiments::ExpandRunDirs(paths)) {
+    std::vector<std::string> skipped;
+    const auto runs = experiments::ExpandRunDirs(paths, &skipped);
+    for (const auto& why : skipped) std::cerr << "skipped " << why << "\n";
+    for (const auto& run : runs) {
       // Read and preprocess once; the table and the verbose report share the result.
       const auto log = data::ReadDrivingLog(run, nullptr, options.command_limits);
       data::PreprocessReport report;

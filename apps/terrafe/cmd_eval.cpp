@@ -37,7 +37,9 @@ void RegisterEval(CLI::App& app) {
   cmd->add_option("--seed", args->seed, "Seed of the example/query draw")->capture_default_str();
   cmd->add_flag("--consecutive", args->consecutive,
                 "Examples are consecutive transitions (a stretch of driving) instead of a random subset");
-  cmd->add_option("--out", args->out, "CSV output (default: <first model>/eval_one_step.csv)");
+  cmd->add_option("--out", args->out,
+                  "CSV output (and <out>.summary.csv when labels repeat); default: the table on stdout only, no file "
+                  "written (never into a model folder)");
   args->loading.AddTo(cmd);
   cmd->add_option("--heldout", args->heldout,
                   "Scenes (any names) to report as held out; every other untrained scene is 'other'. A scene is "
@@ -82,7 +84,8 @@ void RegisterEval(CLI::App& app) {
     }
     std::cout << "one-step MSE (raw units, mean over the 6 increment components)\n"
               << experiments::FormatOneStepTable(table);
-    const std::filesystem::path out = args->out.empty() ? models.front() / "eval_one_step.csv" : std::filesystem::path(args->out);
+    if (args->out.empty()) return;
+    const std::filesystem::path out = args->out;
     experiments::WriteOneStepCsv(out, table);
     const auto summary = experiments::SummarizeByLabel(table);
     if (summary.labels.size() < table.models.size()) {

@@ -1,4 +1,6 @@
 #include <algorithm>
+#include <exception>
+#include <filesystem>
 #include <iostream>
 #include <memory>
 
@@ -7,6 +9,7 @@
 #include "commands.h"
 #include "log_options.h"
 #include "terrafe/core/file_io.h"
+#include "terrafe/core/folder_lock.h"
 #include "terrafe/experiments/datasets.h"
 #include "terrafe/experiments/meta_training.h"
 #include "terrafe/experiments/training.h"
@@ -86,6 +89,29 @@ train::TrainerOptions OptionsFor(const TrainArgs& args) {
   return options;
 }
 
+// A train that fails before writing anything (a scene not in the data, a bad log) must not
+// leave a new --out folder holding only its lock file: removed again as the error leaves.
+// A folder that existed before is left as it was.
+class RemoveNewFolderOnError {
+ public:
+  explicit RemoveNewFolderOnError(std::filesystem::path dir)
+      : dir_(std::move(dir)), existed_(std::filesystem::exists(dir_)), exceptions_(std::uncaught_exceptions()) {}
+  ~RemoveNewFolderOnError() {
+    if (existed_ || std::uncaught_exceptions() == exceptions_) return;
+    std::error_code ec;
+    auto entries = std::filesystem::directory_iterator(dir_, ec);
+    if (ec) return;
+    if (std::all_of(begin(entries), end(entries), [](const auto& e) { return e.path().filename() == FolderLock::kFileName; })) {
+      std::filesystem::remove_all(dir_, ec);
+    }
+  }
+
+ private:
+  std::filesystem::path dir_;
+  bool existed_;
+  int exceptions_;
+};
+
 }  // namespace
 
 void RegisterTrain(CLI::App& app) {
@@ -151,6 +177,7 @@ void RegisterTrain(CLI::App& app) {
   AddQuietFlag(cmd, args->quiet);
   args->loading.AddTo(cmd);
   cmd->callback([args] {
+    const RemoveNewFolderOnError cleanup(args->out);
     if (args->model == "alpaca" || args->model == "maml") {
       if (args->bf16 || args->num_bases > 0 || !args->keep_best_on.empty() || args->horizon_steps > 0 ||
           args->horizon_schedule_steps >= 0 ||

@@ -1,6 +1,7 @@
 #include "terrafe/experiments/datasets.h"
 
 #include <algorithm>
+#include <map>
 #include <set>
 #include <stdexcept>
 
@@ -36,7 +37,7 @@ std::string EvaluationRole(const std::string& scene, bool trained_on, const std:
   return role == "in_distribution" ? "heldout" : role;
 }
 
-std::vector<fs::path> ExpandRunDirs(const std::vector<fs::path>& paths) {
+std::vector<fs::path> ExpandRunDirs(const std::vector<fs::path>& paths, std::vector<std::string>* skipped) {
   std::vector<fs::path> runs;
   for (const auto& path : paths) {
     if (fs::is_regular_file(path / data::kOdomFileName)) {
@@ -45,15 +46,30 @@ std::vector<fs::path> ExpandRunDirs(const std::vector<fs::path>& paths) {
     }
     if (!fs::is_directory(path)) throw InputError(path.string(), 0, "", "no such directory");
     std::vector<fs::path> children;
+    std::vector<fs::path> not_runs;
     for (const auto& entry : fs::directory_iterator(path)) {
-      if (entry.is_directory() && fs::is_regular_file(entry.path() / data::kOdomFileName)) {
+      if (!entry.is_directory()) continue;
+      if (fs::is_regular_file(entry.path() / data::kOdomFileName)) {
         children.push_back(entry.path());
+      } else {
+        not_runs.push_back(entry.path());
       }
     }
     if (children.empty()) {
       throw InputError(path.string(), 0, "", "neither a run folder (no odom.csv) nor a folder of runs");
     }
     std::sort(children.begin(), children.end());
+    std::sort(not_runs.begin(), not_runs.end());
+    for (const auto& dir : not_runs) {
+      if (skipped == nullptr) break;
+      bool nested = false;
+      std::error_code ec;
+      for (const auto& entry : fs::directory_iterator(dir, ec)) {
+        nested = nested || (entry.is_directory() && fs::is_regular_file(entry.path() / data::kOdomFileName));
+      }
+      skipped->push_back(dir.string() + (nested ? ": holds runs one level deeper (name it to include them)"
+                                                : ": not a run (no odom.csv)"));
+    }
     runs.insert(runs.end(), children.begin(), children.end());
   }
   return runs;
@@ -61,10 +77,21 @@ std::vector<fs::path> ExpandRunDirs(const std::vector<fs::path>& paths) {
 
 LoadedRuns LoadRuns(const std::vector<fs::path>& run_dirs, const data::PreprocessOptions& options) {
   LoadedRuns loaded;
+  std::map<std::string, fs::path> labelled_by_name;  // scene label -> the folder it was taken from
   for (const auto& dir : run_dirs) {
     const DrivingLog log = data::ReadDrivingLog(dir, nullptr, options.command_limits);
     data::PreprocessOptions run_options = options;
-    if (run_options.scene.empty() && log.triggers.empty()) run_options.scene = dir.filename().string();
+    if (run_options.scene.empty() && log.triggers.empty()) {
+      run_options.scene = dir.filename().string();
+      const auto [it, inserted] = labelled_by_name.emplace(run_options.scene, dir);
+      std::error_code ec;
+      if (!inserted && !fs::equivalent(it->second, dir, ec)) {
+        throw InputError(dir.string(), 0, "",
+                         "labelled scene '" + run_options.scene + "' by its folder name, as is " +
+                             it->second.string() +
+                             ": the two runs would be merged into one scene; rename one folder or give one of them");
+      }
+    }
     data::PreprocessReport report;
     auto sets = data::BuildTransitionSets(log, run_options, &report);
     loaded.sets.insert(loaded.sets.end(), std::make_move_iterator(sets.begin()), std::make_move_iterator(sets.end()));

@@ -508,7 +508,7 @@ KStepResult RunKStepEval(const std::vector<models::BasisSet>& models, const std:
       KStepCurve curve;
       curve.label = label;
       curve.scene = scene;
-      curve.role = PaperSceneRole(scene);
+      curve.role = EvaluationRole(scene, false, {});  // RunKStepEval on model folders: from their data.json
       curve.models = static_cast<int>(std::count(model_labels.begin(), model_labels.end(), label));
       std::vector<const KStepRollout*> pool;
       for (const auto& r : result.rollouts) {
@@ -573,7 +573,20 @@ KStepResult RunKStepEval(const std::vector<fs::path>& checkpoint_dirs, const std
     }
     if (scenes) resolved.prior_scenes = *scenes;
   }
-  return RunKStepEval(models, names, sets, resolved);
+  KStepResult result = RunKStepEval(models, names, sets, resolved);
+  // Roles from what the models were trained on: in-distribution when a model of the
+  // curve's label was trained on the scene (its data.json), never by the scene's name.
+  std::vector<std::vector<std::string>> trained(checkpoint_dirs.size());
+  for (std::size_t m = 0; m < checkpoint_dirs.size(); ++m) trained[m] = TrainedScenes(checkpoint_dirs[m]);
+  for (auto& curve : result.curves) {
+    bool trained_on = false;
+    for (std::size_t m = 0; m < names.size(); ++m) {
+      trained_on = trained_on || (names[m] == curve.label && std::find(trained[m].begin(), trained[m].end(),
+                                                                       curve.scene) != trained[m].end());
+    }
+    curve.role = EvaluationRole(curve.scene, trained_on, {});
+  }
+  return result;
 }
 
 void WriteKStepCsv(const fs::path& path, const KStepResult& result) {
@@ -604,6 +617,16 @@ void WriteKStepRolloutsCsv(const fs::path& path, const KStepResult& result) {
 
 namespace {
 
+// The role of a scene in the tables: its curves' roles (they differ when one label's
+// models were trained on it and another's not), joined by "/".
+std::string SceneRole(const KStepResult& result, const std::string& scene) {
+  std::vector<std::string> roles;
+  for (const auto& c : result.curves) {
+    if (c.scene == scene && std::find(roles.begin(), roles.end(), c.role) == roles.end()) roles.push_back(c.role);
+  }
+  return roles.empty() ? EvaluationRole(scene, false, {}) : fmt::format("{}", fmt::join(roles, "/"));
+}
+
 // Steps at which the table reports A_k: 1 s, 5 s, 10 s within the horizon, and the horizon.
 std::vector<int> TableSteps(const KStepResult& result) {
   const int h = result.options.horizon_steps;
@@ -622,7 +645,7 @@ std::string FormatKStepTable(const KStepResult& result) {
   const auto steps = TableSteps(result);
   std::ostringstream out;
   for (const auto& scene : result.options.scenes) {
-    out << fmt::format("{} ({})\n  {:<12}", scene, PaperSceneRole(scene), "label");
+    out << fmt::format("{} ({})\n  {:<12}", scene, SceneRole(result, scene), "label");
     for (int k : steps) out << fmt::format(" {:>30}", fmt::format("A at {:.1f} s (k={})", k * result.nominal_dt, k));
     out << fmt::format(" {:>9} {:>9}\n", "rollouts", "diverged");
     for (const auto& c : result.curves) {
@@ -678,7 +701,7 @@ std::string FormatKStepMarkdown(const KStepResult& result) {
         weights, result.options.prior_shrink, scenes);
   }
   for (const auto& scene : result.options.scenes) {
-    out << fmt::format("\n## {} ({})\n\n| label |", scene, PaperSceneRole(scene));
+    out << fmt::format("\n## {} ({})\n\n| label |", scene, SceneRole(result, scene));
     for (int k : steps) out << fmt::format(" position at {0:.1f} s (m) | heading at {0:.1f} s (rad) | A at {0:.1f} s |", k * result.nominal_dt);
     out << " rollouts | diverged |\n|---|";
     for (std::size_t i = 0; i < steps.size(); ++i) out << "---|---|---|";
@@ -753,7 +776,7 @@ bool PlotKStep(const fs::path& png, const KStepResult& result, std::string* erro
      << "set xlabel 'prediction horizon (s)'\nset ylabel 'accumulated MSE (raw units)'\n"
      << fmt::format("set xrange [0:{:.4f}]\n", result.options.horizon_steps * result.nominal_dt);
   for (const auto& scene : scenes) {
-    std::string role = PaperSceneRole(scene);
+    std::string role = SceneRole(result, scene);
     std::replace(role.begin(), role.end(), '_', ' ');
     // Headroom above the data for the key: two decades over the highest band.
     double lo = std::numeric_limits<double>::infinity(), hi = 0.0;

@@ -28,8 +28,10 @@ std::string EvaluationRole(const std::string& scene, bool trained_on, const std:
 
 // Run folders named by `paths`: a folder holding odom.csv is a run; otherwise each of
 // its immediate subfolders holding odom.csv is (sorted by name). Throws InputError
-// for a path that is neither.
-std::vector<std::filesystem::path> ExpandRunDirs(const std::vector<std::filesystem::path>& paths);
+// for a path that is neither. *skipped (may be null): one line per subfolder of a
+// folder of runs that was not taken, with why (no odom.csv; runs one level deeper).
+std::vector<std::filesystem::path> ExpandRunDirs(const std::vector<std::filesystem::path>& paths,
+                                                 std::vector<std::string>* skipped = nullptr);
 
 struct LoadedRuns {
   std::vector<data::TransitionSet> sets;
@@ -37,7 +39,8 @@ struct LoadedRuns {
 };
 
 // Reads and preprocesses every run. A run without triggers is labelled with
-// options.scene if set, else with its folder name.
+// options.scene if set, else with its folder name; two different folders of one name
+// (a/grass, b/grass) would so become one scene: refused (InputError naming both).
 LoadedRuns LoadRuns(const std::vector<std::filesystem::path>& run_dirs, const data::PreprocessOptions& options);
 
 struct LearningData {

@@ -155,7 +155,7 @@ struct KStepBand {
 struct KStepCurve {
   std::string label;
   std::string scene;
-  std::string role;  // PaperSceneRole
+  std::string role;  // EvaluationRole: in_distribution only for a scene a model of the label was trained on (data.json)
   std::vector<double> median, p10, p90;  // A_k over the pooled rollouts, k = 1..H
   KStepBand position;                    // position error, m
   KStepBand heading;                     // heading error, rad
