@@ -2,6 +2,7 @@
 #include <memory>
 
 #include "commands.h"
+#include "log_options.h"
 #include "terrafe/experiments/adapt_curve.h"
 #include "terrafe/experiments/adapt_switch.h"
 
@@ -13,6 +14,7 @@ void RegisterAdaptCurve(CLI::App& app) {
     std::string model, node, out;
     std::vector<std::string> data;
     std::vector<int> windows;
+    std::vector<std::string> prior_scenes;
     int max_queries = 2000;
     double lambda = 1e-3;
   };
@@ -30,8 +32,13 @@ void RegisterAdaptCurve(CLI::App& app) {
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   cmd->add_option("--lambda", args->lambda, "Ridge lambda")->check(CLI::PositiveNumber)->capture_default_str();
+  cmd->add_option("--prior-scenes", args->prior_scenes,
+                  "Fit the prior of fe-window-prior / fe-rls on these scenes of --data (they are evaluated too, and "
+                  "the output says so); default: the model's stored prior, from its training scenes")
+      ->delimiter(',');
   cmd->callback([args] {
     experiments::AdaptCurveOptions options;
+    options.prior_scenes = args->prior_scenes;
     if (!args->windows.empty()) options.window_sizes = args->windows;
     options.max_queries_per_scene = args->max_queries;
     options.ridge_lambda = args->lambda;
@@ -45,6 +52,8 @@ void RegisterAdaptSwitch(CLI::App& app) {
     std::string log, out;
     std::vector<std::string> models;
     double train_until = 270.0;
+    experiments::SwitchExperimentOptions experiment;
+    LogLoadingArgs loading;
     int steps = 0;
     int threads = 0;
     bool quiet = false;
@@ -64,13 +73,27 @@ void RegisterAdaptSwitch(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--steps", args->steps, "Training steps of the log's FE (default 2000)")->check(CLI::PositiveNumber);
   cmd->add_option("--threads", args->threads, "Training threads (default 2)")->check(CLI::PositiveNumber);
+  cmd->add_option("--settle", args->experiment.settle_s,
+                  "Seconds after a switch before the settled error level is measured; a switch needs settle + "
+                  "smoothing seconds to the next one to be measurable")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  cmd->add_option("--smoothing", args->experiment.smoothing_s, "Window of the recovered-error test, s")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  cmd->add_option("--recovery-factor", args->experiment.recovery_factor,
+                  "Recovered: the smoothed error is within this factor of the settled level")
+      ->capture_default_str();
+  args->loading.AddTo(cmd);
   cmd->add_flag("-q,--quiet", args->quiet, "No progress bar");
   cmd->callback([args] {
     experiments::SwitchPipelineOptions options;
     options.log_dir = args->log;
     options.out_dir = args->out;
     options.extra_models.assign(args->models.begin(), args->models.end());
+    options.experiment = args->experiment;
     options.experiment.train_until_s = args->train_until;
+    options.loading = args->loading.Options();
     if (args->steps > 0) options.trainer.steps = args->steps;
     if (args->threads > 0) options.trainer.num_threads = args->threads;
     options.show_progress = !args->quiet;

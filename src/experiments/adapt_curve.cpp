@@ -21,6 +21,7 @@
 #include "terrafe/experiments/datasets.h"
 #include "terrafe/experiments/one_step_eval.h"
 #include "terrafe/models/checkpoint.h"
+#include "terrafe/models/runtime_model.h"
 #include "terrafe/train/checkpoint_io.h"
 
 namespace terrafe::experiments {
@@ -71,15 +72,32 @@ AdaptCurveResult RunAdaptCurve(const models::BasisSet& fe, const models::BasisSe
   const int n_max = *std::max_element(options.window_sizes.begin(), options.window_sizes.end());
 
   AdaptCurveResult result;
-  result.prior_scenes = options.prior_scenes.empty() ? PaperTrainScenes() : options.prior_scenes;
-  std::vector<data::TransitionSet> prior_sets;
-  for (const auto& merged : data::MergeByScene(sets)) {
-    if (std::find(result.prior_scenes.begin(), result.prior_scenes.end(), merged.scene) != result.prior_scenes.end()) {
-      prior_sets.push_back(merged);
+  if (options.prior_scenes.empty()) {
+    if (options.stored_prior.size() != k) {
+      throw std::invalid_argument(fmt::format(
+          "adapt-curve: the model stores no prior of its {} coefficients (a runtime model, written by train, has "
+          "one); give --prior-scenes to fit one on scenes of the data",
+          k));
     }
+    result.prior = options.stored_prior;
+    result.prior_scenes = options.stored_prior_scenes;
+    result.prior_source = "stored";
+  } else {
+    result.prior_scenes = options.prior_scenes;
+    result.prior_source = "data";
+    std::vector<data::TransitionSet> prior_sets;
+    for (const auto& merged : data::MergeByScene(sets)) {
+      if (std::find(result.prior_scenes.begin(), result.prior_scenes.end(), merged.scene) != result.prior_scenes.end()) {
+        prior_sets.push_back(merged);
+        result.prior_includes_evaluated.push_back(merged.scene);
+      }
+    }
+    if (prior_sets.empty()) {
+      throw std::invalid_argument(fmt::format("adapt-curve: none of the prior scenes ({}) is in the data",
+                                              fmt::join(result.prior_scenes, ", ")));
+    }
+    result.prior = adapt::MeanTerrainCoefficients(fe, prior_sets, options.ridge_lambda);
   }
-  result.prior = prior_sets.empty() ? Eigen::VectorXd::Zero(k)
-                                    : adapt::MeanTerrainCoefficients(fe, prior_sets, options.ridge_lambda);
 
   for (const auto& [scene, scene_sets] : data::GroupByScene(sets)) {
     // Steps evaluable for every n, then an even subsample of them.
@@ -139,7 +157,9 @@ AdaptCurveResult RunAdaptCurve(const models::BasisSet& fe, const models::BasisSe
       for (int n : options.window_sizes) {
         const auto it = acc.find({method, n});
         if (it == acc.end() || it->second.count == 0) continue;
-        result.rows.push_back({scene, PaperSceneRole(scene), method, n, it->second.sum / it->second.count,
+        const bool trained_on = std::find(options.trained_scenes.begin(), options.trained_scenes.end(), scene) !=
+                                options.trained_scenes.end();
+        result.rows.push_back({scene, EvaluationRole(scene, trained_on, {}), method, n, it->second.sum / it->second.count,
                                it->second.count / kStateDim});
       }
     }
@@ -194,10 +214,15 @@ bool PlotAdaptCurve(const fs::path& csv_path, const AdaptCurveResult& result, st
     if (error) *error = "nothing to plot";
     return false;
   }
-  // Held-out scenes first: they carry the paper's claim.
-  std::stable_sort(scenes.begin(), scenes.end(), [](const std::string& a, const std::string& b) {
-    auto rank = [](const std::string& s) { return s == "scene5" ? 0 : s == "scene1" ? 1 : 2; };
-    return rank(a) < rank(b);
+  // Scenes the model was not trained on first: they carry the paper's claim.
+  auto role_of = [&](const std::string& scene) {
+    for (const auto& r : result.rows) {
+      if (r.scene == scene) return r.role;
+    }
+    return std::string();
+  };
+  std::stable_sort(scenes.begin(), scenes.end(), [&](const std::string& a, const std::string& b) {
+    return (role_of(a) != "in_distribution") > (role_of(b) != "in_distribution");
   });
   const int cols = std::min<int>(4, static_cast<int>(scenes.size()));
   const int rows = (static_cast<int>(scenes.size()) + cols - 1) / cols;
@@ -262,7 +287,20 @@ AdaptCurveResult RunAdaptCurveCommand(const fs::path& fe_dir, const fs::path& no
   const auto fe = train::LoadCheckpoint(ResolveCheckpointDir(fe_dir));
   std::optional<models::LoadedModel> node;
   if (!node_dir.empty()) node = train::LoadCheckpoint(ResolveCheckpointDir(node_dir));
-  const auto result = RunAdaptCurve(fe.bases, node ? &node->bases : nullptr, sets, options);
+  AdaptCurveOptions resolved = options;
+  if (resolved.trained_scenes.empty()) resolved.trained_scenes = TrainedScenes(fe_dir);
+  if (resolved.prior_scenes.empty() && resolved.stored_prior.size() == 0) {
+    // The prior training stored beside the weights (model.json); checkpoints from before
+    // runtime models have none, and RunAdaptCurve then says so.
+    try {
+      const auto runtime = models::LoadModel(fe_dir);
+      const auto& alpha = runtime.manifest.prior.alpha;
+      resolved.stored_prior = Eigen::Map<const Eigen::VectorXd>(alpha.data(), static_cast<Eigen::Index>(alpha.size()));
+      resolved.stored_prior_scenes = runtime.manifest.prior.scenes;
+    } catch (const models::RuntimeModelError&) {
+    }
+  }
+  const auto result = RunAdaptCurve(fe.bases, node ? &node->bases : nullptr, sets, resolved);
   fs::create_directories(out_dir);
   nlohmann::json config = {{"fe_model", fe_dir.string()},
                            {"fe_steps", fe.manifest.step},
@@ -271,13 +309,26 @@ AdaptCurveResult RunAdaptCurveCommand(const fs::path& fe_dir, const fs::path& no
                            {"window_sizes", options.window_sizes},
                            {"ridge_lambda", options.ridge_lambda},
                            {"max_queries_per_scene", options.max_queries_per_scene},
+                           {"prior_source", result.prior_source},
                            {"prior_scenes", result.prior_scenes},
+                           {"prior_includes_evaluated_scenes", result.prior_includes_evaluated},
                            {"prior", std::vector<double>(result.prior.data(), result.prior.data() + result.prior.size())}};
   for (const auto& d : data) config["data"].push_back(d.string());
   WriteFileAtomically(out_dir / "config.json", config.dump(2) + "\n");
   const fs::path csv = out_dir / "adapt_curve.csv";
   WriteAdaptCurveCsv(csv, result);
-  std::cout << "one-step MSE vs n online transitions (raw units)\n" << FormatAdaptCurveTable(result);
+  std::cout << "one-step MSE vs n online transitions (raw units)\n"
+            << (result.prior_source == "stored"
+                    ? fmt::format("prior: the model's stored prior (its training scenes: {})\n",
+                                  fmt::join(result.prior_scenes, ", "))
+                    : fmt::format("prior: fitted on scenes {} of the evaluated data\n",
+                                  fmt::join(result.prior_includes_evaluated, ", ")))
+            << FormatAdaptCurveTable(result);
+  if (!result.prior_includes_evaluated.empty()) {
+    std::cerr << fmt::format("adapt-curve: the prior was fitted on evaluated scenes ({}): their fe-window-prior and "
+                             "fe-rls rows use a prior that has seen their data\n",
+                             fmt::join(result.prior_includes_evaluated, ", "));
+  }
   std::string error;
   if (!PlotAdaptCurve(csv, result, &error)) std::cerr << "warning: " << error << "\n";
   std::cout << "wrote " << csv.string() << " and " << (out_dir / "adapt_curve.png").string() << "\n";

@@ -423,9 +423,10 @@ void WriteSwitchResults(const fs::path& dir, const SwitchExperimentResult& resul
 SwitchExperimentResult RunSwitchPipeline(const SwitchPipelineOptions& options) {
   Validate(options.experiment);
   Validate(options.trainer);
+  Validate(options.loading);
   data::PreprocessReport report;
-  const auto log = data::ReadDrivingLog(options.log_dir);
-  const auto sets = data::BuildTransitionSets(log, data::PreprocessOptions{}, &report);
+  const auto log = data::ReadDrivingLog(options.log_dir, nullptr, options.loading.command_limits);
+  const auto sets = data::BuildTransitionSets(log, options.loading, &report);
   std::cout << "log " << options.log_dir.string() << ": " << report.transitions << " transitions in " << sets.size()
             << " segments (" << report.BriefDrops() << ")\n";
   for (const auto& s : sets) {
@@ -463,6 +464,10 @@ SwitchExperimentResult RunSwitchPipeline(const SwitchPipelineOptions& options) {
                            {"smoothing_s", options.experiment.smoothing_s},
                            {"recovery_factor", options.experiment.recovery_factor},
                            {"ridge_lambda", options.experiment.ridge_lambda},
+                           {"loading", {{"initial_scene", options.loading.initial_scene},
+                                        {"max_command_speed_mps", options.loading.command_limits.max_linear_mps},
+                                        {"max_command_yaw_rate_rps", options.loading.command_limits.max_angular_rps},
+                                        {"recover_sample_times", options.loading.sample_times.enabled}}},
                            {"trainer", options.trainer},
                            {"train_transitions", result.train_transitions},
                            {"eval_transitions", result.eval_transitions}};

@@ -4,7 +4,8 @@
 // from the previous n transitions only (t−n … t−1) and transition t is predicted.
 // One-step MSE (raw units, mean over the 6 components) against n, for
 //   fe-window        window LS, ridge toward 0 (exactly the paper's fit on n points),
-//   fe-window-prior  window LS, ridge toward the prior (mean of the training scenes' α),
+//   fe-window-prior  window LS, ridge toward the prior (by default the model's stored prior:
+//                    the mean α of its training scenes, from its runtime model),
 //   fe-rls           RLS with forgetting ρ = 1 − 1/n (memory n), ridge toward the prior,
 //   node             the neural-ODE baseline (no adaptation: flat in n).
 // Every method and n is scored on the same steps (t ≥ max n within each segment).
@@ -24,14 +25,23 @@ struct AdaptCurveOptions {
   std::vector<int> window_sizes = {1, 2, 3, 5, 10, 20, 50, 100};
   double ridge_lambda = 1e-3;          // λ (the paper's)
   int max_queries_per_scene = 2000;    // evaluated steps per scene, evenly spaced; 0 = all
-  std::vector<std::string> prior_scenes;  // scenes whose mean α is the prior; empty = the paper's training scenes
+  // The prior: empty prior_scenes = stored_prior (the model's own, fitted by training on
+  // its training scenes: stored_prior_scenes); otherwise the mean α of these scenes of the
+  // evaluated data (which the result labels: those scenes are evaluated too). Refused
+  // (std::invalid_argument) when the chosen prior is not there: no stored prior of size k,
+  // or none of prior_scenes in the data. Never silently zero.
+  std::vector<std::string> prior_scenes;
+  Eigen::VectorXd stored_prior;
+  std::vector<std::string> stored_prior_scenes;
+  // The scenes the model was trained on (its data.json): the only in_distribution ones.
+  std::vector<std::string> trained_scenes;
 
   bool IsValid(std::string* error) const;
 };
 
 struct AdaptCurveRow {
   std::string scene;
-  std::string role;    // PaperSceneRole
+  std::string role;    // EvaluationRole with AdaptCurveOptions::trained_scenes
   std::string method;  // fe-window, fe-window-prior, fe-rls, node
   int n = 0;
   double mse = 0.0;
@@ -42,6 +52,10 @@ struct AdaptCurveResult {
   std::vector<AdaptCurveRow> rows;
   Eigen::VectorXd prior;
   std::vector<std::string> prior_scenes;
+  std::string prior_source;  // "stored" (the model's) or "data" (prior_scenes of the evaluated data)
+  // Evaluated scenes whose transitions the prior was fitted on (prior_source "data"): their
+  // fe-window-prior and fe-rls rows use a prior that has seen the test data.
+  std::vector<std::string> prior_includes_evaluated;
   double Mse(const std::string& scene, const std::string& method, int n) const;  // NaN if absent
 };
 

@@ -21,6 +21,7 @@
 #include <vector>
 
 #include "terrafe/adapt/coefficient_estimator.h"
+#include "terrafe/data/preprocess.h"
 #include "terrafe/data/transition.h"
 #include "terrafe/models/basis_set.h"
 #include "terrafe/train/trainer.h"
@@ -151,6 +152,9 @@ struct SwitchPipelineOptions {
   std::filesystem::path out_dir;
   train::TrainerOptions trainer = DefaultSwitchTrainerOptions();
   SwitchExperimentOptions experiment;
+  // How the log is read: initial_scene labels the rows before its first trigger (default:
+  // dropped), command bounds, sample-time recovery.
+  data::PreprocessOptions loading;
   bool show_progress = true;
 };
 SwitchExperimentResult RunSwitchPipeline(const SwitchPipelineOptions& options);
