@@ -46,8 +46,13 @@ void RegisterCompare(CLI::App& app) {
                   "window at every update (maml)");
   cmd->add_option("--data", args->data, "Run folders or folders of runs: each run is one stream")->required();
   cmd->add_option("--prior-data", args->prior_data,
-                  "Training runs: the FE prior (mean terrain coefficients) and the noise model of fe-bayes/fe-kalman");
-  cmd->add_option("--prior-scenes", args->prior_scenes, "Only these scenes of --prior-data")->delimiter(',');
+                  "Training runs: the FE prior (mean terrain coefficients) and the noise model of fe-bayes/fe-kalman/"
+                  "fe-nlms. Default: each model's own training data (the runs, scenes and split of its data.json), "
+                  "or, where those runs cannot be read, the prior the model stores (fe-bayes, fe-kalman and fe-nlms "
+                  "are then left out). A prior holding an evaluated scene the models were not trained on is refused");
+  cmd->add_option("--prior-scenes", args->prior_scenes,
+                  "Only these scenes of --prior-data (default: the models' training scenes, from their data.json)")
+      ->delimiter(',');
   cmd->add_option("--train-until", args->train_until,
                   "Also use the segments of --data ending by this time (s) as prior data, and score only after it")
       ->check(CLI::NonNegativeNumber);
@@ -100,6 +105,7 @@ void RegisterCompare(CLI::App& app) {
     c.train_until_s = args->train_until;
     c.out_dir = args->out;
     auto options = args->options;
+    c.drop_methods_without_prior_data = args->methods.empty();
     if (!args->methods.empty()) {
       options.methods = args->methods;
     } else {

@@ -6,6 +6,7 @@
 #include <iostream>
 #include <limits>
 #include <map>
+#include <optional>
 #include <set>
 #include <sstream>
 
@@ -24,6 +25,7 @@
 #include "terrafe/experiments/kstep_eval.h"
 #include "terrafe/experiments/one_step_eval.h"
 #include "terrafe/experiments/plotting.h"
+#include "terrafe/models/runtime_model.h"
 #include "terrafe/train/checkpoint_io.h"
 
 namespace terrafe::experiments {
@@ -80,6 +82,10 @@ std::string CompareMethodNeeds(const std::string& method) {
   if (method == "fe-res-rls") return "fe-res";
   if (method.rfind("fe-", 0) == 0) return "fe";
   return "";
+}
+
+bool NeedsPriorData(const std::string& method) {
+  return method == "fe-kalman" || method == "fe-nlms" || method == "fe-bayes";
 }
 
 bool CompareOptions::IsValid(std::string* error) const {
@@ -199,8 +205,25 @@ std::unique_ptr<adapt::OnlineEstimator> MakeCompareEstimator(const std::string& 
                             want_node ? "node" : "fe", models.seed, models::ToString(bases->config().kind)));
   }
   if (method == "node") return std::make_unique<adapt::FixedCoefficientsEstimator>(method, bases, Eigen::VectorXd::Ones(1));
-  if (prior_sets.empty()) throw Error("compare: method '" + method + "' needs prior data (--prior-data or --train-until)");
-  const adapt::BayesPrior prior = adapt::FitBayesPrior(*bases, prior_sets, options.ridge_lambda, options.bayes_prior_shrink);
+  const auto& fit_on = models.prior_sets && !models.prior_sets->empty() ? *models.prior_sets : prior_sets;
+  adapt::BayesPrior prior;
+  if (!fit_on.empty()) {
+    prior = adapt::FitBayesPrior(*bases, fit_on, options.ridge_lambda, options.bayes_prior_shrink);
+  } else {
+    const Eigen::VectorXd& stored = needs == "nf" ? models.nf_prior : needs == "fe-res" ? models.fe_res_prior : models.fe_prior;
+    if (stored.size() != bases->num_bases()) {
+      throw Error(fmt::format("compare: method '{}' needs a prior: no prior data (--prior-data, --train-until, or the "
+                              "training runs the model's data.json names) and seed {}'s model stores none",
+                              method, models.seed));
+    }
+    if (NeedsPriorData(method)) {
+      throw Error(fmt::format("compare: method '{}' needs the prior's spread and noise model, fitted on training data: "
+                              "seed {} has only its model's stored prior mean (its training runs are not readable); "
+                              "give --prior-data",
+                              method, models.seed));
+    }
+    prior.mean = stored;
+  }
   if (method == "fe-prior") return std::make_unique<adapt::FixedCoefficientsEstimator>(method, bases, prior.mean);
   if (method == "fe-offline") {
     return std::make_unique<adapt::FixedCoefficientsEstimator>(method, bases, OfflineSolve(*bases, stream, options, prior.mean));
@@ -346,6 +369,7 @@ RunOutput RunOne(adapt::OnlineEstimator& estimator, const StreamData& d, const C
   out.row.update_us_median = update_us.empty() ? 0.0 : Median(update_us);
   out.row.update_us_p99 = update_us.empty() ? 0.0 : Quantile(update_us, 0.99);
   out.row.state_size = estimator.StateSize();
+  out.row.adapts = estimator.adapts();
   // Recovery after each measurable switch.
   double recovered_sum = 0.0;
   int recovered = 0;
@@ -360,7 +384,9 @@ RunOutput RunOne(adapt::OnlineEstimator& estimator, const StreamData& d, const C
       ++recovered;
     }
   }
-  out.row.mean_recovery_s = recovered > 0 ? recovered_sum / recovered : kNaN;
+  out.row.mean_recovery_s = recovered > 0 && out.row.adapts ? recovered_sum / recovered : kNaN;
+  // A method that never updates has nothing to recover: no recovery time, none "never recovered".
+  if (!out.row.adapts) out.row.never_recovered = 0;
   return out;
 }
 
@@ -456,6 +482,14 @@ std::vector<double> Collect(const std::vector<const CompareRow*>& rows, F f) {
 std::string FormatCompareTables(const CompareResult& result) {
   std::ostringstream md;
   const auto& o = result.options;
+  if (!result.prior_sources.empty()) {
+    md << fmt::format("FE prior: {}.\n\n", fmt::join(result.prior_sources, "; "));
+  }
+  if (!result.prior_includes_evaluated.empty()) {
+    md << fmt::format("**The prior contains evaluated scenes: {}** (their streams are scored with a prior that has "
+                      "seen their data).\n\n",
+                      fmt::join(result.prior_includes_evaluated, ", "));
+  }
   for (std::size_t s = 0; s < result.streams.size(); ++s) {
     const std::string& stream = result.streams[s];
     md << fmt::format("### {}\n\n", stream);
@@ -492,8 +526,12 @@ std::string FormatCompareTables(const CompareResult& result) {
         never += r->never_recovered;
         switches += r->switches;
       }
-      md << fmt::format(" {} | {} |", switches > 0 ? Spread(rec, "{:.1f}") : std::string("-"),
-                        switches > 0 ? fmt::format("{}/{}", never, switches) : std::string("-"));
+      if (!rows.front()->adapts) {
+        md << fmt::format(" {} | - |", switches > 0 ? std::string("does not adapt") : std::string("-"));
+      } else {
+        md << fmt::format(" {} | {} |", switches > 0 ? Spread(rec, "{:.1f}") : std::string("-"),
+                          switches > 0 ? fmt::format("{}/{}", never, switches) : std::string("-"));
+      }
       const auto med = Collect(rows, [](const CompareRow& r) { return r.update_us_median; });
       const auto p99 = Collect(rows, [](const CompareRow& r) { return r.update_us_p99; });
       const bool fixed = rows.front()->update_us_median == 0.0 && rows.front()->state_size == 0;
@@ -692,6 +730,17 @@ const std::vector<std::filesystem::path>& ModelsFor(const CompareCommand& comman
                              : command.nf;
 }
 
+// A method whose estimator starts from (or is) the FE prior.
+bool IsPriorMethod(const std::string& method) {
+  const std::string needs = CompareMethodNeeds(method);
+  return needs == "fe" || needs == "nf" || needs == "fe-res";
+}
+
+std::vector<std::string> SortedCopy(std::vector<std::string> v) {
+  std::sort(v.begin(), v.end());
+  return v;
+}
+
 }  // namespace
 
 nlohmann::json CompareOptionsJson(const CompareOptions& options) { return OptionsJson(options); }
@@ -700,6 +749,8 @@ std::vector<std::string> CompareMethodsWithModels(const CompareCommand& command,
   const auto& defaults = DefaultCompareMethods();
   std::vector<std::string> methods;
   for (const auto& m : CompareMethodNames()) {
+    // fe-rollout is never a default: it is asked for by name (--methods).
+    if (m == "fe-rollout") continue;
     const std::string needs = CompareMethodNeeds(m);
     if (needs.empty() || !ModelsFor(command, needs).empty()) {
       methods.push_back(m);
@@ -746,23 +797,163 @@ CompareResult RunCompareCommand(const CompareCommand& command) {
   data::PreprocessOptions preprocess;
   preprocess.initial_scene = command.initial_scene;
   const auto runs = LoadRuns(ExpandRunDirs(command.data), preprocess);
-  std::vector<data::TransitionSet> prior_sets;
-  if (!command.prior_data.empty()) {
-    const auto prior_runs = LoadRuns(ExpandRunDirs(command.prior_data), preprocess);
-    for (const auto& set : prior_runs.sets) {
-      if (command.prior_scenes.empty() ||
-          std::find(command.prior_scenes.begin(), command.prior_scenes.end(), set.scene) != command.prior_scenes.end()) {
-        prior_sets.push_back(set);
+  std::set<std::string> evaluated;
+  for (const auto& set : runs.sets) evaluated.insert(set.scene);
+
+  // What each seed's FE-kind models were trained on (data.json), for the default prior and
+  // the leak check; all of a seed's FE-kind folders must agree.
+  bool any_prior_method = false;
+  for (const auto& m : options.methods) any_prior_method = any_prior_method || IsPriorMethod(m);
+  std::vector<std::optional<TrainingProvenance>> provenance(seeds);
+  std::vector<fs::path> provenance_dir(seeds);
+  for (std::size_t i = 0; i < seeds && any_prior_method; ++i) {
+    for (const auto* list : {&command.fe, &command.nf, &command.fe_res}) {
+      if (list->empty()) continue;
+      TrainingProvenance p;
+      if (!ReadTrainingProvenance(ResolveCheckpointDir((*list)[i]), &p)) continue;
+      if (provenance[i] && SortedCopy(provenance[i]->train_scenes) != SortedCopy(p.train_scenes)) {
+        throw Error(fmt::format("compare: {} and {} (seed {}) were trained on different scenes (their data.json); "
+                                "give --prior-data and --prior-scenes",
+                                provenance_dir[i].string(), (*list)[i].string(), i));
+      }
+      if (!provenance[i]) {
+        provenance[i] = p;
+        provenance_dir[i] = (*list)[i];
       }
     }
-    if (prior_sets.empty()) throw Error("compare: --prior-data holds none of the --prior-scenes");
+  }
+  std::set<std::string> trained_scenes;  // over every seed; empty: not known
+  for (const auto& p : provenance) {
+    if (p) trained_scenes.insert(p->train_scenes.begin(), p->train_scenes.end());
+  }
+
+  std::vector<data::TransitionSet> prior_sets;
+  std::vector<std::string> prior_sources;
+  std::set<std::string> prior_scenes_used;
+  if (!command.prior_data.empty()) {
+    std::vector<std::string> wanted = command.prior_scenes;
+    std::string which = "--prior-scenes";
+    if (wanted.empty() && !trained_scenes.empty()) {
+      wanted.assign(trained_scenes.begin(), trained_scenes.end());
+      which = "the models' training scenes (data.json)";
+    }
+    const auto prior_runs = LoadRuns(ExpandRunDirs(command.prior_data), preprocess);
+    for (const auto& set : prior_runs.sets) {
+      if (wanted.empty() || std::find(wanted.begin(), wanted.end(), set.scene) != wanted.end()) {
+        prior_sets.push_back(set);
+        prior_scenes_used.insert(set.scene);
+      }
+    }
+    if (prior_sets.empty()) {
+      throw Error(fmt::format("compare: --prior-data holds none of {} ({})", which, fmt::join(wanted, ", ")));
+    }
+    prior_sources.push_back(fmt::format("fitted on --prior-data, scenes {}{}", fmt::join(prior_scenes_used, ", "),
+                                        wanted.empty() ? " (all its scenes: the models have no data.json)"
+                                                       : " (" + which + ")"));
+  } else if (command.train_until_s < 0.0 && any_prior_method) {
+    // Each seed's own training data, as its data.json names it; else its stored prior.
+    std::map<std::string, std::shared_ptr<const std::vector<data::TransitionSet>>> loaded;
+    for (std::size_t i = 0; i < seeds; ++i) {
+      const auto& p = provenance[i];
+      std::string unreadable;
+      if (p) {
+        const std::string key = nlohmann::json{{"runs", p->runs}, {"scenes", p->train_scenes},
+                                               {"fraction", p->split.train_fraction}, {"seed", p->split.seed},
+                                               {"contiguous", p->split.contiguous},
+                                               {"initial_scene", p->loading.initial_scene}}.dump();
+        auto it = loaded.find(key);
+        if (it == loaded.end()) {
+          try {
+            std::vector<fs::path> run_paths(p->runs.begin(), p->runs.end());
+            const auto training = LoadRuns(ExpandRunDirs(run_paths), p->loading);
+            auto sets = std::make_shared<std::vector<data::TransitionSet>>();
+            for (auto& scene : BuildLearningData(training.sets, p->train_scenes, p->split).train_scenes) {
+              data::TransitionSet set;
+              set.source = provenance_dir[i].string();
+              set.scene = scene.scene;
+              set.transitions = std::move(scene.train);
+              sets->push_back(std::move(set));
+            }
+            it = loaded.emplace(key, std::move(sets)).first;
+          } catch (const std::exception& e) {
+            unreadable = e.what();
+          }
+        }
+        if (it != loaded.end()) {
+          models[i].prior_sets = it->second;
+          prior_scenes_used.insert(p->train_scenes.begin(), p->train_scenes.end());
+          prior_sources.push_back(fmt::format("seed {}: fitted on its training scenes' training split ({}; {}/data.json)",
+                                              i, fmt::join(p->train_scenes, ", "), provenance_dir[i].string()));
+          continue;
+        }
+      }
+      // The stored priors (model.json), for the methods that need only the mean.
+      std::vector<std::string> stored_scenes;
+      auto stored = [&](const std::vector<fs::path>& dirs) {
+        if (dirs.empty()) return Eigen::VectorXd();
+        try {
+          const auto runtime = models::LoadModel(dirs[i]);
+          const auto& alpha = runtime.manifest.prior.alpha;
+          if (!alpha.empty()) stored_scenes = runtime.manifest.prior.scenes;
+          return Eigen::VectorXd(Eigen::Map<const Eigen::VectorXd>(alpha.data(), static_cast<Eigen::Index>(alpha.size())));
+        } catch (const models::RuntimeModelError&) {
+          return Eigen::VectorXd();
+        }
+      };
+      models[i].fe_prior = stored(command.fe);
+      models[i].nf_prior = stored(command.nf);
+      models[i].fe_res_prior = stored(command.fe_res);
+      prior_scenes_used.insert(stored_scenes.begin(), stored_scenes.end());
+      prior_sources.push_back(fmt::format(
+          "seed {}: the model's stored prior (scenes {}){}", i, fmt::join(stored_scenes, ", "),
+          p ? fmt::format("; its training runs are not readable ({})", unreadable) : std::string("; no data.json")));
+    }
+    // Methods that need more than a stored mean, for seeds that have only that.
+    const bool mean_only = std::any_of(models.begin(), models.end(), [](const CompareModels& m) { return !m.prior_sets; });
+    if (mean_only) {
+      std::vector<std::string> kept, dropped;
+      for (const auto& m : options.methods) (NeedsPriorData(m) ? dropped : kept).push_back(m);
+      if (!dropped.empty() && command.drop_methods_without_prior_data) {
+        std::cerr << fmt::format("compare: left out for want of prior data (--prior-data; the models' training runs "
+                                 "are not readable): {}\n",
+                                 fmt::join(dropped, ", "));
+        options.methods = kept;
+        CheckCompareMethods(options.methods);
+      }
+    }
   }
   if (command.train_until_s >= 0.0) {
+    std::set<std::string> own;
     for (const auto& set : runs.sets) {
       if (!set.empty() && set.transitions.back().time + set.transitions.back().dt <= command.train_until_s + 1e-6) {
         prior_sets.push_back(set);
+        own.insert(set.scene);
       }
     }
+    prior_sources.push_back(fmt::format("fitted on the segments of --data ending by --train-until {:g} s (scenes {})",
+                                        command.train_until_s, fmt::join(own, ", ")));
+    prior_scenes_used.insert(own.begin(), own.end());
+  }
+  // A prior that holds an evaluated scene: refused when no model was trained on it (the
+  // test terrain would be in the prior) unless it is --train-until's own past; labelled otherwise.
+  std::vector<std::string> prior_includes_evaluated;
+  for (const auto& scene : prior_scenes_used) {
+    if (evaluated.count(scene) == 0) continue;
+    prior_includes_evaluated.push_back(scene);
+    if (command.train_until_s < 0.0 && !trained_scenes.empty() && trained_scenes.count(scene) == 0) {
+      throw Error(fmt::format("compare: the prior data holds scene '{}', which --data evaluates and the models were "
+                              "not trained on (their data.json): the prior would contain the test terrain; leave it "
+                              "out of --prior-scenes",
+                              scene));
+    }
+  }
+  if (!any_prior_method) {
+    prior_sources.clear();
+    prior_includes_evaluated.clear();
+  }
+  if (!prior_includes_evaluated.empty()) {
+    std::cerr << fmt::format("compare: the FE prior contains evaluated scenes ({}): labelled in compare.md\n",
+                             fmt::join(prior_includes_evaluated, ", "));
   }
   const auto streams = MakeCompareStreams(runs.sets);
   fs::create_directories(command.out_dir);
@@ -777,12 +968,16 @@ CompareResult RunCompareCommand(const CompareCommand& command) {
                                  {"prior_data", Strings(command.prior_data)},
                                  {"prior_scenes", command.prior_scenes},
                                  {"prior_sets", prior_sets.size()},
+                                 {"prior_sources", prior_sources},
+                                 {"prior_includes_evaluated_scenes", prior_includes_evaluated},
                                  {"initial_scene", command.initial_scene},
                                  {"train_until_s", command.train_until_s},
                                  {"update_timing", "steady_clock around each Update, this machine, as loaded"}};
   if (!command.fe_res.empty()) config["fe_res"] = Strings(command.fe_res);  // only when given: older records unchanged
   WriteFileAtomically(command.out_dir / "config.json", config.dump(2) + "\n");
   CompareResult result = RunCompare(models, streams, prior_sets, options);
+  result.prior_sources = prior_sources;
+  result.prior_includes_evaluated = prior_includes_evaluated;
   const std::string messages = WriteCompareResults(command.out_dir, result);
   std::cout << FormatCompareTables(result);
   if (!messages.empty()) std::cerr << messages;

@@ -3,6 +3,8 @@
 // everywhere, and the options that used to be ignored silently.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <nlohmann/json.hpp>
@@ -409,6 +411,199 @@ TEST(CliKStep, PriorEstimatorsAreNamedAndBadWeightsRefused) {
   const auto valid = with({"--estimators", "ls,map,prior-ridge", "--prior-weights", "0,1,inf"});
   EXPECT_EQ(valid.exit_code, 1) << valid.output;  // parsed; the model folder does not exist
   EXPECT_FALSE(fs::exists(dir / "out" / "kstep.md"));
+}
+
+}  // namespace
+}  // namespace terrafe
+
+// Scene roles, priors and output folders of the evaluation commands, on one tiny model
+// trained on scene0 and scene1 (scene1 is the paper's extrapolation scene and scene2 one
+// of its training scenes: the roles must come from the model's data.json, not the names).
+namespace terrafe {
+namespace {
+
+const fs::path& TinyEvalFixture() {
+  static const fs::path dir = [] {
+    const fs::path d = FreshDir("cli-eval-fixture");
+    const auto collect = Terrafe({"collect", "-q", "--scene", "scene0", "scene1", "scene2", "--minutes", "0.5",
+                                  "--out", (d / "runs").string()});
+    EXPECT_EQ(collect.exit_code, 0) << collect.output;
+    const auto train = Terrafe({"train", "-q", "--model", "fe", "--preset", "smoke", "--data", (d / "runs").string(),
+                                "--train-scenes", "scene0,scene1", "--steps", "5", "--threads", "1", "--out",
+                                (d / "fe").string()});
+    EXPECT_EQ(train.exit_code, 0) << train.output;
+    return d;
+  }();
+  return dir;
+}
+
+// eval without --out prints the table and writes nothing (it wrote into the model's folder).
+TEST(CliEval, WithoutOutWritesNothingIntoTheModelFolder) {
+  const fs::path& d = TinyEvalFixture();
+  const auto run = Terrafe({"eval", "--model", (d / "fe").string(), "--data", (d / "runs").string(), "--examples", "20"});
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_NE(run.output.find("scene2"), std::string::npos) << run.output;
+  EXPECT_FALSE(fs::exists(d / "fe" / "eval_one_step.csv"));
+  EXPECT_EQ(run.output.find("wrote"), std::string::npos) << run.output;
+}
+
+// Two run folders of one name from different paths: refused, not merged into one scene.
+TEST(CliEval, TwoRunFoldersOfOneNameAreRefusedNotMerged) {
+  const fs::path& d = TinyEvalFixture();
+  const fs::path dir = FreshDir("cli-eval-same-name");
+  fs::create_directories(dir / "a");
+  fs::create_directories(dir / "b");
+  fs::copy(d / "runs" / "scene0", dir / "a" / "grass", fs::copy_options::recursive);
+  fs::copy(d / "runs" / "scene2", dir / "b" / "grass", fs::copy_options::recursive);
+  const auto run = Terrafe({"eval", "--model", (d / "fe").string(), "--data", (dir / "a" / "grass").string(),
+                            (dir / "b" / "grass").string(), "--examples", "20", "--out", (dir / "out.csv").string()});
+  EXPECT_EQ(run.exit_code, 1) << run.output;
+  EXPECT_NE(run.output.find("would be merged into one scene"), std::string::npos) << run.output;
+  EXPECT_FALSE(fs::exists(dir / "out.csv"));
+}
+
+// data stats names the subfolders it does not read, nested folders of runs included.
+TEST(CliDataStats, NamesTheFoldersItSkips) {
+  const fs::path& d = TinyEvalFixture();
+  const fs::path dir = FreshDir("cli-data-stats-skips");
+  fs::copy(d / "runs" / "scene0", dir / "scene0", fs::copy_options::recursive);
+  fs::create_directories(dir / "notes");
+  fs::create_directories(dir / "more");
+  fs::copy(d / "runs" / "scene2", dir / "more" / "scene2", fs::copy_options::recursive);
+  const auto run = Terrafe({"data", "stats", dir.string()});
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_NE(run.output.find("skipped " + (dir / "notes").string() + ": not a run (no odom.csv)"), std::string::npos)
+      << run.output;
+  EXPECT_NE(run.output.find("skipped " + (dir / "more").string() + ": holds runs one level deeper"), std::string::npos)
+      << run.output;
+}
+
+// A train that fails before writing anything leaves no folder holding only its lock file.
+TEST(CliTrain, AFailedTrainLeavesNoLockOnlyFolder) {
+  const fs::path& d = TinyEvalFixture();
+  const fs::path out = FreshDir("cli-train-fails") / "fe";
+  const auto run = Terrafe({"train", "-q", "--model", "fe", "--preset", "smoke", "--data", (d / "runs").string(),
+                            "--train-scenes", "scene7", "--steps", "5", "--threads", "1", "--out", out.string()});
+  EXPECT_EQ(run.exit_code, 1) << run.output;
+  EXPECT_NE(run.output.find("'scene7' is not in the data"), std::string::npos) << run.output;
+  EXPECT_FALSE(fs::exists(out)) << "left behind";
+}
+
+// kstep and adapt-curve: roles from data.json (scene1 trained on, scene2 not), not the
+// paper's names; adapt-curve's prior is the model's stored one.
+TEST(CliKStep, RolesComeFromTheModelsTrainingScenes) {
+  const fs::path& d = TinyEvalFixture();
+  const fs::path out = FreshDir("cli-kstep-roles");
+  const auto run = Terrafe({"kstep", "--model", (d / "fe").string(), "--data", (d / "runs").string(), "--scenes",
+                            "scene1,scene2", "--horizon-steps", "10", "--rollouts", "3", "--examples", "20", "--out",
+                            out.string()});
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  const std::string md = ReadFile(out / "kstep.md");
+  EXPECT_NE(md.find("## scene1 (in_distribution)"), std::string::npos) << md;
+  EXPECT_NE(md.find("## scene2 (heldout)"), std::string::npos) << md;
+  const std::string csv = ReadFile(out / "kstep.csv");
+  EXPECT_NE(csv.find(",scene1,in_distribution,"), std::string::npos);
+  EXPECT_NE(csv.find(",scene2,heldout,"), std::string::npos);
+}
+
+TEST(CliAdaptCurve, RolesFromDataJsonAndTheStoredPriorOnScenesOfAnyName) {
+  const fs::path& d = TinyEvalFixture();
+  const fs::path dir = FreshDir("cli-adapt-curve-prior");
+  // Scenes that are not the paper's names: the prior must still be the model's (it was all zeros).
+  fs::create_directories(dir / "runs");
+  fs::copy(d / "runs" / "scene2", dir / "runs" / "grass", fs::copy_options::recursive);
+  fs::copy(d / "runs" / "scene1", dir / "runs" / "scene1", fs::copy_options::recursive);
+  const auto run = Terrafe({"adapt-curve", "--model", (d / "fe").string(), "--data", (dir / "runs").string(), "--n",
+                            "2,5", "--max-queries", "50", "--out", (dir / "out").string()});
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  const auto config = nlohmann::json::parse(ReadFile(dir / "out" / "config.json"));
+  EXPECT_EQ(config.at("prior_source"), "stored");
+  EXPECT_EQ(config.at("prior_scenes"), (std::vector<std::string>{"scene0", "scene1"}));
+  double norm = 0.0;
+  for (double a : config.at("prior").get<std::vector<double>>()) norm += std::abs(a);
+  EXPECT_GT(norm, 0.0);
+  const std::string csv = ReadFile(dir / "out" / "adapt_curve.csv");
+  EXPECT_NE(csv.find("scene1,in_distribution,"), std::string::npos) << csv;
+  EXPECT_NE(csv.find("grass,heldout,"), std::string::npos) << csv;
+  // A prior fitted on the data is labelled as containing evaluated scenes.
+  const auto from_data = Terrafe({"adapt-curve", "--model", (d / "fe").string(), "--data", (dir / "runs").string(),
+                                  "--n", "2", "--max-queries", "20", "--prior-scenes", "grass", "--out",
+                                  (dir / "out2").string()});
+  ASSERT_EQ(from_data.exit_code, 0) << from_data.output;
+  EXPECT_NE(from_data.output.find("the prior was fitted on evaluated scenes (grass)"), std::string::npos)
+      << from_data.output;
+  const auto none = Terrafe({"adapt-curve", "--model", (d / "fe").string(), "--data", (dir / "runs").string(), "--n",
+                             "2", "--prior-scenes", "scene7", "--out", (dir / "out3").string()});
+  EXPECT_EQ(none.exit_code, 1) << none.output;
+  EXPECT_NE(none.output.find("none of the prior scenes (scene7) is in the data"), std::string::npos) << none.output;
+}
+
+// compare: without --prior-data the prior is the model's own (its data.json's training
+// scenes); --prior-data defaults to those scenes; a held-out evaluated scene in the prior
+// is refused; fe-rollout is not a default; fixed methods "do not adapt".
+TEST(CliCompare, ThePriorIsTheModelsOwnAndNeverHoldsTheTestTerrain) {
+  const fs::path& d = TinyEvalFixture();
+  const fs::path dir = FreshDir("cli-compare-prior");
+  const std::vector<std::string> base = {"compare", "--fe", (d / "fe").string(), "--data",
+                                         (d / "runs" / "scene2").string(), "--horizons", "1"};
+  auto with = [&](std::vector<std::string> extra) {
+    auto args = base;
+    args.insert(args.end(), extra.begin(), extra.end());
+    return Terrafe(args);
+  };
+  const auto own = with({"--out", (dir / "own").string()});
+  ASSERT_EQ(own.exit_code, 0) << own.output;
+  auto config = nlohmann::json::parse(ReadFile(dir / "own" / "config.json"));
+  ASSERT_EQ(config.at("prior_sources").size(), 1u);
+  EXPECT_NE(config.at("prior_sources")[0].get<std::string>().find("training split (scene0, scene1;"),
+            std::string::npos)
+      << config.dump(2);
+  EXPECT_TRUE(config.at("prior_includes_evaluated_scenes").empty());
+  const auto methods = config.at("options").at("methods").get<std::vector<std::string>>();
+  EXPECT_EQ(std::count(methods.begin(), methods.end(), "fe-rollout"), 0);
+  EXPECT_EQ(std::count(methods.begin(), methods.end(), "fe-bayes"), 1);
+  // --prior-data with every scene: only the training scenes are taken.
+  const auto data = with({"--prior-data", (d / "runs").string(), "--out", (dir / "data").string()});
+  ASSERT_EQ(data.exit_code, 0) << data.output;
+  config = nlohmann::json::parse(ReadFile(dir / "data" / "config.json"));
+  EXPECT_NE(config.at("prior_sources")[0].get<std::string>().find("scenes scene0, scene1 (the models' training"),
+            std::string::npos)
+      << config.dump(2);
+  // The test terrain asked for by name: refused before anything is written.
+  const auto leak = with({"--prior-data", (d / "runs").string(), "--prior-scenes", "scene0,scene2", "--out",
+                          (dir / "leak").string()});
+  EXPECT_EQ(leak.exit_code, 1) << leak.output;
+  EXPECT_NE(leak.output.find("the prior would contain the test terrain"), std::string::npos) << leak.output;
+  EXPECT_FALSE(fs::exists(dir / "leak" / "compare.csv"));
+}
+
+// adapt-switch takes --initial-scene and --settle: a mission whose first trigger comes
+// late (its first 20 s unlabelled) is measurable with them.
+TEST(CliAdaptSwitch, InitialSceneAndSettleMakeALateFirstTriggerMeasurable) {
+  const fs::path dir = FreshDir("cli-adapt-switch-late");
+  ASSERT_EQ(Terrafe({"collect", "--scene", "scene0", "--minutes", "1", "--out", (dir / "log").string(), "-q"}).exit_code,
+            0);
+  const std::string odom = ReadFile(dir / "log" / "odom.csv");
+  const std::size_t first_row = odom.find('\n') + 1;
+  const double t0 = std::stod(odom.substr(first_row, odom.find(',', first_row) - first_row));
+  WriteFileAtomically(dir / "log" / "triggers.csv", "Time,Scene\n" + std::to_string(t0 + 20.0) + ",scene1\n" +
+                                                        std::to_string(t0 + 35.0) + ",scene0\n");
+  const std::vector<std::string> base = {"adapt-switch", "--log", (dir / "log").string(), "--train-until",
+                                         std::to_string(t0 + 20.0), "--steps", "5", "--threads", "1", "-q"};
+  auto with = [&](std::vector<std::string> extra) {
+    auto args = base;
+    args.insert(args.end(), extra.begin(), extra.end());
+    return Terrafe(args);
+  };
+  const auto without = with({"--out", (dir / "without").string()});
+  EXPECT_EQ(without.exit_code, 1) << without.output;
+  EXPECT_NE(without.output.find("not measurable"), std::string::npos) << without.output;
+  const auto run = with({"--initial-scene", "scene0", "--settle", "4", "--out", (dir / "out").string()});
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  const auto config = nlohmann::json::parse(ReadFile(dir / "out" / "config.json"));
+  EXPECT_EQ(config.at("settle_s"), 4.0);
+  EXPECT_EQ(config.at("loading").at("initial_scene"), "scene0");
+  EXPECT_TRUE(fs::exists(dir / "out" / "switches.csv"));
 }
 
 }  // namespace

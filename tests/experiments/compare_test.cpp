@@ -314,5 +314,56 @@ TEST(Compare, BadInputsAreClearErrors) {
   }
 }
 
+// Fixed methods (fe-prior, unicycle, fe-offline) have nothing to recover: "does not adapt",
+// not a recovery of 0.00 s. Without prior data the model's stored prior serves the methods
+// that need only its mean; those that need its spread and noise model are refused.
+TEST(Compare, FixedMethodsDoNotAdaptAndAStoredPriorServesTheMeanOnlyMethods) {
+  const auto sets = SwitchingRun(150, 150);
+  const auto streams = MakeCompareStreams(sets);
+  auto options = SmallOptions();
+  options.methods = {"unicycle", "fe-prior", "fe-offline", "fe-rls"};
+  CompareModels models = Models();
+  models.fe_prior = Eigen::VectorXd::Ones(models.fe->num_bases());
+  const auto result = RunCompare({models}, streams, {}, options);
+  ASSERT_EQ(result.rows.size(), 4u);
+  for (const auto& r : result.rows) {
+    EXPECT_EQ(r.switches, 1) << r.method;
+    EXPECT_EQ(r.adapts, r.method == "fe-rls") << r.method;
+    EXPECT_EQ(std::isnan(r.mean_recovery_s), r.method != "fe-rls") << r.method;
+    EXPECT_EQ(r.never_recovered, 0) << r.method;
+  }
+  const std::string md = FormatCompareTables(result);
+  for (const std::string m : {"unicycle", "fe-prior", "fe-offline"}) {
+    const auto line = md.substr(md.find("| " + m + " |"));
+    EXPECT_NE(line.substr(0, line.find('\n')).find("| does not adapt | - |"), std::string::npos) << line;
+  }
+  const auto rls = md.substr(md.find("| fe-rls |"));
+  EXPECT_EQ(rls.substr(0, rls.find('\n')).find("does not adapt"), std::string::npos);
+  options.methods = {"fe-bayes"};
+  try {
+    RunCompare({models}, streams, {}, options);
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("needs the prior's spread and noise model"), std::string::npos) << e.what();
+  }
+  options.methods = {"fe-prior"};
+  try {
+    RunCompare({Models()}, streams, {}, options);
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("method 'fe-prior' needs a prior"), std::string::npos) << e.what();
+  }
+}
+
+// fe-rollout is asked for by name only: never among the default methods, models or not.
+TEST(Compare, RolloutRefitIsNeverADefaultMethod) {
+  CompareCommand command;
+  command.fe = {"fe"};
+  command.node = {"node"};
+  const auto methods = CompareMethodsWithModels(command, nullptr);
+  EXPECT_EQ(std::count(methods.begin(), methods.end(), "fe-rollout"), 0);
+  EXPECT_EQ(std::count(methods.begin(), methods.end(), "fe-rls"), 1);
+}
+
 }  // namespace
 }  // namespace terrafe::experiments

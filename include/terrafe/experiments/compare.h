@@ -36,6 +36,7 @@
 #include <string>
 #include <vector>
 
+#include <Eigen/Core>
 #include <nlohmann/json.hpp>
 
 #include "terrafe/adapt/estimators.h"
@@ -98,6 +99,12 @@ struct CompareModels {
   std::shared_ptr<const models::AlpacaModel> alpaca;
   std::shared_ptr<const models::MamlModel> maml;
   std::shared_ptr<const models::BasisSet> fe_res;  // FE + Res (fe-res-rls)
+  // This seed's own prior data (its training scenes' training split, from data.json);
+  // null or empty: the prior_sets RunCompare is given.
+  std::shared_ptr<const std::vector<data::TransitionSet>> prior_sets;
+  // The priors the models store (model.json: the mean α of their training scenes), used by
+  // the methods that need only a prior mean when there is no prior data; empty: none.
+  Eigen::VectorXd fe_prior, nf_prior, fe_res_prior;
 };
 
 struct CompareRow {
@@ -107,7 +114,10 @@ struct CompareRow {
   std::vector<double> position_m, heading_rad, accumulated;  // per horizon, medians over origins
   long origins = 0;
   int switches = 0, never_recovered = 0;
-  double mean_recovery_s = 0.0;  // over the recovered switches (NaN: none)
+  // Over the recovered switches (NaN: none, or a method that does not adapt: fixed
+  // coefficients or no estimate at all, whose error after a switch is never "recovered").
+  double mean_recovery_s = 0.0;
+  bool adapts = true;  // OnlineEstimator::adapts(); false: the recovery reads "does not adapt"
   double update_us_median = 0.0, update_us_p99 = 0.0;
   long state_size = 0;
 };
@@ -129,6 +139,10 @@ struct CompareResult {
   std::vector<CompareTrace> traces;  // the first seed (and the seedless methods)
   std::vector<std::string> streams;
   std::vector<std::vector<double>> switch_times;  // per stream
+  // Where the FE prior came from (one line per source, for compare.md), and the evaluated
+  // scenes whose data it contains (their streams are scored with a prior that saw them).
+  std::vector<std::string> prior_sources;
+  std::vector<std::string> prior_includes_evaluated;
   CompareOptions options;
   double nominal_dt = 0.1;
 };
@@ -142,13 +156,19 @@ struct CompareStream {
 std::vector<CompareStream> MakeCompareStreams(const std::vector<data::TransitionSet>& sets);
 
 // The estimator of `method` for one model set; prior_sets: the training data of the FE
-// prior and the FE-Bayes / Kalman noise model; stream: the stream (for fe-offline only,
-// which solves on its scored transitions: it uses the future). Throws terrafe::Error naming
-// the method when a model it needs is missing.
+// prior and the FE-Bayes / Kalman noise model (models.prior_sets, when set, instead);
+// without prior data the method's stored prior (models.fe_prior, ...) serves the methods
+// that need only its mean, and the others (NeedsPriorData) are refused; stream: the
+// stream (for fe-offline only, which solves on its scored transitions: it uses the
+// future). Throws terrafe::Error naming the method when a model or prior it needs is missing.
 std::unique_ptr<adapt::OnlineEstimator> MakeCompareEstimator(const std::string& method, const CompareModels& models,
                                                              const std::vector<data::TransitionSet>& prior_sets,
                                                              const CompareStream& stream,
                                                              const CompareOptions& options);
+
+// The methods that need the prior's spread and noise model (fitted on training data), not
+// only a stored prior mean: fe-kalman, fe-nlms, fe-bayes.
+bool NeedsPriorData(const std::string& method);
 
 // Runs every method of options on every stream for every model set. Throws terrafe::Error
 // for no streams, a stream with nothing scored, or no prior data when an FE method runs.
@@ -163,9 +183,19 @@ std::string WriteCompareResults(const std::filesystem::path& dir, const CompareR
 std::string FormatCompareTables(const CompareResult& result);
 
 // The whole `terrafe compare`: loads models (a folder per seed for each kind present), the
-// runs (LoadRuns, default preprocessing with initial_scene), the prior data (prior_data
-// runs, restricted to prior_scenes if given, plus the segments of `data` ending by
-// train_until_s when it is set), writes everything and config.json under out_dir.
+// runs (LoadRuns, default preprocessing with initial_scene), the prior data, writes
+// everything and config.json under out_dir. The prior data:
+//  - prior_data given: those runs, restricted to prior_scenes, by default to the models'
+//    training scenes (data.json; all scenes for models without one);
+//  - else, without train_until_s: each seed's own training data, as its data.json names
+//    it (runs, loading, training scenes, the training split); where those runs cannot be
+//    read, the model's stored prior (mean-only methods; the NeedsPriorData ones are
+//    refused, or left out when drop_methods_without_prior_data);
+//  - plus the segments of `data` ending by train_until_s when it is set.
+// A prior that holds a scene evaluated in `data` is refused when the models were not
+// trained on that scene (the test terrain would be in the prior), otherwise labelled
+// (CompareResult::prior_includes_evaluated, compare.md, config.json, stderr).
+
 struct CompareCommand {
   std::vector<std::filesystem::path> fe, node, nf;  // one per seed; equal counts where given
   std::vector<std::filesystem::path> alpaca, maml;  // likewise
@@ -176,6 +206,9 @@ struct CompareCommand {
   double train_until_s = -1.0;  // < 0: not used
   std::filesystem::path out_dir;
   CompareOptions options;
+  // Methods chosen by default (not by name): a NeedsPriorData method without prior data is
+  // left out with a note instead of refused.
+  bool drop_methods_without_prior_data = false;
 };
 CompareResult RunCompareCommand(const CompareCommand& command);
 // The methods `command` has the models for, in CompareMethodNames() order: the default
