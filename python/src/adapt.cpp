@@ -1,5 +1,6 @@
 // Online coefficient estimation: batch_ridge, RecursiveLs, SlidingWindowLs, OnlineAdapter.
 
+#include <cmath>
 #include <memory>
 #include <string>
 #include <vector>
@@ -40,6 +41,22 @@ SampleView ViewSamples(const CArray<double>& g, const CArray<double>& y, int k) 
   v.g = g.data();
   v.y = y.data();
   return v;
+}
+
+// Refuses a NaN or infinite regressor or target before any sample is added: one such
+// sample would poison the recursive estimator's information for ever.
+void RequireFiniteSamples(const SampleView& v) {
+  const py::ssize_t per_g = kStateDim * v.k;
+  for (py::ssize_t i = 0; i < v.n * per_g; ++i) {
+    if (!std::isfinite(v.g[i])) {
+      throw py::value_error("g: sample " + std::to_string(i / per_g) + " has a value that is not finite; no sample was added");
+    }
+  }
+  for (py::ssize_t i = 0; i < v.n * kStateDim; ++i) {
+    if (!std::isfinite(v.y[i])) {
+      throw py::value_error("y: sample " + std::to_string(i / kStateDim) + " has a value that is not finite; no sample was added");
+    }
+  }
 }
 
 // Row i of a view as the estimators' 6 × k matrix and 6-vector.
@@ -119,6 +136,7 @@ Returns (coefficients [k], diagnostics dict).)doc");
           "update",
           [](adapt::RecursiveLs& self, const CArray<double>& g, const CArray<double>& y) {
             const auto view = ViewSamples(g, y, self.num_bases());
+            RequireFiniteSamples(view);
             ForEachSample(view, [&](const adapt::BasisMatrix& basis, const adapt::Vector6d& target) { self.Add(basis, target); });
             return FromVector(self.Solve());
           },
@@ -150,6 +168,7 @@ Returns (coefficients [k], diagnostics dict).)doc");
           "update",
           [](adapt::SlidingWindowLs& self, const CArray<double>& g, const CArray<double>& y) {
             const auto view = ViewSamples(g, y, self.num_bases());
+            RequireFiniteSamples(view);
             ForEachSample(view, [&](const adapt::BasisMatrix& basis, const adapt::Vector6d& target) { self.Add(basis, target); });
             return FromVector(self.Solve());
           },
@@ -169,7 +188,7 @@ excitation safety and change detection (adapt::OnlineAdapter): what the controll
                        double min_eigenvalue, const std::string& low_excitation, const py::object& prior) {
              adapt::AdaptationOptions options;
              options.method = adapt::ParseEstimatorMethod(method);
-             options.ridge_lambda = model->bases->config().ridge_lambda;
+             options.ridge_lambda = RequireModel(model, "OnlineAdapter").bases->config().ridge_lambda;
              options.forgetting = forgetting;
              options.window_size = window_size;
              options.min_eigenvalue = min_eigenvalue;

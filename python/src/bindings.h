@@ -30,6 +30,13 @@ struct Model {
   Eigen::VectorXd Coefficients(const py::object& given) const;
 };
 
+// The model argument of a constructor or function; None is refused with a TypeError naming
+// `who` (pybind11 passes None through as a null pointer).
+inline const Model& RequireModel(const std::shared_ptr<const Model>& model, const char* who) {
+  if (model == nullptr) throw py::type_error(std::string(who) + ": model must be a terrafe.Model (terrafe.load_model), got None");
+  return *model;
+}
+
 void RegisterErrors(py::module_& m);
 void RegisterModels(py::module_& m);
 void RegisterAdapt(py::module_& m);

@@ -1,6 +1,7 @@
 // Rollouts: the oneDNN RolloutEngine (predict_increments, rollout), the Eigen reference
 // rollout and the kinematic unicycle, all on numpy arrays.
 
+#include <cmath>
 #include <memory>
 #include <mutex>
 #include <span>
@@ -22,6 +23,18 @@ py::array_t<float> RolloutArrays(control::RolloutModel& model, const CArray<doub
   CheckShape("controls", controls, {-1, -1, kCommandDim});
   const py::ssize_t k = controls.shape(0), t = controls.shape(1);
   if (k < 1 || t < 1) throw py::value_error("controls: needs K >= 1 samples and T >= 1 steps, got " + ActualShape(controls));
+  // A NaN or infinite control has no meaning to roll out (the reference rollout would read
+  // it as 0, the engine would carry it into the states): refused, naming the entry.
+  for (int i = 0; i < kStateDim; ++i) {
+    if (!std::isfinite(start[i])) throw py::value_error("x0[" + std::to_string(i) + "] is not finite");
+  }
+  const float* u = controls.data();
+  for (py::ssize_t i = 0; i < controls.size(); ++i) {
+    if (std::isfinite(u[i])) continue;
+    const py::ssize_t sample = i / (t * kCommandDim), step = (i / kCommandDim) % t, column = i % kCommandDim;
+    throw py::value_error("controls[" + std::to_string(sample) + ", " + std::to_string(step) + ", " +
+                          std::to_string(column) + "] is not finite");
+  }
   py::array_t<float> states({k, t + 1, static_cast<py::ssize_t>(kStateDim)});
   std::span<const float> in(controls.data(), static_cast<std::size_t>(controls.size()));
   std::span<float> out(states.mutable_data(), static_cast<std::size_t>(states.size()));
@@ -64,10 +77,11 @@ the same kernels MPPI plans through. Weights are packed once at construction.)do
                throw py::value_error("threading: '" + threading + "' is not 'partition' or 'openmp'");
              }
              options.fused_input_layer = fused_input_layer;
+             const Model& checked = RequireModel(model, "RolloutEngine");
              auto engine = std::make_unique<PyEngine>();
              engine->model = model;
              py::gil_scoped_release release;
-             engine->engine = std::make_unique<control::NeuralRolloutEngine>(*model->bases, options);
+             engine->engine = std::make_unique<control::NeuralRolloutEngine>(*checked.bases, options);
              return engine;
            }),
            py::arg("model"), py::arg("precision") = "fp32", py::arg("max_samples") = 1000, py::arg("num_threads") = 0,
@@ -128,7 +142,7 @@ n <= max_samples.)doc")
       "rollout_reference",
       [](std::shared_ptr<const Model> model, const CArray<double>& x0, const CArray<float>& controls, double dt,
          const py::object& coefficients) {
-        control::ReferenceNeuralRollout reference(*model->bases);
+        control::ReferenceNeuralRollout reference(*RequireModel(model, "rollout_reference").bases);
         reference.SetCoefficients(ToStd(model->Coefficients(coefficients)));
         return RolloutArrays(reference, x0, controls, dt);
       },

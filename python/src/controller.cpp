@@ -13,6 +13,7 @@
 #include "bindings.h"
 #include "terrafe/control/adaptive_controller.h"
 #include "terrafe/control/controller_config.h"
+#include "terrafe/core/error.h"
 #include "terrafe/sim/world.h"
 
 namespace terrafe::python {
@@ -24,6 +25,9 @@ namespace {
 struct PyController {
   std::shared_ptr<const Model> model;
   std::unique_ptr<control::AdaptiveController> controller;
+  // A route is set (set_goal, or set_scene with waypoints): without one MPPI has nothing to
+  // drive to, and step() refuses instead of planning towards nowhere.
+  bool has_goal = false;
 };
 
 py::object JsonToPython(const nlohmann::json& json) {
@@ -68,6 +72,7 @@ transitions (starting from the model's prior), MPPI plans through the rollout en
 the contact recovery backs off from obstacles.)doc")
       .def(py::init([](std::shared_ptr<const Model> model, const std::string& config_file, const std::string& config_yaml,
                        const py::object& prior) {
+             RequireModel(model, "Controller");
              control::ControllerConfig config;
              if (!config_file.empty()) config = control::LoadControllerConfig(config_file);
              if (!config_yaml.empty()) config = control::ParseControllerConfig(config_yaml, "<config_yaml>", config);
@@ -106,6 +111,7 @@ naming the field for an invalid config or a config/model mismatch.)doc")
               for (py::ssize_t i = 0; i < a.shape(0); ++i) scene.waypoints.push_back({a.at(i, 0), a.at(i, 1), a.at(i, 2)});
             }
             self.controller->SetScene(scene);
+            self.has_goal = !scene.waypoints.empty();
           },
           py::arg("world") = py::none(), py::arg("trees") = py::none(), py::arg("waypoints") = py::none(),
           "The static world the critics see: a World's trees and waypoints, or trees [n, 3] / waypoints [m, 3] rows (x, y, radius), m.")
@@ -113,13 +119,15 @@ naming the field for an invalid config or a config/model mismatch.)doc")
           "set_goal",
           [](PyController& self, const CArray<double>& waypoints) {
             CheckShape("waypoints", waypoints, {-1, 3});
+            if (waypoints.shape(0) < 1) throw py::value_error("waypoints: the route needs at least one waypoint, got none");
             std::vector<Waypoint> route;
             for (py::ssize_t i = 0; i < waypoints.shape(0); ++i) {
               route.push_back({waypoints.at(i, 0), waypoints.at(i, 1), waypoints.at(i, 2)});
             }
             self.controller->SetGoal(route);
+            self.has_goal = true;
           },
-          py::arg("waypoints"), "The route alone: waypoints [m, 3] rows (x, y, radius), m; back to the first.")
+          py::arg("waypoints"), "The route alone: waypoints [m, 3] rows (x, y, radius), m, m >= 1; back to the first.")
       .def("set_next_waypoint", [](PyController& self, int index) { self.controller->SetNextWaypoint(index); },
            py::arg("index"), "The waypoint the robot heads for now (e.g. Simulator.next_waypoint).")
       .def(
@@ -127,6 +135,14 @@ naming the field for an invalid config or a config/model mismatch.)doc")
           [](PyController& self, const CArray<double>& state, double time, int contact_side) {
             control::OdometrySample odometry;
             odometry.state = ToStateArray("state", state);
+            if (contact_side < -1 || contact_side > 1) {
+              throw py::value_error("contact_side = " + std::to_string(contact_side) +
+                                    ": must be +1 (obstacle ahead), -1 (behind) or 0 (free)");
+            }
+            if (!self.has_goal) {
+              throw Error("Controller.step: no goal to drive to: call set_goal(waypoints) or set_scene() with "
+                          "waypoints first");
+            }
             odometry.contact_side = contact_side;
             const control::ControllerStepInfo* info = nullptr;
             {
@@ -137,7 +153,9 @@ naming the field for an invalid config or a config/model mismatch.)doc")
           },
           py::arg("state"), py::arg("time"), py::arg("contact_side") = 0,
           R"doc(One control period. state [6]: [px, py, psi (unwrapped), vx, vy, wz] (world pose, body velocities);
-time: the sample's stamp (s, increasing); contact_side: the bumper (+1 obstacle ahead, -1 behind, 0 free).
+time: the sample's stamp (s, increasing); contact_side: the bumper (+1 obstacle ahead, -1 behind, 0 free;
+anything else is a ValueError). Needs a route first (set_goal, or set_scene with waypoints): raises
+terrafe.Error without one.
 Returns a dict: command [2] (v m/s, w rad/s, to apply for the next period), mode ("mppi" |
 "recovery" | "safe_stop"), reason, adapted, coefficients [k], adaptation (dict or None),
 adaptation_error, mppi (status, reason, cost_min, cost_mean, num_finite,

@@ -66,3 +66,25 @@ def test_controller_errors_carry_terrafe_messages(fe_model, tmp_path):
         controller.step(np.zeros(5), 0.0)
     with pytest.raises(ValueError, match=r"waypoints: expected shape \[n, 3\]"):
         controller.set_goal(np.zeros((2, 2)))
+
+
+def test_controller_refuses_no_model_no_goal_and_a_bad_contact_side(fe_model):
+    # None used to reach the C++ constructor as a null model (a segfault).
+    with pytest.raises(TypeError, match="Controller: model must be a terrafe.Model"):
+        terrafe.Controller(None, config_yaml=SMALL)
+    controller = terrafe.Controller(fe_model, config_yaml=SMALL, prior=PRIOR)
+    # Without a route the controller used to drive at 0.05 m/s with status "ok".
+    with pytest.raises(terrafe.Error, match="no goal"):
+        controller.step(np.zeros(6), 0.0)
+    with pytest.raises(ValueError, match="at least one waypoint"):
+        controller.set_goal(np.zeros((0, 3)))
+    controller.set_goal(np.array([[10.0, 0.0, 1.0]]))
+    for side in (7, -2, 2):
+        with pytest.raises(ValueError, match=f"contact_side = {side}"):
+            controller.step(np.zeros(6), 0.0, contact_side=side)
+    step = controller.step(np.zeros(6), 0.0, contact_side=0)
+    assert step["mode"] == "mppi" and step["mppi"]["status"] == "ok"
+    # A scene without waypoints clears the route again.
+    controller.set_scene(trees=np.array([[5.0, 5.0, 0.3]]))
+    with pytest.raises(terrafe.Error, match="no goal"):
+        controller.step(np.zeros(6), 0.1)

@@ -142,3 +142,24 @@ def test_the_module_loads_no_libtorch():
     # The module binds the runtime only (models, adapt, control, sim, data): no LibTorch.
     maps = open("/proc/self/maps").read()
     assert "libtorch" not in maps and "libc10" not in maps
+
+
+def test_estimators_refuse_non_finite_samples_and_keep_their_state(fe_model):
+    s, u, dt = random_inputs(20, seed=5)
+    g = fe_model.regressors(s, u, dt)
+    y = g @ ALPHA
+    for estimator in (terrafe.RecursiveLs(4, forgetting=0.95), terrafe.SlidingWindowLs(4, capacity=10)):
+        before = estimator.update(g[:10], y[:10])
+        bad_g, bad_y = g[10:].copy(), y[10:].copy()
+        bad_y[3, 2] = np.nan
+        # One NaN sample used to leave RecursiveLs's α NaN for ever.
+        with pytest.raises(ValueError, match="y: sample 3 .*not finite"):
+            estimator.update(bad_g, bad_y)
+        bad_g[0, 1, 1] = np.inf
+        with pytest.raises(ValueError, match="g: sample 0 .*not finite"):
+            estimator.update(bad_g, y[10:])
+        # Nothing of the refused batch was added.
+        np.testing.assert_array_equal(estimator.coefficients, before)
+        assert np.all(np.isfinite(estimator.update(g[10:], y[10:])))
+    with pytest.raises(TypeError, match="OnlineAdapter: model must be a terrafe.Model"):
+        terrafe.OnlineAdapter(None)

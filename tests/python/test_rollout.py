@@ -76,3 +76,25 @@ def test_rollout_errors(fe_model):
             engine.rollout(X0, np.zeros((4, 5, 2), np.float32), 0.1)
     with pytest.raises(ValueError, match="precision"):
         terrafe.RolloutEngine(fe_model, precision="fp8")
+
+
+def test_no_model_and_non_finite_controls_are_refused(fe_model):
+    # None used to reach the C++ constructors as a null model (a segfault).
+    with pytest.raises(TypeError, match="RolloutEngine: model must be a terrafe.Model"):
+        terrafe.RolloutEngine(None)
+    with pytest.raises(TypeError, match="rollout_reference: model must be a terrafe.Model"):
+        terrafe.rollout_reference(None, X0, np.zeros((1, 2, 2), np.float32), 0.1)
+    engine = terrafe.RolloutEngine(fe_model, max_samples=4, num_threads=1)
+    controls = random_controls(3, 5, seed=4)
+    controls[1, 3, 0] = np.nan
+    # The reference rollout used to read a NaN control as 0 and return finite states.
+    with pytest.raises(ValueError, match=r"controls\[1, 3, 0\] is not finite"):
+        terrafe.rollout_reference(fe_model, X0, controls, 0.1, ALPHA)
+    with pytest.raises(ValueError, match=r"controls\[1, 3, 0\] is not finite"):
+        engine.rollout(X0, controls, 0.1, ALPHA)
+    controls[1, 3, 0] = 0.0
+    controls[2, 4, 1] = np.inf
+    with pytest.raises(ValueError, match=r"controls\[2, 4, 1\] is not finite"):
+        terrafe.rollout_unicycle(X0, controls, 0.1)
+    with pytest.raises(ValueError, match=r"x0\[3\] is not finite"):
+        engine.rollout(np.array([0, 0, 0, np.nan, 0, 0]), random_controls(1, 2), 0.1, ALPHA)
