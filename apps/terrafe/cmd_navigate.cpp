@@ -96,7 +96,7 @@ void Run(const NavigateArgs& args) {
   }
   if (!args.mppi_file.empty()) {
     // File values first, then the explicit flags below override them again.
-    const auto json = nlohmann::json::parse(ReadFile(args.mppi_file));
+    const auto json = ReadJsonFile(args.mppi_file);
     control::MppiOptions from_file = args.options.mppi;  // navigate's defaults for the keys the file omits
     control::from_json(json, from_file);
     // The file's K and T win unless --samples / --horizon is given.
@@ -104,7 +104,7 @@ void Run(const NavigateArgs& args) {
     if (args.horizon_flag->count() > 0 || !json.contains("horizon")) from_file.horizon = base.mppi.horizon;
     base.mppi = from_file;
   }
-  if (!args.critics_file.empty()) base.critics = nlohmann::json::parse(ReadFile(args.critics_file));
+  if (!args.critics_file.empty()) base.critics = ReadJsonFile(args.critics_file);
   const bool from_file = !args.config_file.empty();
   if (!from_file || args.precision_flag->count() > 0) base.precision = control::ParsePrecision(args.precision);
   if (!from_file || args.adapt_method_flag->count() > 0) {

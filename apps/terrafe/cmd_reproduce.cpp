@@ -109,13 +109,7 @@ void RegisterReproduce(CLI::App& app) {
     request.config = experiments::ReproducePreset(args->preset);
     if (!args->config_file.empty()) {
       nlohmann::json base = request.config;
-      const nlohmann::json file = [&] {
-        try {
-          return nlohmann::json::parse(ReadFile(args->config_file));
-        } catch (const nlohmann::json::exception& e) {
-          throw InputError(args->config_file, 0, "", std::string("not JSON: ") + e.what());
-        }
-      }();
+      const nlohmann::json file = ReadJsonFile(args->config_file);
       if (!file.is_object()) throw InputError(args->config_file, 0, "", "must be a JSON object");
       base.update(file);
       request.config = experiments::ReproduceConfigFromJson(base, args->config_file);

@@ -6,6 +6,7 @@
 
 #include "commands.h"
 #include "log_options.h"
+#include "terrafe/core/error.h"
 #include "terrafe/core/file_io.h"
 #include "terrafe/experiments/datasets.h"
 #include "terrafe/experiments/meta_training.h"
@@ -45,11 +46,13 @@ template <typename Options>
 Options MetaOptionsFor(const TrainArgs& args) {
   Options options;
   if (!args.config.empty()) {
-    const auto json = nlohmann::json::parse(ReadFile(args.config));
+    const auto json = ReadJsonFile(args.config);
     try {
       from_json(json, options);
     } catch (const std::invalid_argument& e) {
       ThrowUsageError(args.config + ": " + e.what());
+    } catch (const nlohmann::json::exception& e) {
+      ThrowUsageError(args.config + ": " + JsonErrorText(e));
     }
   }
   if (args.steps > 0) options.steps = args.steps;
@@ -63,8 +66,14 @@ Options MetaOptionsFor(const TrainArgs& args) {
 train::TrainerOptions OptionsFor(const TrainArgs& args) {
   train::TrainerOptions options = experiments::PresetTrainerOptions(args.model, args.preset);
   if (!args.config.empty()) {
-    const auto json = nlohmann::json::parse(ReadFile(args.config));
-    from_json(json, options);
+    const auto json = ReadJsonFile(args.config);
+    try {
+      from_json(json, options);
+    } catch (const std::invalid_argument& e) {
+      throw InputError(args.config, 0, "", e.what());
+    } catch (const nlohmann::json::exception& e) {
+      throw InputError(args.config, 0, "", JsonErrorText(e));
+    }
   }
   if (args.steps > 0) options.steps = args.steps;
   if (args.threads > 0) options.num_threads = args.threads;

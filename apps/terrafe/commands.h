@@ -2,9 +2,11 @@
 // Subcommands of the terrafe CLI. Each Register* adds one subcommand (with its
 // options and --help) whose callback parses arguments and calls the library.
 
+#include <exception>
 #include <string>
 
 #include <CLI/CLI.hpp>
+#include <nlohmann/json_fwd.hpp>
 
 namespace terrafe::cli {
 
@@ -22,6 +24,14 @@ const std::string& CommandLine();
 // Rejects the command's options (exit status 2, with CLI11's "Run with --help" hint).
 // Call it before any work or output.
 [[noreturn]] void ThrowUsageError(const std::string& message);
+
+// The JSON of an input file given by a flag (--config, --mppi, --critics): a regular file
+// of at most 1 MiB. Not JSON: an InputError "<file>: not JSON: parse error at line 3,
+// column 7: ..." (exit status 1).
+nlohmann::json ReadJsonFile(const std::string& file);
+
+// nlohmann::json's message without its "[json.exception.type_error.302] " tag.
+std::string JsonErrorText(const std::exception& e);
 
 // `-q,--quiet` on `cmd`: no progress bars and no status messages (results, warnings and
 // errors still print).

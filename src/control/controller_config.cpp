@@ -1,6 +1,7 @@
 #include "terrafe/control/controller_config.h"
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <cstdint>
 #include <set>
@@ -278,8 +279,35 @@ ControllerConfig ParseControllerConfig(const std::string& yaml, const std::strin
   return c;
 }
 
+namespace {
+
+// ParseControllerConfig's "<file>:<line>: reason" (or "<file>: reason") as the InputError
+// of that file and line, with the same text.
+InputError InFile(const std::string& file, const std::string& message) {
+  if (message.rfind(file + ":", 0) != 0) return InputError(file, 0, "", message);
+  std::size_t end = file.size() + 1;
+  while (end < message.size() && std::isdigit(static_cast<unsigned char>(message[end]))) ++end;
+  if (end > file.size() + 1 && message.compare(end, 2, ": ") == 0) {
+    return InputError(file, std::stoul(message.substr(file.size() + 1, end - file.size() - 1)), "",
+                      message.substr(end + 2));
+  }
+  return InputError(file, 0, "", message.compare(file.size(), 2, ": ") == 0 ? message.substr(file.size() + 2)
+                                                                              : message.substr(file.size() + 1));
+}
+
+}  // namespace
+
 ControllerConfig LoadControllerConfig(const std::filesystem::path& file, const ControllerConfig& base) {
-  return ParseControllerConfig(ReadFile(file), file.string(), base);
+  const std::string name = file.string();
+  // Bounded before parsing: yaml-cpp holds a file in nodes many times its size, and a
+  // device such as /dev/zero never ends.
+  const std::string text = ReadFileAtMost(file, kMaxControllerConfigBytes, "a controller config");
+  try {
+    return ParseControllerConfig(text, name, base);
+  } catch (const OptionsError& e) {
+    // The content of an input file, not a flag: exit status 1 in the CLI.
+    throw InFile(name, e.what());
+  }
 }
 
 std::string ToYaml(const ControllerConfig& c) {

@@ -186,4 +186,30 @@ std::string ReadFile(const std::filesystem::path& path) {
   return content;
 }
 
+std::string ReadFileAtMost(const std::filesystem::path& path, std::size_t max_bytes, std::string_view what) {
+  const auto not_regular = [&] {
+    return InputError(path.string(), 0, "", "not a regular file (" + std::string(what) + " must be a regular file)");
+  };
+  const auto too_large = [&](const std::string& amount) {
+    return InputError(path.string(), 0, "",
+                      amount + ": " + std::string(what) + " is at most " + std::to_string(max_bytes) + " bytes");
+  };
+  // Checked before opening: opening a FIFO waits for a writer.
+  struct stat info {};
+  if (::stat(path.c_str(), &info) == 0 && !S_ISREG(info.st_mode)) throw not_regular();
+  ReadDescriptor file(path);
+  const long long size = file.RegularSize();
+  if (size < 0) throw not_regular();
+  if (static_cast<unsigned long long>(size) > max_bytes) throw too_large(std::to_string(size) + " bytes");
+  std::string content;
+  content.reserve(static_cast<std::size_t>(size));
+  // Read to the end, not to the size of fstat: a file that grew meanwhile is bounded too.
+  char piece[64 * 1024];
+  while (const std::size_t got = file.Read(piece, sizeof(piece))) {
+    content.append(piece, got);
+    if (content.size() > max_bytes) throw too_large("more than " + std::to_string(max_bytes) + " bytes");
+  }
+  return content;
+}
+
 }  // namespace terrafe

@@ -411,5 +411,53 @@ TEST(CliKStep, PriorEstimatorsAreNamedAndBadWeightsRefused) {
   EXPECT_FALSE(fs::exists(dir / "out" / "kstep.md"));
 }
 
+// An invalid input file exits 1 whatever its format, and the message names the file: the
+// controller YAML (its content used to exit 2), JSON options files (their parser's message
+// used to come without the file name) and devices such as /dev/zero (read until memory ran out).
+TEST(CliExitStatus, InvalidConfigFilesAreOneAndNameTheFile) {
+  const fs::path dir = FreshDir("cli-config-files");
+  const fs::path yaml = dir / "bad.yaml";
+  WriteFileAtomically(yaml, "controller:\n  batchsize: 64\n");
+  const auto navigate = Terrafe({"navigate", "--config", yaml.string(), "--out", (dir / "n").string()});
+  EXPECT_EQ(navigate.exit_code, 1) << navigate.output;
+  EXPECT_NE(navigate.output.find("terrafe: error: " + yaml.string() + ":2: unknown key 'controller.batchsize'"),
+            std::string::npos)
+      << navigate.output;
+  const auto zero = Terrafe({"navigate", "--config", "/dev/zero", "--out", (dir / "n").string()});
+  EXPECT_EQ(zero.exit_code, 1) << zero.output;
+  EXPECT_NE(zero.output.find("/dev/zero: not a regular file"), std::string::npos) << zero.output;
+  EXPECT_FALSE(fs::exists(dir / "n"));
+  const fs::path json = dir / "trainer.json";
+  WriteFileAtomically(json, "{\"steps\": 10,}");
+  const auto train = Terrafe({"train", "--config", json.string(), "--data", dir.string(), "--out", (dir / "t").string()});
+  EXPECT_EQ(train.exit_code, 1) << train.output;
+  EXPECT_NE(train.output.find("terrafe: error: " + json.string() + ": not JSON: parse error at line 1"),
+            std::string::npos)
+      << train.output;
+  EXPECT_EQ(train.output.find("[json.exception"), std::string::npos) << train.output;
+  WriteFileAtomically(json, "{\"steps\": \"many\"}");
+  const auto typed = Terrafe({"train", "--config", json.string(), "--data", dir.string(), "--out", (dir / "t").string()});
+  EXPECT_EQ(typed.exit_code, 1) << typed.output;
+  EXPECT_NE(typed.output.find(json.string() + ": type must be number"), std::string::npos) << typed.output;
+  const auto device = Terrafe({"train", "--config", "/dev/zero", "--data", dir.string(), "--out", (dir / "t").string()});
+  EXPECT_EQ(device.exit_code, 1) << device.output;
+  EXPECT_NE(device.output.find("/dev/zero: not a regular file"), std::string::npos) << device.output;
+  EXPECT_FALSE(fs::exists(dir / "t"));
+}
+
+// CLI11's own usage errors carry terrafe's prefix; an empty --out (the current folder) is one.
+TEST(CliExitStatus, UsageErrorsArePrefixedAndAnEmptyOutIsOne) {
+  const auto flag = Terrafe({"--no-such-flag"});
+  EXPECT_EQ(flag.exit_code, 2) << flag.output;
+  EXPECT_EQ(flag.output.rfind("terrafe: error: ", 0), 0u) << flag.output;
+  for (const std::vector<std::string>& args :
+       std::vector<std::vector<std::string>>{{"collect", "--scene", "scene3", "--minutes", "0.01", "--out", ""},
+                                             {"navigate", "--out", ""}}) {
+    const auto run = Terrafe(args);
+    EXPECT_EQ(run.exit_code, 2) << args[0] << ": " << run.output;
+    EXPECT_NE(run.output.find("terrafe: error: --out: must not be empty"), std::string::npos) << run.output;
+  }
+}
+
 }  // namespace
 }  // namespace terrafe

@@ -2,7 +2,11 @@
 // bad values name file, line and key, critics merge by name, ToYaml reads back.
 #include "terrafe/control/controller_config.h"
 
+#include <filesystem>
+#include <fstream>
 #include <string>
+
+#include <unistd.h>
 
 #include <gtest/gtest.h>
 
@@ -132,6 +136,44 @@ TEST(ControllerConfig, ToYamlReadsBackToTheSameConfig) {
   const ControllerConfig back = ParseControllerConfig(ToYaml(c), "<yaml>");
   EXPECT_EQ(ToJson(back), ToJson(c)) << ToYaml(c);
   EXPECT_EQ(ToYaml(back), ToYaml(c));
+}
+
+// A config file's content is an invalid input file (InputError, exit status 1 in the CLI),
+// with the same file:line text as ParseControllerConfig's OptionsError; devices and files
+// above 1 MiB are refused before yaml-cpp sees them.
+TEST(ControllerConfig, FileErrorsAreInputErrorsAndTheSizeIsBounded) {
+  const auto dir = std::filesystem::temp_directory_path() / ("terrafe_config_file_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const auto bad = dir / "bad.yaml";
+  std::ofstream(bad) << "controller:\n  batch_size: 10\n  batchsize: 20\n";
+  try {
+    (void)LoadControllerConfig(bad);
+    FAIL() << "accepted";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.file(), bad.string());
+    EXPECT_EQ(e.line(), 3u);
+    EXPECT_EQ(std::string(e.what()).rfind(bad.string() + ":3: unknown key 'controller.batchsize' (known: batch_size", 0),
+              0u)
+        << e.what();
+  }
+  std::ofstream(bad) << "controller:\n  batch_size: 0\n";
+  EXPECT_THROW((void)LoadControllerConfig(bad), InputError);  // IsValid's error, of the file
+  const auto big = dir / "big.yaml";
+  std::ofstream(big) << "# " << std::string(kMaxControllerConfigBytes, 'x') << "\n";
+  try {
+    (void)LoadControllerConfig(big);
+    FAIL() << "accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("a controller config is at most 1048576 bytes"), std::string::npos)
+        << e.what();
+  }
+  try {
+    (void)LoadControllerConfig("/dev/zero");
+    FAIL() << "accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("/dev/zero: not a regular file"), std::string::npos) << e.what();
+  }
+  std::filesystem::remove_all(dir);
 }
 
 }  // namespace

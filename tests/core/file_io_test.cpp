@@ -10,6 +10,7 @@
 
 #include <gtest/gtest.h>
 #include <sys/resource.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -127,6 +128,31 @@ TEST_F(FileIoTest, MissingFileNamesThePath) {
   } catch (const IoError& e) {
     EXPECT_NE(std::string(e.what()).find("nope.csv"), std::string::npos);
   }
+}
+
+// A config-sized read refuses devices (which never end) and files above the bound, unread.
+TEST_F(FileIoTest, ReadFileAtMostRefusesDevicesAndLargeFiles) {
+  const fs::path small = dir_ / "small.yaml";
+  WriteFileAtomically(small, "a: 1\n");
+  EXPECT_EQ(ReadFileAtMost(small, 5, "a config"), "a: 1\n");
+  try {
+    (void)ReadFileAtMost(small, 4, "a config");
+    FAIL() << "a 5-byte file read with a 4-byte bound";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.file(), small.string());
+    EXPECT_NE(std::string(e.what()).find("5 bytes: a config is at most 4 bytes"), std::string::npos) << e.what();
+  }
+  try {
+    (void)ReadFileAtMost("/dev/zero", 1 << 20, "a config");
+    FAIL() << "/dev/zero read";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("/dev/zero: not a regular file (a config must be a regular file)"), std::string::npos)
+        << e.what();
+  }
+  const fs::path fifo = dir_ / "fifo";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  EXPECT_THROW((void)ReadFileAtMost(fifo, 1 << 20, "a config"), InputError);  // refused, not waited on
+  EXPECT_THROW((void)ReadFileAtMost(dir_ / "missing.yaml", 1 << 20, "a config"), IoError);
 }
 
 }  // namespace

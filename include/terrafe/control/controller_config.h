@@ -35,6 +35,7 @@
 //     enabled, backoff_speed_mps, backoff_time_s, stuck_time_s, stuck_distance_m,
 //     rate_limit_mps2
 
+#include <cstdint>
 #include <filesystem>
 #include <string>
 
@@ -42,10 +43,15 @@
 
 namespace terrafe::control {
 
-// Parses YAML text; `source` names it in errors (a path or "<string>").
+// Parses YAML text; `source` names it in errors (a path or "<string>"). Bad content:
+// OptionsError "<source>:<line>: key 'x': reason".
 ControllerConfig ParseControllerConfig(const std::string& yaml, const std::string& source,
                                        const ControllerConfig& base = ControllerConfig());
-// Reads a file (IO errors name the file and the errno text).
+// At most this many bytes in a controller config file (a real one is a few kB).
+inline constexpr std::uintmax_t kMaxControllerConfigBytes = std::uintmax_t{1} << 20;
+// Reads a file (IO errors name the file and the errno text). Bad content, a file larger
+// than kMaxControllerConfigBytes or one that is not a regular file (/dev/zero) is an
+// invalid input file: InputError "<file>:<line>: reason".
 ControllerConfig LoadControllerConfig(const std::filesystem::path& file,
                                       const ControllerConfig& base = ControllerConfig());
 // The whole effective configuration in the same format (ParseControllerConfig reads it

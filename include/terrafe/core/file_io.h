@@ -43,6 +43,12 @@ class AtomicFileWriter {
 // memory for it cannot be allocated: never returns a prefix of the file.
 std::string ReadFile(const std::filesystem::path& path);
 
+// Reads a small input file (a config): a regular file of at most max_bytes. Anything else
+// (a device such as /dev/zero, a FIFO, a larger file) is refused unread with an InputError
+// "<path>: not a regular file (<what> must be a regular file)" / "<path>: N bytes: <what> is at most M
+// bytes"; IoError as ReadFile when it cannot be opened or read.
+std::string ReadFileAtMost(const std::filesystem::path& path, std::size_t max_bytes, std::string_view what);
+
 // Reads a file front to back in pieces of at most chunk_size bytes, calling on_chunk for
 // each (the view is valid during the call only), so that a large file is never held in
 // memory whole. Throws IoError like ReadFile; exceptions of on_chunk propagate.
