@@ -1,6 +1,7 @@
 #include "terrafe/control/critics.h"
 
 #include <algorithm>
+#include <cstdint>
 #include <cmath>
 #include <functional>
 #include <limits>
@@ -9,7 +10,10 @@
 #include <string>
 #include <utility>
 
+#include <fmt/format.h>
+
 #include "terrafe/core/error.h"
+#include "terrafe/core/memory.h"
 #include "terrafe/core/se2.h"
 
 namespace terrafe::control {
@@ -34,6 +38,24 @@ double TakeNumber(nlohmann::json* config, const std::string& critic, const char*
 
 const auto kNonNegative = [](double v) { return v >= 0.0; };
 const auto kPositive = [](double v) { return v > 0.0; };
+
+// The cells of a grid of `resolution` over [x0, x1] × [y0, y1] (both axes + 1), refused
+// before anything is allocated when there are more than max_cells or when its
+// bytes_per_cell do not fit in memory: the error names the critic and the key to raise.
+std::size_t CheckedGridCells(const std::string& critic, const char* key, double resolution, double x0, double x1,
+                             double y0, double y1, double max_cells, std::uint64_t bytes_per_cell) {
+  const double nx = std::ceil((x1 - x0) / resolution) + 1, ny = std::ceil((y1 - y0) / resolution) + 1;
+  const double cells = nx * ny;
+  const std::string detail = fmt::format("{} = {:g}: a {:.0f} × {:.0f} grid over the scene's {:.0f} × {:.0f} m", key,
+                                         resolution, nx, ny, x1 - x0, y1 - y0);
+  if (!(cells <= max_cells)) {
+    throw OptionsError(fmt::format("critic {}: {} has {:.3g} cells, at most {:.3g}: raise {}", critic, detail, cells,
+                                   max_cells, key));
+  }
+  const auto count = static_cast<std::uint64_t>(cells);
+  RequireMemory(SaturatingProduct({count, bytes_per_cell}), "critic " + critic, detail);
+  return static_cast<std::size_t>(count);
+}
 
 inline const float* StateAt(const CriticData& d, int k, int t) {
   return d.states.data() + (static_cast<std::size_t>(k) * (d.horizon + 1) + t) * kStateDim;
@@ -80,7 +102,8 @@ class PathCritic : public Critic {
       geodesic_ = it->get<bool>();
       config->erase(it);
     }
-    resolution_ = TakeNumber(config, name(), "grid_resolution_m", resolution_, kPositive, "must be > 0");
+    resolution_ = TakeNumber(config, name(), "grid_resolution_m", resolution_, [](double v) { return v >= 0.05; },
+                             "must be >= 0.05 (a finer field takes minutes to build)");
     inflation_ = TakeNumber(config, name(), "inflation_m", inflation_, kNonNegative, "must be >= 0");
     obstacle_factor_ = TakeNumber(config, name(), "obstacle_factor", obstacle_factor_,
                                   [](double v) { return v >= 1.0; }, "must be >= 1");
@@ -152,9 +175,13 @@ class PathCritic : public Critic {
     }
     x0_ = xa - kBorder;
     y0_ = ya - kBorder;
+    // step_cost and dist per cell, one distance field per waypoint and the open list.
+    const std::uint64_t bytes_per_cell = 4 * (waypoints_.size() + 1) + 16;
+    const std::size_t cells =
+        CheckedGridCells(name(), "grid_resolution_m", resolution_, x0_, xb + kBorder, y0_, yb + kBorder, kMaxCells,
+                         bytes_per_cell);
     nx_ = static_cast<int>(std::ceil((xb + kBorder - x0_) / resolution_)) + 1;
     ny_ = static_cast<int>(std::ceil((yb + kBorder - y0_) / resolution_)) + 1;
-    const std::size_t cells = static_cast<std::size_t>(nx_) * ny_;
     std::vector<float> step_cost(cells, 1.0f);
     const double grow = 0.5 * scene.footprint_width_m + inflation_;
     for (const auto& t : scene.trees) {
@@ -207,6 +234,9 @@ class PathCritic : public Critic {
       fields_.push_back(std::move(dist));
     }
   }
+
+  // Dijkstra over 4 M cells per waypoint: about a second.
+  static constexpr double kMaxCells = 4e6;
 
   bool geodesic_ = true;
   double resolution_ = 0.2;
@@ -288,9 +318,12 @@ class TreeClearanceCritic final : public Critic {
     const auto [x0, x1, y0, y1] = BoundsOfTrees(trees_);
     x0_ = x0 - reach;
     y0_ = y0 - reach;
+    // field_, second and nearest_ (two ints) per cell.
+    const std::size_t cells =
+        CheckedGridCells(name(), "resolution_m", resolution_, x0_, x1 + reach, y0_, y1 + reach, kMaxCells, 16);
     nx_ = static_cast<int>(std::ceil((x1 + reach - x0_) / resolution_)) + 1;
     ny_ = static_cast<int>(std::ceil((y1 + reach - y0_) / resolution_)) + 1;
-    field_.assign(static_cast<std::size_t>(nx_) * ny_, std::numeric_limits<float>::max());
+    field_.assign(cells, std::numeric_limits<float>::max());
     std::vector<float> second(field_.size(), std::numeric_limits<float>::max());
     nearest_.assign(2 * field_.size(), -1);
     // Each tree stamps only the cells within `reach` of its surface.
@@ -325,7 +358,8 @@ class TreeClearanceCritic final : public Critic {
     margin_ = TakeNumber(config, name(), "margin_m", margin_, kNonNegative, "must be >= 0");
     margin_per_speed_ =
         TakeNumber(config, name(), "margin_per_speed_s", margin_per_speed_, kNonNegative, "must be >= 0");
-    resolution_ = TakeNumber(config, name(), "resolution_m", resolution_, kPositive, "must be > 0");
+    resolution_ = TakeNumber(config, name(), "resolution_m", resolution_, [](double v) { return v >= 0.01; },
+                             "must be >= 0.01");
   }
   void DoToJson(nlohmann::json* out) const override {
     (*out)["collision_cost"] = collision_cost_;
@@ -381,6 +415,7 @@ class TreeClearanceCritic final : public Critic {
 
  private:
   static constexpr double kMaxSpeedMps = 5.0;  // speeds above count as this (bounds the field)
+  static constexpr double kMaxCells = 16.8e6;   // 268 MB of field
   double collision_cost_ = 1e4;
   double margin_ = 0.5;
   double margin_per_speed_ = 0.3;

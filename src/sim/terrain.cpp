@@ -187,6 +187,13 @@ TerrainLibrary ParseTerrainLibrary(std::string_view json_text, const std::string
     throw InputError(source, 0, "", fmt::format("invalid JSON: {}", e.what()));
   }
   if (!root.is_object()) throw InputError(source, 0, "", "must be a JSON object: terrain name -> terrain");
+  // Each Add looks its name up among those before it: bounded, a file of hundreds of
+  // thousands of terrains would take minutes (a real one defines a handful).
+  constexpr std::size_t kMaxTerrainsPerFile = 1000;
+  if (root.size() > kMaxTerrainsPerFile) {
+    throw InputError(source, 0, "",
+                     fmt::format("defines {} terrains; a terrain file holds at most {}", root.size(), kMaxTerrainsPerFile));
+  }
   TerrainLibrary library = TerrainLibrary::BuiltIn();
   for (const auto& [name, node] : root.items()) {
     if (!node.is_object()) throw InputError(source, 0, name, "must be an object");

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <numbers>
 
 #include <fmt/format.h>
 
@@ -149,7 +151,18 @@ bool ForestOptions::IsValid(std::string* error) const {
   OptionsChecker check("ForestOptions");
   check.Require(x_max > x_min, "x_max", x_max, "must be > x_min");
   check.Require(y_max > y_min, "y_max", y_max, "must be > y_min");
-  check.Require(num_trees >= 0, "num_trees", num_trees, "must be >= 0");
+  check.Require(num_trees >= 0 && num_trees <= kMaxTrees, "num_trees", num_trees,
+                "must be in [0, " + std::to_string(kMaxTrees) + "]");
+  // Trees min_gap_m apart are disjoint discs of radius ρ = min_radius_m + min_gap_m / 2
+  // around centres in the rectangle: no more than its grown area over π ρ² fit.
+  const double rho = min_radius_m + 0.5 * min_gap_m;
+  if (num_trees > 0 && rho > 0 && x_max > x_min && y_max > y_min) {
+    const double fit = std::floor((x_max - x_min + 2 * rho) * (y_max - y_min + 2 * rho) / (std::numbers::pi * rho * rho));
+    check.Require(num_trees <= fit, "num_trees", num_trees,
+                  fmt::format("more trees than fit in the {:g} × {:g} m forest at min_radius_m {:g}, min_gap_m {:g} "
+                              "(at most {:.0f})",
+                              x_max - x_min, y_max - y_min, min_radius_m, min_gap_m, fit));
+  }
   check.Require(min_radius_m > 0, "min_radius_m", min_radius_m, "must be > 0");
   check.Require(max_radius_m >= min_radius_m, "max_radius_m", max_radius_m, "must be >= min_radius_m");
   check.Require(min_gap_m >= 0, "min_gap_m", min_gap_m, "must be >= 0");
@@ -162,17 +175,37 @@ World MakeForestWorld(const ForestOptions& options, TerrainMap terrain) {
   Validate(options);
   Rng rng(options.seed);
   std::vector<Tree> trees;
-  const int max_tries = 100 * std::max(options.num_trees, 1);
-  for (int attempt = 0; attempt < max_tries && static_cast<int>(trees.size()) < options.num_trees; ++attempt) {
+  const std::int64_t max_tries = 100 * static_cast<std::int64_t>(std::max(options.num_trees, 1));
+  // Placed trees by grid cell, the cell as wide as the largest centre distance that can
+  // conflict, so a candidate is compared with the trees of its 3 × 3 cells only.
+  const double cell = std::max(2.0 * options.max_radius_m + options.min_gap_m, 1e-3);
+  const auto cells_along = [&](double extent) {
+    return static_cast<int>(std::min(std::ceil(extent / cell) + 1.0, 4096.0));
+  };
+  const int nx = cells_along(options.x_max - options.x_min), ny = cells_along(options.y_max - options.y_min);
+  std::vector<std::vector<int>> placed(static_cast<std::size_t>(nx) * ny);
+  const auto cell_of = [&](double v, double origin, int n) {
+    return std::clamp(static_cast<int>((v - origin) / cell), 0, n - 1);
+  };
+  for (std::int64_t attempt = 0; attempt < max_tries && static_cast<int>(trees.size()) < options.num_trees;
+       ++attempt) {
     Tree t{rng.Uniform(options.x_min, options.x_max), rng.Uniform(options.y_min, options.y_max),
            rng.Uniform(options.min_radius_m, options.max_radius_m)};
     const auto clear_of = [&](Vec2 p) { return std::hypot(t.x - p.x, t.y - p.y) >= t.radius + options.clearance_m; };
     bool ok = clear_of(options.start) && clear_of(options.goal);
-    for (const Tree& other : trees) {
-      if (!ok) break;
-      ok = std::hypot(t.x - other.x, t.y - other.y) >= t.radius + other.radius + options.min_gap_m;
+    const int cx = cell_of(t.x, options.x_min, nx), cy = cell_of(t.y, options.y_min, ny);
+    for (int j = std::max(cy - 1, 0); ok && j <= std::min(cy + 1, ny - 1); ++j) {
+      for (int i = std::max(cx - 1, 0); ok && i <= std::min(cx + 1, nx - 1); ++i) {
+        for (int index : placed[static_cast<std::size_t>(j) * nx + i]) {
+          const Tree& other = trees[static_cast<std::size_t>(index)];
+          ok = std::hypot(t.x - other.x, t.y - other.y) >= t.radius + other.radius + options.min_gap_m;
+          if (!ok) break;
+        }
+      }
     }
-    if (ok) trees.push_back(t);
+    if (!ok) continue;
+    placed[static_cast<std::size_t>(cy) * nx + cx].push_back(static_cast<int>(trees.size()));
+    trees.push_back(t);
   }
   return World(std::move(terrain), std::move(trees), {Waypoint{options.goal.x, options.goal.y, options.goal_radius_m}});
 }

@@ -293,5 +293,49 @@ TEST(Critics, ANonFiniteSampleLeavesTheOthersUntouched) {
   EXPECT_NEAR(total, alone.costs[0], 1e-3 * alone.costs[0]);
 }
 
+// Grid resolutions that would take minutes (geodesic fields) or gigabytes (the clearance
+// field) are refused when the critic is configured; a scene whose grid would still be too
+// large is refused by SetScene, naming the key to raise, before anything is allocated.
+TEST(Critics, GridResolutionsAreBounded) {
+  for (const char* config : {R"({"critics": [{"name": "tree_clearance", "resolution_m": 0.002}]})",
+                             R"({"critics": [{"name": "goal", "grid_resolution_m": 0.005}]})",
+                             R"({"critics": [{"name": "waypoint_progress", "grid_resolution_m": 0.01}]})"}) {
+    try {
+      CriticSet::FromJson(nlohmann::json::parse(config));
+      ADD_FAILURE() << "accepted " << config;
+    } catch (const OptionsError& e) {
+      EXPECT_NE(std::string(e.what()).find("resolution_m = 0.0"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("must be >= 0.0"), std::string::npos) << e.what();
+    }
+  }
+}
+
+TEST(Critics, GridsTooLargeForTheSceneAreRefusedBySetScene) {
+  PlanningScene far = Scene();
+  far.trees.push_back({3000.0, 2000.0, 0.3});
+  far.waypoints.push_back({3000.0, 0.0, 1.0});
+  auto clearance = MakeCritic("tree_clearance");
+  clearance->Initialize({{"resolution_m", 0.1}});
+  try {
+    clearance->SetScene(far);
+    FAIL() << "a 30000 × 20000 clearance field was built";
+  } catch (const OptionsError& e) {
+    EXPECT_NE(std::string(e.what()).find("critic tree_clearance: resolution_m = 0.1: a "), std::string::npos)
+        << e.what();
+    EXPECT_NE(std::string(e.what()).find("raise resolution_m"), std::string::npos) << e.what();
+  }
+  auto goal = MakeCritic("goal");
+  goal->Initialize({{"grid_resolution_m", 0.2}});
+  try {
+    goal->SetScene(far);
+    FAIL() << "a 15000 × 10000 geodesic field was built";
+  } catch (const OptionsError& e) {
+    EXPECT_NE(std::string(e.what()).find("critic goal: grid_resolution_m = 0.2"), std::string::npos) << e.what();
+  }
+  // The bounds leave the defaults and the paper's forest alone.
+  clearance->SetScene(Scene());
+  goal->SetScene(Scene());
+}
+
 }  // namespace
 }  // namespace terrafe::control

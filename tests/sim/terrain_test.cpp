@@ -225,5 +225,20 @@ TEST(Terrain, OffLineTerrainFileLiesOutsideTheScenesFamily) {
   EXPECT_GT(closest_sideways, 0.1);
 }
 
+// A file of more terrains than any robot has would take minutes to add one by one.
+TEST_F(TerrainFile, RefusesFilesOfMoreThanAThousandTerrains) {
+  std::string content = "{";
+  for (int i = 0; i < 1001; ++i) content += (i ? "," : "") + std::string("\"t") + std::to_string(i) + "\": {\"iciness\": 0.5}";
+  const auto path = Write(content + "}");
+  try {
+    LoadTerrainLibrary(path);
+    FAIL() << "accepted";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.file(), path.string());
+    EXPECT_NE(std::string(e.what()).find("defines 1001 terrains; a terrain file holds at most 1000"), std::string::npos)
+        << e.what();
+  }
+}
+
 }  // namespace
 }  // namespace terrafe::sim

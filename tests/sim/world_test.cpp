@@ -113,5 +113,34 @@ TEST(World, ForestRespectsGapsAndClearance) {
   EXPECT_THROW(MakeForestWorld(options, TerrainMap::Uniform("scene1")), OptionsError);
 }
 
+// More trees than can ever fit (they used to be tried 100 × num_trees times, each against
+// every placed tree, and 100 × 1e9 overflowed int) are refused by validation; a dense
+// forest without gaps is placed quickly through the grid of placed trees.
+TEST(World, ForestTreeCountIsBoundedAndDenseForestsArePlacedQuickly) {
+  ForestOptions options;
+  options.num_trees = 1'000'000'000;
+  std::string error;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("ForestOptions.num_trees = 1000000000: must be in [0, 100000]"), std::string::npos) << error;
+  options.num_trees = 5000;  // the default 40 × 30 m forest holds at most ~228 trees 2.5 m apart
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("more trees than fit in the 40 × 30 m forest"), std::string::npos) << error;
+  options.min_gap_m = 0.0;
+  options.max_radius_m = 0.15;
+  options.num_trees = 15000;
+  ASSERT_TRUE(options.IsValid(&error)) << error;
+  const World world = MakeForestWorld(options, TerrainMap::Uniform("scene1"));
+  EXPECT_GT(world.trees().size(), 1000u);
+  EXPECT_LE(world.trees().size(), 15000u);
+  // The grid finds every conflict the full scan would: no two trees overlap.
+  const auto& trees = world.trees();
+  for (std::size_t i = 0; i < trees.size(); i += 97) {
+    for (std::size_t j = 0; j < trees.size(); ++j) {
+      if (j == i) continue;
+      EXPECT_GE(std::hypot(trees[i].x - trees[j].x, trees[i].y - trees[j].y), 0.3 - 1e-12);
+    }
+  }
+}
+
 }  // namespace
 }  // namespace terrafe::sim

@@ -21,7 +21,9 @@
 //                     width + inflation_m, whose cells cost obstacle_factor times as much to
 //                     cross, so that a rollout behind a tree sees the way round it.
 //                     Keys (both): geodesic (true; false: straight lines),
-//                     grid_resolution_m (0.2), inflation_m (0.2), obstacle_factor (4, >= 1).
+//                     grid_resolution_m (0.2, >= 0.05), inflation_m (0.2), obstacle_factor (4, >= 1).
+//                     A field of more than 4 M cells over the scene is refused by SetScene
+//                     (OptionsError naming grid_resolution_m), as is one that does not fit in memory.
 //   tree_clearance    clearance = the exact distance from the footprint rectangle (at the
 //                     rollout's pose and heading) to the nearer of the two trees nearest
 //                     its centre; margin(t) = margin_m + margin_per_speed_s · |v_t| (sliding
@@ -32,7 +34,8 @@
 //                     first: a robot stops dead at a contact, so an earlier hit costs more,
 //                     and when it already touches a tree, leaving contact sooner costs less.
 //                     Keys: collision_cost (1e4), margin_m (0.5), margin_per_speed_s (0.3),
-//                     resolution_m (0.1).
+//                     resolution_m (0.1, >= 0.01; a field of more than 16.8 M cells over the
+//                     trees, or one that does not fit in memory, is refused by SetScene).
 //                     Uncertainty (uncertainty.h): with CriticData::clearance_inflation,
 //                     margin(t) also gains clearance_inflation[t] (c·σ_t, the predicted
 //                     position spread; capped at SetMaxClearanceInflation's value, which

@@ -104,7 +104,11 @@ class World {
 // [x_min, x_max] × [y_min, y_max], radii uniform in [min_radius, max_radius], at least
 // min_gap apart (surface to surface) and clear of the start and goal by clearance.
 struct ForestOptions {
+  static constexpr int kMaxTrees = 100'000;
+
   double x_min = 5.0, x_max = 45.0, y_min = -15.0, y_max = 15.0;
+  // At most kMaxTrees and at most the number of discs of radius min_radius_m + min_gap_m / 2
+  // that fit without overlap in the rectangle grown by that radius (more can never be placed).
   int num_trees = 60;
   double min_radius_m = 0.15, max_radius_m = 0.4;
   double min_gap_m = 2.5;
