@@ -53,7 +53,8 @@ std::string ToString(AdaptStatus status) {
 bool AdaptationOptions::IsValid(std::string* error) const {
   OptionsChecker check("AdaptationOptions");
   check.Require(ridge_lambda > 0.0 && std::isfinite(ridge_lambda), "ridge_lambda", ridge_lambda, "must be > 0");
-  check.Require(window_size >= 1, "window_size", window_size, "must be >= 1");
+  check.Require(window_size >= 1 && window_size <= kMaxWindowSize, "window_size", window_size,
+                "must be in [1, " + std::to_string(kMaxWindowSize) + "]");
   check.Require(refresh_interval >= 0, "refresh_interval", refresh_interval, "must be >= 0 (0 = window_size)");
   check.Require(forgetting >= 0.0 && forgetting <= 1.0, "forgetting", forgetting, "must be in [0, 1]");
   check.Require(min_effective_samples >= 0.0, "min_effective_samples", min_effective_samples, "must be >= 0");

@@ -177,18 +177,30 @@ void FeedText(std::string_view text, Parser& parser) {
   }
 }
 
-// Streams a file through `parser` in chunks: only one chunk and one line are in memory.
+// A log row is ~100 bytes; a "line" longer than this is not CSV (a binary or sparse file).
+constexpr std::size_t kMaxLineBytes = std::size_t{1} << 20;
+
+// Streams a file through `parser` in chunks: only one chunk and one line are in memory,
+// and a line longer than kMaxLineBytes is refused before it is held whole.
 template <typename Parser>
 void FeedFile(const fs::path& path, Parser& parser) {
   std::string partial;  // a line cut by the chunk boundary
+  std::size_t line = 0;  // lines completed so far
+  const auto check_length = [&](std::size_t length) {
+    if (length <= kMaxLineBytes) return;
+    throw InputError(path.string(), line + 1, "",
+                     fmt::format("line longer than {} bytes: not a CSV log (a log row is ~100 bytes)", kMaxLineBytes));
+  };
   ReadFileInChunks(path, [&](std::string_view chunk) {
     std::size_t pos = 0;
     while (true) {
       const std::size_t end = chunk.find('\n', pos);
       if (end == std::string_view::npos) {
+        check_length(partial.size() + (chunk.size() - pos));
         partial.append(chunk.substr(pos));
         return;
       }
+      check_length(partial.size() + (end - pos));
       if (partial.empty()) {
         parser.Line(chunk.substr(pos, end - pos));
       } else {
@@ -196,6 +208,7 @@ void FeedFile(const fs::path& path, Parser& parser) {
         parser.Line(partial);
         partial.clear();
       }
+      ++line;
       pos = end + 1;
     }
   });

@@ -19,6 +19,7 @@
 #include "terrafe/experiments/oracle_rollout.h"
 #include "terrafe/core/body_frame.h"
 #include "terrafe/core/file_io.h"
+#include "terrafe/core/memory.h"
 #include "terrafe/core/options.h"
 #include "terrafe/core/progress.h"
 #include "terrafe/core/rng.h"
@@ -331,7 +332,8 @@ bool NavigationOptions::IsValid(std::string* error) const {
   check.Require(std::isfinite(waypoint_radius_m) && waypoint_radius_m > 0, "waypoint_radius_m", waypoint_radius_m,
                 "must be > 0");
   check.Require(plot_every_steps >= 1, "plot_every_steps", plot_every_steps, "must be >= 1");
-  check.Require(plot_rollouts >= 0, "plot_rollouts", plot_rollouts, "must be >= 0");
+  check.Require(plot_rollouts >= 0 && plot_rollouts <= kMaxPlotRollouts, "plot_rollouts", plot_rollouts,
+                "must be in [0, " + std::to_string(kMaxPlotRollouts) + "]");
   std::string sub;
   check.Require(estimator.empty() || estimator == "fe-bayes" || estimator == "fe-kalman" || estimator == "fe-rollout",
                 "estimator", estimator, "must be empty (the controller's window LS / RLS), fe-bayes, fe-kalman or fe-rollout");
@@ -478,6 +480,14 @@ void ApplyControllerConfig(const control::ControllerConfig& c, NavigationOptions
 
 NavigationRun RunNavigation(const NavigationOptions& options, const std::filesystem::path& out_dir) {
   Validate(options);
+  if (options.plot_rollouts > 0) {
+    // A trial's snapshots: plot_rollouts + the best rollout, T + 1 points each.
+    const auto count = static_cast<std::uint64_t>(std::ceil(options.max_time_s / options.mppi.dt_s)) /
+                           static_cast<std::uint64_t>(options.plot_every_steps) + 1;
+    RequireMemory(SaturatingProduct({count, static_cast<std::uint64_t>(options.plot_rollouts) + 1,
+                                     static_cast<std::uint64_t>(options.mppi.horizon) + 1, 2 * sizeof(float)}),
+                  "navigate", fmt::format("plot_rollouts = {} in {} snapshots per trial", options.plot_rollouts, count));
+  }
   NavigationRun run;
   run.options = options;
   run.label = NavigationLabel(options);

@@ -15,6 +15,7 @@
 
 #include "terrafe/core/file_io.h"
 #include "terrafe/core/hash.h"
+#include "terrafe/core/memory.h"
 #include "terrafe/models/checkpoint.h"
 #include "terrafe/models/function_encoder.h"
 
@@ -85,6 +86,8 @@ std::string ReadRegularFileExactly(const fs::path& path, long expected) {
     throw RuntimeModelError(path.string() + ": weights file has " + std::to_string(info.st_size) +
                             " bytes, the manifest's architecture implies " + std::to_string(expected));
   }
+  // The size matches the manifest, but a sparse file can be any size: memory first.
+  RequireMemory(static_cast<std::uint64_t>(expected), path.string(), "the manifest's weights_bytes");
   std::string bytes(static_cast<std::size_t>(expected), '\0');
   std::size_t done = 0;
   while (done < bytes.size()) {

@@ -7,6 +7,7 @@
 
 #include <fmt/format.h>
 
+#include "terrafe/core/memory.h"
 #include "terrafe/core/options.h"
 #include "terrafe/core/rng.h"
 #include "terrafe/core/se2.h"
@@ -17,7 +18,8 @@ namespace terrafe::sim {
 bool CollectOptions::IsValid(std::string* error) const {
   OptionsChecker check("CollectOptions");
   check.Require(!scene.empty(), "scene", "\"\"", "must name a terrain");
-  check.Require(std::isfinite(duration_s) && duration_s > 0, "duration_s", duration_s, "must be finite and > 0");
+  check.Require(std::isfinite(duration_s) && duration_s > 0 && duration_s <= kMaxDurationS, "duration_s", duration_s,
+                "must be in (0, 86400] s (one day; --minutes <= 1440)");
   check.Require(std::isfinite(physics_dt_s) && physics_dt_s > 0 && physics_dt_s <= 0.005, "physics_dt_s",
                 physics_dt_s, "must be in (0, 0.005]");
   check.Require(std::isfinite(command_rate_hz) && command_rate_hz > 0 && command_rate_hz * physics_dt_s <= 1.0,
@@ -203,6 +205,11 @@ DrivingLog CollectDrivingLog(const CollectOptions& options, const TerrainMap* ma
                          options.seed);
   const double dt = options.physics_dt_s;
   const auto total_steps = static_cast<std::int64_t>(std::llround(options.duration_s / dt));
+  const auto odom_rows = static_cast<std::uint64_t>(options.duration_s * options.odom_rate_hz) + 2;
+  const auto command_rows = static_cast<std::uint64_t>(options.duration_s * options.command_rate_hz) + 2;
+  RequireMemory(SaturatingSum(SaturatingProduct({odom_rows, sizeof(OdomSample)}),
+                              SaturatingProduct({command_rows, sizeof(CommandSample)})),
+                "collect", fmt::format("duration_s = {} at odom_rate_hz = {}", options.duration_s, options.odom_rate_hz));
   log.odom.reserve(static_cast<std::size_t>(options.duration_s * options.odom_rate_hz) + 2);
   log.commands.reserve(static_cast<std::size_t>(options.duration_s * options.command_rate_hz) + 2);
   if (world->terrain().num_terrains() > 1) log.triggers.push_back({0.0, sim.terrain_name()});

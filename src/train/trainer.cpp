@@ -63,9 +63,15 @@ bool TrainerOptions::IsValid(std::string* error) const {
   check.Require(steps >= 1, "steps", steps, "must be >= 1");
   check.Require(learning_rate > 0 && learning_rate < 1, "learning_rate", learning_rate, "must be in (0, 1)");
   check.Require(grad_clip_norm > 0, "grad_clip_norm", grad_clip_norm, "must be > 0");
-  check.Require(functions_per_batch >= 1, "functions_per_batch", functions_per_batch, "must be >= 1");
+  check.Require(functions_per_batch >= 1 && functions_per_batch <= kMaxFunctionsPerBatch, "functions_per_batch",
+                functions_per_batch, "must be in [1, " + std::to_string(kMaxFunctionsPerBatch) + "]");
   check.Require(example_points >= 1, "example_points", example_points, "must be >= 1");
   check.Require(query_points >= 1, "query_points", query_points, "must be >= 1");
+  // In 64 bits: the product of three ints overflows int.
+  const long long batch_points = static_cast<long long>(functions_per_batch) *
+                                 (static_cast<long long>(example_points) + static_cast<long long>(query_points));
+  check.Require(batch_points <= kMaxBatchPoints, "functions_per_batch × (example_points + query_points)", batch_points,
+                "must be <= " + std::to_string(kMaxBatchPoints) + " points per step");
   check.Require(eval_every >= 1, "eval_every", eval_every, "must be >= 1");
   check.Require(checkpoint_every >= 1, "checkpoint_every", checkpoint_every, "must be >= 1");
   check.Require(eval_examples >= 1, "eval_examples", eval_examples, "must be >= 1");

@@ -330,5 +330,17 @@ TEST(OnlineAdapter, IdentifiesCoefficientsFromTransitions) {
   EXPECT_THROW(OnlineAdapter(node_bases, o), std::invalid_argument);
 }
 
+// A window of 2e9 transitions used to pass validation and end in std::bad_alloc.
+TEST(CoefficientEstimator, WindowSizeIsBounded) {
+  AdaptationOptions o;
+  o.window_size = 2'000'000'000;
+  std::string error;
+  EXPECT_FALSE(o.IsValid(&error));
+  EXPECT_NE(error.find("AdaptationOptions.window_size = 2000000000: must be in [1, 100000]"), std::string::npos)
+      << error;
+  o.window_size = AdaptationOptions::kMaxWindowSize;
+  EXPECT_TRUE(o.IsValid(&error)) << error;
+}
+
 }  // namespace
 }  // namespace terrafe::adapt

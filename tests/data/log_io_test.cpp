@@ -286,5 +286,20 @@ TEST_F(LogIoTest, FailingWriteLeavesExistingFilesIntact) {
   }
 }
 
+// A 2 MB "line" (a sparse or binary file) is refused when it passes 1 MiB, naming file and
+// line, instead of being held whole (and, at gigabytes, ending in std::bad_alloc).
+TEST_F(LogIoTest, OverlongLineIsRefusedNamingFileAndLine) {
+  WriteFileAtomically(dir_ / "cmd_vel.csv", std::string(kCmdHeader) + kCmdRow);
+  WriteFileAtomically(dir_ / "odom.csv", std::string(kOdomHeader) + kOdomRow + std::string(2'000'000, '\0'));
+  try {
+    ReadDrivingLog(dir_);
+    FAIL() << "accepted";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.file(), (dir_ / "odom.csv").string());
+    EXPECT_EQ(e.line(), 3u);
+    EXPECT_NE(std::string(e.what()).find("line longer than 1048576 bytes"), std::string::npos) << e.what();
+  }
+}
+
 }  // namespace
 }  // namespace terrafe::data

@@ -217,5 +217,15 @@ TEST(Navigation, StartsTheFunctionEncoderFromTheRuntimeModelsPrior) {
   std::filesystem::remove_all(root);
 }
 
+// `--plot-rollouts 1e8` used to end in std::bad_alloc and `--trees 1e9` to hang.
+TEST(NavigationOptions, PlotRolloutsAndTreesAreBounded) {
+  EXPECT_NE(ErrorFor([](NavigationOptions& o) { o.plot_rollouts = 100'000'000; })
+                .find("NavigationOptions.plot_rollouts = 100000000: must be in [0, 1000]"),
+            std::string::npos);
+  EXPECT_NE(ErrorFor([](NavigationOptions& o) { o.forest.num_trees = 1'000'000'000; })
+                .find("ForestOptions.num_trees = 1000000000"),
+            std::string::npos);
+}
+
 }  // namespace
 }  // namespace terrafe::experiments

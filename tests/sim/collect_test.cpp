@@ -178,5 +178,16 @@ TEST(Collect, UserTerrainFromConfig) {
   EXPECT_NE(slush.odom.back().x, pavement.odom.back().x);
 }
 
+// `collect --minutes 1e9` used to pass validation and end in std::bad_alloc.
+TEST(Collect, DurationIsBoundedToADay) {
+  CollectOptions options;
+  options.duration_s = 1e9 * 60.0;
+  std::string error;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("CollectOptions.duration_s = 6e+10: must be in (0, 86400] s"), std::string::npos) << error;
+  options.duration_s = CollectOptions::kMaxDurationS;
+  EXPECT_TRUE(options.IsValid(&error)) << error;
+}
+
 }  // namespace
 }  // namespace terrafe::sim

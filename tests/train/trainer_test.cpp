@@ -651,5 +651,23 @@ TEST(EvaluateOneStep, ConsecutiveExamplesAreOneStretchAndQueriesTheRest) {
   EXPECT_THROW(DrawExamplesAndQueries(50, options), std::invalid_argument);
 }
 
+// A batch of 1e8 functions (or points) used to pass validation and end in std::bad_alloc.
+TEST_F(TrainerTest, BatchSizesAreBounded) {
+  auto options = TinyOptions(models::ModelKind::kFunctionEncoder);
+  options.functions_per_batch = 100'000'000;
+  std::string error;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("TrainerOptions.functions_per_batch = 100000000: must be in [1, 4096]"), std::string::npos)
+      << error;
+  options.functions_per_batch = 4096;
+  options.example_points = 100;
+  options.query_points = 100'000;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("functions_per_batch × (example_points + query_points) = 410009600"), std::string::npos)
+      << error;
+  EXPECT_THROW(Train(options, scenes_, eval_, out_ / "huge", false), OptionsError);
+  EXPECT_FALSE(fs::exists(out_ / "huge"));
+}
+
 }  // namespace
 }  // namespace terrafe::train

@@ -58,9 +58,12 @@ EstimatorMethod ParseEstimatorMethod(const std::string& name);
 LowExcitationPolicy ParseLowExcitationPolicy(const std::string& name);
 
 struct AdaptationOptions {
+  // The longest sliding window: 100,000 transitions (2.8 h at 10 Hz; ~45 MB for k = 8).
+  static constexpr int kMaxWindowSize = 100'000;
+
   EstimatorMethod method = EstimatorMethod::kRecursive;
   double ridge_lambda = 1e-3;       // λ, raw units, the paper's value
-  int window_size = 50;             // sliding window: transitions (5 s at 10 Hz)
+  int window_size = 50;             // sliding window: transitions (5 s at 10 Hz), <= kMaxWindowSize
   int refresh_interval = 0;         // sliding window: exact recompute period, 0 = window_size
   double forgetting = 0.98;         // RLS ρ: memory 1/(1 − ρ) = 50 transitions
 

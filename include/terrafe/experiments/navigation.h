@@ -90,7 +90,8 @@ struct NavigationOptions {
   double waypoint_radius_m = 1.5;
   sim::ForestOptions forest;  // x/y range, count, radii, gap; seed and goal are set per trial
   int plot_every_steps = 20;  // rollouts drawn every this many control steps
-  int plot_rollouts = 12;
+  int plot_rollouts = 12;     // in [0, kMaxPlotRollouts]; the snapshots must fit in memory
+  static constexpr int kMaxPlotRollouts = 1000;
 
   bool IsValid(std::string* error) const;
 };

@@ -30,9 +30,11 @@
 namespace terrafe::sim {
 
 struct CollectOptions {
+  static constexpr double kMaxDurationS = 86400.0;  // one simulated day per run
+
   std::string scene = "scene0";  // terrain of the whole plane when no map is given
   std::string terrain_config;    // optional terrain JSON (see terrain.h) that defines `scene`
-  double duration_s = 900.0;
+  double duration_s = 900.0;      // in (0, kMaxDurationS]
   std::uint64_t seed = 0;
   double command_rate_hz = 10.0;
   double odom_rate_hz = 50.0;

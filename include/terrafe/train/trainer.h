@@ -63,6 +63,11 @@ std::string ToString(TrainEngine engine);
 TrainEngine ParseTrainEngine(const std::string& name);  // "libtorch" | "native"; throws std::invalid_argument
 
 struct TrainerOptions {
+  // Batch bounds: at most kMaxFunctionsPerBatch functions and kMaxBatchPoints points
+  // (functions × (example + query points)) per step, ~100× the paper's batch (32 × 1,100).
+  static constexpr int kMaxFunctionsPerBatch = 4096;
+  static constexpr long kMaxBatchPoints = 4'000'000;
+
   models::ModelConfig model;
   int steps = 10000;
   double learning_rate = 1e-3;
