@@ -63,9 +63,9 @@ void RegisterKStep(CLI::App& app) {
                   "(Gauss-Newton on the rollout error of the example transitions, started from the ridge fit; "
                   "labelled '<label>+rollout'), map (the ridge fit shrunk toward the training terrains' prior: MAP "
                   "with its mean and covariance, '<label>+map'), prior-ridge (ridge toward the prior mean, "
-                  "'<label>+prior-ridge')")
+                  "'<label>+prior-ridge'), affine (the ridge fit constrained to sum(alpha) = 1, '<label>+affine')")
       ->delimiter(',')
-      ->check(CLI::IsMember({"ls", "rollout", "map", "prior-ridge"}));
+      ->check(CLI::IsMember({"ls", "rollout", "map", "prior-ridge", "affine"}));
   cmd->add_option("--prior-weights", o.prior_weights,
                   "map / prior-ridge: weights w of the pull toward the training terrains' prior (each scored on its "
                   "own; several are labelled '<label>+map@<w>'); map: w = 1 is the Gaussian posterior, prior-ridge: w "

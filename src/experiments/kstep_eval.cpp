@@ -52,6 +52,7 @@ std::string ToString(KStepEstimator estimator) {
     case KStepEstimator::kRolloutFit: return "rollout";
     case KStepEstimator::kMap: return "map";
     case KStepEstimator::kPriorRidge: return "prior-ridge";
+    case KStepEstimator::kAffine: return "affine";
   }
   return "?";
 }
@@ -61,8 +62,9 @@ KStepEstimator ParseKStepEstimator(const std::string& name) {
   if (name == "rollout") return KStepEstimator::kRolloutFit;
   if (name == "map") return KStepEstimator::kMap;
   if (name == "prior-ridge") return KStepEstimator::kPriorRidge;
+  if (name == "affine") return KStepEstimator::kAffine;
   throw std::invalid_argument("unknown coefficient estimator '" + name +
-                              "' (expected 'ls', 'rollout', 'map' or 'prior-ridge')");
+                              "' (expected 'ls', 'rollout', 'map', 'prior-ridge' or 'affine')");
 }
 
 std::string ToString(KStepBaseline baseline) {
@@ -138,7 +140,8 @@ std::vector<StateArray> LoggedStates(const LogWindow& window, int steps) {
 
 std::vector<Eigen::VectorXd> FitWindowCoefficients(const models::BasisSet& model,
                                                    const std::vector<std::vector<data::Transition>>& examples,
-                                                   double lambda, const adapt::PriorShrinkage* shrinkage) {
+                                                   double lambda, const adapt::PriorShrinkage* shrinkage,
+                                                   bool affine) {
   if (model.config().kind != models::ModelKind::kFunctionEncoder) {
     return std::vector<Eigen::VectorXd>(examples.size(), Eigen::VectorXd::Ones(model.num_bases()));
   }
@@ -162,7 +165,9 @@ std::vector<Eigen::VectorXd> FitWindowCoefficients(const models::BasisSet& model
     slice.reserve(increments.size());
     for (const auto& g : increments) slice.emplace_back(g.middleRows(row, n));
     const auto system = models::BuildCoefficientSystem(slice, targets.middleRows(row, n));
-    alphas.push_back(shrinkage ? adapt::SolveTowardPrior(system, lambda, *shrinkage) : models::SolveRidge(system, lambda));
+    alphas.push_back(shrinkage ? adapt::SolveTowardPrior(system, lambda, *shrinkage)
+                     : affine  ? models::SolveAffineRidge(system, lambda)
+                               : models::SolveRidge(system, lambda));
     row += n;
   }
   return alphas;
@@ -352,7 +357,8 @@ std::vector<KStepRollout> ScoreRollouts(const models::BasisSet& model, const std
     windows.push_back(d.window);
     examples.push_back(d.examples);
   }
-  auto alphas = FitWindowCoefficients(model, examples, options.ridge_lambda, shrinkage);
+  auto alphas = FitWindowCoefficients(model, examples, options.ridge_lambda, shrinkage,
+                                      estimator == KStepEstimator::kAffine);
   if (estimator == KStepEstimator::kRolloutFit) {
     for (std::size_t w = 0; w < alphas.size(); ++w) {
       const auto fit = adapt::FitRolloutCoefficients(model, examples[w], alphas[w], options.rollout_fit);

@@ -34,6 +34,16 @@ Eigen::VectorXd SolveRidge(const CoefficientSystem& system, double lambda) {
   return alpha;
 }
 
+Eigen::VectorXd SolveAffineRidge(const CoefficientSystem& system, double lambda) {
+  const auto k = system.gram.rows();
+  const Eigen::LDLT<Eigen::MatrixXd> a((system.gram + lambda * Eigen::MatrixXd::Identity(k, k)).eval());
+  const Eigen::VectorXd free = a.solve(system.rhs);
+  const Eigen::VectorXd ones_direction = a.solve(Eigen::VectorXd::Ones(k));
+  Eigen::VectorXd alpha = free + ones_direction * ((1.0 - free.sum()) / ones_direction.sum());
+  if (!alpha.allFinite()) throw std::runtime_error("affine coefficient fit: solution is not finite (singular system)");
+  return alpha;
+}
+
 StateBatch Combine(const std::vector<StateBatch>& increments, const Eigen::VectorXd& coefficients) {
   if (static_cast<Eigen::Index>(increments.size()) != coefficients.size()) {
     throw std::invalid_argument("Combine: " + std::to_string(increments.size()) + " bases but " +

@@ -128,6 +128,27 @@ TEST(KStepEval, ZeroChangeHoldsTheBodyVelocityAndTheEstimatorPredictsTheSame) {
   for (int c = 0; c < kStateDim; ++c) EXPECT_EQ(estimated.mean[c], delta[c]) << c;
 }
 
+TEST(KStepEval, AffineEstimatorIsScoredUnderItsOwnLabelWithCoefficientsSummingToOne) {
+  const auto sets = GeneratedLog(Node(2.0f), {120});
+  KStepOptions options = SmallOptions();
+  options.estimators = {KStepEstimator::kLeastSquares, KStepEstimator::kAffine};
+  options.ridge_lambda = 1e-12;  // the generator is in the span: no shrinkage wanted
+  const auto result = RunKStepEval({Fe(2.0f), Node(2.0f)}, {"FE", "NODE"}, sets, options);
+  // The generator is basis 0 alone (α = [1, 0], affine): both fits recover it.
+  const auto* ls = result.Find("FE", "sceneA");
+  const auto* affine = result.Find("FE+affine", "sceneA");
+  ASSERT_NE(ls, nullptr);
+  ASSERT_NE(affine, nullptr);
+  EXPECT_EQ(result.Find("NODE+affine", "sceneA"), nullptr);  // a neural ODE has no coefficients
+  EXPECT_LT(affine->p90.back(), 1e-6);
+  std::vector<std::vector<data::Transition>> examples(1, std::vector<data::Transition>(
+                                                             sets[0].transitions.begin(), sets[0].transitions.begin() + 30));
+  const auto alpha = FitWindowCoefficients(Fe(2.0f), examples, 1e-3, nullptr, /*affine=*/true);
+  EXPECT_NEAR(alpha[0].sum(), 1.0, 1e-12);
+  EXPECT_EQ(ParseKStepEstimator("affine"), KStepEstimator::kAffine);
+  EXPECT_EQ(ToString(KStepEstimator::kAffine), "affine");
+}
+
 TEST(KStepEval, WrongModelAccumulatesPositiveNonDecreasingError) {
   const auto sets = GeneratedLog(Node(2.0f), {150});
   const auto result = RunKStepEval({Node(1.0f)}, {"NODE"}, sets, SmallOptions());

@@ -49,6 +49,36 @@ TEST(FunctionEncoder, RidgeShrinksTowardZeroAsLambdaGrows) {
   }
 }
 
+TEST(FunctionEncoder, AffineFitSumsToOneRecoversAnAffineCombinationAndMinimisesUnderTheConstraint) {
+  FunctionEncoder fe(RandomBases(4, 21));
+  Rng rng(22);
+  const ModelBatch examples = testing::RandomBatch(rng, 150);
+  const auto increments = fe.bases().Increments(examples);
+  // In the span and affine (0.7 − 1.2 + 0.3 + 1.2 = 1): recovered as the plain fit would.
+  const Eigen::Vector4d affine(0.7, -1.2, 0.3, 1.2);
+  const auto in_span = BuildCoefficientSystem(increments, Combine(increments, affine));
+  const Eigen::VectorXd recovered = SolveAffineRidge(in_span, 0.0);
+  EXPECT_LT((recovered - affine).norm(), 1e-5) << recovered.transpose();
+  // Not affine (Σ = 2.5): the constrained fit sums to 1 and beats every other affine α on the
+  // ridge objective, e.g. the plain fit projected onto the constraint.
+  const Eigen::Vector4d free(1.0, -1.0, 0.5, 2.0);
+  const auto system = BuildCoefficientSystem(increments, Combine(increments, free));
+  const double lambda = 1e-3;
+  const Eigen::VectorXd alpha = SolveAffineRidge(system, lambda);
+  EXPECT_NEAR(alpha.sum(), 1.0, 1e-12);
+  const Eigen::MatrixXd a = system.gram + lambda * Eigen::MatrixXd::Identity(4, 4);
+  auto objective = [&](const Eigen::VectorXd& x) { return x.dot(a * x) - 2.0 * system.rhs.dot(x); };
+  Eigen::VectorXd projected = SolveRidge(system, lambda);
+  projected.array() += (1.0 - projected.sum()) / 4.0;
+  EXPECT_LT(objective(alpha), objective(projected));
+  for (int j = 0; j < 4; ++j) {
+    Eigen::VectorXd moved = alpha;
+    moved[j] += 1e-3;
+    moved[(j + 1) % 4] -= 1e-3;  // stays affine
+    EXPECT_GT(objective(moved), objective(alpha)) << j;
+  }
+}
+
 TEST(FunctionEncoder, GramMatchesItsDefinition) {
   const BasisSet bases = RandomBases(3, 9);
   Rng rng(10);

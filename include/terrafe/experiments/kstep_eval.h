@@ -35,6 +35,8 @@
 //    shrink prior_shrink, fitted per model and evaluated scene and NEVER on the evaluated
 //    scene: it is left out of the prior's scenes (so a training scene is scored
 //    leave-one-scene-out, the tuning protocol of docs/multistep.md).
+//    "affine": the ridge fit constrained to Σ_j α_j = 1 (models::SolveAffineRidge),
+//    "<label>+affine".
 //  - Pairing: the r-th model of every label (e.g. seed r of FE and seed r of NODE) uses
 //    the same windows (draw r of the scene); different r draw different windows. Models
 //    sharing a label are pooled: each contributes rollouts_per_model rollouts.
@@ -77,8 +79,8 @@ enum class KStepExamples { kPreceding, kElsewhere };
 enum class KStepBaseline { kZeroChange, kUnicycle };
 std::string ToString(KStepBaseline baseline);              // "zero-change", "unicycle"
 bool ParseKStepBaseline(const std::string& name, KStepBaseline* baseline);  // false if not a baseline's name
-enum class KStepEstimator { kLeastSquares, kRolloutFit, kMap, kPriorRidge };
-std::string ToString(KStepEstimator estimator);              // "ls", "rollout", "map", "prior-ridge"
+enum class KStepEstimator { kLeastSquares, kRolloutFit, kMap, kPriorRidge, kAffine };
+std::string ToString(KStepEstimator estimator);              // "ls", "rollout", "map", "prior-ridge", "affine"
 KStepEstimator ParseKStepEstimator(const std::string& name);  // throws std::invalid_argument
 std::string ToString(KStepExamples examples);            // "preceding", "elsewhere"
 KStepExamples ParseKStepExamples(const std::string& name);  // throws std::invalid_argument
@@ -117,11 +119,13 @@ std::vector<StateArray> LoggedStates(const LogWindow& window, int steps);
 
 // α per window, batched over all windows: the ridge fit on that window's examples for a
 // function encoder, shrunk toward a prior when `shrinkage` is given (adapt::SolveTowardPrior;
-// null: the plain ridge); [1] for a neural ODE (examples ignored). Throws
+// null: the plain ridge), or constrained to Σα = 1 when `affine` (models::SolveAffineRidge);
+// [1] for a neural ODE (examples ignored). Throws
 // std::invalid_argument for an FE window without examples.
 std::vector<Eigen::VectorXd> FitWindowCoefficients(const models::BasisSet& model,
                                                    const std::vector<std::vector<data::Transition>>& examples,
-                                                   double lambda, const adapt::PriorShrinkage* shrinkage = nullptr);
+                                                   double lambda, const adapt::PriorShrinkage* shrinkage = nullptr,
+                                                   bool affine = false);
 
 // Open-loop rollouts of `model` over every window at once (see the protocol above):
 // result[w][i] is x̂_i of window w, i = 0..steps (x̂_0 the logged start state). A diverged

@@ -28,6 +28,11 @@ CoefficientSystem BuildCoefficientSystem(const std::vector<StateBatch>& incremen
 // Solves (gram + λI) α = rhs by a robust symmetric solve (LDLT); throws if non-finite.
 Eigen::VectorXd SolveRidge(const CoefficientSystem& system, double lambda);
 
+// The affine fit: the ridge objective αᵀ(G + λI)α − 2Fᵀα minimised subject to Σ_j α_j = 1
+// (a weighted combination of the bases, no cancelling of one basis against another):
+// α = A⁻¹F + A⁻¹1 (1 − 1ᵀA⁻¹F) / (1ᵀA⁻¹1), A = G + λI.
+Eigen::VectorXd SolveAffineRidge(const CoefficientSystem& system, double lambda);
+
 // Σ_j α_j G_j.
 StateBatch Combine(const std::vector<StateBatch>& increments, const Eigen::VectorXd& coefficients);
 
