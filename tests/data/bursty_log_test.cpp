@@ -160,5 +160,108 @@ TEST(PreprocessBursty, ABurstyRealLogGivesTheTransitionsOfTheOriginal) {
   EXPECT_NEAR(report.timing.period_s, 0.01, 1e-4);
 }
 
+// A 10 Hz odometry re-published at 100 Hz (as the Jackal logs): every measurement row
+// followed by nine repeats of it, 10 ms apart.
+DrivingLog Republished(const DrivingLog& ten_hz) {
+  DrivingLog out = ten_hz;
+  out.odom.clear();
+  for (const auto& u : ten_hz.odom) {
+    for (int m = 0; m < 10; ++m) {
+      OdomSample s = u;
+      s.stamp = s.record_time = u.stamp + 0.01 * m;
+      out.odom.push_back(s);
+    }
+  }
+  return out;
+}
+
+// Three pose resets (5 m each) from the given times on: real discontinuities.
+void AddPoseJumps(DrivingLog* log, const std::vector<double>& at) {
+  for (auto& s : log->odom) {
+    for (double t : at) s.x += s.stamp >= t ? 5.0 : 0.0;
+  }
+}
+
+TEST(BurstyLogGenerator, CongestionNowAndThenAndALoggerThatFlushesEveryThreeUpdates) {
+  const DrivingLog clean = Republished(MakeSyntheticLog({.duration_s = 60.0, .odom_rate_hz = 10.0}));
+  // Congestion in some 5 s episodes only: a minority of rows bunched, the others on time.
+  const DrivingLog some = MakeBurstyLog(clean, {.seed = 3, .congested_fraction = 0.2});
+  std::size_t bunched = 0, on_time = 0;
+  for (std::size_t i = 1; i < some.odom.size(); ++i) {
+    ASSERT_GT(some.odom[i].stamp, some.odom[i - 1].stamp);
+    bunched += some.odom[i].stamp - some.odom[i - 1].stamp < 1e-5 ? 1 : 0;
+    on_time += std::abs(some.odom[i].stamp - (clean.odom[i].stamp + 0.003)) < 1e-9 ? 1 : 0;
+  }
+  EXPECT_GT(bunched, clean.odom.size() / 20);
+  EXPECT_LT(bunched, clean.odom.size() / 2);
+  EXPECT_GT(on_time, clean.odom.size() / 2);
+  // The stalling logger: the rows of updates 3b..3b+2 (repeats included) are logged
+  // together when update 3b+3 arrives.
+  const DrivingLog flushed = MakeBurstyLog(clean, {.row_spacing_s = 0.0, .flush_every_updates = 3});
+  ASSERT_EQ(flushed.odom.size(), clean.odom.size());
+  for (std::size_t i = 0; i + 30 < clean.odom.size(); ++i) {
+    EXPECT_EQ(flushed.odom[i].x, clean.odom[i].x);
+    EXPECT_EQ(flushed.odom[i].stamp, flushed.odom[i / 30 * 30].stamp) << i;
+    EXPECT_NEAR(flushed.odom[i].stamp, clean.odom[(i / 30 + 1) * 30].stamp + 0.003, 1e-12) << i;
+  }
+}
+
+// Below the old run-wide 20 % trigger, a run bunched now and then was split at every
+// burst into spikes and short segments; each piece is now decided on its own evidence,
+// and its real pose jumps stay the only splits.
+TEST(PreprocessBursty, ARunBunchedNowAndThenKeepsItsTransitionsAndItsRealPoseJumps) {
+  DrivingLog clean = MakeSyntheticLog({.duration_s = 120.0});
+  AddPoseJumps(&clean, {30.0, 60.0, 90.0});
+  DrivingLog bursty = MakeBurstyLog(clean, {.seed = 5, .congested_fraction = 0.17});
+  PreprocessReport clean_report, report;
+  BuildTransitionSets(clean, {}, &clean_report);
+  BuildTransitionSets(bursty, {}, &report);
+  EXPECT_EQ(clean_report.segments, 4u) << clean_report.Summary();
+  EXPECT_LT(report.timing.bunched_fraction(), 0.2) << report.timing.Describe();
+  EXPECT_GT(report.timing.bunched_fraction(), 0.05) << report.timing.Describe();
+  ASSERT_TRUE(report.timing.retimed) << report.Summary();
+  EXPECT_EQ(report.segments, clean_report.segments) << report.Summary();
+  EXPECT_LE(report.spike_rows, clean_report.spike_rows) << report.Summary();
+  EXPECT_GE(report.transitions + 4, clean_report.transitions) << report.Summary();
+}
+
+// Re-timed per measurement update, not per row: a 10 Hz odometry re-published at 100 Hz
+// whose logger stalls and flushes (its repeats arriving as exact duplicates of each other).
+TEST(PreprocessBursty, ALoggerThatStallsAndFlushesIsRetimedPerUpdate) {
+  const DrivingLog clean = Republished(MakeSyntheticLog({.duration_s = 120.0, .odom_rate_hz = 10.0}));
+  PreprocessReport clean_report;
+  BuildTransitionSets(clean, {}, &clean_report);
+  ASSERT_EQ(clean_report.segments, 1u) << clean_report.Summary();
+  for (const BurstSpec& spec : {BurstSpec{.burst_period_s = 0.03, .burst_jitter_s = 0.0, .row_spacing_s = 0.0},
+                                BurstSpec{.row_spacing_s = 0.0, .flush_every_updates = 3},
+                                BurstSpec{.flush_every_updates = 3}}) {
+    PreprocessReport report;
+    const auto sets = BuildTransitionSets(MakeBurstyLog(clean, spec), {}, &report);
+    ASSERT_TRUE(report.timing.retimed) << report.Summary();
+    EXPECT_NEAR(report.timing.update_period_s, 0.1, 0.006) << report.timing.Describe();
+    EXPECT_EQ(report.segments, 1u) << report.Summary();
+    EXPECT_EQ(report.spike_rows, 0u) << report.Summary();
+    EXPECT_GE(report.transitions + 3, clean_report.transitions) << report.Summary();
+  }
+}
+
+// The same two patterns on a real 100 Hz / 10 Hz log keep (nearly) its transitions.
+TEST(PreprocessBursty, RealLogBunchedNowAndThenOrFlushedKeepsItsTransitions) {
+  const auto dir = testing::SharedDataDir() / "jackal-bluebonnet" / "ice5";
+  if (!std::filesystem::exists(dir)) GTEST_SKIP() << "no shared data";
+  const DrivingLog clean = ReadDrivingLog(dir);
+  PreprocessReport clean_report;
+  BuildTransitionSets(clean, {}, &clean_report);
+  for (const BurstSpec& spec : {BurstSpec{.row_spacing_s = 0.0, .congested_fraction = 0.15},
+                                BurstSpec{.burst_period_s = 0.03, .burst_jitter_s = 0.0, .row_spacing_s = 0.0},
+                                BurstSpec{.flush_every_updates = 3}}) {
+    PreprocessReport report;
+    BuildTransitionSets(MakeBurstyLog(clean, spec), {}, &report);
+    ASSERT_TRUE(report.timing.retimed) << report.Summary();
+    EXPECT_LE(report.segments, clean_report.segments) << report.Summary();
+    EXPECT_GE(report.transitions, clean_report.transitions * 998 / 1000) << report.Summary();
+  }
+}
+
 }  // namespace
 }  // namespace terrafe::data

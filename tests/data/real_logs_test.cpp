@@ -182,5 +182,22 @@ TEST(RealLogs, PrintsTheStatsTable) {
   EXPECT_EQ(direct.name, "grass");
 }
 
+// Sample-time recovery leaves the shipped logs as they were: none is re-timed, and each
+// keeps the transitions it kept before recovery was decided per piece and per update.
+TEST(RealLogs, SampleTimeRecoveryKeepsTheTransitionsOfTheShippedLogs) {
+  const std::map<std::string, std::size_t> kept = {{"phoenix-warthog/pavement-ice-switching", 1444},
+                                                   {"jackal-bluebonnet/grass", 1184},
+                                                   {"jackal-bluebonnet/gravel", 1559},
+                                                   {"jackal-bluebonnet/mulch", 1677},
+                                                   {"jackal-bluebonnet/ice5", 2554}};
+  for (const auto& [run, transitions] : kept) {
+    const LoadedRun* loaded = Load(run);
+    if (loaded == nullptr) GTEST_SKIP() << "real logs not found";
+    EXPECT_FALSE(loaded->report.timing.retimed) << run << ": " << loaded->report.timing.Describe();
+    EXPECT_GE(loaded->report.transitions, transitions * 998 / 1000) << run << ": " << loaded->report.Summary();
+    EXPECT_LE(loaded->report.transitions, transitions + 2) << run << ": " << loaded->report.Summary();
+  }
+}
+
 }  // namespace
 }  // namespace terrafe::data
