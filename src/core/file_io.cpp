@@ -186,4 +186,19 @@ std::string ReadFile(const std::filesystem::path& path) {
   return content;
 }
 
+std::filesystem::path PathInside(const std::filesystem::path& root, const std::filesystem::path& relative) {
+  auto fail = [&](const std::string& why) {
+    return Error("output path '" + relative.string() + "' under " + root.string() + ": " + why);
+  };
+  if (relative.empty()) throw fail("empty");
+  if (relative.native().find('\0') != std::string::npos) throw fail("holds a NUL character");
+  if (relative.has_root_path()) throw fail("is absolute: it must stay inside the output folder");
+  const std::filesystem::path normal = relative.lexically_normal();
+  for (const auto& part : normal) {
+    if (part == "..") throw fail("leaves the output folder");
+  }
+  if (normal == ".") return root;
+  return root / normal;
+}
+
 }  // namespace terrafe

@@ -129,5 +129,24 @@ TEST_F(FileIoTest, MissingFileNamesThePath) {
   }
 }
 
+TEST(PathInside, KeepsPathsInsideTheRootAndRefusesTheRest) {
+  const fs::path root = "/data/out";
+  EXPECT_EQ(PathInside(root, "forest-gravel"), fs::path("/data/out/forest-gravel"));
+  EXPECT_EQ(PathInside(root, "a/b"), fs::path("/data/out/a/b"));
+  EXPECT_EQ(PathInside(root, "a/../b"), fs::path("/data/out/b"));
+  EXPECT_EQ(PathInside(root, "."), root);
+  EXPECT_EQ(PathInside("rel", "x"), fs::path("rel/x"));
+  for (const char* bad : {"", "..", "../x", "forest-/../../../escaped", "a/../../b", "/etc/passwd", "a/b/../../.."}) {
+    EXPECT_THROW(PathInside(root, bad), Error) << bad;
+  }
+  EXPECT_THROW(PathInside(root, std::string("a\0b", 3)), Error);
+  try {
+    PathInside(root, "forest-/../../../escaped");
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("leaves the output folder"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("/data/out"), std::string::npos) << e.what();
+  }
+}
+
 }  // namespace
 }  // namespace terrafe

@@ -49,4 +49,11 @@ std::string ReadFile(const std::filesystem::path& path);
 void ReadFileInChunks(const std::filesystem::path& path, const std::function<void(std::string_view)>& on_chunk,
                       std::size_t chunk_size = std::size_t{1} << 20);
 
+// `relative` joined under `root`, checked to stay inside it: what a run writes under its
+// output folder from names that come from input (terrain names, labels). Throws Error
+// when `relative` is empty, absolute, holds a NUL, or leaves `root` once read lexically
+// ("a/../b" is "b", "a/../../b" leaves). Symbolic links are not followed: the check is on
+// the path as it will be written. Returns root / relative, normalised.
+std::filesystem::path PathInside(const std::filesystem::path& root, const std::filesystem::path& relative);
+
 }  // namespace terrafe
