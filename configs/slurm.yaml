@@ -8,7 +8,10 @@
 # account: my-lab
 # qos: normal
 
-# More sbatch options for every job, as they are.
+# More sbatch options for every job: long options, --name or --name=value.
+# Every value here becomes part of a bash script, so each is checked (names of letters,
+# digits and _ . + -; no spaces, quotes or control characters), and a key given twice,
+# a second document or a YAML tag (!!str) is an error too.
 # extra: ["--constraint=avx512", "--mail-type=FAIL"]
 
 max_retries: 2   # resubmissions of a failed job (timeout, node failure, out of memory, ...)

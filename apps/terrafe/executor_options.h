@@ -46,8 +46,8 @@ inline void AddExecutorOptions(CLI::App* cmd, ExecutorArgs& a) {
   cmd->add_option("--account", a.account, "slurm: sbatch --account (overrides the config file)");
   cmd->add_option("--qos", a.qos, "slurm: sbatch --qos (overrides the config file)");
   cmd->add_option("--sbatch-option", a.sbatch_options,
-                  "slurm: one more sbatch option for every job, as it is, e.g. --sbatch-option=--constraint=avx512 "
-                  "(repeatable)");
+                  "slurm: one more sbatch option for every job, a long option with its value, e.g. "
+                  "--sbatch-option=--constraint=avx512 (repeatable; no spaces, quotes or control characters)");
   cmd->add_option("--max-retries", a.max_retries, "slurm: resubmissions of a failed job (default 2)")
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--poll", a.poll_s, "slurm: seconds between two squeue polls (default 5)")->check(CLI::PositiveNumber);
@@ -72,10 +72,16 @@ inline experiments::ExecutorOptions MakeExecutorOptions(const ExecutorArgs& a, i
   if (a.dry_run && a.executor != "slurm") ThrowUsageError("--dry-run prints sbatch scripts: it needs --executor slurm");
   if (a.executor == "slurm") {
     executor.slurm = experiments::LoadSlurmOptions(a.slurm_config);
-    if (!a.partition.empty()) executor.slurm.partition = a.partition;
-    if (!a.account.empty()) executor.slurm.account = a.account;
-    if (!a.qos.empty()) executor.slurm.qos = a.qos;
-    for (const auto& o : a.sbatch_options) executor.slurm.extra.push_back(o);
+    // The flags' values go into the sbatch scripts too: checked like the file's.
+    auto checked = [](const std::string& flag, const std::string& key, const std::string& value) {
+      const std::string problem = experiments::SbatchValueProblem(key, value);
+      if (!problem.empty()) ThrowUsageError(flag + ": " + problem);
+      return value;
+    };
+    if (!a.partition.empty()) executor.slurm.partition = checked("--partition", "partition", a.partition);
+    if (!a.account.empty()) executor.slurm.account = checked("--account", "account", a.account);
+    if (!a.qos.empty()) executor.slurm.qos = checked("--qos", "qos", a.qos);
+    for (const auto& o : a.sbatch_options) executor.slurm.extra.push_back(checked("--sbatch-option", "extra", o));
     if (a.max_retries >= 0) executor.slurm.max_retries = a.max_retries;
     if (a.poll_s > 0) executor.slurm.poll_s = a.poll_s;
   }

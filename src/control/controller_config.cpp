@@ -15,6 +15,7 @@
 
 #include "terrafe/core/error.h"
 #include "terrafe/core/file_io.h"
+#include "terrafe/core/yaml.h"
 
 namespace terrafe::control {
 namespace {
@@ -40,6 +41,10 @@ class Section {
     const YAML::Node v = n[key];
     if (!v) return;
     if (!v.IsScalar()) Fail(v, "key '" + Key(key) + "' must be a single value");
+    if constexpr (!std::is_same_v<T, std::string>) {
+      if (IsQuotedYamlScalar(v))
+        Fail(v, "key '" + Key(key) + "': '" + v.Scalar() + "' is quoted (a string), not " + TypeName<T>());
+    }
     try {
       *value = v.as<T>();
     } catch (const YAML::Exception&) {
@@ -88,8 +93,10 @@ class Section {
   std::vector<std::string> known_;
 };
 
-// A YAML scalar as the JSON value a critic reads (bool, integer, number or string).
+// A YAML scalar as the JSON value a critic reads (bool, integer, number or string; a
+// quoted scalar is a string).
 nlohmann::json ScalarToJson(const YAML::Node& v) {
+  if (IsQuotedYamlScalar(v)) return v.Scalar();
   bool b;
   if (YAML::convert<bool>::decode(v, b)) return b;
   long long i;
@@ -177,9 +184,9 @@ ControllerConfig ParseControllerConfig(const std::string& yaml, const std::strin
                                        const ControllerConfig& base) {
   YAML::Node root;
   try {
-    root = YAML::Load(yaml);
-  } catch (const YAML::Exception& e) {
-    throw OptionsError(fmt::format("{}:{}: YAML: {}", source, e.mark.line + 1, e.msg));
+    root = ParseYamlStrictly(yaml, source);
+  } catch (const InputError& e) {
+    throw OptionsError(e.what());  // this file's errors are option errors, whichever the check
   }
   ControllerConfig c = base;
   Section top(root, "", source);

@@ -21,7 +21,9 @@
 #include <set>
 #include <sstream>
 #include <random>
+#include <regex>
 #include <thread>
+#include <type_traits>
 
 #include <nlohmann/json.hpp>
 
@@ -29,6 +31,7 @@
 #include "terrafe/core/file_io.h"
 #include "terrafe/core/folder_lock.h"
 #include "terrafe/core/progress.h"
+#include "terrafe/core/yaml.h"
 #include "terrafe/experiments/subprocess.h"
 
 extern char** environ;
@@ -418,18 +421,77 @@ const SlurmResources& SlurmOptions::For(const std::string& kind) const {
   return it == kinds.end() ? fallback : it->second;
 }
 
+std::string SbatchValueProblem(const std::string& key, const std::string& value) {
+  // Each value becomes one "#SBATCH --<key>=<value>" line of a bash script: whatever it
+  // holds beyond these characters (a newline above all, which would start a shell command)
+  // is refused rather than escaped.
+  static const std::regex kName(R"([A-Za-z0-9_.+-]+(,[A-Za-z0-9_.+-]+)*)");
+  static const std::regex kMem(R"([0-9]+[KMGT]?)");
+  static const std::regex kTime(R"(([0-9]+-)?[0-9]+(:[0-9]+){0,2}|UNLIMITED|INFINITE)");
+  static const std::regex kOption(R"(--([a-z][a-z0-9-]*)(=[A-Za-z0-9_.,:=+/@%&|*\[\]-]+)?)");
+  // Options the driver sets itself (and relies on): an override would break it.
+  static const std::set<std::string> kReserved = {"array",      "job-name", "output",   "error",
+                                                  "dependency", "wrap",     "parsable", "kill-on-invalid-dep"};
+  constexpr std::size_t kMaxLength = 256;
+  if (value.size() > kMaxLength) return "longer than " + std::to_string(kMaxLength) + " characters";
+  if (key == "mem") {
+    if (!std::regex_match(value, kMem)) return "'" + value + "' is not a size like 8G (digits, then K, M, G or T)";
+  } else if (key == "time") {
+    if (!std::regex_match(value, kTime)) {
+      return "'" + value + "' is not a Slurm time limit ([days-]hours:minutes:seconds, minutes, ...)";
+    }
+  } else if (key == "extra") {
+    std::smatch match;
+    if (!std::regex_match(value, match, kOption)) {
+      return "must be one long sbatch option, --name or --name=value, of letters, digits and _ . , : = + / @ % & | * [ "
+             "] - "
+             "(no spaces, quotes or control characters)";
+    }
+    if (kReserved.count(match[1].str())) return "--" + match[1].str() + " is set by terrafe itself";
+  } else if (!std::regex_match(value, kName)) {
+    return "must be a Slurm name (letters, digits and _ . + -; several separated by commas), without spaces, quotes "
+           "or control characters";
+  }
+  return "";
+}
+
 std::string SlurmScript(const std::string& kind, const std::vector<const GraphJob*>& jobs, const fs::path& out,
                         const SlurmOptions& options, int threads, const std::string& job_name) {
   const SlurmResources& r = options.For(kind);
+  const std::string name = job_name.empty() ? "terrafe-" + kind : job_name;
+  // Checked again here: the options may not come from LoadSlurmOptions.
+  for (const auto& [key, value] : std::vector<std::pair<std::string, std::string>>{{"job-name", name},
+                                                                                   {"mem", r.mem},
+                                                                                   {"time", r.time},
+                                                                                   {"partition", options.partition},
+                                                                                   {"account", options.account},
+                                                                                   {"qos", options.qos}}) {
+    if (value.empty() && key != "mem" && key != "time") continue;
+    const std::string problem = SbatchValueProblem(key, value);
+    if (!problem.empty()) throw OptionsError("Slurm " + key + ": " + problem);
+  }
+  for (const auto& e : options.extra) {
+    const std::string problem = SbatchValueProblem("extra", e);
+    if (!problem.empty()) throw OptionsError("Slurm extra option: " + problem);
+  }
+  // sbatch reads the #SBATCH lines itself, up to the first blank: the path can hold
+  // neither whitespace nor a control character (a newline would end the line).
+  const std::string output = (fs::absolute(out) / "jobs" / "slurm-%A_%a.out").string();
+  for (const char c : output) {
+    if (static_cast<unsigned char>(c) <= ' ' || c == 0x7f || c == '"' || c == '\'') {
+      throw OptionsError("Slurm: the output folder's path " + ShellQuote(output) +
+                         " holds a space, quote or control character, which an #SBATCH line cannot carry");
+    }
+  }
   std::ostringstream s;
   s << "#!/bin/bash\n"
     << "# terrafe: " << jobs.size() << " " << kind << " job(s), one per array task\n"
-    << "#SBATCH --job-name=" << (job_name.empty() ? "terrafe-" + kind : job_name) << "\n"
+    << "#SBATCH --job-name=" << name << "\n"
     << "#SBATCH --array=0-" << jobs.size() - 1 << "\n"
     << "#SBATCH --cpus-per-task=" << r.cpus << "\n"
     << "#SBATCH --mem=" << r.mem << "\n"
     << "#SBATCH --time=" << r.time << "\n"
-    << "#SBATCH --output=" << (fs::absolute(out) / "jobs" / "slurm-%A_%a.out").string() << "\n"
+    << "#SBATCH --output=" << output << "\n"
     << "#SBATCH --kill-on-invalid-dep=yes\n";
   if (!options.partition.empty()) s << "#SBATCH --partition=" << options.partition << "\n";
   if (!options.account.empty()) s << "#SBATCH --account=" << options.account << "\n";
@@ -437,11 +499,11 @@ std::string SlurmScript(const std::string& kind, const std::vector<const GraphJo
   for (const auto& e : options.extra) s << "#SBATCH " << e << "\n";
   s << "set -euo pipefail\n"
     << "ids=(";
-  for (const auto* job : jobs) s << " " << job->id;
+  for (const auto* job : jobs) s << " " << ShellQuote(job->id);
   s << " )\nid=${ids[$SLURM_ARRAY_TASK_ID]}\n"
-    << "case $id in\n";
+    << "case \"$id\" in\n";
   for (const auto* job : jobs) {
-    s << "  " << job->id << ") log=" << ShellQuote(fs::absolute(job->log).string()) << "; cmd=(";
+    s << "  " << ShellQuote(job->id) << ") log=" << ShellQuote(fs::absolute(job->log).string()) << "; cmd=(";
     for (const auto& a : job->argv) s << " " << ShellQuote(a);
     s << " ) ;;\n";
   }
@@ -688,11 +750,27 @@ std::string Where(const fs::path& file, const YAML::Node& node) {
 
 template <typename T>
 T Scalar(const fs::path& file, const YAML::Node& node, const std::string& key) {
+  if (!node.IsScalar()) throw InputError(file.string(), node.Mark().line + 1, key, "wrong type (must be one value)");
+  if constexpr (!std::is_same_v<T, std::string>) {
+    if (IsQuotedYamlScalar(node)) {
+      throw InputError(file.string(), node.Mark().line + 1, key,
+                       "wrong type ('" + node.Scalar() + "' is quoted: a string)");
+    }
+  }
   try {
     return node.as<T>();
   } catch (const YAML::Exception&) {
     throw InputError(file.string(), node.Mark().line + 1, key, "wrong type");
   }
+}
+
+// A value that reaches the sbatch script: checked by SbatchValueProblem.
+std::string SbatchValue(const fs::path& file, const YAML::Node& node, const std::string& key,
+                        const std::string& sbatch_key) {
+  const std::string value = Scalar<std::string>(file, node, key);
+  const std::string problem = SbatchValueProblem(sbatch_key, value);
+  if (!problem.empty()) throw InputError(file.string(), node.Mark().line + 1, key, problem);
+  return value;
 }
 
 void ReadResources(const fs::path& file, const YAML::Node& node, const std::string& path, SlurmResources* r) {
@@ -704,9 +782,9 @@ void ReadResources(const fs::path& file, const YAML::Node& node, const std::stri
       r->cpus = Scalar<int>(file, kv.second, field);
       if (r->cpus < 1) throw InputError(file.string(), kv.second.Mark().line + 1, field, "must be >= 1");
     } else if (key == "mem") {
-      r->mem = Scalar<std::string>(file, kv.second, field);
+      r->mem = SbatchValue(file, kv.second, field, "mem");
     } else if (key == "time") {
-      r->time = Scalar<std::string>(file, kv.second, field);
+      r->time = SbatchValue(file, kv.second, field, "time");
     } else {
       throw InputError(file.string(), kv.first.Mark().line + 1, field, "unknown key (known: cpus, mem, time)");
     }
@@ -728,28 +806,17 @@ SlurmOptions LoadSlurmOptions(const fs::path& file) {
   o.kinds["compare"] = {2, "4G", "02:00:00"};
   o.kinds["navigate"] = {8, "8G", "06:00:00"};
   if (file.empty()) return o;
-  YAML::Node root;
-  try {
-    root = YAML::LoadFile(file.string());
-  } catch (const YAML::BadFile&) {
-    throw IoError(file.string() + ": cannot read the Slurm configuration");
-  } catch (const YAML::Exception& e) {
-    throw InputError(file.string(), e.mark.line + 1, "", e.msg);
-  }
+  const YAML::Node root = LoadYamlFileStrictly(file);
   if (root.IsNull()) return o;
   if (!root.IsMap()) throw InputError(file.string(), 1, "", "must be a map of keys");
   for (const auto& kv : root) {
     const std::string key = kv.first.as<std::string>();
     const YAML::Node& v = kv.second;
-    if (key == "partition") {
-      o.partition = Scalar<std::string>(file, v, key);
-    } else if (key == "account") {
-      o.account = Scalar<std::string>(file, v, key);
-    } else if (key == "qos") {
-      o.qos = Scalar<std::string>(file, v, key);
+    if (key == "partition" || key == "account" || key == "qos") {
+      (key == "partition" ? o.partition : key == "account" ? o.account : o.qos) = SbatchValue(file, v, key, key);
     } else if (key == "extra") {
       if (!v.IsSequence()) throw InputError(file.string(), v.Mark().line + 1, key, "must be a list of sbatch options");
-      for (const auto& e : v) o.extra.push_back(Scalar<std::string>(file, e, key));
+      for (const auto& e : v) o.extra.push_back(SbatchValue(file, e, key, "extra"));
     } else if (key == "max_retries") {
       o.max_retries = Scalar<int>(file, v, key);
       if (o.max_retries < 0) throw InputError(file.string(), v.Mark().line + 1, key, "must be >= 0");
@@ -763,6 +830,11 @@ SlurmOptions LoadSlurmOptions(const fs::path& file) {
       if (!v.IsMap()) throw InputError(file.string(), v.Mark().line + 1, key, "must be a map kind -> resources");
       for (const auto& k : v) {
         const std::string kind = k.first.as<std::string>();
+        static const std::regex kKind(R"([A-Za-z0-9_-]{1,64})");
+        if (!std::regex_match(kind, kKind)) {
+          throw InputError(file.string(), k.first.Mark().line + 1, key + "." + kind,
+                           "a job kind is a name of 1 to 64 letters, digits, _ and -");
+        }
         SlurmResources r = o.For(kind);
         ReadResources(file, k.second, key + "." + kind, &r);
         o.kinds[kind] = r;

@@ -11,6 +11,7 @@
 #include "terrafe/core/error.h"
 #include "terrafe/core/file_io.h"
 #include "terrafe/core/folder_lock.h"
+#include "terrafe/core/yaml.h"
 #include "terrafe/experiments/datasets.h"
 #include "terrafe/experiments/reproduce.h"
 #include "terrafe/experiments/training.h"
@@ -154,14 +155,7 @@ void WriteSummary(const std::vector<SweepRun>& runs, const fs::path& out) {
 }  // namespace
 
 SweepConfig LoadSweepConfig(const fs::path& file) {
-  YAML::Node root;
-  try {
-    root = YAML::LoadFile(file.string());
-  } catch (const YAML::BadFile&) {
-    throw IoError(file.string() + ": cannot read the sweep configuration");
-  } catch (const YAML::Exception& e) {
-    throw InputError(file.string(), e.mark.line + 1, "", e.msg);
-  }
+  const YAML::Node root = LoadYamlFileStrictly(file);
   if (!root.IsMap()) throw InputError(file.string(), 1, "", "must be a map of keys");
   SweepConfig c;
   for (const auto& kv : root) {

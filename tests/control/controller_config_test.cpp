@@ -90,6 +90,25 @@ TEST(ControllerConfig, BadValuesNameTheKeyAndTheRule) {
   EXPECT_NE(ErrorOf("controller: {batch_size: 10\n").find("test.yaml:"), std::string::npos);
 }
 
+// YAML that reads differently from how it looks is refused, naming file, line and key.
+TEST(ControllerConfig, DuplicateKeysSecondDocumentsAndTagsAreRefused) {
+  std::string e = ErrorOf("controller:\n  batch_size: 10\n  batch_size: 500\n");
+  EXPECT_NE(e.find("test.yaml:3: field 'controller.batch_size': duplicate key (first given on line 2)"),
+            std::string::npos)
+      << e;
+  e = ErrorOf("controller:\n  batch_size: 10\nrollout: {}\ncontroller:\n  time_steps: 5\n");
+  EXPECT_NE(e.find("test.yaml:4: field 'controller': duplicate key"), std::string::npos) << e;
+  e = ErrorOf("controller:\n  batch_size: 10\n---\ncontroller:\n  batch_size: 20\n");
+  EXPECT_NE(e.find("a second YAML document"), std::string::npos) << e;
+  e = ErrorOf("controller:\n  batch_size: !!str 16\n");
+  EXPECT_NE(e.find("test.yaml:2: field 'controller.batch_size': explicit YAML tags (!!str)"), std::string::npos) << e;
+  e = ErrorOf("controller:\n  batch_size: \"16\"\n");
+  EXPECT_NE(e.find("test.yaml:2: key 'controller.batch_size': '16' is quoted (a string), not an integer"),
+            std::string::npos)
+      << e;
+  EXPECT_NE(ErrorOf("critics:\n  smoothness: {weight: 0.5, weight: 0.9}\n").find("duplicate key"), std::string::npos);
+}
+
 TEST(ControllerConfig, CriticsMergeByNameIntoTheDefaults) {
   const ControllerConfig c = ParseControllerConfig(R"(
 critics:

@@ -12,6 +12,7 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <string>
 #include <thread>
 
@@ -257,6 +258,99 @@ TEST(SlurmScript, OneArrayTaskPerJobWithTheKindsResources) {
     EXPECT_NE(script.find(line), std::string::npos) << line << "\n" << script;
   }
   EXPECT_EQ(script.find("--account"), std::string::npos);
+}
+
+// Every value of the configuration ends up in a bash script: hostile ones are refused
+// with the file, the line and the key; none reaches the script.
+TEST(SlurmOptions, ValuesThatCouldBreakOutOfTheScriptAreRefused) {
+  const fs::path dir = FreshDir("yaml-hostile");
+  struct Case {
+    std::string yaml, field;
+    std::size_t line;
+  };
+  const std::vector<Case> cases = {
+      {"partition: \"p1\\ntouch PWNED\"\n", "partition", 1},
+      {"\naccount: \"a b\"\n", "account", 2},
+      {"qos: \"q'\"\n", "qos", 1},
+      {"qos: \"\\x01\"\n", "qos", 1},
+      {"extra:\n  - \"--ok\"\n  - \"--x\\ntouch PWNED\"\n", "extra", 3},
+      {"extra: [\"--constraint=a b\"]\n", "extra", 1},
+      {"extra: [\"touch PWNED\"]\n", "extra", 1},
+      {"extra: [\"--output=/tmp/elsewhere\"]\n", "extra", 1},
+      {"extra: [\"--wrap=touch PWNED\"]\n", "extra", 1},
+      {"kinds:\n  train: {mem: \"8G\\ntouch PWNED\"}\n", "kinds.train.mem", 2},
+      {"kinds:\n  train: {time: \"1:00 ; touch PWNED\"}\n", "kinds.train.time", 2},
+      {"defaults: {time: \"$(touch PWNED)\"}\n", "defaults.time", 1},
+      {"kinds:\n  \"train\\nx\": {cpus: 2}\n", "kinds.train\nx", 2},
+  };
+  for (const auto& c : cases) {
+    WriteFileAtomically(dir / "s.yaml", c.yaml);
+    try {
+      LoadSlurmOptions(dir / "s.yaml");
+      ADD_FAILURE() << "accepted:\n" << c.yaml;
+    } catch (const InputError& e) {
+      EXPECT_EQ(e.field(), c.field) << c.yaml << e.what();
+      EXPECT_EQ(e.line(), c.line) << c.yaml << e.what();
+      EXPECT_EQ(e.file(), (dir / "s.yaml").string());
+    }
+  }
+  WriteFileAtomically(dir / "s.yaml",
+                      "partition: p1,p2\naccount: my-lab.x\nqos: normal\nextra: [\"--constraint=avx512&ib\", "
+                      "\"--exclusive\", \"--mail-type=FAIL\"]\nkinds:\n  train: {mem: 16G, time: \"2-00:00:00\"}\n");
+  const SlurmOptions o = LoadSlurmOptions(dir / "s.yaml");
+  EXPECT_EQ(o.partition, "p1,p2");
+  EXPECT_EQ(o.For("train").time, "2-00:00:00");
+}
+
+// Options set in code are checked again when the script is written; job ids are quoted.
+TEST(SlurmScript, RefusesHostileOptionsAndQuotesTheJobIds) {
+  const fs::path dir = FreshDir("script-hostile");
+  const GraphJob a = ShellJob("collect-it's $(x)", {}, dir);
+  for (auto set : std::vector<std::function<void(SlurmOptions&)>>{
+           [](SlurmOptions& o) { o.partition = "p1\ntouch PWNED"; },
+           [](SlurmOptions& o) { o.account = "`touch PWNED`"; },
+           [](SlurmOptions& o) { o.extra = {"--x\ntouch PWNED"}; },
+           [](SlurmOptions& o) { o.kinds["collect"].mem = "2G\ntouch PWNED"; },
+           [](SlurmOptions& o) { o.kinds["collect"].time = "1:00\n"; }}) {
+    SlurmOptions options = LoadSlurmOptions("");
+    set(options);
+    EXPECT_THROW(SlurmScript("collect", {&a}, dir, options, 0), OptionsError);
+  }
+  EXPECT_THROW(SlurmScript("collect", {&a}, dir / "a\nb", LoadSlurmOptions(""), 0), OptionsError);
+  const std::string script = SlurmScript("collect", {&a}, dir, LoadSlurmOptions(""), 0);
+  EXPECT_NE(script.find("ids=( 'collect-it'\\''s $(x)' )\n"), std::string::npos) << script;
+  EXPECT_NE(script.find("  'collect-it'\\''s $(x)') log="), std::string::npos) << script;
+}
+
+// YAML that reads differently from how it looks: a key given twice (the second was
+// ignored), a second document (ignored), tags (`!!str 16` read as 16).
+TEST(SlurmOptions, DuplicateKeysSecondDocumentsAndTagsAreRefused) {
+  const fs::path dir = FreshDir("yaml-strict");
+  struct Case {
+    std::string yaml, field, reason;
+    std::size_t line;
+  };
+  const std::vector<Case> cases = {
+      {"max_retries: 1\npoll_s: 2\nmax_retries: 5\n", "max_retries", "duplicate key (first given on line 1)", 3},
+      {"kinds:\n  train: {cpus: 2, cpus: 8}\n", "kinds.train.cpus", "duplicate key", 2},
+      {"max_retries: 1\n---\nmax_retries: 5\n", "", "a second YAML document", 2},
+      {"max_retries: !!str 16\n", "max_retries", "explicit YAML tags (!!str)", 1},
+      {"max_retries: \"16\"\n", "max_retries", "quoted", 1},
+      {"partition: !custom p1\n", "partition", "explicit YAML tags (!custom)", 1},
+      {"defaults: &d {cpus: 2}\nkinds:\n  train: *d\n", "kinds.train", "aliases", 3},
+  };
+  for (const auto& c : cases) {
+    WriteFileAtomically(dir / "s.yaml", c.yaml);
+    try {
+      LoadSlurmOptions(dir / "s.yaml");
+      ADD_FAILURE() << "accepted:\n" << c.yaml;
+    } catch (const InputError& e) {
+      EXPECT_EQ(e.field(), c.field) << c.yaml << e.what();
+      EXPECT_EQ(e.line(), c.line) << c.yaml << e.what();
+      EXPECT_NE(e.reason().find(c.reason), std::string::npos) << c.yaml << e.what();
+      EXPECT_NE(std::string(e.what()).find((dir / "s.yaml").string()), std::string::npos) << e.what();
+    }
+  }
 }
 
 // The Slurm executor against stand-ins for sbatch/squeue/scontrol/sacct (tests/experiments/

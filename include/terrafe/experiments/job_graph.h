@@ -67,9 +67,25 @@ struct SlurmOptions {
 };
 
 // Defaults for the reproduce job kinds, then the YAML file's `defaults:`, `kinds:` and
-// top-level keys (partition, account, qos, extra, max_retries, poll_s). Unknown keys and
-// wrong types are InputError naming file, line and key. Empty path: the defaults.
+// top-level keys (partition, account, qos, extra, max_retries, poll_s). Unknown keys,
+// wrong types, a key given twice, a second document, YAML tags and any value that
+// SbatchValueProblem refuses are InputError naming file, line and key (core/yaml.h).
+// Empty path: the defaults.
 SlurmOptions LoadSlurmOptions(const std::filesystem::path& yaml_file);
+
+// Why `value` cannot be the value of sbatch option `key` in a script's "#SBATCH" line,
+// or "" when it can. Every value becomes part of a bash script, so each has a charset and
+// none holds whitespace, quotes or control characters:
+//   partition, account, qos  Slurm names: letters, digits, _ . + -, several joined by commas
+//   mem                      digits, then K, M, G or T ("8G")
+//   time                     [days-]hours[:minutes[:seconds]], minutes, UNLIMITED, INFINITE
+//   extra                    one long option "--name" or "--name=value", value of letters,
+//                            digits and _ . , : = + / @ % & | * [ ] -; not one that terrafe
+//                            sets itself (--array, --job-name, --output, --error,
+//                            --dependency, --wrap, --parsable, --kill-on-invalid-dep)
+//   job-name (anything else) a Slurm name
+// At most 256 characters.
+std::string SbatchValueProblem(const std::string& key, const std::string& value);
 
 struct ExecutorOptions {
   std::string executor = "local";  // "local" | "slurm"
@@ -89,6 +105,8 @@ struct ExecutorReport {
 ExecutorReport RunJobGraph(const JobGraph& graph, const std::filesystem::path& out, const ExecutorOptions& options);
 
 // The sbatch script of one submission (one kind; several ids form a job array), as submitted.
+// Every #SBATCH value is checked with SbatchValueProblem (OptionsError), the job ids are
+// shell-quoted.
 std::string SlurmScript(const std::string& kind, const std::vector<const GraphJob*>& jobs,
                         const std::filesystem::path& out, const SlurmOptions& options, int threads,
                         const std::string& job_name = "");
