@@ -117,15 +117,21 @@ void Run(const NavigateArgs& args) {
   base.prior_logs = ResolvePriorLogs(args);
   // Every range before any output or work (OptionsError: exit 2).
   Validate(base);
-  const std::filesystem::path root = std::filesystem::path(args.out) / (base.world + "-" + base.terrain);
-  std::vector<experiments::NavigationRun> runs;
+  // Folders named after the terrain and the labels: each stays inside --out.
+  const std::filesystem::path root = PathInside(args.out, base.world + "-" + base.terrain);
+  // Every run and its folder first: a label that leaves --out stops before anything is written.
+  std::vector<std::pair<experiments::NavigationOptions, std::filesystem::path>> planned;
   for (std::size_t i = 0; i < args.models.size(); ++i) {
     experiments::NavigationOptions options = base;
     options.model = args.models[i];
     if (i < args.labels.size()) options.label = args.labels[i];
     // The output folder is the run's label.
     options.label = experiments::NavigationLabel(options);
-    const std::filesystem::path dir = root / options.label;
+    const std::filesystem::path dir = PathInside(root, options.label);
+    planned.emplace_back(std::move(options), dir);
+  }
+  std::vector<experiments::NavigationRun> runs;
+  for (const auto& [options, dir] : planned) {
     if (!args.quiet) {
       std::fprintf(stderr, "navigate: %s, %d trial(s) -> %s\n", options.label.c_str(), options.trials, dir.c_str());
     }

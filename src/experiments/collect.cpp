@@ -86,7 +86,7 @@ std::vector<fs::path> CollectScenes(const CollectRequest& request) {
     options.scene = scene;
     options.duration_s = request.minutes * 60.0;
     options.seed = SceneSeed(request.seed, scene);
-    const fs::path dir = single ? request.out : request.out / scene;
+    const fs::path dir = single ? request.out : PathInside(request.out, scene);
     nlohmann::json config = CollectOptionsToJson(options);
     config["cross_scene"] = request.cross_scene;
     config["request_seed"] = request.seed;

@@ -118,8 +118,24 @@ TerrainLibrary TerrainLibrary::BuiltIn() {
   return library;
 }
 
+std::string TerrainNameProblem(std::string_view name) {
+  constexpr std::size_t kMaxLength = 64;
+  auto word = [](char c) {
+    return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_';
+  };
+  if (name.empty() || name.size() > kMaxLength) return fmt::format("must have 1 to {} characters", kMaxLength);
+  if (!word(name.front())) return "must start with a letter, a digit or '_'";
+  for (const char c : name) {
+    if (!word(c) && c != '-' && c != '.') return "may hold only letters, digits, '_', '-' and '.'";
+  }
+  return "";
+}
+
 void TerrainLibrary::Add(std::string name, const TerrainParams& params) {
   name = CanonicalSceneName(name);
+  if (const std::string problem = TerrainNameProblem(name); !problem.empty()) {
+    throw OptionsError(fmt::format("terrain name '{}': {}", name, problem));
+  }
   std::string error;
   if (!params.IsValid(name, &error)) throw OptionsError(error);
   for (auto& entry : entries_) {
@@ -189,6 +205,11 @@ TerrainLibrary ParseTerrainLibrary(std::string_view json_text, const std::string
   if (!root.is_object()) throw InputError(source, 0, "", "must be a JSON object: terrain name -> terrain");
   TerrainLibrary library = TerrainLibrary::BuiltIn();
   for (const auto& [name, node] : root.items()) {
+    if (const std::string problem = TerrainNameProblem(name); !problem.empty()) {
+      // Shown JSON-escaped: the name may hold control characters.
+      const std::string shown = nlohmann::json(name).dump(-1, ' ', true, nlohmann::json::error_handler_t::replace);
+      throw InputError(source, 0, shown.substr(1, shown.size() - 2), "not a terrain name: " + problem);
+    }
     if (!node.is_object()) throw InputError(source, 0, name, "must be an object");
     TerrainParams params;
     if (node.contains("iciness")) {

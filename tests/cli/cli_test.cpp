@@ -411,5 +411,77 @@ TEST(CliKStep, PriorEstimatorsAreNamedAndBadWeightsRefused) {
   EXPECT_FALSE(fs::exists(dir / "out" / "kstep.md"));
 }
 
+// Values of the Slurm configuration become lines of a bash script: a newline in one of
+// them used to put a shell command into the printed (and submitted) script.
+TEST(CliSlurm, HostileConfigValuesAreRefusedNamingFileLineAndKey) {
+  const fs::path dir = FreshDir("cli-slurm-hostile");
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"partition: \"p1\\ntouch PWNED\"\n", "field 'partition'"},
+      {"account: \"lab; touch PWNED\"\n", "field 'account'"},
+      {"qos: \"$(touch PWNED)\"\n", "field 'qos'"},
+      {"extra: [\"--constraint=avx512\", \"--x\\ntouch PWNED\"]\n", "field 'extra'"},
+      {"kinds:\n  train: {time: \"01:00:00\\ntouch PWNED\"}\n", "field 'kinds.train.time'"},
+      {"kinds:\n  train: {mem: \"8G `touch PWNED`\"}\n", "field 'kinds.train.mem'"},
+  };
+  for (const auto& [yaml, field] : cases) {
+    WriteFileAtomically(dir / "s.yaml", yaml);
+    const auto run = Terrafe({"reproduce", "--executor", "slurm", "--dry-run", "--slurm-config",
+                              (dir / "s.yaml").string(), "--out", (dir / "X").string()});
+    EXPECT_EQ(run.exit_code, 1) << yaml << run.output;
+    EXPECT_NE(run.output.find((dir / "s.yaml").string() + ":"), std::string::npos) << run.output;
+    EXPECT_NE(run.output.find(field), std::string::npos) << run.output;
+    EXPECT_EQ(run.output.find("#SBATCH"), std::string::npos) << run.output;
+    EXPECT_FALSE(fs::exists(dir / "X" / "jobs")) << yaml;
+  }
+  // The same values given as flags are usage errors.
+  for (const auto& [flag, value] :
+       std::vector<std::pair<std::string, std::string>>{{"--partition", "p1\ntouch PWNED"},
+                                                        {"--account", "a;b"},
+                                                        {"--qos", "q q"},
+                                                        {"--sbatch-option", "--x\ntouch PWNED"},
+                                                        {"--sbatch-option", "--wrap=touch"}}) {
+    const auto run =
+        Terrafe({"reproduce", "--executor", "slurm", "--dry-run", flag + "=" + value, "--out", (dir / "X").string()});
+    EXPECT_EQ(run.exit_code, 2) << flag << " " << value << run.output;
+    EXPECT_NE(run.output.find(flag + ":"), std::string::npos) << run.output;
+    EXPECT_EQ(run.output.find("#SBATCH"), std::string::npos) << run.output;
+  }
+  // A value that is fine still reaches the script.
+  WriteFileAtomically(dir / "s.yaml", "partition: p1,p2\nextra: [\"--constraint=avx512&ib\"]\n");
+  const auto ok = Terrafe({"reproduce", "--executor", "slurm", "--dry-run", "--slurm-config", (dir / "s.yaml").string(),
+                           "--out", (dir / "X").string()});
+  EXPECT_EQ(ok.exit_code, 0) << ok.output;
+  EXPECT_NE(ok.output.find("#SBATCH --partition=p1,p2\n"), std::string::npos) << ok.output;
+  EXPECT_NE(ok.output.find("#SBATCH --constraint=avx512&ib\n"), std::string::npos) << ok.output;
+}
+
+// Terrain names become folder names: one that climbs out of --out is refused before
+// anything is written (it used to write <out>/../../../escaped).
+TEST(CliTerrain, ANameThatLeavesTheOutputFolderIsRefused) {
+  const fs::path dir = FreshDir("cli-terrain-escape");
+  const fs::path out = dir / "a" / "b" / "c";
+  fs::create_directories(out);
+  WriteFileAtomically(dir / "f.json", R"({"/../../../escaped": {"iciness": 0.5}})");
+  const auto navigate = Terrafe({"navigate", "--terrain", (dir / "f.json").string(), "--model", "unicycle", "--trials",
+                                 "1", "--max-time", "0.5", "--out", (out / "ter").string(), "-q"});
+  EXPECT_EQ(navigate.exit_code, 1) << navigate.output;
+  EXPECT_NE(navigate.output.find("not a terrain name"), std::string::npos) << navigate.output;
+  const auto collect = Terrafe(
+      {"collect", "--terrain", (dir / "f.json").string(), "--minutes", "0.05", "--out", (out / "col").string(), "-q"});
+  EXPECT_EQ(collect.exit_code, 1) << collect.output;
+  EXPECT_NE(collect.output.find("not a terrain name"), std::string::npos) << collect.output;
+  for (const auto& entry : fs::recursive_directory_iterator(dir)) {
+    EXPECT_EQ(entry.path().filename().string().find("escaped"), std::string::npos) << entry.path();
+  }
+  EXPECT_FALSE(fs::exists(out / "ter")) << "navigate wrote before refusing";
+  // A --label is a folder under --out too.
+  const auto label = Terrafe({"navigate", "--model", "unicycle", "--label", "../../../escaped-label", "--trials", "1",
+                              "--max-time", "0.5", "--out", (out / "ter").string(), "-q"});
+  EXPECT_EQ(label.exit_code, 1) << label.output;
+  EXPECT_NE(label.output.find("leaves the output folder"), std::string::npos) << label.output;
+  EXPECT_FALSE(fs::exists(dir / "a" / "escaped-label"));
+  EXPECT_FALSE(fs::exists(out / "ter" / "forest-scene1" / "comparison.md"));
+}
+
 }  // namespace
 }  // namespace terrafe

@@ -2,6 +2,7 @@
 #include "test_support.h"
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include <algorithm>
 #include <cmath>
@@ -151,6 +152,29 @@ TEST_F(TerrainFile, RejectsBadFilesNamingTheFile) {
   EXPECT_THROW(LoadTerrainLibrary("/nonexistent/terrains.json"), IoError);
 }
 
+// Terrain names name run folders: only identifiers are accepted.
+TEST_F(TerrainFile, NamesMustBeIdentifiers) {
+  for (const std::string& bad :
+       std::vector<std::string>{"/../../../escaped", "..", ".hidden", "a/b", "-flag", "with space", "tab\there",
+                                "new\nline", "", std::string(65, 'a'), "caf\xc3\xa9", "a\\b"}) {
+    const auto path = Write(nlohmann::json{{bad, {{"iciness", 0.5}}}}.dump());
+    try {
+      LoadTerrainLibrary(path);
+      ADD_FAILURE() << "accepted the name '" << bad << "'";
+    } catch (const InputError& e) {
+      EXPECT_EQ(e.file(), path.string());
+      EXPECT_NE(e.reason().find("not a terrain name"), std::string::npos) << e.what();
+      EXPECT_EQ(std::string(e.what()).find('\n'), std::string::npos) << "shown unescaped: " << e.what();
+    }
+    EXPECT_THROW(TerrainLibrary().Add(bad, Pavement()), OptionsError) << bad;
+  }
+  for (const std::string& good : std::vector<std::string>{"gravel", "wet_grass", "mud-2", "v1.5", "_x", "scene_3",
+                                                          "9lives", std::string(64, 'a')}) {
+    EXPECT_EQ(TerrainNameProblem(good), "") << good;
+    const auto path = Write(nlohmann::json{{good, {{"iciness", 0.5}}}}.dump());
+    EXPECT_TRUE(LoadTerrainLibrary(path).Contains(good)) << good;
+  }
+}
 
 // The off-line user terrain of issue 13 (configs/terrains/wide_slip.json): mid-range grip
 // on wider slip curves, off the pavement–ice line that the 8 scenes lie on.

@@ -51,6 +51,11 @@ double SceneIciness(std::string_view name);
 // Blend(Pavement(), Ice(), SceneIciness(name)).
 TerrainParams SceneTerrain(std::string_view name);
 
+// A terrain name is an identifier, since runs name their folders after it: 1 to 64 of
+// letters, digits, '_', '-' and '.', the first a letter, digit or '_' (so no "/", "..",
+// hidden or option-like names). Returns "" for a valid name, else the reason.
+std::string TerrainNameProblem(std::string_view name);
+
 // Named terrains, in insertion order. Built-in(): the eight paper scenes plus the
 // aliases "pavement" (= scene0) and "ice" (= scene1).
 class TerrainLibrary {
@@ -58,7 +63,8 @@ class TerrainLibrary {
   TerrainLibrary() = default;
   static TerrainLibrary BuiltIn();
 
-  // Adds or replaces `name` (canonicalised). Throws OptionsError if params are invalid.
+  // Adds or replaces `name` (canonicalised). Throws OptionsError if the name
+  // (TerrainNameProblem) or the params are invalid.
   void Add(std::string name, const TerrainParams& params);
   bool Contains(std::string_view name) const;
   // Throws terrafe::Error "unknown terrain 'x'; known: a, b, ..." for unknown names.
@@ -72,7 +78,8 @@ class TerrainLibrary {
 };
 
 // BuiltIn() plus the terrains of the JSON file at `path`. Throws IoError if the file
-// cannot be read and InputError naming the file (and the terrain/field) on bad content.
+// cannot be read and InputError naming the file (and the terrain/field) on bad content,
+// a terrain name that is not an identifier (TerrainNameProblem) included.
 TerrainLibrary LoadTerrainLibrary(const std::filesystem::path& path);
 // Same, from JSON text; `source` names it in errors.
 TerrainLibrary ParseTerrainLibrary(std::string_view json_text, const std::string& source);
