@@ -22,6 +22,8 @@ std::string HashBytes(const void* data, std::size_t size, std::uint64_t seed) {
 
 std::string WeightsHash(const fs::path& path) { return "sha256:" + Sha256HexOfFile(path); }
 
+std::string DefinitionHash(const nlohmann::json& definition) { return Sha256Hex(definition.dump()); }
+
 fs::path ResolveCheckpointDir(const fs::path& path) {
   if (path.filename() == "manifest.json" && fs::is_regular_file(path)) {
     return path.parent_path().empty() ? fs::path(".") : path.parent_path();
@@ -32,16 +34,18 @@ fs::path ResolveCheckpointDir(const fs::path& path) {
 }
 
 nlohmann::json ToJson(const CheckpointManifest& manifest) {
-  return nlohmann::json{{"format", kCheckpointFormatName},
-                        {"format_version", manifest.format_version},
-                        {"model", manifest.model},
-                        {"step", manifest.step},
-                        {"training", manifest.training},
-                        {"data_fingerprint", manifest.data_fingerprint},
-                        {"metrics", manifest.metrics},
-                        {"weights_file", manifest.weights_file},
-                        {"weights_hash", manifest.weights_hash},
-                        {"resume", manifest.resume}};
+  nlohmann::json json{{"format", kCheckpointFormatName},
+                      {"format_version", manifest.format_version},
+                      {"model", manifest.model},
+                      {"step", manifest.step},
+                      {"training", manifest.training},
+                      {"data_fingerprint", manifest.data_fingerprint},
+                      {"metrics", manifest.metrics},
+                      {"weights_file", manifest.weights_file},
+                      {"weights_hash", manifest.weights_hash},
+                      {"resume", manifest.resume}};
+  if (manifest.format_version >= 2) json["definition_sha256"] = DefinitionHash(json["model"]);
+  return json;
 }
 
 CheckpointManifest ManifestFromJson(const nlohmann::json& json, const std::string& source) {
@@ -62,9 +66,9 @@ CheckpointManifest ManifestFromJson(const nlohmann::json& json, const std::strin
   CheckpointManifest manifest;
   try {
     manifest.format_version = static_cast<int>(std::min(integer("format_version"), 1L << 20));
-    if (manifest.format_version != kCheckpointFormatVersion) {
-      throw fail("format version " + std::to_string(manifest.format_version) + " is not supported (this build reads " +
-                 std::to_string(kCheckpointFormatVersion) + ")");
+    if (manifest.format_version < 1 || manifest.format_version > kCheckpointFormatVersion) {
+      throw fail("format version " + std::to_string(manifest.format_version) +
+                 " is not supported (this build reads 1 to " + std::to_string(kCheckpointFormatVersion) + ")");
     }
     manifest.model = json.at("model").get<ModelConfig>();
     manifest.step = integer("step");
@@ -83,6 +87,19 @@ CheckpointManifest ManifestFromJson(const nlohmann::json& json, const std::strin
   if (!manifest.model.IsValid(&error)) throw fail("invalid model config: " + error);
   if (manifest.weights_file.empty() || manifest.weights_file.find('/') != std::string::npos) {
     throw fail("field 'weights_file' must be a plain file name");
+  }
+  // Version 2: the model definition is what was written with the weights.
+  if (manifest.format_version >= 2) {
+    const auto recorded = json.find("definition_sha256");
+    if (recorded == json.end() || !recorded->is_string()) {
+      throw fail("field 'definition_sha256' is missing (format version " + std::to_string(manifest.format_version) +
+                 " records the hash of 'model')");
+    }
+    const std::string hash = DefinitionHash(json.at("model"));
+    if (recorded->get<std::string>() != hash) {
+      throw fail("field 'model' was edited after the checkpoint was written (its SHA-256 is " + hash +
+                 ", 'definition_sha256' says " + recorded->get<std::string>() + ")");
+    }
   }
   return manifest;
 }

@@ -134,15 +134,24 @@ long ExpectedWeightsBytes(const ModelConfig& config) { return config.NumParamete
 
 }  // namespace
 
+namespace {
+// What definition_sha256 covers: the architecture and the prior.
+nlohmann::json Definition(const nlohmann::json& manifest) {
+  return nlohmann::json{{"model", manifest.at("model")}, {"prior", manifest.at("prior")}};
+}
+}  // namespace
+
 nlohmann::json ToJson(const RuntimeManifest& manifest) {
-  return nlohmann::json{{"format", kRuntimeFormatName},
-                        {"format_version", manifest.format_version},
-                        {"model", manifest.model},
-                        {"step", manifest.step},
-                        {"prior", {{"alpha", manifest.prior.alpha}, {"scenes", manifest.prior.scenes}}},
-                        {"weights_file", manifest.weights_file},
-                        {"weights_bytes", manifest.weights_bytes},
-                        {"weights_sha256", manifest.weights_sha256}};
+  nlohmann::json json{{"format", kRuntimeFormatName},
+                      {"format_version", manifest.format_version},
+                      {"model", manifest.model},
+                      {"step", manifest.step},
+                      {"prior", {{"alpha", manifest.prior.alpha}, {"scenes", manifest.prior.scenes}}},
+                      {"weights_file", manifest.weights_file},
+                      {"weights_bytes", manifest.weights_bytes},
+                      {"weights_sha256", manifest.weights_sha256}};
+  if (manifest.format_version >= 2) json["definition_sha256"] = DefinitionHash(Definition(json));
+  return json;
 }
 
 RuntimeManifest RuntimeManifestFromJson(const nlohmann::json& json, const std::string& source) {
@@ -153,8 +162,9 @@ RuntimeManifest RuntimeManifestFromJson(const nlohmann::json& json, const std::s
   if (!json.contains("format") || json["format"] != kRuntimeFormatName) {
     throw fail("format", "not a terrafe runtime model (expected \"" + std::string(kRuntimeFormatName) + "\")");
   }
-  static const std::vector<std::string> kFields = {"format", "format_version", "model",         "step",
-                                                   "prior",  "weights_file",   "weights_bytes", "weights_sha256"};
+  static const std::vector<std::string> kFields = {"format",        "format_version", "model",
+                                                   "step",          "prior",          "weights_file",
+                                                   "weights_bytes", "weights_sha256", "definition_sha256"};
   for (const auto& [key, value] : json.items()) {
     if (std::find(kFields.begin(), kFields.end(), key) == kFields.end()) throw fail(key, "unknown field");
   }
@@ -180,8 +190,8 @@ RuntimeManifest RuntimeManifestFromJson(const nlohmann::json& json, const std::s
   };
   RuntimeManifest manifest;
   manifest.format_version = static_cast<int>(integer("format_version", 0, 1 << 20));
-  if (manifest.format_version != kRuntimeFormatVersion) {
-    throw fail("format_version", std::to_string(manifest.format_version) + " is not supported (this build reads " +
+  if (manifest.format_version < 1 || manifest.format_version > kRuntimeFormatVersion) {
+    throw fail("format_version", std::to_string(manifest.format_version) + " is not supported (this build reads 1 to " +
                                      std::to_string(kRuntimeFormatVersion) + ")");
   }
   try {
@@ -235,6 +245,25 @@ RuntimeManifest RuntimeManifestFromJson(const nlohmann::json& json, const std::s
   static const std::regex kSha256(R"([0-9a-f]{64})");
   if (!std::regex_match(manifest.weights_sha256, kSha256)) {
     throw fail("weights_sha256", "must be 64 lower-case hex digits (SHA-256)");
+  }
+  // Version 2 records the hash of the definition; version 1 has none (and may not have one).
+  if (manifest.format_version == 1) {
+    if (json.contains("definition_sha256")) throw fail("definition_sha256", "unknown field in format version 1");
+    return manifest;
+  }
+  if (!json.contains("definition_sha256")) {
+    throw fail("definition_sha256", "missing (format version " + std::to_string(manifest.format_version) +
+                                        " records the hash of 'model' and 'prior')");
+  }
+  if (!json["definition_sha256"].is_string() ||
+      !std::regex_match(json["definition_sha256"].get<std::string>(), kSha256)) {
+    throw fail("definition_sha256", "must be 64 lower-case hex digits (SHA-256)");
+  }
+  const std::string hash = DefinitionHash(Definition(json));
+  if (json["definition_sha256"].get<std::string>() != hash) {
+    throw fail("definition_sha256", "'model' or 'prior' was edited after the model was written (their SHA-256 is " +
+                                        hash + ", the manifest says " + json["definition_sha256"].get<std::string>() +
+                                        ")");
   }
   return manifest;
 }

@@ -3,8 +3,16 @@
 
 #include <cmath>
 #include <limits>
+#include <map>
+#include <memory>
 #include <regex>
+#include <set>
 #include <sstream>
+
+#include <caffe2/serialize/inline_container.h>
+#include <torch/csrc/jit/serialization/import_read.h>
+#include <torch/csrc/jit/serialization/storage_context.h>
+#include <torch/csrc/jit/serialization/unpickler.h>
 
 #include "terrafe/train/checkpoint_io.h"
 
@@ -150,8 +158,9 @@ void SaveCheckpoint(const fs::path& dir, const BasisNetwork& network, Checkpoint
     // In memory, then one checked atomic write: LibTorch's file writer ends in std::terminate on a full disk.
     std::ostringstream bytes;
     archive.save_to(bytes);
-    WriteFileAtomically(dir / weights_name, bytes.view());
+    WriteFileAtomically(dir / weights_name, bytes.str());
   }
+  manifest.format_version = kCheckpointFormatVersion;  // also when it resumes a version 1 checkpoint
   manifest.weights_file = weights_name;
   manifest.weights_hash = WeightsHash(dir / weights_name);
   manifest.model = network->config();
@@ -189,7 +198,8 @@ void CheckStorageBounds(const torch::Tensor& value, const std::string& where) {
   if ((last + 1) > storage_bytes / item) {
     throw CheckpointError(where + ": sizes " + c10::str(value.sizes()) + " and strides " + c10::str(value.strides()) +
                           " (offset " + std::to_string(value.storage_offset()) + ") reach element " +
-                          std::to_string(last) + " of a storage holding " + std::to_string(storage_bytes / item));
+                          std::to_string(last) + " of a storage holding " + std::to_string(storage_bytes / item) +
+                          " (its record in the file has " + std::to_string(storage_bytes) + " bytes)");
   }
 }
 
@@ -211,25 +221,83 @@ void CheckFinite(const torch::Tensor& value, const std::string& key, const std::
                         ", basis " + std::to_string(basis) + ", " + index);
 }
 
+// The tensors of a weights file, by name. The file is the archive that
+// torch::serialize::OutputArchive writes: a zip of data.pkl (the pickled module: a dict of
+// its tensors) and data/<key>, one record per storage. LibTorch's own reader sizes each
+// storage from the element count the pickle claims, not from the record's bytes, so a
+// pickle that points a large tensor at a small record makes every later read of the
+// tensor run past the record's buffer. Here every storage is made first from its record,
+// with the record's real size, and the unpickler takes its storages from those (it reads
+// no record itself); CheckStorageBounds then checks sizes and strides against the bytes
+// that are really there. A tensor whose storage is not one of these is refused.
+std::map<std::string, torch::Tensor> ReadArchiveTensors(const fs::path& path) {
+  caffe2::serialize::PyTorchStreamReader reader(path.string());
+  auto storages = std::make_shared<torch::jit::DeserializationStorageContext>();
+  std::set<const c10::StorageImpl*> from_records;
+  const std::string prefix = "data/";
+  for (const auto& name : reader.getAllRecords()) {
+    if (name.size() <= prefix.size() || name.compare(0, prefix.size(), prefix) != 0) continue;
+    auto [data, bytes] = reader.getRecord(name);
+    c10::Storage storage(c10::Storage::use_byte_size_t(), bytes, std::move(data), /*allocator=*/nullptr,
+                         /*resizable=*/false);
+    from_records.insert(storage.unsafeGetStorageImpl());
+    storages->addStorage(name.substr(prefix.size()), std::move(storage));
+  }
+  // Any class the pickle names is an empty class here: its objects are kept as the
+  // dictionaries of their attributes (no code from the file is compiled or run).
+  auto unit = std::make_shared<torch::jit::CompilationUnit>();
+  const torch::jit::TypeResolver resolve = [unit](const c10::QualifiedName& name) {
+    c10::ClassTypePtr type = unit->get_class(name);
+    if (!type) {
+      type = c10::ClassType::create(name, unit);
+      unit->register_type(type);
+    }
+    return c10::StrongTypePtr(unit, type);
+  };
+  std::map<const c10::ivalue::Object*, c10::impl::GenericDict> states;
+  const torch::jit::ObjLoader load_object = [&states](const c10::StrongTypePtr& type, c10::IValue state) {
+    if (!state.isGenericDict()) throw CheckpointError("an object's state is not a dictionary of attributes");
+    auto object = c10::ivalue::Object::create(type, 0);
+    states.emplace(object.get(), state.toGenericDict());
+    return object;
+  };
+  const c10::IValue module = torch::jit::readArchiveAndTensors("data", /*pickle_prefix=*/"", /*tensor_prefix=*/"",
+                                                               resolve, load_object, c10::Device(c10::kCPU), reader,
+                                                               torch::jit::Unpickler::defaultTypeParser, storages);
+  if (!module.isObject() || !states.count(module.toObject().get())) {
+    throw CheckpointError("data.pkl does not hold a module");
+  }
+  std::map<std::string, torch::Tensor> tensors;
+  for (const auto& entry : states.at(module.toObject().get())) {
+    if (!entry.key().isString() || !entry.value().isTensor()) continue;
+    const torch::Tensor tensor = entry.value().toTensor();
+    if (tensor.has_storage() && tensor.numel() > 0 && !from_records.count(tensor.storage().unsafeGetStorageImpl())) {
+      throw CheckpointError("tensor '" + entry.key().toStringRef() +
+                            "' has a storage that is not a record of the file");
+    }
+    tensors.emplace(entry.key().toStringRef(), tensor);
+  }
+  return tensors;
+}
+
 }  // namespace
 
 BasisNetwork LoadNetwork(const fs::path& dir, const CheckpointManifest& manifest) {
   BasisNetwork network(manifest.model);
   const fs::path path = dir / manifest.weights_file;
-  torch::serialize::InputArchive archive;
+  std::map<std::string, torch::Tensor> tensors;
   try {
-    archive.load_from(path.string());
+    tensors = ReadArchiveTensors(path);
+  } catch (const CheckpointError& e) {
+    throw CheckpointError(path.string() + ": " + e.what());
   } catch (const std::exception& e) {
     throw CheckpointError(path.string() + ": cannot read LibTorch weights: " + std::string(e.what()).substr(0, 200));
   }
   torch::NoGradGuard no_grad;
   for (auto& item : network->named_parameters()) {
-    torch::Tensor value;
-    try {
-      archive.read(item.key(), value);
-    } catch (const std::exception&) {
-      throw CheckpointError(path.string() + ": parameter '" + item.key() + "' is missing");
-    }
+    const auto found = tensors.find(item.key());
+    if (found == tensors.end()) throw CheckpointError(path.string() + ": parameter '" + item.key() + "' is missing");
+    const torch::Tensor& value = found->second;
     const std::string where = path.string() + ": parameter '" + item.key() + "'";
     if (!value.defined()) throw CheckpointError(where + " is not a tensor");
     if (value.sizes() != item.value().sizes()) {

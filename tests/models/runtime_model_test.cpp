@@ -14,6 +14,7 @@
 
 #include "terrafe/core/file_io.h"
 #include "terrafe/core/hash.h"
+#include "terrafe/models/checkpoint.h"
 #include "terrafe/models/function_encoder.h"
 #include "terrafe/models/prior.h"
 #include "terrafe/models/transition_batch.h"
@@ -209,7 +210,7 @@ TEST_F(RuntimeModelTest, IllTypedTopLevelFieldsNameFileAndField) {
   const auto original = Manifest();
   const std::vector<std::pair<std::string, nlohmann::json>> cases = {
       {"step", "ten"},     {"step", 1e300},           {"weights_bytes", -4}, {"weights_bytes", 12},
-      {"weights_file", 7}, {"weights_sha256", "abc"}, {"format_version", 2}, {"format_version", 1.5},
+      {"weights_file", 7}, {"weights_sha256", "abc"}, {"format_version", 3}, {"format_version", 1.5},
       {"prior", "none"},   {"surprise", 1},
   };
   for (const auto& [field, value] : cases) {
@@ -228,6 +229,53 @@ TEST_F(RuntimeModelTest, IllTypedTopLevelFieldsNameFileAndField) {
   json["prior"]["alpha"] = {1.0, nullptr, 2.0};
   SetManifest(json);
   EXPECT_NE(LoadError().find("field 'prior.alpha[1]'"), std::string::npos) << LoadError();
+}
+
+// The SHA-256 of the weights alone let an edited architecture load: the definition is
+// hashed too (format version 2).
+TEST_F(RuntimeModelTest, AnEditedDefinitionIsRefused) {
+  const auto original = Manifest();
+  EXPECT_EQ(original["format_version"], 2);
+  EXPECT_EQ(original["definition_sha256"],
+            DefinitionHash(nlohmann::json{{"model", original["model"]}, {"prior", original["prior"]}}));
+  const std::vector<std::pair<std::string, nlohmann::json>> edits = {
+      {"activation", "tanh"}, {"integrator", "euler"}, {"ridge_lambda", 0.5}};
+  for (const auto& [field, value] : edits) {
+    auto json = original;
+    json["model"][field] = value;
+    SetManifest(json);
+    EXPECT_NE(LoadError().find("field 'definition_sha256': 'model' or 'prior' was edited"), std::string::npos)
+        << field << ": " << LoadError();
+  }
+  auto json = original;
+  json["prior"]["alpha"][1] = 9.0;
+  SetManifest(json);
+  EXPECT_NE(LoadError().find("was edited"), std::string::npos) << LoadError();
+  json = original;
+  json.erase("definition_sha256");
+  SetManifest(json);
+  EXPECT_NE(LoadError().find("field 'definition_sha256': missing"), std::string::npos) << LoadError();
+  // Formatting is not an edit: the same JSON with other spacing loads.
+  WriteFileAtomically(dir_ / kRuntimeManifestName, original.dump());
+  EXPECT_EQ(LoadError(), "(loaded)");
+}
+
+// A version 1 model.json (no definition hash; every model written before) loads as before.
+TEST_F(RuntimeModelTest, AVersionOneManifestLoadsAsBefore) {
+  auto json = Manifest();
+  json["format_version"] = 1;
+  json.erase("definition_sha256");
+  SetManifest(json);
+  const RuntimeModel model = LoadModel(dir_);
+  EXPECT_EQ(model.manifest.format_version, 1);
+  EXPECT_EQ(ToJson(model.manifest), json);
+  json["definition_sha256"] = std::string(64, '0');
+  SetManifest(json);
+  EXPECT_NE(LoadError().find("field 'definition_sha256': unknown field in format version 1"), std::string::npos)
+      << LoadError();
+  // The shipped models of docs/results are version 1.
+  const fs::path shipped = fs::path(TERRAFE_SOURCE_DIR) / "docs/results/paper/models/fe-seed0/checkpoint";
+  if (fs::exists(shipped / kRuntimeManifestName)) EXPECT_EQ(LoadModel(shipped).manifest.format_version, 1);
 }
 
 TEST_F(RuntimeModelTest, WeightsFileMustBeARegularFileInsideTheFolder) {

@@ -1,5 +1,7 @@
 // LibTorch side: parity with the exported models, gradients through the
 // least-squares solve, the checkpoint format, and the runtime model written from it.
+#include <cstdint>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -243,8 +245,45 @@ TEST_F(CheckpointTest, OtherFormatVersionIsRejected) {
 TEST_F(CheckpointTest, ManifestSizeMismatchingWeightsIsRejected) {
   auto json = nlohmann::json::parse(ReadFile(dir_ / "manifest.json"));
   json["model"]["hidden"] = {16, 24};
+  json["definition_sha256"] = DefinitionHash(json["model"]);  // past the definition check
   WriteFileAtomically(dir_ / "manifest.json", json.dump());
   EXPECT_NE(LoadError().find("has shape"), std::string::npos) << LoadError();
+}
+
+// The weights' hash alone let an edited architecture load (activation, integrator, λ
+// change no tensor shape): format version 2 hashes the model definition too.
+TEST_F(CheckpointTest, AnEditedModelDefinitionIsRefused) {
+  const auto original = nlohmann::json::parse(ReadFile(dir_ / "manifest.json"));
+  EXPECT_EQ(original["format_version"], 2);
+  for (const auto& [field, value] : std::vector<std::pair<std::string, nlohmann::json>>{
+           {"activation", "tanh"}, {"integrator", "euler"}, {"ridge_lambda", 0.5}, {"residual", false}}) {
+    auto json = original;
+    json["model"][field] = value;
+    WriteFileAtomically(dir_ / "manifest.json", json.dump());
+    EXPECT_NE(LoadError().find("field 'model' was edited after the checkpoint was written"), std::string::npos)
+        << field << ": " << LoadError();
+  }
+  auto json = original;
+  json.erase("definition_sha256");
+  WriteFileAtomically(dir_ / "manifest.json", json.dump());
+  EXPECT_NE(LoadError().find("field 'definition_sha256' is missing"), std::string::npos) << LoadError();
+}
+
+// A version 1 manifest (no definition hash) loads as before, and saving again writes version 2.
+TEST_F(CheckpointTest, AVersionOneManifestLoadsAsBeforeAndIsRewrittenAsVersionTwo) {
+  auto json = nlohmann::json::parse(ReadFile(dir_ / "manifest.json"));
+  json["format_version"] = 1;
+  json.erase("definition_sha256");
+  json["model"]["activation"] = "tanh";  // not detectable in version 1, as before
+  WriteFileAtomically(dir_ / "manifest.json", json.dump());
+  const LoadedModel loaded = train::LoadCheckpoint(dir_);
+  EXPECT_EQ(loaded.manifest.format_version, 1);
+  EXPECT_EQ(loaded.manifest.model.activation, Activation::kTanh);
+  torch_impl::SaveCheckpoint(dir_, BasisNetwork(loaded.manifest.model), loaded.manifest);
+  const auto again = nlohmann::json::parse(ReadFile(dir_ / "manifest.json"));
+  EXPECT_EQ(again["format_version"], 2);
+  EXPECT_EQ(again["definition_sha256"], DefinitionHash(again["model"]));
+  EXPECT_EQ(LoadError(), "");
 }
 
 TEST_F(CheckpointTest, MismatchedConfigurationIsNamed) {
@@ -355,6 +394,65 @@ TEST_F(CheckpointTest, CraftedStridesBeyondTheStorageAreRejectedBeforeCopying) {
   EXPECT_NE(error.find("parameter 'weight_0': sizes [3, 8, 16] and strides [16777216, 16, 1]"), std::string::npos)
       << error;
   EXPECT_NE(error.find("of a storage holding 384"), std::string::npos) << error;
+}
+
+// BINUNICODE: opcode 'X', the length (4 bytes, little-endian), the UTF-8 bytes.
+std::string Binunicode(const std::string& text) {
+  std::string op = "X" + std::string(4, '\0') + text;
+  const auto size = static_cast<std::uint32_t>(text.size());
+  std::memcpy(op.data() + 1, &size, 4);
+  return op;
+}
+
+// Where the pickle names the storage of parameter `name`: the first of the storage keys
+// (the record names data/<key>) written after the parameter's name, as its persistent id
+// ('storage', <type>, key, location, numel) comes right after it. Sets *key.
+std::size_t StorageKeyPosition(const std::string& pickle, const std::string& name, const std::vector<std::string>& keys,
+                               std::string* key) {
+  const std::size_t after = pickle.find(Binunicode(name));
+  if (after == std::string::npos) return std::string::npos;
+  std::size_t best = std::string::npos;
+  for (const auto& k : keys) {
+    const std::size_t at = pickle.find(Binunicode(k), after);
+    if (at < best) best = at, *key = k;
+  }
+  return best;
+}
+
+TEST_F(CheckpointTest, AStoragePointedAtASmallerRecordIsRejectedBeforeAnyRead) {
+  auto json = nlohmann::json::parse(ReadFile(dir_ / "manifest.json"));
+  const fs::path weights = dir_ / json["weights_file"].get<std::string>();
+  // The smallest storage record, and weight_1's ([3, 16, 16]: 768 floats).
+  std::vector<std::string> keys;
+  std::string small_key;
+  std::size_t small_bytes = 0;
+  {
+    caffe2::serialize::PyTorchStreamReader reader(weights.string());
+    for (const auto& name : reader.getAllRecords()) {
+      if (name.rfind("data/", 0) != 0) continue;
+      keys.push_back(name.substr(5));
+      const std::size_t bytes = std::get<1>(reader.getRecord(name));
+      if (small_key.empty() || bytes < small_bytes) small_key = keys.back(), small_bytes = bytes;
+    }
+  }
+  ASSERT_FALSE(small_key.empty());
+  ASSERT_LT(small_bytes, 768u * 4u);
+  // The pickle still says 768 elements; only the record it names changes.
+  RewriteRecord(weights, "data.pkl", [&](std::string& pickle) {
+    std::string key;
+    const std::size_t at = StorageKeyPosition(pickle, "weight_1", keys, &key);
+    ASSERT_NE(at, std::string::npos) << "weight_1's storage key not found in data.pkl";
+    ASSERT_NE(key, small_key);
+    pickle.replace(at, Binunicode(key).size(), Binunicode(small_key));
+  });
+  json["weights_hash"] = WeightsHash(weights);  // the attacker rewrites the hash too
+  WriteFileAtomically(dir_ / "manifest.json", json.dump());
+  const std::string error = LoadError();
+  EXPECT_NE(error.find("parameter 'weight_1': sizes [3, 16, 16] and strides [256, 16, 1]"), std::string::npos) << error;
+  EXPECT_NE(error.find("of a storage holding " + std::to_string(small_bytes / 4) + " (its record in the file has " +
+                       std::to_string(small_bytes) + " bytes)"),
+            std::string::npos)
+      << error;
 }
 
 TEST_F(CheckpointTest, NotACheckpointDirectory) {

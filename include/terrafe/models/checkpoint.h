@@ -4,10 +4,13 @@
 // kind and architecture, λ, the training config, a fingerprint of the training data,
 // metrics and the hash of the weights file ("sha256:<64 hex>"; manifests written before
 // SHA-256 hold a bare 16-hex FNV-1a hash, still accepted and verified as such, so older
-// trainings resume). Written atomically; reading validates everything and throws
-// CheckpointError with a message that says what is wrong. This header is torch-free;
-// loading the .pt weights is train::LoadCheckpoint (terrafe/train/checkpoint_io.h), and
-// what a robot loads is the runtime model (terrafe/models/runtime_model.h).
+// trainings resume). Format version 2 adds "definition_sha256", the DefinitionHash of
+// "model", so that an edit of the architecture (kind, k, hidden, activation, integrator,
+// residual, λ) after training is refused; a version 1 manifest, without it, loads as
+// before. Written atomically; reading validates everything and throws CheckpointError with
+// a message that says what is wrong. This header is torch-free; loading the .pt weights is
+// train::LoadCheckpoint (terrafe/train/checkpoint_io.h), and what a robot loads is the
+// runtime model (terrafe/models/runtime_model.h).
 
 #include <cstdint>
 #include <filesystem>
@@ -23,7 +26,7 @@
 
 namespace terrafe::models {
 
-inline constexpr int kCheckpointFormatVersion = 1;
+inline constexpr int kCheckpointFormatVersion = 2;  // 1: no definition_sha256
 inline constexpr const char* kCheckpointFormatName = "terrafe-checkpoint";
 
 class CheckpointError : public Error {
@@ -69,6 +72,11 @@ std::unique_ptr<DynamicsModel> MakeDynamicsModel(const LoadedModel& loaded);
 
 // The integrity hash a manifest records for a weights file: "sha256:<64 hex>".
 std::string WeightsHash(const std::filesystem::path& path);
+
+// The SHA-256 (64 lower-case hex digits) of a model definition given as JSON: of its
+// compact dump, keys sorted, so the same definition always gives the same hash. What
+// manifests record as "definition_sha256".
+std::string DefinitionHash(const nlohmann::json& definition);
 
 // FNV-1a 64 of bytes as 16 hex digits: fingerprints and seeds, not integrity.
 std::string HashBytes(const void* data, std::size_t size, std::uint64_t seed = 0xcbf29ce484222325ULL);

@@ -6,12 +6,16 @@
 //   weights-<step>.bin  the weights, flat little-endian IEEE-754 float32, no header
 //
 // model.json:
-//   {"format": "terrafe-runtime-model", "format_version": 1,
+//   {"format": "terrafe-runtime-model", "format_version": 2,
 //    "model": {ModelConfig: kind, num_bases, hidden, activation, integrator, ridge_lambda},
 //    "step": training steps done,
 //    "prior": {"alpha": [k numbers], "scenes": ["scene0", ...]},   // FE; empty for a NODE
 //    "weights_file": "weights-<step>.bin", "weights_bytes": N,
-//    "weights_sha256": "<64 hex digits>"}
+//    "weights_sha256": "<64 hex digits>",
+//    "definition_sha256": "<64 hex digits>"}
+// definition_sha256 (format version 2) is DefinitionHash({"model": ..., "prior": ...})
+// (models/checkpoint.h): an edit of the architecture or the prior after writing is refused.
+// A version 1 manifest has no definition_sha256 and loads as before.
 //
 // weights-<step>.bin, in this order: for basis j = 0..k-1, for layer l = 0..L (L = number
 // of hidden layers; widths w_0 = 8, w_1..w_L = hidden, w_{L+1} = 6):
@@ -26,7 +30,8 @@
 // type and range (num_bases ≤ kMaxRuntimeBases, hidden widths ≤ kMaxRuntimeWidth, at most
 // kMaxRuntimeHiddenLayers), that weights_file is a plain regular file inside the folder
 // (no symlink, FIFO or device, no path outside it) whose size equals the size the
-// architecture implies; then the SHA-256 of the bytes and the finiteness of every weight.
+// architecture implies; the definition hash (version 2); then the SHA-256 of the bytes and
+// the finiteness of every weight.
 // Every failure throws RuntimeModelError naming the file, the field or the parameter
 // (basis, layer, index) and the reason.
 
@@ -43,7 +48,7 @@
 
 namespace terrafe::models {
 
-inline constexpr int kRuntimeFormatVersion = 1;
+inline constexpr int kRuntimeFormatVersion = 2;  // 1: no definition_sha256
 inline constexpr const char* kRuntimeFormatName = "terrafe-runtime-model";
 inline constexpr const char* kRuntimeManifestName = "model.json";
 
