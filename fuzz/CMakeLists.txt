@@ -25,8 +25,9 @@ foreach(library terrafe_core terrafe_data terrafe_sim terrafe_models terrafe_con
   endif()
 endforeach()
 
-# The harnesses link no LibTorch (only `fuzzers` is built here); train, where LibTorch
-# lives, is configured but not built by this build.
+# The libraries train (LibTorch) and experiments (which links train) are configured but
+# not built by this build: the harnesses that read through their code compile the one
+# source they need themselves (below), instrumented like the harness.
 
 # Seconds and runs per harness in the ctest entries (CI: a fresh 2-core machine).
 set(TERRAFE_FUZZ_TEST_SECONDS 5 CACHE STRING "Seconds each fuzz harness runs under ctest")
@@ -67,3 +68,30 @@ terrafe_add_fuzzer(log_preprocess DEPS terrafe::data MAX_LEN 16384)
 terrafe_add_fuzzer(manifest DEPS terrafe::models nlohmann_json::nlohmann_json)
 terrafe_add_fuzzer(terrain DEPS terrafe::sim nlohmann_json::nlohmann_json)
 terrafe_add_fuzzer(mppi_config DEPS terrafe::control nlohmann_json::nlohmann_json)
+terrafe_add_fuzzer(terrain_name DEPS terrafe::sim terrafe::core nlohmann_json::nlohmann_json MAX_LEN 256)
+
+# The Slurm configuration and the sbatch script it goes into (experiments/job_graph.cpp).
+find_package(yaml-cpp REQUIRED)
+terrafe_add_fuzzer(slurm_config DEPS terrafe::core yaml-cpp fmt::fmt nlohmann_json::nlohmann_json)
+target_sources(fuzz_slurm_config PRIVATE ${PROJECT_SOURCE_DIR}/src/experiments/job_graph.cpp
+                                         ${PROJECT_SOURCE_DIR}/src/experiments/subprocess.cpp)
+
+# The LibTorch weights (.pt) of a checkpoint (train/torch_networks.cpp, LoadNetwork);
+# LibTorch itself is not instrumented. Its seeds: make_checkpoint_pt_seeds (not built by
+# `fuzzers`), see seeds/make_checkpoint_pt_seeds.cpp.
+find_package(Torch REQUIRED)
+terrafe_add_fuzzer(checkpoint_pt DEPS terrafe::models torch MAX_LEN 32768)
+target_sources(fuzz_checkpoint_pt PRIVATE ${PROJECT_SOURCE_DIR}/src/train/torch_networks.cpp)
+target_include_directories(fuzz_checkpoint_pt PRIVATE ${PROJECT_SOURCE_DIR}/src/train)
+add_executable(make_checkpoint_pt_seeds EXCLUDE_FROM_ALL seeds/make_checkpoint_pt_seeds.cpp
+                                        ${PROJECT_SOURCE_DIR}/src/train/torch_networks.cpp)
+target_link_libraries(make_checkpoint_pt_seeds PRIVATE terrafe::models torch)
+target_include_directories(make_checkpoint_pt_seeds PRIVATE ${PROJECT_SOURCE_DIR}/src/train)
+# clang 14 with libstdc++ 12 cannot compile LibTorch 1.13's headers as C++20 (a
+# std::vector of the incomplete c10::IValue in ATen/core/List.h): these two are C++17,
+# the standard LibTorch is built with.
+set_target_properties(fuzz_checkpoint_pt make_checkpoint_pt_seeds PROPERTIES CXX_STANDARD 17)
+# LibTorch 1.13's PyTorchStreamReader leaks its zip reader (about 1 kB, miniz's state) when
+# its constructor rejects a file (fuzz/findings/README.md): not a leak of terrafe's, and
+# one that would stop every run, so leaks are not reported for this harness.
+set_tests_properties(fuzz.checkpoint_pt PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0")
