@@ -153,6 +153,8 @@ TEST_F(FileIoTest, ReadFileAtMostRefusesDevicesAndLargeFiles) {
   ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
   EXPECT_THROW((void)ReadFileAtMost(fifo, 1 << 20, "a config"), InputError);  // refused, not waited on
   EXPECT_THROW((void)ReadFileAtMost(dir_ / "missing.yaml", 1 << 20, "a config"), IoError);
+}
+
 TEST(PathInside, KeepsPathsInsideTheRootAndRefusesTheRest) {
   const fs::path root = "/data/out";
   EXPECT_EQ(PathInside(root, "forest-gravel"), fs::path("/data/out/forest-gravel"));
