@@ -87,8 +87,9 @@ the contact recovery backs off from obstacles.)doc")
            py::arg("model"), py::arg("config_file") = "", py::arg("config_yaml") = "", py::arg("prior") = py::none(),
            R"doc(model: a Model. config_file: a controller YAML file (configs/); config_yaml: YAML text applied
 on top (e.g. "controller: {batch_size: 128}"); defaults: the tuned closed-loop settings.
-prior [k]: the starting α (default: the model's prior, else 1/k). Raises terrafe.OptionsError
-naming the field for an invalid config or a config/model mismatch.)doc")
+prior [k]: the starting α (default: the model's prior, else 1/k). Raises terrafe.InputError naming
+file, line and key for an invalid config_file (or one that is not a regular file of at most 1 MiB),
+terrafe.OptionsError for invalid config_yaml or a config/model mismatch, TypeError for model None.)doc")
       .def(
           "set_scene",
           [](PyController& self, const py::object& world, const py::object& trees, const py::object& waypoints) {

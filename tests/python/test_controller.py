@@ -88,3 +88,12 @@ def test_controller_refuses_no_model_no_goal_and_a_bad_contact_side(fe_model):
     controller.set_scene(trees=np.array([[5.0, 5.0, 0.3]]))
     with pytest.raises(terrafe.Error, match="no goal"):
         controller.step(np.zeros(6), 0.1)
+
+
+def test_an_invalid_config_file_is_an_input_error_naming_file_and_line(fe_model, tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("controller:\n  batchsize: 64\n")
+    with pytest.raises(terrafe.InputError, match=rf"{bad}:2: unknown key 'controller.batchsize'"):
+        terrafe.Controller(fe_model, config_file=str(bad))
+    with pytest.raises(terrafe.InputError, match="/dev/zero: not a regular file"):
+        terrafe.Controller(fe_model, config_file="/dev/zero")
