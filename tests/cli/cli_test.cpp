@@ -652,6 +652,8 @@ TEST(CliAdaptSwitch, InitialSceneAndSettleMakeALateFirstTriggerMeasurable) {
   EXPECT_EQ(config.at("settle_s"), 4.0);
   EXPECT_EQ(config.at("loading").at("initial_scene"), "scene0");
   EXPECT_TRUE(fs::exists(dir / "out" / "switches.csv"));
+}
+
 // Values of the Slurm configuration become lines of a bash script: a newline in one of
 // them used to put a shell command into the printed (and submitted) script.
 TEST(CliSlurm, HostileConfigValuesAreRefusedNamingFileLineAndKey) {
