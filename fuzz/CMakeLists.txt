@@ -68,6 +68,7 @@ terrafe_add_fuzzer(log_preprocess DEPS terrafe::data MAX_LEN 16384)
 terrafe_add_fuzzer(manifest DEPS terrafe::models nlohmann_json::nlohmann_json)
 terrafe_add_fuzzer(terrain DEPS terrafe::sim nlohmann_json::nlohmann_json)
 terrafe_add_fuzzer(mppi_config DEPS terrafe::control nlohmann_json::nlohmann_json)
+terrafe_add_fuzzer(controller_yaml DEPS terrafe::control)
 terrafe_add_fuzzer(terrain_name DEPS terrafe::sim terrafe::core nlohmann_json::nlohmann_json MAX_LEN 256)
 
 # The Slurm configuration and the sbatch script it goes into (experiments/job_graph.cpp).

@@ -1,0 +1,2 @@
+controller:
+  temperature: -1

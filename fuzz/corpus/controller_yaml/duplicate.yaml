@@ -1,0 +1,3 @@
+controller:
+  batch_size: 64
+  batch_size: 32

@@ -1,0 +1,3 @@
+controller:
+  batch_size: 64
+  time_steps: 20
