@@ -51,7 +51,8 @@ nlohmann::json ToJson(const CheckpointManifest& manifest) {
 CheckpointManifest ManifestFromJson(const nlohmann::json& json, const std::string& source) {
   auto fail = [&](const std::string& what) { return CheckpointError(source + ": " + what); };
   if (!json.is_object()) throw fail("not a JSON object");
-  if (json.value("format", std::string()) != kCheckpointFormatName) {
+  const auto format = json.find("format");
+  if (format == json.end() || !format->is_string() || format->get<std::string>() != kCheckpointFormatName) {
     throw fail("not a terrafe checkpoint (field 'format' is not '" + std::string(kCheckpointFormatName) + "')");
   }
   // Integers are range-checked as JSON numbers: 1e300 must not reach a float-to-int conversion.

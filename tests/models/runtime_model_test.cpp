@@ -358,4 +358,20 @@ TEST(MeanTerrainPrior, IsTheMeanOfPerTerrainFitsOverTheTerrainsWithEnoughData) {
 }
 
 }  // namespace
+// A manifest whose "format" is not a string (found by fuzz_manifest) is not a checkpoint:
+// a CheckpointError naming the file, not nlohmann's type error escaping the loader.
+TEST(CheckpointManifest, AFormatThatIsNotAStringIsACheckpointError) {
+  const auto dir = std::filesystem::path(::testing::TempDir()) / "terrafe_manifest_format_number";
+  std::filesystem::create_directories(dir);
+  WriteFileAtomically(dir / "manifest.json",
+                      "{\"format\": 0, \"weig\": 0, \"weights_file\": \"weights-0.pt\", \"weights_hash\": \"3274a36991a96639\"}\n");
+  try {
+    (void)ReadManifest(dir);
+    ADD_FAILURE() << "a manifest with a numeric format was read";
+  } catch (const CheckpointError& e) {
+    EXPECT_NE(std::string(e.what()).find("not a terrafe checkpoint"), std::string::npos) << e.what();
+  }
+  std::filesystem::remove_all(dir);
+}
+
 }  // namespace terrafe::models
