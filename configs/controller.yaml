@@ -31,7 +31,7 @@ rollout:                   # learned models (function encoder, neural ODE)
   amx_input_layer: false   # bf16 only: the input layer as a split-bf16 AMX matmul
   reference: false         # true: the Eigen reference rollout (exact, slow)
 
-critics:                   # by name, merged into the default list; weight >= 0, enabled
+critics:                   # by name, merged into the default list; 0 <= weight <= 1e6, enabled
   goal:                    # remaining path length at the end of the rollout, m
     weight: 3.0
   waypoint_progress:       # mean remaining path length over the rollout, m

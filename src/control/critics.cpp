@@ -37,6 +37,7 @@ double TakeNumber(nlohmann::json* config, const std::string& critic, const char*
 }
 
 const auto kNonNegative = [](double v) { return v >= 0.0; };
+constexpr double kMaxCriticWeight = 1e6;
 const auto kPositive = [](double v) { return v > 0.0; };
 
 // The cells of a grid of `resolution` over [x0, x1] × [y0, y1] (both axes + 1), refused
@@ -535,7 +536,11 @@ void Critic::Initialize(const nlohmann::json& config) {
   if (!config.is_object()) throw OptionsError("critic " + name() + ": config must be an object");
   nlohmann::json rest = config;
   rest.erase("name");
-  weight_ = static_cast<float>(TakeNumber(&rest, name(), "weight", weight_, kNonNegative, "must be >= 0"));
+  // Costs are float: a weight beyond this would make every sample's cost +inf (found by the
+  // controller YAML fuzzer: 2.4e55 became inf, and the effective config did not read back).
+  weight_ = static_cast<float>(TakeNumber(
+      &rest, name(), "weight", weight_, [](double v) { return v >= 0.0 && v <= kMaxCriticWeight; },
+      "must be in [0, 1e6]"));
   if (const auto it = rest.find("enabled"); it != rest.end()) {
     if (!it->is_boolean()) {
       throw OptionsError("critic " + name() + ": enabled = " + it->dump() + ": must be true or false");

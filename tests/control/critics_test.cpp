@@ -52,6 +52,16 @@ TEST(Critics, UnknownNamesKeysAndValuesAreRejectedByName) {
   } catch (const OptionsError& e) {
     EXPECT_NE(std::string(e.what()).find("weight = -1"), std::string::npos) << e.what();
   }
+  // A weight that overflows the float costs (2.4e55 became +inf) is refused, and the
+  // largest accepted one survives the effective config's round trip.
+  try {
+    CriticSet::FromJson(nlohmann::json::parse(R"({"critics": [{"name": "limits", "weight": 2.4e55}]})"));
+    FAIL();
+  } catch (const OptionsError& e) {
+    EXPECT_NE(std::string(e.what()).find("must be in [0, 1e6]"), std::string::npos) << e.what();
+  }
+  const CriticSet heavy = CriticSet::FromJson(nlohmann::json::parse(R"({"critics": [{"name": "limits", "weight": 1e6}]})"));
+  EXPECT_EQ(CriticSet::FromJson(heavy.ToJson()).ToJson(), heavy.ToJson());
   EXPECT_THROW(CriticSet::FromJson(nlohmann::json::parse(R"({"critic": []})")), OptionsError);
   EXPECT_THROW(MakeCritic("nope"), OptionsError);
 }
