@@ -103,7 +103,7 @@ void RegisterAdaptSwitch(CLI::App& app) {
 
 }  // namespace
 
-// `terrafe adapt-curve`, `terrafe adapt-switch` (issue 4).
+// `terrafe adapt-curve`, `terrafe adapt-switch`.
 void RegisterAdapt(CLI::App& app) {
   RegisterAdaptCurve(app);
   RegisterAdaptSwitch(app);

@@ -315,7 +315,7 @@ void RegisterBenchAccuracy(CLI::App& bench) {
 
 }  // namespace
 
-// Owned by the control work (issue 5): `terrafe bench mppi|rollout`.
+// The control benchmarks: `terrafe bench mppi|rollout`.
 void RegisterBench(CLI::App& app) {
   auto* bench = app.add_subcommand("bench", "Timing of the control hot path (numbers under load mean little: quote them from a quiet machine)");
   bench->require_subcommand(1);

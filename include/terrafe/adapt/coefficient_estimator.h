@@ -1,6 +1,6 @@
 #pragma once
 // Online identification of a function encoder's coefficients from odometry, with
-// excitation safety and terrain-change handling (issue 4).
+// excitation safety and terrain-change handling.
 //
 //   CoefficientEstimator  works on regression samples (G 6 × k, y 6): sliding-window LS
 //                         or RLS with forgetting (terrafe/adapt/least_squares.h), plus

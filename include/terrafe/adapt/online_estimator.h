@@ -1,5 +1,5 @@
 #pragma once
-// One interface for every online-adaptation method (issue 14), used by the streaming
+// One interface for every online-adaptation method, used by the streaming
 // benchmark (`terrafe compare`) and meant for the controller:
 //
 //   for each transition of a log, in time order:

@@ -1,5 +1,5 @@
 #pragma once
-// Uncertainty in the planner (issue 14, item 4): how far the robot's predicted position
+// Uncertainty in the planner: how far the robot's predicted position
 // may be off because its adapted coefficients α are uncertain, and a tree-clearance margin
 // grown by it.
 //

@@ -1,5 +1,5 @@
 #pragma once
-// `terrafe compare` (issue 14): every online-adaptation method on the same streams of
+// `terrafe compare`: every online-adaptation method on the same streams of
 // logged transitions, predict-before-update.
 //
 // Protocol (recorded in config.json):

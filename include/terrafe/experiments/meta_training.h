@@ -1,5 +1,5 @@
 #pragma once
-// `terrafe train --model alpaca|maml`: the meta-learned adaptation methods (issue 14) from
+// `terrafe train --model alpaca|maml`: the meta-learned adaptation methods from
 // loaded driving logs, split and recorded like every other training (data.json).
 
 #include <filesystem>

@@ -1,5 +1,5 @@
 #pragma once
-// Meta-training of the two meta-learned adaptation methods with LibTorch (issue 14):
+// Meta-training of the two meta-learned adaptation methods with LibTorch:
 //
 // ALPaCA (models/alpaca_model.h). Each step draws `functions_per_batch` functions (a
 // function = random transitions of one training terrain), a context size n uniform in

@@ -332,7 +332,7 @@ struct NativeEngine::Impl {
   // too: at N = 6 and K = 6 the hand kernel is slower). Not the default: on this
   // project's Zen 5 they run as fast as oneDNN 2.6's brgemm (hand / oneDNN time 0.95–1.11
   // in bench_train_gemm, no difference measurable in the engine; docs/training_engine.md,
-  // "Hand bf16 kernels, session 6"), with bit-identical results on the tests' shapes.
+  // "Hand bf16 kernels"), with bit-identical results on the tests' shapes.
   // w_pairs, wt_pairs: per hidden layer and basis, W pair-packed for the forward and Wᵀ
   // for the backward data, every step.
   bool hand_gemm = false;
